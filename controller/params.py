@@ -1,0 +1,208 @@
+"""Robot parameters of the 4WD4WS robot: one frozen, validated dataclass.
+
+Wheel layout (MODEL_NOTES): wheel 1 rear-left (-L/2, +W/2), wheel 2 front-left (+L/2, +W/2),
+wheel 3 front-right (+L/2, -W/2), wheel 4 rear-right (-L/2, -W/2), in the vehicle frame
+(x forward, y left) with the origin at the reference point (centre of the wheel rectangle).
+So d12 = L (wheelbase) and d14 = W (track) in equations (1)-(2) of the paper.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+
+class RobotParamsError(ValueError):
+    """A robot parameter is missing, of the wrong type or outside its allowed range."""
+
+
+# name -> (lower bound, upper bound, lower inclusive, unit, description)
+_RANGES: dict[str, tuple[float, float, bool, str, str]] = {
+    "wheelbase_m": (0.0, 20.0, False, "m", "distance between front and rear axles (d12 = L)"),
+    "track_m": (0.0, 20.0, False, "m", "distance between left and right wheels (d14 = W)"),
+    "wheel_radius_m": (0.0, 5.0, False, "m", "wheel radius r"),
+    "wheel_width_m": (0.0, 2.0, False, "m", "width of a wheel's contact patch"),
+    "body_length_m": (0.0, 30.0, False, "m", "length of the body rectangle (footprint)"),
+    "body_width_m": (0.0, 30.0, False, "m", "width of the body rectangle (footprint)"),
+    "frame_mass_kg": (0.0, 1e5, False, "kg", "mass of the frame m_f"),
+    "wheel_mass_kg": (0.0, 1e4, False, "kg", "mass of one wheel m_w"),
+    "frame_inertia_kgm2": (0.0, 1e6, False, "kg m^2", "frame yaw inertia I_f about the reference point"),
+    "wheel_inertia_kgm2": (0.0, 1e4, False, "kg m^2", "wheel spin inertia I_w"),
+    "mu_s": (-1e5, 1e5, True, "kg m", "mass-centre offset term mu_s of (7)"),
+    "mu_c": (-1e5, 1e5, True, "kg m", "mass-centre offset term mu_c of (7)"),
+    "max_wheel_speed_rad_s": (0.0, 1e4, False, "rad/s", "largest wheel spin rate"),
+    "max_steering_angle_rad": (0.0, math.pi, False, "rad", "largest |beta_i| (omit for unlimited)"),
+    "max_steering_rate_rad_s": (0.0, 1e3, False, "rad/s", "largest |d beta_i / dt|"),
+    "max_drive_torque_nm": (0.0, 1e5, False, "N m", "largest drive torque of one wheel"),
+    "max_speed_m_s": (0.0, 100.0, False, "m/s", "largest body speed"),
+    "max_accel_m_s2": (0.0, 100.0, False, "m/s^2", "largest body acceleration along the path"),
+}
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Geometry, inertia and actuator limits of the 4WD4WS robot.
+
+    All values SI. ``max_steering_angle_rad`` may be None (wheels steer without a stop).
+    Construction validates every field; a bad value raises :class:`RobotParamsError` naming
+    the field and its allowed range.
+    """
+
+    wheelbase_m: float
+    track_m: float
+    wheel_radius_m: float
+    wheel_width_m: float
+    body_length_m: float
+    body_width_m: float
+    frame_mass_kg: float
+    wheel_mass_kg: float
+    frame_inertia_kgm2: float
+    wheel_inertia_kgm2: float
+    mu_s: float
+    mu_c: float
+    max_wheel_speed_rad_s: float
+    max_steering_angle_rad: float | None
+    max_steering_rate_rad_s: float
+    max_drive_torque_nm: float
+    max_speed_m_s: float
+    max_accel_m_s2: float
+    # derived, not part of the parameter set
+    wheel_xy: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.name == "wheel_xy":
+                continue
+            value = getattr(self, f.name)
+            if value is None and f.name == "max_steering_angle_rad":
+                continue
+            lo, hi, lo_incl, unit, _ = _RANGES[f.name]
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise RobotParamsError(
+                    f"robot parameter {f.name!r}: expected a number in {unit}, got {value!r}")
+            v = float(value)
+            ok = math.isfinite(v) and (v >= lo if lo_incl else v > lo) and v <= hi
+            if not ok:
+                lo_s = "[" if lo_incl else "("
+                raise RobotParamsError(
+                    f"robot parameter {f.name!r} = {value!r} is outside the allowed range "
+                    f"{lo_s}{lo:g}, {hi:g}] {unit}")
+            object.__setattr__(self, f.name, v)
+        if self.body_length_m < self.wheelbase_m or self.body_width_m < self.track_m:
+            raise RobotParamsError(
+                "robot parameters 'body_length_m' and 'body_width_m' must be at least "
+                f"'wheelbase_m' and 'track_m' (the wheels lie under the body); got body "
+                f"{self.body_length_m:g} x {self.body_width_m:g} m for wheels at "
+                f"{self.wheelbase_m:g} x {self.track_m:g} m")
+        half_l, half_w = self.wheelbase_m / 2.0, self.track_m / 2.0
+        xy = np.array([[-half_l, half_w], [half_l, half_w], [half_l, -half_w], [-half_l, -half_w]])
+        xy.setflags(write=False)
+        object.__setattr__(self, "wheel_xy", xy)
+
+    # -- derived geometry --------------------------------------------------------------------
+    @property
+    def gamma(self) -> np.ndarray:
+        """Angles gamma_i of the wheel positions from the x_v axis, (4,) rad."""
+        return np.arctan2(self.wheel_xy[:, 1], self.wheel_xy[:, 0])
+
+    @property
+    def ell(self) -> np.ndarray:
+        """Distances l_i of the wheels from the reference point, (4,) m."""
+        return np.hypot(self.wheel_xy[:, 0], self.wheel_xy[:, 1])
+
+    @property
+    def total_mass_kg(self) -> float:
+        """m = m_f + 4 m_w of (7)."""
+        return self.frame_mass_kg + 4.0 * self.wheel_mass_kg
+
+    # -- construction and files ---------------------------------------------------------------
+    @classmethod
+    def default(cls) -> "RobotParams":
+        """A plausible survey robot for 0.5 m row crops.
+
+        From the product brief: wheelbase L = 1.2 m and track W = 1.0 m (two row spacings, so
+        both wheel tracks run between rows). Assumptions, not measured values: wheel radius
+        0.25 m, wheel width 0.12 m, body 1.6 x 1.2 m, frame 150 kg, wheels 10 kg each, frame
+        yaw inertia m_f (L^2 + W^2) / 12 plus equipment (40 kg m^2), wheel spin inertia
+        m_w r^2 / 2 = 0.3125 kg m^2, no mass-centre offsets, wheel speed up to 12 rad/s (3 m/s),
+        steering rate up to 2 rad/s, 60 N m drive torque per wheel, body speed up to 1.5 m/s
+        and acceleration up to 0.5 m/s^2, no steering stop.
+        """
+        return cls(
+            wheelbase_m=1.2, track_m=1.0, wheel_radius_m=0.25, wheel_width_m=0.12,
+            body_length_m=1.6, body_width_m=1.2, frame_mass_kg=150.0, wheel_mass_kg=10.0,
+            frame_inertia_kgm2=40.0, wheel_inertia_kgm2=0.3125, mu_s=0.0, mu_c=0.0,
+            max_wheel_speed_rad_s=12.0, max_steering_angle_rad=None,
+            max_steering_rate_rad_s=2.0, max_drive_torque_nm=60.0, max_speed_m_s=1.5,
+            max_accel_m_s2=0.5,
+        )
+
+    def replace(self, **changes) -> "RobotParams":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float | None]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "wheel_xy"}
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "robot parameters") -> "RobotParams":
+        """Build from a mapping; keys missing take the default robot's values."""
+        if not isinstance(data, dict):
+            raise RobotParamsError(f"{source}: expected a table of parameters, got {type(data).__name__}")
+        known = set(_RANGES)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise RobotParamsError(
+                f"{source}: unknown parameter(s) {', '.join(map(repr, unknown))}; "
+                f"known: {', '.join(sorted(known))}")
+        values = cls.default().as_dict()
+        values.update(data)
+        try:
+            return cls(**values)
+        except RobotParamsError as exc:
+            raise RobotParamsError(f"{source}: {exc}") from None
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike) -> "RobotParams":
+        """Load from a TOML file of ``name = value`` lines (optionally under ``[robot]``)."""
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except OSError as exc:
+            raise RobotParamsError(f"robot file {os.fspath(path)!r}: {exc.strerror or exc}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise RobotParamsError(f"robot file {os.fspath(path)!r} is not valid TOML: {exc}") from None
+        if set(data) == {"robot"}:
+            data = data["robot"]
+        return cls.from_dict(data, source=f"robot file {os.fspath(path)!r}")
+
+    def to_toml(self, path: str | os.PathLike) -> None:
+        """Write a commented TOML file (atomically: a temporary file, then rename)."""
+        lines = ["# fieldplan robot parameters (SI units). Edit and pass with --robot.",
+                 "# Wheel layout: 1 rear-left, 2 front-left, 3 front-right, 4 rear-right.", ""]
+        for name, value in self.as_dict().items():
+            lo, hi, lo_incl, unit, desc = _RANGES[name]
+            lines.append(f"# {desc} [{unit}]")
+            if value is None:
+                lines.append(f"# {name} = {math.pi / 2!r}   (absent: no steering stop)")
+            else:
+                lines.append(f"{name} = {value!r}")
+        text = "\n".join(lines) + "\n"
+        _atomic_write_text(os.fspath(path), text)
+
+
+def _atomic_write_text(path: str, text: str) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    tmp = os.path.join(directory, f".{os.path.basename(path)}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
