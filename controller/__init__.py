@@ -1,6 +1,11 @@
 """The 4WD4WS robot of Bendtsen, Andersen, Pedersen (2002): model, kappa, tracking control."""
 
 from ._arrays import ModelInputError
+from .control import Command, ControllerError, FeedbackLinearizingController, all_steering_rates
+from .plants import FullDynamicsPlant, PlantError, UncertainPlant
+from .robustness import (certified_kappa_limit, loop_gain_hinf, nonscalar_uncertainty,
+                         perturbation_bound)
+from .simulate import BatchResult, SimResult, SimulationError, simulate, simulate_batch
 from .dynamics import (coupling_matrix, computed_torque, drive_gain, eta_acceleration, h1,
                        inertia_matrix, phi1, rolling_jacobian, torque_distribution, wheel_speeds)
 from .decoupling import decoupling_matrix, drift, kappa
@@ -11,6 +16,10 @@ from .params import RobotParams, RobotParamsError
 __all__ = [
     "coupling_matrix", "computed_torque", "drive_gain", "eta_acceleration", "h1",
     "inertia_matrix", "phi1", "rolling_jacobian", "torque_distribution", "wheel_speeds",
+    "Command", "ControllerError", "FeedbackLinearizingController", "all_steering_rates",
+    "FullDynamicsPlant", "PlantError", "UncertainPlant", "certified_kappa_limit",
+    "loop_gain_hinf", "nonscalar_uncertainty", "perturbation_bound", "BatchResult",
+    "SimResult", "SimulationError", "simulate", "simulate_batch",
     "ModelInputError", "RobotParams", "RobotParamsError", "SteeringState",
     "decoupling_matrix", "drift", "icr", "icr_wheel_distance", "kappa", "sigma",
     "sigma_jacobian", "steering_from_twist", "wheel_angles",

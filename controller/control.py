@@ -1,0 +1,181 @@
+"""The feedback-linearizing tracking controller of Section 2, with feed-forward.
+
+[nu, zeta]^T = delta^{-1} (xi_ref_ddot + Kd e_dot + Kp e + alpha), e = xi_ref - xi (heading error
+wrapped to (-pi, pi]). With a perfect model this gives e_ddot + Kd e_dot + Kp e = 0 per axis.
+The law is a pure function of (t, state, reference sample); it keeps no state.
+
+State layout (M, 6): x, y, theta (field frame, m, rad), eta (mobility input), beta1, beta2 (rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._arrays import ModelInputError
+from .decoupling import _rot_t, kappa
+from .dynamics import computed_torque, wheel_speeds
+from .kinematics import _fold, sigma_raw, steering_from_twist
+from .params import RobotParams
+
+#: Command status codes.
+TRACKING, SINGULAR, LOW_SPEED = 0, 1, 2
+STATUS_NAMES = {TRACKING: "tracking", SINGULAR: "singular", LOW_SPEED: "low_speed"}
+
+#: kappa above which delta is treated as singular and no inverse is applied.
+KAPPA_SINGULAR = 1e8
+
+
+class ControllerError(ValueError):
+    """Bad gains, state or reference sample for the controller."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the eight motors get, for M states at once.
+
+    nu (M,) eta acceleration; zeta (M, 2) steering rates of wheels 1, 2 (rad/s);
+    steering_rates (M, 4) of all wheels; wheel_torques (M, 4) N m of (13) with the min-max
+    distribution; wheel_speeds (M, 4) rad/s now; kappa (M,); status (M,) int (TRACKING,
+    SINGULAR, LOW_SPEED); *_clipped (M,) bool: a RobotParams limit is exceeded by the command.
+    """
+
+    nu: np.ndarray
+    zeta: np.ndarray
+    steering_rates: np.ndarray
+    wheel_torques: np.ndarray
+    wheel_speeds: np.ndarray
+    kappa: np.ndarray
+    status: np.ndarray
+    steering_rate_clipped: np.ndarray
+    torque_clipped: np.ndarray
+    wheel_speed_clipped: np.ndarray
+
+
+def _gain(name, value):
+    g = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy() if np.ndim(value) == 0 \
+        else np.asarray(value, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
+        raise ControllerError(f"{name}: expected a positive number or three positive numbers "
+                              f"(x, y, theta axes), got {value!r}")
+    return g
+
+
+def wrap_angle(a):
+    """Angles wrapped to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+def all_steering_rates(b1, b2, zeta, robot: RobotParams) -> np.ndarray:
+    """d beta_i / dt for the four wheels, (M, 4), from zeta = (beta1_dot, beta2_dot).
+
+    beta_i is the direction of v_i = P_i Sigma, so beta_i_dot = (v_x dv_y - v_y dv_x) / |v_i|^2
+    with dv_i = P_i N zeta. Where a wheel sits on the ICR (|v_i| = 0) the rate is inf (0 if the
+    ICR is not moving relative to it).
+    """
+    sig, n1, n2 = sigma_raw(b1, b2, robot)
+    xy = robot.wheel_xy
+    dsig = [n1[k] * zeta[..., 0] + n2[k] * zeta[..., 1] for k in range(3)]
+    vx = sig[0][..., None] - sig[2][..., None] * xy[:, 1]
+    vy = sig[1][..., None] + sig[2][..., None] * xy[:, 0]
+    dvx = dsig[0][..., None] - dsig[2][..., None] * xy[:, 1]
+    dvy = dsig[1][..., None] + dsig[2][..., None] * xy[:, 0]
+    num = vx * dvy - vy * dvx
+    den = vx * vx + vy * vy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0),
+                        np.where(num == 0.0, 0.0, np.copysign(np.inf, num)))
+    rate[..., 0] = zeta[..., 0]
+    rate[..., 1] = zeta[..., 1]
+    return rate
+
+
+@dataclass(frozen=True)
+class FeedbackLinearizingController:
+    """The law of Section 2 with feed-forward; gains per axis (x, y, theta).
+
+    kp in 1/s^2, kd in 1/s. Below ``engagement_speed_m_s`` of reference and robot speed the
+    inverse of delta (which grows like 1/speed) is not used: the wheels are steered towards the
+    reference's wheel angles (gain ``steer_gain``, 1/s) and eta follows the reference's with
+    gain ``eta_gain`` (1/s); status LOW_SPEED. Where kappa exceeds ``kappa_singular`` the command
+    is zero and the status SINGULAR: the caller decides what to do.
+    """
+
+    robot: RobotParams
+    kp: tuple | float = 4.0
+    kd: tuple | float = 4.0
+    engagement_speed_m_s: float = 0.05
+    steer_gain: float = 5.0
+    eta_gain: float = 2.0
+    kappa_singular: float = KAPPA_SINGULAR
+
+    def __post_init__(self):
+        object.__setattr__(self, "kp", tuple(_gain("kp", self.kp)))
+        object.__setattr__(self, "kd", tuple(_gain("kd", self.kd)))
+        for name in ("engagement_speed_m_s", "steer_gain", "eta_gain", "kappa_singular"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise ControllerError(f"{name}: expected a non-negative number, got {v!r}")
+
+    def step(self, t: float, state, reference) -> Command:
+        """Command for states (M, 6) (or (6,)) and one reference sample (xi, xi_dot, xi_ddot)."""
+        st = np.asarray(state, dtype=float)
+        if st.ndim not in (1, 2) or st.shape[-1] < 6:
+            raise ControllerError(f"state: expected shape (6,) or (M, 6), got {st.shape}")
+        xi_r, xid_r, xidd_r = (np.asarray(a, dtype=float) for a in reference)
+        if not all(a.shape == (3,) and np.all(np.isfinite(a)) for a in (xi_r, xid_r, xidd_r)):
+            raise ControllerError("reference sample: expected three finite arrays of shape (3,)")
+        single = st.ndim == 1
+        st = np.atleast_2d(st)
+        return self._step(st, xi_r, xid_r, xidd_r, single)
+
+    def _step(self, st, xi_r, xid_r, xidd_r, single):
+        robot = self.robot
+        kp, kd = np.array(self.kp), np.array(self.kd)
+        x, y, th, eta, b1, b2 = (st[:, k] for k in range(6))
+        sig, n1, n2 = sigma_raw(b1, b2, robot)
+        sig = np.stack(sig, -1)
+        rt = _rot_t(th)
+        xi_dot = np.einsum("mij,mj->mi", rt, sig) * eta[:, None]
+        e = xi_r[None, :] - st[:, :3]
+        e[:, 2] = wrap_angle(e[:, 2])
+        ed = xid_r[None, :] - xi_dot
+        c, s = np.cos(th), np.sin(th)
+        k3 = sig[:, 2] * eta * eta
+        alpha = np.stack([k3 * (s * sig[:, 0] + c * sig[:, 1]),
+                          k3 * (s * sig[:, 1] - c * sig[:, 0]), np.zeros_like(k3)], -1)
+        v = xidd_r[None, :] + kd * ed + kp * e + alpha
+        local = np.stack([sig, np.stack(n1, -1) * eta[:, None], np.stack(n2, -1) * eta[:, None]], -1)
+        delta = rt @ local
+        kap = kappa(b1, b2, eta, robot)
+        speed = np.abs(eta) * np.linalg.norm(sig[:, :2], axis=-1)
+        ref_speed = float(np.hypot(xid_r[0], xid_r[1]))
+        low = (speed < self.engagement_speed_m_s) | (ref_speed < self.engagement_speed_m_s)
+        sing = ~low & ~(kap <= self.kappa_singular)
+        ok = ~low & ~sing
+        u = np.zeros((st.shape[0], 3))
+        if ok.any():
+            u[ok] = np.linalg.solve(delta[ok], v[ok][..., None])[..., 0]
+        if low.any():
+            # reference wheel set-points from the reference twist in the vehicle frame
+            tw_ref = np.einsum("mji,j->mi", rt[low], xid_r)
+            sref = steering_from_twist(tw_ref, robot)
+            u[low, 0] = self.eta_gain * (sref.eta - eta[low])
+            u[low, 1] = self.steer_gain * _fold(sref.beta[:, 0] - b1[low])
+            u[low, 2] = self.steer_gain * _fold(sref.beta[:, 1] - b2[low])
+        status = np.where(low, LOW_SPEED, np.where(sing, SINGULAR, TRACKING))
+        nu, zeta = u[:, 0], u[:, 1:]
+        rates = all_steering_rates(b1, b2, zeta, robot)
+        torques = computed_torque(b1, b2, eta, nu, zeta, robot)
+        spins = wheel_speeds(b1, b2, eta, robot)
+        cmd = Command(
+            nu=nu, zeta=zeta, steering_rates=rates, wheel_torques=torques, wheel_speeds=spins,
+            kappa=kap, status=status,
+            steering_rate_clipped=~(np.abs(rates).max(-1) <= robot.max_steering_rate_rad_s),
+            torque_clipped=np.abs(torques).max(-1) > robot.max_drive_torque_nm,
+            wheel_speed_clipped=np.abs(spins).max(-1) > robot.max_wheel_speed_rad_s,
+        )
+        if single:
+            cmd = Command(**{k: getattr(cmd, k)[0] for k in cmd.__dataclass_fields__})
+        return cmd

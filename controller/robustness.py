@@ -1,0 +1,99 @@
+"""Robustness of the feedback-linearized loop: inequality (20) and a certified kappa limit.
+
+With the law of Section 2 applied to the uncertain plant (18), the closed loop (19) is the
+nominal error dynamics z_dot = (A - BK) z driven through B by (P - I) v, P = delta Delta_g
+delta^{-1}. ||P - I|| = ||delta (Delta_g - I) delta^{-1}|| <= kappa(delta) ||Delta_g - I||
+(inequality (20)); a scalar part c I of Delta_g - I passes unamplified, so only the non-scalar
+part counts (MODEL_NOTES). By the small-gain theorem the loop stays stable while
+kappa u gamma < 1, gamma the H-infinity norm of K (sI - (A - BK))^{-1} B.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .decoupling import decoupling_matrix, kappa
+from .params import RobotParams
+
+
+class RobustnessError(ValueError):
+    """Bad gains or uncertainty bound."""
+
+
+def _gains(kp, kd):
+    kp = np.broadcast_to(np.asarray(kp, dtype=float), (3,))
+    kd = np.broadcast_to(np.asarray(kd, dtype=float), (3,))
+    if not (np.all(np.isfinite(kp)) and np.all(np.isfinite(kd)) and np.all(kp > 0) and np.all(kd > 0)):
+        raise RobustnessError(f"kp, kd: expected positive gains, got {kp}, {kd}")
+    return kp, kd
+
+
+def closed_loop_matrices(kp, kd):
+    """A - BK (6, 6), B (6, 3) and K (3, 6) of (15) with K = [diag(kp), diag(kd)]."""
+    kp, kd = _gains(kp, kd)
+    a = np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 3)), np.zeros((3, 3))]])
+    b = np.vstack([np.zeros((3, 3)), np.eye(3)])
+    k = np.hstack([np.diag(kp), np.diag(kd)])
+    return a - b @ k, b, k
+
+
+def loop_gain_hinf(kp, kd) -> float:
+    """gamma = sup_w sigma_max(K (jw I - (A - BK))^{-1} B), computed on a frequency grid and
+    refined by a bounded scalar search around the grid's peak."""
+    acl, b, k = closed_loop_matrices(kp, kd)
+    eye = np.eye(6)
+
+    def gain(w):
+        g = k @ np.linalg.solve(1j * w * eye - acl, b)
+        return np.linalg.svd(g, compute_uv=False)[0]
+
+    ws = np.concatenate([[0.0], np.logspace(-3, 3, 600)])
+    vals = np.array([gain(w) for w in ws])
+    i = int(np.argmax(vals))
+    lo, hi = ws[max(i - 1, 0)], ws[min(i + 1, len(ws) - 1)]
+    best = vals[i]
+    if hi > lo:
+        res = minimize_scalar(lambda w: -gain(w), bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-10})
+        best = max(best, -res.fun)
+    return float(best)
+
+
+def nonscalar_uncertainty(delta_g) -> float:
+    """Largest non-scalar part of Delta_g - I: min over c of max_i |g_i - 1 - c|.
+
+    delta_g: multipliers (3,) (one case) or (M, 3) (the worst of several)."""
+    g = np.atleast_2d(np.asarray(delta_g, dtype=float))
+    return float(np.max((g.max(-1) - g.min(-1)) / 2.0))
+
+
+def certified_kappa_limit(kp=4.0, kd=4.0, uncertainty=0.06) -> float:
+    """kappa_cert = 1 / (gamma u): along a path with kappa(delta) below it the loop is stable
+    for every Delta_g whose non-scalar relative error is at most ``uncertainty``.
+
+    The default u = 0.06 is the paper's case: +-10 % on eta, +-2 % on the steering rates
+    (worst non-scalar part (0.10 + 0.02) / 2). Sufficient, not necessary.
+    """
+    u = float(uncertainty)
+    if not (np.isfinite(u) and u > 0):
+        raise RobustnessError(f"uncertainty: expected a positive relative bound, got {uncertainty!r}")
+    return 1.0 / (loop_gain_hinf(kp, kd) * u)
+
+
+def perturbation_bound(beta1, beta2, eta, delta_g, robot: RobotParams):
+    """Both sides of (20) along samples (N,): (kappa sigma_max(Delta_g - I),
+    ||delta (Delta_g - I) delta^{-1}||_2), for one multiplier triple delta_g (3,)."""
+    g = np.asarray(delta_g, dtype=float)
+    if g.shape != (3,):
+        raise RobustnessError(f"delta_g: expected three multipliers, got shape {g.shape}")
+    k = kappa(beta1, beta2, eta, robot)
+    bound = k * np.max(np.abs(g - 1.0))
+    d = decoupling_matrix(np.zeros_like(np.asarray(beta1, dtype=float)), beta1, beta2, eta, robot)
+    d = np.atleast_3d(d) if d.ndim == 2 else d
+    actual = np.full(k.shape, np.inf)
+    ok = np.isfinite(k)
+    if ok.any():
+        p = d[ok] @ np.diag(g - 1.0) @ np.linalg.inv(d[ok])
+        actual[ok] = np.linalg.norm(p, ord=2, axis=(-2, -1))
+    return bound, actual

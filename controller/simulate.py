@@ -1,0 +1,231 @@
+"""Closed-loop simulation: the controller at a fixed rate, the plant integrated in between.
+
+The controller samples the state every ``dt_control`` seconds and its command is held (zero
+order) while the plant is integrated over the period with classical fourth-order Runge-Kutta
+(``substeps`` steps per period). Everything is vectorized over M runs that share one
+reference; :func:`simulate` is :func:`simulate_batch` with one run, so both give the same numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController
+from .kinematics import steering_from_twist
+from .decoupling import _rot_t
+from .params import RobotParams
+from .plants import STATE_SIZE
+
+TRACKED, DIVERGED, SINGULAR_RUN = "tracked", "diverged", "singular"
+
+
+class SimulationError(ValueError):
+    """Bad simulation arguments or reference."""
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One closed-loop run.
+
+    t (K,) s; pose (K, 3), reference (K, 3), error (K, 3) (reference - pose, heading wrapped);
+    beta (K, 4); eta (K,); kappa (K,); nu (K,); zeta (K, 2); steering_rates (K, 4);
+    wheel_torques (K, 4); clipped (K, 3) bool (steering rate, torque, wheel speed);
+    command_status (K,) int. max/rms position error in m; status: 'tracked', 'diverged'
+    (position error beyond the threshold or a non-finite state) or 'singular' (delta singular
+    while engaged); message says when and why.
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    reference: np.ndarray
+    error: np.ndarray
+    beta: np.ndarray
+    eta: np.ndarray
+    kappa: np.ndarray
+    nu: np.ndarray
+    zeta: np.ndarray
+    steering_rates: np.ndarray
+    wheel_torques: np.ndarray
+    clipped: np.ndarray
+    command_status: np.ndarray
+    max_position_error: float
+    rms_position_error: float
+    max_kappa: float
+    status: str
+    message: str
+
+    @property
+    def success(self) -> bool:
+        return self.status == TRACKED
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """M runs: per-run summaries (M,) and, when recorded, the series (M, K, ...)."""
+
+    max_position_error: np.ndarray
+    rms_position_error: np.ndarray
+    max_kappa: np.ndarray
+    status: np.ndarray               # (M,) str
+    diverged_at: np.ndarray          # (M,) s, nan where the run did not diverge
+    clipped_fraction: np.ndarray     # (M, 3) share of control steps with a limit hit
+    series: dict = field(default_factory=dict)
+
+
+def _check_reference(reference, duration):
+    if not callable(reference) or not hasattr(reference, "duration"):
+        raise SimulationError("reference: expected a callable with a 'duration' attribute, "
+                              f"got {type(reference).__name__}")
+    d = float(reference.duration if duration is None else duration)
+    if not (np.isfinite(d) and d > 0):
+        raise SimulationError(f"duration: expected a positive number of seconds, got {d!r}")
+    return d
+
+
+def _sample(reference, t):
+    try:
+        out = reference(t)
+        xi, xid, xidd = (np.asarray(a, dtype=float) for a in out)
+    except (TypeError, ValueError) as exc:
+        raise SimulationError(f"reference({t:g}): expected (xi, xi_dot, xi_ddot), {exc}") from None
+    for name, a in (("xi", xi), ("xi_dot", xid), ("xi_ddot", xidd)):
+        if a.shape != (3,):
+            raise SimulationError(f"reference({t:g}) {name}: expected shape (3,), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise SimulationError(f"reference({t:g}) {name}: expected finite values, got {a}")
+    return xi, xid, xidd
+
+
+def initial_state(reference, robot: RobotParams) -> np.ndarray:
+    """The state (8,) on the reference at t = 0, moving with it (wheels set, eta matched)."""
+    xi, xid, _ = _sample(reference, 0.0)
+    tw = _rot_t(np.array([xi[2]]))[0].T @ xid
+    s = steering_from_twist(tw, robot)
+    return np.array([xi[0], xi[1], xi[2], s.eta, s.beta[0], s.beta[1], 0.0, 0.0])
+
+
+def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingController, plant,
+             dt_control: float = 0.01, duration: float | None = None, x0=None,
+             divergence_threshold_m: float = 1.0, substeps: int = 1) -> SimResult:
+    """Run one closed loop; returns a :class:`SimResult` with the full time series."""
+    res = simulate_batch(reference, robot, controller, plant, runs=1, dt_control=dt_control,
+                         duration=duration, x0=x0, divergence_threshold_m=divergence_threshold_m,
+                         substeps=substeps, record=True)
+    s = {k: v[0] for k, v in res.series.items()}
+    status = str(res.status[0])
+    if status == DIVERGED:
+        msg = f"diverged at t = {res.diverged_at[0]:.2f} s"
+    elif status == SINGULAR_RUN:
+        msg = "delta(chi) was singular while the controller was engaged"
+    else:
+        msg = f"tracked, max position error {res.max_position_error[0]:.3g} m"
+    return SimResult(t=s["t"], pose=s["pose"], reference=s["reference"], error=s["error"],
+                     beta=s["beta"], eta=s["eta"], kappa=s["kappa"], nu=s["nu"], zeta=s["zeta"],
+                     steering_rates=s["steering_rates"], wheel_torques=s["wheel_torques"],
+                     clipped=s["clipped"], command_status=s["command_status"],
+                     max_position_error=float(res.max_position_error[0]),
+                     rms_position_error=float(res.rms_position_error[0]),
+                     max_kappa=float(res.max_kappa[0]), status=status, message=msg)
+
+
+def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizingController,
+                   plant, runs: int | None = None, dt_control: float = 0.01,
+                   duration: float | None = None, x0=None, divergence_threshold_m: float = 1.0,
+                   substeps: int = 1, record: bool = False) -> BatchResult:
+    """M closed loops at once, one per set of plant parameters (plant arrays of length M).
+
+    x0: (8,) or (M, 8) initial states (default: on the reference, moving with it). A run that
+    diverges is frozen at its last finite state. record=True keeps the time series (memory
+    M x K x 30 floats).
+    """
+    d = _check_reference(reference, duration)
+    if not (isinstance(dt_control, (int, float)) and np.isfinite(dt_control) and dt_control > 0):
+        raise SimulationError(f"dt_control: expected a positive number of seconds, got {dt_control!r}")
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise SimulationError(f"substeps: expected a positive integer, got {substeps!r}")
+    m = int(runs if runs is not None else getattr(plant, "runs", 1))
+    if x0 is None:
+        state = np.tile(initial_state(reference, robot), (m, 1))
+    else:
+        x = np.asarray(x0, dtype=float)
+        if x.shape not in ((STATE_SIZE,), (m, STATE_SIZE), (6,), (m, 6)) or not np.all(np.isfinite(x)):
+            raise SimulationError(f"x0: expected finite shape (8,) or ({m}, 8), got {x.shape}")
+        if x.shape[-1] == 6:
+            x = np.concatenate([x, np.zeros(x.shape[:-1] + (2,))], -1)
+        state = np.tile(x, (m, 1)) if x.ndim == 1 else x.copy()
+    steps = int(np.round(d / dt_control))
+    h = dt_control / substeps
+    alive = np.ones(m, bool)
+    max_err = np.zeros(m)
+    sq_err = np.zeros(m)
+    max_kap = np.zeros(m)
+    singular = np.zeros(m, bool)
+    diverged_at = np.full(m, np.nan)
+    clip_count = np.zeros((m, 3))
+    series = {k: [] for k in ("t", "pose", "reference", "error", "beta", "eta", "kappa", "nu",
+                              "zeta", "steering_rates", "wheel_torques", "clipped",
+                              "command_status")} if record else {}
+    for k in range(steps + 1):
+        t = k * dt_control
+        ref = _sample(reference, t)
+        cmd = controller.step(t, state[:, :6], ref)
+        err = ref[0][None, :] - state[:, :3]
+        err[:, 2] = np.pi - np.mod(np.pi - err[:, 2], 2.0 * np.pi)
+        pos_err = np.hypot(err[:, 0], err[:, 1])
+        bad = alive & ~(pos_err <= divergence_threshold_m)
+        if bad.any():
+            diverged_at[bad] = t
+            alive &= ~bad
+        live = alive
+        max_err = np.where(live, np.maximum(max_err, pos_err), max_err)
+        sq_err = np.where(live, sq_err + pos_err ** 2, sq_err)
+        engaged = cmd.status != LOW_SPEED
+        max_kap = np.where(live & engaged, np.maximum(max_kap, cmd.kappa), max_kap)
+        singular |= live & (cmd.status == SINGULAR)
+        clipped = np.stack([cmd.steering_rate_clipped, cmd.torque_clipped,
+                            cmd.wheel_speed_clipped], -1)
+        clip_count += clipped & live[:, None]
+        if record:
+            from .kinematics import wheel_angles
+            series["t"].append(np.full(m, t))
+            series["pose"].append(state[:, :3].copy())
+            series["reference"].append(np.tile(ref[0], (m, 1)))
+            series["error"].append(err)
+            series["beta"].append(wheel_angles(state[:, 4], state[:, 5], robot))
+            series["eta"].append(state[:, 3].copy())
+            series["kappa"].append(cmd.kappa)
+            series["nu"].append(cmd.nu)
+            series["zeta"].append(cmd.zeta)
+            series["steering_rates"].append(cmd.steering_rates)
+            series["wheel_torques"].append(cmd.wheel_torques)
+            series["clipped"].append(clipped)
+            series["command_status"].append(cmd.status)
+        if k == steps or not alive.any():
+            break
+        u = plant.inputs(state, cmd)
+        new = state.copy()
+        for _ in range(substeps):
+            new = _rk4(plant, new, u, h)
+        finite = np.all(np.isfinite(new), axis=-1)
+        nonfinite = alive & ~finite
+        diverged_at[nonfinite] = t + dt_control
+        alive &= finite
+        state = np.where(alive[:, None], new, state)
+    n_samples = k + 1
+    status = np.where(~np.isnan(diverged_at), DIVERGED,
+                      np.where(singular, SINGULAR_RUN, TRACKED)).astype(object)
+    if record:
+        series = {key: np.stack(v, axis=1) for key, v in series.items()}
+    return BatchResult(max_position_error=max_err, rms_position_error=np.sqrt(sq_err / n_samples),
+                       max_kappa=max_kap, status=status, diverged_at=diverged_at,
+                       clipped_fraction=clip_count / n_samples, series=series)
+
+
+def _rk4(plant, x, u, h):
+    k1 = plant.derivative(x, u)
+    k2 = plant.derivative(x + 0.5 * h * k1, u)
+    k3 = plant.derivative(x + 0.5 * h * k2, u)
+    k4 = plant.derivative(x + h * k3, u)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)

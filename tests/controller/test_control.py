@@ -1,0 +1,156 @@
+"""The tracking law, plants, simulation and the robustness certificate."""
+
+import numpy as np
+import pytest
+
+import controller as C
+from controller import RobotParams
+from controller.control import LOW_SPEED, SINGULAR, TRACKING
+from controller.references import CurveReference
+
+R0 = RobotParams.default()
+CTL = C.FeedbackLinearizingController(R0)
+
+
+def test_law_linearizes_the_nominal_model():
+    """With the nominal model the commanded input gives xi_ddot = xi_ref_ddot + Kd e_dot + Kp e."""
+    rng = np.random.default_rng(0)
+    state = np.column_stack([rng.uniform(-1, 1, (20, 3)), rng.uniform(-1.5, -0.5, 20),
+                             rng.uniform(-0.8, 0.8, (20, 2))])
+    ref = (np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.2, 0.1]), np.array([0.05, -0.1, 0.2]))
+    cmd = CTL.step(0.0, state, ref)
+    assert np.all(cmd.status == TRACKING)
+    th, eta, b1, b2 = state[:, 2], state[:, 3], state[:, 4], state[:, 5]
+    delta = C.decoupling_matrix(th, b1, b2, eta, R0)
+    u = np.column_stack([cmd.nu, cmd.zeta])
+    xi_ddot = np.einsum("nij,nj->ni", delta, u) - C.drift(th, b1, b2, eta, R0)
+    xi_dot = np.einsum("nij,nj->ni", delta[:, :, :1], np.ones((20, 1))) * eta[:, None]
+    e = ref[0] - state[:, :3]
+    e[:, 2] = (e[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    expected = ref[2] + 4.0 * (ref[1] - xi_dot) + 4.0 * e
+    np.testing.assert_allclose(xi_ddot, expected, atol=1e-9)
+    # the four steering rates agree with finite differences of the wheel angles
+    h = 1e-7
+    wa0 = C.wheel_angles(b1, b2, R0)
+    wa1 = C.wheel_angles(b1 + h * cmd.zeta[:, 0], b2 + h * cmd.zeta[:, 1], R0)
+    dwa = (wa1 - wa0 + np.pi / 2) % np.pi - np.pi / 2            # across the fold at 90 deg
+    np.testing.assert_allclose(cmd.steering_rates, dwa / h, rtol=1e-5, atol=1e-4)
+
+
+def test_heading_error_is_wrapped():
+    state = np.array([0.0, 0.0, np.pi - 0.05, -1.0, 0.0, 0.0])
+    ref = (np.array([0.0, 0.0, -np.pi + 0.05]), np.zeros(3) + [0.8, 0, 0], np.zeros(3))
+    a = CTL.step(0.0, state, ref)
+    b = CTL.step(0.0, state, (np.array([0.0, 0.0, np.pi + 0.05]), ref[1], ref[2]))
+    np.testing.assert_allclose(a.nu, b.nu)
+    np.testing.assert_allclose(a.zeta, b.zeta)
+
+
+def test_singular_and_low_speed_are_reported_not_nan():
+    ref = (np.zeros(3), np.array([1.0, 0, 0]), np.zeros(3))
+    crab = CTL.step(0.0, np.array([0, 0, 0, -1.0, np.pi / 2, 0.3]), ref)      # ICR on wheel 2
+    assert crab.status == SINGULAR and np.isfinite(crab.nu) and np.all(np.isfinite(crab.zeta))
+    rest = CTL.step(0.0, np.array([0, 0, 0, 0.0, 0.0, 0.0]), ref)
+    assert rest.status == LOW_SPEED and rest.nu < 0          # accelerates forward (eta < 0)
+
+
+def test_nominal_tracking_and_determinism():
+    ref = CurveReference(min_radius_m=1.0)
+    a = C.simulate(ref, R0, CTL, C.UncertainPlant(R0))
+    b = C.simulate(ref, R0, CTL, C.UncertainPlant(R0))
+    assert a.status == "tracked" and a.max_position_error < 0.01
+    np.testing.assert_array_equal(a.pose, b.pose)
+    # a perturbed start is pulled back to the reference
+    x0 = C.simulate.__globals__["initial_state"](ref, R0) + [0.1, -0.1, 0.05, 0, 0, 0, 0, 0]
+    c = C.simulate(ref, R0, CTL, C.UncertainPlant(R0), x0=x0)
+    assert c.status == "tracked" and np.hypot(*c.error[-1, :2]) < 1e-3
+
+
+def test_batch_equals_loop():
+    ref = CurveReference(min_radius_m=0.8, straight_m=2.0)
+    g = np.array([[1.0, 1.0, 1.0], [1.1, 0.98, 0.98], [0.9, 1.02, 0.99]])
+    batch = C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0, delta_g=g, servo_time_constant_s=0.05))
+    for i in range(3):
+        one = C.simulate(ref, R0, CTL, C.UncertainPlant(R0, delta_g=g[i], servo_time_constant_s=0.05))
+        assert one.max_position_error == pytest.approx(batch.max_position_error[i], abs=1e-9)
+        assert one.rms_position_error == pytest.approx(batch.rms_position_error[i], abs=1e-9)
+        assert one.status == batch.status[i]
+
+
+def test_divergence_is_detected_and_frozen():
+    ref = CurveReference(min_radius_m=1.0, straight_m=3.0)
+    res = C.simulate(ref, R0, CTL, C.UncertainPlant(R0, delta_g=(0.05, 1, 1)), x0=None,
+                     divergence_threshold_m=0.05)
+    assert res.status in ("diverged", "tracked")
+    x0 = np.array([2.0, 0.0, 0.0, -0.8, 0.0, 0.0, 0.0, 0.0])        # 2 m off the reference
+    res = C.simulate(ref, R0, CTL, C.UncertainPlant(R0), x0=x0)
+    assert res.status == "diverged" and "t = 0.00" in res.message
+
+
+def test_full_dynamics_plant_tracks_with_mismatch():
+    ref = CurveReference(min_radius_m=1.5, straight_m=3.0)
+    true = R0.replace(frame_mass_kg=170.0, frame_inertia_kgm2=45.0)
+    res = C.simulate(ref, R0, CTL, C.FullDynamicsPlant(R0, true, rolling_resistance=0.02))
+    assert res.status == "tracked" and res.max_position_error < 0.1
+
+
+def test_inner_loop_shrinks_the_eta_uncertainty():
+    p = C.UncertainPlant(R0, delta_g=(1.1, 0.98, 0.98), eta_loop_gain=4.0)
+    assert p.effective_g1 == pytest.approx(1.1 * 5 / 5.4)
+    # derivation: nu_a = nu + k (nu - g1 nu_a)  =>  eta_dot = g1 nu_a
+    k, g1, nu = 4.0, 1.1, 1.0
+    nu_a = (1 + k) * nu / (1 + k * g1)
+    assert g1 * nu_a == pytest.approx(p.effective_g1 * nu)
+
+
+def test_hinf_gain_against_the_double_integrator_closed_form():
+    for p_, d_ in [(4.0, 4.0), (1.0, 3.0), (9.0, 2.0)]:
+        x = (-p_ ** 2 + p_ * np.sqrt(p_ ** 2 + 2 * p_ * d_ ** 2)) / d_ ** 2     # peak w^2
+        gamma = np.sqrt((p_ ** 2 + d_ ** 2 * x) / ((p_ - x) ** 2 + d_ ** 2 * x))
+        assert C.loop_gain_hinf(p_, d_) == pytest.approx(gamma, rel=1e-6)
+    # per-axis gains: the worst axis counts
+    assert C.loop_gain_hinf((4, 4, 9), (4, 4, 2)) == pytest.approx(
+        max(C.loop_gain_hinf(4, 4), C.loop_gain_hinf(9, 2)), rel=1e-6)
+    assert C.certified_kappa_limit(4, 4, 0.06) == pytest.approx(1 / (np.sqrt(4 / 3) * 0.06), rel=1e-6)
+
+
+def test_inequality_20_holds():
+    rng = np.random.default_rng(8)
+    b1, b2 = rng.uniform(-1.5, 1.5, (2, 500))
+    eta = rng.uniform(-2, 2, 500)
+    bound, actual = C.perturbation_bound(b1, b2, eta, (1.1, 0.98, 0.98), R0)
+    assert np.all(actual <= bound * (1 + 1e-9))
+    # the scalar part is not amplified: Delta_g = 1.05 I gives ||P - I|| = 0.05 exactly
+    _, scalar = C.perturbation_bound(b1, b2, eta, (1.05, 1.05, 1.05), R0)
+    np.testing.assert_allclose(scalar, 0.05, rtol=1e-6)
+    assert C.nonscalar_uncertainty((1.1, 0.98, 0.98)) == pytest.approx(0.06)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(dt_control=0.0), "dt_control"), (dict(dt_control=-1.0), "dt_control"),
+    (dict(duration=float("nan")), "duration"), (dict(x0=np.zeros(5)), "x0"),
+])
+def test_bad_simulation_arguments(kwargs, match):
+    ref = CurveReference(min_radius_m=1.0, straight_m=1.0)
+    with pytest.raises(C.SimulationError, match=match):
+        C.simulate(ref, R0, CTL, C.UncertainPlant(R0), **kwargs)
+
+
+def test_nan_in_reference_is_named():
+    class Bad:
+        duration = 1.0
+
+        def __call__(self, t):
+            return np.zeros(3), np.array([1.0, np.nan, 0.0]), np.zeros(3)
+
+    with pytest.raises(C.SimulationError, match="xi_dot: expected finite"):
+        C.simulate(Bad(), R0, CTL, C.UncertainPlant(R0))
+
+
+def test_bad_gains_and_plant():
+    with pytest.raises(C.ControllerError, match="kp"):
+        C.FeedbackLinearizingController(R0, kp=(1, 2))
+    with pytest.raises(C.ControllerError, match="kd"):
+        C.FeedbackLinearizingController(R0, kd=-1.0)
+    with pytest.raises(C.PlantError, match="delta_g"):
+        C.UncertainPlant(R0, delta_g=(1, 1))
