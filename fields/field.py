@@ -1,0 +1,298 @@
+"""The metric world the planner plans in: a field projected to its UTM zone around a local
+origin, with boundary, keep-out zones, crop bands and waypoints, and the footprint queries.
+
+Coordinates: local East-North metres (x East, y North) from ``origin_utm``; headings in rad
+counter-clockwise from East. The footprint queries take poses (N, 3) = (x, y, theta) and a
+robot with ``wheel_xy`` (4, 2), ``wheel_width_m``, ``wheel_radius_m``, ``body_length_m``,
+``body_width_m`` (controller.RobotParams fits; fields/ itself knows no robot model).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from pyproj import Transformer
+from scipy import ndimage
+
+
+class FieldError(ValueError):
+    """A field file, a field feature or a field query is wrong; the message names it."""
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    id: str
+    xy: tuple[float, float]
+    heading_rad: float | None      # CCW from East, None: free
+    dwell_s: float
+    feature_index: int
+
+
+@dataclass(frozen=True)
+class Row:
+    line: shapely.LineString       # centreline, local metres
+    width_m: float                 # crop band width
+    feature_index: int
+
+
+@dataclass
+class _RowIndex:
+    """Row segments binned into square cells, padded: (ncells, K) segment ids, -1 empty."""
+
+    a: np.ndarray                  # (S, 2) segment starts
+    d: np.ndarray                  # (S, 2) segment vectors
+    dd: np.ndarray                 # (S,) squared lengths
+    half: np.ndarray               # (S,) half band widths
+    cells: np.ndarray              # (ny, nx, K) int32
+    x0: float
+    y0: float
+    cell: float
+    reach: float                   # distance beyond which a cell's list may be incomplete
+
+
+@dataclass
+class _Sdf:
+    """Signed distance to the edge of free ground (inside boundary, off keep-out), m."""
+
+    values: np.ndarray             # (ny, nx) float32
+    x0: float
+    y0: float
+    res: float
+
+
+@dataclass(frozen=True)
+class Field:
+    """A field in local metres with its CRS transform. Build with :func:`fields.load_field`."""
+
+    name: str
+    epsg: int
+    origin_utm: tuple[float, float]
+    boundary: shapely.Polygon | shapely.MultiPolygon    # outer boundary, holes are keep-out
+    obstacles: tuple                                     # keep-out polygons
+    rows: tuple[Row, ...]
+    waypoints: tuple[Waypoint, ...]
+    row_width_m: float
+    headland_m: float
+    clearance_m: float
+    notes: tuple[str, ...] = ()
+    _to_utm: Transformer = field(repr=False, compare=False, default=None)
+    _to_lonlat: Transformer = field(repr=False, compare=False, default=None)
+    _cache: dict = field(repr=False, compare=False, default_factory=dict)
+
+    # -- coordinates --------------------------------------------------------------------------
+    def from_lonlat(self, lon, lat) -> np.ndarray:
+        """Local metres (N, 2) from WGS84 lon/lat (degrees)."""
+        try:
+            e, n = self._to_utm.transform(np.asarray(lon, float), np.asarray(lat, float), errcheck=True)
+        except Exception as exc:   # pyproj.ProjError and friends
+            raise FieldError(f"cannot project lon/lat to EPSG:{self.epsg}: {exc}") from None
+        return np.stack([np.asarray(e) - self.origin_utm[0], np.asarray(n) - self.origin_utm[1]], -1)
+
+    def to_lonlat(self, xy) -> np.ndarray:
+        """WGS84 (lon, lat) degrees (N, 2) from local metres (N, 2)."""
+        p = np.asarray(xy, dtype=float)
+        try:
+            lon, lat = self._to_lonlat.transform(p[..., 0] + self.origin_utm[0],
+                                                 p[..., 1] + self.origin_utm[1], errcheck=True)
+        except Exception as exc:
+            raise FieldError(f"cannot project EPSG:{self.epsg} to lon/lat: {exc}") from None
+        return np.stack([np.asarray(lon), np.asarray(lat)], -1)
+
+    # -- derived geometry ---------------------------------------------------------------------
+    @property
+    def free(self):
+        """Free ground for the body: boundary minus obstacles (holes already excluded)."""
+        if "free" not in self._cache:
+            g = self.boundary
+            if self.obstacles:
+                g = shapely.difference(g, shapely.union_all(self.obstacles))
+            self._cache["free"] = g
+        return self._cache["free"]
+
+    @property
+    def bands(self):
+        """Crop bands as polygons (row centrelines buffered by half their width, flat ends)."""
+        if "bands" not in self._cache:
+            self._cache["bands"] = shapely.union_all(
+                [r.line.buffer(r.width_m / 2.0, cap_style="flat") for r in self.rows]) \
+                if self.rows else shapely.Polygon()
+        return self._cache["bands"]
+
+    @property
+    def area_ha(self) -> float:
+        return float(self.boundary.area) / 1e4
+
+    # -- footprint queries ---------------------------------------------------------------------
+    def band_clearance(self, xy) -> np.ndarray:
+        """Distance (N,) m from points (N, 2) to the nearest crop band edge: negative inside a
+        band. Points farther than the index reach get a lower bound (the reach)."""
+        p = _points(xy)
+        idx = self._row_index()
+        if idx is None:
+            return np.full(p.shape[0], np.inf)
+        ny, nx, _ = idx.cells.shape
+        ix = np.clip(((p[:, 0] - idx.x0) / idx.cell).astype(np.int64), 0, nx - 1)
+        iy = np.clip(((p[:, 1] - idx.y0) / idx.cell).astype(np.int64), 0, ny - 1)
+        cand = idx.cells[iy, ix]                                     # (N, K)
+        valid = cand >= 0
+        c = np.where(valid, cand, 0)
+        rel = p[:, None, :] - idx.a[c]                                # (N, K, 2)
+        d = idx.d[c]
+        t = np.clip(np.einsum("nkj,nkj->nk", rel, d) / idx.dd[c], 0.0, 1.0)
+        diff = rel - t[..., None] * d
+        dist = np.sqrt(np.einsum("nkj,nkj->nk", diff, diff)) - idx.half[c]
+        dist = np.where(valid, dist, idx.reach)
+        return np.minimum(dist.min(axis=1), idx.reach) if dist.shape[1] else np.full(p.shape[0], idx.reach)
+
+    def wheel_points(self, poses, robot) -> np.ndarray:
+        """Wheel centres (N, 4, 2) in local metres for poses (N, 3)."""
+        q = _poses(poses)
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        wx, wy = robot.wheel_xy[:, 0], robot.wheel_xy[:, 1]
+        return np.stack([q[:, 0:1] + c[:, None] * wx - s[:, None] * wy,
+                         q[:, 1:2] + s[:, None] * wx + c[:, None] * wy], -1)
+
+    def wheel_clearance(self, poses, robot) -> np.ndarray:
+        """Least distance (N,) m between a wheel's contact patch (a disc of the wheel width
+        around its centre, since wheels steer) and a crop band; negative on a band."""
+        pts = self.wheel_points(poses, robot).reshape(-1, 2)
+        return self.band_clearance(pts).reshape(-1, 4).min(axis=1) - robot.wheel_width_m / 2.0
+
+    def wheels_clear(self, poses, robot) -> np.ndarray:
+        """(N,) bool: no wheel contact patch on a crop band, with the field's clearance margin."""
+        return self.wheel_clearance(poses, robot) >= self.clearance_m
+
+    def body_discs(self, poses, robot):
+        """Discs covering the body rectangle: centres (N, D, 2) and their radius (m)."""
+        q = _poses(poses)
+        n = max(1, int(np.ceil(robot.body_length_m / robot.body_width_m)))
+        seg = robot.body_length_m / n
+        offs = (np.arange(n) + 0.5) * seg - robot.body_length_m / 2.0
+        radius = float(np.hypot(seg / 2.0, robot.body_width_m / 2.0))
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        centres = np.stack([q[:, 0:1] + c[:, None] * offs, q[:, 1:2] + s[:, None] * offs], -1)
+        return centres, radius
+
+    def body_clearance(self, poses, robot) -> np.ndarray:
+        """Distance (N,) m from the body to the edge of free ground (boundary, holes, obstacles),
+        negative when it sticks out. Conservative: the body is covered by discs and the signed
+        distance raster is lowered by its cell diagonal."""
+        centres, radius = self.body_discs(poses, robot)
+        sdf = self._sdf()
+        flat = centres.reshape(-1, 2)
+        coords = np.stack([(flat[:, 1] - sdf.y0) / sdf.res, (flat[:, 0] - sdf.x0) / sdf.res])
+        vals = ndimage.map_coordinates(sdf.values, coords, order=1, mode="constant", cval=-1e3)
+        vals = vals.reshape(centres.shape[:2]) - radius - sdf.res * np.sqrt(2.0)
+        return vals.min(axis=1)
+
+    def body_clear(self, poses, robot) -> np.ndarray:
+        """(N,) bool: the body rectangle lies on free ground with the clearance margin."""
+        return self.body_clearance(poses, robot) >= self.clearance_m
+
+    def pose_clear(self, poses, robot) -> np.ndarray:
+        """(N,) bool: wheels_clear and body_clear."""
+        return self.wheels_clear(poses, robot) & self.body_clear(poses, robot)
+
+    # -- indexes --------------------------------------------------------------------------------
+    def _row_index(self) -> _RowIndex | None:
+        if "rows" in self._cache:
+            return self._cache["rows"]
+        if not self.rows:
+            self._cache["rows"] = None
+            return None
+        segs, half = [], []
+        for r in self.rows:
+            c = np.asarray(r.line.coords)[:, :2]
+            segs.append(np.stack([c[:-1], c[1:]], 1))
+            half.append(np.full(len(c) - 1, r.width_m / 2.0))
+        segs = np.concatenate(segs)
+        half = np.concatenate(half)
+        keep = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1) > 1e-9
+        segs, half = segs[keep], half[keep]
+        cell = 0.25
+        reach = 0.5                     # distances beyond this are reported as this lower bound
+        minx, miny, maxx, maxy = self.boundary.bounds
+        minx, miny = min(minx, segs[..., 0].min()) - 1, min(miny, segs[..., 1].min()) - 1
+        maxx, maxy = max(maxx, segs[..., 0].max()) + 1, max(maxy, segs[..., 1].max()) + 1
+        nx, ny = int(np.ceil((maxx - minx) / cell)), int(np.ceil((maxy - miny) / cell))
+        # each segment goes into every cell its capsule of radius (reach + half width) touches:
+        # per strip of cells in y, the x-range of the segment clipped to the strip's y-range
+        # widened by the radius (a superset, exact enough to keep the lists short)
+        rad = reach + half
+        ay, by = segs[:, 0, 1], segs[:, 1, 1]
+        iy_lo = np.floor((np.minimum(ay, by) - rad - miny) / cell).astype(np.int64).clip(0, ny - 1)
+        iy_hi = np.floor((np.maximum(ay, by) + rad - miny) / cell).astype(np.int64).clip(0, ny - 1)
+        nstrip = iy_hi - iy_lo + 1
+        sid = np.repeat(np.arange(len(segs)), nstrip)
+        iy = iy_lo[sid] + (np.arange(nstrip.sum()) - np.repeat(np.cumsum(nstrip) - nstrip, nstrip))
+        y_lo = miny + iy * cell - rad[sid]
+        y_hi = miny + (iy + 1) * cell + rad[sid]
+        a, b = segs[sid, 0], segs[sid, 1]
+        dy = b[:, 1] - a[:, 1]
+        flat = np.abs(dy) < 1e-12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0 = np.where(flat, 0.0, (y_lo - a[:, 1]) / dy)
+            t1 = np.where(flat, 1.0, (y_hi - a[:, 1]) / dy)
+        tmin = np.clip(np.minimum(t0, t1), 0.0, 1.0)
+        tmax = np.clip(np.maximum(t0, t1), 0.0, 1.0)
+        xa = a[:, 0] + tmin * (b[:, 0] - a[:, 0])
+        xb = a[:, 0] + tmax * (b[:, 0] - a[:, 0])
+        ix_lo = np.floor((np.minimum(xa, xb) - rad[sid] - minx) / cell).astype(np.int64).clip(0, nx - 1)
+        ix_hi = np.floor((np.maximum(xa, xb) + rad[sid] - minx) / cell).astype(np.int64).clip(0, nx - 1)
+        ncell = ix_hi - ix_lo + 1
+        sid2 = np.repeat(sid, ncell)
+        ix = np.repeat(ix_lo, ncell) + (np.arange(ncell.sum()) - np.repeat(np.cumsum(ncell) - ncell, ncell))
+        cell_id = np.repeat(iy, ncell) * nx + ix
+        order = np.lexsort((sid2, cell_id))
+        cell_id, seg_id = cell_id[order], sid2[order]
+        starts = np.searchsorted(cell_id, cell_id, side="left")
+        slot = np.arange(len(cell_id)) - starts
+        k = int(slot.max()) + 1 if len(slot) else 1
+        table = np.full((ny * nx, k), -1, dtype=np.int32)
+        table[cell_id, slot] = seg_id
+        d = segs[:, 1] - segs[:, 0]
+        idx = _RowIndex(a=segs[:, 0].copy(), d=d, dd=np.einsum("ij,ij->i", d, d), half=half,
+                        cells=table.reshape(ny, nx, k), x0=minx, y0=miny, cell=cell, reach=reach)
+        self._cache["rows"] = idx
+        return idx
+
+    def _sdf(self) -> _Sdf:
+        if "sdf" in self._cache:
+            return self._cache["sdf"]
+        minx, miny, maxx, maxy = self.boundary.bounds
+        area = (maxx - minx + 4) * (maxy - miny + 4)
+        res = max(0.05, float(np.sqrt(area / 2.5e6)))
+        x0, y0 = minx - 2.0, miny - 2.0
+        nx, ny = int(np.ceil((maxx + 2 - x0) / res)) + 1, int(np.ceil((maxy + 2 - y0) / res)) + 1
+        xs = x0 + np.arange(nx) * res
+        ys = y0 + np.arange(ny) * res
+        gx, gy = np.meshgrid(xs, ys)
+        free = self.free
+        shapely.prepare(free)
+        inside = shapely.contains_xy(free, gx.ravel(), gy.ravel()).reshape(ny, nx)
+        d_in = ndimage.distance_transform_edt(inside) * res
+        d_out = ndimage.distance_transform_edt(~inside) * res
+        values = np.where(inside, d_in - 0.5 * res, -(d_out - 0.5 * res)).astype(np.float32)
+        sdf = _Sdf(values=values, x0=x0, y0=y0, res=res)
+        self._cache["sdf"] = sdf
+        return sdf
+
+
+def _points(xy) -> np.ndarray:
+    p = np.asarray(xy, dtype=float)
+    if p.ndim == 1:
+        p = p[None]
+    if p.ndim != 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
+        raise FieldError(f"points: expected finite shape (N, 2), got {np.shape(xy)}")
+    return p
+
+
+def _poses(poses) -> np.ndarray:
+    q = np.asarray(poses, dtype=float)
+    if q.ndim == 1:
+        q = q[None]
+    if q.ndim != 2 or q.shape[1] != 3 or not np.all(np.isfinite(q)):
+        raise FieldError(f"poses: expected finite shape (N, 3) (x, y, theta), got {np.shape(poses)}")
+    return q

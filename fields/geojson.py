@@ -1,0 +1,389 @@
+"""Field GeoJSON in (RFC 7946, WGS84 lon/lat), plan GeoJSON out.
+
+Feature roles (``properties.role``): ``boundary`` (Polygon or MultiPolygon; holes are keep-out;
+field-wide settings ``row_width_m``, ``headland_m``, ``clearance_m`` in its properties),
+``row`` (LineString, optional ``width`` m), ``obstacle`` (Polygon, or Point with ``radius`` m),
+``waypoint`` (Point with ``id``, optional ``heading_deg`` clockwise from North, optional
+``dwell_s``). Without roles: polygons are the boundary, lines rows, points waypoints.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import warnings
+
+import numpy as np
+import shapely
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+
+from .field import Field, FieldError, Row, Waypoint
+
+ROLES = ("boundary", "row", "obstacle", "waypoint")
+DEFAULTS = {"row_width_m": 0.15, "headland_m": 6.0, "clearance_m": 0.02}
+
+
+class FieldWarning(UserWarning):
+    """Something in a field file was accepted with a repair or a guess."""
+
+
+def _reject_constant(name):
+    raise FieldError(f"field file is not valid GeoJSON: the literal {name} is not allowed in JSON")
+
+
+def _read(source):
+    if isinstance(source, dict):
+        return source, "field"
+    path = os.fspath(source)
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise FieldError(f"cannot read field file {path!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise FieldError(f"field file {path!r} is not UTF-8 text") from None
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise FieldError(f"field file {path!r} is not valid JSON: {exc.msg} at line {exc.lineno} "
+                         f"column {exc.colno}") from None
+    name = os.path.splitext(os.path.basename(path))[0]
+    return data, name
+
+
+def _label(i, feat):
+    props = feat.get("properties") or {}
+    fid = feat.get("id", props.get("id"))
+    return f"feature {i}" + (f" (id {fid!r})" if fid is not None else "")
+
+
+def _positions(coords, where, depth, notes):
+    """Nested coordinate arrays to float arrays of 2D positions, checked."""
+    if depth == 0:
+        if not isinstance(coords, (list, tuple)) or len(coords) not in (2, 3) or \
+                not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in coords):
+            raise FieldError(f"{where}: expected a position [lon, lat] or [lon, lat, z], got {coords!r}")
+        if not all(math.isfinite(v) for v in coords):
+            raise FieldError(f"{where}: non-finite coordinate {coords!r}")
+        if len(coords) == 3:
+            notes.add("3d")
+        return [float(coords[0]), float(coords[1])]
+    if not isinstance(coords, (list, tuple)):
+        raise FieldError(f"{where}: expected an array of coordinates, got {coords!r}")
+    return [_positions(c, where, depth - 1, notes) for c in coords]
+
+
+_DEPTH = {"Point": 0, "MultiPoint": 1, "LineString": 1, "MultiLineString": 2, "Polygon": 2,
+          "MultiPolygon": 3}
+
+
+def _geometry(feat, where, notes):
+    geom = feat.get("geometry")
+    if geom is None:
+        raise FieldError(f"{where}: geometry is null")
+    if not isinstance(geom, dict) or geom.get("type") not in _DEPTH:
+        raise FieldError(f"{where}: unsupported geometry {geom.get('type') if isinstance(geom, dict) else geom!r}; "
+                         f"expected one of {', '.join(_DEPTH)}")
+    kind = geom["type"]
+    coords = geom.get("coordinates")
+    if coords is None or (isinstance(coords, list) and len(coords) == 0):
+        raise FieldError(f"{where}: {kind} geometry is empty")
+    dim3 = set()
+    pos = _positions(coords, where, _DEPTH[kind], dim3)
+    if dim3:
+        notes.append(f"{where}: 3D positions, elevation ignored")
+    return kind, pos
+
+
+def _check_lonlat(pos_list, where):
+    a = np.asarray([p for p in _flatten(pos_list)])
+    if a.size and (np.any(np.abs(a[:, 0]) > 180) or np.any(np.abs(a[:, 1]) > 90)):
+        raise FieldError(f"{where}: coordinates outside the lon/lat range (e.g. {a[np.argmax(np.abs(a).max(1))].tolist()}); "
+                         "GeoJSON is WGS84 lon/lat (RFC 7946), or name a projected CRS in a 'crs' member")
+
+
+def _flatten(pos):
+    if pos and isinstance(pos[0], float):
+        yield pos
+    else:
+        for p in pos:
+            yield from _flatten(p)
+
+
+def _legacy_crs(data):
+    crs = data.get("crs")
+    if crs is None:
+        return None
+    try:
+        name = crs["properties"]["name"]
+        c = CRS.from_user_input(name)
+    except (KeyError, TypeError, CRSError):
+        raise FieldError(f"field file: cannot understand its 'crs' member {crs!r}") from None
+    if c.is_geographic:
+        return None
+    epsg = c.to_epsg()
+    if epsg is None:
+        raise FieldError(f"field file: 'crs' {name!r} has no EPSG code")
+    warnings.warn(f"field file names the projected CRS EPSG:{epsg} in a legacy 'crs' member; "
+                  "its coordinates are read in that CRS", FieldWarning, stacklevel=3)
+    return epsg
+
+
+def _polygonal(kind, pos, where, notes, to_xy):
+    def ring(r, what):
+        a = to_xy(np.asarray(r))
+        if len(a) >= 2 and np.allclose(a[0], a[-1]):
+            a = a[:-1]
+        keep = np.r_[True, np.any(np.abs(np.diff(a, axis=0)) > 1e-9, axis=1)]
+        if not keep.all():
+            notes.append(f"{where}: duplicate vertices removed")
+        a = a[keep]
+        if len(np.unique(np.round(a, 6), axis=0)) < 3:
+            raise FieldError(f"{where}: {what} ring has fewer than 3 distinct vertices")
+        return a
+
+    polys = [pos] if kind == "Polygon" else pos
+    out = []
+    for p in polys:
+        if not p:
+            raise FieldError(f"{where}: polygon without rings")
+        shell = ring(p[0], "outer")
+        holes = [ring(h, "hole") for h in p[1:]]
+        out.append(shapely.Polygon(shell, holes))
+    g = out[0] if kind == "Polygon" else shapely.MultiPolygon(out)
+    if g.area <= 1e-6:
+        raise FieldError(f"{where}: {kind} has zero area")
+    if not g.is_valid:
+        reason = shapely.is_valid_reason(g)
+        fixed = shapely.make_valid(g)
+        if fixed.geom_type != g.geom_type or fixed.is_empty:
+            raise FieldError(f"{where}: invalid {kind} ({reason}); repairing it would turn it into "
+                             f"a {fixed.geom_type}, so it is refused: fix the geometry")
+        notes.append(f"{where}: invalid {kind} ({reason}) repaired")
+        g = fixed
+    return shapely.orient_polygons(g) if hasattr(shapely, "orient_polygons") else g
+
+
+def _number(props, key, where, default, lo=0.0, hi=1e4, allow_zero=True):
+    v = props.get(key, default)
+    if v is None:
+        return default
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or \
+            v < lo or v > hi or (not allow_zero and v == 0):
+        raise FieldError(f"{where}: property {key!r} = {v!r}, expected a number in "
+                         f"{'(' if not allow_zero else '['}{lo:g}, {hi:g}]")
+    return float(v)
+
+
+def load_field(source) -> Field:
+    """Read a field GeoJSON (path or dict) into a :class:`Field` in local metres.
+
+    Projects to the field's UTM zone (WGS84 / UTM, EPSG 326xx north or 327xx south) around a
+    local origin at the boundary centroid rounded to the metre. Raises FieldError naming the
+    feature (index and id) and what is wrong.
+    """
+    data, name = _read(source)
+    if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
+        raise FieldError("field file: expected a GeoJSON FeatureCollection, got "
+                         f"{data.get('type') if isinstance(data, dict) else type(data).__name__}")
+    feats = data.get("features")
+    if not isinstance(feats, list) or not feats:
+        raise FieldError("field file: the FeatureCollection has no features")
+    src_epsg = _legacy_crs(data)
+    notes: list[str] = []
+    parsed = []
+    for i, feat in enumerate(feats):
+        if not isinstance(feat, dict) or feat.get("type") != "Feature":
+            raise FieldError(f"feature {i}: expected a GeoJSON Feature")
+        where = _label(i, feat)
+        props = feat.get("properties") or {}
+        if not isinstance(props, dict):
+            raise FieldError(f"{where}: properties must be an object")
+        kind, pos = _geometry(feat, where, notes)
+        if src_epsg is None:
+            _check_lonlat(pos, where)
+        role = props.get("role")
+        if role is None:
+            role = {"Polygon": "boundary", "MultiPolygon": "boundary", "LineString": "row",
+                    "MultiLineString": "row", "Point": "waypoint"}.get(kind)
+            if role is None:
+                raise FieldError(f"{where}: no role and a {kind} geometry; set properties.role to "
+                                 f"one of {', '.join(ROLES)}")
+            notes.append(f"{where}: no role given, read as {role} ({kind})")
+        elif role not in ROLES:
+            raise FieldError(f"{where}: unknown role {role!r}; expected one of {', '.join(ROLES)}")
+        parsed.append((i, where, props, role, kind, pos))
+
+    boundaries = [p for p in parsed if p[3] == "boundary"]
+    if not boundaries:
+        raise FieldError("field file: no boundary (a Polygon feature with role 'boundary')")
+    if len(boundaries) > 1:
+        raise FieldError(f"field file: {len(boundaries)} boundaries ({', '.join(b[1] for b in boundaries)}); "
+                         "expected one (use a MultiPolygon for several parts)")
+
+    # projection: UTM zone of the boundary's centre, or the legacy projected CRS
+    bpos = np.asarray(list(_flatten(boundaries[0][5])))
+    if src_epsg is None:
+        lon0, lat0 = bpos[:, 0].mean(), bpos[:, 1].mean()
+        zone = int((lon0 + 180.0) // 6.0) % 60 + 1
+        epsg = (32600 if lat0 >= 0 else 32700) + zone
+        to_utm = Transformer.from_crs(4326, epsg, always_xy=True)
+        e, n = to_utm.transform(bpos[:, 0], bpos[:, 1], errcheck=True)
+    else:
+        epsg = src_epsg
+        to_utm = Transformer.from_crs(4326, epsg, always_xy=True)
+        e, n = bpos[:, 0], bpos[:, 1]
+    origin = (float(np.round(np.mean(e))), float(np.round(np.mean(n))))
+    to_lonlat = Transformer.from_crs(epsg, 4326, always_xy=True)
+
+    def to_xy(a):
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        if src_epsg is None:
+            x, y = to_utm.transform(a[:, 0], a[:, 1], errcheck=True)
+        else:
+            x, y = a[:, 0], a[:, 1]
+        return np.stack([np.asarray(x) - origin[0], np.asarray(y) - origin[1]], -1)
+
+    bi, bwhere, bprops, _, bkind, bpos_ = boundaries[0]
+    if bkind not in ("Polygon", "MultiPolygon"):
+        raise FieldError(f"{bwhere}: a boundary must be a Polygon or MultiPolygon, got {bkind}")
+    boundary = _polygonal(bkind, bpos_, bwhere, notes, to_xy)
+    settings = {k: _number(bprops, k, bwhere, v) for k, v in DEFAULTS.items()}
+    if settings["row_width_m"] <= 0:
+        raise FieldError(f"{bwhere}: property 'row_width_m' must be positive")
+    inner = boundary.buffer(-settings["headland_m"])
+    if settings["headland_m"] > 0 and inner.is_empty:
+        raise FieldError(f"{bwhere}: headland_m = {settings['headland_m']:g} m is wider than the field "
+                         f"(nothing is left inside it; the field is at most "
+                         f"{2 * _inradius(boundary):.1f} m across)")
+
+    obstacles, rows, waypoints = [], [], []
+    for i, where, props, role, kind, pos in parsed:
+        if role == "obstacle":
+            if kind == "Point":
+                r = _number(props, "radius", where, None, lo=0.0, hi=1e4, allow_zero=False)
+                if r is None:
+                    raise FieldError(f"{where}: a Point obstacle needs a 'radius' in metres")
+                obstacles.append(shapely.Point(to_xy(pos)[0]).buffer(r, quad_segs=16))
+            elif kind in ("Polygon", "MultiPolygon"):
+                g = _polygonal(kind, pos, where, notes, to_xy)
+                obstacles.extend(list(g.geoms) if kind == "MultiPolygon" else [g])
+            else:
+                raise FieldError(f"{where}: an obstacle must be a Polygon or a Point with a radius, got {kind}")
+        elif role == "row":
+            if kind not in ("LineString", "MultiLineString"):
+                raise FieldError(f"{where}: a row must be a LineString, got {kind}")
+            width = _number(props, "width", where, settings["row_width_m"], lo=0.0, hi=100.0, allow_zero=False)
+            lines = [pos] if kind == "LineString" else pos
+            for ln in lines:
+                xy = to_xy(np.asarray(ln))
+                keep = np.r_[True, np.any(np.abs(np.diff(xy, axis=0)) > 1e-9, axis=1)]
+                xy = xy[keep]
+                if len(xy) < 2:
+                    raise FieldError(f"{where}: a row needs at least 2 distinct positions")
+                rows.append(Row(line=shapely.LineString(xy), width_m=width, feature_index=i))
+        elif role == "waypoint":
+            if kind != "Point":
+                raise FieldError(f"{where}: a waypoint must be a Point, got {kind}")
+            wid = props.get("id", feats[i].get("id"))
+            if wid is None:
+                wid = f"wp{len(waypoints) + 1}"
+                notes.append(f"{where}: waypoint without id, named {wid!r}")
+            wid = str(wid)
+            hdg = props.get("heading_deg")
+            if hdg is not None:
+                hdg = _number(props, "heading_deg", where, None, lo=-360.0, hi=360.0)
+                heading = math.atan2(math.cos(math.radians(hdg)), math.sin(math.radians(hdg)))
+            else:
+                heading = None
+            dwell = _number(props, "dwell_s", where, 0.0, lo=0.0, hi=86400.0)
+            xy = to_xy(pos)[0]
+            waypoints.append(Waypoint(id=wid, xy=(float(xy[0]), float(xy[1])), heading_rad=heading,
+                                      dwell_s=dwell, feature_index=i))
+
+    ids = [w.id for w in waypoints]
+    dup = sorted({x for x in ids if ids.count(x) > 1})
+    if dup:
+        raise FieldError(f"field file: duplicate waypoint id(s) {', '.join(map(repr, dup))}")
+    fld = Field(name=name, epsg=epsg, origin_utm=origin, boundary=boundary,
+                obstacles=tuple(obstacles), rows=tuple(rows), waypoints=tuple(waypoints),
+                row_width_m=settings["row_width_m"], headland_m=settings["headland_m"],
+                clearance_m=settings["clearance_m"], notes=tuple(notes),
+                _to_utm=to_utm, _to_lonlat=to_lonlat)
+    _check_waypoints(fld, feats)
+    for n in notes:
+        warnings.warn(n, FieldWarning, stacklevel=2)
+    return fld
+
+
+def _inradius(poly) -> float:
+    lo, hi = 0.0, max(poly.bounds[2] - poly.bounds[0], poly.bounds[3] - poly.bounds[1])
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if not poly.buffer(-mid).is_empty else (lo, mid)
+    return lo
+
+
+def _check_waypoints(fld: Field, feats):
+    for w in fld.waypoints:
+        where = _label(w.feature_index, feats[w.feature_index])
+        p = shapely.Point(w.xy)
+        if not fld.boundary.covers(p):
+            raise FieldError(f"{where}: waypoint {w.id!r} is outside the field boundary "
+                             f"({fld.boundary.exterior.distance(p) if hasattr(fld.boundary, 'exterior') else fld.boundary.distance(p):.2f} m from it)")
+        for ob in fld.obstacles:
+            if ob.covers(p):
+                raise FieldError(f"{where}: waypoint {w.id!r} is on an obstacle "
+                                 f"({ob.exterior.distance(p):.2f} m from free ground)")
+        if fld.rows:
+            c = float(fld.band_clearance(np.array([w.xy]))[0])
+            if c < 0:
+                raise FieldError(f"{where}: waypoint {w.id!r} is on a crop band "
+                                 f"({-c:.2f} m from free ground between the rows)")
+
+
+def generate_rows(field: Field, spacing: float, width: float, angle_deg: float,
+                  headland: float | None = None) -> Field:
+    """A copy of ``field`` with parallel crop rows clipped to the boundary minus the headland.
+
+    spacing, width, headland in m (headland default: the field's); angle_deg: row direction,
+    clockwise from North. Rows lie at offsets k * spacing + spacing / 2 from the boundary
+    centroid, so a robot whose track is a multiple of the spacing straddles them.
+    """
+    for nm, v, lo in (("spacing", spacing, 0.0), ("width", width, 0.0)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > lo):
+            raise FieldError(f"generate_rows: {nm} = {v!r}, expected a positive number of metres")
+    if not width < spacing:
+        raise FieldError(f"generate_rows: width {width:g} m must be less than the spacing {spacing:g} m")
+    if not (isinstance(angle_deg, (int, float)) and math.isfinite(angle_deg)):
+        raise FieldError(f"generate_rows: angle_deg = {angle_deg!r}, expected degrees")
+    hl = field.headland_m if headland is None else float(headland)
+    if not (math.isfinite(hl) and hl >= 0):
+        raise FieldError(f"generate_rows: headland = {headland!r}, expected metres >= 0")
+    inner = field.boundary.buffer(-hl) if hl > 0 else field.boundary
+    if inner.is_empty:
+        raise FieldError(f"generate_rows: headland {hl:g} m is wider than the field")
+    for ob in field.obstacles:
+        inner = inner.difference(ob.buffer(hl))
+    a = math.radians(angle_deg)
+    u = np.array([math.sin(a), math.cos(a)])          # along the rows (East, North)
+    nrm = np.array([u[1], -u[0]])
+    c = np.asarray(field.boundary.centroid.coords[0])
+    minx, miny, maxx, maxy = field.boundary.bounds
+    half = math.hypot(maxx - minx, maxy - miny)
+    k = np.arange(-int(half / spacing) - 1, int(half / spacing) + 1)
+    offs = (k + 0.5) * spacing
+    starts = c + offs[:, None] * nrm - half * u
+    ends = c + offs[:, None] * nrm + half * u
+    lines = shapely.linestrings(np.stack([starts, ends], 1))
+    clipped = shapely.intersection(lines, inner)
+    rows = []
+    for g in clipped:
+        for part in getattr(g, "geoms", [g]):
+            if part.geom_type == "LineString" and part.length > 1e-6:
+                rows.append(Row(line=part, width_m=float(width), feature_index=-1))
+    import dataclasses
+    return dataclasses.replace(field, rows=tuple(rows), row_width_m=float(width),
+                               headland_m=hl, _cache={})

@@ -1,0 +1,243 @@
+"""Field files in, the metric world, footprint queries against shapely, plans out via GDAL."""
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given
+from hypothesis import strategies as st
+
+import fields
+from controller import RobotParams
+from fields import FieldError, FieldWarning
+
+CORPUS = Path(__file__).parent / "corpus"
+R0 = RobotParams.default()
+BAD = json.loads((CORPUS / "expected.json").read_text())
+OK = json.loads((CORPUS / "accepted.json").read_text())
+
+
+def load_quiet(src):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FieldWarning)
+        return fields.load_field(src)
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_bad_field_files_give_one_clear_error(name):
+    with pytest.raises(FieldError) as err:
+        load_quiet(CORPUS / f"{name}.geojson")
+    msg = str(err.value)
+    assert BAD[name] in msg
+    assert "\n" not in msg and "Traceback" not in msg
+
+
+@pytest.mark.parametrize("name", sorted(OK))
+def test_accepted_field_files_say_what_was_repaired(name):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        f = fields.load_field(CORPUS / f"ok_{name}.geojson")
+    notes = [str(w.message) for w in caught if issubclass(w.category, FieldWarning)]
+    if OK[name]:
+        assert any(OK[name] in n for n in notes), notes
+        assert any(OK[name] in n for n in f.notes)
+    assert f.boundary.is_valid and f.boundary.area > 100
+    assert len(f.waypoints) == 2
+
+
+def test_projection_round_trip_and_zone():
+    f = load_quiet(fields.example_path("foulum"))
+    assert f.epsg == 32632                       # UTM 32N at 9.57 E
+    assert 5.0 <= f.area_ha <= 10.0
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-200, 200, (1000, 2))
+    ll = f.to_lonlat(xy)
+    assert np.all(np.abs(ll[:, 0] - 9.57) < 0.01) and np.all(np.abs(ll[:, 1] - 56.49) < 0.01)
+    back = f.from_lonlat(ll[:, 0], ll[:, 1])
+    assert np.abs(back - xy).max() < 0.01
+    # local metres are metres: compare with the geodesic distance on the WGS84 ellipsoid
+    from pyproj import Geod
+    _, _, dist = Geod(ellps="WGS84").inv(ll[0, 0], ll[0, 1], ll[1, 0], ll[1, 1])
+    grid = np.linalg.norm(xy[0] - xy[1])
+    assert abs(dist - grid) / grid < 1e-3          # UTM scale factor near the zone centre
+
+
+def test_example_field_content():
+    f = load_quiet(fields.example_path("foulum"))
+    assert 15 <= len(f.waypoints) <= 25
+    assert len(f.obstacles) >= 1
+    lines = [r.line for r in f.rows]
+    # rows run North-South, 0.5 m apart
+    d = np.asarray(lines[0].coords)
+    assert abs(d[1, 0] - d[0, 0]) < 1e-3 * abs(d[1, 1] - d[0, 1])
+    xs = sorted({round(np.asarray(l.coords)[0, 0], 3) for l in lines})
+    assert np.allclose(np.diff(xs), 0.5, atol=1e-3)
+    # waypoints sit between rows with the robot's wheels off the bands, heading along them
+    poses = np.array([[w.xy[0], w.xy[1], w.heading_rad] for w in f.waypoints])
+    assert np.all(np.isclose(np.abs(np.sin(poses[:, 2])), 1.0))
+    assert np.all(f.pose_clear(poses, R0))
+
+
+def test_heading_is_clockwise_from_north():
+    f = load_quiet(CORPUS / "good.geojson")
+    a = [w for w in f.waypoints if w.id == "A"][0]
+    assert a.heading_rad == pytest.approx(math.pi / 2)           # 0 deg (North) = +y
+    data = json.loads((CORPUS / "good.geojson").read_text())
+    data["features"][2]["properties"]["heading_deg"] = 90.0      # East = +x
+    f = load_quiet(data)
+    assert [w for w in f.waypoints if w.id == "A"][0].heading_rad == pytest.approx(0.0, abs=1e-12)
+
+
+def exact_wheel_clear(f, poses, robot):
+    bands = shapely.union_all([r.line.buffer(r.width_m / 2 + robot.wheel_width_m / 2 + f.clearance_m)
+                               for r in f.rows])
+    pts = f.wheel_points(poses, robot).reshape(-1, 2)
+    return ~shapely.intersects_xy(bands, pts[:, 0], pts[:, 1]).reshape(-1, 4).any(1)
+
+
+def exact_body_clear(f, poses, robot):
+    free = f.free.buffer(-f.clearance_m)
+    rects = []
+    for x, y, th in poses:
+        c, s = math.cos(th), math.sin(th)
+        hl, hw = robot.body_length_m / 2, robot.body_width_m / 2
+        rects.append(shapely.Polygon([(x + c * a - s * b, y + s * a + c * b)
+                                      for a, b in ((-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw))]))
+    return shapely.contains(free, np.array(rects))
+
+
+def test_footprint_queries_against_shapely():
+    f = load_quiet(fields.example_path("foulum"))
+    rng = np.random.default_rng(1)
+    poses = np.column_stack([rng.uniform(-150, 150, (4000, 2)), rng.uniform(-np.pi, np.pi, 4000)])
+    fast = f.wheels_clear(poses, R0)
+    exact = exact_wheel_clear(f, poses, R0)
+    assert np.array_equal(fast, exact)
+    fast_b = f.body_clear(poses, R0)
+    exact_b = exact_body_clear(f, poses, R0)
+    assert not np.any(fast_b & ~exact_b)                  # never clear when it is not
+    assert (fast_b == exact_b).mean() > 0.97              # and rarely too cautious
+
+
+@st.composite
+def field_dicts(draw):
+    """A convex-ish random field: a polygon around a centre, a few rows, one waypoint."""
+    lon0 = draw(st.floats(-170, 170))
+    lat0 = draw(st.floats(-60, 60))
+    n = draw(st.integers(4, 9))
+    radii = draw(st.lists(st.floats(40, 80), min_size=n, max_size=n))
+    k = 1.0 / (111320.0 * max(math.cos(math.radians(lat0)), 0.2))
+    ring = [[lon0 + r * k * math.cos(2 * math.pi * i / n), lat0 + r / 111320.0 * math.sin(2 * math.pi * i / n)]
+            for i, r in enumerate(radii)]
+    if draw(st.booleans()):
+        ring = ring[::-1]
+    ring.append(ring[0])
+    feats = [{"type": "Feature", "properties": {"role": "boundary", "headland_m": 3.0},
+              "geometry": {"type": "Polygon", "coordinates": [ring]}},
+             {"type": "Feature", "properties": {"role": "waypoint", "id": "c"},
+              "geometry": {"type": "Point", "coordinates": [lon0, lat0]}}]
+    return {"type": "FeatureCollection", "features": feats}
+
+
+@given(field_dicts(), st.floats(0, 90))
+def test_generated_fields_and_rows(data, angle):
+    f = load_quiet(data)
+    assert f.boundary.is_valid and f.boundary.area > 0
+    assert abs(f.to_lonlat(np.array([f.waypoints[0].xy]))[0, 0] - data["features"][1]["geometry"]["coordinates"][0]) < 1e-7
+    g = fields.generate_rows(f, spacing=0.5, width=0.15, angle_deg=angle, headland=3.0)
+    inner = f.boundary.buffer(-3.0 + 1e-6)
+    assert len(g.rows) > 50
+    assert all(inner.covers(r.line) for r in g.rows)
+    # rows are parallel along the azimuth: direction (sin a, cos a)
+    d = np.diff(np.asarray(g.rows[0].line.coords), axis=0)[0]
+    assert abs(d[0] * math.cos(math.radians(angle)) - d[1] * math.sin(math.radians(angle))) < 1e-6 * np.linalg.norm(d)
+
+
+def test_generate_rows_bad_arguments():
+    f = load_quiet(CORPUS / "good.geojson")
+    with pytest.raises(FieldError, match="spacing"):
+        fields.generate_rows(f, spacing=0, width=0.1, angle_deg=0)
+    with pytest.raises(FieldError, match="less than the spacing"):
+        fields.generate_rows(f, spacing=0.5, width=0.6, angle_deg=0)
+    with pytest.raises(FieldError, match="wider than the field"):
+        fields.generate_rows(f, spacing=0.5, width=0.1, angle_deg=0, headland=100)
+
+
+def test_legacy_projected_crs_is_honoured_with_a_warning():
+    f0 = load_quiet(CORPUS / "good.geojson")
+    data = json.loads((CORPUS / "good.geojson").read_text())
+    from pyproj import Transformer
+    tr = Transformer.from_crs(4326, 25832, always_xy=True)
+
+    def conv(c):
+        if isinstance(c[0], (int, float)):
+            return list(tr.transform(c[0], c[1]))
+        return [conv(x) for x in c]
+
+    for feat in data["features"]:
+        feat["geometry"]["coordinates"] = conv(feat["geometry"]["coordinates"])
+    data["crs"] = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::25832"}}
+    with pytest.warns(FieldWarning, match="EPSG:25832"):
+        f = fields.load_field(data)
+    assert f.epsg == 25832
+    assert f.boundary.area == pytest.approx(f0.boundary.area, rel=1e-3)
+    a = f.to_lonlat(np.array([f.waypoints[0].xy]))
+    b = f0.to_lonlat(np.array([f0.waypoints[0].xy]))
+    assert np.abs(a - b).max() < 1e-7
+
+
+def test_query_shape_errors():
+    f = load_quiet(CORPUS / "good.geojson")
+    with pytest.raises(FieldError, match=r"poses: expected finite shape \(N, 3\)"):
+        f.wheels_clear(np.zeros((3, 2)), R0)
+    with pytest.raises(FieldError, match="poses"):
+        f.body_clear([[0, 0, np.nan]], R0)
+    assert f.wheels_clear(np.zeros((0, 3)), R0).shape == (0,)
+
+
+class _Leg:
+    def __init__(self, i, xy):
+        self.index, self.from_id, self.to_id, self.path_xy = i, "A", "B", xy
+        self.length_m, self.duration_s, self.max_kappa = 12.5, 20.0, 3.1
+        self.min_icr_distance_m, self.status = float("inf"), "planned"
+        self.rejected = [(xy + 1.0, ["max kappa 400 > 14.4 at s = 3.0 m"])]
+
+
+class _Plan:
+    def __init__(self, f, legs):
+        self.field, self.legs = f, legs
+
+
+def test_save_plan_opens_in_gdal(tmp_path):
+    pyogrio = pytest.importorskip("pyogrio")
+    f = load_quiet(CORPUS / "good.geojson")
+    xy = np.array([f.waypoints[0].xy, [0.0, 0.0], f.waypoints[1].xy])
+    path = tmp_path / "plan.geojson"
+    fields.save_plan(_Plan(f, [_Leg(0, xy)]), path)
+    info = pyogrio.read_info(path)
+    assert info["features"] == 1 + 1 + 2
+    meta, _, geom_wkb, field_data = pyogrio.raw.read(path)
+    names = list(meta["fields"])
+    kinds = field_data[names.index("kind")]
+    legs = [shapely.from_wkb(g) for g, k in zip(geom_wkb, kinds) if k == "leg"]
+    assert len(legs) == 1
+    got = np.asarray(legs[0].coords)
+    np.testing.assert_allclose(f.from_lonlat(got[:, 0], got[:, 1]), xy, atol=0.01)
+    assert field_data[names.index("min_icr_distance_m")][list(kinds).index("leg")] is None or \
+        np.isnan(field_data[names.index("min_icr_distance_m")][list(kinds).index("leg")])
+    assert not list(tmp_path.glob(".tmp-*"))
+
+
+def test_save_plan_is_atomic(tmp_path):
+    f = load_quiet(CORPUS / "good.geojson")
+    path = tmp_path / "plan.geojson"
+    path.write_text("old")
+    bad = _Leg(0, np.array([[0.0, 0.0], [np.nan, 1.0]]))
+    with pytest.raises(Exception):
+        fields.save_plan(_Plan(f, [bad]), path)
+    assert path.read_text() == "old"
+    assert not list(tmp_path.glob(".tmp-*"))
