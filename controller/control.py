@@ -105,7 +105,7 @@ class FeedbackLinearizingController:
     robot: RobotParams
     kp: tuple | float = 4.0
     kd: tuple | float = 4.0
-    engagement_speed_m_s: float = 0.05
+    engagement_speed_m_s: float = 0.2
     steer_gain: float = 5.0
     eta_gain: float = 2.0
     kappa_singular: float = KAPPA_SINGULAR

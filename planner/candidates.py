@@ -1,0 +1,299 @@
+"""Candidate paths for one leg, sampled with OMPL (``from ompl import base, geometric``).
+
+Between crop rows a robot that straddles them can only drive along its gap, so a leg from a
+waypoint between rows runs along the gap to the headland (a *rail*), across the headland and
+along the goal's gap. OMPL plans the headland part, in several families:
+
+- ``dubins-R``: car-like motion on a Dubins space of turning radius R, heading along the path
+  (or against it when the robot drives in reverse along both rails);
+- ``se2-PLANNER``: free-heading SE(2) motion (crab and counter-phase turns allowed);
+- ``xy-POLICY``: a position path in R^2 (checked with the body's enclosing disc), then a heading
+  policy: ``along`` the path, ``fixed`` along the rows, or ``blend`` from start to goal heading.
+
+Validity is the field's wheel and body footprint query. Only EXACT solutions count. The OMPL
+objects live in function scope and callbacks capture plain data only. OMPL's random numbers are
+seeded once per process (``util.RNG.setSeed``), so :func:`planner.survey` runs this module in a
+fresh worker process per plan: same seed, same candidates.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Step along a rail (m) and the margin driven past the last crop row before turning.
+RAIL_STEP_M = 0.1
+RAIL_MARGIN_M = 0.6
+
+
+@dataclass(frozen=True)
+class RawCandidate:
+    """One sampled path: poses (K, 3) (x, y, theta unwrapped) from start to goal."""
+
+    family: str
+    route: int
+    poses: np.ndarray
+    planner_status: str
+
+
+@dataclass(frozen=True)
+class Rail:
+    """A straight run from a waypoint along its gap to clear ground: poses (K, 3)."""
+
+    poses: np.ndarray
+    direction: float        # motion direction (rad) from the waypoint outwards
+
+
+def _in_crop(field, robot, pose) -> bool:
+    pts = field.wheel_points(np.asarray([pose]), robot)[0]
+    return bool(field.rows) and bool(np.min(field.band_clearance(pts)) < 0.45)
+
+
+def rails(field, robot, pose) -> list[Rail]:
+    """The runs from ``pose`` along its heading axis (both ways) out of the crop.
+
+    Empty list: the pose is not between rows (plan from it directly). A way that hits the
+    boundary or an obstacle before leaving the crop gives no rail.
+    """
+    pose = np.asarray(pose, dtype=float)
+    if not _in_crop(field, robot, pose):
+        return []
+    out = []
+    diag = math.hypot(*(np.subtract(field.boundary.bounds[2:], field.boundary.bounds[:2])))
+    for sign in (1.0, -1.0):
+        d = pose[2] + (0.0 if sign > 0 else math.pi)
+        u = np.array([math.cos(d), math.sin(d)])
+        n = int(diag / RAIL_STEP_M) + 1
+        s = np.arange(n) * RAIL_STEP_M
+        poses = np.column_stack([pose[0] + s * u[0], pose[1] + s * u[1], np.full(n, pose[2])])
+        ok = field.pose_clear(poses, robot)
+        pts = field.wheel_points(poses, robot)
+        out_of_rows = field.band_clearance(pts.reshape(-1, 2)).reshape(-1, 4).min(1) >= 0.45
+        bad = np.flatnonzero(~ok)
+        first_bad = bad[0] if bad.size else n
+        clear = np.flatnonzero(out_of_rows[:first_bad])
+        if clear.size == 0:
+            continue
+        end = clear[0] + int(RAIL_MARGIN_M / RAIL_STEP_M)
+        if end >= first_bad:
+            continue
+        out.append(Rail(poses=poses[: end + 1], direction=d))
+    return out
+
+
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _space_bounds(field, ob):
+    b = ob.RealVectorBounds(2)
+    minx, miny, maxx, maxy = field.boundary.bounds
+    b.setLow(0, minx)
+    b.setHigh(0, maxx)
+    b.setLow(1, miny)
+    b.setHigh(1, maxy)
+    return b
+
+
+def _planner(name, si, og):
+    return {"RRTConnect": og.RRTConnect, "RRTstar": og.RRTstar, "BITstar": og.BITstar,
+            "KPIECE1": og.KPIECE1, "LBKPIECE1": og.LBKPIECE1}[name](si)
+
+
+def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, resolution_m, field):
+    """Run one OMPL query; returns (poses (K, 3) or None, status string)."""
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    space.setBounds(_space_bounds(field, ob))
+    ss = og.SimpleSetup(space)
+    counter = [0]
+
+    def check(state):
+        counter[0] += 1
+        if hasattr(state, "getYaw"):
+            return validity(state.getX(), state.getY(), state.getYaw())
+        return validity(state[0], state[1], None)
+
+    ss.setStateValidityChecker(check)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(max(resolution_m / space.getMaximumExtent(), 1e-6))
+    a, b = space.allocState(), space.allocState()
+    for st, p in ((a, start), (b, goal)):
+        if hasattr(st, "setXY"):
+            st.setXY(float(p[0]), float(p[1]))
+            st.setYaw(_wrap(float(p[2])))
+        else:
+            st[0], st[1] = float(p[0]), float(p[1])
+    ss.setStartAndGoalStates(a, b)
+    ss.setPlanner(_planner(planner_name, si, og))
+    deadline = time.monotonic() + budget_s
+    ptc = ob.PlannerTerminationCondition(
+        lambda: counter[0] > max_checks or time.monotonic() > deadline)
+    status = ss.solve(ptc)
+    text = status.asString()
+    if not ss.haveExactSolutionPath():
+        return None, text
+    path = ss.getSolutionPath()
+    path.interpolate()
+    if hasattr(a, "getYaw"):
+        poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
+    else:
+        poses = np.array([[s[0], s[1], np.nan] for s in path.getStates()])
+    return poses, text
+
+
+def _headings(xy, policy, h0, h1, offset0, offset1):
+    """Heading along a position path by policy (xy (K, 2))."""
+    seg = np.diff(xy, axis=0)
+    length = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+    frac = length / length[-1] if length[-1] > 0 else np.zeros(len(xy))
+    if policy == "blend":
+        dh = _wrap(h1 - h0)
+        return h0 + frac * dh
+    if policy == "fixed":
+        return np.full(len(xy), h0)
+    motion = np.arctan2(seg[:, 1], seg[:, 0])
+    motion = np.concatenate([motion, motion[-1:]])
+    motion = np.unwrap(motion)
+    off = offset0 + frac * _wrap(offset1 - offset0)
+    return motion + off
+
+
+def _assemble(rail_a, middle, rail_b):
+    parts = []
+    if rail_a is not None:
+        parts.append(rail_a.poses)
+    parts.append(middle)
+    if rail_b is not None:
+        parts.append(rail_b.poses[::-1])
+    p = np.concatenate(parts)
+    keep = np.r_[True, np.any(np.abs(np.diff(p, axis=0)) > 1e-9, axis=1)]
+    p = p[keep]
+    p[:, 2] = np.unwrap(p[:, 2])
+    return p
+
+
+def leg_candidates(field, robot, start, goal, config, seed_offset: int = 0) -> list[RawCandidate]:
+    """Sample candidate paths for one leg from pose ``start`` to pose ``goal`` (x, y, theta).
+
+    Returns the raw (unsmoothed) candidates; an empty list when nothing was found. Stops when
+    the leg's time budget is spent.
+    """
+    from ompl import base as ob
+
+    t_end = time.monotonic() + config.time_budget_s
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    rails_a = rails(field, robot, start) or [None]
+    rails_b = rails(field, robot, goal) or [None]
+    pairs = []
+    for ra in rails_a:
+        for rb in rails_b:
+            pa = ra.poses[-1] if ra is not None else start
+            pb = rb.poses[-1] if rb is not None else goal
+            pairs.append((float(np.hypot(*(pa[:2] - pb[:2]))), ra, rb))
+    pairs.sort(key=lambda x: x[0])
+    pairs = pairs[:2]
+
+    def pose_valid(x, y, th):
+        return bool(field.pose_clear(np.array([[x, y, th]]), robot)[0])
+
+    def position_valid(headings):
+        # a position path has no heading yet: it must be clear at the start and goal headings
+        # (the heading policy's result is checked again after smoothing)
+        def valid(x, y, _):
+            return bool(field.pose_clear(np.array([[x, y, h] for h in headings]), robot).all())
+        return valid
+
+    out: list[RawCandidate] = []
+    direct = _direct(field, robot, start, goal)
+    if direct is not None:
+        out.append(RawCandidate("direct", 0, direct, "Exact solution"))
+    families = []
+    for route, (_, ra, rb) in enumerate(pairs):
+        pa = ra.poses[-1] if ra is not None else start
+        pb = rb.poses[-1] if rb is not None else goal
+        # motion directions: out of A's gap, into B's gap
+        ma = ra.direction if ra is not None else pa[2]
+        mb = _wrap(rb.direction + math.pi) if rb is not None else pb[2]
+        off_a = _wrap(pa[2] - ma)
+        off_b = _wrap(pb[2] - mb)
+        if abs(_wrap(off_a - off_b)) < 1e-6:
+            for r in config.turning_radii_m:
+                families.append(("dubins-%g" % r, route, ra, rb, pa, pb, ma, mb, off_a, off_b, r))
+        for name in config.planners:
+            families.append((f"se2-{name}", route, ra, rb, pa, pb, ma, mb, off_a, off_b, name))
+        for policy in ("along", "blend", "fixed"):
+            families.append((f"xy-{policy}", route, ra, rb, pa, pb, ma, mb, off_a, off_b, policy))
+    # interleave routes so that a short budget still sees both
+    families.sort(key=lambda f: (_family_rank(f[0]), f[1]))
+    for i, fam in enumerate(families):
+        left = t_end - time.monotonic()
+        if left <= 0:
+            break
+        budget = max(0.05, left / max(1, len(families) - i))
+        name, route, ra, rb, pa, pb, ma, mb, off_a, off_b, arg = fam
+        if name.startswith("dubins"):
+            space = ob.DubinsStateSpace(float(arg))
+            offset = off_a
+
+            def valid(x, y, th, _o=offset):
+                return pose_valid(x, y, th + _o)
+
+            poses, status = _solve(space, valid, (pa[0], pa[1], ma), (pb[0], pb[1], mb), "RRTConnect",
+                                   budget, 20000, config.planner_resolution_m, field)
+            if poses is not None:
+                poses[:, 2] = np.unwrap(poses[:, 2]) + offset
+        elif name.startswith("se2"):
+            space = ob.SE2StateSpace()
+            poses, status = _solve(space, pose_valid, pa, pb, arg, budget,
+                                   20000 if arg == "RRTConnect" else 4000,
+                                   config.planner_resolution_m, field)
+        else:
+            space = ob.RealVectorStateSpace(2)
+            poses, status = _solve(space, position_valid((pa[2], pb[2])), pa, pb, "RRTConnect",
+                                   budget, 20000, config.planner_resolution_m, field)
+            if poses is not None:
+                h0, h1 = pa[2], pb[2]
+                if arg == "fixed" and abs(_wrap(h0 - h1)) > 1e-6:
+                    continue
+                poses[:, 2] = _headings(poses[:, :2], arg, h0, h1, off_a, off_b)
+        if poses is None:
+            out.append(RawCandidate(name, route, np.empty((0, 3)), status))
+            continue
+        # align the planned part with the rails' headings (unwrap across the joins)
+        poses[:, 2] = np.unwrap(poses[:, 2])
+        poses[:, 2] += pa[2] - poses[0, 2]
+        out.append(RawCandidate(name, route, _assemble(ra, poses, rb), status))
+    return out
+
+
+def _family_rank(name):
+    order = ["dubins", "se2-RRTConnect", "xy-along", "xy-blend", "se2", "xy-fixed"]
+    for i, o in enumerate(order):
+        if name.startswith(o):
+            return i
+    return len(order)
+
+
+def _direct(field, robot, start, goal):
+    """A straight run when start and goal share a gap (or free ground) and a heading."""
+    if abs(_wrap(start[2] - goal[2])) > 1e-6:
+        return None
+    d = goal[:2] - start[:2]
+    length = float(np.hypot(*d))
+    if length < 1e-6:
+        return None
+    # motion along the heading axis only (a 4WS robot could crab, but not across rows)
+    if abs(math.sin(math.atan2(d[1], d[0]) - start[2])) > 1e-3 and _in_crop(field, robot, start):
+        return None
+    n = max(2, int(length / 0.05) + 1)
+    f = np.linspace(0.0, 1.0, n)
+    poses = np.column_stack([start[0] + f * d[0], start[1] + f * d[1], np.full(n, start[2])])
+    if not field.pose_clear(poses, robot).all():
+        return None
+    return poses

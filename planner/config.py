@@ -1,0 +1,96 @@
+"""Planner configuration: one frozen, validated dataclass."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import controller
+
+PLANNERS = ("RRTConnect", "RRTstar", "BITstar", "KPIECE1", "LBKPIECE1")
+
+
+class PlanConfigError(ValueError):
+    """A planner setting is out of range; the message names it."""
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Settings of one survey plan (units in the names).
+
+    candidates_per_leg: distinct candidate paths sought per leg (K). planners: OMPL geometric
+    planners used for the free-heading and position families. time_budget_s: wall-clock budget
+    of candidate search per leg. seed: fixes every random choice. kappa_max: accept a path when
+    max kappa(delta) along it is at most this; None takes controller.certified_kappa_limit(kp,
+    kd, uncertainty). uncertainty: bound on the non-scalar part of Delta_g - I. d_min_m: least
+    ICR-to-wheel distance. cruise_speed_m_s: speed at which kappa is scored. kp, kd: the tracking
+    controller's gains. optimize_order: reorder waypoints by a nearest-neighbour plus 2-opt tour
+    over rail distances (else the file's order). turning_radii_m: radii of the car-like (Dubins)
+    family. engagement_speed_m_s: below this speed the controller does not invert delta, so
+    kappa is not required to be bounded there (start and stop).
+    """
+
+    candidates_per_leg: int = 8
+    planners: tuple = ("RRTConnect", "RRTstar")
+    time_budget_s: float = 20.0
+    seed: int = 0
+    kappa_max: float | None = None
+    uncertainty: float = 0.06
+    d_min_m: float = 0.3
+    cruise_speed_m_s: float = 0.8
+    kp: float = 4.0
+    kd: float = 4.0
+    optimize_order: bool = False
+    turning_radii_m: tuple = (1.2, 2.0, 3.0)
+    engagement_speed_m_s: float = 0.2
+    score_step_m: float = 0.05
+    planner_resolution_m: float = 0.05
+
+    def __post_init__(self):
+        def num(name, lo, hi, lo_open=True, integer=False):
+            v = getattr(self, name)
+            ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
+            if isinstance(v, bool) or not ok_type or not math.isfinite(v) or \
+                    (v <= lo if lo_open else v < lo) or v > hi:
+                kind = "an integer" if integer else "a number"
+                raise PlanConfigError(f"plan setting {name!r} = {v!r}: expected {kind} in "
+                                      f"{'(' if lo_open else '['}{lo:g}, {hi:g}]")
+        num("candidates_per_leg", 1, 200, lo_open=False, integer=True)
+        num("time_budget_s", 0, 3600)
+        num("seed", 0, 2 ** 31 - 1, lo_open=False, integer=True)
+        num("uncertainty", 0, 10)
+        num("d_min_m", 0, 100, lo_open=False)
+        num("cruise_speed_m_s", 0, 20)
+        num("kp", 0, 1e4)
+        num("kd", 0, 1e4)
+        num("engagement_speed_m_s", 0, 5, lo_open=False)
+        num("score_step_m", 0, 0.05)
+        num("planner_resolution_m", 0, 1.0)
+        if self.kappa_max is not None:
+            num("kappa_max", 1.0, 1e12, lo_open=False)
+        if not isinstance(self.optimize_order, bool):
+            raise PlanConfigError(f"plan setting 'optimize_order' = {self.optimize_order!r}: expected true or false")
+        planners = tuple(self.planners)
+        if not planners or any(p not in PLANNERS for p in planners):
+            raise PlanConfigError(f"plan setting 'planners' = {self.planners!r}: expected names from "
+                                  f"{', '.join(PLANNERS)}")
+        object.__setattr__(self, "planners", planners)
+        radii = tuple(float(r) for r in self.turning_radii_m)
+        if not radii or any(not (math.isfinite(r) and 0.1 <= r <= 100) for r in radii):
+            raise PlanConfigError(f"plan setting 'turning_radii_m' = {self.turning_radii_m!r}: "
+                                  "expected radii in [0.1, 100] m")
+        object.__setattr__(self, "turning_radii_m", radii)
+
+    @property
+    def kappa_limit(self) -> float:
+        """The kappa_max in force: the given one, or the certified limit."""
+        if self.kappa_max is not None:
+            return float(self.kappa_max)
+        return controller.certified_kappa_limit(self.kp, self.kd, self.uncertainty)
+
+    def replace(self, **changes) -> "PlanConfig":
+        import dataclasses
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -1,0 +1,85 @@
+"""Scoring a smooth path: kappa(delta) at the cruise speed, ICR-to-wheel distance, clearance.
+
+Along s at most ``score_step_m`` apart the body twist is the path tangent scaled to the cruise
+speed (translation at cruise speed; a turn on the spot at cruise speed / rho in yaw), turned
+into wheel set-points by controller.steering_from_twist, and scored with controller.kappa and
+controller.icr_wheel_distance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import controller
+
+from .path import fine_grid, rotation_length
+
+
+@dataclass(frozen=True)
+class Score:
+    """Scores of one path. *_at_m: s (m along the path) and xy_* (x, y) where each extreme is."""
+
+    length_m: float
+    max_kappa: float
+    max_kappa_at_m: float
+    max_kappa_xy: tuple
+    min_icr_distance_m: float
+    min_icr_at_m: float
+    min_icr_xy: tuple
+    min_wheel_clearance_m: float
+    min_body_clearance_m: float
+    verdict: str                      # "accepted" or "rejected"
+    reasons: tuple = field(default=())
+
+    @property
+    def accepted(self) -> bool:
+        return self.verdict == "accepted"
+
+
+def body_twists(path, s, speed: float, robot) -> np.ndarray:
+    """Vehicle-frame twists (N, 3) at s when the path is driven at ``speed``."""
+    q = path(s, 0)
+    dq = path(s, 1)
+    rho = rotation_length(robot)
+    gen = np.maximum(np.hypot(dq[:, 0], dq[:, 1]), rho * np.abs(dq[:, 2]))
+    sd = speed / np.where(gen > 1e-12, gen, 1.0)
+    c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
+    vx = c * dq[:, 0] + sn * dq[:, 1]
+    vy = -sn * dq[:, 0] + c * dq[:, 1]
+    return np.column_stack([vx, vy, dq[:, 2]]) * sd[:, None]
+
+
+def kappa_and_icr(twists, robot):
+    """kappa (N,) and ICR-to-wheel distance (N,) for vehicle-frame twists (N, 3)."""
+    st = controller.steering_from_twist(twists, robot)
+    k = controller.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, robot)
+    k = np.where(st.parametrizable, k, np.inf)
+    d = controller.icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], robot)
+    return k, d
+
+
+def score_path(path, field_, robot, config) -> Score:
+    """Score and judge a path: accepted when max kappa <= kappa_max and min ICR distance >= d_min."""
+    s = fine_grid(path.length, config.score_step_m)
+    q = path(s, 0)
+    k, d = kappa_and_icr(body_twists(path, s, config.cruise_speed_m_s, robot), robot)
+    wc = field_.wheel_clearance(q, robot)
+    bc = field_.body_clearance(q, robot)
+    ik = int(np.argmax(k))
+    idd = int(np.argmin(d))
+    kmax = config.kappa_limit
+    reasons = []
+    if not k[ik] <= kmax:
+        reasons.append(f"kappa {k[ik]:.3g} > {kmax:.3g} at s = {s[ik]:.1f} m "
+                       f"(x {q[ik, 0]:.1f}, y {q[ik, 1]:.1f})")
+    if not d[idd] >= config.d_min_m:
+        reasons.append(f"ICR {d[idd]:.2f} m from a wheel < {config.d_min_m:g} m at s = {s[idd]:.1f} m "
+                       f"(x {q[idd, 0]:.1f}, y {q[idd, 1]:.1f})")
+    return Score(length_m=float(path.length), max_kappa=float(k[ik]), max_kappa_at_m=float(s[ik]),
+                 max_kappa_xy=(float(q[ik, 0]), float(q[ik, 1])),
+                 min_icr_distance_m=float(d[idd]), min_icr_at_m=float(s[idd]),
+                 min_icr_xy=(float(q[idd, 0]), float(q[idd, 1])),
+                 min_wheel_clearance_m=float(wc.min()), min_body_clearance_m=float(bc.min()),
+                 verdict="rejected" if reasons else "accepted", reasons=tuple(reasons))

@@ -1,0 +1,398 @@
+"""Legs and the survey: candidates -> smoothing -> scoring -> timing -> the best accepted.
+
+OMPL's random numbers are process-global and can be seeded only before the first planner is
+made, so candidate sampling runs in a fresh worker process per plan call (spawned, seeded with
+the plan's seed): the same seed and configuration give the same plan, bit for bit, as long as
+no candidate search is cut by the wall-clock budget (searches stop on a count of validity
+checks first). The worker also keeps OMPL's native objects out of the caller's process.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .candidates import RawCandidate, leg_candidates, rails
+from .config import PlanConfig
+from .path import SmoothPath, fine_grid, smooth
+from .scoring import Score, score_path
+from .timing import Trajectory, time_path
+
+#: Smoothing penalties tried in turn (a smaller one follows the sampled path more closely).
+SMOOTHING_LAMBDAS = (1e-2, 1e-3, 1e-4, 1e-5)
+#: Step of the clearance re-check of a smoothed path: 5x finer than the planner's.
+RECHECK_FACTOR = 5
+#: Mean distance (m) under which two candidate paths are the same route.
+DUPLICATE_DISTANCE_M = 0.5
+
+
+class PlanError(ValueError):
+    """Bad planning input (poses, waypoints): the message names it."""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate of a leg, with its scores and why it was kept or not."""
+
+    family: str
+    route: int
+    path: SmoothPath | None
+    score: Score | None
+    verdict: str                 # accepted | rejected | dropped
+    reasons: tuple
+    trajectory: Trajectory | None = None
+
+    @property
+    def path_xy(self):
+        if self.path is None:
+            return None
+        return self.path(fine_grid(self.path.length, 0.25), 0)[:, :2]
+
+    @property
+    def worst_xy(self):
+        if self.score is None:
+            return None
+        if any(r.startswith("ICR") for r in self.reasons) and not any(r.startswith("kappa") for r in self.reasons):
+            return self.score.min_icr_xy
+        return self.score.max_kappa_xy
+
+
+@dataclass(frozen=True)
+class LegPlan:
+    """The plan of one leg: the chosen trajectory (or none) and all candidates."""
+
+    index: int
+    from_id: str
+    to_id: str
+    start: tuple
+    goal: tuple
+    status: str                  # planned | failed
+    reason: str
+    trajectory: Trajectory | None
+    chosen: Candidate | None
+    candidates: tuple
+    planning_time_s: float
+    timings_s: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "planned"
+
+    @property
+    def path_xy(self):
+        return self.chosen.path_xy if self.chosen is not None else None
+
+    @property
+    def length_m(self):
+        return self.chosen.score.length_m if self.chosen is not None else None
+
+    @property
+    def duration_s(self):
+        return self.trajectory.duration if self.trajectory is not None else None
+
+    @property
+    def max_kappa(self):
+        return self.chosen.score.max_kappa if self.chosen is not None else None
+
+    @property
+    def min_icr_distance_m(self):
+        return self.chosen.score.min_icr_distance_m if self.chosen is not None else None
+
+    @property
+    def rejected(self):
+        """(path_xy, reasons) of the candidates not kept, for the plan file."""
+        return [(c.path_xy, c.reasons) for c in self.candidates
+                if c.verdict == "rejected" and c.path is not None]
+
+    def counts(self) -> dict:
+        """Candidates by verdict and rejection reason kind."""
+        out = {"accepted": 0, "rejected_kappa": 0, "rejected_icr": 0, "rejected_timing": 0, "dropped": 0}
+        for c in self.candidates:
+            if c.verdict == "accepted":
+                out["accepted"] += 1
+            elif c.verdict == "dropped":
+                out["dropped"] += 1
+            else:
+                if any(r.startswith("kappa") for r in c.reasons):
+                    out["rejected_kappa"] += 1
+                if any(r.startswith("ICR") for r in c.reasons):
+                    out["rejected_icr"] += 1
+                if any(r.startswith("timing") for r in c.reasons):
+                    out["rejected_timing"] += 1
+        return out
+
+
+@dataclass(frozen=True)
+class SurveyPlan:
+    """All legs of a survey in order, with totals."""
+
+    field: object
+    robot: object
+    config: PlanConfig
+    order: tuple                 # waypoint ids in driving order
+    legs: tuple
+    planning_time_s: float
+
+    @property
+    def success(self) -> bool:
+        return all(leg.success for leg in self.legs)
+
+    @property
+    def status(self) -> str:
+        return "planned" if self.success else "partial"
+
+    @property
+    def total_length_m(self) -> float:
+        return float(sum(leg.length_m or 0.0 for leg in self.legs))
+
+    @property
+    def total_duration_s(self) -> float:
+        return float(sum(leg.duration_s or 0.0 for leg in self.legs))
+
+
+# -- the worker ---------------------------------------------------------------------------------
+
+class PlannerWorkerError(RuntimeError):
+    """The candidate sampling process failed (its error output is in the message)."""
+
+
+def sample_candidates(field_, robot, queries, config) -> list[list[RawCandidate]]:
+    """OMPL candidates for each (start, goal) pose pair, in a fresh seeded worker process."""
+    with tempfile.TemporaryDirectory(prefix="fieldplan-") as tmp:
+        src, dst = os.path.join(tmp, "in.pkl"), os.path.join(tmp, "out.pkl")
+        with open(src, "wb") as fh:
+            pickle.dump((field_, robot, list(queries), config), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        budget = config.time_budget_s * max(1, len(queries)) + 120.0
+        try:
+            proc = subprocess.run([sys.executable, "-m", "planner._worker", src, dst],
+                                  capture_output=True, timeout=budget)
+        except subprocess.TimeoutExpired:
+            raise PlannerWorkerError(f"candidate sampling exceeded {budget:.0f} s") from None
+        if proc.returncode != 0 or not os.path.exists(dst):
+            err = proc.stderr.decode(errors="replace").strip().splitlines()
+            raise PlannerWorkerError("candidate sampling failed: " + (err[-1] if err else f"exit {proc.returncode}"))
+        with open(dst, "rb") as fh:
+            return pickle.load(fh)
+
+
+# -- one leg ------------------------------------------------------------------------------------
+
+def _pose(name, p):
+    a = np.asarray(p, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise PlanError(f"{name}: expected a finite pose (x, y, theta) in m, m, rad, got {p!r}")
+    return a
+
+
+def _smooth_checked(raw: RawCandidate, field_, robot, config):
+    """A smoothed path that keeps every clearance on a fine grid, or None and why."""
+    step = config.planner_resolution_m / RECHECK_FACTOR
+    for lam in SMOOTHING_LAMBDAS:
+        path = smooth(raw.poses, robot, lam)
+        if path is None:
+            return None, "degenerate path"
+        q = path(fine_grid(path.length, step), 0)
+        ends_ok = np.allclose(q[0], raw.poses[0], atol=0.02) and np.allclose(q[-1], raw.poses[-1], atol=0.02)
+        if ends_ok and field_.pose_clear(q, robot).all():
+            return path, ""
+    return None, "smoothing broke clearance at every smoothing level"
+
+
+def _distance(p1: SmoothPath, p2: SmoothPath) -> float:
+    f = np.linspace(0.0, 1.0, 64)
+    a = p1(f * p1.length, 0)[:, :2]
+    b = p2(f * p2.length, 0)[:, :2]
+    return float(np.mean(np.hypot(*(a - b).T)))
+
+
+def _evaluate_raws(raws, field_, robot, config, timings):
+    cands = []
+    kept_paths = []
+    for raw in raws:
+        if raw.poses.shape[0] == 0:
+            continue
+        t0 = time.perf_counter()
+        path, why = _smooth_checked(raw, field_, robot, config)
+        timings["smoothing_s"] += time.perf_counter() - t0
+        if path is None:
+            cands.append(Candidate(raw.family, raw.route, None, None, "dropped", (why,)))
+            continue
+        if any(_distance(path, p) < DUPLICATE_DISTANCE_M for p in kept_paths):
+            continue
+        kept_paths.append(path)
+        t0 = time.perf_counter()
+        score = score_path(path, field_, robot, config)
+        timings["scoring_s"] += time.perf_counter() - t0
+        cands.append(Candidate(raw.family, raw.route, path, score, score.verdict, score.reasons))
+    return cands
+
+
+def _time_accepted(cands, robot, config, timings):
+    out = []
+    for c in cands:
+        if c.verdict != "accepted":
+            out.append(c)
+            continue
+        t0 = time.perf_counter()
+        res = time_path(c.path, robot, config)
+        timings["timing_s"] += time.perf_counter() - t0
+        if not res.success:
+            out.append(Candidate(c.family, c.route, c.path, c.score, "rejected",
+                                 (f"timing: {res.message}",)))
+            continue
+        t0 = time.perf_counter()
+        bad = kappa_on_trajectory(res.trajectory, config)
+        timings["scoring_s"] += time.perf_counter() - t0
+        if bad:
+            out.append(Candidate(c.family, c.route, c.path, c.score, "rejected", (f"timing: {bad}",)))
+            continue
+        out.append(Candidate(c.family, c.route, c.path, c.score, "accepted", (), res.trajectory))
+    return out
+
+
+def kappa_on_trajectory(traj: Trajectory, config) -> str:
+    """'' when kappa stays below kappa_max wherever the speed exceeds the engagement speed."""
+    n = max(50, int(traj.duration / 0.02))
+    smp = traj.sample(np.linspace(0.0, traj.duration, n))
+    engaged = smp["v"] > config.engagement_speed_m_s
+    k = np.where(engaged, smp["kappa"], 0.0)
+    i = int(np.argmax(k))
+    if k[i] > config.kappa_limit:
+        return (f"kappa {k[i]:.3g} > {config.kappa_limit:.3g} on the timed trajectory at "
+                f"t = {smp['t'][i]:.1f} s (speed {smp['v'][i]:.2f} m/s)")
+    return ""
+
+
+def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings):
+    accepted = [c for c in cands if c.verdict == "accepted"]
+    if accepted:
+        best = min(accepted, key=lambda c: (c.trajectory.duration, c.score.max_kappa))
+        return LegPlan(index, from_id, to_id, tuple(start), tuple(goal), "planned",
+                       f"{len(accepted)} of {len(cands)} candidates accepted", best.trajectory,
+                       best, tuple(cands), time.perf_counter() - t_start, dict(timings))
+    if not cands:
+        reason = "no candidate path found (unreachable within the time budget?)"
+    else:
+        kinds = []
+        counts = {"kappa": 0, "ICR": 0, "timing": 0, "dropped": 0}
+        for c in cands:
+            if c.verdict == "dropped":
+                counts["dropped"] += 1
+            for r in c.reasons:
+                for k in ("kappa", "ICR", "timing"):
+                    if r.startswith(k):
+                        counts[k] += 1
+        for k, label in (("kappa", "by kappa"), ("ICR", "by ICR distance"), ("timing", "by timing"),
+                         ("dropped", "dropped in smoothing")):
+            if counts[k]:
+                kinds.append(f"{counts[k]} {label}")
+        reason = f"all {len(cands)} candidates rejected: " + ", ".join(kinds)
+    return LegPlan(index, from_id, to_id, tuple(start), tuple(goal), "failed", reason, None, None,
+                   tuple(cands), time.perf_counter() - t_start, dict(timings))
+
+
+def _new_timings():
+    return {"candidates_s": 0.0, "smoothing_s": 0.0, "scoring_s": 0.0, "timing_s": 0.0}
+
+
+def plan_leg(field_, robot, start_pose, goal_pose, config: PlanConfig, *, index: int = 0,
+             from_id: str = "start", to_id: str = "goal") -> LegPlan:
+    """Plan one leg between two poses (x, y, theta) in the field's local metres."""
+    start = _pose("start_pose", start_pose)
+    goal = _pose("goal_pose", goal_pose)
+    t0 = time.perf_counter()
+    raws = sample_candidates(field_, robot, [(start, goal)], config)[0]
+    return _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t0,
+                       time.perf_counter() - t0)
+
+
+def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t0, t_cand):
+    timings = _new_timings()
+    timings["candidates_s"] = t_cand
+    t_start = time.perf_counter() - t_cand
+    cands = _evaluate_raws(raws, field_, robot, config, timings)
+    cands = _time_accepted(cands, robot, config, timings)
+    return _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings)
+
+
+def waypoint_pose(w) -> np.ndarray:
+    """Pose of a waypoint; a free heading takes 0 (East)."""
+    return np.array([w.xy[0], w.xy[1], 0.0 if w.heading_rad is None else w.heading_rad])
+
+
+def plan_survey(field_, robot, config: PlanConfig, progress=None) -> SurveyPlan:
+    """Plan every leg between consecutive waypoints (the file's order, or an optimised one).
+
+    progress: optional callable(done, total, leg) called after each leg.
+    """
+    wps = list(field_.waypoints)
+    if len(wps) < 2:
+        raise PlanError(f"field {field_.name!r}: a survey needs at least 2 waypoints, got {len(wps)}")
+    if config.optimize_order:
+        wps = order_waypoints(field_, robot, wps)
+    t0 = time.perf_counter()
+    queries = [(waypoint_pose(a), waypoint_pose(b)) for a, b in zip(wps[:-1], wps[1:])]
+    tc = time.perf_counter()
+    raws_all = sample_candidates(field_, robot, queries, config)
+    t_cand = (time.perf_counter() - tc) / max(1, len(queries))
+    legs = []
+    for i, ((a, b), raws) in enumerate(zip(zip(wps[:-1], wps[1:]), raws_all)):
+        leg = _finish_leg(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), raws, field_, robot,
+                          config, time.perf_counter(), t_cand)
+        legs.append(leg)
+        if progress is not None:
+            progress(i + 1, len(queries), leg)
+    return SurveyPlan(field=field_, robot=robot, config=config, order=tuple(w.id for w in wps),
+                      legs=tuple(legs), planning_time_s=time.perf_counter() - t0)
+
+
+def rail_distance(field_, robot, a, b) -> float:
+    """Cheap leg cost: along A's gap to the headland, across, along B's gap (m)."""
+    pa, pb = waypoint_pose(a), waypoint_pose(b)
+    ra, rb = rails(field_, robot, pa), rails(field_, robot, pb)
+    if not ra or not rb:
+        return float(np.hypot(*(pa[:2] - pb[:2])))
+    best = math.inf
+    for x in ra:
+        for y in rb:
+            la = len(x.poses) * 0.1
+            lb = len(y.poses) * 0.1
+            best = min(best, la + lb + float(np.hypot(*(x.poses[-1, :2] - y.poses[-1, :2]))))
+    if abs(pa[0] - pb[0]) < 0.05 and abs(pa[1] - pb[1]) > 0:       # same gap, straight run
+        best = min(best, float(np.hypot(*(pa[:2] - pb[:2]))))
+    return best
+
+
+def order_waypoints(field_, robot, wps):
+    """Nearest-neighbour tour from the first waypoint improved by 2-opt, on rail distances."""
+    n = len(wps)
+    cost = np.array([[0.0 if i == j else rail_distance(field_, robot, wps[i], wps[j]) for j in range(n)]
+                     for i in range(n)])
+    order = [0]
+    left = set(range(1, n))
+    while left:
+        nxt = min(left, key=lambda j: cost[order[-1], j])
+        order.append(nxt)
+        left.remove(nxt)
+    improved = True
+    while improved:
+        improved = False
+        for i in range(1, n - 1):
+            for j in range(i + 1, n):
+                a, b = order[i - 1], order[i]
+                c = order[j]
+                d = order[j + 1] if j + 1 < n else None
+                old = cost[a, b] + (cost[c, d] if d is not None else 0.0)
+                new = cost[a, c] + (cost[b, d] if d is not None else 0.0)
+                if new < old - 1e-9:
+                    order[i:j + 1] = order[i:j + 1][::-1]
+                    improved = True
+    return [wps[i] for i in order]

@@ -1,0 +1,269 @@
+"""Time-optimal timing of a smooth path with TOPPRA under the robot's limits, and the timed
+:class:`Trajectory`.
+
+With s_dot the path speed, everything the robot does is linear in s_dot or in (s_ddot, s_dot^2):
+- body speed |p'| s_dot <= v_max (the lower of the robot's top speed and the cruise speed),
+- wheel spin |phi_i'| s_dot <= max wheel speed, steering |beta_i'| s_dot <= max steering rate,
+- body acceleration: each of x_ddot = x' s_ddot + x'' s_dot^2 and y_ddot within a_max / sqrt 2,
+- drive torque of (13): total = h1 eta_dot + Phi1 zeta eta = A(s) s_ddot + B(s) s_dot^2 with
+  A = h1 eta', B = h1 eta'' + (Phi1 . beta_12') eta' (eta' = eta per unit s_dot), and
+  |tau_i| = |total| / sum_j |a_j| <= max drive torque.
+The first three are velocity bounds, the last two a second-order constraint; both are one
+toppra LinearConstraint. Velocity bounds at a grid point take the minimum over the fine grid
+between its neighbours, so they hold between grid points too. The result is re-verified on a
+grid five times finer than the solver's; start and end are at rest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+import toppra
+import toppra.algorithm as ta
+import toppra.constraint
+
+import controller
+
+from .path import fine_grid, rotation_length
+
+#: Solver grid step (m of s) and the largest number of solver grid points.
+GRID_STEP_M = 0.2
+MAX_GRID = 800
+#: Relative tolerance of the re-verification.
+VERIFY_RTOL = 1e-3
+
+
+@dataclass(frozen=True)
+class PathKinematics:
+    """Per-unit-s_dot quantities along s (N,): see the module docstring."""
+
+    s: np.ndarray
+    q: np.ndarray            # (N, 3)
+    dq: np.ndarray           # (N, 3)
+    ddq: np.ndarray          # (N, 3)
+    beta: np.ndarray         # (N, 4) rad
+    eta: np.ndarray          # (N,) eta per unit s_dot
+    spin: np.ndarray         # (N, 4) wheel spin rate per unit s_dot (rad/m)
+    dbeta: np.ndarray        # (N, 4) d beta_i / ds (rad/m)
+    torque_a: np.ndarray     # (N,) A(s)
+    torque_b: np.ndarray     # (N,) B(s)
+    torque_cap: np.ndarray   # (N,) max drive torque * sum_j |a_j|
+
+
+def path_kinematics(path, s, robot) -> PathKinematics:
+    q, dq, ddq = path(s, 0), path(s, 1), path(s, 2)
+    c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
+    vx = c * dq[:, 0] + sn * dq[:, 1]
+    vy = -sn * dq[:, 0] + c * dq[:, 1]
+    w = dq[:, 2]
+    dvx = c * ddq[:, 0] + sn * ddq[:, 1] + w * vy
+    dvy = -sn * ddq[:, 0] + c * ddq[:, 1] - w * vx
+    dw = ddq[:, 2]
+    tw = np.column_stack([vx, vy, w])
+    dtw = np.column_stack([dvx, dvy, dw])
+    xy = robot.wheel_xy
+    wx = vx[:, None] - w[:, None] * xy[:, 1]
+    wy = vy[:, None] + w[:, None] * xy[:, 0]
+    dwx = dvx[:, None] - dw[:, None] * xy[:, 1]
+    dwy = dvy[:, None] + dw[:, None] * xy[:, 0]
+    num = wx * dwy - wy * dwx
+    den = wx * wx + wy * wy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dbeta = np.where(den > 1e-18, num / np.where(den > 1e-18, den, 1.0),
+                         np.where(np.abs(num) > 1e-18, np.inf, 0.0))
+    st = controller.steering_from_twist(tw, robot)
+    b1, b2 = st.beta[:, 0], st.beta[:, 1]
+    sig = controller.sigma(b1, b2, robot)
+    nmat = controller.sigma_jacobian(b1, b2, robot)
+    n2 = np.einsum("ni,ni->n", sig, sig)
+    ok = st.parametrizable & (n2 > 1e-18)
+    resid = dtw - np.einsum("nij,nj->ni", nmat, dbeta[:, :2]) * st.eta[:, None]
+    deta = np.where(ok, np.einsum("ni,ni->n", sig, resid) / np.where(ok, n2, 1.0), 0.0)
+    h = controller.h1(b1, b2, robot)
+    phi = controller.phi1(b1, b2, robot)
+    a_sum = np.abs(controller.drive_gain(b1, b2, robot)).sum(-1)
+    db12 = np.where(np.isfinite(dbeta[:, :2]), dbeta[:, :2], 0.0)
+    ta = np.where(ok, h * st.eta, 0.0)
+    tb = np.where(ok, h * deta + np.einsum("ni,ni->n", phi, db12) * st.eta, 0.0)
+    cap = np.where(ok & (a_sum > 0), robot.max_drive_torque_nm * a_sum, np.inf)
+    return PathKinematics(s=s, q=q, dq=dq, ddq=ddq, beta=st.beta, eta=st.eta,
+                          spin=np.abs(st.wheel_speed), dbeta=dbeta, torque_a=ta, torque_b=tb,
+                          torque_cap=cap)
+
+
+def speed_bound_sq(k: PathKinematics, robot, v_max: float) -> np.ndarray:
+    """Upper bound (N,) on s_dot^2 from the velocity-type limits."""
+    rho = rotation_length(robot)
+    with np.errstate(divide="ignore"):
+        b = np.minimum.reduce([
+            v_max / np.hypot(k.dq[:, 0], k.dq[:, 1]),
+            (v_max / rho) / np.abs(k.dq[:, 2]),
+            (robot.max_wheel_speed_rad_s / k.spin).min(axis=1),
+            (robot.max_steering_rate_rad_s / np.abs(k.dbeta)).min(axis=1),
+        ])
+    return np.minimum(b, 1e6) ** 2
+
+
+class _Constraint(toppra.constraint.LinearConstraint):
+    """The leg's limits as one toppra canonical linear constraint.
+
+    Rows (x_ddot, y_ddot) / (a_max / sqrt 2) and torque total / cap, each within [-1, 1], for
+    every fine sample s in [s_i, s_i+1): with TOPPRA's constant path acceleration u_i on that
+    interval, s_dot^2(s) = x_i + 2 u_i (s - s_i), so a row a(s) u + b(s) s_dot^2 is exactly
+    (a(s) + 2 b(s) (s - s_i)) u_i + b(s) x_i: the limits hold on the fine grid, not only at
+    the solver's grid points. s_dot^2 <= xmax bounds the velocity-type limits.
+    """
+
+    def __init__(self, kin_fine: PathKinematics, sub: int, xmax: np.ndarray, a_max: float,
+                 scale: float):
+        super().__init__()
+        self.identical = True
+        self.k, self.sub, self.xmax, self.a_max, self.scale = kin_fine, sub, xmax, a_max, scale
+
+    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+        k, sub = self.k, self.sub
+        n = len(gridpoints)
+        lim = self.a_max / math.sqrt(2.0)
+        live = np.isfinite(k.torque_cap)
+        cap = np.where(live, k.torque_cap * self.scale, 1.0)
+        a_f = np.column_stack([k.dq[:, 0] / lim, k.dq[:, 1] / lim, np.where(live, k.torque_a / cap, 0.0)])
+        b_f = np.column_stack([k.ddq[:, 0] / lim, k.ddq[:, 1] / lim, np.where(live, k.torque_b / cap, 0.0)])
+        # fine sample index j = sub * i + r, r = 0..sub-1 (the last grid point repeats itself)
+        idx = np.minimum(sub * np.arange(n)[:, None] + np.arange(sub)[None, :], len(k.s) - 1)
+        off = k.s[idx] - gridpoints[:, None]                       # (n, sub)
+        a = (a_f[idx] + 2.0 * b_f[idx] * off[..., None]).reshape(n, -1)
+        b = b_f[idx].reshape(n, -1)
+        m = a.shape[1]
+        f = np.vstack([np.eye(m), -np.eye(m)])
+        xbound = np.column_stack([np.zeros_like(self.xmax), self.xmax])
+        return a, b, np.zeros_like(a), f, np.ones(2 * m), None, xbound
+
+
+@dataclass(frozen=True)
+class TimingResult:
+    trajectory: "Trajectory | None"
+    status: str                 # "timed" or "failed"
+    message: str
+
+    @property
+    def success(self) -> bool:
+        return self.trajectory is not None
+
+
+def time_path(path, robot, config, field_=None) -> TimingResult:
+    """Time ``path`` (a SmoothPath) rest to rest with TOPPRA and re-verify it."""
+    v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
+    n_grid = int(min(MAX_GRID, max(20, math.ceil(path.length / GRID_STEP_M)))) + 1
+    grid = np.linspace(0.0, path.length, n_grid)
+    fine = np.linspace(0.0, path.length, 5 * (n_grid - 1) + 1)
+    kin_fine = path_kinematics(path, fine, robot)
+    xf = speed_bound_sq(kin_fine, robot, v_max)
+    # bound at grid point i: min over the fine samples of the two adjacent intervals
+    pad = np.concatenate([[xf[0]] * 5, xf, [xf[-1]] * 5])
+    win = np.lib.stride_tricks.sliding_window_view(pad, 11)[::5]
+    xmax = win.min(axis=1)[: n_grid]
+    for margin in (1.0, 0.99, 0.97, 0.94):
+        # a residual violation (solver tolerance) is met by tightening every limit a little
+        cons = _Constraint(kin_fine, 5, xmax * margin ** 2, robot.max_accel_m_s2 * margin, margin)
+        inst = ta.TOPPRA([cons], path, gridpoints=grid, solver_wrapper="seidel")
+        out = inst.compute_parameterization(0.0, 0.0)
+        if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok or out[1] is None:
+            return TimingResult(None, "failed", f"TOPPRA could not time the path ({inst.problem_data.return_code.name})")
+        sd = np.maximum(np.asarray(out[1], dtype=float), 0.0)
+        traj = Trajectory(path, grid, sd, robot)
+        worst = verify_limits(traj, robot, v_max, kin_fine)
+        if worst <= VERIFY_RTOL:
+            return TimingResult(traj, "timed", f"timed, {traj.duration:.1f} s")
+    return TimingResult(None, "failed", f"limits exceeded by {worst:.1%} after timing (re-verification)")
+
+
+def verify_limits(traj, robot, v_max, kin_fine=None) -> float:
+    """Largest relative excess (0 if none) of any limit on the fine grid (5x the solver's)."""
+    s_f = kin_fine.s if kin_fine is not None else np.linspace(0, traj.path.length, 5 * len(traj.grid))
+    k = kin_fine if kin_fine is not None else path_kinematics(traj.path, s_f, robot)
+    sd, sdd = traj.speed_at_s(s_f)
+    rho = rotation_length(robot)
+    excess = [
+        np.hypot(k.dq[:, 0], k.dq[:, 1]) * sd / v_max,
+        np.abs(k.dq[:, 2]) * rho * sd / v_max,
+        (k.spin * sd[:, None]).max(1) / robot.max_wheel_speed_rad_s,
+        np.nan_to_num(np.abs(k.dbeta) * sd[:, None], posinf=0.0).max(1) / robot.max_steering_rate_rad_s,
+        np.abs(k.dq[:, 0] * sdd + k.ddq[:, 0] * sd ** 2) / (robot.max_accel_m_s2 / math.sqrt(2)),
+        np.abs(k.dq[:, 1] * sdd + k.ddq[:, 1] * sd ** 2) / (robot.max_accel_m_s2 / math.sqrt(2)),
+        np.abs(k.torque_a * sdd + k.torque_b * sd ** 2) / k.torque_cap,
+    ]
+    # steering where a wheel passes the ICR at speed: infinite rate, counted as excess
+    inf_steer = np.isinf(k.dbeta).any(1) & (sd > 1e-9)
+    worst = max(float(np.max(e)) for e in excess) - 1.0
+    if inf_steer.any():
+        worst = max(worst, 1.0)
+    return max(worst, 0.0)
+
+
+class Trajectory:
+    """A timed path: piecewise constant path acceleration between grid points (as TOPPRA's
+    solution), sampled at any t. Called with t it returns (xi, xi_dot, xi_ddot), each (3,), so
+    controller.simulate accepts it as a reference.
+    """
+
+    def __init__(self, path, grid, sd, robot):
+        self.path = path
+        self.grid = np.asarray(grid, dtype=float)
+        self.sd = np.asarray(sd, dtype=float)
+        self.robot = robot
+        ds = np.diff(self.grid)
+        vsum = self.sd[:-1] + self.sd[1:]
+        dt = np.where(vsum > 0, 2.0 * ds / np.where(vsum > 0, vsum, 1.0), 0.0)
+        self.t_grid = np.concatenate([[0.0], np.cumsum(dt)])
+        self.u = np.where(ds > 0, (self.sd[1:] ** 2 - self.sd[:-1] ** 2) / (2.0 * ds), 0.0)
+
+    @property
+    def duration(self) -> float:
+        return float(self.t_grid[-1])
+
+    def speed_at_s(self, s):
+        """(s_dot, s_ddot) at path positions s (N,)."""
+        s = np.asarray(s, dtype=float)
+        i = np.clip(np.searchsorted(self.grid, s, side="right") - 1, 0, len(self.u) - 1)
+        x = self.sd[i] ** 2 + 2.0 * self.u[i] * (s - self.grid[i])
+        return np.sqrt(np.maximum(x, 0.0)), self.u[i]
+
+    def s_at(self, t):
+        """(s, s_dot, s_ddot) at times t (N,) in [0, duration] (clamped)."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.t_grid, t, side="right") - 1, 0, len(self.u) - 1)
+        tau = t - self.t_grid[i]
+        sd = self.sd[i] + self.u[i] * tau
+        s = self.grid[i] + self.sd[i] * tau + 0.5 * self.u[i] * tau * tau
+        at_end = t >= self.duration
+        s = np.where(at_end, self.grid[-1], np.minimum(s, self.grid[-1]))
+        sd = np.where(at_end, 0.0, np.maximum(sd, 0.0))
+        return s, sd, np.where(at_end, 0.0, self.u[i])
+
+    def __call__(self, t):
+        s, sd, sdd = self.s_at(np.array([float(t)]))
+        q = self.path(s, 0)[0]
+        dq = self.path(s, 1)[0]
+        ddq = self.path(s, 2)[0]
+        return q, dq * sd[0], ddq * sd[0] ** 2 + dq * sdd[0]
+
+    def sample(self, t) -> dict:
+        """Everything at times t (N,): pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame),
+        v (m/s), omega, beta (N, 4), eta, wheel_speed (N, 4), kappa, icr_distance (m)."""
+        s, sd, sdd = self.s_at(t)
+        q, dq, ddq = self.path(s, 0), self.path(s, 1), self.path(s, 2)
+        xid = dq * sd[:, None]
+        xidd = ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
+        c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
+        tw = np.column_stack([c * xid[:, 0] + sn * xid[:, 1], -sn * xid[:, 0] + c * xid[:, 1], xid[:, 2]])
+        st = controller.steering_from_twist(tw, self.robot)
+        kap = controller.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, self.robot)
+        kap = np.where(st.parametrizable, kap, np.inf)
+        icr = controller.icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], self.robot)
+        return {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
+                "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
+                "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,
+                "icr_distance": icr}
