@@ -96,9 +96,12 @@ class FeedbackLinearizingController:
     """The law of Section 2 with feed-forward; gains per axis (x, y, theta).
 
     kp in 1/s^2, kd in 1/s. Below ``engagement_speed_m_s`` of reference and robot speed the
-    inverse of delta (which grows like 1/speed) is not used: the wheels are steered towards the
-    reference's wheel angles (gain ``steer_gain``, 1/s) and eta follows the reference's with
-    gain ``eta_gain`` (1/s); status LOW_SPEED. Where kappa exceeds ``kappa_singular`` the command
+    inverse of delta (whose condition number grows like 1/speed) is not used: the wheels are
+    steered towards the reference's wheel angles (gain ``steer_gain``, 1/s; from the reference
+    acceleration when the reference is at rest) and nu is the law's desired acceleration
+    projected on Sigma (the mobility direction), so the robot still closes the along-track
+    error; status LOW_SPEED. ``eta_gain`` (1/s) drives eta to the reference's where Sigma
+    vanishes. Where kappa exceeds ``kappa_singular`` the command
     is zero and the status SINGULAR: the caller decides what to do.
     """
 
@@ -158,10 +161,18 @@ class FeedbackLinearizingController:
         if ok.any():
             u[ok] = np.linalg.solve(delta[ok], v[ok][..., None])[..., 0]
         if low.any():
-            # reference wheel set-points from the reference twist in the vehicle frame
-            tw_ref = np.einsum("mji,j->mi", rt[low], xid_r)
+            # wheels towards the reference's wheel angles (from its velocity, or from its
+            # acceleration when it is at rest), eta by the law projected on Sigma
+            rl = rt[low]
+            tw_ref = np.einsum("mji,j->mi", rl, xid_r)
+            if np.hypot(xid_r[0], xid_r[1]) < 1e-6:
+                tw_ref = np.einsum("mji,j->mi", rl, xidd_r)
             sref = steering_from_twist(tw_ref, robot)
-            u[low, 0] = self.eta_gain * (sref.eta - eta[low])
+            v_loc = np.einsum("mji,mj->mi", rl, v[low] - alpha[low])
+            sl = sig[low]
+            n2 = np.einsum("mi,mi->m", sl, sl)
+            u[low, 0] = np.where(n2 > 1e-12, np.einsum("mi,mi->m", sl, v_loc) / np.where(n2 > 1e-12, n2, 1.0),
+                                 self.eta_gain * (sref.eta - eta[low]))
             u[low, 1] = self.steer_gain * _fold(sref.beta[:, 0] - b1[low])
             u[low, 2] = self.steer_gain * _fold(sref.beta[:, 1] - b2[low])
         status = np.where(low, LOW_SPEED, np.where(sing, SINGULAR, TRACKING))

@@ -18,7 +18,7 @@ def test_law_linearizes_the_nominal_model():
     state = np.column_stack([rng.uniform(-1, 1, (20, 3)), rng.uniform(-1.5, -0.5, 20),
                              rng.uniform(-0.8, 0.8, (20, 2))])
     ref = (np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.2, 0.1]), np.array([0.05, -0.1, 0.2]))
-    cmd = CTL.step(0.0, state, ref)
+    cmd = C.FeedbackLinearizingController(R0, engagement_speed_m_s=0.0).step(0.0, state, ref)
     assert np.all(cmd.status == TRACKING)
     th, eta, b1, b2 = state[:, 2], state[:, 3], state[:, 4], state[:, 5]
     delta = C.decoupling_matrix(th, b1, b2, eta, R0)
@@ -52,6 +52,9 @@ def test_singular_and_low_speed_are_reported_not_nan():
     assert crab.status == SINGULAR and np.isfinite(crab.nu) and np.all(np.isfinite(crab.zeta))
     rest = CTL.step(0.0, np.array([0, 0, 0, 0.0, 0.0, 0.0]), ref)
     assert rest.status == LOW_SPEED and rest.nu < 0          # accelerates forward (eta < 0)
+    # a reference at rest that accelerates sideways-left: the wheels turn towards +90 degrees
+    side = CTL.step(0.0, np.array([0, 0, 0, 0.0, 0.0, 0.0]), (np.zeros(3), np.zeros(3), np.array([0, 0.5, 0])))
+    assert side.status == LOW_SPEED and np.all(side.zeta > 0)
 
 
 def test_nominal_tracking_and_determinism():
