@@ -58,8 +58,8 @@ def plan_features(plan, include_rejected: bool = True) -> dict:
     return {"type": "FeatureCollection", "name": f"{field.name} plan", "features": feats}
 
 
-def atomic_write(path, text: str) -> None:
-    """Write text to path through a temporary file in the same folder and a rename."""
+def atomic_write(path, data) -> None:
+    """Write text or bytes to path through a temporary file in the same folder and a rename."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     try:
@@ -67,8 +67,11 @@ def atomic_write(path, text: str) -> None:
     except OSError as exc:
         raise FieldError(f"cannot write {path!r}: {exc.strerror or exc}") from None
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

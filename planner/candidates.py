@@ -138,6 +138,15 @@ def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, res
     if not ss.haveExactSolutionPath():
         return None, text
     path = ss.getSolutionPath()
+    # shorten it (vertex reduction and shortcuts, bounded by step counts so the result is
+    # reproducible); simplifiers can return invalid paths, so keep the original then
+    simplified = og.PathGeometric(path)
+    ps = og.PathSimplifier(si)
+    ps.reduceVertices(simplified, 300, 60)
+    ps.partialShortcutPath(simplified, 200, 60)
+    ps.reduceVertices(simplified, 300, 60)
+    if simplified.check():
+        path = simplified
     path.interpolate()
     if hasattr(a, "getYaw"):
         poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
@@ -231,45 +240,118 @@ def leg_candidates(field, robot, start, goal, config, seed_offset: int = 0) -> l
             families.append((f"xy-{policy}", route, ra, rb, pa, pb, ma, mb, off_a, off_b, policy))
     # interleave routes so that a short budget still sees both
     families.sort(key=lambda f: (_family_rank(f[0]), f[1]))
-    for i, fam in enumerate(families):
+    # rounds over the families until K distinct candidates, the round limit or the budget
+    attempts = [(r, fam) for r in range(MAX_ROUNDS) for fam in families]
+    for i, (rnd, fam) in enumerate(attempts):
+        distinct = sum(1 for c in out if c.poses.shape[0])
+        if distinct >= config.candidates_per_leg and rnd > 0:
+            break
         left = t_end - time.monotonic()
         if left <= 0:
             break
-        budget = max(0.05, left / max(1, len(families) - i))
+        # the first round gives every family a fair share; later rounds split what is left
+        share = config.time_budget_s / len(families) if rnd == 0 else left / max(1, len(attempts) - i)
+        budget = max(0.05, min(left, share))
         name, route, ra, rb, pa, pb, ma, mb, off_a, off_b, arg = fam
-        if name.startswith("dubins"):
-            space = ob.DubinsStateSpace(float(arg))
-            offset = off_a
-
-            def valid(x, y, th, _o=offset):
-                return pose_valid(x, y, th + _o)
-
-            poses, status = _solve(space, valid, (pa[0], pa[1], ma), (pb[0], pb[1], mb), "RRTConnect",
-                                   budget, 20000, config.planner_resolution_m, field)
-            if poses is not None:
-                poses[:, 2] = np.unwrap(poses[:, 2]) + offset
-        elif name.startswith("se2"):
-            space = ob.SE2StateSpace()
-            poses, status = _solve(space, pose_valid, pa, pb, arg, budget,
-                                   20000 if arg == "RRTConnect" else 4000,
-                                   config.planner_resolution_m, field)
-        else:
-            space = ob.RealVectorStateSpace(2)
-            poses, status = _solve(space, position_valid((pa[2], pb[2])), pa, pb, "RRTConnect",
-                                   budget, 20000, config.planner_resolution_m, field)
-            if poses is not None:
-                h0, h1 = pa[2], pb[2]
-                if arg == "fixed" and abs(_wrap(h0 - h1)) > 1e-6:
-                    continue
-                poses[:, 2] = _headings(poses[:, :2], arg, h0, h1, off_a, off_b)
+        poses, status = _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget,
+                                       pose_valid, position_valid, config, field, shortest=rnd == 0)
         if poses is None:
-            out.append(RawCandidate(name, route, np.empty((0, 3)), status))
+            if rnd == 0:
+                out.append(RawCandidate(name, route, np.empty((0, 3)), status))
             continue
         # align the planned part with the rails' headings (unwrap across the joins)
         poses[:, 2] = np.unwrap(poses[:, 2])
         poses[:, 2] += pa[2] - poses[0, 2]
-        out.append(RawCandidate(name, route, _assemble(ra, poses, rb), status))
+        full = _assemble(ra, poses, rb)
+        if any(c.poses.shape[0] and _raw_distance(full, c.poses) < DISTINCT_M for c in out):
+            continue
+        out.append(RawCandidate(name, route, full, status))
     return out
+
+
+#: Rounds over the families, and the distance (m) that makes two raw paths distinct.
+MAX_ROUNDS = 4
+DISTINCT_M = 0.5
+
+
+def _raw_distance(a, b, rho: float = 0.8) -> float:
+    """Largest distance between two pose paths resampled at 64 equal arc-length fractions, in
+    m with heading differences weighted by rho (paths that share their rails differ only in
+    the headland, so a mean would hide that; the same line driven crabwise or turning differs
+    in heading only, which matters for kappa)."""
+    def resample(p):
+        d = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p[:, :2], axis=0).T))])
+        f = np.linspace(0.0, d[-1], 64)
+        return np.column_stack([np.interp(f, d, p[:, k]) for k in range(3)])
+    diff = resample(a) - resample(b)
+    return float(np.max(np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + (rho * diff[:, 2]) ** 2)))
+
+
+def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, position_valid,
+                   config, field, shortest):
+    """One OMPL query of a family: poses (K, 3) or None, and the status text.
+
+    For Dubins in the first round the shortest Dubins path itself is tried before a planner.
+    """
+    from ompl import base as ob
+    res = config.planner_resolution_m
+    if name.startswith("dubins"):
+        offset = off_a
+
+        def valid(x, y, th, _o=offset):
+            return pose_valid(x, y, th + _o)
+
+        poses, status = None, ""
+        if shortest:
+            poses = shortest_dubins(float(arg), (pa[0], pa[1], ma), (pb[0], pb[1], mb), valid, res)
+            status = "Exact solution" if poses is not None else ""
+        if poses is None:
+            space = ob.DubinsStateSpace(float(arg))
+            poses, status = _solve(space, valid, (pa[0], pa[1], ma), (pb[0], pb[1], mb), "RRTConnect",
+                                   budget, 20000, res, field)
+        if poses is not None:
+            poses[:, 2] = np.unwrap(poses[:, 2]) + offset
+        return poses, status
+    if name.startswith("se2"):
+        return _solve(ob.SE2StateSpace(), pose_valid, pa, pb, arg, budget,
+                      20000 if arg == "RRTConnect" else 4000, res, field)
+    h0, h1 = pa[2], pb[2]
+    if arg == "fixed" and abs(_wrap(h0 - h1)) > 1e-6:
+        return None, "fixed heading needs equal start and goal headings"
+    poses, status = _solve(ob.RealVectorStateSpace(2), position_valid((h0, h1)), pa, pb,
+                           "RRTConnect", budget, 20000, res, field)
+    if poses is not None:
+        poses[:, 2] = _headings(poses[:, :2], arg, h0, h1, off_a, off_b)
+    return poses, status
+
+
+def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False):
+    """The shortest Dubins (or Reeds-Shepp) path between two poses as poses (K, 3) every
+    ``resolution_m``, or None when a pose along it is invalid."""
+    from ompl import base as ob
+    from ompl import geometric as og
+    space = ob.ReedsSheppStateSpace(radius) if reeds_shepp else ob.DubinsStateSpace(radius)
+    lo, hi = np.minimum(start[:2], goal[:2]) - 4 * radius - 10, np.maximum(start[:2], goal[:2]) + 4 * radius + 10
+    b = ob.RealVectorBounds(2)
+    b.setLow(0, float(lo[0]))
+    b.setHigh(0, float(hi[0]))
+    b.setLow(1, float(lo[1]))
+    b.setHigh(1, float(hi[1]))
+    space.setBounds(b)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(lambda st: True)
+    si.setup()
+    a, z = space.allocState(), space.allocState()
+    for st, p in ((a, start), (z, goal)):
+        st.setXY(float(p[0]), float(p[1]))
+        st.setYaw(_wrap(float(p[2])))
+    length = space.distance(a, z)
+    path = og.PathGeometric(si, a, z)
+    path.interpolate(max(2, int(math.ceil(length / resolution_m)) + 1))
+    poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
+    if not all(valid(x, y, th) for x, y, th in poses):
+        return None
+    return poses
 
 
 def _family_rank(name):

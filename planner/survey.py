@@ -30,7 +30,7 @@ from .timing import Trajectory, time_path
 SMOOTHING_LAMBDAS = (1e-2, 1e-3, 1e-4, 1e-5)
 #: Step of the clearance re-check of a smoothed path: 5x finer than the planner's.
 RECHECK_FACTOR = 5
-#: Mean distance (m) under which two candidate paths are the same route.
+#: Largest pointwise distance (m) under which two candidate paths are the same route.
 DUPLICATE_DISTANCE_M = 0.5
 
 
@@ -206,11 +206,11 @@ def _smooth_checked(raw: RawCandidate, field_, robot, config):
     return None, "smoothing broke clearance at every smoothing level"
 
 
-def _distance(p1: SmoothPath, p2: SmoothPath) -> float:
+def _distance(p1: SmoothPath, p2: SmoothPath, rho: float = 0.8) -> float:
+    """Largest pose distance (heading weighted by rho) at 64 equal fractions of s."""
     f = np.linspace(0.0, 1.0, 64)
-    a = p1(f * p1.length, 0)[:, :2]
-    b = p2(f * p2.length, 0)[:, :2]
-    return float(np.mean(np.hypot(*(a - b).T)))
+    d = p1(f * p1.length, 0) - p2(f * p2.length, 0)
+    return float(np.max(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (rho * d[:, 2]) ** 2)))
 
 
 def _evaluate_raws(raws, field_, robot, config, timings):

@@ -1,0 +1,346 @@
+"""fieldplan: plan a survey over a field GeoJSON, check fields, simulate and evaluate plans.
+
+Exit codes: 0 all legs planned, 1 some legs failed (the plan is still written), 2 bad input or
+usage. Errors are one line on stderr; -v adds the traceback and debug logging.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import sys
+import time
+import warnings
+
+log = logging.getLogger("fieldplan")
+
+
+class UsageError(ValueError):
+    """A bad command-line value."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):                       # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive(kind, name):
+    def conv(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a {'whole ' if kind is int else ''}number, got {text!r}")
+        if not (math.isfinite(v) and v > 0) if kind is float else v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
+        return v
+    return conv
+
+
+def _nonneg_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a whole number, got {text!r}")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="fieldplan", description="Plan trajectories for a 4WD4WS field robot that keep its "
+                "feedback-linearization controller well-conditioned (kappa(delta) bounded).")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    def common(sp):
+        g = sp.add_mutually_exclusive_group()
+        g.add_argument("-q", "--quiet", action="store_true", help="print only the final table")
+        g.add_argument("-v", "--verbose", action="store_true", help="debug logging and tracebacks")
+
+    def plan_options(sp):
+        sp.add_argument("-o", "--outdir", help="output folder (default: <field name>-plan beside the field)")
+        sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
+        sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0): same seed, same plan")
+        sp.add_argument("--candidates", type=_positive(int, "candidates"), default=8, metavar="K",
+                        help="distinct candidate paths sought per leg (default 8)")
+        g = sp.add_mutually_exclusive_group()
+        g.add_argument("--kappa-max", type=_positive(float, "kappa-max"), metavar="X",
+                       help="largest accepted condition number kappa(delta) (default: certified limit)")
+        g.add_argument("--uncertainty", type=_positive(float, "uncertainty"), metavar="U", default=0.06,
+                       help="relative bound on the non-scalar model error the certified kappa limit "
+                            "guards against (default 0.06: +-10%% on eta, +-2%% on steering)")
+        sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=10.0, metavar="S",
+                        help="candidate search time per leg in seconds (default 10)")
+        sp.add_argument("--cruise-speed", type=_positive(float, "cruise-speed"), default=0.8, metavar="V",
+                        help="speed at which legs are scored and driven, m/s (default 0.8)")
+        sp.add_argument("--optimize-order", action="store_true",
+                        help="reorder waypoints to shorten the survey (default: the file's order)")
+        common(sp)
+
+    sp = sub.add_parser("plan", help="plan a survey over a field GeoJSON",
+                        description="Plan every leg between consecutive waypoints and write plan.geojson, "
+                                    "trajectory.csv, report.json, map.png and kappa.png.")
+    sp.add_argument("field", metavar="FIELD.geojson")
+    plan_options(sp)
+
+    sp = sub.add_parser("example", help="write the shipped example field and plan it")
+    sp.add_argument("--field", choices=("foulum", "small"), default="foulum",
+                    help="which example (default foulum, 7.6 ha; small is a 40 x 30 m plot)")
+    plan_options(sp)
+
+    sp = sub.add_parser("check", help="validate a field and print what was understood")
+    sp.add_argument("field", metavar="FIELD.geojson")
+    common(sp)
+
+    sp = sub.add_parser("simulate", help="run a planned survey in closed loop",
+                        description="Track each planned leg with the feedback-linearizing controller "
+                                    "on an uncertain plant; writes tracking.png and tracking.csv.")
+    sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
+    sp.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
+                    help="plant uncertainty drawn once: name=value pairs among eta (relative, on the "
+                         "speed multiplier), steer (relative, on the steering rates), f (1/s), lag (s), "
+                         "mass (relative), friction (rolling coefficient); 'nominal' for none "
+                         "(default eta=0.1,steer=0.02)")
+    sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed of the drawn plant (default 0)")
+    common(sp)
+
+    sp = sub.add_parser("robot", help="write the default robot parameters to edit")
+    sp.add_argument("-o", "--output", default="robot.toml", metavar="ROBOT.toml",
+                    help="file to write (default robot.toml)")
+    common(sp)
+    return p
+
+
+# -- helpers ----------------------------------------------------------------------------------
+
+def _robot(path):
+    import controller
+    return controller.RobotParams.from_toml(path) if path else controller.RobotParams.default()
+
+
+def _load_field(path, quiet=True):
+    import fields
+    if not os.path.exists(path):
+        raise UsageError(f"field file {path!r} does not exist")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        f = fields.load_field(path)
+    return f, [str(w.message) for w in caught]
+
+
+def _progress(quiet):
+    if quiet or not sys.stderr.isatty():
+        return None
+
+    def show(done, total, leg):
+        bar = "#" * int(30 * done / total)
+        sys.stderr.write(f"\r[{bar:<30s}] {done}/{total} legs, last {leg.from_id}->{leg.to_id} {leg.status}  ")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+    return show
+
+
+def _table(plan) -> str:
+    lines = [f"{'leg':>3s}  {'from':>6s} {'to':>6s}  {'status':8s} {'length m':>9s} {'time s':>7s} "
+             f"{'max kappa':>9s} {'ICR m':>6s}  {'cands':>5s}"]
+    for leg in plan.legs:
+        c = leg.counts()
+        n = sum(c.values())
+        ln = f"{leg.length_m:9.1f}" if leg.length_m else f"{'-':>9s}"
+        du = f"{leg.duration_s:7.1f}" if leg.duration_s else f"{'-':>7s}"
+        mk = f"{leg.max_kappa:9.2f}" if leg.max_kappa else f"{'-':>9s}"
+        ic = f"{min(leg.min_icr_distance_m, 999):6.2f}" if leg.min_icr_distance_m else f"{'-':>6s}"
+        lines.append(f"{leg.index:3d}  {leg.from_id:>6s} {leg.to_id:>6s}  {leg.status:8s} {ln} {du} {mk} {ic}  "
+                     f"{c['accepted']:>2d}/{n:<2d}")
+        if not leg.success:
+            lines.append(f"     {leg.reason}")
+    lines.append(f"total: {sum(l.success for l in plan.legs)}/{len(plan.legs)} legs, "
+                 f"{plan.total_length_m:.0f} m, {plan.total_duration_s / 60:.1f} min driving, "
+                 f"kappa limit {plan.config.kappa_limit:.1f}, planned in {plan.planning_time_s:.0f} s")
+    return "\n".join(lines)
+
+
+def _write_outputs(outdir, files: dict):
+    """All outputs are rendered before any is written; each is written atomically."""
+    import fields
+    os.makedirs(outdir, exist_ok=True)
+    for name, data in files.items():
+        fields.atomic_write(os.path.join(outdir, name), data)
+
+
+# -- commands ---------------------------------------------------------------------------------
+
+def cmd_plan(args, field_path) -> int:
+    import fields
+    import planner
+    from planner import plots, report
+    robot = _robot(args.robot)
+    config = planner.PlanConfig(candidates_per_leg=args.candidates, seed=args.seed,
+                                kappa_max=args.kappa_max, uncertainty=args.uncertainty,
+                                time_budget_s=args.time_budget, cruise_speed_m_s=args.cruise_speed,
+                                optimize_order=args.optimize_order)
+    field_, notes = _load_field(field_path)
+    for n in notes:
+        log.info("note: %s", n)
+    outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(field_path)),
+                                         f"{field_.name}-plan")
+    if not args.quiet:
+        print(f"planning {len(field_.waypoints) - 1} legs of {field_.name} ({field_.area_ha:.1f} ha), "
+              f"kappa limit {config.kappa_limit:.1f}, up to {config.time_budget_s:g} s per leg")
+    plan = planner.plan_survey(field_, robot, config, progress=_progress(args.quiet))
+    rep = report.survey_report(plan)
+    files = {
+        "plan.geojson": json.dumps(fields.plan_features(plan), allow_nan=False),
+        "trajectory.csv": report.table_csv(report.trajectory_table(plan)),
+        "report.json": json.dumps(rep, indent=1, allow_nan=False),
+        "map.png": plots.map_png(plan),
+        "kappa.png": plots.kappa_png(plan),
+    }
+    _write_outputs(outdir, files)
+    print(_table(plan))
+    if not args.quiet:
+        print(f"wrote {', '.join(files)} to {outdir}")
+    return 0 if plan.success else 1
+
+
+def cmd_example(args) -> int:
+    import fields
+    outdir = args.outdir or os.path.abspath(f"{args.field}-example")
+    os.makedirs(outdir, exist_ok=True)
+    src = fields.example_path(args.field)
+    dst = os.path.join(outdir, f"{args.field}.geojson")
+    fields.atomic_write(dst, src.read_bytes())
+    if not args.quiet:
+        print(f"wrote the example field {dst}")
+    args.outdir = outdir
+    return cmd_plan(args, dst)
+
+
+def cmd_check(args) -> int:
+    field_, notes = _load_field(args.field)
+    f = field_
+    print(f"field {f.name}: {f.area_ha:.2f} ha, UTM EPSG:{f.epsg}, local origin E {f.origin_utm[0]:.0f} "
+          f"N {f.origin_utm[1]:.0f}")
+    widths = sorted({r.width_m for r in f.rows})
+    print(f"rows: {len(f.rows)}" + (f" (crop band {', '.join(f'{w:g}' for w in widths)} m)" if f.rows else ""))
+    print(f"obstacles: {len(f.obstacles)}; headland {f.headland_m:g} m, clearance {f.clearance_m:g} m")
+    print(f"waypoints: {len(f.waypoints)}: " + ", ".join(
+        w.id + ("" if w.heading_rad is None else f" ({(90 - math.degrees(w.heading_rad)) % 360:.0f} deg)")
+        for w in f.waypoints))
+    for n in notes:
+        print(f"note: {n}")
+    if len(f.waypoints) < 2:
+        print("problem: fewer than 2 waypoints, nothing to plan")
+        return 1
+    return 0
+
+
+def cmd_robot(args) -> int:
+    import controller
+    controller.RobotParams.default().to_toml(args.output)
+    if not args.quiet:
+        print(f"wrote the default robot parameters to {args.output}")
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    import numpy as np
+
+    import controller
+    from planner import plots
+    from planner.references import legs_from_table, read_table
+    from planner.uncertainty import UncertaintySpec
+    spec = UncertaintySpec.parse(args.uncertainty)
+    rep_path = os.path.join(args.outdir, "report.json")
+    csv_path = os.path.join(args.outdir, "trajectory.csv")
+    for p in (rep_path, csv_path):
+        if not os.path.exists(p):
+            raise UsageError(f"{p!r} not found: OUTDIR must be a folder written by 'fieldplan plan'")
+    try:
+        with open(rep_path) as fh:
+            rep = json.load(fh)
+        robot = controller.RobotParams.from_dict(rep["robot"], source=rep_path)
+        config = rep["config"]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise UsageError(f"{rep_path!r} is not a fieldplan report ({exc})") from None
+    legs = legs_from_table(read_table(csv_path))
+    if not legs:
+        raise UsageError(f"{csv_path!r} holds no planned leg")
+    rng = np.random.default_rng(args.seed)
+    draw = spec.draw(rng, 1)
+    ctl = controller.FeedbackLinearizingController(robot, kp=config.get("kp", 4.0), kd=config.get("kd", 4.0),
+                                                   engagement_speed_m_s=config.get("engagement_speed_m_s", 0.2))
+    if spec.mass > 0 or spec.friction > 0:
+        s = float(draw["mass_scale"][0])
+        true = robot.replace(frame_mass_kg=robot.frame_mass_kg * s, frame_inertia_kgm2=robot.frame_inertia_kgm2 * s)
+        plant = controller.FullDynamicsPlant(robot, true, rolling_resistance=float(draw["rolling_resistance"][0]))
+    else:
+        plant = controller.UncertainPlant(robot, delta_g=draw["delta_g"][0], delta_f=float(draw["delta_f"][0]),
+                                          servo_time_constant_s=float(draw["servo_time_constant_s"][0]))
+    rows, lines = [], ["leg,t_s,x_m,y_m,theta_rad,x_ref_m,y_ref_m,theta_ref_rad,error_m,kappa,status"]
+    worst = 0.0
+    statuses = []
+    for i, ref in legs:
+        res = controller.simulate(ref, robot, ctl, plant)
+        rows.append((i, res))
+        statuses.append(res.status)
+        worst = max(worst, res.max_position_error)
+        e = np.hypot(res.error[:, 0], res.error[:, 1])
+        for k in range(0, len(res.t), 10):
+            kap = res.kappa[k]
+            lines.append(f"{i},{res.t[k]:.2f},{res.pose[k, 0]:.4f},{res.pose[k, 1]:.4f},{res.pose[k, 2]:.5f},"
+                         f"{res.reference[k, 0]:.4f},{res.reference[k, 1]:.4f},{res.reference[k, 2]:.5f},"
+                         f"{e[k]:.4f},{'' if not np.isfinite(kap) else f'{kap:.4g}'},{res.status}")
+        if not args.quiet:
+            print(f"leg {i}: {res.status}, max error {res.max_position_error:.3f} m, max kappa {res.max_kappa:.1f}")
+    files = {"tracking.csv": "\n".join(lines) + "\n", "tracking.png": plots.tracking_png(rows)}
+    _write_outputs(args.outdir, files)
+    ok = all(s == "tracked" for s in statuses)
+    print(f"{sum(s == 'tracked' for s in statuses)}/{len(statuses)} legs tracked under {spec}, "
+          f"max position error {worst:.3f} m")
+    return 0 if ok else 1
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    verbose = getattr(args, "verbose", False)
+    logging.basicConfig(level=logging.DEBUG if verbose else (logging.WARNING if args.quiet else logging.INFO),
+                        format="%(message)s")
+    if not verbose:
+        warnings.simplefilter("ignore")
+    try:
+        if args.command == "plan":
+            return cmd_plan(args, args.field)
+        if args.command == "example":
+            return cmd_example(args)
+        if args.command == "check":
+            return cmd_check(args)
+        if args.command == "simulate":
+            return cmd_simulate(args)
+        if args.command == "robot":
+            return cmd_robot(args)
+    except KeyboardInterrupt:
+        print("fieldplan: interrupted; nothing half-written was left", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as exc:
+        if verbose:
+            raise
+        msg = " ".join(str(exc).split())
+        print(f"fieldplan: error: {msg}", file=sys.stderr)
+        return 2
+    except Exception as exc:                           # a failure of fieldplan itself
+        if verbose:
+            raise
+        print(f"fieldplan: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
+              "(run with -v for the traceback)", file=sys.stderr)
+        return 3
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,130 @@
+"""Pictures of a plan (matplotlib, Agg): the map, kappa along the survey, tracking."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=fig.dpi, bbox_inches="tight")
+    _plt().close(fig)
+    return buf.getvalue()
+
+
+def map_png(plan) -> bytes:
+    """The field, rows, obstacles, waypoints; legs coloured by kappa on one scale; rejected
+    candidates faint with a marker at their worst point."""
+    plt = _plt()
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import LogNorm
+    f = plan.field
+    fig, ax = plt.subplots(figsize=(10, 10), dpi=120)
+    geoms = getattr(f.boundary, "geoms", [f.boundary])
+    for g in geoms:
+        x, y = g.exterior.xy
+        ax.fill(x, y, color="#eef3e2", zorder=0)
+        ax.plot(x, y, color="#556b2f", lw=1.5, zorder=1)
+        for hole in g.interiors:
+            hx, hy = hole.xy
+            ax.fill(hx, hy, color="#9fb7d8", zorder=1)
+    if f.rows:
+        segs = [np.asarray(r.line.coords)[:, :2] for r in f.rows]
+        ax.add_collection(LineCollection(segs, colors="#8fbc8f", linewidths=0.3, zorder=2))
+    for ob in f.obstacles:
+        x, y = ob.exterior.xy
+        ax.fill(x, y, color="#5b7fb0", alpha=0.8, zorder=3)
+    kmax = plan.config.kappa_limit
+    norm = LogNorm(vmin=1.0, vmax=max(kmax * 2.0, 2.0))
+    mappable = None
+    for leg in plan.legs:
+        for c in leg.candidates:
+            if c.verdict == "rejected" and c.path is not None:
+                xy = c.path_xy
+                ax.plot(xy[:, 0], xy[:, 1], color="0.45", lw=0.6, alpha=0.35, zorder=4)
+                w = c.worst_xy
+                if w is not None:
+                    ax.plot(*w, marker="x", color="#b22222", ms=5, alpha=0.7, zorder=5)
+        if leg.trajectory is None:
+            continue
+        smp = leg.trajectory.sample(np.linspace(0, leg.trajectory.duration, 600))
+        pts = smp["pose"][:, :2]
+        k = np.where(smp["v"] > plan.config.engagement_speed_m_s, smp["kappa"], 1.0)
+        segs = np.stack([pts[:-1], pts[1:]], 1)
+        lc = LineCollection(segs, cmap="viridis", norm=norm, linewidths=2.2, zorder=6)
+        lc.set_array(np.clip(k[:-1], 1.0, norm.vmax))
+        mappable = ax.add_collection(lc)
+    for w in f.waypoints:
+        ax.plot(*w.xy, "o", color="#d2691e", ms=6, zorder=7)
+        ax.annotate(w.id, w.xy, xytext=(4, 4), textcoords="offset points", fontsize=8, zorder=8)
+    if mappable is not None:
+        cb = fig.colorbar(mappable, ax=ax, shrink=0.7)
+        cb.set_label("kappa(delta) along the planned legs")
+        cb.ax.axhline(kmax, color="red", lw=1.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("East [m]")
+    ax.set_ylabel("North [m]")
+    n_ok = sum(leg.success for leg in plan.legs)
+    ax.set_title(f"{f.name}: {n_ok}/{len(plan.legs)} legs planned, kappa limit {kmax:.1f}\n"
+                 "grey: rejected candidates, x: where each is worst", fontsize=10)
+    ax.autoscale_view()
+    return _png(fig)
+
+
+def kappa_png(plan) -> bytes:
+    """kappa and ICR-to-wheel distance against distance along the survey, limits drawn."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(11, 6), dpi=110, sharex=True)
+    s0 = 0.0
+    for leg in plan.legs:
+        if leg.trajectory is None:
+            continue
+        tr = leg.trajectory
+        smp = tr.sample(np.linspace(0, tr.duration, 800))
+        s = s0 + smp["s"]
+        k = np.where(smp["v"] > plan.config.engagement_speed_m_s, smp["kappa"], np.nan)
+        a1.semilogy(s, k, lw=1)
+        a2.plot(s, np.minimum(smp["icr_distance"], 50.0), lw=1)
+        a1.axvline(s0, color="0.85", lw=0.5)
+        s0 += tr.path.length
+    a1.axhline(plan.config.kappa_limit, color="red", ls="--", label="kappa limit")
+    a2.axhline(plan.config.d_min_m, color="red", ls="--", label="least ICR distance")
+    a1.set_ylabel("kappa(delta)")
+    a2.set_ylabel("ICR to nearest wheel [m]")
+    a2.set_xlabel("distance along the survey (path length incl. rotation) [m]")
+    a1.legend(loc="upper right")
+    a2.legend(loc="upper right")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def tracking_png(rows) -> bytes:
+    """Reference against actual path, tracking error and kappa against time. rows: list of
+    (leg index, SimResult)."""
+    plt = _plt()
+    fig = plt.figure(figsize=(12, 8), dpi=110)
+    a0 = fig.add_subplot(1, 2, 1)
+    a1 = fig.add_subplot(2, 2, 2)
+    a2 = fig.add_subplot(2, 2, 4, sharex=a1)
+    t0 = 0.0
+    for i, res in rows:
+        a0.plot(res.reference[:, 0], res.reference[:, 1], "k:", lw=1)
+        a0.plot(res.pose[:, 0], res.pose[:, 1], lw=1)
+        a1.plot(t0 + res.t, np.hypot(res.error[:, 0], res.error[:, 1]), lw=1)
+        a2.semilogy(t0 + res.t, res.kappa, lw=1)
+        t0 += res.t[-1]
+    a0.set_aspect("equal")
+    a0.set(xlabel="East [m]", ylabel="North [m]", title="reference (dotted) and actual path")
+    a1.set(ylabel="position error [m]")
+    a2.set(ylabel="kappa(delta)", xlabel="time [s]")
+    fig.tight_layout()
+    return _png(fig)

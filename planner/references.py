@@ -1,0 +1,54 @@
+"""Planned legs read back from trajectory.csv as references for controller.simulate."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .report import COLUMNS
+
+
+class TableError(ValueError):
+    """A trajectory table that is not one fieldplan wrote."""
+
+
+def read_table(path) -> np.ndarray:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            header = fh.readline().strip().split(",")
+            if tuple(header) != COLUMNS:
+                raise TableError(f"{path!r}: expected the columns {', '.join(COLUMNS)}")
+            data = np.genfromtxt(fh, delimiter=",", dtype=float)
+    except OSError as exc:
+        raise TableError(f"cannot read {path!r}: {exc.strerror or exc}") from None
+    return np.atleast_2d(data) if data.size else np.empty((0, len(COLUMNS)))
+
+
+class TableReference:
+    """x, y, theta of one leg against time as C2 splines; called with t gives (xi, xi_dot,
+    xi_ddot). Begins and ends at rest (clamped first derivative)."""
+
+    def __init__(self, t, pose):
+        t = np.asarray(t, dtype=float) - t[0]
+        self.duration = float(t[-1])
+        self._sp = CubicSpline(t, pose, axis=0, bc_type="clamped")
+        self._d1 = self._sp.derivative(1)
+        self._d2 = self._sp.derivative(2)
+
+    def __call__(self, t):
+        t = min(max(float(t), 0.0), self.duration)
+        return self._sp(t), self._d1(t), self._d2(t)
+
+
+def legs_from_table(table: np.ndarray):
+    """[(leg index, TableReference)] for each leg in the table."""
+    out = []
+    ti, li = COLUMNS.index("t_s"), COLUMNS.index("leg")
+    cols = [COLUMNS.index(c) for c in ("x_m", "y_m", "theta_rad")]
+    for leg in np.unique(table[:, li]).astype(int):
+        rows = table[table[:, li] == leg]
+        t = rows[:, ti]
+        keep = np.r_[True, np.diff(t) > 1e-9]
+        if keep.sum() >= 4:
+            out.append((int(leg), TableReference(t[keep], rows[keep][:, cols])))
+    return out

@@ -1,0 +1,82 @@
+"""Uncertainty specifications for closed-loop runs: what to draw for each simulated plant.
+
+A SPEC is a comma-separated list of ``name=value``: ``eta`` (relative bound on the
+multiplier g1 of (18), default 0.10), ``steer`` (bound on g2, g3, default 0.02), ``f`` (bound on
+Delta_f in 1/s, default 0), ``lag`` (largest steering-servo time constant in s, default 0),
+``mass`` (relative mass and inertia mismatch: runs the full-dynamics plant, default 0),
+``friction`` (largest rolling-resistance coefficient of that plant, default 0). The paper's case
+is ``eta=0.1,steer=0.02``; ``nominal`` means all zero.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+
+class UncertaintyError(ValueError):
+    """A malformed uncertainty specification."""
+
+
+@dataclass(frozen=True)
+class UncertaintySpec:
+    eta: float = 0.10
+    steer: float = 0.02
+    f: float = 0.0
+    lag: float = 0.0
+    mass: float = 0.0
+    friction: float = 0.0
+
+    def __post_init__(self):
+        limits = {"eta": 0.9, "steer": 0.9, "f": 10.0, "lag": 2.0, "mass": 0.9, "friction": 0.5}
+        for fl in fields(self):
+            v = getattr(self, fl.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not 0 <= v <= limits[fl.name]:
+                raise UncertaintyError(f"uncertainty {fl.name!r} = {v!r}: expected a number in "
+                                       f"[0, {limits[fl.name]:g}]")
+
+    @classmethod
+    def parse(cls, text: str) -> "UncertaintySpec":
+        text = (text or "").strip()
+        if text in ("", "paper"):
+            return cls()
+        if text == "nominal":
+            return cls(eta=0.0, steer=0.0)
+        known = {fl.name for fl in fields(cls)}
+        values = {}
+        for part in text.split(","):
+            if "=" not in part:
+                raise UncertaintyError(f"uncertainty {text!r}: expected name=value pairs such as "
+                                       f"'eta=0.1,steer=0.02', got {part.strip()!r}")
+            k, v = (x.strip() for x in part.split("=", 1))
+            if k not in known:
+                raise UncertaintyError(f"uncertainty {text!r}: unknown name {k!r}; known: {', '.join(sorted(known))}")
+            try:
+                values[k] = float(v)
+            except ValueError:
+                raise UncertaintyError(f"uncertainty {text!r}: {k} = {v!r} is not a number") from None
+        base = {fl.name: 0.0 for fl in fields(cls)}
+        base.update(values)
+        return cls(**base)
+
+    def __str__(self):
+        return ",".join(f"{fl.name}={getattr(self, fl.name):g}" for fl in fields(self))
+
+    @property
+    def nonscalar_bound(self) -> float:
+        """Worst non-scalar part of Delta_g - I over the box: (eta + steer) / 2."""
+        return 0.5 * (self.eta + self.steer)
+
+    def draw(self, rng: np.random.Generator, m: int) -> dict:
+        """Parameters of m plants, uniform in the box: arrays keyed delta_g (m, 3), delta_f,
+        servo_time_constant_s, mass_scale, rolling_resistance (m,)."""
+        g1 = 1.0 + rng.uniform(-self.eta, self.eta, m)
+        g23 = 1.0 + rng.uniform(-self.steer, self.steer, (m, 2))
+        return {"delta_g": np.column_stack([g1, g23]),
+                "delta_f": rng.uniform(-self.f, self.f, m),
+                "servo_time_constant_s": rng.uniform(0.0, self.lag, m),
+                "mass_scale": 1.0 + rng.uniform(-self.mass, self.mass, m),
+                "rolling_resistance": rng.uniform(0.0, self.friction, m)}
