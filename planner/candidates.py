@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 #: Step along a rail (m) and the margin driven past the last crop row before turning.
 RAIL_STEP_M = 0.1
@@ -72,9 +73,13 @@ def rails(field, robot, pose) -> list[Rail]:
         ok = field.pose_clear(poses, robot)
         pts = field.wheel_points(poses, robot)
         out_of_rows = field.band_clearance(pts.reshape(-1, 2)).reshape(-1, 4).min(1) >= 0.45
+        # the headland: out of the rows and near the field's edge (a clearing around an
+        # obstacle inside the crop is out of the rows too, but leads nowhere)
+        edge = shapely.distance(field.boundary.boundary, shapely.points(poses[:, :2]))
+        in_headland = out_of_rows & (edge <= field.headland_m + 0.5 * robot.body_length_m + 1.0)
         bad = np.flatnonzero(~ok)
         first_bad = bad[0] if bad.size else n
-        clear = np.flatnonzero(out_of_rows[:first_bad])
+        clear = np.flatnonzero(in_headland[:first_bad])
         if clear.size == 0:
             continue
         end = clear[0] + int(RAIL_MARGIN_M / RAIL_STEP_M)
@@ -103,8 +108,33 @@ def _planner(name, si, og):
             "KPIECE1": og.KPIECE1, "LBKPIECE1": og.LBKPIECE1}[name](si)
 
 
-def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, resolution_m, field):
-    """Run one OMPL query; returns (poses (K, 3) or None, status string)."""
+def _motion_validator(si, ob, validity_many, resolution_m, se2):
+    """A numpy MotionValidator: one vectorized footprint query per edge (not one Python call
+    per interpolated state)."""
+
+    class Motion(ob.MotionValidator):
+        def checkMotion(self, a, b):
+            if se2:
+                p0 = np.array([a.getX(), a.getY(), a.getYaw()])
+                p1 = np.array([b.getX(), b.getY(), b.getYaw()])
+                p1[2] = p0[2] + _wrap(p1[2] - p0[2])             # OMPL's SE2 interpolation
+            else:
+                p0 = np.array([a[0], a[1], 0.0])
+                p1 = np.array([b[0], b[1], 0.0])
+            n = max(2, int(math.ceil(np.hypot(*(p1[:2] - p0[:2])) / resolution_m)) + 1)
+            f = np.linspace(0.0, 1.0, n)[:, None]
+            return bool(validity_many(p0 + f * (p1 - p0)).all())
+
+    return Motion(si)
+
+
+def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, resolution_m, field,
+           validity_many=None, range_m=8.0):
+    """Run one OMPL query; returns (poses (K, 3) or None, status string).
+
+    validity(x, y, theta) checks one state; validity_many(poses (N, 3)) a batch, used by a
+    vectorized motion validator where the space interpolates linearly (SE2, R^2).
+    """
     from ompl import base as ob
     from ompl import geometric as og
 
@@ -121,6 +151,14 @@ def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, res
     ss.setStateValidityChecker(check)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(max(resolution_m / space.getMaximumExtent(), 1e-6))
+    if validity_many is not None:
+        se2 = isinstance(space, ob.SE2StateSpace)
+
+        def many(poses):
+            counter[0] += len(poses)
+            return validity_many(poses)
+
+        si.setMotionValidator(_motion_validator(si, ob, many, resolution_m, se2))
     a, b = space.allocState(), space.allocState()
     for st, p in ((a, start), (b, goal)):
         if hasattr(st, "setXY"):
@@ -129,7 +167,10 @@ def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, res
         else:
             st[0], st[1] = float(p[0]), float(p[1])
     ss.setStartAndGoalStates(a, b)
-    ss.setPlanner(_planner(planner_name, si, og))
+    planner = _planner(planner_name, si, og)
+    if hasattr(planner, "setRange"):
+        planner.setRange(range_m)
+    ss.setPlanner(planner)
     deadline = time.monotonic() + budget_s
     ptc = ob.PlannerTerminationCondition(
         lambda: counter[0] > max_checks or time.monotonic() > deadline)
@@ -250,11 +291,13 @@ def leg_candidates(field, robot, start, goal, config, seed_offset: int = 0) -> l
         if left <= 0:
             break
         # the first round gives every family a fair share; later rounds split what is left
-        share = config.time_budget_s / len(families) if rnd == 0 else left / max(1, len(attempts) - i)
+        in_round = len(families) - (i % len(families))
+        share = config.time_budget_s / len(families) if rnd == 0 else left / in_round
         budget = max(0.05, min(left, share))
         name, route, ra, rb, pa, pb, ma, mb, off_a, off_b, arg = fam
         poses, status = _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget,
-                                       pose_valid, position_valid, config, field, shortest=rnd == 0)
+                                       pose_valid, position_valid, config, field, robot,
+                                       shortest=rnd == 0, checks=MAX_CHECKS * 4 ** rnd)
         if poses is None:
             if rnd == 0:
                 out.append(RawCandidate(name, route, np.empty((0, 3)), status))
@@ -272,6 +315,9 @@ def leg_candidates(field, robot, start, goal, config, seed_offset: int = 0) -> l
 #: Rounds over the families, and the distance (m) that makes two raw paths distinct.
 MAX_ROUNDS = 4
 DISTINCT_M = 0.5
+#: Validity checks a first-round query may spend (x4 each later round): the deterministic
+#: stop; the wall-clock budget is only the safety net.
+MAX_CHECKS = 200_000
 
 
 def _raw_distance(a, b, rho: float = 0.8) -> float:
@@ -288,7 +334,7 @@ def _raw_distance(a, b, rho: float = 0.8) -> float:
 
 
 def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, position_valid,
-                   config, field, shortest):
+                   config, field, robot, shortest, checks):
     """One OMPL query of a family: poses (K, 3) or None, and the status text.
 
     For Dubins in the first round the shortest Dubins path itself is tried before a planner.
@@ -308,18 +354,21 @@ def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, 
         if poses is None:
             space = ob.DubinsStateSpace(float(arg))
             poses, status = _solve(space, valid, (pa[0], pa[1], ma), (pb[0], pb[1], mb), "RRTConnect",
-                                   budget, 20000, res, field)
+                                   budget, checks, res, field)
         if poses is not None:
             poses[:, 2] = np.unwrap(poses[:, 2]) + offset
         return poses, status
     if name.startswith("se2"):
         return _solve(ob.SE2StateSpace(), pose_valid, pa, pb, arg, budget,
-                      20000 if arg == "RRTConnect" else 4000, res, field)
+                      checks if arg == "RRTConnect" else checks // 4, res, field,
+                      validity_many=lambda q: field.pose_clear(q, robot))
     h0, h1 = pa[2], pb[2]
     if arg == "fixed" and abs(_wrap(h0 - h1)) > 1e-6:
         return None, "fixed heading needs equal start and goal headings"
+    many = lambda q: field.pose_clear(np.concatenate([np.column_stack([q[:, :2], np.full(len(q), h)])
+                                                      for h in (h0, h1)]), robot).reshape(2, -1).all(0)
     poses, status = _solve(ob.RealVectorStateSpace(2), position_valid((h0, h1)), pa, pb,
-                           "RRTConnect", budget, 20000, res, field)
+                           "RRTConnect", budget, checks, res, field, validity_many=many)
     if poses is not None:
         poses[:, 2] = _headings(poses[:, :2], arg, h0, h1, off_a, off_b)
     return poses, status

@@ -1,0 +1,202 @@
+"""The planner's promises, each checked independently of the planner's own derivatives."""
+
+import math
+import time
+import warnings
+
+import numpy as np
+import pytest
+import shapely
+
+import controller
+import fields
+import planner
+from planner import PlanConfig, PlanConfigError
+from planner.path import smooth
+from planner.scoring import score_path
+from planner.timing import time_path
+
+R0 = controller.RobotParams.default()
+
+
+@pytest.fixture(scope="module")
+def small():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fields.load_field(fields.example_path("small"))
+
+
+@pytest.fixture(scope="module")
+def leg(small):
+    w = small.waypoints
+    return planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]),
+                            PlanConfig(time_budget_s=6.0))
+
+
+def exact_clear(f, poses, robot):
+    """Wheel discs off the buffered bands and the body rectangle inside free ground (shapely)."""
+    bands = shapely.union_all([r.line.buffer(r.width_m / 2 + robot.wheel_width_m / 2 + f.clearance_m)
+                               for r in f.rows])
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    wx, wy = robot.wheel_xy[:, 0], robot.wheel_xy[:, 1]
+    px = poses[:, :1] + c[:, None] * wx - s[:, None] * wy
+    py = poses[:, 1:2] + s[:, None] * wx + c[:, None] * wy
+    wheels_ok = ~shapely.intersects_xy(bands, px.ravel(), py.ravel()).reshape(-1, 4).any(1)
+    free = f.free.buffer(-f.clearance_m)
+    hl, hw = robot.body_length_m / 2, robot.body_width_m / 2
+    corners = np.array([(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)])
+    xs = poses[:, :1] + c[:, None] * corners[:, 0] - s[:, None] * corners[:, 1]
+    ys = poses[:, 1:2] + s[:, None] * corners[:, 0] + c[:, None] * corners[:, 1]
+    rects = shapely.polygons(np.stack([xs, ys], -1))
+    return wheels_ok & shapely.contains(free, rects)
+
+
+def test_config_validation_names_the_setting():
+    for kw, name in [(dict(candidates_per_leg=0), "candidates_per_leg"), (dict(time_budget_s=-1), "time_budget_s"),
+                     (dict(kappa_max=0.5), "kappa_max"), (dict(planners=("Nope",)), "planners"),
+                     (dict(cruise_speed_m_s=float("nan")), "cruise_speed_m_s"), (dict(seed=-3), "seed"),
+                     (dict(turning_radii_m=(0.0,)), "turning_radii_m"), (dict(optimize_order="yes"), "optimize_order")]:
+        with pytest.raises(PlanConfigError, match=name):
+            PlanConfig(**kw)
+    assert issubclass(PlanConfigError, ValueError)
+    assert PlanConfig().kappa_limit == pytest.approx(controller.certified_kappa_limit(4, 4, 0.06))
+
+
+def test_leg_is_planned_with_distinct_candidates(leg):
+    assert leg.status == "planned", leg.reason
+    with_path = [c for c in leg.candidates if c.path is not None]
+    assert len(with_path) >= 4
+    assert leg.chosen.verdict == "accepted"
+    # the chosen one is the fastest accepted
+    acc = [c for c in leg.candidates if c.verdict == "accepted"]
+    assert leg.trajectory.duration == min(c.trajectory.duration for c in acc)
+
+
+def test_emitted_trajectory_keeps_wheels_off_rows_and_body_on_the_field(small, leg):
+    tr = leg.trajectory
+    s = np.arange(0.0, tr.path.length, 0.01)                         # 1 cm
+    poses = tr.path(s, 0)
+    assert exact_clear(small, poses, R0).all()
+    # and every candidate that kept a path is clear too (smoothing never breaks clearance)
+    for c in leg.candidates:
+        if c.path is not None:
+            q = c.path(np.arange(0.0, c.path.length, 0.02), 0)
+            assert exact_clear(small, q, R0).all(), c.family
+
+
+def test_emitted_trajectory_keeps_every_limit(leg):
+    """Finite differences of the sampled trajectory against RobotParams."""
+    tr = leg.trajectory
+    dt = 0.005
+    t = np.arange(0.0, tr.duration, dt)
+    smp = tr.sample(t)
+    xy = smp["pose"][:, :2]
+    v = np.hypot(*np.gradient(xy, dt, axis=0).T)
+    acc = np.gradient(np.gradient(xy, dt, axis=0), dt, axis=0)
+    tol = 1.02                                    # finite differences on a 5 ms grid
+    cfg = PlanConfig()
+    assert v.max() <= min(R0.max_speed_m_s, cfg.cruise_speed_m_s) * tol
+    inner = slice(5, -5)                          # one-sided differences at the ends
+    assert np.abs(acc[inner]).max() <= R0.max_accel_m_s2 / math.sqrt(2) * tol + 0.02
+    beta = smp["beta"]
+    dbeta = (np.diff(beta, axis=0) + np.pi / 2) % np.pi - np.pi / 2
+    moving = smp["v"][1:] > 0.02
+    assert np.abs(dbeta[moving]).max() / dt <= R0.max_steering_rate_rad_s * tol
+    assert np.abs(smp["wheel_speed"]).max() <= R0.max_wheel_speed_rad_s * tol
+    # drive torques of (13) with nu = d eta / dt and zeta = d beta_12 / dt
+    eta = smp["eta"]
+    nu = np.gradient(eta, dt)
+    zeta = np.gradient(np.unwrap(beta[:, :2] * 2, axis=0) / 2, dt, axis=0)
+    tau = controller.computed_torque(beta[:, 0], beta[:, 1], eta, nu, zeta, R0)
+    assert np.abs(tau[inner]).max() <= R0.max_drive_torque_nm * tol
+
+
+def test_kappa_bounded_where_engaged_and_the_controller_tracks(leg):
+    cfg = PlanConfig()
+    tr = leg.trajectory
+    smp = tr.sample(np.linspace(0, tr.duration, 3000))
+    engaged = smp["v"] > cfg.engagement_speed_m_s
+    assert engaged.mean() > 0.8
+    assert smp["kappa"][engaged].max() <= cfg.kappa_limit
+    assert smp["icr_distance"].min() >= cfg.d_min_m
+    res = controller.simulate(tr, R0, controller.FeedbackLinearizingController(R0), controller.UncertainPlant(R0))
+    assert res.status == "tracked" and res.max_position_error < 0.05
+
+
+def test_same_seed_same_plan(small, leg):
+    w = small.waypoints
+    again = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]),
+                             PlanConfig(time_budget_s=6.0))
+    t = np.linspace(0, leg.trajectory.duration, 500)
+    assert again.trajectory.duration == leg.trajectory.duration
+    np.testing.assert_array_equal(again.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
+    assert [c.family for c in again.candidates] == [c.family for c in leg.candidates]
+
+
+def test_tight_kappa_limit_rejects_all_and_says_why(small):
+    w = small.waypoints
+    res = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]),
+                           PlanConfig(time_budget_s=3.0, kappa_max=1.05))
+    assert res.status == "failed" and res.trajectory is None
+    assert "by kappa" in res.reason
+    assert all(c.verdict != "accepted" for c in res.candidates)
+    assert all(any(r.startswith("kappa") for r in c.reasons) for c in res.candidates if c.verdict == "rejected")
+
+
+def test_unreachable_goal_fails_within_the_budget(small):
+    # a goal pose across the rows (wheels on the crop bands): nothing can reach it
+    w = small.waypoints
+    goal = np.array([w[2].xy[0], w[2].xy[1], 0.0])
+    t0 = time.perf_counter()
+    res = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), goal, PlanConfig(time_budget_s=2.0))
+    elapsed = time.perf_counter() - t0
+    assert res.status == "failed" and res.reason
+    assert elapsed < 2.0 + 60.0                # budget plus process start and scoring, generously
+
+
+def test_bad_poses_are_named(small):
+    with pytest.raises(planner.PlanError, match="start_pose"):
+        planner.plan_leg(small, R0, [0, 0], [1, 1, 0], PlanConfig())
+    with pytest.raises(planner.PlanError, match="goal_pose"):
+        planner.plan_leg(small, R0, [0, 0, 0], [np.nan, 1, 0], PlanConfig())
+
+
+def test_timing_matches_the_bang_coast_bang_closed_form():
+    L = 12.0
+    poses = np.column_stack([np.linspace(0, L, 200), np.zeros(200), np.zeros(200)])
+    path = smooth(poses, R0, 1e-4)
+    cfg = PlanConfig(cruise_speed_m_s=0.8)
+    res = time_path(path, R0, cfg)
+    assert res.success, res.message
+    a = R0.max_accel_m_s2 / math.sqrt(2)       # per-axis box limit along x
+    v = 0.8
+    expected = L / v + v / a
+    assert res.trajectory.duration == pytest.approx(expected, rel=0.01)
+
+
+def test_score_of_a_circle_matches_the_published_kappa():
+    # heading along a 1 m radius circle at 1 m/s: kappa about 3.9 (MODEL_NOTES)
+    th = np.linspace(0, np.pi, 400)
+    poses = np.column_stack([np.cos(th - np.pi / 2), np.sin(th - np.pi / 2) + 1.0, th])
+    path = smooth(poses, R0, 1e-7)
+
+    class Open:
+        rows = ()
+        clearance_m = 0.0
+
+        def wheel_clearance(self, q, robot):
+            return np.full(len(q), 10.0)
+
+        def body_clearance(self, q, robot):
+            return np.full(len(q), 10.0)
+
+    sc = score_path(path, Open(), R0, PlanConfig(cruise_speed_m_s=1.0))
+    assert sc.max_kappa == pytest.approx(3.93, abs=0.05)
+    assert sc.accepted
+    # away from the spline's ends the twist is the circle's: ICR 1 m to the left of the centre
+    from planner.scoring import body_twists, kappa_and_icr
+    mid = np.linspace(0.3, 0.7, 50) * path.length
+    k, d = kappa_and_icr(body_twists(path, mid, 1.0, R0), R0)
+    s = controller.steering_from_twist([1.0, 0.0, 1.0], R0)
+    np.testing.assert_allclose(d, controller.icr_wheel_distance(s.beta[0], s.beta[1], R0), rtol=2e-3)
+    np.testing.assert_allclose(k, controller.kappa(s.beta[0], s.beta[1], s.eta, R0), rtol=2e-3)
