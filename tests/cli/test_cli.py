@@ -1,0 +1,146 @@
+"""The fieldplan command end to end, in subprocesses, on the small example field."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+CORPUS = ROOT / "tests" / "fields" / "corpus"
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, str(ROOT / "cli.py"), *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def example(tmp_path_factory):
+    out = tmp_path_factory.mktemp("example")
+    proc = run("example", "--field", "small", "-o", out, "--time-budget", "5")
+    return out, proc
+
+
+def test_example_plans_and_writes_every_file(example):
+    out, proc = example
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""                           # no native-library noise
+    for name in ("small.geojson", "plan.geojson", "trajectory.csv", "report.json", "map.png", "kappa.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert "legs" in proc.stdout and "planned" in proc.stdout
+    assert not list(out.glob(".tmp-*"))
+
+
+def test_plan_geojson_opens_in_gdal(example):
+    pyogrio = pytest.importorskip("pyogrio")
+    out, _ = example
+    info = pyogrio.read_info(out / "plan.geojson")
+    assert info["crs"] in ("EPSG:4326", "OGC:CRS84")
+    meta, _, geoms, data = pyogrio.raw.read(out / "plan.geojson")
+    kinds = list(data[list(meta["fields"]).index("kind")])
+    assert kinds.count("leg") == 2 and kinds.count("waypoint") == 3
+    import shapely
+    leg = shapely.from_wkb(geoms[kinds.index("leg")])
+    lon, lat = np.asarray(leg.coords).T
+    assert np.all(np.abs(lon - 9.574) < 0.01) and np.all(np.abs(lat - 56.492) < 0.01)
+
+
+def test_trajectory_csv_columns_units_and_consistency(example):
+    out, _ = example
+    with open(out / "trajectory.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    cols = list(rows[0])
+    for c in ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "v_m_s", "omega_rad_s",
+              "beta1_rad", "beta4_rad", "phi1_rad_s", "phi4_rad_s", "kappa", "icr_distance_m"):
+        assert c in cols
+    t = np.array([float(r["t_s"]) for r in rows])
+    assert np.all(np.diff(t) >= -1e-9)
+    leg0 = [r for r in rows if r["leg"] == "0"]
+    x = np.array([float(r["x_m"]) for r in leg0])
+    y = np.array([float(r["y_m"]) for r in leg0])
+    tt = np.array([float(r["t_s"]) for r in leg0])
+    v = np.array([float(r["v_m_s"]) for r in leg0])
+    # the speed column is the derivative of the positions (m/s, not km/h or per step)
+    fd = np.hypot(np.diff(x), np.diff(y)) / np.diff(tt)
+    assert np.abs(fd - 0.5 * (v[1:] + v[:-1]))[5:-5].max() < 0.05
+
+
+def test_report_json(example):
+    out, _ = example
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["totals"]["legs"] == 2
+    for leg in rep["legs"]:
+        assert leg["status"] == "planned"
+        assert leg["max_kappa"] <= rep["kappa_limit"]
+        assert set(leg["candidates"]) >= {"accepted", "rejected_kappa", "rejected_icr", "rejected_timing"}
+
+
+def test_simulate_and_check_and_robot(example, tmp_path):
+    out, _ = example
+    proc = run("simulate", out, "--uncertainty", "eta=0.1,steer=0.02", "--seed", "3")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert (out / "tracking.png").exists() and (out / "tracking.csv").exists()
+    proc = run("check", out / "small.geojson")
+    assert proc.returncode == 0 and "EPSG:32632" in proc.stdout and "waypoints: 3" in proc.stdout
+    proc = run("robot", "-o", tmp_path / "r.toml")
+    assert proc.returncode == 0
+    import controller
+    assert controller.RobotParams.from_toml(tmp_path / "r.toml") == controller.RobotParams.default()
+
+
+def test_help_on_every_command():
+    for cmd in ([], ["plan"], ["example"], ["check"], ["simulate"], ["robot"]):
+        proc = run(*cmd, "--help")
+        assert proc.returncode == 0 and "usage" in proc.stdout
+    assert "m/s" in run("plan", "--help").stdout and "seconds" in run("plan", "--help").stdout
+
+
+def _bad_field_cases():
+    names = json.loads((CORPUS / "expected.json").read_text())
+    return [("plan", CORPUS / f"{n}.geojson") for n in sorted(names)]
+
+
+BAD_OPTIONS = [
+    ["plan", CORPUS / "good.geojson", "--candidates", "0"],
+    ["plan", CORPUS / "good.geojson", "--candidates", "many"],
+    ["plan", CORPUS / "good.geojson", "--kappa-max", "-3"],
+    ["plan", CORPUS / "good.geojson", "--kappa-max", "5", "--uncertainty", "0.1"],
+    ["plan", CORPUS / "good.geojson", "--time-budget", "nan"],
+    ["plan", CORPUS / "good.geojson", "--seed", "-1"],
+    ["plan", CORPUS / "missing.geojson"],
+    ["plan"],
+    ["frobnicate"],
+    ["plan", CORPUS / "good.geojson", "--quiet", "--verbose"],
+    ["simulate", "/nonexistent-folder"],
+    ["simulate", CORPUS, "--uncertainty", "eta=lots"],
+]
+
+
+@pytest.mark.parametrize("args", [list(a) for a in _bad_field_cases()] + BAD_OPTIONS,
+                         ids=lambda a: "-".join(Path(str(x)).stem for x in a)[:60])
+def test_bad_input_exit_2_one_line_no_files(args, tmp_path):
+    full = [*args]
+    if full[0] == "plan" and len(full) > 1:
+        full += ["-o", tmp_path / "out"]
+    proc = run(*full, cwd=tmp_path)
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("content,match", [("wheelbase_m = [", "not valid TOML"),
+                                           ("track_m = -1\n", "track_m"),
+                                           ("speed = 3\n", "unknown parameter")])
+def test_bad_robot_file(content, match, tmp_path):
+    robot = tmp_path / "robot.toml"
+    robot.write_text(content)
+    proc = run("plan", CORPUS / "good.geojson", "--robot", robot, "-o", tmp_path / "out")
+    assert proc.returncode == 2 and match in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
