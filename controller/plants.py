@@ -148,7 +148,8 @@ class FullDynamicsPlant:
     parameters that differ from the controller's nominal ones.
 
     true_robot: the robot as it is (mass, inertia...); rolling_resistance: coefficient c_rr, a
-    force c_rr m g / 4 per wheel against its rolling (smoothed sign, 1 cm/s). Steering rates
+    force c_rr m g / 4 per wheel against its rolling (smoothed sign, 1 cm/s). mass_scale
+    (scalar or (M,)) multiplies all masses and inertias of true_robot per run. Steering rates
     follow the command exactly (servo), within the rate limit when ``saturate``.
     """
 
@@ -156,13 +157,20 @@ class FullDynamicsPlant:
     true_robot: RobotParams
     rolling_resistance: float = 0.0
     saturate: bool = True
+    mass_scale: float | np.ndarray = 1.0
 
     def __post_init__(self):
         if not (np.isfinite(self.rolling_resistance) and 0 <= self.rolling_resistance < 1):
             raise PlantError(f"rolling_resistance: expected a coefficient in [0, 1), got "
                              f"{self.rolling_resistance!r}")
+        ms = _per_run("mass_scale", self.mass_scale)
+        if np.any(ms <= 0):
+            raise PlantError("mass_scale: expected positive factors")
+        object.__setattr__(self, "mass_scale", ms)
 
-    runs = 1
+    @property
+    def runs(self) -> int:
+        return int(np.size(self.mass_scale))
 
     def inputs(self, state, cmd: Command):
         tau, zeta = cmd.wheel_torques, cmd.zeta
@@ -177,6 +185,7 @@ class FullDynamicsPlant:
         true = self.true_robot
         b1, b2, eta = state[:, 4], state[:, 5], state[:, 3]
         _, _, sig, nmat, e, ms = _effective_mass_terms(b1, b2, true)
+        ms = ms * np.broadcast_to(self.mass_scale, b1.shape)[:, None]
         hh = np.einsum("mi,mi->m", ms, sig)
         gen = np.einsum("mi,mij,mj->m", sig, e, tau)
         if self.rolling_resistance > 0:

@@ -1,0 +1,118 @@
+"""fieldplan against a car-like planner on the example field, side by side in one run.
+
+fieldplan: the whole survey as `fieldplan plan` does it. Car-like: the same legs along the same
+rails, the headland part one OMPL Reeds-Shepp shortest path at the robot's smallest car-like
+radius (ICR just outside the wheel track), split at its cusps, timed by TOPPRA, with no kappa or
+ICR scoring. Prints a table of max kappa, min ICR distance, duration, length and planning time,
+and the share of planning time spent on kappa/ICR scoring and re-verification.
+Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S]
+"""
+
+import math
+import sys
+import time
+import warnings
+
+import numpy as np
+
+import controller
+import fields
+import planner
+from planner.candidates import rails, shortest_dubins
+from planner.path import smooth
+from planner.scoring import score_path
+from planner.timing import time_path
+
+
+def split_at_cusps(poses):
+    """Pieces of a pose path between reversals of the travel direction."""
+    d = np.diff(poses[:, :2], axis=0)
+    fwd = np.cos(poses[:-1, 2]) * d[:, 0] + np.sin(poses[:-1, 2]) * d[:, 1]
+    sign = np.sign(fwd)
+    sign[sign == 0] = 1
+    cuts = np.flatnonzero(np.diff(sign) != 0) + 1
+    return [p for p in np.split(poses, cuts) if len(p) > 2]
+
+
+def car_like_leg(field_, robot, a, b, config, radius):
+    t0 = time.perf_counter()
+    ra, rb = rails(field_, robot, a), rails(field_, robot, b)
+    if not ra or not rb:
+        return None
+    best = None
+    for x in ra:
+        for y in rb:
+            d = np.hypot(*(x.poses[-1, :2] - y.poses[-1, :2]))
+            if best is None or d < best[0]:
+                best = (d, x, y)
+    _, x, y = best
+    valid = lambda px, py, th: bool(field_.pose_clear(np.array([[px, py, th]]), robot)[0])
+    mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], valid, 0.05, reeds_shepp=True)
+    if mid is None:                                  # the shortest path leaves the field
+        mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], lambda *p: True, 0.05, reeds_shepp=True)
+    mid[:, 2] = np.unwrap(mid[:, 2])
+    mid[:, 2] += x.poses[-1, 2] - mid[0, 2]
+    full = np.concatenate([x.poses, mid, y.poses[::-1]])
+    full[:, 2] = np.unwrap(full[:, 2])
+    out = {"length": 0.0, "duration": 0.0, "kappa": 0.0, "icr": math.inf, "timed": True}
+    for piece in split_at_cusps(full):
+        path = smooth(piece, robot, 1e-5)
+        if path is None:
+            continue
+        sc = score_path(path, field_, robot, config)
+        out["length"] += path.length
+        out["kappa"] = max(out["kappa"], sc.max_kappa)
+        out["icr"] = min(out["icr"], sc.min_icr_distance_m)
+        tr = time_path(path, robot, config)
+        if tr.success:
+            out["duration"] += tr.trajectory.duration
+        else:
+            out["timed"] = False
+    out["time"] = time.perf_counter() - t0
+    return out
+
+
+def main(name="foulum", budget=10.0):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        f = fields.load_field(fields.example_path(name))
+    robot = controller.RobotParams.default()
+    config = planner.PlanConfig(time_budget_s=budget)
+    radius = robot.track_m / 2 + robot.wheel_width_m
+    t0 = time.perf_counter()
+    plan = planner.plan_survey(f, robot, config)
+    t_plan = time.perf_counter() - t0
+    from ompl import util
+    util.setLogLevel(util.LOG_ERROR)
+    car = [car_like_leg(f, robot, planner.waypoint_pose(a), planner.waypoint_pose(b), config, radius)
+           for a, b in zip(f.waypoints[:-1], f.waypoints[1:])]
+    legs = [(leg, c) for leg, c in zip(plan.legs, car) if leg.success and c is not None]
+    fp = dict(kappa=max(l.max_kappa for l, _ in legs), icr=min(l.min_icr_distance_m for l, _ in legs),
+              duration=sum(l.duration_s for l, _ in legs), length=sum(l.length_m for l, _ in legs),
+              time=t_plan)
+    cl = dict(kappa=max(c["kappa"] for _, c in legs), icr=min(c["icr"] for _, c in legs),
+              duration=sum(c["duration"] for _, c in legs), length=sum(c["length"] for _, c in legs),
+              time=sum(c["time"] for c in car if c))
+    over = []
+    for leg in plan.legs:
+        tm = leg.timings_s
+        base = tm["candidates_s"] + tm["timing_s"]
+        over.append(tm["scoring_s"] / base if base > 0 else 0.0)
+    tot = {k: sum(l.timings_s[k] for l in plan.legs) for k in plan.legs[0].timings_s}
+    print(f"field {f.name}: {len(plan.legs)} legs, {sum(l.success for l in plan.legs)} planned by fieldplan; "
+          f"compared on the {len(legs)} legs both planned")
+    print(f"kappa limit {config.kappa_limit:.1f}, car-like radius {radius:.2f} m")
+    print()
+    print("| planner | max kappa | min ICR distance (m) | duration (s) | length (m) | planning time (s) |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for label, r in (("fieldplan", fp), ("car-like Reeds-Shepp", cl)):
+        print(f"| {label} | {r['kappa']:.3g} | {r['icr']:.2f} | {r['duration']:.0f} | {r['length']:.0f} | {r['time']:.1f} |")
+    print()
+    print(f"kappa/ICR scoring and re-verification vs candidate generation + timing: "
+          f"per-leg median {100 * np.median(over):.1f}%, total "
+          f"{100 * tot['scoring_s'] / (tot['candidates_s'] + tot['timing_s']):.1f}% (target <= 25%)")
+    print(f"time split (s): " + ", ".join(f"{k} {v:.1f}" for k, v in tot.items()))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "foulum", float(sys.argv[2]) if len(sys.argv) > 2 else 10.0)

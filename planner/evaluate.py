@@ -1,0 +1,256 @@
+"""Batch evaluation: planned against rejected candidates in Monte Carlo closed loop.
+
+Every candidate of every leg that has a path, accepted and rejected alike, is timed with TOPPRA
+(so both groups are driven alike) and tracked M times by the feedback-linearizing controller on
+plants drawn from an :class:`UncertaintySpec`, vectorized per candidate with
+controller.simulate_batch. Candidates of one leg share their rails (the straight runs along the
+crop gaps), so each run covers the part where they differ: from 2 m before the robot leaves
+the start's gap to 2 m after it enters the goal's, starting on the reference at speed.
+
+One task per candidate, each with its own seed from (seed, leg, candidate): results do not
+depend on how tasks are spread over processes or a Dask cluster.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import controller
+
+from .candidates import rails
+from .timing import time_path
+from .uncertainty import UncertaintySpec
+
+#: Margin (m of s) kept of the rails on either side of the part where candidates differ.
+RAIL_KEEP_M = 2.0
+
+
+class EvaluationError(ValueError):
+    """Bad evaluation arguments."""
+
+
+@dataclass(frozen=True)
+class Task:
+    leg: int
+    candidate: int
+    family: str
+    verdict: str
+    max_kappa: float
+    min_icr_distance_m: float
+    trajectory: object
+    window: tuple           # (t0, t1) s
+    robot: object
+    kp: float
+    kd: float
+    engagement_speed_m_s: float
+    spec: UncertaintySpec
+    trials: int
+    seed: tuple
+
+
+class WindowReference:
+    """A part [t0, t1] of a trajectory as a reference starting at t = 0."""
+
+    def __init__(self, traj, t0, t1):
+        self.traj, self.t0 = traj, float(t0)
+        self.duration = float(t1 - t0)
+
+    def __call__(self, t):
+        return self.traj(self.t0 + t)
+
+
+def run_task(task: Task) -> dict:
+    """Simulate one candidate under ``task.trials`` drawn plants; per-run arrays."""
+    rng = np.random.default_rng(np.random.SeedSequence(list(task.seed)))
+    draw = task.spec.draw(rng, task.trials)
+    robot = task.robot
+    ctl = controller.FeedbackLinearizingController(robot, kp=task.kp, kd=task.kd,
+                                                   engagement_speed_m_s=task.engagement_speed_m_s)
+    if task.spec.mass > 0 or task.spec.friction > 0:
+        plant = controller.FullDynamicsPlant(robot, robot, rolling_resistance=float(task.spec.friction) / 2,
+                                             mass_scale=draw["mass_scale"])
+    else:
+        plant = controller.UncertainPlant(robot, delta_g=draw["delta_g"], delta_f=draw["delta_f"],
+                                          servo_time_constant_s=draw["servo_time_constant_s"])
+    ref = WindowReference(task.trajectory, *task.window)
+    res = controller.simulate_batch(ref, robot, ctl, plant, runs=task.trials)
+    return {"leg": task.leg, "candidate": task.candidate, "family": task.family, "verdict": task.verdict,
+            "max_kappa": task.max_kappa, "min_icr_distance_m": task.min_icr_distance_m,
+            "draw": draw, "status": res.status.astype(str), "max_error": res.max_position_error,
+            "rms_error": res.rms_position_error, "sim_max_kappa": res.max_kappa,
+            "window_s": task.window}
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple:
+    """Wilson score interval (lo, hi) of a binomial proportion k / n at 95 %."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _window(field_, robot, leg, traj):
+    """Times (t0, t1) of the part of a candidate off the shared rails."""
+    la = rails(field_, robot, np.asarray(leg.start))
+    lb = rails(field_, robot, np.asarray(leg.goal))
+    if not la or not lb:
+        return (0.0, traj.duration)
+    s_a = min(len(r.poses) for r in la) * 0.1 - RAIL_KEEP_M
+    s_b = traj.path.length - (min(len(r.poses) for r in lb) * 0.1 - RAIL_KEEP_M)
+    if s_b <= s_a:
+        return (0.0, traj.duration)
+    grid_t = np.linspace(0.0, traj.duration, 4001)
+    s, _, _ = traj.s_at(grid_t)
+    t0 = float(grid_t[np.searchsorted(s, max(s_a, 0.0))]) if s_a > 0 else 0.0
+    i1 = min(np.searchsorted(s, s_b), len(grid_t) - 1)
+    return (t0, float(grid_t[i1]))
+
+
+def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int) -> tuple[list[Task], list[dict]]:
+    """Tasks for every candidate with a path; and the candidates that could not be timed."""
+    if not (isinstance(trials, int) and trials >= 1):
+        raise EvaluationError(f"trials: expected a positive whole number, got {trials!r}")
+    cfg, robot = plan.config, plan.robot
+    tasks, skipped = [], []
+    for leg in plan.legs:
+        for j, c in enumerate(leg.candidates):
+            if c.path is None:
+                continue
+            traj = c.trajectory
+            if traj is None:
+                res = time_path(c.path, robot, cfg)
+                if not res.success:
+                    skipped.append({"leg": leg.index, "candidate": j, "family": c.family,
+                                    "verdict": c.verdict, "reason": res.message})
+                    continue
+                traj = res.trajectory
+            tasks.append(Task(leg=leg.index, candidate=j, family=c.family, verdict=c.verdict,
+                              max_kappa=c.score.max_kappa, min_icr_distance_m=c.score.min_icr_distance_m,
+                              trajectory=traj, window=_window(plan.field, robot, leg, traj), robot=robot,
+                              kp=cfg.kp, kd=cfg.kd, engagement_speed_m_s=cfg.engagement_speed_m_s,
+                              spec=spec, trials=trials, seed=(int(seed), leg.index, j)))
+    return tasks, skipped
+
+
+@dataclass
+class Evaluation:
+    runs: list = field(default_factory=list)        # per task result dicts (see run_task)
+    skipped: list = field(default_factory=list)
+    kappa_limit: float = math.nan
+    spec: UncertaintySpec | None = None
+    trials: int = 0
+    interrupted: bool = False
+
+    def summary(self) -> dict:
+        per_cand = []
+        groups = {"accepted": [0, 0], "rejected": [0, 0]}
+        fail_kappas = []
+        for r in self.runs:
+            ok = int(np.sum(r["status"] == "tracked"))
+            n = len(r["status"])
+            lo, hi = wilson(ok, n)
+            per_cand.append({"leg": r["leg"], "candidate": r["candidate"], "family": r["family"],
+                             "verdict": r["verdict"], "max_kappa": _f(r["max_kappa"]),
+                             "min_icr_distance_m": _f(r["min_icr_distance_m"]), "runs": n,
+                             "stable": ok, "stability_rate": ok / n, "wilson95": [lo, hi],
+                             "median_max_error_m": float(np.median(r["max_error"]))})
+            g = "accepted" if r["verdict"] == "accepted" else "rejected"
+            groups[g][0] += ok
+            groups[g][1] += n
+            if ok < n:
+                fail_kappas.append(r["max_kappa"])
+        overall = {}
+        for g, (ok, n) in groups.items():
+            lo, hi = wilson(ok, n)
+            overall[g] = {"runs": n, "stable": ok, "stability_rate": ok / n if n else None,
+                          "wilson95": [lo, hi]}
+        emp = min(fail_kappas) if fail_kappas else None
+        return {"trials_per_candidate": self.trials, "uncertainty": str(self.spec),
+                "candidates": per_cand, "skipped": self.skipped, "overall": overall,
+                "certified_kappa_limit": self.kappa_limit,
+                "empirical_failure_kappa": _f(emp),
+                "empirical_over_certified": _f(emp / self.kappa_limit) if emp is not None else None,
+                "interrupted": self.interrupted}
+
+
+def _f(v):
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None = None, seed: int = 0,
+             workers: int | None = None, scheduler: str | None = None, progress=None) -> Evaluation:
+    """Run every candidate of ``plan`` (a SurveyPlan) ``trials`` times in closed loop.
+
+    workers: local processes (default: the machine's cores); scheduler: address of a Dask
+    distributed scheduler (``tcp://host:port``) to run the same tasks on instead.
+    """
+    spec = uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty or "")
+    if workers is not None and not (isinstance(workers, int) and workers >= 1):
+        raise EvaluationError(f"workers: expected a positive whole number, got {workers!r}")
+    tasks, skipped = build_tasks(plan, trials, spec, seed)
+    ev = Evaluation(skipped=skipped, kappa_limit=plan.config.kappa_limit, spec=spec, trials=trials)
+    if scheduler:
+        results = _run_dask(tasks, scheduler, progress)
+    else:
+        results = _run_local(tasks, workers or os.cpu_count() or 1, progress, ev)
+    ev.runs = sorted(results, key=lambda r: (r["leg"], r["candidate"]))
+    return ev
+
+
+def _run_local(tasks, workers, progress, ev):
+    out = []
+    if workers == 1:
+        for i, t in enumerate(tasks):
+            out.append(run_task(t))
+            if progress:
+                progress(i + 1, len(tasks))
+        return out
+    import multiprocessing
+    ctx = multiprocessing.get_context("fork") if hasattr(os, "fork") else None
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    try:
+        futures = [pool.submit(run_task, t) for t in tasks]
+        from concurrent.futures import as_completed
+        for i, f in enumerate(as_completed(futures)):
+            out.append(f.result())
+            if progress:
+                progress(i + 1, len(tasks))
+    except KeyboardInterrupt:
+        pool.shutdown(wait=False, cancel_futures=True)
+        ev.interrupted = True
+        ev.runs = out
+        raise
+    pool.shutdown()
+    return out
+
+
+def _run_dask(tasks, address, progress):
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise EvaluationError("--scheduler needs dask.distributed: pip install 'fieldplan[dask]'") from None
+    try:
+        client = Client(address, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise EvaluationError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+    try:
+        futures = client.map(run_task, tasks, pure=False)
+        out = []
+        for i, f in enumerate(as_completed(futures)):
+            out.append(f.result())
+            if progress:
+                progress(i + 1, len(tasks))
+        return out
+    finally:
+        client.close()
