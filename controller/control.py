@@ -15,7 +15,7 @@ import numpy as np
 
 from ._arrays import ModelInputError
 from .decoupling import _rot_t, kappa
-from .dynamics import computed_torque, wheel_speeds
+from .dynamics import distribute, drive_terms
 from .kinematics import _fold, sigma_raw, steering_from_twist
 from .params import RobotParams
 
@@ -51,6 +51,11 @@ class Command:
     steering_rate_clipped: np.ndarray
     torque_clipped: np.ndarray
     wheel_speed_clipped: np.ndarray
+    # the model terms at this state, for a plant that enforces the limits
+    eta: np.ndarray
+    h1: np.ndarray
+    phi1: np.ndarray
+    drive_gain: np.ndarray
 
 
 def _gain(name, value):
@@ -137,8 +142,8 @@ class FeedbackLinearizingController:
         robot = self.robot
         kp, kd = np.array(self.kp), np.array(self.kd)
         x, y, th, eta, b1, b2 = (st[:, k] for k in range(6))
-        sig, n1, n2 = sigma_raw(b1, b2, robot)
-        sig = np.stack(sig, -1)
+        d = drive_terms(b1, b2, robot)
+        sig = d.sig
         rt = _rot_t(th)
         xi_dot = np.einsum("mij,mj->mi", rt, sig) * eta[:, None]
         e = xi_r[None, :] - st[:, :3]
@@ -149,7 +154,7 @@ class FeedbackLinearizingController:
         alpha = np.stack([k3 * (s * sig[:, 0] + c * sig[:, 1]),
                           k3 * (s * sig[:, 1] - c * sig[:, 0]), np.zeros_like(k3)], -1)
         v = xidd_r[None, :] + kd * ed + kp * e + alpha
-        local = np.stack([sig, np.stack(n1, -1) * eta[:, None], np.stack(n2, -1) * eta[:, None]], -1)
+        local = np.concatenate([sig[:, :, None], d.nmat * eta[:, None, None]], -1)
         delta = rt @ local
         kap = kappa(b1, b2, eta, robot)
         speed = np.abs(eta) * np.linalg.norm(sig[:, :2], axis=-1)
@@ -178,14 +183,15 @@ class FeedbackLinearizingController:
         status = np.where(low, LOW_SPEED, np.where(sing, SINGULAR, TRACKING))
         nu, zeta = u[:, 0], u[:, 1:]
         rates = all_steering_rates(b1, b2, zeta, robot)
-        torques = computed_torque(b1, b2, eta, nu, zeta, robot)
-        spins = wheel_speeds(b1, b2, eta, robot)
+        torques = distribute(d.gain, d.h1 * nu + np.einsum("mi,mi->m", d.phi1, zeta) * eta)
+        spins = d.gain * eta[:, None]
         cmd = Command(
             nu=nu, zeta=zeta, steering_rates=rates, wheel_torques=torques, wheel_speeds=spins,
             kappa=kap, status=status,
             steering_rate_clipped=~(np.abs(rates).max(-1) <= robot.max_steering_rate_rad_s),
             torque_clipped=np.abs(torques).max(-1) > robot.max_drive_torque_nm,
             wheel_speed_clipped=np.abs(spins).max(-1) > robot.max_wheel_speed_rad_s,
+            eta=eta, h1=d.h1, phi1=d.phi1, drive_gain=d.gain,
         )
         if single:
             cmd = Command(**{k: getattr(cmd, k)[0] for k in cmd.__dataclass_fields__})

@@ -9,10 +9,12 @@ Shapes: angles and eta (N,), zeta (N, 2), torques (N, 4) in N m.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._arrays import ModelInputError, as_rows, broadcast_samples
-from .kinematics import sigma_raw, wheel_angles
+from .kinematics import _wheel_angles_raw, sigma_raw
 from .params import RobotParams
 
 
@@ -39,35 +41,60 @@ def coupling_matrix(beta: np.ndarray, robot: RobotParams) -> np.ndarray:
     return np.swapaxes(rolling_jacobian(beta, robot), -1, -2) / robot.wheel_radius_m
 
 
+@dataclass(frozen=True)
+class DriveTerms:
+    """The terms of (10)-(13) at N wheel configurations, computed once and shared.
+
+    sig (N, 3), nmat (N, 3, 2), beta (N, 4), j1sig (N, 4) = J1 Sigma (wheel speeds per unit eta
+    times r), ms (N, 3) = Sigma^T (M + E J_phi E^T), h1 (N,), phi1 (N, 2), gain (N, 4) =
+    Sigma^T E.
+    """
+
+    sig: np.ndarray
+    nmat: np.ndarray
+    beta: np.ndarray
+    j1sig: np.ndarray
+    ms: np.ndarray
+    h1: np.ndarray
+    phi1: np.ndarray
+    gain: np.ndarray
+
+
+def drive_terms(b1: np.ndarray, b2: np.ndarray, robot: RobotParams) -> DriveTerms:
+    """:class:`DriveTerms` for angle arrays (N,) (unchecked: callers check at the boundary)."""
+    sig_t, n1, n2 = sigma_raw(b1, b2, robot)
+    sig = np.stack(sig_t, -1)
+    nmat = np.stack([np.stack(n1, -1), np.stack(n2, -1)], -1)
+    beta = _wheel_angles_raw(sig_t, b1, b2, robot)
+    j1 = rolling_jacobian(beta, robot)
+    j1sig = np.einsum("...ij,...j->...i", j1, sig)
+    r = robot.wheel_radius_m
+    # (M + E J E^T) Sigma = M Sigma + I_w / r^2 J1^T (J1 Sigma); M + E J E^T is symmetric
+    ms = sig @ inertia_matrix(robot) + (robot.wheel_inertia_kgm2 / r ** 2) * \
+        np.einsum("...ij,...i->...j", j1, j1sig)
+    return DriveTerms(sig=sig, nmat=nmat, beta=beta, j1sig=j1sig, ms=ms,
+                      h1=np.einsum("...i,...i->...", ms, sig),
+                      phi1=np.einsum("...i,...ij->...j", ms, nmat), gain=j1sig / r)
+
+
 def _effective_mass_terms(beta1, beta2, robot):
     b1, b2 = broadcast_samples(beta1=beta1, beta2=beta2)
-    sig, n1, n2 = sigma_raw(b1, b2, robot)
-    sig = np.stack(sig, -1)
-    nmat = np.stack([np.stack(n1, -1), np.stack(n2, -1)], -1)
-    e = coupling_matrix(wheel_angles(b1, b2, robot), robot)
-    mtot = inertia_matrix(robot) + robot.wheel_inertia_kgm2 * (e @ np.swapaxes(e, -1, -2))
-    ms = np.einsum("...ij,...i->...j", mtot, sig)              # Sigma^T (M + E J E^T)
-    return b1, b2, sig, nmat, e, ms
+    return b1, b2, drive_terms(b1, b2, robot)
 
 
 def h1(beta1, beta2, robot: RobotParams) -> np.ndarray:
     """h1(beta) = Sigma^T (M + E J_phi E^T) Sigma of (11), (N,) in kg m^2 per unit eta^2."""
-    _, _, sig, _, _, ms = _effective_mass_terms(beta1, beta2, robot)
-    return np.einsum("...i,...i->...", ms, sig)
+    return _effective_mass_terms(beta1, beta2, robot)[2].h1
 
 
 def phi1(beta1, beta2, robot: RobotParams) -> np.ndarray:
     """Phi1(beta) = Sigma^T (M + E J_phi E^T) N(beta) of (12), (N, 2)."""
-    _, _, _, nmat, _, ms = _effective_mass_terms(beta1, beta2, robot)
-    return np.einsum("...i,...ij->...j", ms, nmat)
+    return _effective_mass_terms(beta1, beta2, robot)[2].phi1
 
 
 def drive_gain(beta1, beta2, robot: RobotParams) -> np.ndarray:
     """a = Sigma^T E, (N, 4): the total generalized force on eta is a . tau_phi."""
-    b1, b2 = broadcast_samples(beta1=beta1, beta2=beta2)
-    sig = np.stack(sigma_raw(b1, b2, robot)[0], -1)
-    e = coupling_matrix(wheel_angles(b1, b2, robot), robot)
-    return np.einsum("...i,...ij->...j", sig, e)
+    return _effective_mass_terms(beta1, beta2, robot)[2].gain
 
 
 def torque_distribution(beta1, beta2, total, robot: RobotParams) -> np.ndarray:
@@ -77,10 +104,14 @@ def torque_distribution(beta1, beta2, total, robot: RobotParams) -> np.ndarray:
     sum of absolute values). Where no wheel can drive eta (all a_i = 0) the torques are 0.
     """
     b1, b2, tot = broadcast_samples(beta1=beta1, beta2=beta2, total=total)
-    a = drive_gain(b1, b2, robot)
-    norm1 = np.abs(a).sum(axis=-1)
-    scale = np.divide(tot, norm1, out=np.zeros_like(tot), where=norm1 > 0.0)
-    return np.sign(a) * scale[..., None]
+    return distribute(drive_gain(b1, b2, robot), tot)
+
+
+def distribute(gain: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """tau_i = total sign(a_i) / sum_j |a_j| for gains a (N, 4) and totals (N,) (0 where a = 0)."""
+    norm1 = np.abs(gain).sum(axis=-1)
+    scale = np.divide(total, norm1, out=np.zeros_like(total), where=norm1 > 0.0)
+    return np.sign(gain) * scale[..., None]
 
 
 def computed_torque(beta1, beta2, eta, nu, zeta, robot: RobotParams) -> np.ndarray:
@@ -92,10 +123,9 @@ def computed_torque(beta1, beta2, eta, nu, zeta, robot: RobotParams) -> np.ndarr
     z = as_rows("zeta", zeta, 2)
     if z.shape[:-1] != b1.shape:
         raise ModelInputError(f"zeta: expected shape {b1.shape + (2,)}, got {z.shape}")
-    _, _, sig, nmat, _, ms = _effective_mass_terms(b1, b2, robot)
-    total = np.einsum("...i,...i->...", ms, sig) * n + \
-        np.einsum("...i,...ij,...j->...", ms, nmat, z) * et
-    return torque_distribution(b1, b2, total, robot)
+    d = drive_terms(b1, b2, robot)
+    total = d.h1 * n + np.einsum("...i,...i->...", d.phi1, z) * et
+    return distribute(d.gain, total)
 
 
 def eta_acceleration(beta1, beta2, eta, zeta, tau, robot: RobotParams) -> np.ndarray:
@@ -103,15 +133,12 @@ def eta_acceleration(beta1, beta2, eta, zeta, tau, robot: RobotParams) -> np.nda
     b1, b2, et = broadcast_samples(beta1=beta1, beta2=beta2, eta=eta)
     z = as_rows("zeta", zeta, 2)
     t = as_rows("tau", tau, 4)
-    _, _, sig, nmat, e, ms = _effective_mass_terms(b1, b2, robot)
-    hh = np.einsum("...i,...i->...", ms, sig)
-    gen = np.einsum("...i,...ij,...j->...", sig, e, t)
-    return (gen - np.einsum("...i,...ij,...j->...", ms, nmat, z) * et) / hh
+    d = drive_terms(b1, b2, robot)
+    gen = np.einsum("...i,...i->...", d.gain, t)
+    return (gen - np.einsum("...i,...i->...", d.phi1, z) * et) / d.h1
 
 
 def wheel_speeds(beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
     """Wheel spin rates phi_dot = J1 Sigma eta / r, (N, 4) rad/s (positive along u_i)."""
     b1, b2, et = broadcast_samples(beta1=beta1, beta2=beta2, eta=eta)
-    sig = np.stack(sigma_raw(b1, b2, robot)[0], -1)
-    j1 = rolling_jacobian(wheel_angles(b1, b2, robot), robot)
-    return np.einsum("...ij,...j->...i", j1, sig) * (et / robot.wheel_radius_m)[..., None]
+    return drive_terms(b1, b2, robot).gain * et[..., None]

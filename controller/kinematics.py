@@ -91,7 +91,10 @@ def wheel_angles(beta1, beta2, robot: RobotParams) -> np.ndarray:
     A wheel whose centre is the ICR (velocity zero, angle undefined) gets angle 0.
     """
     b1, b2 = broadcast_samples(beta1=beta1, beta2=beta2)
-    sig, _, _ = sigma_raw(b1, b2, robot)
+    return _wheel_angles_raw(sigma_raw(b1, b2, robot)[0], b1, b2, robot)
+
+
+def _wheel_angles_raw(sig, b1, b2, robot):
     vx, vy = _wheel_velocities(sig, robot)
     ang = _fold(np.arctan2(vy, vx))
     ang[..., 0] = _fold(b1)

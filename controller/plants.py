@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .control import Command
-from .dynamics import _effective_mass_terms, drive_gain
+from .dynamics import drive_terms
 from .kinematics import sigma_raw
 from .decoupling import _rot_t
 from .params import RobotParams
@@ -110,7 +110,7 @@ class UncertainPlant:
         nu, zeta = cmd.nu, cmd.zeta
         if self.saturate:
             zeta = zeta * steering_scale(cmd.steering_rates, self.robot)[:, None]
-            nu = _torque_limited_nu(state, nu, zeta, self.robot)
+            nu = _torque_limited_nu(cmd, nu, zeta, self.robot)
         return nu, zeta
 
     def derivative(self, state, inputs):
@@ -131,15 +131,13 @@ class UncertainPlant:
         return zeta
 
 
-def _torque_limited_nu(state, nu, zeta, robot: RobotParams):
-    """nu reduced so the computed torque (13) stays within the per-wheel drive limit."""
-    b1, b2, eta = state[:, 4], state[:, 5], state[:, 3]
-    _, _, sig, nmat, _, ms = _effective_mass_terms(b1, b2, robot)
-    hh = np.einsum("mi,mi->m", ms, sig)
-    coriolis = np.einsum("mi,mij,mj->m", ms, nmat, zeta) * eta
-    cap = robot.max_drive_torque_nm * np.abs(drive_gain(b1, b2, robot)).sum(-1)
-    total = np.clip(hh * nu + coriolis, -cap, cap)
-    return (total - coriolis) / hh
+def _torque_limited_nu(cmd: Command, nu, zeta, robot: RobotParams):
+    """nu reduced so the computed torque (13) stays within the per-wheel drive limit (uses the
+    command's h1, Phi1 and drive gains, evaluated at the same state)."""
+    coriolis = np.einsum("mi,mi->m", cmd.phi1, zeta) * cmd.eta
+    cap = robot.max_drive_torque_nm * np.abs(cmd.drive_gain).sum(-1)
+    total = np.clip(cmd.h1 * nu + coriolis, -cap, cap)
+    return (total - coriolis) / cmd.h1
 
 
 @dataclass(frozen=True)
@@ -184,15 +182,14 @@ class FullDynamicsPlant:
         tau, zeta = inputs
         true = self.true_robot
         b1, b2, eta = state[:, 4], state[:, 5], state[:, 3]
-        _, _, sig, nmat, e, ms = _effective_mass_terms(b1, b2, true)
-        ms = ms * np.broadcast_to(self.mass_scale, b1.shape)[:, None]
-        hh = np.einsum("mi,mi->m", ms, sig)
-        gen = np.einsum("mi,mij,mj->m", sig, e, tau)
+        d = drive_terms(b1, b2, true)
+        scale = np.broadcast_to(self.mass_scale, b1.shape)
+        gen = np.einsum("mi,mi->m", d.gain, tau)
         if self.rolling_resistance > 0:
-            roll = np.einsum("mij,mj->mi", np.swapaxes(e, -1, -2), sig) * true.wheel_radius_m
-            force = self.rolling_resistance * true.total_mass_kg * 9.81 / 4.0
+            roll = d.j1sig                               # wheel speed per unit eta (m)
+            force = self.rolling_resistance * true.total_mass_kg * 9.81 / 4.0 * scale
             v_wheel = roll * eta[:, None]
             gen = gen - force * np.sum(np.tanh(v_wheel / 0.01) * roll, axis=-1)
-        eta_dot = (gen - np.einsum("mi,mij,mj->m", ms, nmat, zeta) * eta) / hh
+        eta_dot = (gen - np.einsum("mi,mi->m", d.phi1, zeta) * eta * scale) / (d.h1 * scale)
         xi_dot, beta_dot = kinematic_derivative(state, zeta, true)
         return np.concatenate([xi_dot, eta_dot[:, None], beta_dot, np.zeros_like(zeta)], axis=-1)
