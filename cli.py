@@ -11,6 +11,7 @@ import json
 import logging
 import math
 import os
+import pickle
 import sys
 import time
 import warnings
@@ -72,8 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
         g.add_argument("--uncertainty", type=_positive(float, "uncertainty"), metavar="U", default=0.06,
                        help="relative bound on the non-scalar model error the certified kappa limit "
                             "guards against (default 0.06: +-10%% on eta, +-2%% on steering)")
-        sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=10.0, metavar="S",
-                        help="candidate search time per leg in seconds (default 10)")
+        sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=20.0, metavar="S",
+                        help="candidate search time per leg in seconds (default 20)")
         sp.add_argument("--cruise-speed", type=_positive(float, "cruise-speed"), default=0.8, metavar="V",
                         help="speed at which legs are scored and driven, m/s (default 0.8)")
         sp.add_argument("--optimize-order", action="store_true",
@@ -105,6 +106,28 @@ def build_parser() -> argparse.ArgumentParser:
                          "mass (relative), friction (rolling coefficient); 'nominal' for none "
                          "(default eta=0.1,steer=0.02)")
     sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed of the drawn plant (default 0)")
+    common(sp)
+
+    sp = sub.add_parser("evaluate", help="Monte Carlo closed loop: planned against rejected candidates",
+                        description="Time every candidate of every leg (accepted and rejected) and track "
+                                    "each M times on plants drawn from SPEC; writes evaluation.csv, "
+                                    "evaluation.json and evaluation.png.")
+    sp.add_argument("source", metavar="FIELD.geojson|OUTDIR", help="a field to plan first, or a folder "
+                    "written by 'fieldplan plan'")
+    sp.add_argument("--trials", type=_positive(int, "trials"), default=200, metavar="M",
+                    help="closed-loop runs per candidate (default 200)")
+    sp.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
+                    help="plant uncertainty: name=value bounds among eta (relative, speed multiplier), "
+                         "steer (relative, steering rates), f (1/s), lag (servo time constant, s), "
+                         "mass (relative, full-dynamics plant), friction (rolling coefficient); "
+                         "default eta=0.1,steer=0.02 (the paper's case)")
+    sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0)")
+    sp.add_argument("--workers", type=_positive(int, "workers"), default=None, metavar="N",
+                    help="local worker processes (default: all cores)")
+    sp.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
+    sp.add_argument("-o", "--outdir", help="output folder (default: the plan's folder)")
+    sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=20.0, metavar="S",
+                    help="candidate search time per leg in seconds when planning a field first (default 20)")
     common(sp)
 
     sp = sub.add_parser("robot", help="write the default robot parameters to edit")
@@ -199,6 +222,7 @@ def cmd_plan(args, field_path) -> int:
         "report.json": json.dumps(rep, indent=1, allow_nan=False),
         "map.png": plots.map_png(plan),
         "kappa.png": plots.kappa_png(plan),
+        "plan.pickle": pickle.dumps(plan, protocol=pickle.HIGHEST_PROTOCOL),
     }
     _write_outputs(outdir, files)
     print(_table(plan))
@@ -305,6 +329,64 @@ def cmd_simulate(args) -> int:
     return 0 if ok else 1
 
 
+def cmd_evaluate(args) -> int:
+    import planner
+    from planner import plots
+    from planner.evaluate import evaluate, runs_csv
+    from planner.uncertainty import UncertaintySpec
+    spec = UncertaintySpec.parse(args.uncertainty)
+    src = args.source
+    if os.path.isdir(src):
+        pk = os.path.join(src, "plan.pickle")
+        if not os.path.exists(pk):
+            raise UsageError(f"{src!r} holds no plan.pickle: pass a folder written by 'fieldplan plan' or a field file")
+        with open(pk, "rb") as fh:
+            plan = pickle.load(fh)
+        outdir = args.outdir or src
+    else:
+        field_, _ = _load_field(src)
+        outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(src)), f"{field_.name}-plan")
+        if not args.quiet:
+            print(f"planning {field_.name} first ...")
+        plan = planner.plan_survey(field_, _robot(None), planner.PlanConfig(time_budget_s=args.time_budget, seed=args.seed))
+    n_cand = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
+    if not args.quiet:
+        print(f"evaluating {n_cand} candidates x {args.trials} runs under {spec}")
+    progress = None
+    if not args.quiet and sys.stderr.isatty():
+        def progress(done, total):
+            sys.stderr.write(f"\r{done}/{total} candidates")
+            if done == total:
+                sys.stderr.write("\n")
+    t0 = time.perf_counter()
+    try:
+        ev = evaluate(plan, trials=args.trials, uncertainty=spec, seed=args.seed, workers=args.workers,
+                      scheduler=args.scheduler, progress=progress)
+    except KeyboardInterrupt:
+        print("fieldplan: evaluation interrupted; nothing was written", file=sys.stderr)
+        return 2
+    summary = ev.summary()
+    summary["wall_time_s"] = round(time.perf_counter() - t0, 1)
+    files = {"evaluation.csv": runs_csv(ev), "evaluation.json": json.dumps(summary, indent=1, allow_nan=False),
+             "evaluation.png": plots.evaluation_png(ev)}
+    _write_outputs(outdir, files)
+    acc, rej = summary["overall"]["accepted"], summary["overall"]["rejected"]
+
+    def rate(g):
+        if not g["runs"]:
+            return "no runs"
+        lo, hi = g["wilson95"]
+        return f"{100 * g['stability_rate']:.1f}% stable (95% CI {100 * lo:.1f}-{100 * hi:.1f}%, {g['runs']} runs)"
+    print(f"accepted candidates: {rate(acc)}")
+    print(f"rejected candidates: {rate(rej)}")
+    emp = summary["empirical_failure_kappa"]
+    print(f"failures appear from max kappa {emp:.3g}; certified limit {summary['certified_kappa_limit']:.3g}"
+          if emp is not None else f"no failures; certified limit {summary['certified_kappa_limit']:.3g}")
+    if not args.quiet:
+        print(f"wrote evaluation.csv, evaluation.json, evaluation.png to {outdir} ({summary['wall_time_s']} s)")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -324,6 +406,8 @@ def main(argv=None) -> int:
             return cmd_simulate(args)
         if args.command == "robot":
             return cmd_robot(args)
+        if args.command == "evaluate":
+            return cmd_evaluate(args)
     except KeyboardInterrupt:
         print("fieldplan: interrupted; nothing half-written was left", file=sys.stderr)
         return 2

@@ -81,6 +81,15 @@ class Field:
     _to_lonlat: Transformer = field(repr=False, compare=False, default=None)
     _cache: dict = field(repr=False, compare=False, default_factory=dict)
 
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_cache"] = {}                 # indexes are rebuilt on first use
+        return state
+
+    def __setstate__(self, state):
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+
     # -- coordinates --------------------------------------------------------------------------
     def from_lonlat(self, lon, lat) -> np.ndarray:
         """Local metres (N, 2) from WGS84 lon/lat (degrees)."""

@@ -38,6 +38,7 @@ class RawCandidate:
     route: int
     poses: np.ndarray
     planner_status: str
+    stops: tuple = ()          # indices into poses where the robot comes to rest (joins)
 
 
 @dataclass(frozen=True)
@@ -155,7 +156,7 @@ def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, res
         se2 = isinstance(space, ob.SE2StateSpace)
 
         def many(poses):
-            counter[0] += len(poses)
+            counter[0] += 1 + len(poses) // 50          # one batch costs about 50 single checks
             return validity_many(poses)
 
         si.setMotionValidator(_motion_validator(si, ob, many, resolution_m, se2))
@@ -275,12 +276,20 @@ def leg_candidates(field, robot, start, goal, config, seed_offset: int = 0) -> l
         if abs(_wrap(off_a - off_b)) < 1e-6:
             for r in config.turning_radii_m:
                 families.append(("dubins-%g" % r, route, ra, rb, pa, pb, ma, mb, off_a, off_b, r))
+        else:
+            # the robot leaves driving one way round and must arrive the other: turn on the
+            # spot (ICR at the centre, far from every wheel) where it leaves the rail, then
+            # drive car-like; or drive car-like and turn where it reaches the goal's rail
+            for r in config.turning_radii_m:
+                families.append(("spin-dubins-%g" % r, route, ra, rb, pa, pb, ma, mb, off_a, off_b, r))
+                families.append(("dubins-spin-%g" % r, route, ra, rb, pa, pb, ma, mb, off_a, off_b, r))
         for name in config.planners:
             families.append((f"se2-{name}", route, ra, rb, pa, pb, ma, mb, off_a, off_b, name))
         for policy in ("along", "blend", "fixed"):
             families.append((f"xy-{policy}", route, ra, rb, pa, pb, ma, mb, off_a, off_b, policy))
     # interleave routes so that a short budget still sees both
     families.sort(key=lambda f: (_family_rank(f[0]), f[1]))
+    n_lead = sum(name_is_lead(f[0]) for f in families) or 1
     # rounds over the families until K distinct candidates, the round limit or the budget
     attempts = [(r, fam) for r in range(MAX_ROUNDS) for fam in families]
     for i, (rnd, fam) in enumerate(attempts):
@@ -292,7 +301,13 @@ def leg_candidates(field, robot, start, goal, config, seed_offset: int = 0) -> l
             break
         # the first round gives every family a fair share; later rounds split what is left
         in_round = len(families) - (i % len(families))
-        share = config.time_budget_s / len(families) if rnd == 0 else left / in_round
+        if rnd == 0:
+            # free-heading RRTConnect (vectorized motion checks) finds long headland routes
+            # best: it gets 40 % of the budget, the other families share the rest
+            lead = name_is_lead(fam[0])
+            share = config.time_budget_s * (LEAD_SHARE if lead else (1 - LEAD_SHARE) / max(1, len(families) - n_lead))
+        else:
+            share = left / in_round
         budget = max(0.05, min(left, share))
         name, route, ra, rb, pa, pb, ma, mb, off_a, off_b, arg = fam
         poses, status = _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget,
@@ -305,10 +320,71 @@ def leg_candidates(field, robot, start, goal, config, seed_offset: int = 0) -> l
         # align the planned part with the rails' headings (unwrap across the joins)
         poses[:, 2] = np.unwrap(poses[:, 2])
         poses[:, 2] += pa[2] - poses[0, 2]
-        full = _assemble(ra, poses, rb)
-        if any(c.poses.shape[0] and _raw_distance(full, c.poses) < DISTINCT_M for c in out):
-            continue
-        out.append(RawCandidate(name, route, full, status))
+        found = [(name, poses)]
+        if name.startswith(("se2", "xy")) and not name.endswith("guided"):
+            # car-like motion along the route this search found (Dubins arcs through its corners)
+            for r in config.turning_radii_m:
+                g = guided_dubins(poses, r, pa, pb, ma, mb, off_a, off_b, field, robot, config)
+                if g is not None:
+                    found.append((f"dubins-{r:g}-guided", g))
+        for fam_name, p in found:
+            full = _assemble(ra, p, rb)
+            if any(c.poses.shape[0] and _raw_distance(full, c.poses) < DISTINCT_M for c in out):
+                continue
+            stops = spin_joins(full) if "spin" in fam_name or "guided" in fam_name else ()
+            out.append(RawCandidate(fam_name, route, full, status, stops))
+    return out
+
+
+def spin_joins(poses, min_turn_rad=1.0):
+    """Start and end indices of the turns on the spot (runs of pure rotation of at least
+    min_turn_rad) in poses (K, 3): where the robot must come to rest."""
+    d = np.diff(poses, axis=0)
+    still = (np.hypot(d[:, 0], d[:, 1]) < 1e-9) & (np.abs(d[:, 2]) > 0)
+    joins = []
+    k = 0
+    while k < len(still):
+        if still[k]:
+            j = k
+            while j < len(still) and still[j]:
+                j += 1
+            if abs(poses[j, 2] - poses[k, 2]) >= min_turn_rad:
+                joins += [k, j]
+            k = j
+        else:
+            k += 1
+    return tuple(i for i in joins if 0 < i < len(poses) - 1)
+
+
+def guided_dubins(poses, radius, pa, pb, ma, mb, off_a, off_b, field, robot, config):
+    """Dubins arcs of ``radius`` through the corners of a found route (its xy polyline
+    simplified to 1 m), heading along the motion; a turn on the spot first when the robot must
+    arrive driving the other way round. Poses (K, 3) or None when a pose is not clear."""
+    line = shapely.LineString(poses[:, :2]).simplify(1.0)
+    pts = np.asarray(line.coords)
+    if len(pts) < 2:
+        return None
+    heads = [ma]
+    for k in range(1, len(pts) - 1):
+        d0 = pts[k] - pts[k - 1]
+        d1 = pts[k + 1] - pts[k]
+        u = d0 / np.hypot(*d0) + d1 / np.hypot(*d1)
+        heads.append(math.atan2(u[1], u[0]))
+    heads.append(mb)
+    pieces = []
+    offset = off_a
+    if abs(_wrap(off_a - off_b)) > 1e-6:
+        pieces.append(_spin(np.array([pa[0], pa[1], pa[2]]), math.pi)[:-1])
+        offset = off_b
+    for k in range(len(pts) - 1):
+        seg = shortest_dubins(radius, (pts[k][0], pts[k][1], heads[k]), (pts[k + 1][0], pts[k + 1][1], heads[k + 1]),
+                              None, config.planner_resolution_m)
+        seg[:, 2] = np.unwrap(seg[:, 2]) + offset
+        pieces.append(seg if k == 0 else seg[1:])
+    out = np.concatenate(pieces)
+    out[:, 2] = np.unwrap(out[:, 2])
+    if not field.pose_clear(out, robot).all():
+        return None
     return out
 
 
@@ -341,6 +417,9 @@ def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, 
     """
     from ompl import base as ob
     res = config.planner_resolution_m
+    if "spin" in name:
+        return _spin_dubins(name, float(arg), pa, pb, ma, mb, off_a, off_b, budget, pose_valid,
+                            config, field, shortest, checks)
     if name.startswith("dubins"):
         offset = off_a
 
@@ -374,9 +453,45 @@ def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, 
     return poses, status
 
 
+def _spin(pose, d_heading, step_rad=0.02):
+    """Poses (K, 3) of a turn on the spot by d_heading (rad)."""
+    n = max(2, int(math.ceil(abs(d_heading) / step_rad)) + 1)
+    return np.column_stack([np.full(n, pose[0]), np.full(n, pose[1]), pose[2] + np.linspace(0.0, d_heading, n)])
+
+
+def _spin_dubins(name, radius, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, config, field,
+                 shortest, checks):
+    """A turn on the spot by pi at one end and a Dubins path with the other end's offset."""
+    spin_first = name.startswith("spin")
+    offset = off_b if spin_first else off_a
+    best = None
+    for turn in (math.pi, -math.pi):
+        at = pa if spin_first else pb
+        spun = _spin(at, turn) if spin_first else _spin(np.array([pb[0], pb[1], pb[2] - turn]), turn)
+        if not all(pose_valid(*p) for p in spun[:: max(1, len(spun) // 40)]) or not all(
+                pose_valid(*p) for p in spun[-1:]):
+            continue
+        best = spun
+        break
+    if best is None:
+        return None, "no room to turn on the spot"
+    dub, status = _sample_family("dubins-%g" % radius, radius, pa, pb, ma, mb, offset, offset, budget,
+                                 pose_valid, None, config, field, None, shortest, checks)
+    if dub is None:
+        return None, status
+    dub[:, 2] = np.unwrap(dub[:, 2])
+    if spin_first:
+        dub[:, 2] += best[-1, 2] - dub[0, 2]
+        poses = np.concatenate([best, dub[1:]])
+    else:
+        dub[:, 2] += best[0, 2] - dub[-1, 2]
+        poses = np.concatenate([dub, best[1:]])
+    return poses, status
+
+
 def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False):
     """The shortest Dubins (or Reeds-Shepp) path between two poses as poses (K, 3) every
-    ``resolution_m``, or None when a pose along it is invalid."""
+    ``resolution_m``, or None when a pose along it is invalid (valid=None: no check)."""
     from ompl import base as ob
     from ompl import geometric as og
     space = ob.ReedsSheppStateSpace(radius) if reeds_shepp else ob.DubinsStateSpace(radius)
@@ -398,13 +513,20 @@ def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False)
     path = og.PathGeometric(si, a, z)
     path.interpolate(max(2, int(math.ceil(length / resolution_m)) + 1))
     poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
-    if not all(valid(x, y, th) for x, y, th in poses):
+    if valid is not None and not all(valid(x, y, th) for x, y, th in poses):
         return None
     return poses
 
 
+LEAD_SHARE = 0.4
+
+
+def name_is_lead(name) -> bool:
+    return name == "se2-RRTConnect"
+
+
 def _family_rank(name):
-    order = ["dubins", "se2-RRTConnect", "xy-along", "xy-blend", "se2", "xy-fixed"]
+    order = ["se2-RRTConnect", "dubins", "spin", "xy-along", "xy-blend", "se2", "xy-fixed"]
     for i, o in enumerate(order):
         if name.startswith(o):
             return i

@@ -32,7 +32,7 @@ class PlanConfig:
 
     candidates_per_leg: int = 8
     planners: tuple = ("RRTConnect", "RRTstar")
-    time_budget_s: float = 10.0
+    time_budget_s: float = 20.0
     seed: int = 0
     kappa_max: float | None = None
     uncertainty: float = 0.06

@@ -241,7 +241,7 @@ def _run_dask(tasks, address, progress):
     except ImportError:
         raise EvaluationError("--scheduler needs dask.distributed: pip install 'fieldplan[dask]'") from None
     try:
-        client = Client(address, timeout="10s")
+        client = Client(address, timeout="5s")
     except (OSError, TimeoutError) as exc:
         raise EvaluationError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
     try:
@@ -254,3 +254,26 @@ def _run_dask(tasks, address, progress):
         return out
     finally:
         client.close()
+
+
+def runs_csv(ev: Evaluation) -> str:
+    """One row per run: leg, candidate, family, verdict, max kappa, min ICR distance, the drawn
+    parameters, status, max and RMS position error."""
+    lines = ["leg,candidate,family,verdict,max_kappa,min_icr_distance_m,g1,g2,g3,delta_f_1_s,"
+             "servo_lag_s,mass_scale,rolling_resistance,status,max_error_m,rms_error_m"]
+    for r in ev.runs:
+        d = r["draw"]
+        for i in range(len(r["status"])):
+            g = d["delta_g"][i]
+            lines.append(",".join([str(r["leg"]), str(r["candidate"]), r["family"], r["verdict"],
+                                   _fmt(r["max_kappa"]), _fmt(r["min_icr_distance_m"]),
+                                   _fmt(g[0]), _fmt(g[1]), _fmt(g[2]), _fmt(d["delta_f"][i]),
+                                   _fmt(d["servo_time_constant_s"][i]), _fmt(d["mass_scale"][i]),
+                                   _fmt(d["rolling_resistance"][i]), str(r["status"][i]),
+                                   _fmt(r["max_error"][i]), _fmt(r["rms_error"][i])]))
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(v):
+    v = float(v)
+    return f"{v:.6g}" if math.isfinite(v) else ""

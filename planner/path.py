@@ -86,3 +86,37 @@ def smooth(poses: np.ndarray, robot, lam: float) -> SmoothPath | None:
 def fine_grid(length: float, step: float) -> np.ndarray:
     n = max(2, int(math.ceil(length / step)) + 1)
     return np.linspace(0.0, length, n)
+
+
+class PiecewisePath:
+    """Smooth pieces driven one after another with a stop between them (a turn on the spot
+    between two drives, say). ``path(s, order)`` over the whole length evaluates the piece
+    that holds s; derivatives jump at the joins, where the robot is at rest."""
+
+    def __init__(self, pieces):
+        self.pieces = list(pieces)
+        self.offsets = np.concatenate([[0.0], np.cumsum([p.length for p in self.pieces])])
+        self.length = float(self.offsets[-1])
+
+    @property
+    def dof(self) -> int:
+        return 3
+
+    def piece_of(self, s):
+        s = np.asarray(s, dtype=float)
+        return np.clip(np.searchsorted(self.offsets, s, side="right") - 1, 0, len(self.pieces) - 1)
+
+    def __call__(self, s, order: int = 0):
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        idx = self.piece_of(s)
+        out = np.empty((len(s), 3))
+        for k, p in enumerate(self.pieces):
+            m = idx == k
+            if m.any():
+                out[m] = p(np.clip(s[m] - self.offsets[k], 0.0, p.length), order)
+        return out
+
+
+def as_pieces(path):
+    """The smooth pieces of a SmoothPath or PiecewisePath."""
+    return path.pieces if isinstance(path, PiecewisePath) else [path]

@@ -128,3 +128,50 @@ def tracking_png(rows) -> bytes:
     a2.set(ylabel="kappa(delta)", xlabel="time [s]")
     fig.tight_layout()
     return _png(fig)
+
+
+def evaluation_png(ev) -> bytes:
+    """Max kappa against max tracking error per run, by verdict, limits drawn; and the
+    stability rate by kappa bin."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5), dpi=110)
+    colours = {"accepted": "#2e8b57", "rejected": "#b22222"}
+    allk = []
+    for verdict in ("accepted", "rejected"):
+        ks, es = [], []
+        for r in ev.runs:
+            if (r["verdict"] == "accepted") != (verdict == "accepted"):
+                continue
+            k = min(float(r["max_kappa"]), 1e12)
+            ks += [k] * len(r["status"])
+            es += list(np.minimum(r["max_error"], 5.0))
+        if ks:
+            a1.scatter(ks, es, s=6, alpha=0.3, color=colours[verdict], label=f"{verdict} ({len(ks)} runs)")
+            allk += ks
+    a1.set_xscale("log")
+    a1.set_yscale("log")
+    a1.axvline(ev.kappa_limit, color="k", ls="--", label=f"certified kappa limit {ev.kappa_limit:.1f}")
+    a1.axhline(1.0, color="0.5", ls=":", label="divergence threshold 1 m")
+    a1.set(xlabel="max kappa(delta) of the candidate (scored at cruise speed)", ylabel="max position error [m]")
+    a1.legend(fontsize=8)
+    if allk:
+        edges = np.logspace(0, np.log10(max(allk)) + 0.01, 12)
+        rate, mids, n = [], [], []
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            ok = tot = 0
+            for r in ev.runs:
+                if lo <= min(float(r["max_kappa"]), 1e12) < hi:
+                    ok += int(np.sum(r["status"] == "tracked"))
+                    tot += len(r["status"])
+            if tot:
+                rate.append(ok / tot)
+                mids.append(np.sqrt(lo * hi))
+                n.append(tot)
+        a2.semilogx(mids, rate, "o-")
+        for x, y, m in zip(mids, rate, n):
+            a2.annotate(str(m), (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    a2.axvline(ev.kappa_limit, color="k", ls="--")
+    a2.set(xlabel="max kappa bin", ylabel="share of runs tracked", ylim=(-0.05, 1.05),
+           title="stability rate by kappa (runs per bin marked)")
+    fig.tight_layout()
+    return _png(fig)

@@ -14,7 +14,7 @@ import numpy as np
 
 import controller
 
-from .path import fine_grid, rotation_length
+from .path import as_pieces, fine_grid, rotation_length
 
 
 @dataclass(frozen=True)
@@ -61,10 +61,21 @@ def kappa_and_icr(twists, robot):
 
 
 def score_path(path, field_, robot, config) -> Score:
-    """Score and judge a path: accepted when max kappa <= kappa_max and min ICR distance >= d_min."""
-    s = fine_grid(path.length, config.score_step_m)
-    q = path(s, 0)
-    k, d = kappa_and_icr(body_twists(path, s, config.cruise_speed_m_s, robot), robot)
+    """Score and judge a path: accepted when max kappa <= kappa_max and min ICR distance >= d_min.
+
+    A PiecewisePath is scored piece by piece (each driven at the cruise speed) with s counted
+    along the whole path."""
+    ss, qs, ks, ds = [], [], [], []
+    off = 0.0
+    for piece in as_pieces(path):
+        sp = fine_grid(piece.length, config.score_step_m)
+        k_, d_ = kappa_and_icr(body_twists(piece, sp, config.cruise_speed_m_s, robot), robot)
+        ss.append(sp + off)
+        qs.append(piece(sp, 0))
+        ks.append(k_)
+        ds.append(d_)
+        off += piece.length
+    s, q, k, d = np.concatenate(ss), np.concatenate(qs), np.concatenate(ks), np.concatenate(ds)
     wc = field_.wheel_clearance(q, robot)
     bc = field_.body_clearance(q, robot)
     ik = int(np.argmax(k))

@@ -22,7 +22,7 @@ import numpy as np
 
 from .candidates import RawCandidate, leg_candidates, rails
 from .config import PlanConfig
-from .path import SmoothPath, fine_grid, smooth
+from .path import PiecewisePath, SmoothPath, fine_grid, smooth
 from .scoring import Score, score_path
 from .timing import Trajectory, time_path
 
@@ -193,14 +193,26 @@ def _pose(name, p):
 
 
 def _smooth_checked(raw: RawCandidate, field_, robot, config):
-    """A smoothed path that keeps every clearance on a fine grid, or None and why."""
+    """A smoothed path (pieces between the stops) that keeps every clearance on a fine grid,
+    or None and why."""
+    bounds = [0, *raw.stops, len(raw.poses) - 1]
+    pieces = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        piece, why = _smooth_piece(raw.poses[a:b + 1], field_, robot, config)
+        if piece is None:
+            return None, why
+        pieces.append(piece)
+    return (pieces[0] if len(pieces) == 1 else PiecewisePath(pieces)), ""
+
+
+def _smooth_piece(poses, field_, robot, config):
     step = config.planner_resolution_m / RECHECK_FACTOR
     for lam in SMOOTHING_LAMBDAS:
-        path = smooth(raw.poses, robot, lam)
+        path = smooth(poses, robot, lam)
         if path is None:
             return None, "degenerate path"
         q = path(fine_grid(path.length, step), 0)
-        ends_ok = np.allclose(q[0], raw.poses[0], atol=0.02) and np.allclose(q[-1], raw.poses[-1], atol=0.02)
+        ends_ok = np.allclose(q[0], poses[0], atol=0.02) and np.allclose(q[-1], poses[-1], atol=0.02)
         if ends_ok and field_.pose_clear(q, robot).all():
             return path, ""
     return None, "smoothing broke clearance at every smoothing level"

@@ -27,7 +27,7 @@ import toppra.constraint
 
 import controller
 
-from .path import fine_grid, rotation_length
+from .path import PiecewisePath, fine_grid, rotation_length
 
 #: Solver grid step (m of s) and the largest number of solver grid points.
 GRID_STEP_M = 0.2
@@ -154,7 +154,21 @@ class TimingResult:
 
 
 def time_path(path, robot, config, field_=None) -> TimingResult:
-    """Time ``path`` (a SmoothPath) rest to rest with TOPPRA and re-verify it."""
+    """Time ``path`` rest to rest with TOPPRA and re-verify it; a PiecewisePath is timed piece
+    by piece (at rest between pieces) into a ChainTrajectory."""
+    if isinstance(path, PiecewisePath):
+        trajs = []
+        for k, piece in enumerate(path.pieces):
+            res = _time_piece(piece, robot, config)
+            if not res.success:
+                return TimingResult(None, "failed", f"piece {k + 1} of {len(path.pieces)}: {res.message}")
+            trajs.append(res.trajectory)
+        chain = ChainTrajectory(path, trajs)
+        return TimingResult(chain, "timed", f"timed, {chain.duration:.1f} s in {len(trajs)} pieces")
+    return _time_piece(path, robot, config)
+
+
+def _time_piece(path, robot, config) -> TimingResult:
     v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
     n_grid = int(min(MAX_GRID, max(20, math.ceil(path.length / GRID_STEP_M)))) + 1
     grid = np.linspace(0.0, path.length, n_grid)
@@ -267,3 +281,56 @@ class Trajectory:
                 "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
                 "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,
                 "icr_distance": icr}
+
+
+class ChainTrajectory:
+    """Timed pieces of a PiecewisePath one after another (at rest at each join); the same
+    interface as :class:`Trajectory` (s counted along the whole path)."""
+
+    def __init__(self, path, trajs):
+        self.path = path
+        self.trajs = list(trajs)
+        self.starts = np.concatenate([[0.0], np.cumsum([t.duration for t in self.trajs])])
+        self.robot = self.trajs[0].robot
+
+    @property
+    def duration(self) -> float:
+        return float(self.starts[-1])
+
+    def _piece(self, t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return t, np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.trajs) - 1)
+
+    def s_at(self, t):
+        t, idx = self._piece(t)
+        s, sd, sdd = np.empty(len(t)), np.empty(len(t)), np.empty(len(t))
+        for k, tr in enumerate(self.trajs):
+            m = idx == k
+            if m.any():
+                a, b, c = tr.s_at(t[m] - self.starts[k])
+                s[m], sd[m], sdd[m] = a + self.path.offsets[k], b, c
+        return s, sd, sdd
+
+    def __call__(self, t):
+        t = float(t)
+        k = int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.trajs) - 1))
+        return self.trajs[k](t - self.starts[k])
+
+    def sample(self, t) -> dict:
+        t, idx = self._piece(t)
+        parts = []
+        for k, tr in enumerate(self.trajs):
+            m = idx == k
+            if m.any():
+                d = tr.sample(t[m] - self.starts[k])
+                d["t"] = t[m]
+                d["s"] = d["s"] + self.path.offsets[k]
+                parts.append((m, d))
+        out = {}
+        for key in parts[0][1]:
+            shape = (len(t),) + np.shape(parts[0][1][key])[1:]
+            arr = np.empty(shape)
+            for m, d in parts:
+                arr[m] = d[key]
+            out[key] = arr
+        return out

@@ -1,0 +1,144 @@
+"""Batch evaluation: determinism across workers and a Dask cluster, the statistics, the CLI."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import binomtest
+
+import controller
+import fields
+import planner
+from planner.evaluate import build_tasks, evaluate, wilson
+from planner.uncertainty import UncertaintyError, UncertaintySpec
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def plan():
+    """The small example's plan cut to its first leg and four candidates, two accepted and two
+    rejected (enough to check everything, quick to simulate)."""
+    import dataclasses
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        f = fields.load_field(fields.example_path("small"))
+    full = planner.plan_survey(f, controller.RobotParams.default(), planner.PlanConfig(time_budget_s=4.0))
+    leg = full.legs[0]
+    acc = [c for c in leg.candidates if c.verdict == "accepted"][:2]
+    rej = [c for c in leg.candidates if c.verdict == "rejected" and c.path is not None][:2]
+    leg = dataclasses.replace(leg, candidates=tuple(acc + rej))
+    return dataclasses.replace(full, legs=(leg,))
+
+
+def _key(ev):
+    return [(r["leg"], r["candidate"], tuple(r["status"]), tuple(np.round(r["max_error"], 12))) for r in ev.runs]
+
+
+def test_results_do_not_depend_on_the_workers(plan):
+    a = evaluate(plan, trials=6, seed=5, workers=1)
+    b = evaluate(plan, trials=6, seed=5, workers=2)
+    assert _key(a) == _key(b)
+    c = evaluate(plan, trials=6, seed=6, workers=1)
+    assert _key(a) != _key(c)
+
+
+def test_dask_local_cluster_gives_the_local_results(plan):
+    distributed = pytest.importorskip("distributed")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                           host="127.0.0.1", dashboard_address=None)
+    try:
+        remote = evaluate(plan, trials=6, seed=5, scheduler=cluster.scheduler_address)
+    finally:
+        cluster.close()
+    local = evaluate(plan, trials=6, seed=5, workers=1)
+    assert _key(remote) == _key(local)
+
+
+def test_every_candidate_is_run_and_groups_are_counted(plan):
+    ev = evaluate(plan, trials=4, seed=1, workers=1)
+    with_path = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
+    assert len(ev.runs) + len(ev.skipped) == with_path
+    s = ev.summary()
+    acc = sum(r["stable"] for r in s["candidates"] if r["verdict"] == "accepted")
+    assert s["overall"]["accepted"]["stable"] == acc
+    assert {r["verdict"] for r in ev.runs} >= {"accepted", "rejected"}
+
+
+@pytest.mark.parametrize("k,n", [(0, 10), (3, 10), (10, 10), (57, 200), (199, 200)])
+def test_wilson_interval_matches_scipy(k, n):
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    lo, hi = wilson(k, n)
+    assert lo == pytest.approx(ci.low, abs=1e-6) and hi == pytest.approx(ci.high, abs=1e-6)
+
+
+def test_uncertainty_spec_parsing_and_draws():
+    s = UncertaintySpec.parse("eta=0.1,steer=0.02")
+    assert (s.eta, s.steer, s.f) == (0.1, 0.02, 0.0)
+    assert s.nonscalar_bound == pytest.approx(0.06)
+    d = s.draw(np.random.default_rng(0), 5000)
+    assert np.all(np.abs(d["delta_g"][:, 0] - 1) <= 0.1) and np.all(np.abs(d["delta_g"][:, 1:] - 1) <= 0.02)
+    assert UncertaintySpec.parse("nominal").eta == 0.0
+    for bad in ("eta", "eta=x", "speed=0.1", "eta=-0.1", "eta=5"):
+        with pytest.raises(UncertaintyError):
+            UncertaintySpec.parse(bad)
+
+
+def test_tasks_reject_bad_trials(plan):
+    with pytest.raises(ValueError, match="trials"):
+        build_tasks(plan, 0, UncertaintySpec(), 0)
+
+
+def run(*args, **kw):
+    return subprocess.Popen([sys.executable, str(ROOT / "cli.py"), *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+@pytest.fixture(scope="module")
+def outdir(tmp_path_factory, plan):
+    import pickle
+    out = tmp_path_factory.mktemp("plan")
+    (out / "plan.pickle").write_bytes(pickle.dumps(plan))
+    return out
+
+
+def test_cli_evaluate_writes_its_files(outdir):
+    p = run("evaluate", outdir, "--trials", "5", "--workers", "2")
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    assert "accepted candidates:" in out and "rejected candidates:" in out
+    summary = json.loads((outdir / "evaluation.json").read_text())
+    assert summary["trials_per_candidate"] == 5
+    header = (outdir / "evaluation.csv").read_text().splitlines()[0]
+    assert header.startswith("leg,candidate,family,verdict,max_kappa") and "g1" in header
+    assert (outdir / "evaluation.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("args", [["--uncertainty", "eta=oops"], ["--trials", "0"], ["--workers", "-2"],
+                                  ["--scheduler", "tcp://127.0.0.1:1"]])
+def test_cli_evaluate_bad_options(outdir, tmp_path, args):
+    p = run("evaluate", outdir, *args, "-o", tmp_path / "o")
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 2, err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_evaluate_interrupted_leaves_nothing(outdir, tmp_path):
+    target = tmp_path / "o"
+    p = run("evaluate", outdir, "--trials", "400", "--workers", "1", "-o", target)
+    time.sleep(8.0)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 2
+    assert "interrupted" in err
+    assert not target.exists() or not any(target.iterdir())
