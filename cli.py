@@ -88,8 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan_options(sp)
 
     sp = sub.add_parser("example", help="write the shipped example field and plan it")
-    sp.add_argument("--field", choices=("foulum", "small"), default="foulum",
-                    help="which example (default foulum, 7.6 ha; small is a 40 x 30 m plot)")
+    sp.add_argument("--field", choices=("small", "foulum"), default="small",
+                    help="which example: small, a 40 x 30 m plot planned in about 15 s (default), or "
+                         "foulum, 7.6 ha and 19 legs (about 5 min)")
     plan_options(sp)
 
     sp = sub.add_parser("check", help="validate a field and print what was understood")

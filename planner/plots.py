@@ -93,13 +93,13 @@ def kappa_png(plan) -> bytes:
         s = s0 + smp["s"]
         k = np.where(smp["v"] > plan.config.engagement_speed_m_s, smp["kappa"], np.nan)
         a1.semilogy(s, k, lw=1)
-        a2.plot(s, np.minimum(smp["icr_distance"], 50.0), lw=1)
+        a2.semilogy(s, np.minimum(smp["icr_distance"], 100.0), lw=1)
         a1.axvline(s0, color="0.85", lw=0.5)
         s0 += tr.path.length
     a1.axhline(plan.config.kappa_limit, color="red", ls="--", label="kappa limit")
     a2.axhline(plan.config.d_min_m, color="red", ls="--", label="least ICR distance")
     a1.set_ylabel("kappa(delta)")
-    a2.set_ylabel("ICR to nearest wheel [m]")
+    a2.set_ylabel("ICR to nearest wheel [m] (100: straight)")
     a2.set_xlabel("distance along the survey (path length incl. rotation) [m]")
     a1.legend(loc="upper right")
     a2.legend(loc="upper right")
