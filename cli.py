@@ -363,8 +363,9 @@ def cmd_evaluate(args) -> int:
     try:
         ev = evaluate(plan, trials=args.trials, uncertainty=spec, seed=args.seed, workers=args.workers,
                       scheduler=args.scheduler, progress=progress)
-    except KeyboardInterrupt:
-        print("fieldplan: evaluation interrupted; nothing was written", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        done = f" after {exc.finished} of {exc.total} candidates" if hasattr(exc, "finished") else ""
+        print(f"fieldplan: evaluation interrupted{done}; nothing was written", file=sys.stderr)
         return 2
     summary = ev.summary()
     summary["wall_time_s"] = round(time.perf_counter() - t0, 1)

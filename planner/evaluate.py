@@ -34,6 +34,14 @@ class EvaluationError(ValueError):
     """Bad evaluation arguments."""
 
 
+class EvaluationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during an evaluation: ``finished`` of ``total`` candidates had been run."""
+
+    def __init__(self, finished: int, total: int):
+        super().__init__(f"{finished} of {total} candidates finished")
+        self.finished, self.total = finished, total
+
+
 @dataclass(frozen=True)
 class Task:
     leg: int
@@ -211,10 +219,13 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
 def _run_local(tasks, workers, progress, ev):
     out = []
     if workers == 1:
-        for i, t in enumerate(tasks):
-            out.append(run_task(t))
-            if progress:
-                progress(i + 1, len(tasks))
+        try:
+            for i, t in enumerate(tasks):
+                out.append(run_task(t))
+                if progress:
+                    progress(i + 1, len(tasks))
+        except KeyboardInterrupt:
+            raise EvaluationInterrupted(len(out), len(tasks)) from None
         return out
     import multiprocessing
     ctx = multiprocessing.get_context("fork") if hasattr(os, "fork") else None
@@ -228,9 +239,7 @@ def _run_local(tasks, workers, progress, ev):
                 progress(i + 1, len(tasks))
     except KeyboardInterrupt:
         pool.shutdown(wait=False, cancel_futures=True)
-        ev.interrupted = True
-        ev.runs = out
-        raise
+        raise EvaluationInterrupted(len(out), len(tasks)) from None
     pool.shutdown()
     return out
 

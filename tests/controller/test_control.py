@@ -157,3 +157,19 @@ def test_bad_gains_and_plant():
         C.FeedbackLinearizingController(R0, kd=-1.0)
     with pytest.raises(C.PlantError, match="delta_g"):
         C.UncertainPlant(R0, delta_g=(1, 1))
+
+
+def test_paper_manoeuvre_facts_that_hold():
+    """The sharp curve of Figures 2-4 (ICR 5 cm from the line through wheels 1 and 2): the
+    nominal model tracks within 5 cm, the 2 % case tracks, and the curve widened to 1.2 m tracks
+    under the 10 % case with kappa below the certified limit. (That the 10 % case loses
+    stability, the paper's Figure 3, is not reproduced: see the README.)"""
+    sharp = CurveReference(min_radius_m=0.55)
+    wide = CurveReference(min_radius_m=1.2)
+    nominal = C.simulate(sharp, R0, CTL, C.UncertainPlant(R0, saturate=False))
+    assert nominal.status == "tracked" and nominal.max_position_error < 0.05
+    assert nominal.max_kappa > 50 * C.certified_kappa_limit()
+    two = C.simulate(sharp, R0, CTL, C.UncertainPlant(R0, delta_g=(1.02, 0.98, 0.98), saturate=False))
+    assert two.status == "tracked"
+    widened = C.simulate(wide, R0, CTL, C.UncertainPlant(R0, delta_g=(1.1, 0.98, 0.98)))
+    assert widened.status == "tracked" and widened.max_kappa < C.certified_kappa_limit()

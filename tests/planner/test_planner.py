@@ -200,3 +200,20 @@ def test_score_of_a_circle_matches_the_published_kappa():
     s = controller.steering_from_twist([1.0, 0.0, 1.0], R0)
     np.testing.assert_allclose(d, controller.icr_wheel_distance(s.beta[0], s.beta[1], R0), rtol=2e-3)
     np.testing.assert_allclose(k, controller.kappa(s.beta[0], s.beta[1], s.eta, R0), rtol=2e-3)
+
+
+def test_optimised_order_is_a_shorter_tour_from_the_first_waypoint():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        f = fields.load_field(fields.example_path("foulum"))
+    from planner.survey import order_waypoints, rail_distance
+    wps = list(f.waypoints)[:8]
+    order = order_waypoints(f, R0, wps)
+    assert order[0] is wps[0] and sorted(w.id for w in order) == sorted(w.id for w in wps)
+    cost = lambda seq: sum(rail_distance(f, R0, a, b) for a, b in zip(seq[:-1], seq[1:]))
+    assert cost(order) <= cost(wps) + 1e-9
+    # and no single segment reversal (2-opt move) shortens it further
+    for i in range(1, len(order) - 1):
+        for j in range(i + 1, len(order)):
+            alt = order[:i] + order[i:j + 1][::-1] + order[j + 1:]
+            assert cost(alt) >= cost(order) - 1e-6
