@@ -61,6 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
         g.add_argument("-q", "--quiet", action="store_true", help="print only the final table")
         g.add_argument("-v", "--verbose", action="store_true", help="debug logging and tracebacks")
 
+    def spec_option(sp, how):
+        sp.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
+                        help=f"plant uncertainty, {how}: name=value bounds among eta (relative, speed "
+                             "multiplier), steer (relative, steering rates), f (1/s), lag (servo time "
+                             "constant, s), mass (relative, full-dynamics plant), friction (rolling "
+                             "coefficient); 'nominal' for none; default eta=0.1,steer=0.02 (the paper's case)")
+
     def plan_options(sp):
         sp.add_argument("-o", "--outdir", help="output folder (default: <field name>-plan beside the field)")
         sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
@@ -101,11 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Track each planned leg with the feedback-linearizing controller "
                                     "on an uncertain plant; writes tracking.png and tracking.csv.")
     sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
-    sp.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
-                    help="plant uncertainty drawn once: name=value pairs among eta (relative, on the "
-                         "speed multiplier), steer (relative, on the steering rates), f (1/s), lag (s), "
-                         "mass (relative), friction (rolling coefficient); 'nominal' for none "
-                         "(default eta=0.1,steer=0.02)")
+    spec_option(sp, "the plant is drawn once from these bounds")
     sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed of the drawn plant (default 0)")
     common(sp)
 
@@ -117,11 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "written by 'fieldplan plan'")
     sp.add_argument("--trials", type=_positive(int, "trials"), default=200, metavar="M",
                     help="closed-loop runs per candidate (default 200)")
-    sp.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
-                    help="plant uncertainty: name=value bounds among eta (relative, speed multiplier), "
-                         "steer (relative, steering rates), f (1/s), lag (servo time constant, s), "
-                         "mass (relative, full-dynamics plant), friction (rolling coefficient); "
-                         "default eta=0.1,steer=0.02 (the paper's case)")
+    spec_option(sp, "each run's plant is drawn from these bounds")
     sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0)")
     sp.add_argument("--workers", type=_positive(int, "workers"), default=None, metavar="N",
                     help="local worker processes (default: all cores)")

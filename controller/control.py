@@ -127,15 +127,19 @@ class FeedbackLinearizingController:
                 raise ControllerError(f"{name}: expected a non-negative number, got {v!r}")
 
     def step(self, t: float, state, reference) -> Command:
-        """Command for states (M, 6) (or (6,)) and one reference sample (xi, xi_dot, xi_ddot)."""
+        """Command for states (M, 6) (or (6,)) and a reference sample (xi, xi_dot, xi_ddot),
+        each (3,) (shared) or (M, 3) (one per state)."""
         st = np.asarray(state, dtype=float)
         if st.ndim not in (1, 2) or st.shape[-1] < 6:
             raise ControllerError(f"state: expected shape (6,) or (M, 6), got {st.shape}")
-        xi_r, xid_r, xidd_r = (np.asarray(a, dtype=float) for a in reference)
-        if not all(a.shape == (3,) and np.all(np.isfinite(a)) for a in (xi_r, xid_r, xidd_r)):
-            raise ControllerError("reference sample: expected three finite arrays of shape (3,)")
         single = st.ndim == 1
         st = np.atleast_2d(st)
+        refs = [np.asarray(a, dtype=float) for a in reference]
+        if len(refs) != 3 or not all(a.shape in ((3,), (st.shape[0], 3)) and np.all(np.isfinite(a))
+                                     for a in refs):
+            raise ControllerError("reference sample: expected three finite arrays (xi, xi_dot, xi_ddot) "
+                                  "of shape (3,) or (M, 3)")
+        xi_r, xid_r, xidd_r = (np.broadcast_to(a, (st.shape[0], 3)) for a in refs)
         return self._step(st, xi_r, xid_r, xidd_r, single)
 
     def _step(self, st, xi_r, xid_r, xidd_r, single):
@@ -146,19 +150,19 @@ class FeedbackLinearizingController:
         sig = d.sig
         rt = _rot_t(th)
         xi_dot = np.einsum("mij,mj->mi", rt, sig) * eta[:, None]
-        e = xi_r[None, :] - st[:, :3]
+        e = xi_r - st[:, :3]
         e[:, 2] = wrap_angle(e[:, 2])
-        ed = xid_r[None, :] - xi_dot
+        ed = xid_r - xi_dot
         c, s = np.cos(th), np.sin(th)
         k3 = sig[:, 2] * eta * eta
         alpha = np.stack([k3 * (s * sig[:, 0] + c * sig[:, 1]),
                           k3 * (s * sig[:, 1] - c * sig[:, 0]), np.zeros_like(k3)], -1)
-        v = xidd_r[None, :] + kd * ed + kp * e + alpha
+        v = xidd_r + kd * ed + kp * e + alpha
         local = np.concatenate([sig[:, :, None], d.nmat * eta[:, None, None]], -1)
         delta = rt @ local
         kap = kappa(b1, b2, eta, robot)
         speed = np.abs(eta) * np.linalg.norm(sig[:, :2], axis=-1)
-        ref_speed = float(np.hypot(xid_r[0], xid_r[1]))
+        ref_speed = np.hypot(xid_r[:, 0], xid_r[:, 1])
         low = (speed < self.engagement_speed_m_s) | (ref_speed < self.engagement_speed_m_s)
         sing = ~low & ~(kap <= self.kappa_singular)
         ok = ~low & ~sing
@@ -169,9 +173,8 @@ class FeedbackLinearizingController:
             # wheels towards the reference's wheel angles (from its velocity, or from its
             # acceleration when it is at rest), eta by the law projected on Sigma
             rl = rt[low]
-            tw_ref = np.einsum("mji,j->mi", rl, xid_r)
-            if np.hypot(xid_r[0], xid_r[1]) < 1e-6:
-                tw_ref = np.einsum("mji,j->mi", rl, xidd_r)
+            at_rest = (ref_speed[low] < 1e-6)[:, None]
+            tw_ref = np.einsum("mji,mj->mi", rl, np.where(at_rest, xidd_r[low], xid_r[low]))
             sref = steering_from_twist(tw_ref, robot)
             v_loc = np.einsum("mji,mj->mi", rl, v[low] - alpha[low])
             sl = sig[low]

@@ -133,13 +133,18 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
 def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizingController,
                    plant, runs: int | None = None, dt_control: float = 0.01,
                    duration: float | None = None, x0=None, divergence_threshold_m: float = 1.0,
-                   substeps: int = 1, record: bool = False) -> BatchResult:
+                   substeps: int = 1, record: bool = False, groups=None) -> BatchResult:
     """M closed loops at once, one per set of plant parameters (plant arrays of length M).
 
-    x0: (8,) or (M, 8) initial states (default: on the reference, moving with it). A run that
-    diverges is frozen at its last finite state. record=True keeps the time series (memory
-    M x K x 30 floats).
+    reference: one reference for all runs, or a sequence of G references with ``groups`` (M,)
+    giving each run's (then each run ends at its own reference's duration; the numbers are the
+    same as running the groups apart). x0: (8,) or (M, 8) initial states (default: on the
+    reference, moving with it). A run that diverges is frozen at its last finite state.
+    record=True keeps the time series (memory M x K x 30 floats; one reference only).
     """
+    if isinstance(reference, (list, tuple)):
+        return _simulate_groups(reference, groups, robot, controller, plant, runs, dt_control,
+                                x0, divergence_threshold_m, substeps)
     d = _check_reference(reference, duration)
     if not (isinstance(dt_control, (int, float)) and np.isfinite(dt_control) and dt_control > 0):
         raise SimulationError(f"dt_control: expected a positive number of seconds, got {dt_control!r}")
@@ -164,6 +169,7 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     singular = np.zeros(m, bool)
     diverged_at = np.full(m, np.nan)
     clip_count = np.zeros((m, 3))
+    n_live = np.zeros(m)
     series = {k: [] for k in ("t", "pose", "reference", "error", "beta", "eta", "kappa", "nu",
                               "zeta", "steering_rates", "wheel_torques", "clipped",
                               "command_status")} if record else {}
@@ -179,6 +185,7 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
             diverged_at[bad] = t
             alive &= ~bad
         live = alive
+        n_live += live
         max_err = np.where(live, np.maximum(max_err, pos_err), max_err)
         sq_err = np.where(live, sq_err + pos_err ** 2, sq_err)
         engaged = cmd.status != LOW_SPEED
@@ -213,14 +220,71 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         diverged_at[nonfinite] = t + dt_control
         alive &= finite
         state = np.where(alive[:, None], new, state)
-    n_samples = k + 1
     status = np.where(~np.isnan(diverged_at), DIVERGED,
                       np.where(singular, SINGULAR_RUN, TRACKED)).astype(object)
     if record:
         series = {key: np.stack(v, axis=1) for key, v in series.items()}
-    return BatchResult(max_position_error=max_err, rms_position_error=np.sqrt(sq_err / n_samples),
+    n = np.maximum(n_live, 1)          # RMS and shares over the samples while the run was tracked
+    return BatchResult(max_position_error=max_err, rms_position_error=np.sqrt(sq_err / n),
                        max_kappa=max_kap, status=status, diverged_at=diverged_at,
-                       clipped_fraction=clip_count / n_samples, series=series)
+                       clipped_fraction=clip_count / n[:, None], series=series)
+
+
+def _simulate_groups(refs, groups, robot, controller, plant, runs, dt_control, x0, threshold, substeps):
+    if not refs:
+        raise SimulationError("reference: expected at least one reference")
+    durs = np.array([_check_reference(r, None) for r in refs])
+    g = np.asarray(groups)
+    m = int(runs if runs is not None else getattr(plant, "runs", 1))
+    if g.shape != (m,) or not np.issubdtype(g.dtype, np.integer) or g.min() < 0 or g.max() >= len(refs):
+        raise SimulationError(f"groups: expected {m} reference indices in [0, {len(refs) - 1}]")
+    if not (isinstance(dt_control, (int, float)) and np.isfinite(dt_control) and dt_control > 0):
+        raise SimulationError(f"dt_control: expected a positive number of seconds, got {dt_control!r}")
+    state = np.stack([initial_state(refs[k], robot) for k in g]) if x0 is None else np.asarray(x0, float).copy()
+    steps_g = np.round(durs / dt_control).astype(int)
+    steps_run = steps_g[g]
+    h = dt_control / substeps
+    alive = np.ones(m, bool)
+    max_err, sq_err, max_kap = np.zeros(m), np.zeros(m), np.zeros(m)
+    singular = np.zeros(m, bool)
+    diverged_at = np.full(m, np.nan)
+    clip_count = np.zeros((m, 3))
+    n_samples = np.zeros(m)
+    for k in range(int(steps_g.max()) + 1):
+        t = k * dt_control
+        active = k <= steps_run
+        samples = [_sample(r, min(t, d)) for r, d in zip(refs, durs)]
+        ref = tuple(np.stack([s[j] for s in samples])[g] for j in range(3))
+        cmd = controller.step(t, state[:, :6], ref)
+        err = ref[0] - state[:, :3]
+        err[:, 2] = np.pi - np.mod(np.pi - err[:, 2], 2.0 * np.pi)
+        pos_err = np.hypot(err[:, 0], err[:, 1])
+        live = alive & active
+        bad = live & ~(pos_err <= threshold)
+        diverged_at[bad] = t
+        alive &= ~bad
+        live = alive & active
+        n_samples += live
+        max_err = np.where(live, np.maximum(max_err, pos_err), max_err)
+        sq_err = np.where(live, sq_err + pos_err ** 2, sq_err)
+        max_kap = np.where(live & (cmd.status != LOW_SPEED), np.maximum(max_kap, cmd.kappa), max_kap)
+        singular |= live & (cmd.status == SINGULAR)
+        clip_count += np.stack([cmd.steering_rate_clipped, cmd.torque_clipped, cmd.wheel_speed_clipped], -1) & live[:, None]
+        if not (alive & (k < steps_run)).any():
+            break
+        u = plant.inputs(state, cmd)
+        new = state.copy()
+        for _ in range(substeps):
+            new = _rk4(plant, new, u, h)
+        finite = np.all(np.isfinite(new), axis=-1)
+        nonfinite = alive & ~finite & (k < steps_run)
+        diverged_at[nonfinite] = t + dt_control
+        alive &= ~nonfinite
+        state = np.where((alive & (k < steps_run))[:, None], new, state)
+    status = np.where(~np.isnan(diverged_at), DIVERGED, np.where(singular, SINGULAR_RUN, TRACKED)).astype(object)
+    n = np.maximum(n_samples, 1)
+    return BatchResult(max_position_error=max_err, rms_position_error=np.sqrt(sq_err / n), max_kappa=max_kap,
+                       status=status, diverged_at=diverged_at, clipped_fraction=clip_count / n[:, None])
 
 
 def _rk4(plant, x, u, h):

@@ -289,19 +289,18 @@ class Field:
         return sdf
 
 
+def _rows(name, value, width, what):
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != width or not np.all(np.isfinite(a)):
+        raise FieldError(f"{name}: expected finite shape (N, {width}){what}, got {np.shape(value)}")
+    return a
+
+
 def _points(xy) -> np.ndarray:
-    p = np.asarray(xy, dtype=float)
-    if p.ndim == 1:
-        p = p[None]
-    if p.ndim != 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
-        raise FieldError(f"points: expected finite shape (N, 2), got {np.shape(xy)}")
-    return p
+    return _rows("points", xy, 2, "")
 
 
 def _poses(poses) -> np.ndarray:
-    q = np.asarray(poses, dtype=float)
-    if q.ndim == 1:
-        q = q[None]
-    if q.ndim != 2 or q.shape[1] != 3 or not np.all(np.isfinite(q)):
-        raise FieldError(f"poses: expected finite shape (N, 3) (x, y, theta), got {np.shape(poses)}")
-    return q
+    return _rows("poses", poses, 3, " (x, y, theta)")

@@ -7,8 +7,9 @@ controller.simulate_batch. Candidates of one leg share their rails (the straight
 crop gaps), so each run covers the part where they differ: from 2 m before the robot leaves
 the start's gap to 2 m after it enters the goal's, starting on the reference at speed.
 
-One task per candidate, each with its own seed from (seed, leg, candidate): results do not
-depend on how tasks are spread over processes or a Dask cluster.
+One task per candidate, each with its own seed from (seed, leg, candidate), and the
+candidates of a leg simulated together in one batch (one reference each): results do not depend
+on how the work is spread over processes or a Dask cluster.
 """
 
 from __future__ import annotations
@@ -72,26 +73,47 @@ class WindowReference:
         return self.traj(self.t0 + t)
 
 
+def run_tasks(tasks) -> list[dict]:
+    """Simulate several candidates (tasks with the same robot, gains and spec) in one batch,
+    each under its own ``trials`` drawn plants; one result dict per task. The numbers are the
+    same as running each task alone (the batch is elementwise across runs)."""
+    draws = [t.spec.draw(np.random.default_rng(np.random.SeedSequence(list(t.seed))), t.trials) for t in tasks]
+    t0 = tasks[0]
+    robot = t0.robot
+    ctl = controller.FeedbackLinearizingController(robot, kp=t0.kp, kd=t0.kd,
+                                                   engagement_speed_m_s=t0.engagement_speed_m_s)
+    cat = {k: np.concatenate([d[k] for d in draws]) for k in draws[0]}
+    groups = np.concatenate([np.full(t.trials, i) for i, t in enumerate(tasks)])
+    if t0.spec.mass > 0 or t0.spec.friction > 0:
+        plant = controller.FullDynamicsPlant(robot, robot, rolling_resistance=float(t0.spec.friction) / 2,
+                                             mass_scale=cat["mass_scale"])
+    else:
+        plant = controller.UncertainPlant(robot, delta_g=cat["delta_g"], delta_f=cat["delta_f"],
+                                          servo_time_constant_s=cat["servo_time_constant_s"])
+    refs = [WindowReference(t.trajectory, *t.window) for t in tasks]
+    res = controller.simulate_batch(refs, robot, ctl, plant, runs=len(groups), groups=groups)
+    out = []
+    for i, (t, d) in enumerate(zip(tasks, draws)):
+        sel = groups == i
+        out.append({"leg": t.leg, "candidate": t.candidate, "family": t.family, "verdict": t.verdict,
+                    "max_kappa": t.max_kappa, "min_icr_distance_m": t.min_icr_distance_m,
+                    "draw": d, "status": res.status[sel].astype(str), "max_error": res.max_position_error[sel],
+                    "rms_error": res.rms_position_error[sel], "sim_max_kappa": res.max_kappa[sel],
+                    "window_s": t.window})
+    return out
+
+
 def run_task(task: Task) -> dict:
     """Simulate one candidate under ``task.trials`` drawn plants; per-run arrays."""
-    rng = np.random.default_rng(np.random.SeedSequence(list(task.seed)))
-    draw = task.spec.draw(rng, task.trials)
-    robot = task.robot
-    ctl = controller.FeedbackLinearizingController(robot, kp=task.kp, kd=task.kd,
-                                                   engagement_speed_m_s=task.engagement_speed_m_s)
-    if task.spec.mass > 0 or task.spec.friction > 0:
-        plant = controller.FullDynamicsPlant(robot, robot, rolling_resistance=float(task.spec.friction) / 2,
-                                             mass_scale=draw["mass_scale"])
-    else:
-        plant = controller.UncertainPlant(robot, delta_g=draw["delta_g"], delta_f=draw["delta_f"],
-                                          servo_time_constant_s=draw["servo_time_constant_s"])
-    ref = WindowReference(task.trajectory, *task.window)
-    res = controller.simulate_batch(ref, robot, ctl, plant, runs=task.trials)
-    return {"leg": task.leg, "candidate": task.candidate, "family": task.family, "verdict": task.verdict,
-            "max_kappa": task.max_kappa, "min_icr_distance_m": task.min_icr_distance_m,
-            "draw": draw, "status": res.status.astype(str), "max_error": res.max_position_error,
-            "rms_error": res.rms_position_error, "sim_max_kappa": res.max_kappa,
-            "window_s": task.window}
+    return run_tasks([task])[0]
+
+
+def _by_leg(tasks):
+    """Tasks grouped per leg (one batch each): a unit of work for a worker."""
+    legs = {}
+    for t in tasks:
+        legs.setdefault(t.leg, []).append(t)
+    return list(legs.values())
 
 
 def wilson(k: int, n: int, z: float = 1.959964) -> tuple:
@@ -218,12 +240,13 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
 
 def _run_local(tasks, workers, progress, ev):
     out = []
+    units = _by_leg(tasks)
     if workers == 1:
         try:
-            for i, t in enumerate(tasks):
-                out.append(run_task(t))
+            for unit in units:
+                out.extend(run_tasks(unit))
                 if progress:
-                    progress(i + 1, len(tasks))
+                    progress(len(out), len(tasks))
         except KeyboardInterrupt:
             raise EvaluationInterrupted(len(out), len(tasks)) from None
         return out
@@ -231,12 +254,14 @@ def _run_local(tasks, workers, progress, ev):
     ctx = multiprocessing.get_context("fork") if hasattr(os, "fork") else None
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
     try:
-        futures = [pool.submit(run_task, t) for t in tasks]
+        # longest legs first, so that the two workers finish together
+        units.sort(key=lambda u: -sum(t.trials * (t.window[1] - t.window[0]) for t in u))
+        futures = [pool.submit(run_tasks, u) for u in units]
         from concurrent.futures import as_completed
-        for i, f in enumerate(as_completed(futures)):
-            out.append(f.result())
+        for f in as_completed(futures):
+            out.extend(f.result())
             if progress:
-                progress(i + 1, len(tasks))
+                progress(len(out), len(tasks))
     except KeyboardInterrupt:
         pool.shutdown(wait=False, cancel_futures=True)
         raise EvaluationInterrupted(len(out), len(tasks)) from None
@@ -254,12 +279,12 @@ def _run_dask(tasks, address, progress):
     except (OSError, TimeoutError) as exc:
         raise EvaluationError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
     try:
-        futures = client.map(run_task, tasks, pure=False)
+        futures = client.map(run_tasks, _by_leg(tasks), pure=False)
         out = []
-        for i, f in enumerate(as_completed(futures)):
-            out.append(f.result())
+        for f in as_completed(futures):
+            out.extend(f.result())
             if progress:
-                progress(i + 1, len(tasks))
+                progress(len(out), len(tasks))
         return out
     finally:
         client.close()

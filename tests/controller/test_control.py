@@ -173,3 +173,16 @@ def test_paper_manoeuvre_facts_that_hold():
     assert two.status == "tracked"
     widened = C.simulate(wide, R0, CTL, C.UncertainPlant(R0, delta_g=(1.1, 0.98, 0.98)))
     assert widened.status == "tracked" and widened.max_kappa < C.certified_kappa_limit()
+
+
+def test_grouped_references_equal_separate_runs():
+    refs = [CurveReference(min_radius_m=0.8, straight_m=2.0), CurveReference(min_radius_m=1.5, straight_m=3.0)]
+    g = np.array([[1.0, 1.0, 1.0], [1.1, 0.98, 0.98], [0.9, 1.02, 0.99], [1.05, 1.0, 1.01]])
+    groups = np.array([0, 1, 1, 0])
+    both = C.simulate_batch(refs, R0, CTL, C.UncertainPlant(R0, delta_g=g), groups=groups)
+    for k, ref in enumerate(refs):
+        sel = groups == k
+        alone = C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0, delta_g=g[sel]))
+        np.testing.assert_array_equal(both.max_position_error[sel], alone.max_position_error)
+        np.testing.assert_allclose(both.rms_position_error[sel], alone.rms_position_error, rtol=1e-12)
+        assert list(both.status[sel]) == list(alone.status)

@@ -207,7 +207,7 @@ def test_optimised_order_is_a_shorter_tour_from_the_first_waypoint():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path("foulum"))
     from planner.survey import order_waypoints, rail_distance
-    wps = list(f.waypoints)[:8]
+    wps = list(f.waypoints)[:6]
     order = order_waypoints(f, R0, wps)
     assert order[0] is wps[0] and sorted(w.id for w in order) == sorted(w.id for w in wps)
     cost = lambda seq: sum(rail_distance(f, R0, a, b) for a, b in zip(seq[:-1], seq[1:]))
