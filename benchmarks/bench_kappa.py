@@ -12,7 +12,7 @@ import numpy as np
 import controller
 
 
-def main(n: int = 1_000_000, repeats: int = 3) -> float:
+def main(n: int = 1_000_000, repeats: int = 5) -> float:
     robot = controller.RobotParams.default()
     rng = np.random.default_rng(1)
     b1 = rng.uniform(-np.pi / 2, np.pi / 2, n)
