@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController
-from .kinematics import steering_from_twist
+from .kinematics import steering_from_twist, wheel_angles
 from .decoupling import _rot_t
 from .params import RobotParams
 from .plants import STATE_SIZE
@@ -142,17 +142,28 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     reference, moving with it). A run that diverges is frozen at its last finite state.
     record=True keeps the time series (memory M x K x 30 floats; one reference only).
     """
+    m = int(runs if runs is not None else getattr(plant, "runs", 1))
     if isinstance(reference, (list, tuple)):
-        return _simulate_groups(reference, groups, robot, controller, plant, runs, dt_control,
-                                x0, divergence_threshold_m, substeps)
-    d = _check_reference(reference, duration)
+        if not reference:
+            raise SimulationError("reference: expected at least one reference")
+        if record:
+            raise SimulationError("record: time series are kept for one reference only")
+        refs = list(reference)
+        durs = np.array([_check_reference(r, None) for r in refs])
+        g = np.asarray(groups)
+        if g.shape != (m,) or not np.issubdtype(g.dtype, np.integer) or g.min() < 0 or g.max() >= len(refs):
+            raise SimulationError(f"groups: expected {m} reference indices in [0, {len(refs) - 1}]")
+    else:
+        refs = [reference]
+        durs = np.array([_check_reference(reference, duration)])
+        g = np.zeros(m, dtype=int)
     if not (isinstance(dt_control, (int, float)) and np.isfinite(dt_control) and dt_control > 0):
         raise SimulationError(f"dt_control: expected a positive number of seconds, got {dt_control!r}")
     if not (isinstance(substeps, int) and substeps >= 1):
         raise SimulationError(f"substeps: expected a positive integer, got {substeps!r}")
-    m = int(runs if runs is not None else getattr(plant, "runs", 1))
     if x0 is None:
-        state = np.tile(initial_state(reference, robot), (m, 1))
+        starts = [initial_state(r, robot) for r in refs]
+        state = np.stack([starts[k] for k in g])
     else:
         x = np.asarray(x0, dtype=float)
         if x.shape not in ((STATE_SIZE,), (m, STATE_SIZE), (6,), (m, 6)) or not np.all(np.isfinite(x)):
@@ -160,66 +171,50 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         if x.shape[-1] == 6:
             x = np.concatenate([x, np.zeros(x.shape[:-1] + (2,))], -1)
         state = np.tile(x, (m, 1)) if x.ndim == 1 else x.copy()
-    steps = int(np.round(d / dt_control))
+    steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
     h = dt_control / substeps
     alive = np.ones(m, bool)
-    max_err = np.zeros(m)
-    sq_err = np.zeros(m)
-    max_kap = np.zeros(m)
+    max_err, sq_err, max_kap, n_live = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
     singular = np.zeros(m, bool)
     diverged_at = np.full(m, np.nan)
     clip_count = np.zeros((m, 3))
-    n_live = np.zeros(m)
     series = {k: [] for k in ("t", "pose", "reference", "error", "beta", "eta", "kappa", "nu",
                               "zeta", "steering_rates", "wheel_torques", "clipped",
                               "command_status")} if record else {}
-    for k in range(steps + 1):
+    for k in range(int(steps_run.max()) + 1):
         t = k * dt_control
-        ref = _sample(reference, t)
+        active = k <= steps_run
+        samples = [_sample(r, min(t, d)) for r, d in zip(refs, durs)]
+        ref = samples[0] if len(refs) == 1 else tuple(np.stack([s[j] for s in samples])[g] for j in range(3))
         cmd = controller.step(t, state[:, :6], ref)
-        err = ref[0][None, :] - state[:, :3]
+        err = np.asarray(ref[0]) - state[:, :3]
         err[:, 2] = np.pi - np.mod(np.pi - err[:, 2], 2.0 * np.pi)
         pos_err = np.hypot(err[:, 0], err[:, 1])
-        bad = alive & ~(pos_err <= divergence_threshold_m)
-        if bad.any():
-            diverged_at[bad] = t
-            alive &= ~bad
-        live = alive
+        bad = alive & active & ~(pos_err <= divergence_threshold_m)
+        diverged_at[bad] = t
+        alive &= ~bad
+        live = alive & active
         n_live += live
         max_err = np.where(live, np.maximum(max_err, pos_err), max_err)
         sq_err = np.where(live, sq_err + pos_err ** 2, sq_err)
-        engaged = cmd.status != LOW_SPEED
-        max_kap = np.where(live & engaged, np.maximum(max_kap, cmd.kappa), max_kap)
+        max_kap = np.where(live & (cmd.status != LOW_SPEED), np.maximum(max_kap, cmd.kappa), max_kap)
         singular |= live & (cmd.status == SINGULAR)
         clipped = np.stack([cmd.steering_rate_clipped, cmd.torque_clipped,
                             cmd.wheel_speed_clipped], -1)
         clip_count += clipped & live[:, None]
         if record:
-            from .kinematics import wheel_angles
-            series["t"].append(np.full(m, t))
-            series["pose"].append(state[:, :3].copy())
-            series["reference"].append(np.tile(ref[0], (m, 1)))
-            series["error"].append(err)
-            series["beta"].append(wheel_angles(state[:, 4], state[:, 5], robot))
-            series["eta"].append(state[:, 3].copy())
-            series["kappa"].append(cmd.kappa)
-            series["nu"].append(cmd.nu)
-            series["zeta"].append(cmd.zeta)
-            series["steering_rates"].append(cmd.steering_rates)
-            series["wheel_torques"].append(cmd.wheel_torques)
-            series["clipped"].append(clipped)
-            series["command_status"].append(cmd.status)
-        if k == steps or not alive.any():
+            _record(series, t, state, ref, err, cmd, clipped, robot)
+        moving = alive & (k < steps_run)
+        if not moving.any():
             break
         u = plant.inputs(state, cmd)
         new = state.copy()
         for _ in range(substeps):
             new = _rk4(plant, new, u, h)
-        finite = np.all(np.isfinite(new), axis=-1)
-        nonfinite = alive & ~finite
+        nonfinite = moving & ~np.all(np.isfinite(new), axis=-1)
         diverged_at[nonfinite] = t + dt_control
-        alive &= finite
-        state = np.where(alive[:, None], new, state)
+        alive &= ~nonfinite
+        state = np.where((moving & ~nonfinite)[:, None], new, state)
     status = np.where(~np.isnan(diverged_at), DIVERGED,
                       np.where(singular, SINGULAR_RUN, TRACKED)).astype(object)
     if record:
@@ -230,61 +225,21 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
                        clipped_fraction=clip_count / n[:, None], series=series)
 
 
-def _simulate_groups(refs, groups, robot, controller, plant, runs, dt_control, x0, threshold, substeps):
-    if not refs:
-        raise SimulationError("reference: expected at least one reference")
-    durs = np.array([_check_reference(r, None) for r in refs])
-    g = np.asarray(groups)
-    m = int(runs if runs is not None else getattr(plant, "runs", 1))
-    if g.shape != (m,) or not np.issubdtype(g.dtype, np.integer) or g.min() < 0 or g.max() >= len(refs):
-        raise SimulationError(f"groups: expected {m} reference indices in [0, {len(refs) - 1}]")
-    if not (isinstance(dt_control, (int, float)) and np.isfinite(dt_control) and dt_control > 0):
-        raise SimulationError(f"dt_control: expected a positive number of seconds, got {dt_control!r}")
-    state = np.stack([initial_state(refs[k], robot) for k in g]) if x0 is None else np.asarray(x0, float).copy()
-    steps_g = np.round(durs / dt_control).astype(int)
-    steps_run = steps_g[g]
-    h = dt_control / substeps
-    alive = np.ones(m, bool)
-    max_err, sq_err, max_kap = np.zeros(m), np.zeros(m), np.zeros(m)
-    singular = np.zeros(m, bool)
-    diverged_at = np.full(m, np.nan)
-    clip_count = np.zeros((m, 3))
-    n_samples = np.zeros(m)
-    for k in range(int(steps_g.max()) + 1):
-        t = k * dt_control
-        active = k <= steps_run
-        samples = [_sample(r, min(t, d)) for r, d in zip(refs, durs)]
-        ref = tuple(np.stack([s[j] for s in samples])[g] for j in range(3))
-        cmd = controller.step(t, state[:, :6], ref)
-        err = ref[0] - state[:, :3]
-        err[:, 2] = np.pi - np.mod(np.pi - err[:, 2], 2.0 * np.pi)
-        pos_err = np.hypot(err[:, 0], err[:, 1])
-        live = alive & active
-        bad = live & ~(pos_err <= threshold)
-        diverged_at[bad] = t
-        alive &= ~bad
-        live = alive & active
-        n_samples += live
-        max_err = np.where(live, np.maximum(max_err, pos_err), max_err)
-        sq_err = np.where(live, sq_err + pos_err ** 2, sq_err)
-        max_kap = np.where(live & (cmd.status != LOW_SPEED), np.maximum(max_kap, cmd.kappa), max_kap)
-        singular |= live & (cmd.status == SINGULAR)
-        clip_count += np.stack([cmd.steering_rate_clipped, cmd.torque_clipped, cmd.wheel_speed_clipped], -1) & live[:, None]
-        if not (alive & (k < steps_run)).any():
-            break
-        u = plant.inputs(state, cmd)
-        new = state.copy()
-        for _ in range(substeps):
-            new = _rk4(plant, new, u, h)
-        finite = np.all(np.isfinite(new), axis=-1)
-        nonfinite = alive & ~finite & (k < steps_run)
-        diverged_at[nonfinite] = t + dt_control
-        alive &= ~nonfinite
-        state = np.where((alive & (k < steps_run))[:, None], new, state)
-    status = np.where(~np.isnan(diverged_at), DIVERGED, np.where(singular, SINGULAR_RUN, TRACKED)).astype(object)
-    n = np.maximum(n_samples, 1)
-    return BatchResult(max_position_error=max_err, rms_position_error=np.sqrt(sq_err / n), max_kappa=max_kap,
-                       status=status, diverged_at=diverged_at, clipped_fraction=clip_count / n[:, None])
+def _record(series, t, state, ref, err, cmd, clipped, robot):
+    m = state.shape[0]
+    series["t"].append(np.full(m, t))
+    series["pose"].append(state[:, :3].copy())
+    series["reference"].append(np.tile(ref[0], (m, 1)))
+    series["error"].append(err)
+    series["beta"].append(wheel_angles(state[:, 4], state[:, 5], robot))
+    series["eta"].append(state[:, 3].copy())
+    series["kappa"].append(cmd.kappa)
+    series["nu"].append(cmd.nu)
+    series["zeta"].append(cmd.zeta)
+    series["steering_rates"].append(cmd.steering_rates)
+    series["wheel_torques"].append(cmd.wheel_torques)
+    series["clipped"].append(clipped)
+    series["command_status"].append(cmd.status)
 
 
 def _rk4(plant, x, u, h):
