@@ -111,7 +111,7 @@ def main(name="foulum", budget=10.0):
     print(f"kappa/ICR scoring and re-verification vs candidate generation + timing: "
           f"per-leg median {100 * np.median(over):.1f}%, total "
           f"{100 * tot['scoring_s'] / (tot['candidates_s'] + tot['timing_s']):.1f}% (target <= 25%)")
-    print(f"time split (s): " + ", ".join(f"{k} {v:.1f}" for k, v in tot.items()))
+    print("time split (s): " + ", ".join(f"{k} {v:.1f}" for k, v in tot.items()))
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._arrays import ModelInputError
 from .decoupling import _rot_t, kappa
 from .dynamics import distribute, drive_terms
 from .kinematics import _fold, sigma_raw, steering_from_twist

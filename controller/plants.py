@@ -21,7 +21,6 @@ import numpy as np
 from .control import Command
 from .dynamics import drive_terms
 from .kinematics import sigma_raw
-from .decoupling import _rot_t
 from .params import RobotParams
 
 STATE_SIZE = 8
@@ -126,9 +125,6 @@ class UncertainPlant:
             servo = np.where(lag[:, None], (zeta_cmd - state[:, 6:8]) /
                              np.where(lag, np.broadcast_to(tau, lag.shape), 1.0)[:, None], 0.0)
         return np.concatenate([xi_dot, eta_dot[:, None], beta_dot, servo], axis=-1)
-
-    def initial_rates(self, zeta):
-        return zeta
 
 
 def _torque_limited_nu(cmd: Command, nu, zeta, robot: RobotParams):

@@ -228,14 +228,12 @@ def _assemble(rail_a, middle, rail_b):
     return p
 
 
-def leg_candidates(field, robot, start, goal, config, seed_offset: int = 0) -> list[RawCandidate]:
+def leg_candidates(field, robot, start, goal, config) -> list[RawCandidate]:
     """Sample candidate paths for one leg from pose ``start`` to pose ``goal`` (x, y, theta).
 
     Returns the raw (unsmoothed) candidates; an empty list when nothing was found. Stops when
     the leg's time budget is spent.
     """
-    from ompl import base as ob
-
     t_end = time.monotonic() + config.time_budget_s
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)

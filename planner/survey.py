@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .candidates import RawCandidate, leg_candidates, rails
+from .candidates import RawCandidate, rails
 from .config import PlanConfig
 from .path import PiecewisePath, SmoothPath, fine_grid, smooth
 from .scoring import Score, score_path

@@ -27,7 +27,7 @@ import toppra.constraint
 
 import controller
 
-from .path import PiecewisePath, fine_grid, rotation_length
+from .path import PiecewisePath, rotation_length
 
 #: Solver grid step (m of s) and the largest number of solver grid points.
 GRID_STEP_M = 0.2

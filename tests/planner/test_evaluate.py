@@ -1,7 +1,6 @@
 """Batch evaluation: determinism across workers and a Dask cluster, the statistics, the CLI."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
