@@ -1,25 +1,32 @@
-"""Candidate sampling in a fresh process: ``python -m planner._worker IN OUT``.
+"""Candidate sampling in a fresh process: ``python -m planner._worker IN OUTDIR``.
 
-IN holds a pickled (field, robot, queries, config); OUT receives the pickled list of candidate
-lists. A fresh interpreter gives OMPL's process-global random numbers a known seed and keeps its
-native objects (and their exit-time reports) out of the caller's process.
+IN holds a pickled (field, robot, queries, config); for each query i the worker writes
+OUTDIR/leg{i}.pkl, a pickled (candidates, sampling seconds), whole (temporary file and rename),
+as soon as it is done. A fresh interpreter gives OMPL's process-global random numbers a known
+seed and keeps its native objects (and their exit-time reports) out of the caller's process.
 """
 
+import os
 import pickle
 import sys
+import time
 
 
 def main(argv) -> int:
-    src, dst = argv
+    src, outdir = argv
     with open(src, "rb") as fh:
         field_, robot, queries, config = pickle.load(fh)
     from ompl import util
     util.setLogLevel(util.LOG_ERROR)
     util.RNG.setSeed(int(config.seed) + 1)
     from .candidates import leg_candidates
-    out = [leg_candidates(field_, robot, a, b, config) for a, b in queries]
-    with open(dst, "wb") as fh:
-        pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    for i, (a, b) in enumerate(queries):
+        t0 = time.perf_counter()
+        raws = leg_candidates(field_, robot, a, b, config)
+        tmp = os.path.join(outdir, f".leg{i}.tmp")
+        with open(tmp, "wb") as fh:
+            pickle.dump((raws, time.perf_counter() - t0), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, os.path.join(outdir, f"leg{i}.pkl"))
     return 0
 
 

@@ -166,21 +166,41 @@ class PlannerWorkerError(RuntimeError):
 
 def sample_candidates(field_, robot, queries, config) -> list[list[RawCandidate]]:
     """OMPL candidates for each (start, goal) pose pair, in a fresh seeded worker process."""
+    return [raws for raws, _ in stream_candidates(field_, robot, queries, config)]
+
+
+def stream_candidates(field_, robot, queries, config):
+    """Yield (candidates, sampling seconds) leg by leg as the worker process finishes each, so
+    the caller scores and times one leg while the next is sampled."""
+    queries = list(queries)
     with tempfile.TemporaryDirectory(prefix="fieldplan-") as tmp:
-        src, dst = os.path.join(tmp, "in.pkl"), os.path.join(tmp, "out.pkl")
+        src = os.path.join(tmp, "in.pkl")
         with open(src, "wb") as fh:
-            pickle.dump((field_, robot, list(queries), config), fh, protocol=pickle.HIGHEST_PROTOCOL)
-        budget = config.time_budget_s * max(1, len(queries)) + 120.0
-        try:
-            proc = subprocess.run([sys.executable, "-m", "planner._worker", src, dst],
-                                  capture_output=True, timeout=budget)
-        except subprocess.TimeoutExpired:
-            raise PlannerWorkerError(f"candidate sampling exceeded {budget:.0f} s") from None
-        if proc.returncode != 0 or not os.path.exists(dst):
-            err = proc.stderr.decode(errors="replace").strip().splitlines()
-            raise PlannerWorkerError("candidate sampling failed: " + (err[-1] if err else f"exit {proc.returncode}"))
-        with open(dst, "rb") as fh:
-            return pickle.load(fh)
+            pickle.dump((field_, robot, queries, config), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        err_path = os.path.join(tmp, "stderr.txt")
+        with open(err_path, "wb") as err:
+            proc = subprocess.Popen([sys.executable, "-m", "planner._worker", src, tmp],
+                                    stdout=subprocess.DEVNULL, stderr=err)
+            try:
+                for i in range(len(queries)):
+                    path = os.path.join(tmp, f"leg{i}.pkl")
+                    deadline = time.monotonic() + config.time_budget_s + 120.0
+                    while not os.path.exists(path):
+                        if proc.poll() is not None and not os.path.exists(path):
+                            with open(err_path, "rb") as fh:
+                                lines = fh.read().decode(errors="replace").strip().splitlines()
+                            raise PlannerWorkerError("candidate sampling failed: " +
+                                                     (lines[-1] if lines else f"exit {proc.returncode}"))
+                        if time.monotonic() > deadline:
+                            raise PlannerWorkerError(f"candidate sampling of leg {i} exceeded its budget")
+                        time.sleep(0.02)
+                    with open(path, "rb") as fh:
+                        yield pickle.load(fh)
+                proc.wait(timeout=60)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
 
 
 # -- one leg ------------------------------------------------------------------------------------
@@ -352,11 +372,9 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None) -> SurveyPlan:
         wps = order_waypoints(field_, robot, wps)
     t0 = time.perf_counter()
     queries = [(waypoint_pose(a), waypoint_pose(b)) for a, b in zip(wps[:-1], wps[1:])]
-    tc = time.perf_counter()
-    raws_all = sample_candidates(field_, robot, queries, config)
-    t_cand = (time.perf_counter() - tc) / max(1, len(queries))
     legs = []
-    for i, ((a, b), raws) in enumerate(zip(zip(wps[:-1], wps[1:]), raws_all)):
+    stream = stream_candidates(field_, robot, queries, config)
+    for i, ((a, b), (raws, t_cand)) in enumerate(zip(zip(wps[:-1], wps[1:]), stream)):
         leg = _finish_leg(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), raws, field_, robot,
                           config, time.perf_counter(), t_cand)
         legs.append(leg)
