@@ -114,20 +114,20 @@ class LegPlan:
 
     def counts(self) -> dict:
         """Candidates by verdict and rejection reason kind."""
-        out = {"accepted": 0, "rejected_kappa": 0, "rejected_icr": 0, "rejected_timing": 0, "dropped": 0}
-        for c in self.candidates:
-            if c.verdict == "accepted":
-                out["accepted"] += 1
-            elif c.verdict == "dropped":
-                out["dropped"] += 1
-            else:
-                if any(r.startswith("kappa") for r in c.reasons):
-                    out["rejected_kappa"] += 1
-                if any(r.startswith("ICR") for r in c.reasons):
-                    out["rejected_icr"] += 1
-                if any(r.startswith("timing") for r in c.reasons):
-                    out["rejected_timing"] += 1
-        return out
+        return count_candidates(self.candidates)
+
+
+def count_candidates(cands) -> dict:
+    """Candidates by verdict and rejection reason kind (a candidate may have several)."""
+    out = {"accepted": 0, "rejected_kappa": 0, "rejected_icr": 0, "rejected_timing": 0, "dropped": 0}
+    for c in cands:
+        if c.verdict in ("accepted", "dropped"):
+            out[c.verdict] += 1
+            continue
+        for kind, prefix in (("rejected_kappa", "kappa"), ("rejected_icr", "ICR"), ("rejected_timing", "timing")):
+            if any(r.startswith(prefix) for r in c.reasons):
+                out[kind] += 1
+    return out
 
 
 @dataclass(frozen=True)
@@ -313,19 +313,10 @@ def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings):
     if not cands:
         reason = "no candidate path found (unreachable within the time budget?)"
     else:
-        kinds = []
-        counts = {"kappa": 0, "ICR": 0, "timing": 0, "dropped": 0}
-        for c in cands:
-            if c.verdict == "dropped":
-                counts["dropped"] += 1
-            for r in c.reasons:
-                for k in ("kappa", "ICR", "timing"):
-                    if r.startswith(k):
-                        counts[k] += 1
-        for k, label in (("kappa", "by kappa"), ("ICR", "by ICR distance"), ("timing", "by timing"),
-                         ("dropped", "dropped in smoothing")):
-            if counts[k]:
-                kinds.append(f"{counts[k]} {label}")
+        counts = count_candidates(cands)
+        kinds = [f"{counts[k]} {label}" for k, label in
+                 (("rejected_kappa", "by kappa"), ("rejected_icr", "by ICR distance"),
+                  ("rejected_timing", "by timing"), ("dropped", "dropped in smoothing")) if counts[k]]
         reason = f"all {len(cands)} candidates rejected: " + ", ".join(kinds)
     return LegPlan(index, from_id, to_id, tuple(start), tuple(goal), "failed", reason, None, None,
                    tuple(cands), time.perf_counter() - t_start, dict(timings))
