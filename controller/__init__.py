@@ -9,8 +9,8 @@ from .simulate import BatchResult, SimResult, SimulationError, simulate, simulat
 from .dynamics import (coupling_matrix, computed_torque, drive_gain, eta_acceleration, h1,
                        inertia_matrix, phi1, rolling_jacobian, torque_distribution, wheel_speeds)
 from .decoupling import decoupling_matrix, drift, kappa
-from .kinematics import (SteeringState, icr, icr_wheel_distance, sigma, sigma_jacobian,
-                         steering_from_twist, wheel_angles)
+from .kinematics import (SteeringState, icr, resteer_time, icr_wheel_distance, sigma, sigma_jacobian,
+                         steering_from_twist, wheel_angles, wheel_turn)
 from .params import RobotParams, RobotParamsError
 
 __all__ = [
@@ -21,6 +21,6 @@ __all__ = [
     "loop_gain_hinf", "nonscalar_uncertainty", "perturbation_bound", "BatchResult",
     "SimResult", "SimulationError", "simulate", "simulate_batch",
     "ModelInputError", "RobotParams", "RobotParamsError", "SteeringState",
-    "decoupling_matrix", "drift", "icr", "icr_wheel_distance", "kappa", "sigma",
-    "sigma_jacobian", "steering_from_twist", "wheel_angles",
+    "decoupling_matrix", "drift", "icr", "resteer_time", "icr_wheel_distance", "kappa", "sigma",
+    "sigma_jacobian", "steering_from_twist", "wheel_angles", "wheel_turn",
 ]

@@ -101,8 +101,9 @@ class FeedbackLinearizingController:
 
     kp in 1/s^2, kd in 1/s. Below ``engagement_speed_m_s`` of reference and robot speed the
     inverse of delta (whose condition number grows like 1/speed) is not used: the wheels are
-    steered towards the reference's wheel angles (gain ``steer_gain``, 1/s; from the reference
-    acceleration when the reference is at rest) and nu is the law's desired acceleration
+    steered towards the reference's wheel angles (gain ``steer_gain``, 1/s; the sample's
+    wheel angles when it carries them, else from the reference acceleration when the reference
+    is at rest, neither moving nor turning) and nu is the law's desired acceleration
     projected on Sigma (the mobility direction), so the robot still closes the along-track
     error; status LOW_SPEED. ``eta_gain`` (1/s) drives eta to the reference's where Sigma
     vanishes. Where kappa exceeds ``kappa_singular`` the command
@@ -127,21 +128,28 @@ class FeedbackLinearizingController:
 
     def step(self, t: float, state, reference) -> Command:
         """Command for states (M, 6) (or (6,)) and a reference sample (xi, xi_dot, xi_ddot),
-        each (3,) (shared) or (M, 3) (one per state)."""
+        each (3,) (shared) or (M, 3) (one per state). The sample may carry a fourth array, the
+        wheel 1, 2 angles (2,) or (M, 2) rad to steer to while the reference is at rest (a
+        re-steer at a stop, which its zero motion cannot tell); nan where it has none."""
         st = np.asarray(state, dtype=float)
         if st.ndim not in (1, 2) or st.shape[-1] < 6:
             raise ControllerError(f"state: expected shape (6,) or (M, 6), got {st.shape}")
         single = st.ndim == 1
         st = np.atleast_2d(st)
         refs = [np.asarray(a, dtype=float) for a in reference]
-        if len(refs) != 3 or not all(a.shape in ((3,), (st.shape[0], 3)) and np.all(np.isfinite(a))
-                                     for a in refs):
+        m = st.shape[0]
+        if len(refs) not in (3, 4) or not all(a.shape in ((3,), (m, 3)) and np.all(np.isfinite(a))
+                                              for a in refs[:3]):
             raise ControllerError("reference sample: expected three finite arrays (xi, xi_dot, xi_ddot) "
                                   "of shape (3,) or (M, 3)")
-        xi_r, xid_r, xidd_r = (np.broadcast_to(a, (st.shape[0], 3)) for a in refs)
-        return self._step(st, xi_r, xid_r, xidd_r, single)
+        if len(refs) == 4 and refs[3].shape not in ((2,), (m, 2)):
+            raise ControllerError(f"reference sample wheel angles: expected shape (2,) or ({m}, 2), "
+                                  f"got {refs[3].shape}")
+        xi_r, xid_r, xidd_r = (np.broadcast_to(a, (m, 3)) for a in refs[:3])
+        steer = np.broadcast_to(refs[3], (m, 2)) if len(refs) == 4 else None
+        return self._step(st, xi_r, xid_r, xidd_r, single, steer)
 
-    def _step(self, st, xi_r, xid_r, xidd_r, single):
+    def _step(self, st, xi_r, xid_r, xidd_r, single, steer=None):
         robot = self.robot
         kp, kd = np.array(self.kp), np.array(self.kd)
         x, y, th, eta, b1, b2 = (st[:, k] for k in range(6))
@@ -172,16 +180,20 @@ class FeedbackLinearizingController:
             # wheels towards the reference's wheel angles (from its velocity, or from its
             # acceleration when it is at rest), eta by the law projected on Sigma
             rl = rt[low]
-            at_rest = (ref_speed[low] < 1e-6)[:, None]
+            at_rest = ((ref_speed[low] < 1e-6) & (np.abs(xid_r[low, 2]) < 1e-6))[:, None]
             tw_ref = np.einsum("mji,mj->mi", rl, np.where(at_rest, xidd_r[low], xid_r[low]))
             sref = steering_from_twist(tw_ref, robot)
+            target = sref.beta[:, :2]
+            if steer is not None:
+                hint = steer[low]
+                target = np.where(np.isfinite(hint), hint, target)
             v_loc = np.einsum("mji,mj->mi", rl, v[low] - alpha[low])
             sl = sig[low]
             n2 = np.einsum("mi,mi->m", sl, sl)
             u[low, 0] = np.where(n2 > 1e-12, np.einsum("mi,mi->m", sl, v_loc) / np.where(n2 > 1e-12, n2, 1.0),
                                  self.eta_gain * (sref.eta - eta[low]))
-            u[low, 1] = self.steer_gain * _fold(sref.beta[:, 0] - b1[low])
-            u[low, 2] = self.steer_gain * _fold(sref.beta[:, 1] - b2[low])
+            u[low, 1] = self.steer_gain * _fold(target[:, 0] - b1[low])
+            u[low, 2] = self.steer_gain * _fold(target[:, 1] - b2[low])
         status = np.where(low, LOW_SPEED, np.where(sing, SINGULAR, TRACKING))
         nu, zeta = u[:, 0], u[:, 1:]
         rates = all_steering_rates(b1, b2, zeta, robot)

@@ -28,6 +28,12 @@ def _fold(angle: np.ndarray) -> np.ndarray:
     return np.pi / 2.0 - np.mod(np.pi / 2.0 - angle, np.pi)
 
 
+def wheel_turn(beta_from, beta_to) -> np.ndarray:
+    """Smallest signed turn (rad, in (-pi/2, pi/2]) that takes a wheel from ``beta_from`` to
+    ``beta_to``: a wheel's direction is an axis, so angles pi apart are the same setting."""
+    return _fold(np.asarray(beta_to, dtype=float) - np.asarray(beta_from, dtype=float))
+
+
 def _cos_sin(angle: np.ndarray):
     """(cos, sin) from one vectorised tan of the half angle (one transcendental call, not two)."""
     t = np.tan(0.5 * angle)
@@ -100,6 +106,22 @@ def _wheel_angles_raw(sig, b1, b2, robot):
     ang[..., 0] = _fold(b1)
     ang[..., 1] = _fold(b2)
     return ang
+
+
+def resteer_time(beta_from, beta_to, robot: RobotParams, samples: int = 400) -> float:
+    """Least time (s) to turn wheels 1, 2 from ``beta_from`` to ``beta_to`` (each (2,) rad)
+    along the straight line in (beta_1, beta_2), the smallest turn of each, with wheels 3, 4
+    following (1)-(2) and no wheel faster than the steering-rate limit: the length of the
+    line measured by the fastest wheel (integral of max_i |d beta_i / d lambda|), over the limit.
+    This is how a robot at rest re-steers between two motions (a drive and a spin on the spot).
+    """
+    a = np.asarray(beta_from, dtype=float)
+    turn = wheel_turn(a, beta_to)
+    lam = np.linspace(0.0, 1.0, int(samples) + 1)[:, None]
+    b = a + lam * turn
+    ang = wheel_angles(b[:, 0], b[:, 1], robot)
+    length = np.abs(wheel_turn(ang[:-1], ang[1:])).max(axis=1).sum()
+    return float(length / robot.max_steering_rate_rad_s)
 
 
 def icr(beta1, beta2, robot: RobotParams) -> np.ndarray:

@@ -14,7 +14,7 @@ cannot be clipped one by one), and the total drive force is capped at what four 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -98,6 +98,12 @@ class UncertainPlant:
                  np.size(self.delta_f), np.size(self.servo_time_constant_s)]
         return max(sizes)
 
+    def select(self, rows) -> "UncertainPlant":
+        """The plant of the runs ``rows`` (index array into the M runs)."""
+        g, f, tau = self.delta_g, self.delta_f, self.servo_time_constant_s
+        return replace(self, delta_g=g[rows] if g.ndim == 2 else g, delta_f=f[rows] if f.ndim else f,
+                       servo_time_constant_s=tau[rows] if tau.ndim else tau)
+
     @property
     def effective_g1(self) -> np.ndarray:
         g1 = self.delta_g[..., 0]
@@ -165,6 +171,11 @@ class FullDynamicsPlant:
     @property
     def runs(self) -> int:
         return int(np.size(self.mass_scale))
+
+    def select(self, rows) -> "FullDynamicsPlant":
+        """The plant of the runs ``rows`` (index array into the M runs)."""
+        ms = self.mass_scale
+        return replace(self, mass_scale=ms[rows] if ms.ndim else ms)
 
     def inputs(self, state, cmd: Command):
         tau, zeta = cmd.wheel_torques, cmd.zeta

@@ -73,14 +73,17 @@ class CurveReference:
         return 0.5 / self.min_radius_m * (g(s - a) - g(s - b))
 
     def __call__(self, t):
+        xi, xid, xidd = self.xi_at(np.array([float(t)]))
+        return xi[0], xid[0], xidd[0]
+
+    def xi_at(self, t):
+        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3)."""
         v = self.speed_m_s
-        s = float(np.clip(t * v, 0.0, self.length_m))
-        th = float(self._theta(s))
-        k = float(self.curvature(s))
-        dk = float(self._dcurvature(s))
-        x, y = self._spline(s)
+        s = np.clip(np.asarray(t, dtype=float) * v, 0.0, self.length_m)
+        th, k, dk = self._theta(s), self.curvature(s), self._dcurvature(s)
+        xy = self._spline(s)
         c, sn = np.cos(th), np.sin(th)
-        xi = np.array([x, y, th])
-        xid = np.array([v * c, v * sn, v * k])
-        xidd = np.array([-v * v * k * sn, v * v * k * c, v * v * dk])
+        xi = np.column_stack([xy, th])
+        xid = np.column_stack([v * c, v * sn, v * k])
+        xidd = np.column_stack([-v * v * k * sn, v * v * k * c, v * v * dk])
         return xi, xid, xidd

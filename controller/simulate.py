@@ -98,6 +98,36 @@ def _sample(reference, t):
     return xi, xid, xidd
 
 
+def _samples(reference, t):
+    """(xi, xi_dot, xi_ddot) at times t (N,), each (N, 3), checked, and the wheel 1, 2 angles
+    to steer to at rest (N, 2) (the reference's ``steer_at``; nan where it has none): the
+    reference's ``xi_at`` when it has one (all times at once), else one call per time."""
+    steer_at = getattr(reference, "steer_at", None)
+    steer = np.full((len(t), 2), np.nan) if steer_at is None else np.asarray(steer_at(t), dtype=float)
+    if steer.shape != (len(t), 2):
+        raise SimulationError(f"reference.steer_at: expected shape ({len(t)}, 2), got {steer.shape}")
+    many = getattr(reference, "xi_at", None)
+    if many is None:
+        rows = [_sample(reference, float(ti)) for ti in t]
+        return tuple(np.stack([r[j] for r in rows]) for j in range(3)) + (steer,)
+    try:
+        out = tuple(np.asarray(a, dtype=float) for a in many(t))
+    except (TypeError, ValueError) as exc:
+        raise SimulationError(f"reference.xi_at: expected (xi, xi_dot, xi_ddot), {exc}") from None
+    for name, a in zip(("xi", "xi_dot", "xi_ddot"), out):
+        if a.shape != (len(t), 3):
+            raise SimulationError(f"reference.xi_at {name}: expected shape ({len(t)}, 3), got {a.shape}")
+        bad = ~np.all(np.isfinite(a), axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise SimulationError(f"reference({t[i]:g}) {name}: expected finite values, got {a[i]}")
+    return out + (steer,)
+
+
+#: Control steps of reference samples computed at once.
+_CHUNK = 1000
+
+
 def initial_state(reference, robot: RobotParams) -> np.ndarray:
     """The state (8,) on the reference at t = 0, moving with it (wheels set, eta matched)."""
     xi, xid, _ = _sample(reference, 0.0)
@@ -173,48 +203,68 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         state = np.tile(x, (m, 1)) if x.ndim == 1 else x.copy()
     steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
     h = dt_control / substeps
-    alive = np.ones(m, bool)
-    max_err, sq_err, max_kap, n_live = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
-    singular = np.zeros(m, bool)
-    diverged_at = np.full(m, np.nan)
-    clip_count = np.zeros((m, 3))
+    # Per-run accumulators: the full (M,) arrays, and the same for the runs still simulated
+    # (``rows``): every _CHUNK steps, runs that ended or diverged are dropped from the batch.
+    full = {"alive": np.ones(m, bool), "max_err": np.zeros(m), "sq_err": np.zeros(m),
+            "max_kap": np.zeros(m), "n_live": np.zeros(m), "singular": np.zeros(m, bool),
+            "diverged_at": np.full(m, np.nan), "clip_count": np.zeros((m, 3))}
+    acc = {key: v.copy() for key, v in full.items()}
+    rows, sim_plant, gr, sr = np.arange(m), plant, g, steps_run
+    compact = not record and hasattr(plant, "select")
     series = {k: [] for k in ("t", "pose", "reference", "error", "beta", "eta", "kappa", "nu",
                               "zeta", "steering_rates", "wheel_torques", "clipped",
                               "command_status")} if record else {}
     for k in range(int(steps_run.max()) + 1):
         t = k * dt_control
-        active = k <= steps_run
-        samples = [_sample(r, min(t, d)) for r, d in zip(refs, durs)]
-        ref = samples[0] if len(refs) == 1 else tuple(np.stack([s[j] for s in samples])[g] for j in range(3))
+        if k % _CHUNK == 0:
+            if compact and k > 0:
+                keep = acc["alive"] & (k <= sr)
+                if not keep.all():
+                    for key, v in acc.items():
+                        full[key][rows] = v
+                    acc = {key: v[keep] for key, v in acc.items()}
+                    rows, state, gr, sr = rows[keep], state[keep], gr[keep], sr[keep]
+                    sim_plant = plant.select(rows)
+            times = np.arange(k, k + _CHUNK) * dt_control
+            tables = [_samples(r, np.minimum(times, d)) for r, d in zip(refs, durs)]
+            table = tuple(np.stack([tb[j] for tb in tables]) for j in range(4))    # (G, CHUNK, .)
+        i = k % _CHUNK
+        ref = tuple(a[0, i] for a in table) if len(refs) == 1 else tuple(a[gr, i] for a in table)
+        active = k <= sr
+        alive = acc["alive"]
         cmd = controller.step(t, state[:, :6], ref)
         err = np.asarray(ref[0]) - state[:, :3]
         err[:, 2] = np.pi - np.mod(np.pi - err[:, 2], 2.0 * np.pi)
         pos_err = np.hypot(err[:, 0], err[:, 1])
         bad = alive & active & ~(pos_err <= divergence_threshold_m)
-        diverged_at[bad] = t
+        acc["diverged_at"][bad] = t
         alive &= ~bad
         live = alive & active
-        n_live += live
-        max_err = np.where(live, np.maximum(max_err, pos_err), max_err)
-        sq_err = np.where(live, sq_err + pos_err ** 2, sq_err)
-        max_kap = np.where(live & (cmd.status != LOW_SPEED), np.maximum(max_kap, cmd.kappa), max_kap)
-        singular |= live & (cmd.status == SINGULAR)
+        acc["n_live"] += live
+        np.copyto(acc["max_err"], np.maximum(acc["max_err"], pos_err), where=live)
+        np.add(acc["sq_err"], pos_err ** 2, out=acc["sq_err"], where=live)
+        np.copyto(acc["max_kap"], np.maximum(acc["max_kap"], cmd.kappa), where=live & (cmd.status != LOW_SPEED))
+        acc["singular"] |= live & (cmd.status == SINGULAR)
         clipped = np.stack([cmd.steering_rate_clipped, cmd.torque_clipped,
                             cmd.wheel_speed_clipped], -1)
-        clip_count += clipped & live[:, None]
+        acc["clip_count"] += clipped & live[:, None]
         if record:
             _record(series, t, state, ref, err, cmd, clipped, robot)
-        moving = alive & (k < steps_run)
+        moving = alive & (k < sr)
         if not moving.any():
             break
-        u = plant.inputs(state, cmd)
+        u = sim_plant.inputs(state, cmd)
         new = state.copy()
         for _ in range(substeps):
-            new = _rk4(plant, new, u, h)
+            new = _rk4(sim_plant, new, u, h)
         nonfinite = moving & ~np.all(np.isfinite(new), axis=-1)
-        diverged_at[nonfinite] = t + dt_control
+        acc["diverged_at"][nonfinite] = t + dt_control
         alive &= ~nonfinite
         state = np.where((moving & ~nonfinite)[:, None], new, state)
+    for key, v in acc.items():
+        full[key][rows] = v
+    max_err, sq_err, max_kap, n_live = full["max_err"], full["sq_err"], full["max_kap"], full["n_live"]
+    diverged_at, singular, clip_count = full["diverged_at"], full["singular"], full["clip_count"]
     status = np.where(~np.isnan(diverged_at), DIVERGED,
                       np.where(singular, SINGULAR_RUN, TRACKED)).astype(object)
     if record:

@@ -72,6 +72,14 @@ class WindowReference:
     def __call__(self, t):
         return self.traj(self.t0 + t)
 
+    def xi_at(self, t):
+        return self.traj.xi_at(self.t0 + np.asarray(t, dtype=float))
+
+    def steer_at(self, t):
+        t = self.t0 + np.asarray(t, dtype=float)
+        at = getattr(self.traj, "steer_at", None)
+        return np.full((len(t), 2), np.nan) if at is None else at(t)
+
 
 def run_tasks(tasks) -> list[dict]:
     """Simulate several candidates (tasks with the same robot, gains and spec) in one batch,

@@ -39,6 +39,11 @@ class TableReference:
         t = min(max(float(t), 0.0), self.duration)
         return self._sp(t), self._d1(t), self._d2(t)
 
+    def xi_at(self, t):
+        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3)."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        return self._sp(t), self._d1(t), self._d2(t)
+
 
 def legs_from_table(table: np.ndarray):
     """[(leg index, TableReference)] for each leg in the table."""

@@ -258,19 +258,21 @@ class Trajectory:
         return s, sd, np.where(at_end, 0.0, self.u[i])
 
     def __call__(self, t):
-        s, sd, sdd = self.s_at(np.array([float(t)]))
-        q = self.path(s, 0)[0]
-        dq = self.path(s, 1)[0]
-        ddq = self.path(s, 2)[0]
-        return q, dq * sd[0], ddq * sd[0] ** 2 + dq * sdd[0]
+        xi, xid, xidd = self.xi_at(np.array([float(t)]))
+        return xi[0], xid[0], xidd[0]
+
+    def xi_at(self, t):
+        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3): the reference of
+        controller.simulate for many times at once."""
+        s, sd, sdd = self.s_at(t)
+        q, dq, ddq = self.path(s, 0), self.path(s, 1), self.path(s, 2)
+        return q, dq * sd[:, None], ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
 
     def sample(self, t) -> dict:
         """Everything at times t (N,): pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame),
         v (m/s), omega, beta (N, 4), eta, wheel_speed (N, 4), kappa, icr_distance (m)."""
-        s, sd, sdd = self.s_at(t)
-        q, dq, ddq = self.path(s, 0), self.path(s, 1), self.path(s, 2)
-        xid = dq * sd[:, None]
-        xidd = ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
+        s = self.s_at(t)[0]
+        q, xid, xidd = self.xi_at(t)
         c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
         tw = np.column_stack([c * xid[:, 0] + sn * xid[:, 1], -sn * xid[:, 0] + c * xid[:, 1], xid[:, 2]])
         st = controller.steering_from_twist(tw, self.robot)
@@ -283,15 +285,83 @@ class Trajectory:
                 "icr_distance": icr}
 
 
+#: Time (s) kept at each stop beyond the re-steering itself, for the steering loop to settle
+#: (the controller's steering gain of 5 1/s takes a residual turn of 0.2 rad to 1 mrad in 1 s).
+STEER_SETTLE_S = 1.0
+
+
+def end_wheel_angles(path, robot, s) -> np.ndarray:
+    """Wheel angles (4,) that move the robot along ``path`` at position s (m): its unit tangent
+    as a body twist."""
+    k = path_kinematics(path, np.array([float(s)]), robot)
+    return k.beta[0]
+
+
+class Dwell:
+    """At rest at ``pose`` for ``duration`` s while the wheels turn from ``beta_from`` to
+    ``beta_to`` (4,) at the steering-rate limit, then hold; the interface of
+    :class:`Trajectory`, plus ``steer_at``, the wheel 1, 2 angles the controller should steer to."""
+
+    def __init__(self, pose, beta_from, beta_to, duration, robot, s=0.0):
+        self.pose = np.asarray(pose, dtype=float)
+        self.beta_from, self.beta_to = np.asarray(beta_from, float), np.asarray(beta_to, float)
+        self._duration, self.robot, self.s = float(duration), robot, float(s)
+
+    @property
+    def duration(self) -> float:
+        return self._duration
+
+    def s_at(self, t):
+        n = np.size(t)
+        return np.full(n, self.s), np.zeros(n), np.zeros(n)
+
+    def xi_at(self, t):
+        n = np.size(t)
+        return np.tile(self.pose, (n, 1)), np.zeros((n, 3)), np.zeros((n, 3))
+
+    def __call__(self, t):
+        xi, xid, xidd = self.xi_at(np.array([float(t)]))
+        return xi[0], xid[0], xidd[0]
+
+    def steer_at(self, t):
+        return np.tile(self.beta_to[:2], (np.size(t), 1))
+
+    def sample(self, t) -> dict:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        n = len(t)
+        turn = controller.wheel_turn(self.beta_from, self.beta_to)
+        frac = np.clip(t[:, None] * self.robot.max_steering_rate_rad_s / np.maximum(np.abs(turn), 1e-12), 0, 1)
+        beta = controller.wheel_turn(0.0, self.beta_from + frac * turn)
+        return {"t": t, "s": np.full(n, self.s), "pose": np.tile(self.pose, (n, 1)),
+                "xi_dot": np.zeros((n, 3)), "xi_ddot": np.zeros((n, 3)), "twist": np.zeros((n, 3)),
+                "v": np.zeros(n), "omega": np.zeros(n), "beta": beta, "eta": np.zeros(n),
+                "wheel_speed": np.zeros((n, 4)), "kappa": np.full(n, np.inf),
+                "icr_distance": controller.icr_wheel_distance(beta[:, 0], beta[:, 1], self.robot)}
+
+
 class ChainTrajectory:
-    """Timed pieces of a PiecewisePath one after another (at rest at each join); the same
-    interface as :class:`Trajectory` (s counted along the whole path)."""
+    """Timed pieces of a PiecewisePath one after another, the same interface as
+    :class:`Trajectory` (s counted along the whole path). At each join the robot is at rest
+    and its wheels must turn from the angles that end one piece to those that start the next
+    (a spin on the spot needs them tangent to a circle about the centre): a :class:`Dwell`
+    of the re-steering time at the steering-rate limit plus STEER_SETTLE_S holds the pose
+    meanwhile (controller.resteer_time), and ``steer_at`` tells the controller where to steer."""
 
     def __init__(self, path, trajs):
         self.path = path
         self.trajs = list(trajs)
-        self.starts = np.concatenate([[0.0], np.cumsum([t.duration for t in self.trajs])])
-        self.robot = self.trajs[0].robot
+        self.robot = robot = self.trajs[0].robot
+        parts, offsets = [self.trajs[0]], [0.0]
+        for k in range(1, len(self.trajs)):
+            prev, nxt = path.pieces[k - 1], path.pieces[k]
+            b0 = end_wheel_angles(prev, robot, prev.length)
+            b1 = end_wheel_angles(nxt, robot, 0.0)
+            dwell_s = controller.resteer_time(b0[:2], b1[:2], robot) + STEER_SETTLE_S
+            pose = self.trajs[k - 1].xi_at(np.array([self.trajs[k - 1].duration]))[0][0]
+            parts += [Dwell(pose, b0, b1, dwell_s, robot), self.trajs[k]]
+            offsets += [path.offsets[k], path.offsets[k]]
+        self.parts, self.part_offsets = parts, np.array(offsets)
+        self.starts = np.concatenate([[0.0], np.cumsum([p.duration for p in parts])])
 
     @property
     def duration(self) -> float:
@@ -299,32 +369,48 @@ class ChainTrajectory:
 
     def _piece(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        return t, np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.trajs) - 1)
+        return t, np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.parts) - 1)
 
-    def s_at(self, t):
+    def _gather(self, t, fn, widths):
         t, idx = self._piece(t)
-        s, sd, sdd = np.empty(len(t)), np.empty(len(t)), np.empty(len(t))
-        for k, tr in enumerate(self.trajs):
+        out = tuple(np.full((len(t),) + w, np.nan) for w in widths)
+        for k, part in enumerate(self.parts):
             m = idx == k
             if m.any():
-                a, b, c = tr.s_at(t[m] - self.starts[k])
-                s[m], sd[m], sdd[m] = a + self.path.offsets[k], b, c
-        return s, sd, sdd
+                for o, a in zip(out, fn(k, part, t[m] - self.starts[k])):
+                    o[m] = a
+        return out
+
+    def s_at(self, t):
+        """(s, s_dot, s_ddot) at times t (N,)."""
+        def one(k, part, tl):
+            a, b, c = part.s_at(tl)
+            return a + self.part_offsets[k], b, c
+        return self._gather(t, one, [(), (), ()])
 
     def __call__(self, t):
-        t = float(t)
-        k = int(np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.trajs) - 1))
-        return self.trajs[k](t - self.starts[k])
+        xi, xid, xidd = self.xi_at(np.array([float(t)]))
+        return xi[0], xid[0], xidd[0]
+
+    def xi_at(self, t):
+        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3)."""
+        return self._gather(t, lambda k, part, tl: part.xi_at(tl), [(3,), (3,), (3,)])
+
+    def steer_at(self, t):
+        """Wheel 1, 2 angles (N, 2) to steer to while at rest at a join; nan while moving."""
+        def one(k, part, tl):
+            return (part.steer_at(tl),) if isinstance(part, Dwell) else (np.full((len(tl), 2), np.nan),)
+        return self._gather(t, one, [(2,)])[0]
 
     def sample(self, t) -> dict:
         t, idx = self._piece(t)
         parts = []
-        for k, tr in enumerate(self.trajs):
+        for k, part in enumerate(self.parts):
             m = idx == k
             if m.any():
-                d = tr.sample(t[m] - self.starts[k])
+                d = part.sample(t[m] - self.starts[k])
                 d["t"] = t[m]
-                d["s"] = d["s"] + self.path.offsets[k]
+                d["s"] = d["s"] + self.part_offsets[k]
                 parts.append((m, d))
         out = {}
         for key in parts[0][1]:

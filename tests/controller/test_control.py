@@ -186,3 +186,63 @@ def test_grouped_references_equal_separate_runs():
         np.testing.assert_array_equal(both.max_position_error[sel], alone.max_position_error)
         np.testing.assert_allclose(both.rms_position_error[sel], alone.rms_position_error, rtol=1e-12)
         assert list(both.status[sel]) == list(alone.status)
+
+
+def spin_angles(robot):
+    """Wheel angles of a turn on the spot: each wheel normal to its radius from the centre."""
+    xy = robot.wheel_xy
+    return np.pi / 2 - np.mod(np.pi / 2 - np.arctan2(xy[:, 0], -xy[:, 1]), np.pi)
+
+
+def test_at_rest_the_wheels_turn_to_a_spinning_reference_or_the_given_angles():
+    straight = np.array([[0.0, 0.0, 0.3, 0.0, 0.0, 0.0]])
+    target = spin_angles(R0)[:2]
+    # a reference turning on the spot: no translation, but not at rest
+    spin = (np.array([0.0, 0.0, 0.3]), np.array([0.0, 0.0, 0.8]), np.zeros(3))
+    cmd = CTL.step(0.0, straight, spin)
+    assert cmd.status[0] == LOW_SPEED
+    np.testing.assert_allclose(cmd.zeta[0], CTL.steer_gain * target, rtol=1e-9)
+    # at rest the sample's wheel angles say where to steer; nan means none given
+    rest = (np.array([0.0, 0.0, 0.3]), np.zeros(3), np.zeros(3))
+    hint = np.array([0.4, -0.2])
+    cmd = CTL.step(0.0, straight, rest + (hint,))
+    np.testing.assert_allclose(cmd.zeta[0], CTL.steer_gain * hint, rtol=1e-9)
+    assert np.array_equal(CTL.step(0.0, straight, rest + (np.full(2, np.nan),)).zeta, CTL.step(0.0, straight, rest).zeta)
+    with pytest.raises(C.ControllerError, match="wheel angles"):
+        CTL.step(0.0, straight, rest + (np.zeros(3),))
+
+
+class CallOnly:
+    """A reference with only ``duration`` and ``__call__`` (no vectorized sampling)."""
+
+    def __init__(self, ref):
+        self.ref, self.duration = ref, ref.duration
+
+    def __call__(self, t):
+        return self.ref(t)
+
+
+def test_vectorized_reference_sampling_and_dropping_finished_runs_change_nothing(monkeypatch):
+    """xi_at gives the same numbers as calling the reference at each time, and the batch gives
+    the same runs when finished and diverged runs are dropped every few steps."""
+    import sys
+    S = sys.modules["controller.simulate"]
+    refs = [CurveReference(min_radius_m=0.8, straight_m=2.0), CurveReference(min_radius_m=0.52, straight_m=4.0)]
+    # xi_at's derivatives are the central differences of its values
+    t, h = np.linspace(0.5, refs[1].duration - 0.5, 57), 1e-5
+    xi, xid, xidd = refs[1].xi_at(t)
+    np.testing.assert_allclose((refs[1].xi_at(t + h)[0] - refs[1].xi_at(t - h)[0]) / (2 * h), xid, atol=1e-5)
+    np.testing.assert_allclose((refs[1].xi_at(t + h)[1] - refs[1].xi_at(t - h)[1]) / (2 * h), xidd, atol=1e-4)
+    g = np.array([[1.0, 1.0, 1.0], [1.1, 0.98, 0.98], [0.6, 1.2, 0.8], [1.05, 1.0, 1.01]])
+    groups = np.array([0, 1, 1, 0])
+    plain = C.simulate_batch([CallOnly(r) for r in refs], R0, CTL, C.UncertainPlant(R0, delta_g=g, saturate=False),
+                             groups=groups, divergence_threshold_m=0.3)
+    monkeypatch.setattr(S, "_CHUNK", 37)
+    dropped = C.simulate_batch(refs, R0, CTL, C.UncertainPlant(R0, delta_g=g, saturate=False), groups=groups,
+                               divergence_threshold_m=0.3)
+    assert "diverged" in list(plain.status) and "tracked" in list(plain.status)
+    assert list(plain.status) == list(dropped.status)
+    np.testing.assert_allclose(dropped.max_position_error, plain.max_position_error, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(dropped.rms_position_error, plain.rms_position_error, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(dropped.diverged_at, plain.diverged_at, equal_nan=True)
+    np.testing.assert_allclose(dropped.clipped_fraction, plain.clipped_fraction)

@@ -190,3 +190,29 @@ def test_bad_twist():
         C.steering_from_twist(np.zeros((4, 2)), R0)
     with pytest.raises(ModelInputError, match="twist: expected finite"):
         C.steering_from_twist([np.inf, 0, 0], R0)
+
+
+def test_resteer_time_of_a_crab_turn_is_the_turn_over_the_rate():
+    # beta_1 = beta_2: all four wheels parallel, each turns by the same angle
+    t = C.resteer_time([0.1, 0.1], [0.6, 0.6], R0)
+    assert t == pytest.approx(0.5 / R0.max_steering_rate_rad_s, rel=1e-9)
+    # the smallest turn: 80 deg to -80 deg is 20 deg through 90, not 160
+    t = C.resteer_time([np.radians(80)] * 2, [np.radians(-80)] * 2, R0)
+    assert t == pytest.approx(np.radians(20) / R0.max_steering_rate_rad_s, rel=1e-9)
+
+
+def test_resteer_time_is_the_fastest_wheel_integrated_along_the_turn():
+    """Straight ahead to a spin on the spot: integrate max_i |beta_i_dot| from the analytic
+    rates of all_steering_rates for a unit-speed sweep of (beta_1, beta_2)."""
+    xy = R0.wheel_xy
+    spin = np.pi / 2 - np.mod(np.pi / 2 - np.arctan2(xy[:, 0], -xy[:, 1]), np.pi)   # wheel i normal to its radius
+    a, b = np.zeros(2), spin[:2]
+    lam = np.linspace(0, 1, 20001)
+    beta = a + lam[:, None] * (b - a)
+    rates = C.all_steering_rates(beta[:, 0], beta[:, 1], np.broadcast_to(b - a, beta.shape), R0)
+    fastest = np.abs(rates).max(axis=1)
+    expected = np.sum(0.5 * (fastest[1:] + fastest[:-1]) * np.diff(lam)) / R0.max_steering_rate_rad_s
+    assert C.resteer_time(a, b, R0) == pytest.approx(expected, rel=2e-3)
+    assert C.resteer_time(b, a, R0) == pytest.approx(expected, rel=2e-3)
+    # slower than turning each wheel alone at the limit: wheels 3, 4 sweep further
+    assert expected > np.abs(spin).max() / R0.max_steering_rate_rad_s

@@ -217,3 +217,37 @@ def test_optimised_order_is_a_shorter_tour_from_the_first_waypoint():
         for j in range(i + 1, len(order)):
             alt = order[:i] + order[i:j + 1][::-1] + order[j + 1:]
             assert cost(alt) >= cost(order) - 1e-6
+
+
+def test_stops_between_pieces_leave_time_to_resteer_and_the_controller_tracks_through_them():
+    """Drive 3 m, turn 90 deg on the spot, drive 3 m: at each stop the pose is held for at
+    least the re-steering time at the rate limit (wheel angles from geometry), and the
+    closed loop tracks the chain through both stops, nominally and under the paper's 10 %."""
+    from planner.path import PiecewisePath
+    n = 120
+    a = np.column_stack([np.linspace(0, 3, n), np.zeros(n), np.zeros(n)])
+    b = np.column_stack([np.full(n, 3.0), np.zeros(n), np.linspace(0, np.pi / 2, n)])
+    c = np.column_stack([np.full(n, 3.0), np.linspace(0, 3, n), np.full(n, np.pi / 2)])
+    path = PiecewisePath([smooth(p, R0, 1e-6) for p in (a, b, c)])
+    res = time_path(path, R0, PlanConfig(cruise_speed_m_s=0.8))
+    assert res.success, res.message
+    traj = res.trajectory
+    t = np.linspace(0, traj.duration, 40001)
+    smp = traj.sample(t)
+    still = (smp["v"] < 1e-9) & (np.abs(smp["omega"]) < 1e-9)
+    # the held stretches inside the run (runs of 'still' away from the two ends)
+    d = np.diff(np.r_[0, still.astype(int), 0])
+    runs = zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1)
+    holds = [(t[i], t[j]) for i, j in runs if i > 0 and j < len(t) - 1]
+    assert len(holds) == 2
+    xy = R0.wheel_xy
+    spin = np.pi / 2 - np.mod(np.pi / 2 - np.arctan2(xy[:, 0], -xy[:, 1]), np.pi)
+    need = np.abs(spin).max() / R0.max_steering_rate_rad_s       # straight <-> spin, each wheel alone
+    for t0, t1 in holds:
+        assert t1 - t0 >= need
+        k = (t >= t0) & (t <= t1)
+        assert np.ptp(smp["pose"][k], axis=0).max() < 1e-9
+    ctl = controller.FeedbackLinearizingController(R0)
+    for g in [(1.0, 1.0, 1.0), (1.1, 0.98, 0.98), (0.9, 1.02, 1.02)]:
+        sim = controller.simulate(traj, R0, ctl, controller.UncertainPlant(R0, delta_g=g))
+        assert sim.status == "tracked" and sim.max_position_error < 0.05, (g, sim.message)
