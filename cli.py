@@ -81,7 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="relative bound on the non-scalar model error the certified kappa limit "
                             "guards against (default 0.06: +-10%% on eta, +-2%% on steering)")
         sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=20.0, metavar="S",
-                        help="candidate search time per leg in seconds (default 20)")
+                        help="candidate search budget per leg in seconds (default 20; counted in "
+                             "validity checks, so the plan is the same on any machine)")
         sp.add_argument("--cruise-speed", type=_positive(float, "cruise-speed"), default=0.8, metavar="V",
                         help="speed at which legs are scored and driven, m/s (default 0.8)")
         sp.add_argument("--optimize-order", action="store_true",
@@ -127,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
     sp.add_argument("-o", "--outdir", help="output folder (default: the plan's folder)")
     sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=20.0, metavar="S",
-                    help="candidate search time per leg in seconds when planning a field first (default 20)")
+                    help="candidate search budget per leg in seconds when planning a field first (default 20)")
     common(sp)
 
     sp = sub.add_parser("robot", help="write the default robot parameters to edit")
@@ -181,6 +182,10 @@ def _table(plan) -> str:
                      f"{c['accepted']:>2d}/{n:<2d}")
         if not leg.success:
             lines.append(f"     {leg.reason}")
+    cut = [str(leg.index) for leg in plan.legs if leg.sampling_cut_by_clock]
+    if cut:
+        lines.append(f"sampling of leg {', '.join(cut)} was cut by the {plan.config.time_budget_s:g} s budget: "
+                     "another run may plan it differently (raise --time-budget for a reproducible plan)")
     lines.append(f"total: {sum(l.success for l in plan.legs)}/{len(plan.legs)} legs, "
                  f"{plan.total_length_m:.0f} m, {plan.total_duration_s / 60:.1f} min driving, "
                  f"kappa limit {plan.config.kappa_limit:.1f}, planned in {plan.planning_time_s:.0f} s")

@@ -1,9 +1,11 @@
 """Candidate sampling in a fresh process: ``python -m planner._worker IN OUTDIR``.
 
 IN holds a pickled (field, robot, queries, config); for each query i the worker writes
-OUTDIR/leg{i}.pkl, a pickled (candidates, sampling seconds), whole (temporary file and rename),
-as soon as it is done. A fresh interpreter gives OMPL's process-global random numbers a known
-seed and keeps its native objects (and their exit-time reports) out of the caller's process.
+OUTDIR/leg{i}.pkl, a pickled (candidates, sampling seconds, cut by the clock), whole (temporary
+file and rename), as soon as it is done. A fresh interpreter gives OMPL's process-global random
+numbers a known seed and keeps its native objects (and their exit-time reports) out of the
+caller's process. The seed generator is re-seeded for every leg, so a leg whose sampling the
+clock cuts short does not change the legs after it.
 """
 
 import os
@@ -17,15 +19,17 @@ def main(argv) -> int:
     with open(src, "rb") as fh:
         field_, robot, queries, config = pickle.load(fh)
     from ompl import util
-    util.setLogLevel(util.LOG_ERROR)
-    util.RNG.setSeed(int(config.seed) + 1)
     from .candidates import leg_candidates
     for i, (a, b) in enumerate(queries):
+        # OMPL logs an error when the seed changes after the first draw, and re-seeds anyway
+        util.setLogLevel(util.LOG_NONE)
+        util.RNG.setSeed(int(config.seed) * 1009 + i + 1)
+        util.setLogLevel(util.LOG_ERROR)
         t0 = time.perf_counter()
-        raws = leg_candidates(field_, robot, a, b, config)
+        raws, cut = leg_candidates(field_, robot, a, b, config)
         tmp = os.path.join(outdir, f".leg{i}.tmp")
         with open(tmp, "wb") as fh:
-            pickle.dump((raws, time.perf_counter() - t0), fh, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump((raws, time.perf_counter() - t0, cut), fh, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, os.path.join(outdir, f"leg{i}.pkl"))
     return 0
 

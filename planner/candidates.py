@@ -130,8 +130,10 @@ def _motion_validator(si, ob, validity_many, resolution_m, se2):
 
 
 def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, resolution_m, field,
-           validity_many=None, range_m=8.0):
-    """Run one OMPL query; returns (poses (K, 3) or None, status string).
+           validity_many=None, range_m=8.0, spent=None):
+    """Run one OMPL query; returns (poses (K, 3) or None, status string). The query stops at
+    ``max_checks`` validity checks or, as a safety net, after ``budget_s``; ``spent`` (a list)
+    receives (checks used, whether the clock stopped it).
 
     validity(x, y, theta) checks one state; validity_many(poses (N, 3)) a batch, used by a
     vectorized motion validator where the space interpolates linearly (SE2, R^2).
@@ -177,6 +179,8 @@ def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, res
         lambda: counter[0] > max_checks or time.monotonic() > deadline)
     status = ss.solve(ptc)
     text = status.asString()
+    if spent is not None:
+        spent.append((counter[0], counter[0] <= max_checks and time.monotonic() > deadline))
     if not ss.haveExactSolutionPath():
         return None, text
     path = ss.getSolutionPath()
@@ -214,6 +218,20 @@ def _headings(xy, policy, h0, h1, offset0, offset1):
     return motion + off
 
 
+def _policy_on_route(poses, policy, pa, pb, off_a, off_b, field, robot):
+    """The positions of a found route (K, 3) with headings by ``policy``; None when the
+    policy cannot join the end headings or a pose is not clear."""
+    h0, h1 = pa[2], pb[2]
+    if policy == "fixed" and abs(_wrap(h0 - h1)) > 1e-6:
+        return None
+    out = poses.copy()
+    out[:, 2] = _headings(poses[:, :2], policy, h0, h1, off_a, off_b)
+    out[:, 2] += pa[2] - out[0, 2]
+    if abs(_wrap(out[-1, 2] - h1)) > 1e-6 or not field.pose_clear(out, robot).all():
+        return None
+    return out
+
+
 def _assemble(rail_a, middle, rail_b):
     parts = []
     if rail_a is not None:
@@ -228,11 +246,13 @@ def _assemble(rail_a, middle, rail_b):
     return p
 
 
-def leg_candidates(field, robot, start, goal, config) -> list[RawCandidate]:
+def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate], bool]:
     """Sample candidate paths for one leg from pose ``start`` to pose ``goal`` (x, y, theta).
 
-    Returns the raw (unsmoothed) candidates; an empty list when nothing was found. Stops when
-    the leg's time budget is spent.
+    Returns the raw (unsmoothed) candidates (an empty list when nothing was found) and whether
+    the wall clock cut the sampling short (the leg's time budget ran out, or a search stopped on
+    its share of it rather than on its count of validity checks): only then can the same seed
+    give a different result on another run or machine.
     """
     t_end = time.monotonic() + config.time_budget_s
     start = np.asarray(start, dtype=float)
@@ -288,29 +308,41 @@ def leg_candidates(field, robot, start, goal, config) -> list[RawCandidate]:
     # interleave routes so that a short budget still sees both
     families.sort(key=lambda f: (_family_rank(f[0]), f[1]))
     n_lead = sum(name_is_lead(f[0]) for f in families) or 1
-    # rounds over the families until K distinct candidates, the round limit or the budget
+    # rounds over the families until K distinct candidates, the round limit or the budget;
+    # the budget is counted in validity checks (CHECKS_PER_BUDGET_S per second of it), so the
+    # result does not depend on the machine's speed; the clock is only the safety net
+    pool = config.time_budget_s * CHECKS_PER_BUDGET_S
+    used, clock_cut = 0, False
     attempts = [(r, fam) for r in range(MAX_ROUNDS) for fam in families]
     for i, (rnd, fam) in enumerate(attempts):
         distinct = sum(1 for c in out if c.poses.shape[0])
         if distinct >= config.candidates_per_leg and rnd > 0:
             break
-        left = t_end - time.monotonic()
-        if left <= 0:
+        left_s = t_end - time.monotonic()
+        if left_s <= 0:
+            clock_cut = True
+            break
+        left = pool - used
+        if left < MIN_QUERY_CHECKS:
             break
         # the first round gives every family a fair share; later rounds split what is left
         in_round = len(families) - (i % len(families))
         if rnd == 0:
             # free-heading RRTConnect (vectorized motion checks) finds long headland routes
-            # best: it gets 40 % of the budget, the other families share the rest
+            # best: it gets LEAD_SHARE of the budget, the other families share the rest
             lead = name_is_lead(fam[0])
-            share = config.time_budget_s * (LEAD_SHARE if lead else (1 - LEAD_SHARE) / max(1, len(families) - n_lead))
+            share = pool * (LEAD_SHARE if lead else (1 - LEAD_SHARE) / max(1, len(families) - n_lead))
         else:
             share = left / in_round
-        budget = max(0.05, min(left, share))
+        checks = int(max(MIN_QUERY_CHECKS, min(left, share)))
+        budget = min(left_s, CLOCK_SLACK * checks / CHECKS_PER_BUDGET_S)
         name, route, ra, rb, pa, pb, ma, mb, off_a, off_b, arg = fam
+        spent = []
         poses, status = _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget,
                                        pose_valid, position_valid, config, field, robot,
-                                       shortest=rnd == 0, checks=MAX_CHECKS * 4 ** rnd)
+                                       shortest=rnd == 0, checks=checks, spent=spent)
+        used += sum(n for n, _ in spent)
+        clock_cut |= any(by_clock for _, by_clock in spent)
         if poses is None:
             if rnd == 0:
                 out.append(RawCandidate(name, route, np.empty((0, 3)), status))
@@ -325,13 +357,21 @@ def leg_candidates(field, robot, start, goal, config) -> list[RawCandidate]:
                 g = guided_dubins(poses, r, pa, pb, ma, mb, off_a, off_b, field, robot, config)
                 if g is not None:
                     found.append((f"dubins-{r:g}-guided", g))
+            # and the other heading policies on the same positions (a long headland route is
+            # costly to find and cheap to re-use)
+            for policy in ("along", "blend", "fixed"):
+                if name == f"xy-{policy}":
+                    continue
+                p = _policy_on_route(poses, policy, pa, pb, off_a, off_b, field, robot)
+                if p is not None:
+                    found.append((f"{policy}-on-{name}", p))
         for fam_name, p in found:
             full = _assemble(ra, p, rb)
             if any(c.poses.shape[0] and _raw_distance(full, c.poses) < DISTINCT_M for c in out):
                 continue
             stops = spin_joins(full) if "spin" in fam_name or "guided" in fam_name else ()
             out.append(RawCandidate(fam_name, route, full, status, stops))
-    return out
+    return out, clock_cut
 
 
 def spin_joins(poses, min_turn_rad=1.0):
@@ -389,9 +429,14 @@ def guided_dubins(poses, radius, pa, pb, ma, mb, off_a, off_b, field, robot, con
 #: Rounds over the families, and the distance (m) that makes two raw paths distinct.
 MAX_ROUNDS = 4
 DISTINCT_M = 0.5
-#: Validity checks a first-round query may spend (x4 each later round): the deterministic
-#: stop; the wall-clock budget is only the safety net.
-MAX_CHECKS = 200_000
+#: The leg's search budget in validity checks per second of PlanConfig.time_budget_s (a batch
+#: of n poses counts 1 + n / 50): below what this 2-core development machine checks in a
+#: second (8,000 let the clock cut 3 of 19 Foulum legs), so searches end on their count, not
+#: on the clock, and the plan does not depend on the machine's speed; a query's clock limit
+#: is CLOCK_SLACK times its count's nominal time. MIN_QUERY_CHECKS: the smallest query.
+CHECKS_PER_BUDGET_S = 6_000
+CLOCK_SLACK = 3.0
+MIN_QUERY_CHECKS = 200
 
 
 def _raw_distance(a, b, rho: float = 0.8) -> float:
@@ -408,7 +453,7 @@ def _raw_distance(a, b, rho: float = 0.8) -> float:
 
 
 def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, position_valid,
-                   config, field, robot, shortest, checks):
+                   config, field, robot, shortest, checks, spent=None):
     """One OMPL query of a family: poses (K, 3) or None, and the status text.
 
     For Dubins in the first round the shortest Dubins path itself is tried before a planner.
@@ -417,7 +462,7 @@ def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, 
     res = config.planner_resolution_m
     if "spin" in name:
         return _spin_dubins(name, float(arg), pa, pb, ma, mb, off_a, off_b, budget, pose_valid,
-                            config, field, shortest, checks)
+                            config, field, shortest, checks, spent)
     if name.startswith("dubins"):
         offset = off_a
 
@@ -431,21 +476,21 @@ def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, 
         if poses is None:
             space = ob.DubinsStateSpace(float(arg))
             poses, status = _solve(space, valid, (pa[0], pa[1], ma), (pb[0], pb[1], mb), "RRTConnect",
-                                   budget, checks, res, field)
+                                   budget, checks, res, field, spent=spent)
         if poses is not None:
             poses[:, 2] = np.unwrap(poses[:, 2]) + offset
         return poses, status
     if name.startswith("se2"):
         return _solve(ob.SE2StateSpace(), pose_valid, pa, pb, arg, budget,
                       checks if arg == "RRTConnect" else checks // 4, res, field,
-                      validity_many=lambda q: field.pose_clear(q, robot))
+                      validity_many=lambda q: field.pose_clear(q, robot), spent=spent)
     h0, h1 = pa[2], pb[2]
     if arg == "fixed" and abs(_wrap(h0 - h1)) > 1e-6:
         return None, "fixed heading needs equal start and goal headings"
     many = lambda q: field.pose_clear(np.concatenate([np.column_stack([q[:, :2], np.full(len(q), h)])
                                                       for h in (h0, h1)]), robot).reshape(2, -1).all(0)
     poses, status = _solve(ob.RealVectorStateSpace(2), position_valid((h0, h1)), pa, pb,
-                           "RRTConnect", budget, checks, res, field, validity_many=many)
+                           "RRTConnect", budget, checks, res, field, validity_many=many, spent=spent)
     if poses is not None:
         poses[:, 2] = _headings(poses[:, :2], arg, h0, h1, off_a, off_b)
     return poses, status
@@ -458,7 +503,7 @@ def _spin(pose, d_heading, step_rad=0.02):
 
 
 def _spin_dubins(name, radius, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, config, field,
-                 shortest, checks):
+                 shortest, checks, spent=None):
     """A turn on the spot by pi at one end and a Dubins path with the other end's offset."""
     spin_first = name.startswith("spin")
     offset = off_b if spin_first else off_a
@@ -474,7 +519,7 @@ def _spin_dubins(name, radius, pa, pb, ma, mb, off_a, off_b, budget, pose_valid,
     if best is None:
         return None, "no room to turn on the spot"
     dub, status = _sample_family("dubins-%g" % radius, radius, pa, pb, ma, mb, offset, offset, budget,
-                                 pose_valid, None, config, field, None, shortest, checks)
+                                 pose_valid, None, config, field, None, shortest, checks, spent)
     if dub is None:
         return None, status
     dub[:, 2] = np.unwrap(dub[:, 2])
@@ -516,7 +561,8 @@ def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False)
     return poses
 
 
-LEAD_SHARE = 0.4
+#: Share of the leg's budget of the lead family (free-heading RRTConnect) in the first round.
+LEAD_SHARE = 0.5
 
 
 def name_is_lead(name) -> bool:

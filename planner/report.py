@@ -44,6 +44,7 @@ def leg_report(leg) -> dict:
                               for x in leg.candidates],
         "planning_time_s": round(leg.planning_time_s, 3),
         "planning_time_breakdown_s": {k: round(v, 3) for k, v in leg.timings_s.items()},
+        "sampling_cut_by_clock": bool(leg.sampling_cut_by_clock),
     }
 
 

@@ -1,10 +1,12 @@
 """Legs and the survey: candidates -> smoothing -> scoring -> timing -> the best accepted.
 
-OMPL's random numbers are process-global and can be seeded only before the first planner is
-made, so candidate sampling runs in a fresh worker process per plan call (spawned, seeded with
-the plan's seed): the same seed and configuration give the same plan, bit for bit, as long as
-no candidate search is cut by the wall-clock budget (searches stop on a count of validity
-checks first). The worker also keeps OMPL's native objects out of the caller's process.
+OMPL's random numbers are process-global, so candidate sampling runs in a fresh worker process
+per plan call, its seed generator re-seeded from the plan's seed for every leg: the same seed
+and configuration give the same plan, bit for bit, for every leg whose sampling the wall clock
+did not cut short (searches stop on a count of validity checks first; the time budget is the
+safety net). A leg where it did says so (LegPlan.sampling_cut_by_clock, report.json), and it
+does not change the legs after it. The worker also keeps OMPL's native objects out of the
+caller's process.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -81,6 +83,9 @@ class LegPlan:
     candidates: tuple
     planning_time_s: float
     timings_s: dict = field(default_factory=dict)
+    #: the wall-clock budget, not the count of validity checks, ended some candidate search:
+    #: the one case where the same seed and configuration may give another plan of this leg
+    sampling_cut_by_clock: bool = False
 
     @property
     def success(self) -> bool:
@@ -164,14 +169,15 @@ class PlannerWorkerError(RuntimeError):
     """The candidate sampling process failed (its error output is in the message)."""
 
 
-def sample_candidates(field_, robot, queries, config) -> list[list[RawCandidate]]:
-    """OMPL candidates for each (start, goal) pose pair, in a fresh seeded worker process."""
-    return [raws for raws, _ in stream_candidates(field_, robot, queries, config)]
+def sample_candidates(field_, robot, queries, config) -> list[tuple[list[RawCandidate], bool]]:
+    """OMPL candidates for each (start, goal) pose pair, in a fresh seeded worker process, and
+    whether the wall clock cut each leg's sampling short."""
+    return [(raws, cut) for raws, _, cut in stream_candidates(field_, robot, queries, config)]
 
 
 def stream_candidates(field_, robot, queries, config):
-    """Yield (candidates, sampling seconds) leg by leg as the worker process finishes each, so
-    the caller scores and times one leg while the next is sampled."""
+    """Yield (candidates, sampling seconds, cut by the clock) leg by leg as the worker process
+    finishes each, so the caller scores and times one leg while the next is sampled."""
     queries = list(queries)
     with tempfile.TemporaryDirectory(prefix="fieldplan-") as tmp:
         src = os.path.join(tmp, "in.pkl")
@@ -332,18 +338,19 @@ def plan_leg(field_, robot, start_pose, goal_pose, config: PlanConfig, *, index:
     start = _pose("start_pose", start_pose)
     goal = _pose("goal_pose", goal_pose)
     t0 = time.perf_counter()
-    raws = sample_candidates(field_, robot, [(start, goal)], config)[0]
+    raws, cut = sample_candidates(field_, robot, [(start, goal)], config)[0]
     return _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t0,
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, cut)
 
 
-def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t0, t_cand):
+def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t0, t_cand, cut):
     timings = _new_timings()
     timings["candidates_s"] = t_cand
     t_start = time.perf_counter() - t_cand
     cands = _evaluate_raws(raws, field_, robot, config, timings)
     cands = _time_accepted(cands, robot, config, timings)
-    return _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings)
+    leg = _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings)
+    return replace(leg, sampling_cut_by_clock=bool(cut))
 
 
 def waypoint_pose(w) -> np.ndarray:
@@ -365,9 +372,9 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None) -> SurveyPlan:
     queries = [(waypoint_pose(a), waypoint_pose(b)) for a, b in zip(wps[:-1], wps[1:])]
     legs = []
     stream = stream_candidates(field_, robot, queries, config)
-    for i, ((a, b), (raws, t_cand)) in enumerate(zip(zip(wps[:-1], wps[1:]), stream)):
+    for i, ((a, b), (raws, t_cand, cut)) in enumerate(zip(zip(wps[:-1], wps[1:]), stream)):
         leg = _finish_leg(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), raws, field_, robot,
-                          config, time.perf_counter(), t_cand)
+                          config, time.perf_counter(), t_cand, cut)
         legs.append(leg)
         if progress is not None:
             progress(i + 1, len(queries), leg)

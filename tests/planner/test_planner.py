@@ -131,6 +131,13 @@ def test_same_seed_same_plan(small, leg):
     assert again.trajectory.duration == leg.trajectory.duration
     np.testing.assert_array_equal(again.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
     assert [c.family for c in again.candidates] == [c.family for c in leg.candidates]
+    # every candidate, not only the chosen one: searches stop on their count of checks
+    assert not leg.sampling_cut_by_clock and not again.sampling_cut_by_clock
+    for a, b in zip(again.candidates, leg.candidates):
+        assert (a.path is None) == (b.path is None)
+        if a.path is not None:
+            assert a.path.length == b.path.length
+            np.testing.assert_array_equal(a.path_xy, b.path_xy)
 
 
 def test_tight_kappa_limit_rejects_all_and_says_why(small):
@@ -251,3 +258,27 @@ def test_stops_between_pieces_leave_time_to_resteer_and_the_controller_tracks_th
     for g in [(1.0, 1.0, 1.0), (1.1, 0.98, 0.98), (0.9, 1.02, 1.02)]:
         sim = controller.simulate(traj, R0, ctl, controller.UncertainPlant(R0, delta_g=g))
         assert sim.status == "tracked" and sim.max_position_error < 0.05, (g, sim.message)
+
+
+def test_heading_policies_on_a_found_route_follow_their_geometry():
+    from planner.candidates import _policy_on_route
+
+    class Open:
+        def pose_clear(self, q, robot):
+            return np.ones(len(q), bool)
+
+    # an L: 4 m east, then 3 m north
+    xy = np.r_[np.column_stack([np.linspace(0, 4, 41), np.zeros(41)]),
+               np.column_stack([np.full(30, 4.0), np.linspace(0.1, 3, 30)])]
+    route = np.column_stack([xy, np.zeros(len(xy))])
+    pa, pb = np.array([0.0, 0.0, 0.0]), np.array([4.0, 3.0, np.pi / 2])
+    along = _policy_on_route(route, "along", pa, pb, 0.0, 0.0, Open(), R0)
+    np.testing.assert_allclose(along[:40, 2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(along[41:, 2], np.pi / 2, atol=1e-12)
+    np.testing.assert_array_equal(along[:, :2], xy)
+    blend = _policy_on_route(route, "blend", pa, pb, 0.0, 0.0, Open(), R0)
+    arc = np.r_[0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    np.testing.assert_allclose(blend[:, 2], np.pi / 2 * arc / arc[-1], atol=1e-12)
+    assert _policy_on_route(route, "fixed", pa, pb, 0.0, 0.0, Open(), R0) is None
+    fixed = _policy_on_route(route, "fixed", pa, np.array([4.0, 3.0, 0.0]), 0.0, 0.0, Open(), R0)
+    np.testing.assert_allclose(fixed[:, 2], 0.0, atol=1e-12)
