@@ -350,6 +350,12 @@ def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config,
     cands = _evaluate_raws(raws, field_, robot, config, timings)
     cands = _time_accepted(cands, robot, config, timings)
     leg = _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings)
+    found = sum(c.path is not None for c in cands)
+    if not leg.success and cands and found < config.candidates_per_leg:
+        # the search ended on its budget short of K: more budget is the first thing to try
+        leg = replace(leg, reason=f"{leg.reason} (only {found} of {config.candidates_per_leg} candidates "
+                                  f"found within the {config.time_budget_s:g} s budget: a larger "
+                                  "time_budget_s searches further)")
     return replace(leg, sampling_cut_by_clock=bool(cut))
 
 

@@ -148,6 +148,13 @@ def test_tight_kappa_limit_rejects_all_and_says_why(small):
     assert "by kappa" in res.reason
     assert all(c.verdict != "accepted" for c in res.candidates)
     assert all(any(r.startswith("kappa") for r in c.reasons) for c in res.candidates if c.verdict == "rejected")
+    # short of K candidates, the reason says the budget ended the search
+    found = sum(c.path is not None for c in res.candidates)
+    assert ("larger time_budget_s" in res.reason) == (found < 8)
+    few = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]),
+                           PlanConfig(time_budget_s=1.0, kappa_max=1.05, candidates_per_leg=40))
+    n = sum(c.path is not None for c in few.candidates)
+    assert few.status == "failed" and f"only {n} of 40 candidates found within the 1 s budget" in few.reason
 
 
 def test_unreachable_goal_fails_within_the_budget(small):
