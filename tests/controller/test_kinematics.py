@@ -73,9 +73,10 @@ def test_n_is_the_jacobian_of_sigma(robot, b1, b2):
 def test_every_wheel_normal_passes_through_the_icr(robot, b1, b2):
     beta = C.wheel_angles(b1, b2, robot)
     c = C.icr(b1, b2, robot)
-    finite = np.isfinite(c).all(-1)
+    # an ICR farther than 1e10 m is a translation to within 1e-10 rad: checked as one below
+    finite = np.isfinite(c).all(-1) & (np.abs(c).max(-1) < 1e10)
     u = np.stack([np.cos(beta), np.sin(beta)], -1)                 # (N, 4, 2)
-    c = np.where(np.isfinite(c), c, 0.0)
+    c = np.where(finite[:, None], c, 0.0)
     rel = c[:, None, :] - robot.wheel_xy[None]                      # wheel -> ICR
     dist = np.linalg.norm(rel, axis=-1)
     # the wheel's rolling direction is perpendicular to the line to the ICR
