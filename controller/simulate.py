@@ -4,6 +4,12 @@ The controller samples the state every ``dt_control`` seconds and its command is
 order) while the plant is integrated over the period with classical fourth-order Runge-Kutta
 (``substeps`` steps per period). Everything is vectorized over M runs that share one
 reference; :func:`simulate` is :func:`simulate_batch` with one run, so both give the same numbers.
+
+A reference is any object with ``duration`` (s) and ``__call__(t) -> (xi, xi_dot, xi_ddot)``,
+each (3,). It may also have ``xi_at(t)`` giving the same for times t (N,) as (N, 3) arrays (used
+instead of one call per control step) and ``steer_at(t)`` -> (N, 2), the wheel 1, 2 angles to
+steer to while it is at rest (nan where it has none), which the controller needs at a stop
+between two motions.
 """
 
 from __future__ import annotations
