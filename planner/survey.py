@@ -18,7 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -309,13 +309,14 @@ def kappa_on_trajectory(traj: Trajectory, config) -> str:
     return ""
 
 
-def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings):
+def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut):
     accepted = [c for c in cands if c.verdict == "accepted"]
+    head = (index, from_id, to_id, tuple(start), tuple(goal))
     if accepted:
         best = min(accepted, key=lambda c: (c.trajectory.duration, c.score.max_kappa))
-        return LegPlan(index, from_id, to_id, tuple(start), tuple(goal), "planned",
-                       f"{len(accepted)} of {len(cands)} candidates accepted", best.trajectory,
-                       best, tuple(cands), time.perf_counter() - t_start, dict(timings))
+        return LegPlan(*head, "planned", f"{len(accepted)} of {len(cands)} candidates accepted",
+                       best.trajectory, best, tuple(cands), time.perf_counter() - t_start,
+                       dict(timings), bool(cut))
     if not cands:
         reason = "no candidate path found (unreachable within the time budget?)"
     else:
@@ -324,8 +325,13 @@ def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings):
                  (("rejected_kappa", "by kappa"), ("rejected_icr", "by ICR distance"),
                   ("rejected_timing", "by timing"), ("dropped", "dropped in smoothing")) if counts[k]]
         reason = f"all {len(cands)} candidates rejected: " + ", ".join(kinds)
-    return LegPlan(index, from_id, to_id, tuple(start), tuple(goal), "failed", reason, None, None,
-                   tuple(cands), time.perf_counter() - t_start, dict(timings))
+        found = sum(c.path is not None for c in cands)
+        if found < config.candidates_per_leg:
+            # the search ended on its budget short of K: more budget is the first thing to try
+            reason += (f" (only {found} of {config.candidates_per_leg} candidates found within the "
+                       f"{config.time_budget_s:g} s budget: a larger time_budget_s searches further)")
+    return LegPlan(*head, "failed", reason, None, None, tuple(cands), time.perf_counter() - t_start,
+                   dict(timings), bool(cut))
 
 
 def _new_timings():
@@ -339,24 +345,17 @@ def plan_leg(field_, robot, start_pose, goal_pose, config: PlanConfig, *, index:
     goal = _pose("goal_pose", goal_pose)
     t0 = time.perf_counter()
     raws, cut = sample_candidates(field_, robot, [(start, goal)], config)[0]
-    return _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t0,
+    return _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config,
                        time.perf_counter() - t0, cut)
 
 
-def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t0, t_cand, cut):
+def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t_cand, cut):
     timings = _new_timings()
     timings["candidates_s"] = t_cand
     t_start = time.perf_counter() - t_cand
     cands = _evaluate_raws(raws, field_, robot, config, timings)
     cands = _time_accepted(cands, robot, config, timings)
-    leg = _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings)
-    found = sum(c.path is not None for c in cands)
-    if not leg.success and cands and found < config.candidates_per_leg:
-        # the search ended on its budget short of K: more budget is the first thing to try
-        leg = replace(leg, reason=f"{leg.reason} (only {found} of {config.candidates_per_leg} candidates "
-                                  f"found within the {config.time_budget_s:g} s budget: a larger "
-                                  "time_budget_s searches further)")
-    return replace(leg, sampling_cut_by_clock=bool(cut))
+    return _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut)
 
 
 def waypoint_pose(w) -> np.ndarray:
@@ -380,7 +379,7 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None) -> SurveyPlan:
     stream = stream_candidates(field_, robot, queries, config)
     for i, ((a, b), (raws, t_cand, cut)) in enumerate(zip(zip(wps[:-1], wps[1:]), stream)):
         leg = _finish_leg(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), raws, field_, robot,
-                          config, time.perf_counter(), t_cand, cut)
+                          config, t_cand, cut)
         legs.append(leg)
         if progress is not None:
             progress(i + 1, len(queries), leg)

@@ -302,10 +302,10 @@ class Dwell:
     ``beta_to`` (4,) at the steering-rate limit, then hold; the interface of
     :class:`Trajectory`, plus ``steer_at``, the wheel 1, 2 angles the controller should steer to."""
 
-    def __init__(self, pose, beta_from, beta_to, duration, robot, s=0.0):
+    def __init__(self, pose, beta_from, beta_to, duration, robot):
         self.pose = np.asarray(pose, dtype=float)
         self.beta_from, self.beta_to = np.asarray(beta_from, float), np.asarray(beta_to, float)
-        self._duration, self.robot, self.s = float(duration), robot, float(s)
+        self._duration, self.robot = float(duration), robot
 
     @property
     def duration(self) -> float:
@@ -313,7 +313,7 @@ class Dwell:
 
     def s_at(self, t):
         n = np.size(t)
-        return np.full(n, self.s), np.zeros(n), np.zeros(n)
+        return np.zeros(n), np.zeros(n), np.zeros(n)
 
     def xi_at(self, t):
         n = np.size(t)
@@ -332,7 +332,7 @@ class Dwell:
         turn = controller.wheel_turn(self.beta_from, self.beta_to)
         frac = np.clip(t[:, None] * self.robot.max_steering_rate_rad_s / np.maximum(np.abs(turn), 1e-12), 0, 1)
         beta = controller.wheel_turn(0.0, self.beta_from + frac * turn)
-        return {"t": t, "s": np.full(n, self.s), "pose": np.tile(self.pose, (n, 1)),
+        return {"t": t, "s": np.zeros(n), "pose": np.tile(self.pose, (n, 1)),
                 "xi_dot": np.zeros((n, 3)), "xi_ddot": np.zeros((n, 3)), "twist": np.zeros((n, 3)),
                 "v": np.zeros(n), "omega": np.zeros(n), "beta": beta, "eta": np.zeros(n),
                 "wheel_speed": np.zeros((n, 4)), "kappa": np.full(n, np.inf),
