@@ -1,7 +1,9 @@
 """simulate_batch against a loop of simulate: M runs of a 30 s trajectory at 100 Hz.
 
-Prints both times, the ratio (target: batch at least 30x faster) and the largest difference
-of the per-run results (target <= 1e-9). The loop is timed on the first ``loop_runs`` runs
+The batch runs both ways: compiled (the default engine) and in array operations across runs
+(engine="numpy"). Prints the times, the ratios (target: batch at least 30x faster than the
+loop) and the largest difference of the per-run results (target <= 1e-9). The compiled
+loop's one-off compilation (cached on disk after the first run) is timed apart. The loop is timed on the first ``loop_runs`` runs
 and scaled to M (a full loop of 1,000 runs takes most of an hour on a 2-core machine); pass
 loop_runs = M to time all of it.
 Run: python benchmarks/bench_simulate.py [M] [loop_runs]
@@ -23,21 +25,31 @@ def main(m: int = 1000, loop_runs: int = 20) -> None:
     rng = np.random.default_rng(0)
     g = np.column_stack([rng.uniform(0.9, 1.1, m), rng.uniform(0.98, 1.02, (m, 2))])
     t0 = time.perf_counter()
+    controller.simulate_batch(ref, robot, ctl, controller.UncertainPlant(robot, delta_g=g[:1]), duration=0.1)
+    t_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
     batch = controller.simulate_batch(ref, robot, ctl, controller.UncertainPlant(robot, delta_g=g))
     t_batch = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    arrays = controller.simulate_batch(ref, robot, ctl, controller.UncertainPlant(robot, delta_g=g),
+                                       engine="numpy")
+    t_arrays = time.perf_counter() - t0
     loop_runs = min(loop_runs, m)
     t0 = time.perf_counter()
     single = [controller.simulate(ref, robot, ctl, controller.UncertainPlant(robot, delta_g=g[i]))
               for i in range(loop_runs)]
     t_loop = (time.perf_counter() - t0) * m / loop_runs
-    diff = max(max(abs(s.max_position_error - batch.max_position_error[i]),
-                   abs(s.rms_position_error - batch.rms_position_error[i]))
-               for i, s in enumerate(single))
-    same_status = all(s.status == batch.status[i] for i, s in enumerate(single))
+    diff = max(max(abs(s.max_position_error - b.max_position_error[i]),
+                   abs(s.rms_position_error - b.rms_position_error[i]))
+               for i, s in enumerate(single) for b in (batch, arrays))
+    same_status = all(s.status == b.status[i] for i, s in enumerate(single) for b in (batch, arrays))
     print(f"runs M                      {m}  (30 s at 100 Hz each, {ref.duration:.0f} s)")
-    print(f"simulate_batch              {t_batch:8.2f} s")
+    print(f"simulate_batch, compiled    {t_batch:8.2f} s  (+ {t_compile:.1f} s compilation, once)")
+    print(f"simulate_batch, arrays      {t_arrays:8.2f} s")
     print(f"loop of simulate            {t_loop:8.2f} s  (timed on {loop_runs} runs, scaled)")
-    print(f"ratio                       {t_loop / t_batch:8.1f} x   (target >= 30)")
+    print(f"ratio loop / compiled       {t_loop / t_batch:8.1f} x   (target >= 30)")
+    print(f"ratio loop / arrays         {t_loop / t_arrays:8.1f} x")
+    print(f"ratio arrays / compiled     {t_arrays / t_batch:8.1f} x")
     print(f"max |difference|            {diff:.2e}   (target <= 1e-9), same status: {same_status}")
 
 

@@ -22,9 +22,11 @@ from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController
 from .kinematics import steering_from_twist, wheel_angles
 from .decoupling import _rot_t
 from .params import RobotParams
-from .plants import STATE_SIZE
+from .plants import STATE_SIZE, FullDynamicsPlant, UncertainPlant
 
 TRACKED, DIVERGED, SINGULAR_RUN = "tracked", "diverged", "singular"
+NUMPY, COMPILED = "numpy", "compiled"
+ENGINES = ("auto", NUMPY, COMPILED)
 
 
 class SimulationError(ValueError):
@@ -169,7 +171,8 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
 def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizingController,
                    plant, runs: int | None = None, dt_control: float = 0.01,
                    duration: float | None = None, x0=None, divergence_threshold_m: float = 1.0,
-                   substeps: int = 1, record: bool = False, groups=None) -> BatchResult:
+                   substeps: int = 1, record: bool = False, groups=None,
+                   engine: str = "auto") -> BatchResult:
     """M closed loops at once, one per set of plant parameters (plant arrays of length M).
 
     reference: one reference for all runs, or a sequence of G references with ``groups`` (M,)
@@ -177,6 +180,10 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     same as running the groups apart). x0: (8,) or (M, 8) initial states (default: on the
     reference, moving with it). A run that diverges is frozen at its last finite state.
     record=True keeps the time series (memory M x K x 30 floats; one reference only).
+    engine: 'numpy' runs the loop in array operations across runs; 'compiled' runs the same
+    arithmetic compiled per run (controller._compiled, several times faster; UncertainPlant
+    and FullDynamicsPlant, no record); 'auto' (default) takes 'compiled' where it applies.
+    The two agree to rounding (tested to 1e-9 on tracked runs).
     """
     m = int(runs if runs is not None else getattr(plant, "runs", 1))
     if isinstance(reference, (list, tuple)):
@@ -208,12 +215,85 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
             x = np.concatenate([x, np.zeros(x.shape[:-1] + (2,))], -1)
         state = np.tile(x, (m, 1)) if x.ndim == 1 else x.copy()
     steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
+    if engine not in ENGINES:
+        raise SimulationError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
+    compiled = type(plant) in (UncertainPlant, FullDynamicsPlant) and not record
+    if engine == COMPILED and not compiled:
+        raise SimulationError("engine: 'compiled' runs UncertainPlant and FullDynamicsPlant "
+                              "without record; use 'numpy' for this plant or for time series")
+    args = (refs, durs, g, state, steps_run, robot, controller, plant, dt_control, substeps,
+            divergence_threshold_m)
+    if compiled and engine != NUMPY:
+        full, series = _loop_compiled(*args), {}
+    else:
+        full, series = _loop_arrays(*args, record)
+    max_err, sq_err, max_kap, n_live = full["max_err"], full["sq_err"], full["max_kap"], full["n_live"]
+    diverged_at, singular, clip_count = full["diverged_at"], full["singular"], full["clip_count"]
+    status = np.where(~np.isnan(diverged_at), DIVERGED,
+                      np.where(singular, SINGULAR_RUN, TRACKED)).astype(object)
+    n = np.maximum(n_live, 1)          # RMS and shares over the samples while the run was tracked
+    return BatchResult(max_position_error=max_err, rms_position_error=np.sqrt(sq_err / n),
+                       max_kappa=max_kap, status=status, diverged_at=diverged_at,
+                       clipped_fraction=clip_count / n[:, None], series=series)
+
+
+def _accumulators(m):
+    """Per-run summaries while simulating: alive, max / squared error, max kappa, samples
+    while tracked, singular, divergence time, clipped-step counts."""
+    return {"alive": np.ones(m, bool), "max_err": np.zeros(m), "sq_err": np.zeros(m),
+            "max_kap": np.zeros(m), "n_live": np.zeros(m), "singular": np.zeros(m, bool),
+            "diverged_at": np.full(m, np.nan), "clip_count": np.zeros((m, 3))}
+
+
+def _tables(refs, durs, k, dt_control):
+    """Reference samples of control steps k .. k + _CHUNK - 1, each (G, _CHUNK, .)."""
+    times = np.arange(k, k + _CHUNK) * dt_control
+    tables = [_samples(r, np.minimum(times, d)) for r, d in zip(refs, durs)]
+    return tuple(np.stack([tb[j] for tb in tables]) for j in range(4))
+
+
+def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
+                   substeps, threshold):
+    """The closed loop of controller._compiled, one chunk of reference samples at a time."""
+    from . import _compiled as kern
+    m = len(g)
+    if isinstance(plant, UncertainPlant):
+        kind, limits, integrated = kern.UNCERTAIN, plant.robot, plant.robot
+        pp = np.zeros((m, 6))
+        pp[:, :3] = np.broadcast_to(plant.delta_g, (m, 3))
+        pp[:, 3] = np.broadcast_to(plant.delta_f, (m,))
+        pp[:, 4] = np.broadcast_to(plant.servo_time_constant_s, (m,))
+        pp[:, 5] = np.broadcast_to(plant.effective_g1, (m,))
+    else:
+        kind, limits, integrated = kern.FULL_DYNAMICS, plant.robot, plant.true_robot
+        pp = np.zeros((m, 6))
+        pp[:, 0] = np.broadcast_to(plant.mass_scale, (m,))
+        pp[:, 1] = plant.rolling_resistance * integrated.total_mass_kg * 9.81 / 4.0
+    acc = _accumulators(m)
+    state = np.ascontiguousarray(state, dtype=float)
+    packs = (kern.pack_robot(robot), kern.pack_robot(limits), kern.pack_robot(integrated),
+             kern.pack_controller(controller))
+    groups, last = np.ascontiguousarray(g, dtype=np.int64), steps_run.astype(np.int64)
+    for k in range(0, int(steps_run.max()) + 1, _CHUNK):
+        table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control))
+        moving = kern.run_chunk(k, min(k + _CHUNK, int(last.max()) + 1), float(dt_control),
+                                substeps, float(threshold), *table, groups, last, state, kind,
+                                pp, bool(plant.saturate), *packs, acc["alive"], acc["max_err"],
+                                acc["sq_err"], acc["max_kap"], acc["n_live"], acc["singular"],
+                                acc["diverged_at"], acc["clip_count"])
+        if moving == 0:
+            break
+    return acc
+
+
+def _loop_arrays(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
+                 substeps, divergence_threshold_m, record):
+    """The closed loop in array operations across runs (the reference implementation)."""
+    m = len(g)
     h = dt_control / substeps
     # Per-run accumulators: the full (M,) arrays, and the same for the runs still simulated
     # (``rows``): every _CHUNK steps, runs that ended or diverged are dropped from the batch.
-    full = {"alive": np.ones(m, bool), "max_err": np.zeros(m), "sq_err": np.zeros(m),
-            "max_kap": np.zeros(m), "n_live": np.zeros(m), "singular": np.zeros(m, bool),
-            "diverged_at": np.full(m, np.nan), "clip_count": np.zeros((m, 3))}
+    full = _accumulators(m)
     acc = {key: v.copy() for key, v in full.items()}
     rows, sim_plant, gr, sr = np.arange(m), plant, g, steps_run
     compact = not record and hasattr(plant, "select")
@@ -231,9 +311,7 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
                     acc = {key: v[keep] for key, v in acc.items()}
                     rows, state, gr, sr = rows[keep], state[keep], gr[keep], sr[keep]
                     sim_plant = plant.select(rows)
-            times = np.arange(k, k + _CHUNK) * dt_control
-            tables = [_samples(r, np.minimum(times, d)) for r, d in zip(refs, durs)]
-            table = tuple(np.stack([tb[j] for tb in tables]) for j in range(4))    # (G, CHUNK, .)
+            table = _tables(refs, durs, k, dt_control)
         i = k % _CHUNK
         ref = tuple(a[0, i] for a in table) if len(refs) == 1 else tuple(a[gr, i] for a in table)
         active = k <= sr
@@ -269,16 +347,9 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         state = np.where((moving & ~nonfinite)[:, None], new, state)
     for key, v in acc.items():
         full[key][rows] = v
-    max_err, sq_err, max_kap, n_live = full["max_err"], full["sq_err"], full["max_kap"], full["n_live"]
-    diverged_at, singular, clip_count = full["diverged_at"], full["singular"], full["clip_count"]
-    status = np.where(~np.isnan(diverged_at), DIVERGED,
-                      np.where(singular, SINGULAR_RUN, TRACKED)).astype(object)
     if record:
         series = {key: np.stack(v, axis=1) for key, v in series.items()}
-    n = np.maximum(n_live, 1)          # RMS and shares over the samples while the run was tracked
-    return BatchResult(max_position_error=max_err, rms_position_error=np.sqrt(sq_err / n),
-                       max_kappa=max_kap, status=status, diverged_at=diverged_at,
-                       clipped_fraction=clip_count / n[:, None], series=series)
+    return full, series
 
 
 def _record(series, t, state, ref, err, cmd, clipped, robot):

@@ -236,10 +236,10 @@ def test_vectorized_reference_sampling_and_dropping_finished_runs_change_nothing
     g = np.array([[1.0, 1.0, 1.0], [1.1, 0.98, 0.98], [0.6, 1.2, 0.8], [1.05, 1.0, 1.01]])
     groups = np.array([0, 1, 1, 0])
     plain = C.simulate_batch([CallOnly(r) for r in refs], R0, CTL, C.UncertainPlant(R0, delta_g=g, saturate=False),
-                             groups=groups, divergence_threshold_m=0.3)
+                             groups=groups, divergence_threshold_m=0.3, engine="numpy")
     monkeypatch.setattr(S, "_CHUNK", 37)
     dropped = C.simulate_batch(refs, R0, CTL, C.UncertainPlant(R0, delta_g=g, saturate=False), groups=groups,
-                               divergence_threshold_m=0.3)
+                               divergence_threshold_m=0.3, engine="numpy")
     assert "diverged" in list(plain.status) and "tracked" in list(plain.status)
     assert list(plain.status) == list(dropped.status)
     np.testing.assert_allclose(dropped.max_position_error, plain.max_position_error, rtol=1e-9, atol=1e-12)

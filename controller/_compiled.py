@@ -1,0 +1,495 @@
+"""The closed loop of :func:`controller.simulate_batch` compiled with numba: one loop per run.
+
+The same arithmetic as the array path (the controller law of control.py, the plants of
+plants.py, classical RK4 with the command held over the period), written per run in scalars so
+it runs without temporaries. It is what ``simulate_batch(engine="compiled")`` uses; the array
+path stays the reference, and tests hold the two equal to 1e-9.
+
+Packed parameters (float64 arrays, built by :func:`pack_robot`, :func:`pack_controller`):
+robot (ROBOT_SIZE,): half wheelbase h, half track g, wheel radius r, wheel inertia I_w, limits
+(steering rate, drive torque, wheel speed), total mass, M of (7) row-major (9), wheel_xy (8).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# robot pack layout (offsets)
+_H, _G, _R, _IW, _RATE, _TORQUE, _SPIN, _MASS, _M, _XY = 0, 1, 2, 3, 4, 5, 6, 7, 8, 17
+# controller pack: kp (3), kd (3), engagement speed, steer gain, eta gain, kappa singular
+# plant kinds
+UNCERTAIN, FULL_DYNAMICS = 0, 1
+# sizes of a command record and of the scratch space of _command
+CMD_SIZE, W_SIZE = 24, 36
+
+_HALF_PI = 0.5 * math.pi
+_TRACKING, _SINGULAR, _LOW_SPEED = 0, 1, 2      # control.py status codes
+# IEEE arithmetic (inf and nan, no ZeroDivisionError) as in the array path; the helpers are
+# inlined into the loop (one compiled function, no call overhead), compiled once and cached.
+_jit = njit(cache=True, error_model="numpy", inline="always")
+_jit_entry = njit(cache=True, error_model="numpy")
+
+
+def pack_robot(robot) -> np.ndarray:
+    from .dynamics import inertia_matrix
+    return np.concatenate([[0.5 * robot.wheelbase_m, 0.5 * robot.track_m, robot.wheel_radius_m,
+                            robot.wheel_inertia_kgm2, robot.max_steering_rate_rad_s,
+                            robot.max_drive_torque_nm, robot.max_wheel_speed_rad_s,
+                            robot.total_mass_kg], inertia_matrix(robot).ravel(),
+                           robot.wheel_xy.ravel()]).astype(float)
+
+
+def pack_controller(ctl) -> np.ndarray:
+    return np.array(list(ctl.kp) + list(ctl.kd) + [ctl.engagement_speed_m_s, ctl.steer_gain,
+                                                   ctl.eta_gain, ctl.kappa_singular], dtype=float)
+
+
+@_jit
+def _mod(x, y):
+    """numpy's float remainder (sign of the divisor)."""
+    r = np.fmod(x, y)
+    if r != 0.0:
+        if (r < 0.0) != (y < 0.0):
+            r += y
+    else:
+        r = math.copysign(0.0, y)
+    return r
+
+
+@_jit
+def _fold(a):
+    return _HALF_PI - _mod(_HALF_PI - a, math.pi)
+
+
+@_jit
+def _wrap(a):
+    return math.pi - _mod(math.pi - a, 2.0 * math.pi)
+
+
+@_jit
+def _cos_sin(a):
+    t = math.tan(0.5 * a)
+    t2 = t * t
+    inv = 1.0 / (1.0 + t2)
+    return (1.0 - t2) * inv, 2.0 * t * inv
+
+
+@_jit
+def _axis(c, s):
+    """A wheel direction (cos, sin) folded to an angle in (-pi/2, pi/2] (kinematics._fold)."""
+    if c < 0.0 or (c == 0.0 and s < 0.0):
+        return -c, -s
+    return c, s
+
+
+@_jit
+def _sigma(c1, s1, c2, s2, rp, sig, n1, n2):
+    """Sigma, N1, N2 (kinematics.sigma_raw) from cos, sin of beta_1, beta_2 into the (3,)
+    arrays sig, n1, n2."""
+    h, g = rp[_H], rp[_G]
+    cd, sd = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2
+    cs, ss = c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
+    hcs = h * cs
+    gcd = g * cd
+    sig[0] = g * sd - h * (cd + cs)
+    sig[1] = -h * ss
+    sig[2] = sd
+    n1[0] = h * (ss + sd) + gcd
+    n1[1] = -hcs
+    n1[2] = cd
+    n2[0] = h * (ss - sd) - gcd
+    n2[1] = -hcs
+    n2[2] = -cd
+
+
+@_jit
+def _drive(c1, s1, c2, s2, sig, rp, gain, j1sig, ms):
+    """dynamics.drive_terms with Sigma given: gain (4,), j1sig (4,), ms (3,); returns h1.
+    Each wheel's (cos, sin) is its own velocity's direction (wheels 3, 4) or beta's (1, 2),
+    folded; no angle is formed."""
+    r = rp[_R]
+    w = rp[_IW] / (r * r)
+    for k in range(3):
+        ms[k] = sig[0] * rp[_M + k] + sig[1] * rp[_M + 3 + k] + sig[2] * rp[_M + 6 + k]
+    for i in range(4):
+        x, y = rp[_XY + 2 * i], rp[_XY + 2 * i + 1]
+        if i == 0:
+            c, s = _axis(c1, s1)
+        elif i == 1:
+            c, s = _axis(c2, s2)
+        else:
+            vx, vy = sig[0] - sig[2] * y, sig[1] + sig[2] * x
+            n = math.hypot(vx, vy)
+            c, s = _axis(vx / n, vy / n) if n > 0.0 else (1.0, 0.0)
+        j3 = x * s - y * c
+        js = c * sig[0] + s * sig[1] + j3 * sig[2]
+        j1sig[i] = js
+        gain[i] = js / r
+        ms[0] += w * c * js
+        ms[1] += w * s * js
+        ms[2] += w * j3 * js
+    return ms[0] * sig[0] + ms[1] * sig[1] + ms[2] * sig[2]
+
+
+@_jit
+def _kappa(c1, s1, c2, s2, eta, rp):
+    """decoupling.kappa (closed form) from cos, sin of beta_1, beta_2; inf where delta is
+    singular."""
+    h, g = rp[_H], rp[_G]
+    L2 = (2.0 * h) ** 2
+    cc = c1 * c2
+    sp = s1 * s2
+    sc = s1 * c2
+    cs = c1 * s2
+    cS = cc - sp
+    cD = sp + cc
+    sS = sc + cs
+    sD = sc - cs
+    e = g * sD - h * cD
+    f = h * sD + g * cD
+    y1 = cS * e - h
+    e2 = eta * eta
+    sD2, cD2, f2, sS2, y12 = sD * sD, cD * cD, f * f, sS * sS, y1 * y1
+    a1 = e * e * sS2 + y12 + sD2
+    p = (2.0 * (f2 + cD2) + 0.5 * L2) * e2 + a1
+    q = (cS * cS * f2 + cD2) * (e2 * L2) + (sD2 + y12) * (0.5 * L2) \
+        + ((f2 + 1.0) * sS2 + cc * cc * 4.0) * (2.0 * h * h)
+    q *= e2
+    d = e2 * (L2 * cc)
+    r = d * d
+    p3 = p * (1.0 / 3.0)
+    m2 = max(p3 * p3 - q * (1.0 / 3.0), 0.0)
+    m = math.sqrt(m2)
+    if d == 0.0:
+        return math.inf
+    num = (p3 * p3 - 0.5 * q) * p3 + 0.5 * r
+    den = m2 * m
+    if den == 0.0:                  # a triple eigenvalue: the array path's 0/0 is nan, then inf
+        if num == 0.0:
+            return math.inf
+        arg = math.copysign(1.0, num)
+    else:
+        arg = min(max(num / den, -1.0), 1.0)
+    t = math.tan(math.acos(arg) * (1.0 / 6.0))
+    t *= t
+    lam1 = max((1.0 - t) / (t + 1.0) * 2.0 * m + p3, p3)
+    prod = r / lam1
+    ssum = (q - prod) / lam1
+    disc = math.sqrt(max(ssum * ssum - 4.0 * prod, 0.0))
+    out = math.sqrt((disc + ssum) * 0.5) * lam1 / abs(d)
+    if not out < math.inf:          # nan or inf: singular
+        return math.inf
+    return out
+
+
+@_jit
+def _solve3(m, b, out):
+    """m (3, 3) x = b by Gaussian elimination with partial pivoting (LAPACK's getrf/getrs);
+    m and b are overwritten."""
+    for k in range(3):
+        p = k
+        for i in range(k + 1, 3):
+            if abs(m[i, k]) > abs(m[p, k]):
+                p = i
+        if p != k:
+            for j in range(3):
+                m[k, j], m[p, j] = m[p, j], m[k, j]
+            b[k], b[p] = b[p], b[k]
+        for i in range(k + 1, 3):
+            f = m[i, k] / m[k, k]
+            for j in range(k + 1, 3):
+                m[i, j] -= f * m[k, j]
+            b[i] -= f * b[k]
+    for i in range(2, -1, -1):
+        s = b[i]
+        for j in range(i + 1, 3):
+            s -= m[i, j] * out[j]
+        out[i] = s / m[i, i]
+
+
+@_jit
+def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
+    """The controller law (control.FeedbackLinearizingController._step) for one state.
+
+    st (8,) state; xr, xdr, xddr (3,) reference; steer (2,) wheel angles at rest (nan: none).
+    w, mat: scratch (W_SIZE,), (3, 3). Writes cmd (CMD_SIZE,): [0] nu, [1:3] zeta, [3] kappa,
+    [4] status, [5:8] clipped flags (steering rate, torque, wheel speed; 0 or 1), [8] the
+    largest |steering rate|, [9] h1, [10] and [23] Phi1, [11:15] drive gains, [15:19] the
+    four steering rates, [19:23] the four wheel torques.
+    """
+    th, eta, b1, b2 = st[2], st[3], st[4], st[5]
+    sig, n1, n2 = w[0:3], w[3:6], w[6:9]
+    gain, j1sig, ms = w[9:13], w[13:17], w[17:20]
+    c1, s1 = _cos_sin(b1)
+    c2, s2 = _cos_sin(b2)
+    _sigma(c1, s1, c2, s2, rp, sig, n1, n2)
+    h1 = _drive(c1, s1, c2, s2, sig, rp, gain, j1sig, ms)
+    phi_1 = ms[0] * n1[0] + ms[1] * n1[1] + ms[2] * n1[2]
+    phi_2 = ms[0] * n2[0] + ms[1] * n2[1] + ms[2] * n2[2]
+    c, s = _cos_sin(th)
+    xd0 = (c * sig[0] - s * sig[1]) * eta
+    xd1 = (s * sig[0] + c * sig[1]) * eta
+    xd2 = sig[2] * eta
+    e0, e1, e2 = xr[0] - st[0], xr[1] - st[1], _wrap(xr[2] - th)
+    k3 = sig[2] * eta * eta
+    al0 = k3 * (s * sig[0] + c * sig[1])
+    al1 = k3 * (s * sig[1] - c * sig[0])
+    v = w[20:23]
+    v[0] = xddr[0] + cp[3] * (xdr[0] - xd0) + cp[0] * e0 + al0
+    v[1] = xddr[1] + cp[4] * (xdr[1] - xd1) + cp[1] * e1 + al1
+    v[2] = xddr[2] + cp[5] * (xdr[2] - xd2) + cp[2] * e2
+    kap = _kappa(c1, s1, c2, s2, eta, rp)
+    speed = abs(eta) * math.sqrt(sig[0] * sig[0] + sig[1] * sig[1])
+    ref_speed = math.hypot(xdr[0], xdr[1])
+    low = speed < cp[6] or ref_speed < cp[6]
+    sing = (not low) and not (kap <= cp[9])
+    nu, z1, z2 = 0.0, 0.0, 0.0
+    if not low and not sing:
+        a = mat
+        a[0, 0], a[1, 0], a[2, 0] = c * sig[0] - s * sig[1], s * sig[0] + c * sig[1], sig[2]
+        a[0, 1], a[1, 1], a[2, 1] = (c * n1[0] - s * n1[1]) * eta, (s * n1[0] + c * n1[1]) * eta, n1[2] * eta
+        a[0, 2], a[1, 2], a[2, 2] = (c * n2[0] - s * n2[1]) * eta, (s * n2[0] + c * n2[1]) * eta, n2[2] * eta
+        u = w[23:26]
+        b = w[26:29]
+        b[0], b[1], b[2] = v[0], v[1], v[2]
+        _solve3(a, b, u)
+        nu, z1, z2 = u[0], u[1], u[2]
+    elif low:
+        rest = ref_speed < 1e-6 and abs(xdr[2]) < 1e-6
+        q0, q1, q2 = (xddr[0], xddr[1], xddr[2]) if rest else (xdr[0], xdr[1], xdr[2])
+        tw0, tw1, tw2 = c * q0 + s * q1, -s * q0 + c * q1, q2
+        # steering_from_twist: wheels 1, 2 aligned with their velocity, eta of that Sigma
+        x1, y1 = rp[_XY], rp[_XY + 1]
+        x2, y2 = rp[_XY + 2], rp[_XY + 3]
+        t1 = _fold(math.atan2(tw1 + tw2 * x1, tw0 - tw2 * y1))
+        t2 = _fold(math.atan2(tw1 + tw2 * x2, tw0 - tw2 * y2))
+        rs, rn1, rn2 = w[26:29], w[29:32], w[32:35]
+        ct1, st1 = _cos_sin(t1)
+        ct2, st2 = _cos_sin(t2)
+        _sigma(ct1, st1, ct2, st2, rp, rs, rn1, rn2)
+        norm2 = rs[0] * rs[0] + rs[1] * rs[1] + rs[2] * rs[2]
+        eta_ref = (rs[0] * tw0 + rs[1] * tw1 + rs[2] * tw2) / norm2 if norm2 > 1e-24 else 0.0
+        if math.isfinite(steer[0]):
+            t1 = steer[0]
+        if math.isfinite(steer[1]):
+            t2 = steer[1]
+        p0, p1, p2 = v[0] - al0, v[1] - al1, v[2]
+        l0, l1, l2 = c * p0 + s * p1, -s * p0 + c * p1, p2
+        n = sig[0] * sig[0] + sig[1] * sig[1] + sig[2] * sig[2]
+        if n > 1e-12:
+            nu = (sig[0] * l0 + sig[1] * l1 + sig[2] * l2) / n
+        else:
+            nu = cp[8] * (eta_ref - eta)
+        z1 = cp[7] * _fold(t1 - b1)
+        z2 = cp[7] * _fold(t2 - b2)
+    cmd[0], cmd[1], cmd[2], cmd[3] = nu, z1, z2, kap
+    cmd[4] = _LOW_SPEED if low else (_SINGULAR if sing else _TRACKING)
+    # all four steering rates (control.all_steering_rates)
+    ds0 = n1[0] * z1 + n2[0] * z2
+    ds1 = n1[1] * z1 + n2[1] * z2
+    ds2 = n1[2] * z1 + n2[2] * z2
+    peak_rate = abs(z1)
+    if abs(z2) > peak_rate or math.isnan(z2):
+        peak_rate = abs(z2)
+    cmd[15], cmd[16] = z1, z2
+    for i in range(2, 4):
+        x, y = rp[_XY + 2 * i], rp[_XY + 2 * i + 1]
+        vx, vy = sig[0] - sig[2] * y, sig[1] + sig[2] * x
+        dvx, dvy = ds0 - ds2 * y, ds1 + ds2 * x
+        num = vx * dvy - vy * dvx
+        den = vx * vx + vy * vy
+        if den > 0.0:
+            rate = num / den
+        elif num == 0.0:
+            rate = 0.0
+        else:
+            rate = math.copysign(math.inf, num)
+        cmd[15 + i] = rate
+        ar = abs(rate)
+        if ar > peak_rate or math.isnan(ar):
+            peak_rate = ar
+    # torques of (13), min-max distribution (dynamics.distribute)
+    total = h1 * nu + (phi_1 * z1 + phi_2 * z2) * eta
+    norm1 = abs(gain[0]) + abs(gain[1]) + abs(gain[2]) + abs(gain[3])
+    scale = total / norm1 if norm1 > 0.0 else 0.0
+    peak_tau, peak_spin = 0.0, 0.0
+    for i in range(4):
+        gi = gain[i]
+        sgn = 1.0 if gi > 0.0 else (-1.0 if gi < 0.0 else 0.0)
+        tau = sgn * scale
+        cmd[19 + i] = tau
+        peak_tau = max(peak_tau, abs(tau))
+        peak_spin = max(peak_spin, abs(gi * eta))
+        cmd[11 + i] = gi
+    cmd[5] = 0.0 if peak_rate <= rp[_RATE] else 1.0
+    cmd[6] = 1.0 if peak_tau > rp[_TORQUE] else 0.0
+    cmd[7] = 1.0 if peak_spin > rp[_SPIN] else 0.0
+    cmd[8] = peak_rate
+    cmd[9] = h1
+    cmd[10] = phi_1
+    cmd[23] = phi_2
+
+
+@_jit
+def _inputs(kind, cmd, eta, rp, sat, u):
+    """Plant inputs held over the period (plants.*.inputs): u = (nu or unused, zeta1, zeta2,
+    tau1..tau4); rp: the robot whose limits the plant applies."""
+    z1, z2 = cmd[1], cmd[2]
+    if sat:
+        peak = cmd[8]
+        lim = rp[_RATE]
+        if peak > lim:
+            k = lim / peak
+            z1 *= k
+            z2 *= k
+    u[1], u[2] = z1, z2
+    if kind == UNCERTAIN:
+        nu = cmd[0]
+        if sat:
+            cor = (cmd[10] * z1 + cmd[23] * z2) * eta
+            cap = rp[_TORQUE] * (abs(cmd[11]) + abs(cmd[12]) + abs(cmd[13]) + abs(cmd[14]))
+            total = min(max(cmd[9] * nu + cor, -cap), cap)
+            nu = (total - cor) / cmd[9]
+        u[0] = nu
+    else:
+        lim = rp[_TORQUE]
+        for i in range(4):
+            tau = cmd[19 + i]
+            u[3 + i] = min(max(tau, -lim), lim) if sat else tau
+
+
+@_jit
+def _derivative(kind, x, u, pp, rp, w, out):
+    """State derivative (8,) of the plant (plants.UncertainPlant / FullDynamicsPlant.derivative).
+
+    pp (6,): g1, g2, g3, delta_f, servo time constant, effective g1 (uncertain plant); mass
+    scale, rolling-resistance force per wheel (full dynamics, pp[0], pp[1])."""
+    th, eta, b1, b2 = x[2], x[3], x[4], x[5]
+    sig, n1, n2 = w[0:3], w[3:6], w[6:9]
+    c1, s1 = _cos_sin(b1)
+    c2, s2 = _cos_sin(b2)
+    _sigma(c1, s1, c2, s2, rp, sig, n1, n2)
+    c, s = _cos_sin(th)
+    vx, vy = sig[0] * eta, sig[1] * eta
+    out[0] = c * vx - s * vy
+    out[1] = s * vx + c * vy
+    out[2] = sig[2] * eta
+    if kind == UNCERTAIN:
+        zc1, zc2 = u[1] * pp[1], u[2] * pp[2]
+        tau = pp[4]
+        out[3] = pp[3] * eta + pp[5] * u[0]
+        if tau > 0.0:
+            out[4], out[5] = x[6], x[7]
+            out[6] = (zc1 - x[6]) / tau
+            out[7] = (zc2 - x[7]) / tau
+        else:
+            out[4], out[5] = zc1, zc2
+            out[6], out[7] = 0.0, 0.0
+    else:
+        gain, j1sig, ms = w[9:13], w[13:17], w[17:20]
+        h1 = _drive(c1, s1, c2, s2, sig, rp, gain, j1sig, ms)
+        scale, force = pp[0], pp[1]
+        gen = gain[0] * u[3] + gain[1] * u[4] + gain[2] * u[5] + gain[3] * u[6]
+        if force > 0.0:
+            roll = 0.0
+            for i in range(4):
+                roll += math.tanh(j1sig[i] * eta / 0.01) * j1sig[i]
+            gen -= force * scale * roll
+        phi_1 = ms[0] * n1[0] + ms[1] * n1[1] + ms[2] * n1[2]
+        phi_2 = ms[0] * n2[0] + ms[1] * n2[1] + ms[2] * n2[2]
+        out[3] = (gen - (phi_1 * u[1] + phi_2 * u[2]) * eta * scale) / (h1 * scale)
+        out[4], out[5] = u[1], u[2]
+        out[6], out[7] = 0.0, 0.0
+
+
+@_jit_entry
+def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, table_steer,
+              groups, last_step, state, kind, plant_params, saturate, rp_ctl, rp_limits, rp_plant, cp,
+              alive, max_err, sq_err, max_kap, n_live, singular, diverged_at, clip_count):
+    """Control steps k0 <= k < k1 for every run (the loop of simulate_batch).
+
+    table_*: (G, k1 - k0, .) reference samples of the chunk; groups (M,) reference per run;
+    last_step (M,) int; state (M, 8) updated in place, as are the accumulators (M,) / (M, 3);
+    plant_params (M, 6) (see _derivative); robots packed: the controller's, the one whose
+    limits the plant applies, the one the plant integrates.
+    Returns the number of runs still moving after the chunk.
+    """
+    m = state.shape[0]
+    w = np.empty(W_SIZE)
+    cmd = np.empty(CMD_SIZE)
+    mat = np.empty((3, 3))
+    u = np.empty(8)
+    x = np.empty(8)
+    xt = np.empty(8)
+    acc = np.empty(8)
+    kd = np.empty((4, 8))
+    h = dt / substeps
+    moving_after = 0
+    for r in range(m):
+        if not alive[r]:
+            continue
+        gi = groups[r]
+        pp = plant_params[r]
+        for j in range(8):
+            x[j] = state[r, j]
+        for k in range(k0, k1):
+            if k > last_step[r] or not alive[r]:
+                break
+            i = k - k0
+            t = k * dt
+            _command(x, table_xi[gi, i], table_xd[gi, i], table_xdd[gi, i], table_steer[gi, i],
+                     rp_ctl, cp, w, mat, cmd)
+            e0 = table_xi[gi, i, 0] - x[0]
+            e1 = table_xi[gi, i, 1] - x[1]
+            pos = math.hypot(e0, e1)
+            if not (pos <= threshold):
+                diverged_at[r] = t
+                alive[r] = False
+                break
+            n_live[r] += 1.0
+            max_err[r] = max(max_err[r], pos)
+            sq_err[r] += pos * pos
+            if cmd[4] != _LOW_SPEED:
+                kv = cmd[3]
+                max_kap[r] = kv if (math.isnan(kv) or kv > max_kap[r]) else max_kap[r]
+            if cmd[4] == _SINGULAR:
+                singular[r] = True
+            for j in range(3):
+                clip_count[r, j] += cmd[5 + j]
+            if k >= last_step[r]:
+                break
+            _inputs(kind, cmd, x[3], rp_limits, saturate, u)
+            for j in range(8):
+                xt[j] = x[j]
+            for _ in range(substeps):
+                # classical RK4 (simulate._rk4) with the inputs held; one call site, so the
+                # plant is compiled in once
+                for stage in range(4):
+                    if stage == 0:
+                        for j in range(8):
+                            acc[j] = xt[j]
+                    else:
+                        a = h if stage == 3 else 0.5 * h
+                        for j in range(8):
+                            acc[j] = xt[j] + a * kd[stage - 1, j]
+                    _derivative(kind, acc, u, pp, rp_plant, w, kd[stage])
+                for j in range(8):
+                    xt[j] = xt[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
+            finite = True
+            for j in range(8):
+                if not math.isfinite(xt[j]):
+                    finite = False
+            if not finite:
+                diverged_at[r] = t + dt
+                alive[r] = False
+                break
+            for j in range(8):
+                x[j] = xt[j]
+        for j in range(8):
+            state[r, j] = x[j]
+        if alive[r] and k1 <= last_step[r]:
+            moving_after += 1
+    return moving_after
