@@ -134,8 +134,10 @@ def test_cli_evaluate_bad_options(outdir, tmp_path, args):
 
 def test_cli_evaluate_interrupted_leaves_nothing(outdir, tmp_path):
     target = tmp_path / "o"
-    p = run("evaluate", outdir, "--trials", "400", "--workers", "1", "-o", target)
-    time.sleep(8.0)
+    # far more runs than finish before the signal (about 400 runs/s on one core)
+    p = run("evaluate", outdir, "--trials", "20000", "--workers", "1", "-o", target)
+    assert p.stdout.readline().startswith("evaluating")
+    time.sleep(3.0)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 2
