@@ -26,13 +26,15 @@ def test_torque_distribution_is_the_lp_optimum(robot, b1, b2, total):
     a = C.drive_gain(b1, b2, robot)
     tau = C.torque_distribution(b1, b2, total, robot)
     assert a @ tau == pytest.approx(total, abs=1e-9 * (1 + abs(total)))
-    # min t  s.t.  a . tau = total, -t <= tau_i <= t  (variables tau_1..4, t)
+    # min t  s.t.  a . tau = 1, -t <= tau_i <= t  (variables tau_1..4, t); the optimum for
+    # any total is |total| times this one (the problem is symmetric and homogeneous), and a
+    # unit total keeps the solver's absolute tolerances out of tiny totals
     c = np.r_[np.zeros(4), 1.0]
     a_ub = np.block([[np.eye(4), -np.ones((4, 1))], [-np.eye(4), -np.ones((4, 1))]])
-    res = linprog(c, A_ub=a_ub, b_ub=np.zeros(8), A_eq=np.r_[a, 0.0][None], b_eq=[total],
+    res = linprog(c, A_ub=a_ub, b_ub=np.zeros(8), A_eq=np.r_[a, 0.0][None], b_eq=[1.0],
                   bounds=[(None, None)] * 5, method="highs")
     assert res.status == 0
-    assert np.abs(tau).max() == pytest.approx(res.x[4], rel=1e-7, abs=1e-9)
+    assert np.abs(tau).max() == pytest.approx(abs(total) * res.x[4], rel=1e-7, abs=1e-12)
 
 
 def test_computed_torque_linearizes():
