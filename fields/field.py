@@ -9,6 +9,7 @@ robot with ``wheel_xy`` (4, 2), ``wheel_width_m``, ``wheel_radius_m``, ``body_le
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,6 +133,27 @@ class Field:
     @property
     def area_ha(self) -> float:
         return float(self.boundary.area) / 1e4
+
+    def headland_lane(self, distance_m: float):
+        """The closed line (shapely LineString, counter-clockwise, local metres) at
+        ``distance_m`` inside the field's outer edge: a lane round the headland. Of a boundary
+        that falls apart when shrunk, the largest piece's; None when nothing is left."""
+        d = float(distance_m)
+        if not (math.isfinite(d) and d > 0):
+            raise FieldError(f"headland lane distance: expected a positive number of metres, got {distance_m!r}")
+        key = ("lane", d)
+        if key not in self._cache:
+            outer = shapely.union_all([shapely.Polygon(p.exterior) for p in shapely.get_parts(self.boundary)])
+            inner = outer.buffer(-d)
+            parts = [p for p in shapely.get_parts(inner) if not p.is_empty]
+            lane = None
+            if parts:
+                ring = shapely.LinearRing(max(parts, key=lambda p: p.area).exterior)
+                if not ring.is_ccw:
+                    ring = ring.reverse()
+                lane = shapely.LineString(ring.coords)
+            self._cache[key] = lane
+        return self._cache[key]
 
     # -- footprint queries ---------------------------------------------------------------------
     def band_clearance(self, xy) -> np.ndarray:

@@ -282,6 +282,11 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     direct = _direct(field, robot, start, goal)
     if direct is not None:
         out.append(RawCandidate("direct", 0, direct, "Exact solution"))
+    # car-like runs round the headland along fixed lanes: no search, and long legs (hundreds of
+    # metres of headland, where a sampling search spends its budget) get routes by construction
+    for route, (_, ra, rb) in enumerate(pairs):
+        out += _headland_candidates(route, ra, rb, start, goal, out, field, robot, config,
+                                    math.ceil(config.candidates_per_leg / len(pairs)))
     families = []
     for route, (_, ra, rb) in enumerate(pairs):
         pa = ra.poses[-1] if ra is not None else start
@@ -374,6 +379,36 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     return out, clock_cut
 
 
+def _headland_candidates(route, ra, rb, start, goal, found, field, robot, config, limit):
+    """Up to ``limit`` distinct candidates (K shared by the rail pairs tried) along the headland
+    routes between the ends of rails ra and rb: Dubins arcs of each turning radius through a
+    route's corners, shortest route first, none longer than HEADLAND_DETOUR times the shortest
+    that gave one. The sampling families add the rest."""
+    pa = ra.poses[-1] if ra is not None else start
+    pb = rb.poses[-1] if rb is not None else goal
+    ma = ra.direction if ra is not None else pa[2]
+    mb = _wrap(rb.direction + math.pi) if rb is not None else pb[2]
+    off_a, off_b = _wrap(pa[2] - ma), _wrap(pb[2] - mb)
+    out, shortest = [], None
+    for length, name, xy in headland_routes(field, pa, pb):
+        if shortest is not None and length > HEADLAND_DETOUR * shortest:
+            break
+        route_xy = np.column_stack([xy, np.full(len(xy), np.nan)])
+        for r in config.turning_radii_m:
+            g = guided_dubins(route_xy, r, pa, pb, ma, mb, off_a, off_b, field, robot, config)
+            if g is None:
+                continue
+            shortest = length if shortest is None else shortest
+            full = _assemble(ra, g, rb)
+            if any(c.poses.shape[0] and _raw_distance(full, c.poses) < DISTINCT_M for c in found + out):
+                continue
+            out.append(RawCandidate(f"{name}-dubins-{r:g}", route, full, "Exact solution (headland lane)",
+                                    spin_joins(full)))
+            if len(out) >= limit:
+                return out
+    return out
+
+
 def spin_joins(poses, min_turn_rad=1.0):
     """Start and end indices of the turns on the spot (runs of pure rotation of at least
     min_turn_rad) in poses (K, 3): where the robot must come to rest."""
@@ -424,6 +459,45 @@ def guided_dubins(poses, radius, pa, pb, ma, mb, off_a, off_b, field, robot, con
     if not field.pose_clear(out, robot).all():
         return None
     return out
+
+
+#: Lanes round the headland at these offsets (m) from the middle of its width; a route joins
+#: its lane LANE_JOIN_M along it from a rail's end and leaves it as far before the other's;
+#: routes longer than HEADLAND_DETOUR times the shortest clear one are not driven.
+LANE_OFFSETS_M = (0.0, -1.0, 1.0)
+LANE_JOIN_M = 4.0
+LANE_STEP_M = 0.5
+HEADLAND_DETOUR = 1.5
+
+
+def headland_routes(field, pa, pb) -> list[tuple[float, str, np.ndarray]]:
+    """Position routes from rail end ``pa`` round the headland to ``pb``, shortest first:
+    (length m, name, xy (K, 2)). One per lane (distance from the field's edge: the middle of
+    the headland and LANE_OFFSETS_M about it) and way round (ccw, cw): a straight join onto the
+    lane, the lane every LANE_STEP_M, a straight join off it. Geometry only; the motion along
+    a route (and whether it is clear) is guided_dubins'."""
+    from shapely import Point
+    routes = []
+    for off in LANE_OFFSETS_M:
+        d = 0.5 * field.headland_m + off
+        if d <= 0:
+            continue
+        lane = field.headland_lane(d)
+        if lane is None:
+            continue
+        total = lane.length
+        sa, sb = lane.project(Point(pa[:2])), lane.project(Point(pb[:2]))
+        for way, tag in ((1.0, "ccw"), (-1.0, "cw")):
+            run = ((sb - sa) * way) % total - 2.0 * LANE_JOIN_M
+            if run <= 0:
+                continue
+            s = sa + way * (LANE_JOIN_M + np.linspace(0.0, run, max(2, int(run / LANE_STEP_M) + 1)))
+            pts = shapely.get_coordinates(shapely.line_interpolate_point(lane, np.mod(s, total)))
+            xy = np.vstack([pa[:2], pts, pb[:2]])
+            length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
+            routes.append((length, abs(off), f"headland-{tag}-{d:g}m", xy))
+    routes.sort(key=lambda r: (r[0], r[1]))
+    return [(length, name, xy) for length, _, name, xy in routes]
 
 
 #: Rounds over the families, and the distance (m) that makes two raw paths distinct.

@@ -241,3 +241,21 @@ def test_save_plan_is_atomic(tmp_path):
         fields.save_plan(_Plan(f, [bad]), path)
     assert path.read_text() == "old"
     assert not list(tmp_path.glob(".tmp-*"))
+
+
+def test_headland_lane_is_the_edge_moved_inwards():
+    f = load_quiet(fields.example_path("foulum"))
+    edge = shapely.LinearRing(f.boundary.exterior.coords)
+    for d in (2.0, 3.0, 4.5):
+        lane = f.headland_lane(d)
+        assert lane.is_closed and shapely.LinearRing(lane.coords).is_ccw
+        assert f.boundary.contains(lane)
+        # its vertices lie exactly d from the edge; between them (chords of the arcs round
+        # the concave corners) no farther than d and closer by at most a chord's sagitta
+        assert np.allclose(shapely.distance(edge, shapely.points(shapely.get_coordinates(lane))), d, atol=1e-6)
+        dense = shapely.points(shapely.get_coordinates(shapely.segmentize(lane, 0.2)))
+        dist = shapely.distance(edge, dense)
+        assert dist.max() <= d + 1e-6 and dist.min() >= d * math.cos(math.pi / 32) - 1e-6
+    assert f.headland_lane(1000.0) is None                   # nothing is left of the field
+    with pytest.raises(FieldError, match="lane distance"):
+        f.headland_lane(-1.0)

@@ -296,3 +296,43 @@ def test_heading_policies_on_a_found_route_follow_their_geometry():
     assert _policy_on_route(route, "fixed", pa, pb, 0.0, 0.0, Open(), R0) is None
     fixed = _policy_on_route(route, "fixed", pa, np.array([4.0, 3.0, 0.0]), 0.0, 0.0, Open(), R0)
     np.testing.assert_allclose(fixed[:, 2], 0.0, atol=1e-12)
+
+
+def test_headland_routes_go_both_ways_round_on_their_lanes():
+    from planner.candidates import LANE_JOIN_M, headland_routes
+    f = fields.load_field(fields.example_path("foulum"))
+    pa, pb = np.array([25.0, -118.0, 0.0]), np.array([-80.0, 130.0, 0.0])
+    routes = headland_routes(f, pa, pb)
+    assert [r[0] for r in routes] == sorted(r[0] for r in routes)
+    by_lane = {}
+    for length, name, xy in routes:
+        _, way, dist = name.split("-")
+        lane = f.headland_lane(float(dist[:-1]))
+        inner = xy[1:-1]
+        # the route's lane part lies on the lane, the route starts and ends at the rail ends
+        assert shapely.distance(lane, shapely.points(inner)).max() < 1e-9
+        assert np.array_equal(xy[0], pa[:2]) and np.array_equal(xy[-1], pb[:2])
+        assert length == pytest.approx(np.hypot(*np.diff(xy, axis=0).T).sum())
+        by_lane.setdefault(dist, {})[way] = np.hypot(*np.diff(inner, axis=0).T).sum()
+    assert set(by_lane) == {"2m", "3m", "4m"}                 # the middle of the 6 m headland, +-1 m
+    for dist, ways in by_lane.items():
+        # the two ways round cover the lane but for the four joins (chords of the round
+        # corners are a little shorter than the lane's arcs)
+        total = f.headland_lane(float(dist[:-1])).length
+        assert ways["ccw"] + ways["cw"] == pytest.approx(total - 4 * LANE_JOIN_M, abs=0.5)
+
+
+def test_a_leg_across_hundreds_of_metres_of_headland_gets_k_routes_and_is_planned():
+    """Foulum P12 -> P13 leaves south (a pond blocks its gap northwards) and must enter P13's
+    gap from the north (the small pond blocks it from the south): 590 m or more of headland."""
+    f = fields.load_field(fields.example_path("foulum"))
+    wp = {w.id: w for w in f.waypoints}
+    cfg = PlanConfig(time_budget_s=5.0)
+    leg = planner.plan_leg(f, R0, planner.waypoint_pose(wp["P12"]), planner.waypoint_pose(wp["P13"]), cfg)
+    assert leg.status == "planned", leg.reason
+    paths = [c for c in leg.candidates if c.path is not None]
+    assert len(paths) >= cfg.candidates_per_leg
+    traj = leg.trajectory
+    assert traj.path.length > 580
+    poses = traj.sample(np.linspace(0, traj.duration, 20001))["pose"]
+    assert exact_clear(f, poses, R0).all()
