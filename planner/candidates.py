@@ -8,7 +8,10 @@ along the goal's gap. OMPL plans the headland part, in several families:
   (or against it when the robot drives in reverse along both rails);
 - ``se2-PLANNER``: free-heading SE(2) motion (crab and counter-phase turns allowed);
 - ``xy-POLICY``: a position path in R^2 (checked with the body's enclosing disc), then a heading
-  policy: ``along`` the path, ``fixed`` along the rows, or ``blend`` from start to goal heading.
+  policy: ``along`` the path, ``fixed`` along the rows, or ``blend`` from start to goal heading;
+- ``headland-WAY-Dm-dubins-R``: no search: a lane D m inside the field's edge, driven WAY round
+  (ccw, cw) with Dubins arcs of radius R through its corners; built first, they count towards
+  the K candidates sought and fill up what the search families leave.
 
 Validity is the field's wheel and body footprint query. Only EXACT solutions count. The OMPL
 objects live in function scope and callbacks capture plain data only. OMPL's random numbers are
@@ -282,11 +285,14 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     direct = _direct(field, robot, start, goal)
     if direct is not None:
         out.append(RawCandidate("direct", 0, direct, "Exact solution"))
-    # car-like runs round the headland along fixed lanes: no search, and long legs (hundreds of
-    # metres of headland, where a sampling search spends its budget) get routes by construction
+    # car-like runs round the headland along fixed lanes: no search, so long legs (hundreds of
+    # metres of headland, where a sampling search spends its budget) get routes by
+    # construction; they count towards K from the start and fill up what the search leaves
+    lanes = []
     for route, (_, ra, rb) in enumerate(pairs):
-        out += _headland_candidates(route, ra, rb, start, goal, out, field, robot, config,
-                                    math.ceil(config.candidates_per_leg / len(pairs)))
+        lanes += _headland_candidates(route, ra, rb, start, goal, out + lanes, field, robot, config,
+                                      config.candidates_per_leg)
+    spare = {}                    # number of searched candidates -> lanes distinct from them
     families = []
     for route, (_, ra, rb) in enumerate(pairs):
         pa = ra.poses[-1] if ra is not None else start
@@ -321,6 +327,10 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     attempts = [(r, fam) for r in range(MAX_ROUNDS) for fam in families]
     for i, (rnd, fam) in enumerate(attempts):
         distinct = sum(1 for c in out if c.poses.shape[0])
+        if rnd > 0 and distinct < config.candidates_per_leg <= distinct + len(lanes):
+            if len(out) not in spare:
+                spare[len(out)] = len(_distinct_from(lanes, out))
+            distinct += spare[len(out)]
         if distinct >= config.candidates_per_leg and rnd > 0:
             break
         left_s = t_end - time.monotonic()
@@ -376,14 +386,21 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
                 continue
             stops = spin_joins(full) if "spin" in fam_name or "guided" in fam_name else ()
             out.append(RawCandidate(fam_name, route, full, status, stops))
-    return out, clock_cut
+    fill = config.candidates_per_leg - sum(1 for o in out if o.poses.shape[0])
+    return out + _distinct_from(lanes, out)[:max(0, fill)], clock_cut
+
+
+def _distinct_from(cands, found):
+    """The candidates of ``cands`` farther than DISTINCT_M from every path in ``found``."""
+    return [c for c in cands
+            if not any(o.poses.shape[0] and _raw_distance(c.poses, o.poses) < DISTINCT_M for o in found)]
 
 
 def _headland_candidates(route, ra, rb, start, goal, found, field, robot, config, limit):
-    """Up to ``limit`` distinct candidates (K shared by the rail pairs tried) along the headland
-    routes between the ends of rails ra and rb: Dubins arcs of each turning radius through a
-    route's corners, shortest route first, none longer than HEADLAND_DETOUR times the shortest
-    that gave one. The sampling families add the rest."""
+    """Up to ``limit`` distinct candidates along the headland routes between the ends of rails
+    ra and rb: Dubins arcs of each turning radius through a route's corners, shortest route
+    first, none longer than HEADLAND_DETOUR times the shortest that gave one. They fill up what
+    the sampling families leave of the K candidates."""
     pa = ra.poses[-1] if ra is not None else start
     pb = rb.poses[-1] if rb is not None else goal
     ma = ra.direction if ra is not None else pa[2]
