@@ -186,6 +186,8 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     The two agree to rounding (tested to 1e-9 on tracked runs).
     """
     m = int(runs if runs is not None else getattr(plant, "runs", 1))
+    if getattr(plant, "runs", 1) not in (1, m):
+        raise SimulationError(f"plant: parameters for {plant.runs} runs, expected 1 or runs = {m}")
     if isinstance(reference, (list, tuple)):
         if not reference:
             raise SimulationError("reference: expected at least one reference")

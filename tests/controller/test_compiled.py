@@ -122,8 +122,10 @@ def test_compiled_loop_diverges_where_the_arrays_do():
     assert c.status[0] == "diverged" and c.diverged_at[0] == 0.0
 
 
-def test_engine_is_checked():
+def test_engine_and_runs_are_checked():
     ref = CurveReference(min_radius_m=1.0)
+    with pytest.raises(C.SimulationError, match="parameters for 4 runs"):
+        C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0, delta_g=np.ones((4, 3))), runs=3)
     with pytest.raises(C.SimulationError, match="engine"):
         C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0), engine="fast")
     with pytest.raises(C.SimulationError, match="compiled"):
