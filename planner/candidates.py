@@ -493,7 +493,6 @@ def headland_routes(field, pa, pb) -> list[tuple[float, str, np.ndarray]]:
     the headland and LANE_OFFSETS_M about it) and way round (ccw, cw): a straight join onto the
     lane, the lane every LANE_STEP_M, a straight join off it. Geometry only; the motion along
     a route (and whether it is clear) is guided_dubins'."""
-    from shapely import Point
     routes = []
     for off in LANE_OFFSETS_M:
         d = 0.5 * field.headland_m + off
@@ -503,7 +502,7 @@ def headland_routes(field, pa, pb) -> list[tuple[float, str, np.ndarray]]:
         if lane is None:
             continue
         total = lane.length
-        sa, sb = lane.project(Point(pa[:2])), lane.project(Point(pb[:2]))
+        sa, sb = lane.project(shapely.Point(pa[:2])), lane.project(shapely.Point(pb[:2]))
         for way, tag in ((1.0, "ccw"), (-1.0, "cw")):
             run = ((sb - sa) * way) % total - 2.0 * LANE_JOIN_M
             if run <= 0:
