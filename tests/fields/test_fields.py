@@ -259,3 +259,12 @@ def test_headland_lane_is_the_edge_moved_inwards():
     assert f.headland_lane(1000.0) is None                   # nothing is left of the field
     with pytest.raises(FieldError, match="lane distance"):
         f.headland_lane(-1.0)
+
+
+@given(field_dicts(), st.floats(0.5, 20.0))
+def test_headland_lanes_of_generated_fields(data, d):
+    f = load_quiet(data)
+    lane = f.headland_lane(d)
+    edge = shapely.LinearRing(f.boundary.exterior.coords)
+    assert lane is not None and f.boundary.contains(lane)      # fields of 40-80 m radius
+    assert np.allclose(shapely.distance(edge, shapely.points(shapely.get_coordinates(lane))), d, atol=1e-6)
