@@ -408,14 +408,18 @@ def _derivative(kind, x, u, pp, rp, w, out):
 @_jit_entry
 def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, table_steer,
               groups, last_step, state, kind, plant_params, saturate, rp_ctl, rp_limits, rp_plant, cp,
-              alive, max_err, sq_err, max_kap, n_live, singular, diverged_at, clip_count):
+              alive, max_err, sq_err, max_kap, n_live, singular, diverged_at, clip_count, rec, pending):
     """Control steps k0 <= k < k1 for every run (the loop of simulate_batch).
 
     table_*: (G, k1 - k0, .) reference samples of the chunk; groups (M,) reference per run;
     last_step (M,) int; state (M, 8) updated in place, as are the accumulators (M,) / (M, 3);
     plant_params (M, 6) (see _derivative); robots packed: the controller's, the one whose
     limits the plant applies, the one the plant integrates.
-    Returns the number of runs still moving after the chunk.
+    rec (K, REC_SIZE): the time series of a single run (one row per control step, see
+    _record), or (0, REC_SIZE) for none; pending (M,) bool: a run whose state went non-finite
+    at the end of the previous chunk still owes the row of its frozen state (as the array loop
+    records it).
+    Returns the number of runs still moving (or owing a row) after the chunk.
     """
     m = state.shape[0]
     w = np.empty(W_SIZE)
@@ -428,10 +432,17 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
     kd = np.empty((4, 8))
     h = dt / substeps
     moving_after = 0
+    recording = rec.shape[0] > 0
+    owing = 0
     for r in range(m):
+        gi = groups[r]
+        if pending[r]:
+            pending[r] = False
+            _command(state[r], table_xi[gi, 0], table_xd[gi, 0], table_xdd[gi, 0], table_steer[gi, 0],
+                     rp_ctl, cp, w, mat, cmd)
+            _record(rec, k0, state[r], table_xi[gi, 0], cmd)
         if not alive[r]:
             continue
-        gi = groups[r]
         pp = plant_params[r]
         for j in range(8):
             x[j] = state[r, j]
@@ -442,6 +453,8 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             t = k * dt
             _command(x, table_xi[gi, i], table_xd[gi, i], table_xdd[gi, i], table_steer[gi, i],
                      rp_ctl, cp, w, mat, cmd)
+            if recording:
+                _record(rec, k, x, table_xi[gi, i], cmd)
             e0 = table_xi[gi, i, 0] - x[0]
             e1 = table_xi[gi, i, 1] - x[1]
             pos = math.hypot(e0, e1)
@@ -485,6 +498,15 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             if not finite:
                 diverged_at[r] = t + dt
                 alive[r] = False
+                if recording:
+                    # the array loop records the frozen state once more, at the next step
+                    if i + 1 < k1 - k0:
+                        _command(x, table_xi[gi, i + 1], table_xd[gi, i + 1], table_xdd[gi, i + 1],
+                                 table_steer[gi, i + 1], rp_ctl, cp, w, mat, cmd)
+                        _record(rec, k + 1, x, table_xi[gi, i + 1], cmd)
+                    else:
+                        pending[r] = True
+                        owing += 1
                 break
             for j in range(8):
                 x[j] = xt[j]
@@ -492,4 +514,25 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             state[r, j] = x[j]
         if alive[r] and k1 <= last_step[r]:
             moving_after += 1
-    return moving_after
+    return moving_after + owing
+
+
+#: Columns of a recorded row: state x, y, theta, eta, beta1, beta2; reference x, y, theta;
+#: kappa, nu, zeta (2), steering rates (4), wheel torques (4), clipped flags (3), status.
+REC_SIZE = 25
+
+
+@_jit
+def _record(rec, k, x, xr, cmd):
+    for j in range(6):
+        rec[k, j] = x[j]
+    for j in range(3):
+        rec[k, 6 + j] = xr[j]
+    rec[k, 9] = cmd[3]
+    rec[k, 10], rec[k, 11], rec[k, 12] = cmd[0], cmd[1], cmd[2]
+    for j in range(4):
+        rec[k, 13 + j] = cmd[15 + j]
+        rec[k, 17 + j] = cmd[19 + j]
+    for j in range(3):
+        rec[k, 21 + j] = cmd[5 + j]
+    rec[k, 24] = cmd[4]

@@ -146,11 +146,12 @@ def initial_state(reference, robot: RobotParams) -> np.ndarray:
 
 def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingController, plant,
              dt_control: float = 0.01, duration: float | None = None, x0=None,
-             divergence_threshold_m: float = 1.0, substeps: int = 1) -> SimResult:
-    """Run one closed loop; returns a :class:`SimResult` with the full time series."""
+             divergence_threshold_m: float = 1.0, substeps: int = 1, engine: str = "auto") -> SimResult:
+    """Run one closed loop; returns a :class:`SimResult` with the full time series (engine:
+    as for :func:`simulate_batch`)."""
     res = simulate_batch(reference, robot, controller, plant, runs=1, dt_control=dt_control,
                          duration=duration, x0=x0, divergence_threshold_m=divergence_threshold_m,
-                         substeps=substeps, record=True)
+                         substeps=substeps, record=True, engine=engine)
     s = {k: v[0] for k, v in res.series.items()}
     status = str(res.status[0])
     if status == DIVERGED:
@@ -182,7 +183,8 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     record=True keeps the time series (memory M x K x 30 floats; one reference only).
     engine: 'numpy' runs the loop in array operations across runs; 'compiled' runs the same
     arithmetic compiled per run (controller._compiled, several times faster; UncertainPlant
-    and FullDynamicsPlant, no record); 'auto' (default) takes 'compiled' where it applies.
+    and FullDynamicsPlant, time series for one run only); 'auto' (default) takes 'compiled'
+    where it applies.
     The two agree to rounding (tested to 1e-9 on tracked runs).
     """
     m = int(runs if runs is not None else getattr(plant, "runs", 1))
@@ -219,16 +221,17 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
     if engine not in ENGINES:
         raise SimulationError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    compiled = type(plant) in (UncertainPlant, FullDynamicsPlant) and not record
+    compiled = type(plant) in (UncertainPlant, FullDynamicsPlant) and (not record or m == 1)
     if engine == COMPILED and not compiled:
-        raise SimulationError("engine: 'compiled' runs UncertainPlant and FullDynamicsPlant "
-                              "without record; use 'numpy' for this plant or for time series")
+        raise SimulationError("engine: 'compiled' runs UncertainPlant and FullDynamicsPlant, "
+                              "with time series for one run; use 'numpy' for this plant or for "
+                              "the time series of several runs")
     args = (refs, durs, g, state, steps_run, robot, controller, plant, dt_control, substeps,
-            divergence_threshold_m)
+            divergence_threshold_m, record)
     if compiled and engine != NUMPY:
-        full, series = _loop_compiled(*args), {}
+        full, series = _loop_compiled(*args)
     else:
-        full, series = _loop_arrays(*args, record)
+        full, series = _loop_arrays(*args)
     max_err, sq_err, max_kap, n_live = full["max_err"], full["sq_err"], full["max_kap"], full["n_live"]
     diverged_at, singular, clip_count = full["diverged_at"], full["singular"], full["clip_count"]
     status = np.where(~np.isnan(diverged_at), DIVERGED,
@@ -255,8 +258,9 @@ def _tables(refs, durs, k, dt_control):
 
 
 def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
-                   substeps, threshold):
-    """The closed loop of controller._compiled, one chunk of reference samples at a time."""
+                   substeps, threshold, record):
+    """The closed loop of controller._compiled, one chunk of reference samples at a time;
+    with ``record`` (one run) also its time series."""
     from . import _compiled as kern
     m = len(g)
     if isinstance(plant, UncertainPlant):
@@ -276,16 +280,32 @@ def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt
     packs = (kern.pack_robot(robot), kern.pack_robot(limits), kern.pack_robot(integrated),
              kern.pack_controller(controller))
     groups, last = np.ascontiguousarray(g, dtype=np.int64), steps_run.astype(np.int64)
+    rec = np.full((int(last.max()) + 2 if record else 0, kern.REC_SIZE), np.nan)
+    pending = np.zeros(m, bool)
     for k in range(0, int(steps_run.max()) + 1, _CHUNK):
         table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control))
         moving = kern.run_chunk(k, min(k + _CHUNK, int(last.max()) + 1), float(dt_control),
                                 substeps, float(threshold), *table, groups, last, state, kind,
                                 pp, bool(plant.saturate), *packs, acc["alive"], acc["max_err"],
                                 acc["sq_err"], acc["max_kap"], acc["n_live"], acc["singular"],
-                                acc["diverged_at"], acc["clip_count"])
+                                acc["diverged_at"], acc["clip_count"], rec, pending)
         if moving == 0:
             break
-    return acc
+    return acc, (_series(rec, dt_control, robot) if record else {})
+
+
+def _series(rec, dt_control, robot):
+    """The time series of one run from the compiled loop's rows (as _record keeps them)."""
+    rec = rec[~np.isnan(rec[:, 24])]
+    pose, ref = rec[:, 0:3], rec[:, 6:9]
+    err = ref - pose
+    err[:, 2] = np.pi - np.mod(np.pi - err[:, 2], 2.0 * np.pi)
+    out = {"t": np.arange(len(rec)) * dt_control, "pose": pose, "reference": ref, "error": err,
+           "beta": wheel_angles(rec[:, 4], rec[:, 5], robot), "eta": rec[:, 3], "kappa": rec[:, 9],
+           "nu": rec[:, 10], "zeta": rec[:, 11:13], "steering_rates": rec[:, 13:17],
+           "wheel_torques": rec[:, 17:21], "clipped": rec[:, 21:24] > 0.5,
+           "command_status": rec[:, 24].astype(int)}
+    return {key: v[None] for key, v in out.items()}
 
 
 def _loop_arrays(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
@@ -341,8 +361,9 @@ def _loop_arrays(refs, durs, g, state, steps_run, robot, controller, plant, dt_c
             break
         u = sim_plant.inputs(state, cmd)
         new = state.copy()
-        for _ in range(substeps):
-            new = _rk4(sim_plant, new, u, h)
+        with np.errstate(over="ignore", invalid="ignore"):   # a blow-up is caught just below
+            for _ in range(substeps):
+                new = _rk4(sim_plant, new, u, h)
         nonfinite = moving & ~np.all(np.isfinite(new), axis=-1)
         acc["diverged_at"][nonfinite] = t + dt_control
         alive &= ~nonfinite

@@ -1,5 +1,7 @@
 """The compiled closed loop against the array path it re-implements."""
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -129,4 +131,33 @@ def test_engine_and_runs_are_checked():
     with pytest.raises(C.SimulationError, match="engine"):
         C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0), engine="fast")
     with pytest.raises(C.SimulationError, match="compiled"):
-        C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0), engine="compiled", record=True)
+        C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0, delta_g=np.ones((2, 3))), engine="compiled", record=True)
+
+
+@pytest.mark.parametrize("case", ["tracked", "diverged", "lag blow-up", "full dynamics"])
+def test_compiled_time_series_equal_the_array_loop(case, monkeypatch):
+    ref = CurveReference(min_radius_m=0.8, straight_m=2.0)
+    plant, kw = C.UncertainPlant(R0, delta_g=(1.1, 0.98, 0.98)), {}
+    if case == "diverged":
+        plant, kw = C.UncertainPlant(R0, delta_g=(0.6, 1.2, 0.8), saturate=False), dict(divergence_threshold_m=0.05)
+    elif case == "lag blow-up":                    # a servo 100x faster than the control period
+        plant = C.UncertainPlant(R0, servo_time_constant_s=1e-4, saturate=False)
+    elif case == "full dynamics":
+        plant = C.FullDynamicsPlant(R0, R0.replace(frame_mass_kg=180.0), rolling_resistance=0.03)
+    a = C.simulate(ref, R0, CTL, plant, engine="numpy", **kw)
+    b = C.simulate(ref, R0, CTL, plant, engine="compiled", **kw)
+    assert (a.status, a.message) == (b.status, b.message)
+    assert a.status == ("tracked" if case in ("tracked", "full dynamics") else "diverged")
+    assert len(a.t) == len(b.t) and np.array_equal(a.t, b.t)
+    if case == "lag blow-up":
+        # the state goes non-finite after step 47: the arrays record its frozen state once more
+        # at step 48, also when that step starts a new chunk of reference samples
+        assert a.t[-1] == pytest.approx(0.48) and np.isfinite(a.pose).all()
+        monkeypatch.setattr(sys.modules["controller.simulate"], "_CHUNK", 48)
+        c = C.simulate(ref, R0, CTL, plant, engine="compiled")
+        assert (c.status, c.message, len(c.t)) == (a.status, a.message, len(a.t))
+    else:                                          # a blow-up differs in rounding only
+        np.testing.assert_array_equal(a.command_status, b.command_status)
+        for name in ("pose", "error", "beta", "eta", "kappa", "nu", "zeta", "steering_rates", "wheel_torques"):
+            np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-7, atol=1e-9, err_msg=name)
+        np.testing.assert_array_equal(a.clipped, b.clipped)
