@@ -6,8 +6,8 @@ it runs without temporaries. It is what ``simulate_batch(engine="compiled")`` us
 path stays the reference, and tests hold the two equal to 1e-9.
 
 Packed parameters (float64 arrays, built by :func:`pack_robot`, :func:`pack_controller`):
-robot (ROBOT_SIZE,): half wheelbase h, half track g, wheel radius r, wheel inertia I_w, limits
-(steering rate, drive torque, wheel speed), total mass, M of (7) row-major (9), wheel_xy (8).
+robot (24,): half wheelbase h, half track g, wheel radius r, wheel inertia I_w, limits
+(steering rate, drive torque, wheel speed), M of (7) row-major (9), wheel_xy (8).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 # robot pack layout (offsets)
-_H, _G, _R, _IW, _RATE, _TORQUE, _SPIN, _MASS, _M, _XY = 0, 1, 2, 3, 4, 5, 6, 7, 8, 17
+_H, _G, _R, _IW, _RATE, _TORQUE, _SPIN, _M, _XY = 0, 1, 2, 3, 4, 5, 6, 7, 16
 # controller pack: kp (3), kd (3), engagement speed, steer gain, eta gain, kappa singular
 # plant kinds
 UNCERTAIN, FULL_DYNAMICS = 0, 1
@@ -37,8 +37,8 @@ def pack_robot(robot) -> np.ndarray:
     from .dynamics import inertia_matrix
     return np.concatenate([[0.5 * robot.wheelbase_m, 0.5 * robot.track_m, robot.wheel_radius_m,
                             robot.wheel_inertia_kgm2, robot.max_steering_rate_rad_s,
-                            robot.max_drive_torque_nm, robot.max_wheel_speed_rad_s,
-                            robot.total_mass_kg], inertia_matrix(robot).ravel(),
+                            robot.max_drive_torque_nm, robot.max_wheel_speed_rad_s],
+                           inertia_matrix(robot).ravel(),
                            robot.wheel_xy.ravel()]).astype(float)
 
 
@@ -83,6 +83,11 @@ def _axis(c, s):
     if c < 0.0 or (c == 0.0 and s < 0.0):
         return -c, -s
     return c, s
+
+
+@_jit
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 @_jit
@@ -227,8 +232,7 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
     c2, s2 = _cos_sin(b2)
     _sigma(c1, s1, c2, s2, rp, sig, n1, n2)
     h1 = _drive(c1, s1, c2, s2, sig, rp, gain, j1sig, ms)
-    phi_1 = ms[0] * n1[0] + ms[1] * n1[1] + ms[2] * n1[2]
-    phi_2 = ms[0] * n2[0] + ms[1] * n2[1] + ms[2] * n2[2]
+    phi_1, phi_2 = _dot3(ms, n1), _dot3(ms, n2)
     c, s = _cos_sin(th)
     xd0 = (c * sig[0] - s * sig[1]) * eta
     xd1 = (s * sig[0] + c * sig[1]) * eta
@@ -398,8 +402,7 @@ def _derivative(kind, x, u, pp, rp, w, out):
             for i in range(4):
                 roll += math.tanh(j1sig[i] * eta / 0.01) * j1sig[i]
             gen -= force * scale * roll
-        phi_1 = ms[0] * n1[0] + ms[1] * n1[1] + ms[2] * n1[2]
-        phi_2 = ms[0] * n2[0] + ms[1] * n2[1] + ms[2] * n2[2]
+        phi_1, phi_2 = _dot3(ms, n1), _dot3(ms, n2)
         out[3] = (gen - (phi_1 * u[1] + phi_2 * u[2]) * eta * scale) / (h1 * scale)
         out[4], out[5] = u[1], u[2]
         out[6], out[7] = 0.0, 0.0

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController
+from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController, wrap_angle
 from .kinematics import steering_from_twist, wheel_angles
 from .decoupling import _rot_t
 from .params import RobotParams
@@ -263,16 +263,15 @@ def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt
     with ``record`` (one run) also its time series."""
     from . import _compiled as kern
     m = len(g)
+    pp = np.zeros((m, 6))
     if isinstance(plant, UncertainPlant):
         kind, limits, integrated = kern.UNCERTAIN, plant.robot, plant.robot
-        pp = np.zeros((m, 6))
         pp[:, :3] = np.broadcast_to(plant.delta_g, (m, 3))
         pp[:, 3] = np.broadcast_to(plant.delta_f, (m,))
         pp[:, 4] = np.broadcast_to(plant.servo_time_constant_s, (m,))
         pp[:, 5] = np.broadcast_to(plant.effective_g1, (m,))
     else:
         kind, limits, integrated = kern.FULL_DYNAMICS, plant.robot, plant.true_robot
-        pp = np.zeros((m, 6))
         pp[:, 0] = np.broadcast_to(plant.mass_scale, (m,))
         pp[:, 1] = plant.rolling_resistance * integrated.total_mass_kg * 9.81 / 4.0
     acc = _accumulators(m)
@@ -280,11 +279,12 @@ def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt
     packs = (kern.pack_robot(robot), kern.pack_robot(limits), kern.pack_robot(integrated),
              kern.pack_controller(controller))
     groups, last = np.ascontiguousarray(g, dtype=np.int64), steps_run.astype(np.int64)
-    rec = np.full((int(last.max()) + 2 if record else 0, kern.REC_SIZE), np.nan)
+    k_end = int(last.max()) + 1                      # control steps of the longest run
+    rec = np.full((k_end + 1 if record else 0, kern.REC_SIZE), np.nan)
     pending = np.zeros(m, bool)
-    for k in range(0, int(steps_run.max()) + 1, _CHUNK):
+    for k in range(0, k_end, _CHUNK):
         table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control))
-        moving = kern.run_chunk(k, min(k + _CHUNK, int(last.max()) + 1), float(dt_control),
+        moving = kern.run_chunk(k, min(k + _CHUNK, k_end), float(dt_control),
                                 substeps, float(threshold), *table, groups, last, state, kind,
                                 pp, bool(plant.saturate), *packs, acc["alive"], acc["max_err"],
                                 acc["sq_err"], acc["max_kap"], acc["n_live"], acc["singular"],
@@ -299,7 +299,7 @@ def _series(rec, dt_control, robot):
     rec = rec[~np.isnan(rec[:, 24])]
     pose, ref = rec[:, 0:3], rec[:, 6:9]
     err = ref - pose
-    err[:, 2] = np.pi - np.mod(np.pi - err[:, 2], 2.0 * np.pi)
+    err[:, 2] = wrap_angle(err[:, 2])
     out = {"t": np.arange(len(rec)) * dt_control, "pose": pose, "reference": ref, "error": err,
            "beta": wheel_angles(rec[:, 4], rec[:, 5], robot), "eta": rec[:, 3], "kappa": rec[:, 9],
            "nu": rec[:, 10], "zeta": rec[:, 11:13], "steering_rates": rec[:, 13:17],
@@ -340,7 +340,7 @@ def _loop_arrays(refs, durs, g, state, steps_run, robot, controller, plant, dt_c
         alive = acc["alive"]
         cmd = controller.step(t, state[:, :6], ref)
         err = np.asarray(ref[0]) - state[:, :3]
-        err[:, 2] = np.pi - np.mod(np.pi - err[:, 2], 2.0 * np.pi)
+        err[:, 2] = wrap_angle(err[:, 2])
         pos_err = np.hypot(err[:, 0], err[:, 1])
         bad = alive & active & ~(pos_err <= divergence_threshold_m)
         acc["diverged_at"][bad] = t

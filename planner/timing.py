@@ -258,21 +258,22 @@ class Trajectory:
         return s, sd, np.where(at_end, 0.0, self.u[i])
 
     def __call__(self, t):
-        xi, xid, xidd = self.xi_at(np.array([float(t)]))
-        return xi[0], xid[0], xidd[0]
+        return _at_one(self, t)
 
     def xi_at(self, t):
         """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3): the reference of
         controller.simulate for many times at once."""
-        s, sd, sdd = self.s_at(t)
+        return self._xi(*self.s_at(t))
+
+    def _xi(self, s, sd, sdd):
         q, dq, ddq = self.path(s, 0), self.path(s, 1), self.path(s, 2)
         return q, dq * sd[:, None], ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
 
     def sample(self, t) -> dict:
         """Everything at times t (N,): pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame),
         v (m/s), omega, beta (N, 4), eta, wheel_speed (N, 4), kappa, icr_distance (m)."""
-        s = self.s_at(t)[0]
-        q, xid, xidd = self.xi_at(t)
+        s, sd, sdd = self.s_at(t)
+        q, xid, xidd = self._xi(s, sd, sdd)
         c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
         tw = np.column_stack([c * xid[:, 0] + sn * xid[:, 1], -sn * xid[:, 0] + c * xid[:, 1], xid[:, 2]])
         st = controller.steering_from_twist(tw, self.robot)
@@ -283,6 +284,12 @@ class Trajectory:
                 "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
                 "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,
                 "icr_distance": icr}
+
+
+def _at_one(reference, t):
+    """(xi, xi_dot, xi_ddot) (3,) each at one time t: ``reference.xi_at`` for a single time."""
+    xi, xid, xidd = reference.xi_at(np.array([float(t)]))
+    return xi[0], xid[0], xidd[0]
 
 
 #: Time (s) kept at each stop beyond the re-steering itself, for the steering loop to settle
@@ -320,8 +327,7 @@ class Dwell:
         return np.tile(self.pose, (n, 1)), np.zeros((n, 3)), np.zeros((n, 3))
 
     def __call__(self, t):
-        xi, xid, xidd = self.xi_at(np.array([float(t)]))
-        return xi[0], xid[0], xidd[0]
+        return _at_one(self, t)
 
     def steer_at(self, t):
         return np.tile(self.beta_to[:2], (np.size(t), 1))
@@ -389,8 +395,7 @@ class ChainTrajectory:
         return self._gather(t, one, [(), (), ()])
 
     def __call__(self, t):
-        xi, xid, xidd = self.xi_at(np.array([float(t)]))
-        return xi[0], xid[0], xidd[0]
+        return _at_one(self, t)
 
     def xi_at(self, t):
         """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3)."""
