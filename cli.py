@@ -258,7 +258,8 @@ def cmd_check(args) -> int:
     print(f"rows: {len(f.rows)}" + (f" (crop band {', '.join(f'{w:g}' for w in widths)} m)" if f.rows else ""))
     print(f"obstacles: {len(f.obstacles)}; headland {f.headland_m:g} m, clearance {f.clearance_m:g} m")
     print(f"waypoints: {len(f.waypoints)}: " + ", ".join(
-        w.id + ("" if w.heading_rad is None else f" ({(90 - math.degrees(w.heading_rad)) % 360:.0f} deg)")
+        w.id + ("" if w.heading_rad is None else
+                f" ({float(f.bearing_from_heading(w.heading_rad, [w.xy])[0]):.1f} deg)")
         for w in f.waypoints))
     for n in notes:
         print(f"note: {n}")

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from pyproj import Transformer
+from pyproj import Proj, Transformer
 from scipy import ndimage
 
 
@@ -40,13 +40,18 @@ class Row:
 
 @dataclass
 class _RowIndex:
-    """Row segments binned into square cells, padded: (ncells, K) segment ids, -1 empty."""
+    """Row segments binned into square cells: only the cells that some segment reaches are
+    stored (sorted cell ids and their padded lists of segment ids, -1 empty), so the index
+    grows with the rows, not with the field's bounding box."""
 
     a: np.ndarray                  # (S, 2) segment starts
     d: np.ndarray                  # (S, 2) segment vectors
     dd: np.ndarray                 # (S,) squared lengths
     half: np.ndarray               # (S,) half band widths
-    cells: np.ndarray              # (ny, nx, K) int32
+    ids: np.ndarray                # (U,) int64 sorted ids iy * nx + ix of the occupied cells
+    cells: np.ndarray              # (U, K) int32 segment ids per occupied cell
+    nx: int
+    ny: int
     x0: float
     y0: float
     cell: float
@@ -92,23 +97,49 @@ class Field:
             object.__setattr__(self, k, v)
 
     # -- coordinates --------------------------------------------------------------------------
-    def from_lonlat(self, lon, lat) -> np.ndarray:
-        """Local metres (N, 2) from WGS84 lon/lat (degrees)."""
+    def from_lonlat(self, lon, lat=None) -> np.ndarray:
+        """Local metres (N, 2) from WGS84 degrees: separate arrays ``lon``, ``lat`` (N,), or one
+        (N, 2) array of (lon, lat) rows."""
+        lon, lat = _pairs("lon/lat", lon, lat)
         try:
-            e, n = self._to_utm.transform(np.asarray(lon, float), np.asarray(lat, float), errcheck=True)
+            e, n = self._to_utm.transform(lon, lat, errcheck=True)
         except Exception as exc:   # pyproj.ProjError and friends
             raise FieldError(f"cannot project lon/lat to EPSG:{self.epsg}: {exc}") from None
         return np.stack([np.asarray(e) - self.origin_utm[0], np.asarray(n) - self.origin_utm[1]], -1)
 
-    def to_lonlat(self, xy) -> np.ndarray:
-        """WGS84 (lon, lat) degrees (N, 2) from local metres (N, 2)."""
-        p = np.asarray(xy, dtype=float)
+    def to_lonlat(self, x, y=None) -> np.ndarray:
+        """WGS84 (lon, lat) degrees (N, 2) from local metres: separate arrays ``x``, ``y`` (N,),
+        or one (N, 2) array of (x, y) rows."""
+        x, y = _pairs("x/y", x, y)
         try:
-            lon, lat = self._to_lonlat.transform(p[..., 0] + self.origin_utm[0],
-                                                 p[..., 1] + self.origin_utm[1], errcheck=True)
+            lon, lat = self._to_lonlat.transform(x + self.origin_utm[0], y + self.origin_utm[1],
+                                                 errcheck=True)
         except Exception as exc:
             raise FieldError(f"cannot project EPSG:{self.epsg} to lon/lat: {exc}") from None
         return np.stack([np.asarray(lon), np.asarray(lat)], -1)
+
+    def meridian_convergence_rad(self, x, y=None) -> np.ndarray:
+        """Meridian convergence (N,) rad at local points: the angle from true North to grid
+        North, clockwise (positive east of the zone's central meridian in the northern
+        hemisphere), so that grid bearing = true bearing - convergence."""
+        ll = self.to_lonlat(x, y)
+        proj = self._cache.get("proj")
+        if proj is None:
+            proj = self._cache["proj"] = Proj(f"EPSG:{self.epsg}")
+        return np.radians(np.asarray(proj.get_factors(ll[:, 0], ll[:, 1]).meridian_convergence,
+                                     dtype=float).reshape(-1))
+
+    def heading_from_bearing(self, bearing_deg, x, y=None) -> np.ndarray:
+        """Local headings (N,) rad, counter-clockwise from grid East, of true bearings (degrees
+        clockwise from true North, as GNSS and farm software give them) at local points."""
+        grid = np.radians(np.asarray(bearing_deg, dtype=float)) - self.meridian_convergence_rad(x, y)
+        return wrap_pi(0.5 * np.pi - grid)
+
+    def bearing_from_heading(self, heading_rad, x, y=None) -> np.ndarray:
+        """True bearings (N,) in [0, 360) degrees of local headings (rad, counter-clockwise from
+        grid East) at local points: the inverse of :meth:`heading_from_bearing`."""
+        grid = 0.5 * np.pi - np.asarray(heading_rad, dtype=float)
+        return np.mod(np.degrees(grid + self.meridian_convergence_rad(x, y)), 360.0)
 
     # -- derived geometry ---------------------------------------------------------------------
     @property
@@ -163,10 +194,13 @@ class Field:
         idx = self._row_index()
         if idx is None:
             return np.full(p.shape[0], np.inf)
-        ny, nx, _ = idx.cells.shape
-        ix = np.clip(((p[:, 0] - idx.x0) / idx.cell).astype(np.int64), 0, nx - 1)
-        iy = np.clip(((p[:, 1] - idx.y0) / idx.cell).astype(np.int64), 0, ny - 1)
-        cand = idx.cells[iy, ix]                                     # (N, K)
+        fx = np.floor((p[:, 0] - idx.x0) / idx.cell)
+        fy = np.floor((p[:, 1] - idx.y0) / idx.cell)
+        inside = (fx >= 0) & (fx < idx.nx) & (fy >= 0) & (fy < idx.ny)
+        cid = np.where(inside, fy * idx.nx + fx, -1).astype(np.int64)
+        pos = np.minimum(np.searchsorted(idx.ids, cid), len(idx.ids) - 1)
+        hit = idx.ids[pos] == cid
+        cand = np.where(hit[:, None], idx.cells[pos], -1)            # (N, K)
         valid = cand >= 0
         c = np.where(valid, cand, 0)
         rel = p[:, None, :] - idx.a[c]                                # (N, K, 2)
@@ -281,11 +315,13 @@ class Field:
         starts = np.searchsorted(cell_id, cell_id, side="left")
         slot = np.arange(len(cell_id)) - starts
         k = int(slot.max()) + 1 if len(slot) else 1
-        table = np.full((ny * nx, k), -1, dtype=np.int32)
-        table[cell_id, slot] = seg_id
+        ids, row = np.unique(cell_id, return_inverse=True)
+        table = np.full((len(ids), k), -1, dtype=np.int32)
+        table[row, slot] = seg_id
         d = segs[:, 1] - segs[:, 0]
         idx = _RowIndex(a=segs[:, 0].copy(), d=d, dd=np.einsum("ij,ij->i", d, d), half=half,
-                        cells=table.reshape(ny, nx, k), x0=minx, y0=miny, cell=cell, reach=reach)
+                        ids=ids.astype(np.int64), cells=table, nx=nx, ny=ny, x0=minx, y0=miny,
+                        cell=cell, reach=reach)
         self._cache["rows"] = idx
         return idx
 
@@ -318,6 +354,27 @@ def _rows(name, value, width, what):
     if a.ndim != 2 or a.shape[1] != width or not np.all(np.isfinite(a)):
         raise FieldError(f"{name}: expected finite shape (N, {width}){what}, got {np.shape(value)}")
     return a
+
+
+def _pairs(name, a, b):
+    """Coordinates as two float arrays (N,): from separate arrays (a, b), or from one (N, 2)
+    array ``a`` when ``b`` is None."""
+    if b is None:
+        p = np.asarray(a, dtype=float)
+        if p.ndim == 1 and p.shape[0] == 2:
+            p = p[None]
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise FieldError(f"{name}: expected an array of shape (N, 2) or two arrays, got shape {p.shape}")
+        return p[:, 0], p[:, 1]
+    a, b = np.broadcast_arrays(np.atleast_1d(np.asarray(a, dtype=float)), np.atleast_1d(np.asarray(b, dtype=float)))
+    if a.ndim != 1:
+        raise FieldError(f"{name}: expected arrays of shape (N,), got shape {a.shape}")
+    return a, b
+
+
+def wrap_pi(angle):
+    """Angles wrapped to [-pi, pi)."""
+    return np.mod(np.asarray(angle, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
 
 
 def _points(xy) -> np.ndarray:

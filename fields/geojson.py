@@ -9,6 +9,7 @@ field-wide settings ``row_width_m``, ``headland_m``, ``clearance_m`` in its prop
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -22,6 +23,13 @@ from pyproj.exceptions import CRSError
 from .field import Field, FieldError, Row, Waypoint
 
 ROLES = ("boundary", "row", "obstacle", "waypoint")
+#: Largest bounding box of a field (km^2): no crop field is larger; coordinates that give a
+#: larger one were misread (local metres taken for degrees, say).
+MAX_EXTENT_KM2 = 100.0
+#: Polygons with more vertices are simplified (tolerance reported).
+MAX_VERTICES = 20_000
+#: Latitudes beyond which UTM is not defined.
+MAX_UTM_LAT_DEG = 84.0
 DEFAULTS = {"row_width_m": 0.15, "headland_m": 6.0, "clearance_m": 0.02}
 
 
@@ -46,6 +54,8 @@ def _read(source):
         raise FieldError(f"field file {path!r} is not UTF-8 text") from None
     try:
         data = json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise FieldError(f"field file {path!r} is nested too deeply to be GeoJSON") from None
     except json.JSONDecodeError as exc:
         raise FieldError(f"field file {path!r} is not valid JSON: {exc.msg} at line {exc.lineno} "
                          f"column {exc.colno}") from None
@@ -54,8 +64,8 @@ def _read(source):
 
 
 def _label(i, feat):
-    props = feat.get("properties") or {}
-    fid = feat.get("id", props.get("id"))
+    props = feat.get("properties")
+    fid = feat.get("id", props.get("id") if isinstance(props, dict) else None)
     return f"feature {i}" + (f" (id {fid!r})" if fid is not None else "")
 
 
@@ -65,14 +75,29 @@ def _positions(coords, where, depth, notes):
         if not isinstance(coords, (list, tuple)) or len(coords) not in (2, 3) or \
                 not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in coords):
             raise FieldError(f"{where}: expected a position [lon, lat] or [lon, lat, z], got {coords!r}")
-        if not all(math.isfinite(v) for v in coords):
-            raise FieldError(f"{where}: non-finite coordinate {coords!r}")
+        vals = [_finite(v) for v in coords]
+        if any(v is None for v in vals):
+            raise FieldError(f"{where}: coordinate out of range in {_short(coords)}")
         if len(coords) == 3:
             notes.add("3d")
-        return [float(coords[0]), float(coords[1])]
+        return vals[:2]
     if not isinstance(coords, (list, tuple)):
         raise FieldError(f"{where}: expected an array of coordinates, got {coords!r}")
     return [_positions(c, where, depth - 1, notes) for c in coords]
+
+
+def _finite(v):
+    """float(v) when v is a finite number (a huge integer is not), else None."""
+    try:
+        f = float(v)
+    except (OverflowError, TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _short(value, n=60):
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 _DEPTH = {"Point": 0, "MultiPoint": 1, "LineString": 1, "MultiLineString": 2, "Polygon": 2,
@@ -113,6 +138,7 @@ def _flatten(pos):
 
 
 def _legacy_crs(data):
+    """The projected CRS named by a legacy 'crs' member, or None (WGS84 lon/lat)."""
     crs = data.get("crs")
     if crs is None:
         return None
@@ -120,18 +146,57 @@ def _legacy_crs(data):
         name = crs["properties"]["name"]
         c = CRS.from_user_input(name)
     except (KeyError, TypeError, CRSError):
-        raise FieldError(f"field file: cannot understand its 'crs' member {crs!r}") from None
+        raise FieldError(f"field file: cannot understand its 'crs' member {_short(crs)}") from None
     if c.is_geographic:
         return None
-    epsg = c.to_epsg()
-    if epsg is None:
-        raise FieldError(f"field file: 'crs' {name!r} has no EPSG code")
-    warnings.warn(f"field file names the projected CRS EPSG:{epsg} in a legacy 'crs' member; "
-                  "its coordinates are read in that CRS", FieldWarning, stacklevel=3)
-    return epsg
+    if not c.is_projected:
+        raise FieldError(f"field file: 'crs' {name!r} is neither lon/lat nor a projected CRS")
+    return c
 
 
-def _polygonal(kind, pos, where, notes, to_xy):
+def _map_positions(pos, fn):
+    """Apply fn ((K, 2) array -> (K, 2) array) to every run of positions of a nested list."""
+    if pos and isinstance(pos[0], float):
+        return fn(np.asarray([pos]))[0].tolist()
+    if pos and isinstance(pos[0], list) and pos[0] and isinstance(pos[0][0], float):
+        return fn(np.asarray(pos)).tolist()
+    return [_map_positions(p, fn) for p in pos]
+
+
+def _utm_epsg(lon, lat, where):
+    """The WGS84 / UTM zone (EPSG 326xx north, 327xx south) of positions (N,) degrees: the zone
+    of their centre, the longitudes averaged on the circle (a field on the 180th meridian has
+    longitudes near +180 and -180)."""
+    lon0 = math.degrees(math.atan2(np.mean(np.sin(np.radians(lon))), np.mean(np.cos(np.radians(lon)))))
+    lat0 = float(np.mean(lat))
+    if abs(lat0) > MAX_UTM_LAT_DEG:
+        raise FieldError(f"{where}: at latitude {lat0:.2f} the field lies outside the UTM zones "
+                         f"(|latitude| <= {MAX_UTM_LAT_DEG:g})")
+    zone = int((lon0 + 180.0) // 6.0) % 60 + 1
+    return (32600 if lat0 >= 0 else 32700) + zone
+
+
+def _simplified(g, where, notes, inwards):
+    """g, or g simplified to at most MAX_VERTICES vertices and then moved by the tolerance
+    (inwards for a boundary, outwards for a keep-out zone) so that it stays conservative."""
+    n = int(shapely.get_num_coordinates(g))
+    if n <= MAX_VERTICES:
+        return g
+    tol = 0.01
+    while True:
+        h = shapely.simplify(g, tol, preserve_topology=True)
+        if shapely.get_num_coordinates(h) <= MAX_VERTICES:
+            break
+        tol *= 2.0
+    h = h.buffer(-tol if inwards else tol, join_style="mitre")
+    if h.is_empty:
+        raise FieldError(f"{where}: {n} vertices could not be simplified (nothing is left)")
+    notes.append(f"{where}: {n} vertices simplified to {int(shapely.get_num_coordinates(h))} "
+                 f"(tolerance {tol:g} m, moved {'inwards' if inwards else 'outwards'} by it)")
+    return h
+
+
+def _polygonal(kind, pos, where, notes, to_xy, keep_in=False):
     def ring(r, what):
         a = to_xy(np.asarray(r))
         if len(a) >= 2 and np.allclose(a[0], a[-1]):
@@ -153,36 +218,63 @@ def _polygonal(kind, pos, where, notes, to_xy):
         holes = [ring(h, "hole") for h in p[1:]]
         out.append(shapely.Polygon(shell, holes))
     g = out[0] if kind == "Polygon" else shapely.MultiPolygon(out)
-    if g.area <= 1e-6:
-        raise FieldError(f"{where}: {kind} has zero area")
     if not g.is_valid:
-        reason = shapely.is_valid_reason(g)
+        reason = _invalid_reason(g)
+        if shapely.is_valid_reason(g).startswith(UNREPAIRABLE):
+            raise FieldError(f"{where}: invalid {kind} ({reason}); fix the geometry")
         fixed = shapely.make_valid(g)
-        if fixed.geom_type != g.geom_type or fixed.is_empty:
-            raise FieldError(f"{where}: invalid {kind} ({reason}); repairing it would turn it into "
-                             f"a {fixed.geom_type}, so it is refused: fix the geometry")
+        if fixed.geom_type != g.geom_type or fixed.is_empty or fixed.area <= 1e-6:
+            what = "nothing with an area" if fixed.is_empty or fixed.area <= 1e-6 else f"a {fixed.geom_type}"
+            raise FieldError(f"{where}: invalid {kind} ({reason}); repairing it would leave "
+                             f"{what}, so it is refused: fix the geometry")
         notes.append(f"{where}: invalid {kind} ({reason}) repaired")
         g = fixed
+    if g.area <= 1e-6:
+        raise FieldError(f"{where}: {kind} has zero area (all its vertices on one line)")
+    g = _simplified(g, where, notes, inwards=keep_in)
     return shapely.orient_polygons(g) if hasattr(shapely, "orient_polygons") else g
+
+
+#: Invalid polygons that no repair can guess the meaning of.
+UNREPAIRABLE = ("Hole lies outside shell", "Nested holes", "Nested shells")
+
+
+def _invalid_reason(g) -> str:
+    """What is wrong with an invalid polygon, in words (GEOS's reason, explained)."""
+    reason = shapely.is_valid_reason(g)
+    for key, words in (("Self-intersection", "its outline crosses itself, like a bow-tie"),
+                       ("Ring Self-intersection", "a ring touches itself"),
+                       ("Hole lies outside shell", "a hole lies outside its outer ring"),
+                       ("Nested holes", "a hole lies inside another hole"),
+                       ("Nested shells", "one part lies inside another"),
+                       ("Interior is disconnected", "its holes cut it apart"),
+                       ("Too few points", "a ring has too few points")):
+        if reason.startswith(key):
+            return f"{words}: {reason}"
+    return reason
 
 
 def _number(props, key, where, default, lo=0.0, hi=1e4, allow_zero=True):
     v = props.get(key, default)
     if v is None:
         return default
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or \
-            v < lo or v > hi or (not allow_zero and v == 0):
-        raise FieldError(f"{where}: property {key!r} = {v!r}, expected a number in "
+    f = None if isinstance(v, bool) or not isinstance(v, (int, float)) else _finite(v)
+    if f is None or f < lo or f > hi or (not allow_zero and f == 0):
+        raise FieldError(f"{where}: property {key!r} = {_short(v)}, expected a number in "
                          f"{'(' if not allow_zero else '['}{lo:g}, {hi:g}]")
-    return float(v)
+    return f
 
 
 def load_field(source) -> Field:
     """Read a field GeoJSON (path or dict) into a :class:`Field` in local metres.
 
-    Projects to the field's UTM zone (WGS84 / UTM, EPSG 326xx north or 327xx south) around a
-    local origin at the boundary centroid rounded to the metre. Raises FieldError naming the
-    feature (index and id) and what is wrong.
+    Projects to the field's UTM zone (WGS84 / UTM, EPSG 326xx north or 327xx south, the zone
+    of the boundary's centre) around a local origin at the boundary centroid rounded to the
+    metre. Coordinates in a projected CRS named by a legacy ``crs`` member (of the file or of
+    a geometry) are reprojected through lon/lat. ``heading_deg`` is a true bearing (clockwise
+    from true North, as GNSS and farm software write it), turned into a grid heading with the
+    meridian convergence at the waypoint. Raises FieldError naming the feature (index and id)
+    and what is wrong, also for extents no crop field has.
     """
     data, name = _read(source)
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
@@ -191,19 +283,23 @@ def load_field(source) -> Field:
     feats = data.get("features")
     if not isinstance(feats, list) or not feats:
         raise FieldError("field file: the FeatureCollection has no features")
-    src_epsg = _legacy_crs(data)
+    file_crs = _legacy_crs(data)
     notes: list[str] = []
     parsed = []
     for i, feat in enumerate(feats):
         if not isinstance(feat, dict) or feat.get("type") != "Feature":
             raise FieldError(f"feature {i}: expected a GeoJSON Feature")
         where = _label(i, feat)
-        props = feat.get("properties") or {}
+        props = feat.get("properties")
+        props = {} if props is None else props
         if not isinstance(props, dict):
-            raise FieldError(f"{where}: properties must be an object")
+            raise FieldError(f"{where}: properties must be an object, got {type(props).__name__}")
         kind, pos = _geometry(feat, where, notes)
-        if src_epsg is None:
-            _check_lonlat(pos, where)
+        geom_crs = _legacy_crs(feat["geometry"])
+        crs = geom_crs if geom_crs is not None else file_crs
+        if crs is not None:
+            pos = _map_positions(pos, _reprojector(crs, where, notes))
+        _check_lonlat(pos, where)
         role = props.get("role")
         if role is None:
             role = {"Polygon": "boundary", "MultiPolygon": "boundary", "LineString": "row",
@@ -213,7 +309,7 @@ def load_field(source) -> Field:
                                  f"one of {', '.join(ROLES)}")
             notes.append(f"{where}: no role given, read as {role} ({kind})")
         elif role not in ROLES:
-            raise FieldError(f"{where}: unknown role {role!r}; expected one of {', '.join(ROLES)}")
+            raise FieldError(f"{where}: unknown role {_short(role)}; expected one of {', '.join(ROLES)}")
         parsed.append((i, where, props, role, kind, pos))
 
     boundaries = [p for p in parsed if p[3] == "boundary"]
@@ -223,33 +319,24 @@ def load_field(source) -> Field:
         raise FieldError(f"field file: {len(boundaries)} boundaries ({', '.join(b[1] for b in boundaries)}); "
                          "expected one (use a MultiPolygon for several parts)")
 
-    # projection: UTM zone of the boundary's centre, or the legacy projected CRS
-    bpos = np.asarray(list(_flatten(boundaries[0][5])))
-    if src_epsg is None:
-        lon0, lat0 = bpos[:, 0].mean(), bpos[:, 1].mean()
-        zone = int((lon0 + 180.0) // 6.0) % 60 + 1
-        epsg = (32600 if lat0 >= 0 else 32700) + zone
-        to_utm = Transformer.from_crs(4326, epsg, always_xy=True)
-        e, n = to_utm.transform(bpos[:, 0], bpos[:, 1], errcheck=True)
-    else:
-        epsg = src_epsg
-        to_utm = Transformer.from_crs(4326, epsg, always_xy=True)
-        e, n = bpos[:, 0], bpos[:, 1]
+    # projection: the UTM zone of the boundary's centre, around a local origin
+    bi, bwhere, bprops, _, bkind, bpos_ = boundaries[0]
+    bpos = np.asarray(list(_flatten(bpos_)))
+    epsg = _utm_epsg(bpos[:, 0], bpos[:, 1], bwhere)
+    to_utm = Transformer.from_crs(4326, epsg, always_xy=True)
+    e, n = to_utm.transform(bpos[:, 0], bpos[:, 1], errcheck=True)
     origin = (float(np.round(np.mean(e))), float(np.round(np.mean(n))))
     to_lonlat = Transformer.from_crs(epsg, 4326, always_xy=True)
 
     def to_xy(a):
         a = np.asarray(a, dtype=float).reshape(-1, 2)
-        if src_epsg is None:
-            x, y = to_utm.transform(a[:, 0], a[:, 1], errcheck=True)
-        else:
-            x, y = a[:, 0], a[:, 1]
+        x, y = to_utm.transform(a[:, 0], a[:, 1], errcheck=True)
         return np.stack([np.asarray(x) - origin[0], np.asarray(y) - origin[1]], -1)
 
-    bi, bwhere, bprops, _, bkind, bpos_ = boundaries[0]
     if bkind not in ("Polygon", "MultiPolygon"):
         raise FieldError(f"{bwhere}: a boundary must be a Polygon or MultiPolygon, got {bkind}")
-    boundary = _polygonal(bkind, bpos_, bwhere, notes, to_xy)
+    _check_extent(to_xy(bpos), bpos, bwhere, epsg, file_crs is not None)
+    boundary = _polygonal(bkind, bpos_, bwhere, notes, to_xy, keep_in=True)
     settings = {k: _number(bprops, k, bwhere, v) for k, v in DEFAULTS.items()}
     if settings["row_width_m"] <= 0:
         raise FieldError(f"{bwhere}: property 'row_width_m' must be positive")
@@ -269,7 +356,7 @@ def load_field(source) -> Field:
                 obstacles.append(shapely.Point(to_xy(pos)[0]).buffer(r, quad_segs=16))
             elif kind in ("Polygon", "MultiPolygon"):
                 g = _polygonal(kind, pos, where, notes, to_xy)
-                obstacles.extend(list(g.geoms) if kind == "MultiPolygon" else [g])
+                obstacles.extend(list(g.geoms) if g.geom_type == "MultiPolygon" else [g])
             else:
                 raise FieldError(f"{where}: an obstacle must be a Polygon or a Point with a radius, got {kind}")
         elif role == "row":
@@ -283,6 +370,11 @@ def load_field(source) -> Field:
                 xy = xy[keep]
                 if len(xy) < 2:
                     raise FieldError(f"{where}: a row needs at least 2 distinct positions")
+                out = float(np.max(shapely.distance(boundary, shapely.points(xy))))
+                if out > settings["headland_m"] + ROW_OUTSIDE_SLACK_M:
+                    raise FieldError(f"{where}: the row reaches {out:.1f} m outside the field boundary "
+                                     f"(more than the {settings['headland_m']:g} m headland): "
+                                     "is it a row of this field?")
                 rows.append(Row(line=shapely.LineString(xy), width_m=width, feature_index=i))
         elif role == "waypoint":
             if kind != "Point":
@@ -295,27 +387,95 @@ def load_field(source) -> Field:
             hdg = props.get("heading_deg")
             if hdg is not None:
                 hdg = _number(props, "heading_deg", where, None, lo=-360.0, hi=360.0)
-                heading = math.atan2(math.cos(math.radians(hdg)), math.sin(math.radians(hdg)))
-            else:
-                heading = None
             dwell = _number(props, "dwell_s", where, 0.0, lo=0.0, hi=86400.0)
             xy = to_xy(pos)[0]
-            waypoints.append(Waypoint(id=wid, xy=(float(xy[0]), float(xy[1])), heading_rad=heading,
-                                      dwell_s=dwell, feature_index=i))
+            waypoints.append((Waypoint(id=wid, xy=(float(xy[0]), float(xy[1])), heading_rad=None,
+                                       dwell_s=dwell, feature_index=i), hdg))
 
-    ids = [w.id for w in waypoints]
+    ids = [w.id for w, _ in waypoints]
     dup = sorted({x for x in ids if ids.count(x) > 1})
     if dup:
         raise FieldError(f"field file: duplicate waypoint id(s) {', '.join(map(repr, dup))}")
     fld = Field(name=name, epsg=epsg, origin_utm=origin, boundary=boundary,
-                obstacles=tuple(obstacles), rows=tuple(rows), waypoints=tuple(waypoints),
+                obstacles=tuple(obstacles), rows=tuple(rows), waypoints=(),
                 row_width_m=settings["row_width_m"], headland_m=settings["headland_m"],
-                clearance_m=settings["clearance_m"], notes=tuple(notes),
+                clearance_m=settings["clearance_m"], notes=(),
                 _to_utm=to_utm, _to_lonlat=to_lonlat)
+    fld = _with_headings(fld, waypoints, feats, notes)
     _check_waypoints(fld, feats)
     for n in notes:
         warnings.warn(n, FieldWarning, stacklevel=2)
     return fld
+
+
+#: A row may reach this far (m) beyond the headland outside the boundary before it is refused.
+ROW_OUTSIDE_SLACK_M = 1.0
+#: A waypoint this close (m) to a row's centreline stands between rows: its default heading
+#: is along that row.
+ROW_HEADING_REACH_M = 1.0
+
+
+def _reprojector(crs, where, notes):
+    """fn ((K, 2) in ``crs`` -> (K, 2) lon/lat degrees), noting the reprojection once."""
+    epsg = crs.to_epsg()
+    label = f"EPSG:{epsg}" if epsg else crs.name
+    unit = crs.axis_info[0].unit_name if crs.axis_info else "unknown unit"
+    msg = (f"field file names the projected CRS {label} ({unit}) in a legacy 'crs' member; "
+           "its coordinates are reprojected through lon/lat into the field's UTM zone")
+    if msg not in notes:
+        notes.append(msg)
+    tr = Transformer.from_crs(crs, 4326, always_xy=True)
+
+    def fn(a):
+        try:
+            lon, lat = tr.transform(a[:, 0], a[:, 1], errcheck=True)
+        except Exception as exc:   # pyproj.ProjError
+            raise FieldError(f"{where}: cannot reproject from {label}: {exc}") from None
+        return np.stack([lon, lat], -1)
+    return fn
+
+
+def _check_extent(xy, lonlat, where, epsg, projected):
+    """Refuse a boundary whose bounding box is larger than any crop field, saying how its
+    coordinates were read."""
+    w, h = np.ptp(xy[:, 0]), np.ptp(xy[:, 1])
+    if w * h <= MAX_EXTENT_KM2 * 1e6 and max(w, h) <= 2e3 * math.sqrt(MAX_EXTENT_KM2):
+        return
+    how = ("reprojected from its 'crs'" if projected else
+           f"read as WGS84 lon/lat degrees, e.g. {np.round(lonlat[0], 6).tolist()}")
+    hint = "" if projected else ("; coordinates in metres need a 'crs' member naming their projected CRS")
+    raise FieldError(f"{where}: the boundary spans {w / 1e3:.1f} x {h / 1e3:.1f} km in EPSG:{epsg} "
+                     f"(coordinates {how}): larger than a crop field (at most {MAX_EXTENT_KM2:g} km^2)"
+                     + hint)
+
+
+def _with_headings(fld, waypoints, feats, notes):
+    """The field with its waypoints, headings turned from true bearings into grid headings; a
+    waypoint without a heading that stands between rows heads along its row."""
+    lines = [r.line for r in fld.rows]
+    tree = shapely.STRtree(lines) if lines else None
+    out = []
+    for w, hdg in waypoints:
+        heading = None
+        if hdg is not None:
+            heading = float(fld.heading_from_bearing(hdg, np.array([w.xy]))[0])
+        elif tree is not None:
+            p = shapely.Point(w.xy)
+            j = tree.nearest(p)
+            line = lines[j]
+            if line.distance(p) <= ROW_HEADING_REACH_M:
+                s = line.project(p)
+                a = np.asarray(line.interpolate(max(s - 0.5, 0.0)).coords[0])
+                b = np.asarray(line.interpolate(min(s + 0.5, line.length)).coords[0])
+                d = b - a
+                heading = math.atan2(d[1], d[0])
+                if heading <= -math.pi / 2 or heading > math.pi / 2:     # one of the two ways
+                    heading = math.atan2(-d[1], -d[0])
+                bearing = float(fld.bearing_from_heading(heading, np.array([w.xy]))[0])
+                notes.append(f"{_label(w.feature_index, feats[w.feature_index])}: waypoint {w.id!r} "
+                             f"has no heading_deg; it heads along its row ({bearing:.1f} deg)")
+        out.append(dataclasses.replace(w, heading_rad=heading))
+    return dataclasses.replace(fld, waypoints=tuple(out), notes=tuple(notes))
 
 
 def _inradius(poly) -> float:
@@ -348,8 +508,9 @@ def generate_rows(field: Field, spacing: float, width: float, angle_deg: float,
                   headland: float | None = None) -> Field:
     """A copy of ``field`` with parallel crop rows clipped to the boundary minus the headland.
 
-    spacing, width, headland in m (headland default: the field's); angle_deg: row direction,
-    clockwise from North. Rows lie at offsets k * spacing + spacing / 2 from the boundary
+    spacing, width, headland in m (headland default: the field's); angle_deg: row direction as
+    a true bearing (degrees clockwise from true North) at the boundary's centroid; the rows are
+    straight in the field's UTM grid. Rows lie at offsets k * spacing + spacing / 2 from the boundary
     centroid, so a robot whose track is a multiple of the spacing straddles them.
     """
     for nm, v, lo in (("spacing", spacing, 0.0), ("width", width, 0.0)):
@@ -367,10 +528,10 @@ def generate_rows(field: Field, spacing: float, width: float, angle_deg: float,
         raise FieldError(f"generate_rows: headland {hl:g} m is wider than the field")
     for ob in field.obstacles:
         inner = inner.difference(ob.buffer(hl))
-    a = math.radians(angle_deg)
+    c = np.asarray(field.boundary.centroid.coords[0])
+    a = math.pi / 2 - float(field.heading_from_bearing(angle_deg, c[None])[0])   # grid bearing
     u = np.array([math.sin(a), math.cos(a)])          # along the rows (East, North)
     nrm = np.array([u[1], -u[0]])
-    c = np.asarray(field.boundary.centroid.coords[0])
     minx, miny, maxx, maxy = field.boundary.bounds
     half = math.hypot(maxx - minx, maxy - miny)
     k = np.arange(-int(half / spacing) - 1, int(half / spacing) + 1)
@@ -384,6 +545,5 @@ def generate_rows(field: Field, spacing: float, width: float, angle_deg: float,
         for part in getattr(g, "geoms", [g]):
             if part.geom_type == "LineString" and part.length > 1e-6:
                 rows.append(Row(line=part, width_m=float(width), feature_index=-1))
-    import dataclasses
     return dataclasses.replace(field, rows=tuple(rows), row_width_m=float(width),
                                headland_m=hl, _cache={})

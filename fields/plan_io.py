@@ -51,7 +51,7 @@ def plan_features(plan, include_rejected: bool = True) -> dict:
                     "reasons": "; ".join(map(str, reasons))}})
     for w in field.waypoints:
         lon, lat = field.to_lonlat(np.array([w.xy]))[0]
-        hdg = None if w.heading_rad is None else (90.0 - math.degrees(w.heading_rad)) % 360.0
+        hdg = None if w.heading_rad is None else float(field.bearing_from_heading(w.heading_rad, np.array([w.xy]))[0])
         feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [lon, lat]},
                       "properties": {"kind": "waypoint", "id": w.id, "heading_deg": hdg,
                                      "dwell_s": w.dwell_s}})

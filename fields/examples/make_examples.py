@@ -4,7 +4,7 @@ foulum.geojson: an irregular field of about 7 ha near Foulum, Denmark (56.49 N, 
 by hand as a polygon in local metres, a 6 m headland, crop rows every 0.5 m running North-South
 (0.15 m crop bands) generated with fields.generate_rows, a pond as a Polygon obstacle and a
 pylon as a Point obstacle with a radius, and 20 measurement waypoints between rows, heading
-along the rows. small.geojson: a 40 x 30 m plot with the same row pattern and 3 waypoints,
+along the rows (true bearings in the file). small.geojson: a 40 x 30 m plot with the same row pattern and 3 waypoints,
 for fast tests. Both are written in WGS84 lon/lat through the UTM 32N projection.
 """
 
@@ -43,7 +43,10 @@ def make(name, origin_ll, shell, obstacles, waypoints, spacing=0.5, width=0.15, 
             feats.append({"type": "Feature", "properties": {"role": "obstacle", "name": "pylon", "radius": ob[2]},
                           "geometry": {"type": "Point", "coordinates": ll(origin, [ob[1]])[0]}})
     base = fields.load_field({"type": "FeatureCollection", "features": feats})
-    rows = fields.generate_rows(base, spacing=spacing, width=width, angle_deg=0.0, headland=headland)
+    # rows along grid North (the true bearing of grid North at the centroid)
+    centre = np.asarray(base.boundary.centroid.coords[0])[None]
+    grid_north = float(base.bearing_from_heading(math.pi / 2, centre)[0])
+    rows = fields.generate_rows(base, spacing=spacing, width=width, angle_deg=grid_north, headland=headland)
     for r in rows.rows:
         xy = np.asarray(r.line.coords) + np.array(base.origin_utm) - np.array(origin)
         feats.append({"type": "Feature", "properties": {"role": "row", "width": width},
@@ -52,8 +55,11 @@ def make(name, origin_ll, shell, obstacles, waypoints, spacing=0.5, width=0.15, 
     for i, (dx, dy, hdg) in enumerate(waypoints):
         # between rows: rows sit at (k + 1/2) spacing from the centroid, gaps at k spacing
         x = c[0] + round(dx / spacing) * spacing
+        # hdg is a grid bearing (along the rows); the file holds true bearings
+        local = np.array([[x, c[1] + dy]]) - np.array(base.origin_utm) + np.array(origin)
+        true = float(base.bearing_from_heading(math.radians(90.0 - hdg), local)[0])
         feats.append({"type": "Feature", "properties": {"role": "waypoint", "id": f"P{i + 1:02d}",
-                                                         "heading_deg": hdg, "dwell_s": 20},
+                                                         "heading_deg": round(true, 9), "dwell_s": 20},
                       "geometry": {"type": "Point", "coordinates": ll(origin, [[x, c[1] + dy]])[0]}})
     with open(os.path.join(HERE, f"{name}.geojson"), "w") as fh:
         json.dump({"type": "FeatureCollection", "name": name, "features": feats}, fh)

@@ -82,14 +82,61 @@ def test_example_field_content():
     assert np.all(f.pose_clear(poses, R0))
 
 
-def test_heading_is_clockwise_from_north():
+def _grid_angle_of_true_north(lon, lat, epsg):
+    """Grid heading (rad, CCW from grid East) of a step towards true North, by finite
+    differences of the projection (independent of pyproj's convergence factor)."""
+    from pyproj import Transformer
+    tr = Transformer.from_crs(4326, epsg, always_xy=True)
+    e0, n0 = tr.transform(lon, lat)
+    e1, n1 = tr.transform(lon, lat + 1e-6)
+    return math.atan2(n1 - n0, e1 - e0)
+
+
+def test_heading_is_a_true_bearing_turned_by_the_meridian_convergence():
     f = load_quiet(CORPUS / "good.geojson")
     a = [w for w in f.waypoints if w.id == "A"][0]
-    assert a.heading_rad == pytest.approx(math.pi / 2)           # 0 deg (North) = +y
+    lon, lat = f.to_lonlat(np.array([a.xy]))[0]
+    north = _grid_angle_of_true_north(lon, lat, f.epsg)
+    assert abs(north - math.pi / 2) > 1e-3                       # the convergence is not nil here
+    assert a.heading_rad == pytest.approx(north, abs=1e-7)       # 0 deg = true North
     data = json.loads((CORPUS / "good.geojson").read_text())
-    data["features"][2]["properties"]["heading_deg"] = 90.0      # East = +x
+    data["features"][2]["properties"]["heading_deg"] = 90.0      # true East
     f = load_quiet(data)
-    assert [w for w in f.waypoints if w.id == "A"][0].heading_rad == pytest.approx(0.0, abs=1e-12)
+    a = [w for w in f.waypoints if w.id == "A"][0]
+    assert a.heading_rad == pytest.approx(north - math.pi / 2, abs=1e-7)
+    # and back: the plan file writes true bearings
+    assert f.bearing_from_heading(a.heading_rad, np.array([a.xy]))[0] == pytest.approx(90.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("lon,lat", [(9.0, 56.5), (11.99, 56.5), (6.01, -40.0), (-71.9, 45.0), (177.01, -17.8)])
+def test_meridian_convergence_at_the_centre_and_the_edge_of_a_zone(lon, lat):
+    data = json.loads((CORPUS / "good.geojson").read_text())
+    f0 = load_quiet(data)
+    c = np.asarray(f0.to_lonlat(np.array([[0.0, 0.0]]))[0])
+
+    def shift(pos):
+        if isinstance(pos[0], (int, float)):
+            return [pos[0] - c[0] + lon, pos[1] - c[1] + lat]
+        return [shift(p) for p in pos]
+    for feat in data["features"]:
+        feat["geometry"]["coordinates"] = shift(feat["geometry"]["coordinates"])
+    data["features"] = [ft for ft in data["features"] if ft["properties"].get("role") != "row"]
+    f = load_quiet(data)
+    zone_centre = ((f.epsg % 100) - 1) * 6 - 180 + 3
+    for w in f.waypoints:
+        if w.heading_rad is None:
+            continue
+        wl = f.to_lonlat(np.array([w.xy]))[0]
+        north = _grid_angle_of_true_north(wl[0], wl[1], f.epsg)
+        hdg = [ft for ft in data["features"] if ft["properties"].get("id") == w.id][0]["properties"]["heading_deg"]
+        assert w.heading_rad == pytest.approx(wrap(north - math.radians(hdg)), abs=1e-7)
+    conv = math.degrees(f.meridian_convergence_rad(np.array([[0.0, 0.0]]))[0])
+    # the convergence grows towards a zone's edge: about (lon - lon0) sin(lat)
+    assert conv == pytest.approx((lon - zone_centre) * math.sin(math.radians(lat)), abs=0.05)
+
+
+def wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def exact_wheel_clear(f, poses, robot):
@@ -152,9 +199,12 @@ def test_generated_fields_and_rows(data, angle):
     inner = f.boundary.buffer(-3.0 + 1e-6)
     assert len(g.rows) > 50
     assert all(inner.covers(r.line) for r in g.rows)
-    # rows are parallel along the azimuth: direction (sin a, cos a)
+    # rows are parallel along the true bearing at the centroid (true North found by projecting
+    # a step along the meridian)
+    lon, lat = f.to_lonlat(np.asarray(f.boundary.centroid.coords))[0]
+    h = _grid_angle_of_true_north(lon, lat, f.epsg) - math.radians(angle)
     d = np.diff(np.asarray(g.rows[0].line.coords), axis=0)[0]
-    assert abs(d[0] * math.cos(math.radians(angle)) - d[1] * math.sin(math.radians(angle))) < 1e-6 * np.linalg.norm(d)
+    assert abs(d[0] * math.sin(h) - d[1] * math.cos(h)) < 1e-6 * np.linalg.norm(d)
 
 
 def test_generate_rows_bad_arguments():
@@ -183,7 +233,7 @@ def test_legacy_projected_crs_is_honoured_with_a_warning():
     data["crs"] = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::25832"}}
     with pytest.warns(FieldWarning, match="EPSG:25832"):
         f = fields.load_field(data)
-    assert f.epsg == 25832
+    assert f.epsg == 32632                       # reprojected into the UTM zone
     assert f.boundary.area == pytest.approx(f0.boundary.area, rel=1e-3)
     a = f.to_lonlat(np.array([f.waypoints[0].xy]))
     b = f0.to_lonlat(np.array([f0.waypoints[0].xy]))
@@ -268,3 +318,94 @@ def test_headland_lanes_of_generated_fields(data, d):
     edge = shapely.LinearRing(f.boundary.exterior.coords)
     assert lane is not None and f.boundary.contains(lane)      # fields of 40-80 m radius
     assert np.allclose(shapely.distance(edge, shapely.points(shapely.get_coordinates(lane))), d, atol=1e-6)
+
+
+def _geodesic_area(ring_lonlat):
+    from pyproj import Geod
+    lon, lat = np.asarray(ring_lonlat, dtype=float).T
+    return abs(Geod(ellps="WGS84").polygon_area_perimeter(lon, lat)[0])
+
+
+def _rect_field(lon0, lat0, w_deg, h_deg, crs=None):
+    """A rectangle of lon/lat degrees, a waypoint at its centre; written in ``crs`` (an EPSG
+    code) with a legacy 'crs' member when given."""
+    ring = [[lon0, lat0], [lon0 + w_deg, lat0], [lon0 + w_deg, lat0 + h_deg], [lon0, lat0 + h_deg], [lon0, lat0]]
+    ring = [[((x + 180.0) % 360.0) - 180.0, y] for x, y in ring]
+    mid = [((lon0 + w_deg / 2 + 180.0) % 360.0) - 180.0, lat0 + h_deg / 2]
+    data = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"role": "boundary", "headland_m": 2.0},
+         "geometry": {"type": "Polygon", "coordinates": [ring]}},
+        {"type": "Feature", "properties": {"role": "waypoint", "id": "c", "heading_deg": 0},
+         "geometry": {"type": "Point", "coordinates": mid}}]}
+    if crs is not None:
+        from pyproj import Transformer
+        tr = Transformer.from_crs(4326, crs, always_xy=True)
+        for ft in data["features"]:
+            g = ft["geometry"]
+            if g["type"] == "Point":
+                g["coordinates"] = list(tr.transform(*g["coordinates"]))
+            else:
+                g["coordinates"] = [[list(tr.transform(x, y)) for x, y in r] for r in g["coordinates"]]
+        data["crs"] = {"type": "name", "properties": {"name": f"urn:ogc:def:crs:EPSG::{crs}"}}
+    return data, ring
+
+
+@pytest.mark.parametrize("crs", [3857, 2263, 25832, 27700])
+def test_any_projected_crs_is_reprojected_to_true_metres(crs):
+    lon0, lat0 = {3857: (9.57, 56.49), 2263: (-73.9, 40.7), 25832: (9.57, 56.49), 27700: (-1.5, 52.0)}[crs]
+    data, ring = _rect_field(lon0, lat0, 0.004, 0.003, crs)
+    f = load_quiet(data)
+    assert f.epsg // 100 in (326, 327)                           # a UTM zone, whatever the input
+    # the field's metres are ground metres: area within 0.1 % of the geodesic area
+    assert f.boundary.area == pytest.approx(_geodesic_area(ring), rel=2e-3)
+    # and the waypoint lands where it was, in lon/lat
+    got = f.to_lonlat(np.array([f.waypoints[0].xy]))[0]
+    assert np.abs(got - [lon0 + 0.002, lat0 + 0.0015]).max() < 1e-7
+
+
+@pytest.mark.parametrize("lon0,lat0,zone", [(179.998, -17.8, (60, 1)),     # Fiji, on the 180th meridian
+                                            (-179.999, 65.0, (60, 1)),
+                                            (11.998, 56.49, (32, 33))])   # straddling zones 32 and 33
+def test_zone_from_a_longitude_wrapped_centre(lon0, lat0, zone):
+    data, ring = _rect_field(lon0, lat0, 0.004, 0.003)
+    f = load_quiet(data)
+    assert f.epsg % 100 in zone
+    # UTM's scale error is up to 0.1 % at a zone's edge (0.2 % in area)
+    assert f.boundary.area == pytest.approx(_geodesic_area(ring), rel=2e-3)
+    w, h = np.ptp(np.asarray(f.boundary.exterior.coords), axis=0)
+    assert w < 500 and h < 500                                   # a small field, not a band round the globe
+
+
+def test_huge_boundaries_are_simplified_inwards_and_say_so():
+    n = 200_000
+    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    r = 60.0 + 0.5 * np.sin(40 * a)                              # a wavy field of about 1.1 ha
+    k = 1.0 / (111320.0 * math.cos(math.radians(56.49)))
+    ring = np.column_stack([9.57 + r * np.cos(a) * k, 56.49 + r * np.sin(a) / 111320.0]).tolist()
+    ring.append(ring[0])
+    data = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {"role": "boundary"}, "geometry": {"type": "Polygon", "coordinates": [ring]}},
+        {"type": "Feature", "properties": {"role": "waypoint", "id": "c"}, "geometry": {"type": "Point", "coordinates": [9.57, 56.49]}}]}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        f = fields.load_field(data)
+    notes = [str(w.message) for w in caught]
+    assert any("simplified" in m and "tolerance" in m for m in notes), notes
+    assert shapely.get_num_coordinates(f.boundary) <= 20_001
+    exact = shapely.Polygon(f.from_lonlat(np.asarray(ring)))
+    assert exact.buffer(1e-6).covers(f.boundary)                 # never more ground than there is
+    assert f.boundary.area > 0.98 * exact.area
+
+
+def test_a_waypoint_without_heading_between_rows_heads_along_them():
+    data = json.loads((CORPUS / "good.geojson").read_text())
+    data["features"][3]["geometry"]["coordinates"] = [9.57424 + 0.25 / 61500.0, 56.49215]   # 0.25 m East of the row
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        f = fields.load_field(data)
+    assert any("heads along its row" in str(w.message) for w in caught)
+    b = [w for w in f.waypoints if w.id == "B"][0]
+    row = np.asarray(f.rows[0].line.coords)
+    d = row[-1] - row[0]
+    assert b.heading_rad is not None
+    assert abs(math.sin(b.heading_rad - math.atan2(d[1], d[0]))) < 1e-9   # along the row, one way or the other
