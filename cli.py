@@ -1,7 +1,9 @@
 """fieldplan: plan a survey over a field GeoJSON, check fields, simulate and evaluate plans.
 
 Exit codes: 0 all legs planned, 1 some legs failed (the plan is still written), 2 bad input or
-usage. Errors are one line on stderr; -v adds the traceback and debug logging.
+usage, 3 an internal error of fieldplan, 128 + N stopped by signal N (130 Ctrl-C, 143 SIGTERM,
+129 SIGHUP; nothing half-written, every worker process ended). Errors are one line on stderr;
+-v adds the traceback and debug logging.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import logging
 import math
 import os
 import pickle
+import signal
 import sys
 import time
 import warnings
@@ -21,6 +24,18 @@ log = logging.getLogger("fieldplan")
 
 class UsageError(ValueError):
     """A bad command-line value."""
+
+
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP: unwinds like Ctrl-C, so every worker and temporary folder ends."""
+
+    def __init__(self, signum):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _stop(signum, frame):
+    raise Stopped(signum)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -370,8 +385,10 @@ def cmd_evaluate(args) -> int:
                       scheduler=args.scheduler, progress=progress)
     except KeyboardInterrupt as exc:
         done = f" after {exc.finished} of {exc.total} candidates" if hasattr(exc, "finished") else ""
-        print(f"fieldplan: evaluation interrupted{done}; nothing was written", file=sys.stderr)
-        return 2
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"fieldplan: evaluation interrupted ({signal.Signals(signum).name}){done}; nothing was written",
+              file=sys.stderr)
+        return 128 + signum
     summary = ev.summary()
     summary["wall_time_s"] = round(time.perf_counter() - t0, 1)
     files = {"evaluation.csv": runs_csv(ev), "evaluation.json": json.dumps(summary, indent=1, allow_nan=False),
@@ -402,6 +419,8 @@ def main(argv=None) -> int:
                         format="%(message)s")
     if not verbose:
         warnings.simplefilter("ignore")
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _stop)
     try:
         if args.command == "plan":
             return cmd_plan(args, args.field)
@@ -415,9 +434,11 @@ def main(argv=None) -> int:
             return cmd_robot(args)
         if args.command == "evaluate":
             return cmd_evaluate(args)
-    except KeyboardInterrupt:
-        print("fieldplan: interrupted; nothing half-written was left", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"fieldplan: interrupted ({signal.Signals(signum).name}); nothing half-written was left",
+              file=sys.stderr)
+        return 128 + signum
     except (ValueError, OSError) as exc:
         if verbose:
             raise

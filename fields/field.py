@@ -186,6 +186,15 @@ class Field:
             self._cache[key] = lane
         return self._cache[key]
 
+    def edge_distance(self, xy) -> np.ndarray:
+        """Distance (N,) m from points (N, 2) to the field's edge (outer ring and holes)."""
+        p = _points(xy)
+        edge = self._cache.get("edge")
+        if edge is None:
+            edge = self._cache["edge"] = self.boundary.boundary
+            shapely.prepare(edge)
+        return shapely.distance(edge, shapely.points(p))
+
     # -- footprint queries ---------------------------------------------------------------------
     def band_clearance(self, xy) -> np.ndarray:
         """Distance (N,) m from points (N, 2) to the nearest crop band edge: negative inside a

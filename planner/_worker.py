@@ -6,24 +6,44 @@ file and rename), as soon as it is done. A fresh interpreter gives OMPL's proces
 numbers a known seed and keeps its native objects (and their exit-time reports) out of the
 caller's process. The seed generator is re-seeded for every leg, so a leg whose sampling the
 clock cuts short does not change the legs after it.
+
+The worker ends with its parent: on SIGTERM it exits, and when its parent died without cleaning
+up (killed hard) it removes OUTDIR first.
 """
 
 import os
 import pickle
+import shutil
+import signal
 import sys
 import time
+
+from .lifetime import die_with_parent, parent_alive
 
 
 def main(argv) -> int:
     src, outdir = argv
+    parent = die_with_parent(signal.SIGTERM)
+
+    def on_term(signum, frame):
+        if not parent_alive(parent):                 # nobody left to clean up
+            shutil.rmtree(outdir, ignore_errors=True)
+        os._exit(128 + signum)
+
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGHUP, on_term)
+    if not parent_alive(parent):
+        on_term(signal.SIGTERM, None)
     with open(src, "rb") as fh:
-        field_, robot, queries, config = pickle.load(fh)
+        field_, robot, queries, config, seeds = pickle.load(fh)
     from ompl import util
     from .candidates import leg_candidates
     for i, (a, b) in enumerate(queries):
+        if not parent_alive(parent):
+            on_term(signal.SIGTERM, None)
         # OMPL logs an error when the seed changes after the first draw, and re-seeds anyway
         util.setLogLevel(util.LOG_NONE)
-        util.RNG.setSeed(int(config.seed) * 1009 + i + 1)
+        util.RNG.setSeed(int(seeds[i]))
         util.setLogLevel(util.LOG_ERROR)
         t0 = time.perf_counter()
         raws, cut = leg_candidates(field_, robot, a, b, config)

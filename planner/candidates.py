@@ -31,6 +31,8 @@ import shapely
 #: Step along a rail (m) and the margin driven past the last crop row before turning.
 RAIL_STEP_M = 0.1
 RAIL_MARGIN_M = 0.6
+#: Rail steps checked at once while walking out of the crop.
+RAIL_CHUNK = 512
 
 
 @dataclass(frozen=True)
@@ -61,36 +63,52 @@ def rails(field, robot, pose) -> list[Rail]:
     """The runs from ``pose`` along its heading axis (both ways) out of the crop.
 
     Empty list: the pose is not between rows (plan from it directly). A way that hits the
-    boundary or an obstacle before leaving the crop gives no rail.
+    boundary or an obstacle before leaving the crop gives no rail. Each way is walked
+    RAIL_CHUNK steps at a time and stops where it leaves the crop or meets an obstacle, so the
+    cost grows with the rail, not with the field.
     """
     pose = np.asarray(pose, dtype=float)
     if not _in_crop(field, robot, pose):
         return []
     out = []
     diag = math.hypot(*(np.subtract(field.boundary.bounds[2:], field.boundary.bounds[:2])))
+    n_max = int(diag / RAIL_STEP_M) + 1
+    reach = field.headland_m + 0.5 * robot.body_length_m + 1.0
+    margin = int(round(RAIL_MARGIN_M / RAIL_STEP_M))
     for sign in (1.0, -1.0):
         d = pose[2] + (0.0 if sign > 0 else math.pi)
         u = np.array([math.cos(d), math.sin(d)])
-        n = int(diag / RAIL_STEP_M) + 1
-        s = np.arange(n) * RAIL_STEP_M
-        poses = np.column_stack([pose[0] + s * u[0], pose[1] + s * u[1], np.full(n, pose[2])])
-        ok = field.pose_clear(poses, robot)
-        pts = field.wheel_points(poses, robot)
-        out_of_rows = field.band_clearance(pts.reshape(-1, 2)).reshape(-1, 4).min(1) >= 0.45
-        # the headland: out of the rows and near the field's edge (a clearing around an
-        # obstacle inside the crop is out of the rows too, but leads nowhere)
-        edge = shapely.distance(field.boundary.boundary, shapely.points(poses[:, :2]))
-        in_headland = out_of_rows & (edge <= field.headland_m + 0.5 * robot.body_length_m + 1.0)
-        bad = np.flatnonzero(~ok)
-        first_bad = bad[0] if bad.size else n
-        clear = np.flatnonzero(in_headland[:first_bad])
-        if clear.size == 0:
+        end, first_bad = None, n_max
+        for k0 in range(0, n_max, RAIL_CHUNK):
+            s = np.arange(k0, min(k0 + RAIL_CHUNK, n_max)) * RAIL_STEP_M
+            poses = np.column_stack([pose[0] + s * u[0], pose[1] + s * u[1], np.full(len(s), pose[2])])
+            ok = field.pose_clear(poses, robot)
+            pts = field.wheel_points(poses, robot)
+            out_of_rows = field.band_clearance(pts.reshape(-1, 2)).reshape(-1, 4).min(1) >= 0.45
+            # the headland: out of the rows and near the field's edge (a clearing around an
+            # obstacle inside the crop is out of the rows too, but leads nowhere)
+            in_headland = out_of_rows & (field.edge_distance(poses[:, :2]) <= reach)
+            bad = np.flatnonzero(~ok)
+            stop = bad[0] if bad.size else len(s)
+            if end is None:
+                clear = np.flatnonzero(in_headland[:stop])
+                if clear.size:
+                    end = k0 + clear[0] + margin
+            if bad.size:
+                first_bad = k0 + bad[0]
+            if bad.size or (end is not None and end < k0 + len(s)):
+                break
+        if end is None or end >= first_bad:
             continue
-        end = clear[0] + int(RAIL_MARGIN_M / RAIL_STEP_M)
-        if end >= first_bad:
-            continue
-        out.append(Rail(poses=poses[: end + 1], direction=d))
+        s = np.arange(end + 1) * RAIL_STEP_M
+        out.append(Rail(poses=np.column_stack([pose[0] + s * u[0], pose[1] + s * u[1],
+                                               np.full(end + 1, pose[2])]), direction=d))
     return out
+
+
+def rail_length_m(rail: Rail) -> float:
+    """Length (m) of a rail: its steps of RAIL_STEP_M."""
+    return (len(rail.poses) - 1) * RAIL_STEP_M
 
 
 def _wrap(a):
@@ -452,6 +470,7 @@ def guided_dubins(poses, radius, pa, pb, ma, mb, off_a, off_b, field, robot, con
     arrive driving the other way round. Poses (K, 3) or None when a pose is not clear."""
     line = shapely.LineString(poses[:, :2]).simplify(1.0)
     pts = np.asarray(line.coords)
+    pts = pts[np.r_[True, np.hypot(*np.diff(pts, axis=0).T) > 1e-6]]     # no repeated corner
     if len(pts) < 2:
         return None
     heads = [ma]
@@ -470,6 +489,8 @@ def guided_dubins(poses, radius, pa, pb, ma, mb, off_a, off_b, field, robot, con
         seg = shortest_dubins(radius, (pts[k][0], pts[k][1], heads[k]), (pts[k + 1][0], pts[k + 1][1], heads[k + 1]),
                               None, config.planner_resolution_m)
         seg[:, 2] = np.unwrap(seg[:, 2]) + offset
+        if seg is None:
+            return None
         pieces.append(seg if k == 0 else seg[1:])
     out = np.concatenate(pieces)
     out[:, 2] = np.unwrap(out[:, 2])
@@ -643,6 +664,8 @@ def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False)
         st.setXY(float(p[0]), float(p[1]))
         st.setYaw(_wrap(float(p[2])))
     length = space.distance(a, z)
+    if not math.isfinite(length):
+        return None
     path = og.PathGeometric(si, a, z)
     path.interpolate(max(2, int(math.ceil(length / resolution_m)) + 1))
     poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])

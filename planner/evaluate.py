@@ -16,14 +16,15 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+import signal
 from dataclasses import dataclass, field
 
 import numpy as np
 
 import controller
 
-from .candidates import rails
+from .candidates import rail_length_m, rails
+from .lifetime import die_with_parent
 from .timing import time_path
 from .uncertainty import UncertaintySpec
 
@@ -36,11 +37,12 @@ class EvaluationError(ValueError):
 
 
 class EvaluationInterrupted(KeyboardInterrupt):
-    """Ctrl-C during an evaluation: ``finished`` of ``total`` candidates had been run."""
+    """Ctrl-C (or SIGTERM, SIGHUP) during an evaluation: ``finished`` of ``total`` candidates
+    had been run; ``signum`` is the signal's number (SIGINT for Ctrl-C)."""
 
-    def __init__(self, finished: int, total: int):
+    def __init__(self, finished: int, total: int, signum: int = signal.SIGINT):
         super().__init__(f"{finished} of {total} candidates finished")
-        self.finished, self.total = finished, total
+        self.finished, self.total, self.signum = finished, total, signum
 
 
 @dataclass(frozen=True)
@@ -141,8 +143,8 @@ def _window(field_, robot, leg, traj):
     lb = rails(field_, robot, np.asarray(leg.goal))
     if not la or not lb:
         return (0.0, traj.duration)
-    s_a = min(len(r.poses) for r in la) * 0.1 - RAIL_KEEP_M
-    s_b = traj.path.length - (min(len(r.poses) for r in lb) * 0.1 - RAIL_KEEP_M)
+    s_a = min(rail_length_m(r) for r in la) - RAIL_KEEP_M
+    s_b = traj.path.length - (min(rail_length_m(r) for r in lb) - RAIL_KEEP_M)
     if s_b <= s_a:
         return (0.0, traj.duration)
     grid_t = np.linspace(0.0, traj.duration, 4001)
@@ -246,6 +248,13 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
     return ev
 
 
+def _pool_worker_init():
+    """A pool worker dies with the evaluation: killed with its parent, and Ctrl-C (sent to
+    the whole terminal process group) is the parent's to handle."""
+    die_with_parent(signal.SIGKILL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _run_local(tasks, workers, progress, ev):
     out = []
     units = _by_leg(tasks)
@@ -255,25 +264,29 @@ def _run_local(tasks, workers, progress, ev):
                 out.extend(run_tasks(unit))
                 if progress:
                     progress(len(out), len(tasks))
-        except KeyboardInterrupt:
-            raise EvaluationInterrupted(len(out), len(tasks)) from None
+        except KeyboardInterrupt as exc:
+            raise EvaluationInterrupted(len(out), len(tasks), getattr(exc, "signum", signal.SIGINT)) from None
         return out
     import multiprocessing
-    ctx = multiprocessing.get_context("fork") if hasattr(os, "fork") else None
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    ctx = multiprocessing.get_context("fork") if hasattr(os, "fork") else multiprocessing.get_context()
+    # longest legs first, so that the two workers finish together
+    units.sort(key=lambda u: -sum(t.trials * (t.window[1] - t.window[0]) for t in u))
+    pool = ctx.Pool(processes=workers, initializer=_pool_worker_init)
     try:
-        # longest legs first, so that the two workers finish together
-        units.sort(key=lambda u: -sum(t.trials * (t.window[1] - t.window[0]) for t in u))
-        futures = [pool.submit(run_tasks, u) for u in units]
-        from concurrent.futures import as_completed
-        for f in as_completed(futures):
-            out.extend(f.result())
+        for res in pool.imap_unordered(run_tasks, units):
+            out.extend(res)
             if progress:
                 progress(len(out), len(tasks))
-    except KeyboardInterrupt:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise EvaluationInterrupted(len(out), len(tasks)) from None
-    pool.shutdown()
+    except KeyboardInterrupt as exc:
+        pool.terminate()
+        pool.join()
+        raise EvaluationInterrupted(len(out), len(tasks), getattr(exc, "signum", signal.SIGINT)) from None
+    except BaseException:
+        pool.terminate()
+        pool.join()
+        raise
+    pool.close()
+    pool.join()
     return out
 
 

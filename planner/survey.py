@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .candidates import RawCandidate, rails
+from .candidates import RawCandidate, rail_length_m, rails
 from .config import PlanConfig
 from .path import PiecewisePath, SmoothPath, fine_grid, smooth
 from .scoring import Score, score_path
@@ -169,20 +169,30 @@ class PlannerWorkerError(RuntimeError):
     """The candidate sampling process failed (its error output is in the message)."""
 
 
-def sample_candidates(field_, robot, queries, config) -> list[tuple[list[RawCandidate], bool]]:
+def leg_seed(seed: int, index: int) -> int:
+    """OMPL's seed for leg ``index`` of a plan with ``seed``: a leg is sampled alike whether it
+    is planned alone (:func:`plan_leg` with its index) or in a survey."""
+    return int(seed) * 1009 + int(index) + 1
+
+
+def sample_candidates(field_, robot, queries, config, indices=None) -> list[tuple[list[RawCandidate], bool]]:
     """OMPL candidates for each (start, goal) pose pair, in a fresh seeded worker process, and
-    whether the wall clock cut each leg's sampling short."""
-    return [(raws, cut) for raws, _, cut in stream_candidates(field_, robot, queries, config)]
+    whether the wall clock cut each leg's sampling short. indices: each query's leg index (for
+    its seed; default 0, 1, ...)."""
+    return [(raws, cut) for raws, _, cut in stream_candidates(field_, robot, queries, config, indices)]
 
 
-def stream_candidates(field_, robot, queries, config):
+def stream_candidates(field_, robot, queries, config, indices=None):
     """Yield (candidates, sampling seconds, cut by the clock) leg by leg as the worker process
-    finishes each, so the caller scores and times one leg while the next is sampled."""
+    finishes each, so the caller scores and times one leg while the next is sampled. The worker
+    and its folder end with this generator (closed, interrupted or failed)."""
     queries = list(queries)
-    with tempfile.TemporaryDirectory(prefix="fieldplan-") as tmp:
+    indices = list(range(len(queries))) if indices is None else list(indices)
+    seeds = [leg_seed(config.seed, i) for i in indices]
+    with tempfile.TemporaryDirectory(prefix="fieldplan-", ignore_cleanup_errors=True) as tmp:
         src = os.path.join(tmp, "in.pkl")
         with open(src, "wb") as fh:
-            pickle.dump((field_, robot, queries, config), fh, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump((field_, robot, queries, config, seeds), fh, protocol=pickle.HIGHEST_PROTOCOL)
         err_path = os.path.join(tmp, "stderr.txt")
         with open(err_path, "wb") as err:
             proc = subprocess.Popen([sys.executable, "-m", "planner._worker", src, tmp],
@@ -190,7 +200,7 @@ def stream_candidates(field_, robot, queries, config):
             try:
                 for i in range(len(queries)):
                     path = os.path.join(tmp, f"leg{i}.pkl")
-                    deadline = time.monotonic() + config.time_budget_s + 120.0
+                    deadline = time.monotonic() + WORKER_SLACK * config.time_budget_s + 120.0
                     while not os.path.exists(path):
                         if proc.poll() is not None and not os.path.exists(path):
                             with open(err_path, "rb") as fh:
@@ -207,6 +217,10 @@ def stream_candidates(field_, robot, queries, config):
                 if proc.poll() is None:
                     proc.kill()
                     proc.wait()
+
+
+#: The worker is given up on when a leg takes this many times its budget (plus 2 minutes).
+WORKER_SLACK = 2.0
 
 
 # -- one leg ------------------------------------------------------------------------------------
@@ -340,13 +354,57 @@ def _new_timings():
 
 def plan_leg(field_, robot, start_pose, goal_pose, config: PlanConfig, *, index: int = 0,
              from_id: str = "start", to_id: str = "goal") -> LegPlan:
-    """Plan one leg between two poses (x, y, theta) in the field's local metres."""
+    """Plan one leg between two poses (x, y, theta) in the field's local metres.
+
+    index: the leg's place in a survey; it seeds the search, so leg k of
+    :func:`plan_survey` is the same as ``plan_leg`` of its poses with ``index=k``. A start or
+    goal where the robot cannot stand, or start and goal at one pose, give a leg without a
+    search (failed with the reason, or planned with nothing to drive).
+    """
     start = _pose("start_pose", start_pose)
     goal = _pose("goal_pose", goal_pose)
     t0 = time.perf_counter()
-    raws, cut = sample_candidates(field_, robot, [(start, goal)], config)[0]
+    early = _leg_without_search(index, from_id, to_id, start, goal, field_, robot, t0)
+    if early is not None:
+        return early
+    raws, cut = sample_candidates(field_, robot, [(start, goal)], config, [index])[0]
     return _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config,
                        time.perf_counter() - t0, cut)
+
+
+#: Start and goal closer than this (m, and rad of heading) are one pose: nothing to drive.
+SAME_POSE_M = 1e-3
+SAME_POSE_RAD = 1e-4
+
+
+def pose_problem(field_, robot, pose) -> str:
+    """'' when the robot can stand at ``pose`` (x, y, theta); else what is in the way."""
+    q = np.asarray(pose, dtype=float)[None]
+    wheels = field_.band_clearance(field_.wheel_points(q, robot)[0]) - robot.wheel_width_m / 2.0
+    bad = [f"wheel {i + 1} on a crop band ({-c:.2f} m in)" if c < 0 else
+           f"wheel {i + 1} {c:.2f} m from a crop band (less than the {field_.clearance_m:g} m margin)"
+           for i, c in enumerate(wheels) if c < field_.clearance_m]
+    body = float(field_.body_clearance(q, robot)[0])
+    if body < field_.clearance_m:
+        bad.append(f"the body reaches {field_.clearance_m - body:.2f} m past free ground (edge or obstacle)")
+    return ", ".join(bad)
+
+
+def _leg_without_search(index, from_id, to_id, start, goal, field_, robot, t0):
+    """The leg when it needs no search: a pose the robot cannot stand at (failed, saying
+    why), or start and goal at the same pose (planned, nothing to drive); else None."""
+    head = (index, from_id, to_id, tuple(start), tuple(goal))
+    for name, p in (("start", start), ("goal", goal)):
+        why = pose_problem(field_, robot, p)
+        if why:
+            return LegPlan(*head, "failed", f"the robot cannot stand at the {name} pose "
+                           f"(x {p[0]:.2f}, y {p[1]:.2f}, heading {math.degrees(p[2]):.1f} deg): {why}",
+                           None, None, (), time.perf_counter() - t0, _new_timings())
+    d_heading = abs(math.remainder(goal[2] - start[2], 2.0 * math.pi))
+    if np.hypot(*(goal[:2] - start[:2])) < SAME_POSE_M and d_heading < SAME_POSE_RAD:
+        return LegPlan(*head, "planned", "start and goal are the same pose: nothing to drive", None,
+                       None, (), time.perf_counter() - t0, _new_timings())
+    return None
 
 
 def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config, t_cand, cut):
@@ -356,6 +414,12 @@ def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config,
     cands = _evaluate_raws(raws, field_, robot, config, timings)
     cands = _time_accepted(cands, robot, config, timings)
     return _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut)
+
+
+def _bearing(field_, w) -> str:
+    if w.heading_rad is None:
+        return "0 (free heading, East)"
+    return f"{float(field_.bearing_from_heading(w.heading_rad, [w.xy])[0]):.1f} deg"
 
 
 def waypoint_pose(w) -> np.ndarray:
@@ -373,16 +437,30 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None) -> SurveyPlan:
         raise PlanError(f"field {field_.name!r}: a survey needs at least 2 waypoints, got {len(wps)}")
     if config.optimize_order:
         wps = order_waypoints(field_, robot, wps)
+    for w in wps:
+        why = pose_problem(field_, robot, waypoint_pose(w))
+        if why:
+            raise PlanError(f"waypoint {w.id!r}: the robot cannot stand there with heading "
+                            f"{_bearing(field_, w)}: {why}")
     t0 = time.perf_counter()
-    queries = [(waypoint_pose(a), waypoint_pose(b)) for a, b in zip(wps[:-1], wps[1:])]
+    pairs = list(zip(wps[:-1], wps[1:]))
+    early = [_leg_without_search(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), field_, robot,
+                                 time.perf_counter()) for i, (a, b) in enumerate(pairs)]
+    search = [i for i, leg in enumerate(early) if leg is None]
+    stream = stream_candidates(field_, robot, [(waypoint_pose(pairs[i][0]), waypoint_pose(pairs[i][1]))
+                                               for i in search], config, search)
     legs = []
-    stream = stream_candidates(field_, robot, queries, config)
-    for i, ((a, b), (raws, t_cand, cut)) in enumerate(zip(zip(wps[:-1], wps[1:]), stream)):
-        leg = _finish_leg(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), raws, field_, robot,
-                          config, t_cand, cut)
+    for i, (a, b) in enumerate(pairs):
+        if early[i] is not None:
+            leg = early[i]
+        else:
+            raws, t_cand, cut = next(stream)
+            leg = _finish_leg(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), raws, field_, robot,
+                              config, t_cand, cut)
         legs.append(leg)
         if progress is not None:
-            progress(i + 1, len(queries), leg)
+            progress(i + 1, len(pairs), leg)
+    stream.close()
     return SurveyPlan(field=field_, robot=robot, config=config, order=tuple(w.id for w in wps),
                       legs=tuple(legs), planning_time_s=time.perf_counter() - t0)
 
@@ -396,9 +474,8 @@ def rail_distance(field_, robot, a, b) -> float:
     best = math.inf
     for x in ra:
         for y in rb:
-            la = len(x.poses) * 0.1
-            lb = len(y.poses) * 0.1
-            best = min(best, la + lb + float(np.hypot(*(x.poses[-1, :2] - y.poses[-1, :2]))))
+            best = min(best, rail_length_m(x) + rail_length_m(y) +
+                       float(np.hypot(*(x.poses[-1, :2] - y.poses[-1, :2]))))
     if abs(pa[0] - pb[0]) < 0.05 and abs(pa[1] - pb[1]) > 0:       # same gap, straight run
         best = min(best, float(np.hypot(*(pa[:2] - pb[:2]))))
     return best

@@ -111,7 +111,7 @@ class _Constraint(toppra.constraint.LinearConstraint):
     """The leg's limits as one toppra canonical linear constraint.
 
     Rows (x_ddot, y_ddot) / (a_max / sqrt 2) and torque total / cap, each within [-1, 1], for
-    every fine sample s in [s_i, s_i+1): with TOPPRA's constant path acceleration u_i on that
+    every fine sample s in [s_i, s_i+1] (both ends): with TOPPRA's constant path acceleration u_i on that
     interval, s_dot^2(s) = x_i + 2 u_i (s - s_i), so a row a(s) u + b(s) s_dot^2 is exactly
     (a(s) + 2 b(s) (s - s_i)) u_i + b(s) x_i: the limits hold on the fine grid, not only at
     the solver's grid points. s_dot^2 <= xmax bounds the velocity-type limits.
@@ -131,8 +131,10 @@ class _Constraint(toppra.constraint.LinearConstraint):
         cap = np.where(live, k.torque_cap * self.scale, 1.0)
         a_f = np.column_stack([k.dq[:, 0] / lim, k.dq[:, 1] / lim, np.where(live, k.torque_a / cap, 0.0)])
         b_f = np.column_stack([k.ddq[:, 0] / lim, k.ddq[:, 1] / lim, np.where(live, k.torque_b / cap, 0.0)])
-        # fine sample index j = sub * i + r, r = 0..sub-1 (the last grid point repeats itself)
-        idx = np.minimum(sub * np.arange(n)[:, None] + np.arange(sub)[None, :], len(k.s) - 1)
+        # fine sample index j = sub * i + r, r = 0..sub: both ends of the interval, so a row
+        # holds on both sides of every grid point, the left limit with this interval's u_i
+        # and the right one with the next's (the last grid point repeats itself)
+        idx = np.minimum(sub * np.arange(n)[:, None] + np.arange(sub + 1)[None, :], len(k.s) - 1)
         off = k.s[idx] - gridpoints[:, None]                       # (n, sub)
         a = (a_f[idx] + 2.0 * b_f[idx] * off[..., None]).reshape(n, -1)
         b = b_f[idx].reshape(n, -1)
@@ -195,20 +197,24 @@ def _time_piece(path, robot, config) -> TimingResult:
 
 
 def verify_limits(traj, robot, v_max, kin_fine=None) -> float:
-    """Largest relative excess (0 if none) of any limit on the fine grid (5x the solver's)."""
+    """Largest relative excess (0 if none) of any limit on the fine grid (5x the solver's),
+    the accelerations and torques on both sides of each grid point."""
     s_f = kin_fine.s if kin_fine is not None else np.linspace(0, traj.path.length, 5 * len(traj.grid))
     k = kin_fine if kin_fine is not None else path_kinematics(traj.path, s_f, robot)
     sd, sdd = traj.speed_at_s(s_f)
+    _, sdd_left = traj.speed_at_s(s_f, left=True)
     rho = rotation_length(robot)
+    lim = robot.max_accel_m_s2 / math.sqrt(2)
     excess = [
         np.hypot(k.dq[:, 0], k.dq[:, 1]) * sd / v_max,
         np.abs(k.dq[:, 2]) * rho * sd / v_max,
         (k.spin * sd[:, None]).max(1) / robot.max_wheel_speed_rad_s,
         np.nan_to_num(np.abs(k.dbeta) * sd[:, None], posinf=0.0).max(1) / robot.max_steering_rate_rad_s,
-        np.abs(k.dq[:, 0] * sdd + k.ddq[:, 0] * sd ** 2) / (robot.max_accel_m_s2 / math.sqrt(2)),
-        np.abs(k.dq[:, 1] * sdd + k.ddq[:, 1] * sd ** 2) / (robot.max_accel_m_s2 / math.sqrt(2)),
-        np.abs(k.torque_a * sdd + k.torque_b * sd ** 2) / k.torque_cap,
     ]
+    for u in (sdd, sdd_left):          # both sides of a grid point, where the acceleration jumps
+        excess += [np.abs(k.dq[:, 0] * u + k.ddq[:, 0] * sd ** 2) / lim,
+                   np.abs(k.dq[:, 1] * u + k.ddq[:, 1] * sd ** 2) / lim,
+                   np.abs(k.torque_a * u + k.torque_b * sd ** 2) / k.torque_cap]
     # steering where a wheel passes the ICR at speed: infinite rate, counted as excess
     inf_steer = np.isinf(k.dbeta).any(1) & (sd > 1e-9)
     worst = max(float(np.max(e)) for e in excess) - 1.0
@@ -238,10 +244,11 @@ class Trajectory:
     def duration(self) -> float:
         return float(self.t_grid[-1])
 
-    def speed_at_s(self, s):
-        """(s_dot, s_ddot) at path positions s (N,)."""
+    def speed_at_s(self, s, left: bool = False):
+        """(s_dot, s_ddot) at path positions s (N,); at a grid point s_ddot is the next
+        interval's (its right limit), or the previous one's with ``left``."""
         s = np.asarray(s, dtype=float)
-        i = np.clip(np.searchsorted(self.grid, s, side="right") - 1, 0, len(self.u) - 1)
+        i = np.clip(np.searchsorted(self.grid, s, side="left" if left else "right") - 1, 0, len(self.u) - 1)
         x = self.sd[i] ** 2 + 2.0 * self.u[i] * (s - self.grid[i])
         return np.sqrt(np.maximum(x, 0.0)), self.u[i]
 

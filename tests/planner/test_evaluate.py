@@ -140,6 +140,27 @@ def test_cli_evaluate_interrupted_leaves_nothing(outdir, tmp_path):
     time.sleep(3.0)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
-    assert p.returncode == 2
+    assert p.returncode == 128 + signal.SIGINT               # stopped, not bad input
     assert "interrupted" in err
+    assert not target.exists() or not any(target.iterdir())
+
+
+def test_cli_evaluate_sigterm_ends_every_pool_worker(outdir, tmp_path):
+    import os
+    target = tmp_path / "o"
+    p = run("evaluate", outdir, "--trials", "20000", "--workers", "2", "-o", target, start_new_session=True)
+    assert p.stdout.readline().startswith("evaluating")
+    time.sleep(3.0)
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 128 + signal.SIGTERM, err
+    end = time.monotonic() + 15
+    while time.monotonic() < end:
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("a pool worker outlived the evaluation")
     assert not target.exists() or not any(target.iterdir())
