@@ -95,9 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
         g.add_argument("--uncertainty", type=_positive(float, "uncertainty"), metavar="U", default=0.06,
                        help="relative bound on the non-scalar model error the certified kappa limit "
                             "guards against (default 0.06: +-10%% on eta, +-2%% on steering)")
-        sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=20.0, metavar="S",
-                        help="candidate search budget per leg in seconds (default 20; counted in "
-                             "validity checks, so the plan is the same on any machine)")
+        sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=60.0, metavar="S",
+                        help="upper bound on the candidate search of one leg in seconds (default 60; "
+                             "spent as a count of validity checks, so the plan is the same on any "
+                             "machine; most legs stop early, when they have their K candidates)")
         sp.add_argument("--cruise-speed", type=_positive(float, "cruise-speed"), default=0.8, metavar="V",
                         help="speed at which legs are scored and driven, m/s (default 0.8)")
         sp.add_argument("--optimize-order", action="store_true",
@@ -142,8 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="local worker processes (default: all cores)")
     sp.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
     sp.add_argument("-o", "--outdir", help="output folder (default: the plan's folder)")
-    sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=20.0, metavar="S",
-                    help="candidate search budget per leg in seconds when planning a field first (default 20)")
+    sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=60.0, metavar="S",
+                    help="upper bound on the candidate search of one leg in seconds when planning a "
+                         "field first (default 60)")
     common(sp)
 
     sp = sub.add_parser("robot", help="write the default robot parameters to edit")

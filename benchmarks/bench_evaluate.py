@@ -22,7 +22,7 @@ def main(name="small", trials=50):
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path(name))
     robot = controller.RobotParams.default()
-    plan = planner.plan_survey(f, robot, planner.PlanConfig(time_budget_s=10.0))
+    plan = planner.plan_survey(f, robot, planner.PlanConfig(time_budget_s=30.0))
     rates, keys = {}, {}
     for workers in (1, 2):
         t0 = time.perf_counter()

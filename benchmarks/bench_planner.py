@@ -72,7 +72,7 @@ def car_like_leg(field_, robot, a, b, config, radius):
     return out
 
 
-def main(name="foulum", budget=10.0):
+def main(name="foulum", budget=60.0):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path(name))
@@ -115,4 +115,4 @@ def main(name="foulum", budget=10.0):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "foulum", float(sys.argv[2]) if len(sys.argv) > 2 else 10.0)
+    main(sys.argv[1] if len(sys.argv) > 1 else "foulum", float(sys.argv[2]) if len(sys.argv) > 2 else 60.0)

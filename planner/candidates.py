@@ -308,8 +308,10 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     # construction; they count towards K from the start and fill up what the search leaves
     lanes = []
     for route, (_, ra, rb) in enumerate(pairs):
+        if time.monotonic() > t_end:
+            break
         lanes += _headland_candidates(route, ra, rb, start, goal, out + lanes, field, robot, config,
-                                      config.candidates_per_leg)
+                                      config.candidates_per_leg, t_end)
     spare = {}                    # number of searched candidates -> lanes distinct from them
     families = []
     for route, (_, ra, rb) in enumerate(pairs):
@@ -414,7 +416,7 @@ def _distinct_from(cands, found):
             if not any(o.poses.shape[0] and _raw_distance(c.poses, o.poses) < DISTINCT_M for o in found)]
 
 
-def _headland_candidates(route, ra, rb, start, goal, found, field, robot, config, limit):
+def _headland_candidates(route, ra, rb, start, goal, found, field, robot, config, limit, t_end=math.inf):
     """Up to ``limit`` distinct candidates along the headland routes between the ends of rails
     ra and rb: Dubins arcs of each turning radius through a route's corners, shortest route
     first, none longer than HEADLAND_DETOUR times the shortest that gave one. They fill up what
@@ -426,7 +428,7 @@ def _headland_candidates(route, ra, rb, start, goal, found, field, robot, config
     off_a, off_b = _wrap(pa[2] - ma), _wrap(pb[2] - mb)
     out, shortest = [], None
     for length, name, xy in headland_routes(field, pa, pb):
-        if shortest is not None and length > HEADLAND_DETOUR * shortest:
+        if (shortest is not None and length > HEADLAND_DETOUR * shortest) or time.monotonic() > t_end:
             break
         route_xy = np.column_stack([xy, np.full(len(xy), np.nan)])
         for r in config.turning_radii_m:
@@ -541,11 +543,13 @@ def headland_routes(field, pa, pb) -> list[tuple[float, str, np.ndarray]]:
 MAX_ROUNDS = 4
 DISTINCT_M = 0.5
 #: The leg's search budget in validity checks per second of PlanConfig.time_budget_s (a batch
-#: of n poses counts 1 + n / 50): below what this 2-core development machine checks in a
-#: second (8,000 let the clock cut 3 of 19 Foulum legs), so searches end on their count, not
-#: on the clock, and the plan does not depend on the machine's speed; a query's clock limit
-#: is CLOCK_SLACK times its count's nominal time. MIN_QUERY_CHECKS: the smallest query.
-CHECKS_PER_BUDGET_S = 6_000
+#: of n poses counts 1 + n / 50): a third of what a 2-core machine does in a leg's search
+#: (rails, lanes and OMPL queries together: about 6,500 per second on Foulum; 7,300-9,900
+#: inside the queries), so searches end on their count, not on the clock, and the plan does
+#: not depend on the machine's speed or load, while the clock bounds a leg by the budget;
+#: a query's clock limit is CLOCK_SLACK times its count's nominal time.
+#: MIN_QUERY_CHECKS: the smallest query.
+CHECKS_PER_BUDGET_S = 2_000
 CLOCK_SLACK = 3.0
 MIN_QUERY_CHECKS = 200
 

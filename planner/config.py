@@ -19,10 +19,11 @@ class PlanConfig:
     """Settings of one survey plan (units in the names).
 
     candidates_per_leg: distinct candidate paths sought per leg (K). planners: OMPL geometric
-    planners used for the free-heading and position families. time_budget_s: budget of
-    candidate search per leg, spent as a count of validity checks (planner.candidates.
-    CHECKS_PER_BUDGET_S per second; the same plan on any machine) with the wall clock as the
-    safety net; a leg that finds its K candidates early stops early. seed: fixes every random choice. kappa_max: accept a path when
+    planners used for the free-heading and position families. time_budget_s: upper bound on
+    a leg's candidate search (rails, lanes and sampling; the wall clock stops it there), spent
+    as a count of validity checks (planner.candidates.CHECKS_PER_BUDGET_S per second, about a
+    third of what a 2-core machine checks, so that a machine three times slower or as busy
+    still gives the same plan); a leg that finds its K candidates early stops early. seed: fixes every random choice. kappa_max: accept a path when
     max kappa(delta) along it is at most this; None takes controller.certified_kappa_limit(kp,
     kd, uncertainty). uncertainty: bound on the non-scalar part of Delta_g - I. d_min_m: least
     ICR-to-wheel distance. cruise_speed_m_s: speed at which kappa is scored. kp, kd: the tracking
@@ -34,7 +35,7 @@ class PlanConfig:
 
     candidates_per_leg: int = 8
     planners: tuple = ("RRTConnect", "RRTstar")
-    time_budget_s: float = 20.0
+    time_budget_s: float = 60.0
     seed: int = 0
     kappa_max: float | None = None
     uncertainty: float = 0.06

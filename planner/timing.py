@@ -11,11 +11,12 @@ With s_dot the path speed, everything the robot does is linear in s_dot or in (s
 The first three are velocity bounds, the last two a second-order constraint; both are one
 toppra LinearConstraint. Velocity bounds at a grid point take the minimum over the fine grid
 between its neighbours, so they hold between grid points too. The result is re-verified on a
-grid five times finer than the solver's; start and end are at rest.
+grid twenty times finer than the solver's (four times the rows'); start and end are at rest.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -170,36 +171,51 @@ def time_path(path, robot, config, field_=None) -> TimingResult:
     return _time_piece(path, robot, config)
 
 
+#: Samples per solver interval of the constraint rows, and of the re-verification (finer, so
+#: that what varies between the rows' samples is caught: a limit that held on the rows'
+#: samples was measured up to 1.7 % over in between; the timing is then tightened).
+CONSTRAINT_SUB = 5
+VERIFY_SUB = 20
+
+
+def _subsample(k: PathKinematics, step: int) -> PathKinematics:
+    return PathKinematics(*(getattr(k, f.name)[::step] for f in dataclasses.fields(k)))
+
+
 def _time_piece(path, robot, config) -> TimingResult:
     v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
     n_grid = int(min(MAX_GRID, max(20, math.ceil(path.length / GRID_STEP_M)))) + 1
     grid = np.linspace(0.0, path.length, n_grid)
-    fine = np.linspace(0.0, path.length, 5 * (n_grid - 1) + 1)
-    kin_fine = path_kinematics(path, fine, robot)
-    xf = speed_bound_sq(kin_fine, robot, v_max)
-    # bound at grid point i: min over the fine samples of the two adjacent intervals
-    pad = np.concatenate([[xf[0]] * 5, xf, [xf[-1]] * 5])
-    win = np.lib.stride_tricks.sliding_window_view(pad, 11)[::5]
+    dense = np.linspace(0.0, path.length, VERIFY_SUB * (n_grid - 1) + 1)
+    kin_dense = path_kinematics(path, dense, robot)
+    kin_fine = _subsample(kin_dense, VERIFY_SUB // CONSTRAINT_SUB)
+    xf = speed_bound_sq(kin_dense, robot, v_max)
+    # bound at grid point i: min over the dense samples of the two adjacent intervals
+    sub = VERIFY_SUB
+    pad = np.concatenate([[xf[0]] * sub, xf, [xf[-1]] * sub])
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * sub + 1)[::sub]
     xmax = win.min(axis=1)[: n_grid]
-    for margin in (1.0, 0.99, 0.97, 0.94):
-        # a residual violation (solver tolerance) is met by tightening every limit a little
-        cons = _Constraint(kin_fine, 5, xmax * margin ** 2, robot.max_accel_m_s2 * margin, margin)
+    for margin in (1.0, 0.99, 0.97, 0.94, 0.9):
+        # a residual violation (solver tolerance, or the limits between the rows' samples) is
+        # met by tightening every limit a little
+        cons = _Constraint(kin_fine, CONSTRAINT_SUB, xmax * margin ** 2, robot.max_accel_m_s2 * margin, margin)
         inst = ta.TOPPRA([cons], path, gridpoints=grid, solver_wrapper="seidel")
         out = inst.compute_parameterization(0.0, 0.0)
         if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok or out[1] is None:
             return TimingResult(None, "failed", f"TOPPRA could not time the path ({inst.problem_data.return_code.name})")
         sd = np.maximum(np.asarray(out[1], dtype=float), 0.0)
         traj = Trajectory(path, grid, sd, robot)
-        worst = verify_limits(traj, robot, v_max, kin_fine)
+        worst = verify_limits(traj, robot, v_max, kin_dense)
         if worst <= VERIFY_RTOL:
             return TimingResult(traj, "timed", f"timed, {traj.duration:.1f} s")
     return TimingResult(None, "failed", f"limits exceeded by {worst:.1%} after timing (re-verification)")
 
 
 def verify_limits(traj, robot, v_max, kin_fine=None) -> float:
-    """Largest relative excess (0 if none) of any limit on the fine grid (5x the solver's),
-    the accelerations and torques on both sides of each grid point."""
-    s_f = kin_fine.s if kin_fine is not None else np.linspace(0, traj.path.length, 5 * len(traj.grid))
+    """Largest relative excess (0 if none) of any limit on the dense grid (VERIFY_SUB samples
+    per solver interval), the accelerations and torques on both sides of each grid point."""
+    s_f = kin_fine.s if kin_fine is not None else \
+        np.linspace(0, traj.path.length, VERIFY_SUB * (len(traj.grid) - 1) + 1)
     k = kin_fine if kin_fine is not None else path_kinematics(traj.path, s_f, robot)
     sd, sdd = traj.speed_at_s(s_f)
     _, sdd_left = traj.speed_at_s(s_f, left=True)

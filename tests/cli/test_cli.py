@@ -21,7 +21,7 @@ def run(*args, cwd=None):
 @pytest.fixture(scope="module")
 def example(tmp_path_factory):
     out = tmp_path_factory.mktemp("example")
-    proc = run("example", "--field", "small", "-o", out, "--time-budget", "5")
+    proc = run("example", "--field", "small", "-o", out, "--time-budget", "15")
     return out, proc
 
 

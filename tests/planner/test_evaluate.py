@@ -29,7 +29,7 @@ def plan():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path("small"))
-    full = planner.plan_survey(f, controller.RobotParams.default(), planner.PlanConfig(time_budget_s=4.0))
+    full = planner.plan_survey(f, controller.RobotParams.default(), planner.PlanConfig(time_budget_s=12.0))
     leg = full.legs[0]
     acc = [c for c in leg.candidates if c.verdict == "accepted"][:2]
     rej = [c for c in leg.candidates if c.verdict == "rejected" and c.path is not None][:2]

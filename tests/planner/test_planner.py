@@ -30,7 +30,7 @@ def small():
 def leg(small):
     w = small.waypoints
     return planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]),
-                            PlanConfig(time_budget_s=6.0))
+                            PlanConfig(time_budget_s=18.0))
 
 
 def exact_clear(f, poses, robot):
@@ -126,7 +126,7 @@ def test_kappa_bounded_where_engaged_and_the_controller_tracks(leg):
 def test_same_seed_same_plan(small, leg):
     w = small.waypoints
     again = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]),
-                             PlanConfig(time_budget_s=6.0))
+                             PlanConfig(time_budget_s=18.0))
     t = np.linspace(0, leg.trajectory.duration, 500)
     assert again.trajectory.duration == leg.trajectory.duration
     np.testing.assert_array_equal(again.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
@@ -143,7 +143,7 @@ def test_same_seed_same_plan(small, leg):
 def test_tight_kappa_limit_rejects_all_and_says_why(small):
     w = small.waypoints
     res = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]),
-                           PlanConfig(time_budget_s=3.0, kappa_max=1.05))
+                           PlanConfig(time_budget_s=9.0, kappa_max=1.05))
     assert res.status == "failed" and res.trajectory is None
     assert "by kappa" in res.reason
     assert all(c.verdict != "accepted" for c in res.candidates)
@@ -152,9 +152,9 @@ def test_tight_kappa_limit_rejects_all_and_says_why(small):
     found = sum(c.path is not None for c in res.candidates)
     assert ("larger time_budget_s" in res.reason) == (found < 8)
     few = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]),
-                           PlanConfig(time_budget_s=1.0, kappa_max=1.05, candidates_per_leg=40))
+                           PlanConfig(time_budget_s=3.0, kappa_max=1.05, candidates_per_leg=40))
     n = sum(c.path is not None for c in few.candidates)
-    assert few.status == "failed" and f"only {n} of 40 candidates found within the 1 s budget" in few.reason
+    assert few.status == "failed" and f"only {n} of 40 candidates found within the 3 s budget" in few.reason
 
 
 def test_unreachable_goal_fails_within_the_budget(small):
@@ -162,10 +162,11 @@ def test_unreachable_goal_fails_within_the_budget(small):
     w = small.waypoints
     goal = np.array([w[2].xy[0], w[2].xy[1], 0.0])
     t0 = time.perf_counter()
-    res = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), goal, PlanConfig(time_budget_s=2.0))
+    res = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), goal, PlanConfig(time_budget_s=6.0))
     elapsed = time.perf_counter() - t0
-    assert res.status == "failed" and res.reason
-    assert elapsed < 2.0 + 60.0                # budget plus process start and scoring, generously
+    assert res.status == "failed" and "cannot stand at the goal pose" in res.reason
+    assert "wheel 1 on a crop band" in res.reason
+    assert elapsed < 1.0                       # no search for a pose nobody can reach
 
 
 def test_bad_poses_are_named(small):
@@ -327,7 +328,7 @@ def test_a_leg_across_hundreds_of_metres_of_headland_gets_k_routes_and_is_planne
     gap from the north (the small pond blocks it from the south): 590 m or more of headland."""
     f = fields.load_field(fields.example_path("foulum"))
     wp = {w.id: w for w in f.waypoints}
-    cfg = PlanConfig(time_budget_s=5.0)
+    cfg = PlanConfig(time_budget_s=15.0)
     leg = planner.plan_leg(f, R0, planner.waypoint_pose(wp["P12"]), planner.waypoint_pose(wp["P13"]), cfg)
     assert leg.status == "planned", leg.reason
     paths = [c for c in leg.candidates if c.path is not None]
@@ -336,3 +337,36 @@ def test_a_leg_across_hundreds_of_metres_of_headland_gets_k_routes_and_is_planne
     assert traj.path.length > 580
     poses = traj.sample(np.linspace(0, traj.duration, 20001))["pose"]
     assert exact_clear(f, poses, R0).all()
+
+
+@pytest.fixture(scope="module")
+def timed_candidates(small, leg):
+    """Every candidate path of two legs timed by TOPPRA (accepted and rejected alike)."""
+    w = small.waypoints
+    other = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]),
+                             PlanConfig(time_budget_s=18.0), index=1)
+    out = []
+    for c in leg.candidates + other.candidates:
+        if c.path is not None:
+            res = time_path(c.path, R0, PlanConfig())
+            if res.success:
+                out.append(res.trajectory)
+    assert len(out) >= 10
+    return out
+
+
+def test_body_acceleration_holds_between_grid_points_sampled_every_2_ms(timed_candidates):
+    """Second differences of the positions every 2 ms (so at both sides of every TOPPRA grid
+    point, where the path acceleration jumps) against the component limits a_max / sqrt 2."""
+    h = 0.002
+    lim = R0.max_accel_m_s2 / math.sqrt(2)
+    worst = 0.0
+    for tr in timed_candidates:
+        t = np.arange(h, tr.duration - h, h)
+        xm, xc, xp = (tr.xi_at(t + d)[0][:, :2] for d in (-h, 0.0, h))
+        acc = (xp - 2 * xc + xm) / h ** 2
+        worst = max(worst, float(np.abs(acc).max()) / lim)
+        # the speed along the path too, where a grid point's bound is the smallest around it
+        v = np.hypot(*((xp - xm) / (2 * h)).T)
+        assert v.max() <= min(R0.max_speed_m_s, PlanConfig().cruise_speed_m_s) * 1.002
+    assert worst <= 1.003, f"an acceleration component reached {worst:.4f} of its limit"
