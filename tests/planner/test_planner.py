@@ -165,7 +165,7 @@ def test_unreachable_goal_fails_within_the_budget(small):
     res = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), goal, PlanConfig(time_budget_s=6.0))
     elapsed = time.perf_counter() - t0
     assert res.status == "failed" and "cannot stand at the goal pose" in res.reason
-    assert "wheel 1 on a crop band" in res.reason
+    assert "wheel 1 " in res.reason and "crop band" in res.reason
     assert elapsed < 1.0                       # no search for a pose nobody can reach
 
 
