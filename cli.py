@@ -119,6 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("check", help="validate a field and print what was understood")
     sp.add_argument("field", metavar="FIELD.geojson")
+    sp.add_argument("--robot", metavar="ROBOT.toml", help="robot whose footprint must fit at every waypoint "
+                    "(default: the default robot)")
     common(sp)
 
     sp = sub.add_parser("simulate", help="run a planned survey in closed loop",
@@ -280,10 +282,18 @@ def cmd_check(args) -> int:
         for w in f.waypoints))
     for n in notes:
         print(f"note: {n}")
+    import planner
+    robot = _robot(args.robot)
+    problems = []
+    for w in f.waypoints:
+        why = planner.pose_problem(f, robot, planner.waypoint_pose(w))
+        if why:
+            problems.append(f"waypoint {w.id!r}: the robot cannot stand there: {why}")
     if len(f.waypoints) < 2:
-        print("problem: fewer than 2 waypoints, nothing to plan")
-        return 1
-    return 0
+        problems.append("fewer than 2 waypoints, nothing to plan")
+    for p in problems:
+        print(f"problem: {p}")
+    return 1 if problems else 0
 
 
 def cmd_robot(args) -> int:

@@ -139,7 +139,8 @@ class Field:
         """True bearings (N,) in [0, 360) degrees of local headings (rad, counter-clockwise from
         grid East) at local points: the inverse of :meth:`heading_from_bearing`."""
         grid = 0.5 * np.pi - np.asarray(heading_rad, dtype=float)
-        return np.mod(np.degrees(grid + self.meridian_convergence_rad(x, y)), 360.0)
+        b = np.mod(np.degrees(grid + self.meridian_convergence_rad(x, y)), 360.0)
+        return np.where(b > 360.0 - 1e-9, 0.0, b)        # North is 0, not 360 - epsilon
 
     # -- derived geometry ---------------------------------------------------------------------
     @property

@@ -117,7 +117,16 @@ BAD_OPTIONS = [
     ["plan", CORPUS / "good.geojson", "--quiet", "--verbose"],
     ["simulate", "/nonexistent-folder"],
     ["simulate", CORPUS, "--uncertainty", "eta=lots"],
+    ["plan", ROOT / "tests" / "cli" / "wheels_on_band.geojson"],
 ]
+
+
+def test_check_names_a_waypoint_whose_wheels_stand_on_a_band():
+    # the waypoint itself is in the gap, 0.40 m from the row; its wheels (0.5 m to the sides) are not
+    proc = run("check", ROOT / "tests" / "cli" / "wheels_on_band.geojson")
+    assert proc.returncode == 1
+    assert "problem: waypoint 'B'" in proc.stdout and "wheel 1 on a crop band" in proc.stdout
+    assert "A (0.0 deg)" in proc.stdout
 
 
 @pytest.mark.parametrize("args", [list(a) for a in _bad_field_cases()] + BAD_OPTIONS,
