@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import make_smoothing_spline
+from scipy.interpolate import BSpline, make_smoothing_spline
 
 #: Resampling step of raw poses before the spline fit (m of s).
 FIT_STEP_M = 0.05
@@ -52,6 +52,12 @@ class SmoothPath:
 
     def eval(self, s):
         return self(s, 0)
+
+    def shifted(self, offset) -> "SmoothPath":
+        """The same path moved by a constant ``offset`` (3,) in (x, y, theta): its derivatives
+        are unchanged (a B-spline's basis sums to one, so shifting its coefficients shifts it)."""
+        splines = [BSpline(sp.t, sp.c + float(d), sp.k) for sp, d in zip(self._splines, offset)]
+        return SmoothPath(splines, self.length)
 
 
 def parameter(poses: np.ndarray, rho: float) -> np.ndarray:

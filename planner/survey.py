@@ -241,6 +241,13 @@ def _smooth_checked(raw: RawCandidate, field_, robot, config):
         piece, why = _smooth_piece(raw.poses[a:b + 1], field_, robot, config)
         if piece is None:
             return None, why
+        if pieces:
+            # the robot stands still at a join: start exactly where the last piece ended
+            # (each fit keeps its ends only to within its error), and check it again there
+            piece = piece.shifted(pieces[-1](np.array([pieces[-1].length]), 0)[0] - piece(np.array([0.0]), 0)[0])
+            q = piece(fine_grid(piece.length, config.planner_resolution_m / RECHECK_FACTOR), 0)
+            if not field_.pose_clear(q, robot).all():
+                return None, "a piece moved onto its join broke clearance"
         pieces.append(piece)
     return (pieces[0] if len(pieces) == 1 else PiecewisePath(pieces)), ""
 
