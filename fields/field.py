@@ -17,6 +17,8 @@ import shapely
 from pyproj import Proj, Transformer
 from scipy import ndimage
 
+from . import footprint
+
 
 class FieldError(ValueError):
     """A field file, a field feature or a field query is wrong; the message names it."""
@@ -41,15 +43,12 @@ class Row:
 @dataclass
 class _RowIndex:
     """Row segments binned into square cells: only the cells that some segment reaches are
-    stored (sorted cell ids and their padded lists of segment ids, -1 empty), so the index
-    grows with the rows, not with the field's bounding box."""
+    stored (their ids iy * nx + ix, sorted, each with its padded list of segment ids, -1
+    empty), so the index grows with the rows, not with the field's bounding box. Packed for
+    the compiled queries (fields.footprint)."""
 
-    a: np.ndarray                  # (S, 2) segment starts
-    d: np.ndarray                  # (S, 2) segment vectors
-    dd: np.ndarray                 # (S,) squared lengths
-    half: np.ndarray               # (S,) half band widths
-    ids: np.ndarray                # (U,) int64 sorted ids iy * nx + ix of the occupied cells
-    cells: np.ndarray              # (U, K) int32 segment ids per occupied cell
+    table: np.ndarray              # (U, 1 + K) int64: cell id, then segment ids
+    segs: np.ndarray               # (S, 6) float64: start, vector, squared length, half width
     nx: int
     ny: int
     x0: float
@@ -200,26 +199,13 @@ class Field:
     def band_clearance(self, xy) -> np.ndarray:
         """Distance (N,) m from points (N, 2) to the nearest crop band edge: negative inside a
         band. Points farther than the index reach get a lower bound (the reach)."""
-        p = _points(xy)
+        p = np.ascontiguousarray(_points(xy))
         idx = self._row_index()
         if idx is None:
             return np.full(p.shape[0], np.inf)
-        fx = np.floor((p[:, 0] - idx.x0) / idx.cell)
-        fy = np.floor((p[:, 1] - idx.y0) / idx.cell)
-        inside = (fx >= 0) & (fx < idx.nx) & (fy >= 0) & (fy < idx.ny)
-        cid = np.where(inside, fy * idx.nx + fx, -1).astype(np.int64)
-        pos = np.minimum(np.searchsorted(idx.ids, cid), len(idx.ids) - 1)
-        hit = idx.ids[pos] == cid
-        cand = np.where(hit[:, None], idx.cells[pos], -1)            # (N, K)
-        valid = cand >= 0
-        c = np.where(valid, cand, 0)
-        rel = p[:, None, :] - idx.a[c]                                # (N, K, 2)
-        d = idx.d[c]
-        t = np.clip(np.einsum("nkj,nkj->nk", rel, d) / idx.dd[c], 0.0, 1.0)
-        diff = rel - t[..., None] * d
-        dist = np.sqrt(np.einsum("nkj,nkj->nk", diff, diff)) - idx.half[c]
-        dist = np.where(valid, dist, idx.reach)
-        return np.minimum(dist.min(axis=1), idx.reach) if dist.shape[1] else np.full(p.shape[0], idx.reach)
+        out = np.empty(p.shape[0])
+        footprint.band_clearance(p, idx.table, idx.segs, self._kernel_params(None), out)
+        return out
 
     def wheel_points(self, poses, robot) -> np.ndarray:
         """Wheel centres (N, 4, 2) in local metres for poses (N, 3)."""
@@ -229,11 +215,45 @@ class Field:
         return np.stack([q[:, 0:1] + c[:, None] * wx - s[:, None] * wy,
                          q[:, 1:2] + s[:, None] * wx + c[:, None] * wy], -1)
 
+    def footprint_clearance(self, poses, robot, wheels: bool = True, body: bool = True):
+        """(wheel, body) clearances (N,) m of poses (N, 3), one compiled pass: the least
+        distance between a wheel's contact patch (a disc of the wheel width around its centre,
+        since wheels steer) and a crop band (negative on a band; inf without rows), and the
+        distance from the body to the edge of free ground (boundary, holes, obstacles;
+        negative when it sticks out), conservative: the body is covered by discs and the
+        signed-distance raster is lowered by its cell diagonal. A part not asked for is inf."""
+        q = np.ascontiguousarray(_poses(poses))
+        key = ("robot", robot.body_length_m, robot.body_width_m, robot.wheel_xy.tobytes())
+        packed = self._cache.get(key)
+        if packed is None:
+            offsets, radius = _body_disc_offsets(robot)
+            packed = self._cache[key] = (np.ascontiguousarray(robot.wheel_xy, dtype=float), offsets,
+                                         self._kernel_params(radius))
+        wheel_xy, offsets, prm = packed
+        idx = self._row_index()
+        table, segs = (idx.table, idx.segs) if idx is not None else (_NO_TABLE, _NO_SEGS)
+        out = np.empty((q.shape[0], 2))
+        footprint.pose_clearance(q, wheel_xy if wheels else _NO_WHEELS, offsets if body else _NO_DISCS,
+                                 table, segs, self._sdf().values, prm, out)
+        return out[:, 0] - robot.wheel_width_m / 2.0, out[:, 1]
+
+    def _kernel_params(self, disc_radius):
+        """The packed scalars of fields.footprint's kernels for this field (and a disc radius)."""
+        idx = self._row_index()
+        sdf = self._sdf() if disc_radius is not None else None
+        prm = np.zeros(footprint.P_SIZE)
+        if idx is not None:
+            prm[[footprint.P_NX, footprint.P_NY, footprint.P_X0, footprint.P_Y0, footprint.P_CELL,
+                 footprint.P_REACH]] = idx.nx, idx.ny, idx.x0, idx.y0, idx.cell, idx.reach
+        if sdf is not None:
+            prm[[footprint.P_SX0, footprint.P_SY0, footprint.P_SRES, footprint.P_RADIUS]] = \
+                sdf.x0, sdf.y0, sdf.res, disc_radius
+        return prm
+
     def wheel_clearance(self, poses, robot) -> np.ndarray:
-        """Least distance (N,) m between a wheel's contact patch (a disc of the wheel width
-        around its centre, since wheels steer) and a crop band; negative on a band."""
-        pts = self.wheel_points(poses, robot).reshape(-1, 2)
-        return self.band_clearance(pts).reshape(-1, 4).min(axis=1) - robot.wheel_width_m / 2.0
+        """Least distance (N,) m between a wheel's contact patch and a crop band (see
+        :meth:`footprint_clearance`); negative on a band."""
+        return self.footprint_clearance(poses, robot, body=False)[0]
 
     def wheels_clear(self, poses, robot) -> np.ndarray:
         """(N,) bool: no wheel contact patch on a crop band, with the field's clearance margin."""
@@ -242,25 +262,15 @@ class Field:
     def body_discs(self, poses, robot):
         """Discs covering the body rectangle: centres (N, D, 2) and their radius (m)."""
         q = _poses(poses)
-        n = max(1, int(np.ceil(robot.body_length_m / robot.body_width_m)))
-        seg = robot.body_length_m / n
-        offs = (np.arange(n) + 0.5) * seg - robot.body_length_m / 2.0
-        radius = float(np.hypot(seg / 2.0, robot.body_width_m / 2.0))
+        offs, radius = _body_disc_offsets(robot)
         c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
         centres = np.stack([q[:, 0:1] + c[:, None] * offs, q[:, 1:2] + s[:, None] * offs], -1)
         return centres, radius
 
     def body_clearance(self, poses, robot) -> np.ndarray:
-        """Distance (N,) m from the body to the edge of free ground (boundary, holes, obstacles),
-        negative when it sticks out. Conservative: the body is covered by discs and the signed
-        distance raster is lowered by its cell diagonal."""
-        centres, radius = self.body_discs(poses, robot)
-        sdf = self._sdf()
-        flat = centres.reshape(-1, 2)
-        coords = np.stack([(flat[:, 1] - sdf.y0) / sdf.res, (flat[:, 0] - sdf.x0) / sdf.res])
-        vals = ndimage.map_coordinates(sdf.values, coords, order=1, mode="constant", cval=-1e3)
-        vals = vals.reshape(centres.shape[:2]) - radius - sdf.res * np.sqrt(2.0)
-        return vals.min(axis=1)
+        """Distance (N,) m from the body to the edge of free ground (see
+        :meth:`footprint_clearance`), negative when it sticks out."""
+        return self.footprint_clearance(poses, robot, wheels=False)[1]
 
     def body_clear(self, poses, robot) -> np.ndarray:
         """(N,) bool: the body rectangle lies on free ground with the clearance margin."""
@@ -268,7 +278,8 @@ class Field:
 
     def pose_clear(self, poses, robot) -> np.ndarray:
         """(N,) bool: wheels_clear and body_clear."""
-        return self.wheels_clear(poses, robot) & self.body_clear(poses, robot)
+        wheel, body = self.footprint_clearance(poses, robot)
+        return (wheel >= self.clearance_m) & (body >= self.clearance_m)
 
     # -- indexes --------------------------------------------------------------------------------
     def _row_index(self) -> _RowIndex | None:
@@ -326,12 +337,13 @@ class Field:
         slot = np.arange(len(cell_id)) - starts
         k = int(slot.max()) + 1 if len(slot) else 1
         ids, row = np.unique(cell_id, return_inverse=True)
-        table = np.full((len(ids), k), -1, dtype=np.int32)
-        table[row, slot] = seg_id
+        table = np.full((len(ids), 1 + k), -1, dtype=np.int64)
+        table[:, 0] = ids
+        table[row, 1 + slot] = seg_id
         d = segs[:, 1] - segs[:, 0]
-        idx = _RowIndex(a=segs[:, 0].copy(), d=d, dd=np.einsum("ij,ij->i", d, d), half=half,
-                        ids=ids.astype(np.int64), cells=table, nx=nx, ny=ny, x0=minx, y0=miny,
-                        cell=cell, reach=reach)
+        packed = np.column_stack([segs[:, 0], d, np.einsum("ij,ij->i", d, d), half])
+        idx = _RowIndex(table=table, segs=np.ascontiguousarray(packed), nx=nx, ny=ny, x0=float(minx),
+                        y0=float(miny), cell=cell, reach=reach)
         self._cache["rows"] = idx
         return idx
 
@@ -364,6 +376,22 @@ def _rows(name, value, width, what):
     if a.ndim != 2 or a.shape[1] != width or not np.all(np.isfinite(a)):
         raise FieldError(f"{name}: expected finite shape (N, {width}){what}, got {np.shape(value)}")
     return a
+
+
+def _body_disc_offsets(robot):
+    """Offsets (D,) m along the body axis of discs covering the body rectangle, and their
+    radius: D = ceil(length / width) discs of equal length."""
+    n = max(1, int(np.ceil(robot.body_length_m / robot.body_width_m)))
+    seg = robot.body_length_m / n
+    offs = (np.arange(n) + 0.5) * seg - robot.body_length_m / 2.0
+    return offs, float(np.hypot(seg / 2.0, robot.body_width_m / 2.0))
+
+
+#: Empty inputs of the compiled queries: no rows, no wheels or no body discs to check.
+_NO_TABLE = np.zeros((0, 2), np.int64)
+_NO_SEGS = np.zeros((0, 6))
+_NO_WHEELS = np.zeros((0, 2))
+_NO_DISCS = np.zeros(0)
 
 
 def _pairs(name, a, b):

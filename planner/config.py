@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import controller
 
@@ -48,6 +48,7 @@ class PlanConfig:
     engagement_speed_m_s: float = 0.2
     score_step_m: float = 0.05
     planner_resolution_m: float = 0.05
+    _kappa_limit: float = field(init=False, repr=False, compare=False, default=math.nan)
 
     def __post_init__(self):
         def num(name, lo, hi, lo_open=True, integer=False):
@@ -83,17 +84,19 @@ class PlanConfig:
             raise PlanConfigError(f"plan setting 'turning_radii_m' = {self.turning_radii_m!r}: "
                                   "expected radii in [0.1, 100] m")
         object.__setattr__(self, "turning_radii_m", radii)
+        limit = float(self.kappa_max) if self.kappa_max is not None else \
+            controller.certified_kappa_limit(self.kp, self.kd, self.uncertainty)
+        object.__setattr__(self, "_kappa_limit", limit)
 
     @property
     def kappa_limit(self) -> float:
-        """The kappa_max in force: the given one, or the certified limit."""
-        if self.kappa_max is not None:
-            return float(self.kappa_max)
-        return controller.certified_kappa_limit(self.kp, self.kd, self.uncertainty)
+        """The kappa_max in force: the given one, or the certified limit (computed once, when
+        the configuration is made)."""
+        return self._kappa_limit
 
     def replace(self, **changes) -> "PlanConfig":
         import dataclasses
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.init}

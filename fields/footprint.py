@@ -1,0 +1,117 @@
+"""Compiled footprint queries (numba): distance to crop bands, the free-ground distance
+raster, and the wheel and body clearance of poses, one loop per point or pose.
+
+These kernels are what :class:`fields.Field`'s queries run; Field builds their inputs (the
+row-segment cell index and the signed-distance raster) and checks arguments. A planner's
+validity check calls them for one pose at a time (OMPL asks state by state), so they avoid
+numpy's per-call temporaries. Compiled on first use and cached on disk.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_jit = njit(cache=True, error_model="numpy", inline="always")
+_jit_entry = njit(cache=True, error_model="numpy")
+
+
+#: Slots of the packed parameters (float64 array) of the kernels.
+P_NX, P_NY, P_X0, P_Y0, P_CELL, P_REACH, P_SX0, P_SY0, P_SRES, P_RADIUS = range(10)
+P_SIZE = 10
+#: Columns of the packed segments (float64 array (S, 6)): start (2), vector (2), squared
+#: length, half band width.
+S_AX, S_AY, S_DX, S_DY, S_DD, S_HALF = range(6)
+
+
+@_jit
+def _band_distance(px, py, table, segs, prm):
+    """Distance from (px, py) to the nearest crop band edge (negative inside a band), at
+    most the reach: the segments listed in the point's cell. table (U, 1 + K) int64: per
+    occupied cell, sorted by it, the cell id iy * nx + ix and its segment ids (-1: none);
+    found by binary search."""
+    reach = prm[P_REACH]
+    nx = np.int64(prm[P_NX])
+    fx = math.floor((px - prm[P_X0]) / prm[P_CELL])
+    fy = math.floor((py - prm[P_Y0]) / prm[P_CELL])
+    if not (fx >= 0 and fx < nx and fy >= 0 and fy < prm[P_NY]):
+        return reach
+    cid = np.int64(fy) * nx + np.int64(fx)
+    lo, hi = 0, table.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if table[mid, 0] < cid:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo >= table.shape[0] or table[lo, 0] != cid:
+        return reach
+    best = reach
+    for j in range(1, table.shape[1]):
+        k = table[lo, j]
+        if k < 0:
+            break
+        rx, ry = px - segs[k, S_AX], py - segs[k, S_AY]
+        dx, dy = segs[k, S_DX], segs[k, S_DY]
+        t = min(max((rx * dx + ry * dy) / segs[k, S_DD], 0.0), 1.0)
+        ex, ey = rx - t * dx, ry - t * dy
+        dist = math.sqrt(ex * ex + ey * ey) - segs[k, S_HALF]
+        if dist < best:
+            best = dist
+    return best
+
+
+@_jit
+def _sdf_at(values, x0, y0, res, px, py):
+    """Bilinear interpolation of the raster at (px, py); -1e3 outside it (as
+    scipy.ndimage.map_coordinates with order=1, mode='constant', cval=-1e3)."""
+    ny, nx = values.shape
+    r = (py - y0) / res
+    c = (px - x0) / res
+    if not (r >= 0.0 and r <= ny - 1 and c >= 0.0 and c <= nx - 1):
+        return -1e3
+    i = min(int(r), ny - 2) if ny > 1 else 0
+    j = min(int(c), nx - 2) if nx > 1 else 0
+    fr, fc = r - i, c - j
+    v00 = values[i, j]
+    v01 = values[i, min(j + 1, nx - 1)]
+    v10 = values[min(i + 1, ny - 1), j]
+    v11 = values[min(i + 1, ny - 1), min(j + 1, nx - 1)]
+    return (v00 * (1.0 - fc) + v01 * fc) * (1.0 - fr) + (v10 * (1.0 - fc) + v11 * fc) * fr
+
+
+@_jit_entry
+def band_clearance(points, table, segs, prm, out):
+    """out[i] = distance (m) of points (N, 2) to the nearest band edge, at most the reach."""
+    for i in range(points.shape[0]):
+        out[i] = _band_distance(points[i, 0], points[i, 1], table, segs, prm)
+
+
+@_jit_entry
+def pose_clearance(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, out):
+    """For poses (N, 3): out[i, 0] = least distance (m) of a wheel centre (wheel_xy (W, 2) in
+    the vehicle frame; W = 0 or an empty table: inf) to a band edge; out[i, 1] = least value
+    of the free-ground distance raster at the body discs' centres (disc_offsets (D,) along the
+    body axis; D = 0: inf), minus the disc radius and the raster's cell diagonal
+    (conservative)."""
+    lower = prm[P_RADIUS] + prm[P_SRES] * math.sqrt(2.0)
+    n_wheels = wheel_xy.shape[0] if table.shape[0] > 0 else 0
+    for i in range(poses.shape[0]):
+        x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
+        c, s = math.cos(th), math.sin(th)
+        w = math.inf
+        for k in range(n_wheels):
+            wx, wy = wheel_xy[k, 0], wheel_xy[k, 1]
+            v = _band_distance(x + c * wx - s * wy, y + s * wx + c * wy, table, segs, prm)
+            if v < w:
+                w = v
+        out[i, 0] = w
+        b = math.inf
+        for k in range(disc_offsets.shape[0]):
+            o = disc_offsets[k]
+            v = _sdf_at(sdf, prm[P_SX0], prm[P_SY0], prm[P_SRES], x + c * o, y + s * o) - lower
+            if v < b:
+                b = v
+        out[i, 1] = b
