@@ -1,4 +1,4 @@
-"""Smooth C2 paths s -> (x, y, theta) from sampled poses (scipy smoothing splines).
+"""Smooth C2 paths s -> (x, y, theta) from sampled poses (cubic smoothing splines).
 
 The path parameter s is a length that counts rotation too: ds^2 = dx^2 + dy^2 + (rho dtheta)^2
 with rho the robot's half wheel diagonal, so a turn on the spot advances s. theta is unwrapped.
@@ -9,7 +9,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import BSpline, make_smoothing_spline
+from scipy.interpolate import PPoly
+from scipy.linalg import solveh_banded
 
 #: Resampling step of raw poses before the spline fit (m of s).
 FIT_STEP_M = 0.05
@@ -23,14 +24,13 @@ def rotation_length(robot) -> float:
 class SmoothPath:
     """A C2 path over s in [0, length]: ``path(s, order)`` gives (N, 3) values or derivatives.
 
-    Implements toppra's geometric-path interface (``__call__(s, order)``, ``dof``,
-    ``path_interval``).
+    ``spline``: a scipy PPoly of the three components (x, y, theta) over s. Implements
+    toppra's geometric-path interface (``__call__(s, order)``, ``dof``, ``path_interval``).
     """
 
-    def __init__(self, splines, length):
-        self._splines = splines
-        self._d1 = [sp.derivative(1) for sp in splines]
-        self._d2 = [sp.derivative(2) for sp in splines]
+    def __init__(self, spline, length):
+        self._spline = spline
+        self._d = (spline, spline.derivative(1), spline.derivative(2))
         self.length = float(length)
 
     @property
@@ -46,18 +46,55 @@ class SmoothPath:
         return None
 
     def __call__(self, s, order: int = 0):
-        s = np.asarray(s, dtype=float)
-        sp = (self._splines, self._d1, self._d2)[order]
-        return np.stack([f(s) for f in sp], axis=-1)
+        return self._d[order](np.asarray(s, dtype=float))
 
     def eval(self, s):
         return self(s, 0)
 
     def shifted(self, offset) -> "SmoothPath":
-        """The same path moved by a constant ``offset`` (3,) in (x, y, theta): its derivatives
-        are unchanged (a B-spline's basis sums to one, so shifting its coefficients shifts it)."""
-        splines = [BSpline(sp.t, sp.c + float(d), sp.k) for sp, d in zip(self._splines, offset)]
-        return SmoothPath(splines, self.length)
+        """The same path moved by a constant ``offset`` (3,) in (x, y, theta): the constant
+        term of every piece moves, the derivatives are unchanged."""
+        c = self._spline.c.copy()
+        c[-1] += np.asarray(offset, dtype=float)
+        return SmoothPath(PPoly(c, self._spline.x), self.length)
+
+
+def smoothing_spline(x, y, w, lam) -> PPoly:
+    """The natural cubic smoothing spline of data y (n, d) at knots x (n,) with weights w (n,):
+    the minimizer of sum_i w_i |y_i - f(x_i)|^2 + lam int |f''|^2 (the problem of
+    scipy.interpolate.make_smoothing_spline, solved for all d columns at once).
+
+    Reinsch's method: with h the knot spacings, Q (n, n - 2) the second-difference matrix and R
+    (n - 2, n - 2) the tridiagonal Gram matrix of the natural spline's second derivatives
+    gamma, (R + lam Q^T W^-1 Q) gamma = Q^T y is a banded (pentadiagonal) positive definite
+    system, and the fitted values are g = y - lam W^-1 Q gamma. Returns a PPoly over x."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    y2 = y.reshape(len(x), -1)
+    winv = 1.0 / np.asarray(w, dtype=float)
+    h = np.diff(x)
+    r0, r2 = 1.0 / h[:-1], 1.0 / h[1:]                 # Q's column j: rows j, j+1, j+2
+    r1 = -r0 - r2
+    m = len(x) - 2
+    ab = np.zeros((3, m))
+    ab[2] = (h[:-1] + h[1:]) / 3.0 + lam * (r0 ** 2 * winv[:-2] + r1 ** 2 * winv[1:-1] + r2 ** 2 * winv[2:])
+    ab[1, 1:] = h[1:-1] / 6.0 + lam * (r1[:-1] * r0[1:] * winv[1:-2] + r2[:-1] * r1[1:] * winv[2:-1])
+    ab[0, 2:] = lam * r2[:-2] * r0[2:] * winv[2:-2]
+    rhs = r0[:, None] * y2[:-2] + r1[:, None] * y2[1:-1] + r2[:, None] * y2[2:]
+    gamma = np.zeros_like(y2)
+    gamma[1:-1] = solveh_banded(ab, rhs)
+    qg = np.zeros_like(y2)                             # Q gamma
+    qg[:-2] += r0[:, None] * gamma[1:-1]
+    qg[1:-1] += r1[:, None] * gamma[1:-1]
+    qg[2:] += r2[:, None] * gamma[1:-1]
+    g = y2 - lam * winv[:, None] * qg
+    hh = h[:, None]
+    c = np.empty((4, len(h), y2.shape[1]))
+    c[0] = (gamma[1:] - gamma[:-1]) / (6.0 * hh)
+    c[1] = gamma[:-1] / 2.0
+    c[2] = (g[1:] - g[:-1]) / hh - hh * (2.0 * gamma[:-1] + gamma[1:]) / 6.0
+    c[3] = g[:-1]
+    return PPoly(c.reshape((4, len(h)) + y.shape[1:]), x)
 
 
 def parameter(poses: np.ndarray, rho: float) -> np.ndarray:
@@ -85,8 +122,7 @@ def smooth(poses: np.ndarray, robot, lam: float) -> SmoothPath | None:
     # pin the ends: heavy weights on the first and last few samples
     w = np.ones(n)
     w[:3] = w[-3:] = 1e4
-    splines = [make_smoothing_spline(u, q[:, k], w=w, lam=lam) for k in range(3)]
-    return SmoothPath(splines, s[-1])
+    return SmoothPath(smoothing_spline(u, q, w, lam), s[-1])
 
 
 def fine_grid(length: float, step: float) -> np.ndarray:

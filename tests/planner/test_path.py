@@ -1,0 +1,41 @@
+"""The smoothing spline against scipy's make_smoothing_spline (another implementation of the
+same problem) and its own defining properties."""
+
+import numpy as np
+import pytest
+from scipy.interpolate import make_smoothing_spline
+
+from planner.path import smoothing_spline
+
+
+@pytest.mark.parametrize("n,lam", [(8, 1e-2), (57, 1e-5), (800, 1e-2), (800, 1e-4)])
+def test_smoothing_spline_equals_scipys(n, lam):
+    rng = np.random.default_rng(n)
+    x = np.cumsum(rng.uniform(0.02, 0.08, n))                      # uneven knots too
+    y = np.cumsum(rng.normal(size=(n, 3)), axis=0)
+    w = rng.uniform(0.5, 2.0, n)
+    w[:3] = w[-3:] = 1e4
+    pp = smoothing_spline(x, y, w, lam)
+    xs = np.linspace(x[0], x[-1], 2001)
+    for order in (0, 1, 2):
+        got = pp.derivative(order)(xs) if order else pp(xs)
+        ref = np.stack([make_smoothing_spline(x, y[:, k], w=w, lam=lam).derivative(order)(xs)
+                        for k in range(3)], -1)
+        assert np.abs(got - ref).max() <= 1e-9 * (1 + np.abs(ref).max())
+
+
+def test_smoothing_spline_is_natural_and_c2():
+    rng = np.random.default_rng(1)
+    x = np.linspace(0, 5, 40)
+    pp = smoothing_spline(x, rng.normal(size=(40, 2)), np.ones(40), 1e-3)
+    d2 = pp.derivative(2)
+    assert np.abs(d2(x[[0, -1]])).max() < 1e-9                     # natural ends
+    inner = x[1:-1]
+    for order in (0, 1, 2):                                        # continuous across knots
+        f = pp.derivative(order) if order else pp
+        assert np.abs(f(inner - 1e-9) - f(inner + 1e-9)).max() < 1e-5     # jumps would be O(1)
+    # lam -> 0 interpolates, lam -> inf is the weighted least-squares line
+    y = rng.normal(size=40)
+    assert np.abs(smoothing_spline(x, y, np.ones(40), 1e-12)(x) - y).max() < 1e-6
+    line = np.polyfit(x, y, 1)
+    assert np.abs(smoothing_spline(x, y, np.ones(40), 1e9)(x) - np.polyval(line, x)).max() < 1e-5
