@@ -46,10 +46,10 @@ def car_like_leg(field_, robot, a, b, config, radius):
             if best is None or d < best[0]:
                 best = (d, x, y)
     _, x, y = best
-    valid = lambda px, py, th: bool(field_.pose_clear(np.array([[px, py, th]]), robot)[0])
+    valid = lambda q: bool(field_.pose_clear(q, robot).all())
     mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], valid, 0.05, reeds_shepp=True)
     if mid is None:                                  # the shortest path leaves the field
-        mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], lambda *p: True, 0.05, reeds_shepp=True)
+        mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], None, 0.05, reeds_shepp=True)
     mid[:, 2] = np.unwrap(mid[:, 2])
     mid[:, 2] += x.poses[-1, 2] - mid[0, 2]
     full = np.concatenate([x.poses, mid, y.poses[::-1]])

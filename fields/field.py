@@ -223,19 +223,45 @@ class Field:
         negative when it sticks out), conservative: the body is covered by discs and the
         signed-distance raster is lowered by its cell diagonal. A part not asked for is inf."""
         q = np.ascontiguousarray(_poses(poses))
-        key = ("robot", robot.body_length_m, robot.body_width_m, robot.wheel_xy.tobytes())
+        wheel_xy, offsets, table, segs, sdf, prm, _, _ = self._packed(robot)
+        out = np.empty((q.shape[0], 2))
+        footprint.pose_clearance(q, wheel_xy if wheels else _NO_WHEELS, offsets if body else _NO_DISCS,
+                                 table, segs, sdf, prm, out)
+        return out[:, 0] - robot.wheel_width_m / 2.0, out[:, 1]
+
+    def all_clear(self, poses, robot) -> bool:
+        """Whether :meth:`pose_clear` holds for every pose of poses (N, 3); stops at the first
+        that is not."""
+        q = np.ascontiguousarray(_poses(poses))
+        return footprint.all_clear(q, *self._packed(robot))
+
+    def clear_at(self, x: float, y: float, theta: float, robot) -> bool:
+        """:meth:`pose_clear` of one pose given as three numbers, without the array checks
+        (the state-by-state validity check of a sampling planner)."""
+        return footprint.pose_clear(float(x), float(y), float(theta), *self._packed(robot))
+
+    def motion_clear(self, start, end, n: int, robot) -> bool:
+        """Whether the n poses start + f (end - start), f = 0 .. 1 evenly, are all clear
+        (:meth:`pose_clear`); start, end (3,) arrays. Stops at the first pose that is not,
+        checking coarse to fine."""
+        return footprint.motion_clear(np.asarray(start, dtype=float), np.asarray(end, dtype=float),
+                                      int(n), *self._packed(robot))
+
+    def _packed(self, robot):
+        """The compiled queries' inputs for ``robot``: wheel positions, body disc offsets, the
+        row index (table, segments), the raster, packed scalars, and the wheel-centre and body
+        margins of :meth:`pose_clear`."""
+        key = ("packed", robot.body_length_m, robot.body_width_m, robot.wheel_width_m,
+               robot.wheel_xy.tobytes())
         packed = self._cache.get(key)
         if packed is None:
             offsets, radius = _body_disc_offsets(robot)
+            idx = self._row_index()
+            table, segs = (idx.table, idx.segs) if idx is not None else (_NO_TABLE, _NO_SEGS)
             packed = self._cache[key] = (np.ascontiguousarray(robot.wheel_xy, dtype=float), offsets,
-                                         self._kernel_params(radius))
-        wheel_xy, offsets, prm = packed
-        idx = self._row_index()
-        table, segs = (idx.table, idx.segs) if idx is not None else (_NO_TABLE, _NO_SEGS)
-        out = np.empty((q.shape[0], 2))
-        footprint.pose_clearance(q, wheel_xy if wheels else _NO_WHEELS, offsets if body else _NO_DISCS,
-                                 table, segs, self._sdf().values, prm, out)
-        return out[:, 0] - robot.wheel_width_m / 2.0, out[:, 1]
+                                         table, segs, self._sdf().values, self._kernel_params(radius),
+                                         self.clearance_m + robot.wheel_width_m / 2.0, self.clearance_m)
+        return packed
 
     def _kernel_params(self, disc_radius):
         """The packed scalars of fields.footprint's kernels for this field (and a disc radius)."""

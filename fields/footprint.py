@@ -115,3 +115,64 @@ def pose_clearance(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, out):
             if v < b:
                 b = v
         out[i, 1] = b
+
+
+@_jit
+def _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
+    """Whether one pose keeps every wheel centre ``wheel_margin`` from the bands and the body
+    discs ``body_margin`` inside free ground (the tests of :func:`pose_clearance`)."""
+    c, s = math.cos(th), math.sin(th)
+    lower = prm[P_RADIUS] + prm[P_SRES] * math.sqrt(2.0)
+    for k in range(disc_offsets.shape[0]):
+        o = disc_offsets[k]
+        if not (_sdf_at(sdf, prm[P_SX0], prm[P_SY0], prm[P_SRES], x + c * o, y + s * o) - lower >= body_margin):
+            return False
+    if table.shape[0] > 0:
+        for k in range(wheel_xy.shape[0]):
+            wx, wy = wheel_xy[k, 0], wheel_xy[k, 1]
+            if not (_band_distance(x + c * wx - s * wy, y + s * wx + c * wy, table, segs, prm) >= wheel_margin):
+                return False
+    return True
+
+
+@_jit_entry
+def pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
+    """One pose: :func:`_pose_clear` (for a planner's state-by-state validity check)."""
+    return _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
+
+
+@_jit_entry
+def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
+    """Whether all n poses p0 + f (p1 - p0), f = i / (n - 1), are clear: checked coarse to fine
+    (the end, the middle, the quarters, ...; the start last) and stopped at the first that is
+    not, so a blocked motion is found after a few poses instead of all of them."""
+    s = 1
+    while s < n:
+        s *= 2
+    inv = 1.0 / (n - 1) if n > 1 else 0.0
+    while s >= 1:
+        i = s if s < n else n - 1
+        step = 2 * s
+        while i < n:
+            f = i * inv
+            if not _pose_clear(p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]),
+                               p0[2] + f * (p1[2] - p0[2]), wheel_xy, disc_offsets, table, segs,
+                               sdf, prm, wheel_margin, body_margin):
+                return False
+            if i == n - 1 and s >= n:
+                break
+            i += step
+        s //= 2
+    return _pose_clear(p0[0], p0[1], p0[2], wheel_xy, disc_offsets, table, segs, sdf, prm,
+                       wheel_margin, body_margin)
+
+
+@_jit_entry
+def all_clear(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
+    """Whether every pose of poses (N, 3) is clear (:func:`_pose_clear`); stops at the first
+    that is not."""
+    for i in range(poses.shape[0]):
+        if not _pose_clear(poses[i, 0], poses[i, 1], poses[i, 2], wheel_xy, disc_offsets, table, segs,
+                           sdf, prm, wheel_margin, body_margin):
+            return False
+    return True

@@ -1,13 +1,13 @@
-"""Candidate sampling in a fresh process: ``python -m planner._worker IN OUTDIR``.
+"""Legs planned in a fresh process: ``python -m planner._worker IN OUTDIR``.
 
-IN holds a pickled (field, robot, queries, config); for each query i the worker writes
-OUTDIR/leg{i}.pkl, a pickled (candidates, sampling seconds, cut by the clock), whole (temporary
-file and rename), as soon as it is done. A fresh interpreter gives OMPL's process-global random
-numbers a known seed and keeps its native objects (and their exit-time reports) out of the
-caller's process. The seed generator is re-seeded for every leg, so a leg whose sampling the
-clock cuts short does not change the legs after it.
+IN holds a pickled (field, robot, config, legs), legs a list of (index, from_id, to_id, start,
+goal). Several workers may share OUTDIR: each takes the next leg k that nobody has claimed
+(OUTDIR/claim{k}, created exclusively), plans it with planner.survey.plan_leg and writes
+OUTDIR/leg{k}.pkl, the pickled LegPlan, whole (temporary file and rename). A leg's plan depends
+on its own seed only, so who plans it does not matter. A fresh interpreter keeps OMPL's native
+objects (and their exit-time reports) out of the caller's process.
 
-The worker ends with its parent: on SIGTERM it exits, and when its parent died without cleaning
+A worker ends with its parent: on SIGTERM it exits, and when its parent died without cleaning
 up (killed hard) it removes OUTDIR first.
 """
 
@@ -16,7 +16,6 @@ import pickle
 import shutil
 import signal
 import sys
-import time
 
 from .lifetime import die_with_parent, parent_alive
 
@@ -35,22 +34,20 @@ def main(argv) -> int:
     if not parent_alive(parent):
         on_term(signal.SIGTERM, None)
     with open(src, "rb") as fh:
-        field_, robot, queries, config, seeds = pickle.load(fh)
-    from ompl import util
-    from .candidates import leg_candidates
-    for i, (a, b) in enumerate(queries):
+        field_, robot, config, legs = pickle.load(fh)
+    from .survey import plan_leg
+    for k, (index, from_id, to_id, start, goal) in enumerate(legs):
         if not parent_alive(parent):
             on_term(signal.SIGTERM, None)
-        # OMPL logs an error when the seed changes after the first draw, and re-seeds anyway
-        util.setLogLevel(util.LOG_NONE)
-        util.RNG.setSeed(int(seeds[i]))
-        util.setLogLevel(util.LOG_ERROR)
-        t0 = time.perf_counter()
-        raws, cut = leg_candidates(field_, robot, a, b, config)
-        tmp = os.path.join(outdir, f".leg{i}.tmp")
+        try:
+            os.close(os.open(os.path.join(outdir, f"claim{k}"), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            continue                                 # another worker has it
+        leg = plan_leg(field_, robot, start, goal, config, index=index, from_id=from_id, to_id=to_id)
+        tmp = os.path.join(outdir, f".leg{k}.tmp")
         with open(tmp, "wb") as fh:
-            pickle.dump((raws, time.perf_counter() - t0, cut), fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, os.path.join(outdir, f"leg{i}.pkl"))
+            pickle.dump(leg, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, os.path.join(outdir, f"leg{k}.pkl"))
     return 0
 
 

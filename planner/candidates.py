@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
@@ -44,6 +44,16 @@ class RawCandidate:
     poses: np.ndarray
     planner_status: str
     stops: tuple = ()          # indices into poses where the robot comes to rest (joins)
+    #: the poses at 64 equal arc-length fractions (for telling candidates apart), or None
+    signature: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.poses.shape[0]:
+            object.__setattr__(self, "signature", path_signature(self.poses))
+
+    def near(self, signature) -> bool:
+        """Whether a path of this ``signature`` is within DISTINCT_M of this candidate."""
+        return self.signature is not None and _signature_distance(self.signature, signature) < DISTINCT_M
 
 
 @dataclass(frozen=True)
@@ -130,9 +140,9 @@ def _planner(name, si, og):
             "KPIECE1": og.KPIECE1, "LBKPIECE1": og.LBKPIECE1}[name](si)
 
 
-def _motion_validator(si, ob, validity_many, resolution_m, se2):
-    """A numpy MotionValidator: one vectorized footprint query per edge (not one Python call
-    per interpolated state)."""
+def _motion_validator(si, ob, motion_check, resolution_m, se2):
+    """A MotionValidator that checks an edge in one compiled call (poses every resolution_m,
+    coarse to fine, stopping at the first blocked one), not one Python call per state."""
 
     class Motion(ob.MotionValidator):
         def checkMotion(self, a, b):
@@ -143,21 +153,21 @@ def _motion_validator(si, ob, validity_many, resolution_m, se2):
             else:
                 p0 = np.array([a[0], a[1], 0.0])
                 p1 = np.array([b[0], b[1], 0.0])
-            n = max(2, int(math.ceil(np.hypot(*(p1[:2] - p0[:2])) / resolution_m)) + 1)
-            f = np.linspace(0.0, 1.0, n)[:, None]
-            return bool(validity_many(p0 + f * (p1 - p0)).all())
+            n = max(2, int(math.ceil(math.hypot(p1[0] - p0[0], p1[1] - p0[1]) / resolution_m)) + 1)
+            return bool(motion_check(p0, p1, n))
 
     return Motion(si)
 
 
 def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, resolution_m, field,
-           validity_many=None, range_m=8.0, spent=None):
+           motion=None, range_m=8.0, spent=None):
     """Run one OMPL query; returns (poses (K, 3) or None, status string). The query stops at
     ``max_checks`` validity checks or, as a safety net, after ``budget_s``; ``spent`` (a list)
     receives (checks used, whether the clock stopped it).
 
-    validity(x, y, theta) checks one state; validity_many(poses (N, 3)) a batch, used by a
-    vectorized motion validator where the space interpolates linearly (SE2, R^2).
+    validity(x, y, theta) checks one state; motion = (check(p0, p1, n) -> bool, k) an edge of
+    n poses checked at k headings each, used as the motion validator where the space
+    interpolates linearly (SE2, R^2); it counts as 1 + k n / 50 checks.
     """
     from ompl import base as ob
     from ompl import geometric as og
@@ -175,14 +185,15 @@ def _solve(space, validity, start, goal, planner_name, budget_s, max_checks, res
     ss.setStateValidityChecker(check)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(max(resolution_m / space.getMaximumExtent(), 1e-6))
-    if validity_many is not None:
+    if motion is not None:
         se2 = isinstance(space, ob.SE2StateSpace)
+        edge_check, per_pose = motion
 
-        def many(poses):
-            counter[0] += 1 + len(poses) // 50          # one batch costs about 50 single checks
-            return validity_many(poses)
+        def counted(p0, p1, n):
+            counter[0] += 1 + (per_pose * n) // 50      # one edge costs about that many single checks
+            return edge_check(p0, p1, n)
 
-        si.setMotionValidator(_motion_validator(si, ob, many, resolution_m, se2))
+        si.setMotionValidator(_motion_validator(si, ob, counted, resolution_m, se2))
     a, b = space.allocState(), space.allocState()
     for st, p in ((a, start), (b, goal)):
         if hasattr(st, "setXY"):
@@ -248,7 +259,7 @@ def _policy_on_route(poses, policy, pa, pb, off_a, off_b, field, robot):
     out = poses.copy()
     out[:, 2] = _headings(poses[:, :2], policy, h0, h1, off_a, off_b)
     out[:, 2] += pa[2] - out[0, 2]
-    if abs(_wrap(out[-1, 2] - h1)) > 1e-6 or not field.pose_clear(out, robot).all():
+    if abs(_wrap(out[-1, 2] - h1)) > 1e-6 or not field.all_clear(out, robot):
         return None
     return out
 
@@ -290,13 +301,13 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     pairs = pairs[:2]
 
     def pose_valid(x, y, th):
-        return bool(field.pose_clear(np.array([[x, y, th]]), robot)[0])
+        return field.clear_at(x, y, th, robot)
 
     def position_valid(headings):
         # a position path has no heading yet: it must be clear at the start and goal headings
         # (the heading policy's result is checked again after smoothing)
         def valid(x, y, _):
-            return bool(field.pose_clear(np.array([[x, y, h] for h in headings]), robot).all())
+            return all(field.clear_at(x, y, h, robot) for h in headings)
         return valid
 
     out: list[RawCandidate] = []
@@ -402,7 +413,8 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
                     found.append((f"{policy}-on-{name}", p))
         for fam_name, p in found:
             full = _assemble(ra, p, rb)
-            if any(c.poses.shape[0] and _raw_distance(full, c.poses) < DISTINCT_M for c in out):
+            sig = path_signature(full)
+            if any(c.near(sig) for c in out):
                 continue
             stops = spin_joins(full) if "spin" in fam_name or "guided" in fam_name else ()
             out.append(RawCandidate(fam_name, route, full, status, stops))
@@ -412,8 +424,7 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
 
 def _distinct_from(cands, found):
     """The candidates of ``cands`` farther than DISTINCT_M from every path in ``found``."""
-    return [c for c in cands
-            if not any(o.poses.shape[0] and _raw_distance(c.poses, o.poses) < DISTINCT_M for o in found)]
+    return [c for c in cands if not any(o.near(c.signature) for o in found)]
 
 
 def _headland_candidates(route, ra, rb, start, goal, found, field, robot, config, limit, t_end=math.inf):
@@ -437,7 +448,8 @@ def _headland_candidates(route, ra, rb, start, goal, found, field, robot, config
                 continue
             shortest = length if shortest is None else shortest
             full = _assemble(ra, g, rb)
-            if any(c.poses.shape[0] and _raw_distance(full, c.poses) < DISTINCT_M for c in found + out):
+            sig = path_signature(full)
+            if any(c.near(sig) for c in found + out):
                 continue
             out.append(RawCandidate(f"{name}-dubins-{r:g}", route, full, "Exact solution (headland lane)",
                                     spin_joins(full)))
@@ -470,7 +482,7 @@ def guided_dubins(poses, radius, pa, pb, ma, mb, off_a, off_b, field, robot, con
     """Dubins arcs of ``radius`` through the corners of a found route (its xy polyline
     simplified to 1 m), heading along the motion; a turn on the spot first when the robot must
     arrive driving the other way round. Poses (K, 3) or None when a pose is not clear."""
-    line = shapely.LineString(poses[:, :2]).simplify(1.0)
+    line = shapely.simplify(shapely.LineString(poses[:, :2]), 1.0, preserve_topology=False)
     pts = np.asarray(line.coords)
     pts = pts[np.r_[True, np.hypot(*np.diff(pts, axis=0).T) > 1e-6]]     # no repeated corner
     if len(pts) < 2:
@@ -496,7 +508,7 @@ def guided_dubins(poses, radius, pa, pb, ma, mb, off_a, off_b, field, robot, con
         pieces.append(seg if k == 0 else seg[1:])
     out = np.concatenate(pieces)
     out[:, 2] = np.unwrap(out[:, 2])
-    if not field.pose_clear(out, robot).all():
+    if not field.all_clear(out, robot):
         return None
     return out
 
@@ -554,16 +566,19 @@ CLOCK_SLACK = 3.0
 MIN_QUERY_CHECKS = 200
 
 
-def _raw_distance(a, b, rho: float = 0.8) -> float:
-    """Largest distance between two pose paths resampled at 64 equal arc-length fractions, in
-    m with heading differences weighted by rho (paths that share their rails differ only in
-    the headland, so a mean would hide that; the same line driven crabwise or turning differs
-    in heading only, which matters for kappa)."""
-    def resample(p):
-        d = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p[:, :2], axis=0).T))])
-        f = np.linspace(0.0, d[-1], 64)
-        return np.column_stack([np.interp(f, d, p[:, k]) for k in range(3)])
-    diff = resample(a) - resample(b)
+def path_signature(poses) -> np.ndarray:
+    """A pose path (K, 3) resampled at 64 equal arc-length fractions, (64, 3)."""
+    d = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
+    f = np.linspace(0.0, d[-1], 64)
+    return np.column_stack([np.interp(f, d, poses[:, k]) for k in range(3)])
+
+
+def _signature_distance(a, b, rho: float = 0.8) -> float:
+    """Largest distance between two path signatures, in m with heading differences weighted
+    by rho (paths that share their rails differ only in the headland, so a mean would hide
+    that; the same line driven crabwise or turning differs in heading only, which matters for
+    kappa)."""
+    diff = a - b
     return float(np.max(np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + (rho * diff[:, 2]) ** 2)))
 
 
@@ -577,16 +592,19 @@ def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, 
     res = config.planner_resolution_m
     if "spin" in name:
         return _spin_dubins(name, float(arg), pa, pb, ma, mb, off_a, off_b, budget, pose_valid,
-                            config, field, shortest, checks, spent)
+                            config, field, robot, shortest, checks, spent)
     if name.startswith("dubins"):
         offset = off_a
 
         def valid(x, y, th, _o=offset):
             return pose_valid(x, y, th + _o)
 
+        def all_valid(q, _o=offset):
+            return field.all_clear(q + np.array([0.0, 0.0, _o]), robot)
+
         poses, status = None, ""
         if shortest:
-            poses = shortest_dubins(float(arg), (pa[0], pa[1], ma), (pb[0], pb[1], mb), valid, res)
+            poses = shortest_dubins(float(arg), (pa[0], pa[1], ma), (pb[0], pb[1], mb), all_valid, res)
             status = "Exact solution" if poses is not None else ""
         if poses is None:
             space = ob.DubinsStateSpace(float(arg))
@@ -598,14 +616,16 @@ def _sample_family(name, arg, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, 
     if name.startswith("se2"):
         return _solve(ob.SE2StateSpace(), pose_valid, pa, pb, arg, budget,
                       checks if arg == "RRTConnect" else checks // 4, res, field,
-                      validity_many=lambda q: field.pose_clear(q, robot), spent=spent)
+                      motion=(lambda p0, p1, n: field.motion_clear(p0, p1, n, robot), 1), spent=spent)
     h0, h1 = pa[2], pb[2]
     if arg == "fixed" and abs(_wrap(h0 - h1)) > 1e-6:
         return None, "fixed heading needs equal start and goal headings"
-    many = lambda q: field.pose_clear(np.concatenate([np.column_stack([q[:, :2], np.full(len(q), h)])
-                                                      for h in (h0, h1)]), robot).reshape(2, -1).all(0)
+    def edge(p0, p1, n):
+        # the positions clear at the start heading and at the goal heading
+        return all(field.motion_clear(np.array([p0[0], p0[1], h]), np.array([p1[0], p1[1], h]), n, robot)
+                   for h in (h0, h1))
     poses, status = _solve(ob.RealVectorStateSpace(2), position_valid((h0, h1)), pa, pb,
-                           "RRTConnect", budget, checks, res, field, validity_many=many, spent=spent)
+                           "RRTConnect", budget, checks, res, field, motion=(edge, 2), spent=spent)
     if poses is not None:
         poses[:, 2] = _headings(poses[:, :2], arg, h0, h1, off_a, off_b)
     return poses, status
@@ -618,7 +638,7 @@ def _spin(pose, d_heading, step_rad=0.02):
 
 
 def _spin_dubins(name, radius, pa, pb, ma, mb, off_a, off_b, budget, pose_valid, config, field,
-                 shortest, checks, spent=None):
+                 robot, shortest, checks, spent=None):
     """A turn on the spot by pi at one end and a Dubins path with the other end's offset."""
     spin_first = name.startswith("spin")
     offset = off_b if spin_first else off_a
@@ -634,7 +654,7 @@ def _spin_dubins(name, radius, pa, pb, ma, mb, off_a, off_b, budget, pose_valid,
     if best is None:
         return None, "no room to turn on the spot"
     dub, status = _sample_family("dubins-%g" % radius, radius, pa, pb, ma, mb, offset, offset, budget,
-                                 pose_valid, None, config, field, None, shortest, checks, spent)
+                                 pose_valid, None, config, field, robot, shortest, checks, spent)
     if dub is None:
         return None, status
     dub[:, 2] = np.unwrap(dub[:, 2])
@@ -649,7 +669,8 @@ def _spin_dubins(name, radius, pa, pb, ma, mb, off_a, off_b, budget, pose_valid,
 
 def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False):
     """The shortest Dubins (or Reeds-Shepp) path between two poses as poses (K, 3) every
-    ``resolution_m``, or None when a pose along it is invalid (valid=None: no check)."""
+    ``resolution_m``, or None when ``valid(poses)`` says they are not all clear (valid=None:
+    no check)."""
     from ompl import base as ob
     from ompl import geometric as og
     space = ob.ReedsSheppStateSpace(radius) if reeds_shepp else ob.DubinsStateSpace(radius)
@@ -673,7 +694,7 @@ def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False)
     path = og.PathGeometric(si, a, z)
     path.interpolate(max(2, int(math.ceil(length / resolution_m)) + 1))
     poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
-    if valid is not None and not all(valid(x, y, th) for x, y, th in poses):
+    if valid is not None and not valid(poses):
         return None
     return poses
 
@@ -708,6 +729,6 @@ def _direct(field, robot, start, goal):
     n = max(2, int(length / 0.05) + 1)
     f = np.linspace(0.0, 1.0, n)
     poses = np.column_stack([start[0] + f * d[0], start[1] + f * d[1], np.full(n, start[2])])
-    if not field.pose_clear(poses, robot).all():
+    if not field.all_clear(poses, robot):
         return None
     return poses

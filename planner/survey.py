@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .candidates import RawCandidate, rail_length_m, rails
+from .candidates import RawCandidate, leg_candidates, rail_length_m, rails
 from .config import PlanConfig
-from .path import PiecewisePath, SmoothPath, fine_grid, smooth
+from .path import PiecewisePath, SmoothPath, as_pieces, fine_grid, rotation_length, smooth
 from .scoring import Score, score_path
 from .timing import Trajectory, time_path
 
@@ -171,55 +171,57 @@ class PlannerWorkerError(RuntimeError):
 
 def leg_seed(seed: int, index: int) -> int:
     """OMPL's seed for leg ``index`` of a plan with ``seed``: a leg is sampled alike whether it
-    is planned alone (:func:`plan_leg` with its index) or in a survey."""
+    is planned alone (:func:`plan_leg` with its index) or in a survey, by any worker."""
     return int(seed) * 1009 + int(index) + 1
 
 
-def sample_candidates(field_, robot, queries, config, indices=None) -> list[tuple[list[RawCandidate], bool]]:
-    """OMPL candidates for each (start, goal) pose pair, in a fresh seeded worker process, and
-    whether the wall clock cut each leg's sampling short. indices: each query's leg index (for
-    its seed; default 0, 1, ...)."""
-    return [(raws, cut) for raws, _, cut in stream_candidates(field_, robot, queries, config, indices)]
-
-
-def stream_candidates(field_, robot, queries, config, indices=None):
-    """Yield (candidates, sampling seconds, cut by the clock) leg by leg as the worker process
-    finishes each, so the caller scores and times one leg while the next is sampled. The worker
-    and its folder end with this generator (closed, interrupted or failed)."""
-    queries = list(queries)
-    indices = list(range(len(queries))) if indices is None else list(indices)
-    seeds = [leg_seed(config.seed, i) for i in indices]
+def stream_legs(field_, robot, config, legs, workers: int = 1):
+    """Plan legs (index, from_id, to_id, start, goal) in ``workers`` fresh processes and yield
+    each LegPlan in order as soon as it and those before it are done. Each worker takes the
+    next leg nobody has taken yet; a leg's result depends on its own seed only, so the plan is
+    the same for any number of workers. The workers and their folder end with this generator
+    (closed, interrupted or failed)."""
+    legs = list(legs)
+    if not legs:
+        return
     with tempfile.TemporaryDirectory(prefix="fieldplan-", ignore_cleanup_errors=True) as tmp:
         src = os.path.join(tmp, "in.pkl")
         with open(src, "wb") as fh:
-            pickle.dump((field_, robot, queries, config, seeds), fh, protocol=pickle.HIGHEST_PROTOCOL)
-        err_path = os.path.join(tmp, "stderr.txt")
-        with open(err_path, "wb") as err:
-            proc = subprocess.Popen([sys.executable, "-m", "planner._worker", src, tmp],
-                                    stdout=subprocess.DEVNULL, stderr=err)
-            try:
-                for i in range(len(queries)):
-                    path = os.path.join(tmp, f"leg{i}.pkl")
-                    deadline = time.monotonic() + WORKER_SLACK * config.time_budget_s + 120.0
-                    while not os.path.exists(path):
-                        if proc.poll() is not None and not os.path.exists(path):
-                            with open(err_path, "rb") as fh:
-                                lines = fh.read().decode(errors="replace").strip().splitlines()
-                            raise PlannerWorkerError("candidate sampling failed: " +
-                                                     (lines[-1] if lines else f"exit {proc.returncode}"))
-                        if time.monotonic() > deadline:
-                            raise PlannerWorkerError(f"candidate sampling of leg {i} exceeded its budget")
-                        time.sleep(0.02)
-                    with open(path, "rb") as fh:
-                        yield pickle.load(fh)
-                proc.wait(timeout=60)
-            finally:
-                if proc.poll() is None:
-                    proc.kill()
-                    proc.wait()
+            pickle.dump((field_, robot, config, legs), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        procs, errs = [], []
+        try:
+            for w in range(max(1, min(int(workers), len(legs)))):
+                err_path = os.path.join(tmp, f"stderr{w}.txt")
+                with open(err_path, "wb") as err:
+                    procs.append(subprocess.Popen([sys.executable, "-m", "planner._worker", src, tmp],
+                                                  stdout=subprocess.DEVNULL, stderr=err))
+                errs.append(err_path)
+            for i in range(len(legs)):
+                path = os.path.join(tmp, f"leg{i}.pkl")
+                deadline = time.monotonic() + WORKER_SLACK * config.time_budget_s + 120.0
+                while not os.path.exists(path):
+                    if all(p.poll() is not None for p in procs) and not os.path.exists(path):
+                        lines = []
+                        for e in errs:
+                            with open(e, "rb") as fh:
+                                lines += fh.read().decode(errors="replace").strip().splitlines()
+                        raise PlannerWorkerError("planning failed: " + (lines[-1] if lines else
+                                                 f"exit {procs[0].returncode}"))
+                    if time.monotonic() > deadline:
+                        raise PlannerWorkerError(f"planning of leg {legs[i][0]} exceeded its budget")
+                    time.sleep(0.01)
+                with open(path, "rb") as fh:
+                    yield pickle.load(fh)
+            for p in procs:
+                p.wait(timeout=60)
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
 
 
-#: The worker is given up on when a leg takes this many times its budget (plus 2 minutes).
+#: The workers are given up on when a leg takes this many times its budget (plus 2 minutes).
 WORKER_SLACK = 2.0
 
 
@@ -246,7 +248,7 @@ def _smooth_checked(raw: RawCandidate, field_, robot, config):
             # (each fit keeps its ends only to within its error), and check it again there
             piece = piece.shifted(pieces[-1](np.array([pieces[-1].length]), 0)[0] - piece(np.array([0.0]), 0)[0])
             q = piece(fine_grid(piece.length, config.planner_resolution_m / RECHECK_FACTOR), 0)
-            if not field_.pose_clear(q, robot).all():
+            if not field_.all_clear(q, robot):
                 return None, "a piece moved onto its join broke clearance"
         pieces.append(piece)
     return (pieces[0] if len(pieces) == 1 else PiecewisePath(pieces)), ""
@@ -260,7 +262,7 @@ def _smooth_piece(poses, field_, robot, config):
             return None, "degenerate path"
         q = path(fine_grid(path.length, step), 0)
         ends_ok = np.allclose(q[0], poses[0], atol=0.02) and np.allclose(q[-1], poses[-1], atol=0.02)
-        if ends_ok and field_.pose_clear(q, robot).all():
+        if ends_ok and field_.all_clear(q, robot):
             return path, ""
     return None, "smoothing broke clearance at every smoothing level"
 
@@ -295,26 +297,52 @@ def _evaluate_raws(raws, field_, robot, config, timings):
 
 
 def _time_accepted(cands, robot, config, timings):
-    out = []
-    for c in cands:
-        if c.verdict != "accepted":
-            out.append(c)
+    """Time the accepted candidates with TOPPRA, fastest-looking first: one whose least
+    possible duration (:func:`min_duration_s`) exceeds the best timed one cannot be chosen and
+    is left untimed (its verdict stays accepted, the reason says so). The choice is the same
+    as timing them all."""
+    out = list(cands)
+    order = sorted((i for i, c in enumerate(cands) if c.verdict == "accepted"),
+                   key=lambda i: min_duration_s(cands[i].path, robot, config))
+    best = math.inf
+    for i in order:
+        c = cands[i]
+        bound = min_duration_s(c.path, robot, config)
+        if bound > best:
+            out[i] = Candidate(c.family, c.route, c.path, c.score, "accepted",
+                               (f"not timed: at least {bound:.1f} s, slower than the chosen "
+                                f"{best:.1f} s",))
             continue
         t0 = time.perf_counter()
         res = time_path(c.path, robot, config)
         timings["timing_s"] += time.perf_counter() - t0
         if not res.success:
-            out.append(Candidate(c.family, c.route, c.path, c.score, "rejected",
-                                 (f"timing: {res.message}",)))
+            out[i] = Candidate(c.family, c.route, c.path, c.score, "rejected", (f"timing: {res.message}",))
             continue
         t0 = time.perf_counter()
         bad = kappa_on_trajectory(res.trajectory, config)
         timings["scoring_s"] += time.perf_counter() - t0
         if bad:
-            out.append(Candidate(c.family, c.route, c.path, c.score, "rejected", (f"timing: {bad}",)))
+            out[i] = Candidate(c.family, c.route, c.path, c.score, "rejected", (f"timing: {bad}",))
             continue
-        out.append(Candidate(c.family, c.route, c.path, c.score, "accepted", (), res.trajectory))
+        out[i] = Candidate(c.family, c.route, c.path, c.score, "accepted", (), res.trajectory)
+        best = min(best, res.trajectory.duration)
     return out
+
+
+def min_duration_s(path, robot, config) -> float:
+    """A lower bound (s) on the duration of any timing of ``path``: the body speed and the
+    turning rate limits alone, int max(|p'|, rho |theta'|) ds / v_max (times 0.99 for the
+    quadrature on a 5 cm grid)."""
+    v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
+    rho = rotation_length(robot)
+    total = 0.0
+    for piece in as_pieces(path):
+        sp = fine_grid(piece.length, 0.05)
+        dq = piece(sp, 1)
+        gen = np.maximum(np.hypot(dq[:, 0], dq[:, 1]), rho * np.abs(dq[:, 2]))
+        total += float(np.sum(0.5 * (gen[1:] + gen[:-1]) * np.diff(sp)))
+    return 0.99 * total / v_max
 
 
 def kappa_on_trajectory(traj: Trajectory, config) -> str:
@@ -332,9 +360,10 @@ def kappa_on_trajectory(traj: Trajectory, config) -> str:
 
 def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut):
     accepted = [c for c in cands if c.verdict == "accepted"]
+    timed = [c for c in accepted if c.trajectory is not None]
     head = (index, from_id, to_id, tuple(start), tuple(goal))
-    if accepted:
-        best = min(accepted, key=lambda c: (c.trajectory.duration, c.score.max_kappa))
+    if timed:
+        best = min(timed, key=lambda c: (c.trajectory.duration, c.score.max_kappa))
         return LegPlan(*head, "planned", f"{len(accepted)} of {len(cands)} candidates accepted",
                        best.trajectory, best, tuple(cands), time.perf_counter() - t_start,
                        dict(timings), bool(cut))
@@ -361,12 +390,14 @@ def _new_timings():
 
 def plan_leg(field_, robot, start_pose, goal_pose, config: PlanConfig, *, index: int = 0,
              from_id: str = "start", to_id: str = "goal") -> LegPlan:
-    """Plan one leg between two poses (x, y, theta) in the field's local metres.
+    """Plan one leg between two poses (x, y, theta) in the field's local metres, in this
+    process.
 
-    index: the leg's place in a survey; it seeds the search, so leg k of
-    :func:`plan_survey` is the same as ``plan_leg`` of its poses with ``index=k``. A start or
-    goal where the robot cannot stand, or start and goal at one pose, give a leg without a
-    search (failed with the reason, or planned with nothing to drive).
+    index: the leg's place in a survey; it seeds the search (OMPL's seed generator is reset
+    for every leg), so leg k of :func:`plan_survey` is the same as ``plan_leg`` of its poses
+    with ``index=k``. A start or goal where the robot cannot stand, or start and goal at one
+    pose, give a leg without a search (failed with the reason, or planned with nothing to
+    drive).
     """
     start = _pose("start_pose", start_pose)
     goal = _pose("goal_pose", goal_pose)
@@ -374,7 +405,12 @@ def plan_leg(field_, robot, start_pose, goal_pose, config: PlanConfig, *, index:
     early = _leg_without_search(index, from_id, to_id, start, goal, field_, robot, t0)
     if early is not None:
         return early
-    raws, cut = sample_candidates(field_, robot, [(start, goal)], config, [index])[0]
+    from ompl import util
+    # OMPL logs an error when the seed changes after the first draw, and re-seeds anyway
+    util.setLogLevel(util.LOG_NONE)
+    util.RNG.setSeed(leg_seed(config.seed, index))
+    util.setLogLevel(util.LOG_ERROR)
+    raws, cut = leg_candidates(field_, robot, start, goal, config)
     return _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config,
                        time.perf_counter() - t0, cut)
 
@@ -434,42 +470,37 @@ def waypoint_pose(w) -> np.ndarray:
     return np.array([w.xy[0], w.xy[1], 0.0 if w.heading_rad is None else w.heading_rad])
 
 
-def plan_survey(field_, robot, config: PlanConfig, progress=None) -> SurveyPlan:
+def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int | None = None) -> SurveyPlan:
     """Plan every leg between consecutive waypoints (the file's order, or an optimised one).
 
-    progress: optional callable(done, total, leg) called after each leg.
+    progress: optional callable(done, total, leg) called after each leg. workers: processes
+    planning legs side by side (default: one per core); the plan does not depend on it.
     """
     wps = list(field_.waypoints)
     if len(wps) < 2:
         raise PlanError(f"field {field_.name!r}: a survey needs at least 2 waypoints, got {len(wps)}")
-    if config.optimize_order:
-        wps = order_waypoints(field_, robot, wps)
+    if workers is not None and not (isinstance(workers, int) and workers >= 1):
+        raise PlanError(f"workers: expected a positive whole number, got {workers!r}")
     for w in wps:
         why = pose_problem(field_, robot, waypoint_pose(w))
         if why:
             raise PlanError(f"waypoint {w.id!r}: the robot cannot stand there with heading "
                             f"{_bearing(field_, w)}: {why}")
+    if config.optimize_order:
+        wps = order_waypoints(field_, robot, wps)
     t0 = time.perf_counter()
-    pairs = list(zip(wps[:-1], wps[1:]))
-    early = [_leg_without_search(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), field_, robot,
-                                 time.perf_counter()) for i, (a, b) in enumerate(pairs)]
-    search = [i for i, leg in enumerate(early) if leg is None]
-    stream = stream_candidates(field_, robot, [(waypoint_pose(pairs[i][0]), waypoint_pose(pairs[i][1]))
-                                               for i in search], config, search)
-    legs = []
-    for i, (a, b) in enumerate(pairs):
-        if early[i] is not None:
-            leg = early[i]
-        else:
-            raws, t_cand, cut = next(stream)
-            leg = _finish_leg(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b), raws, field_, robot,
-                              config, t_cand, cut)
-        legs.append(leg)
-        if progress is not None:
-            progress(i + 1, len(pairs), leg)
-    stream.close()
+    legs = [(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b)) for i, (a, b) in enumerate(zip(wps[:-1], wps[1:]))]
+    out = []
+    stream = stream_legs(field_, robot, config, legs, workers or os.cpu_count() or 1)
+    try:
+        for leg in stream:
+            out.append(leg)
+            if progress is not None:
+                progress(len(out), len(legs), leg)
+    finally:
+        stream.close()
     return SurveyPlan(field=field_, robot=robot, config=config, order=tuple(w.id for w in wps),
-                      legs=tuple(legs), planning_time_s=time.perf_counter() - t0)
+                      legs=tuple(out), planning_time_s=time.perf_counter() - t0)
 
 
 def rail_distance(field_, robot, a, b) -> float:

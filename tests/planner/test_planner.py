@@ -279,8 +279,8 @@ def test_heading_policies_on_a_found_route_follow_their_geometry():
     from planner.candidates import _policy_on_route
 
     class Open:
-        def pose_clear(self, q, robot):
-            return np.ones(len(q), bool)
+        def all_clear(self, q, robot):
+            return True
 
     # an L: 4 m east, then 3 m north
     xy = np.r_[np.column_stack([np.linspace(0, 4, 41), np.zeros(41)]),
@@ -370,3 +370,20 @@ def test_body_acceleration_holds_between_grid_points_sampled_every_2_ms(timed_ca
         v = np.hypot(*((xp - xm) / (2 * h)).T)
         assert v.max() <= min(R0.max_speed_m_s, PlanConfig().cruise_speed_m_s) * 1.002
     assert worst <= 1.003, f"an acceleration component reached {worst:.4f} of its limit"
+
+
+def test_the_plan_is_the_same_for_one_and_two_workers_and_for_a_leg_planned_alone(small):
+    cfg = PlanConfig(time_budget_s=18.0)
+    one = planner.plan_survey(small, R0, cfg, workers=1)
+    two = planner.plan_survey(small, R0, cfg, workers=2)
+    w = small.waypoints
+    alone = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]), cfg, index=1)
+    for a, b in zip(one.legs, two.legs):
+        assert [c.family for c in a.candidates] == [c.family for c in b.candidates]
+        t = np.linspace(0.0, a.trajectory.duration, 500)
+        assert a.trajectory.duration == b.trajectory.duration
+        np.testing.assert_array_equal(a.trajectory.sample(t)["pose"], b.trajectory.sample(t)["pose"])
+    leg = one.legs[1]
+    assert [c.family for c in alone.candidates] == [c.family for c in leg.candidates]
+    t = np.linspace(0.0, leg.trajectory.duration, 500)
+    np.testing.assert_array_equal(alone.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
