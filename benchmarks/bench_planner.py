@@ -5,10 +5,13 @@ rails, the headland part one OMPL Reeds-Shepp shortest path at the robot's small
 radius (ICR just outside the wheel track), split at its cusps, timed by TOPPRA, with no kappa or
 ICR scoring. Prints a table of max kappa, min ICR distance, duration, length and planning time,
 and the share of planning time spent on kappa/ICR scoring and re-verification.
-Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S]
+Also: planner.plan_leg on every leg alone (median, max), the distinct raw candidates per leg.
+Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S] [--profile]
+(--profile: cProfile of every leg planned in one process instead, written to planner.prof)
 """
 
 import math
+import os
 import sys
 import time
 import warnings
@@ -72,13 +75,32 @@ def car_like_leg(field_, robot, a, b, config, radius):
     return out
 
 
-def main(name="foulum", budget=60.0):
+def profile_legs(f, robot, config, out="planner.prof", top=25):
+    """cProfile of every leg planned in this process (plan_leg, one after another): the top
+    functions by cumulative time, and the profile written to ``out`` for pstats."""
+    import cProfile
+    import pstats
+    pr = cProfile.Profile()
+    w = f.waypoints
+    pr.enable()
+    for i in range(len(w) - 1):
+        planner.plan_leg(f, robot, planner.waypoint_pose(w[i]), planner.waypoint_pose(w[i + 1]), config, index=i)
+    pr.disable()
+    pr.dump_stats(out)
+    pstats.Stats(out).sort_stats("cumulative").print_stats(top)
+    print(f"profile written to {out} (python -m pstats {out})")
+
+
+def main(name="foulum", budget=60.0, profile=False):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path(name))
     robot = controller.RobotParams.default()
     config = planner.PlanConfig(time_budget_s=budget)
     radius = robot.track_m / 2 + robot.wheel_width_m
+    if profile:
+        profile_legs(f, robot, config)
+        return
     t0 = time.perf_counter()
     plan = planner.plan_survey(f, robot, config)
     t_plan = time.perf_counter() - t0
@@ -99,20 +121,42 @@ def main(name="foulum", budget=60.0):
         base = tm["candidates_s"] + tm["timing_s"]
         over.append(tm["scoring_s"] / base if base > 0 else 0.0)
     tot = {k: sum(l.timings_s[k] for l in plan.legs) for k in plan.legs[0].timings_s}
+    raw = [leg.raw_candidates for leg in plan.legs]
+    with_path = [sum(c.path is not None for c in leg.candidates) for leg in plan.legs]
     print(f"field {f.name}: {len(plan.legs)} legs, {sum(l.success for l in plan.legs)} planned by fieldplan; "
           f"compared on the {len(legs)} legs both planned")
-    print(f"kappa limit {config.kappa_limit:.1f}, car-like radius {radius:.2f} m")
+    print(f"kappa limit {config.kappa_limit:.1f}, car-like radius {radius:.2f} m, "
+          f"{os.cpu_count()} worker processes, time budget {budget:g} s per leg")
     print()
     print("| planner | max kappa | min ICR distance (m) | duration (s) | length (m) | planning time (s) |")
     print("| --- | --- | --- | --- | --- | --- |")
     for label, r in (("fieldplan", fp), ("car-like Reeds-Shepp", cl)):
         print(f"| {label} | {r['kappa']:.3g} | {r['icr']:.2f} | {r['duration']:.0f} | {r['length']:.0f} | {r['time']:.1f} |")
     print()
+    print(f"planning time fieldplan / car-like: {fp['time'] / cl['time']:.2f} (target <= 2; and <= 15 s)")
+    print(f"distinct raw candidates per leg: min {min(raw)}, median {int(np.median(raw))} (K = "
+          f"{config.candidates_per_leg}); with a path after smoothing: {min(with_path)}-{max(with_path)}, "
+          f"{sum(with_path)} in all; cut by the clock: {sum(l.sampling_cut_by_clock for l in plan.legs)} legs")
     print(f"kappa/ICR scoring and re-verification vs candidate generation + timing: "
           f"per-leg median {100 * np.median(over):.1f}%, total "
           f"{100 * tot['scoring_s'] / (tot['candidates_s'] + tot['timing_s']):.1f}% (target <= 25%)")
-    print("time split (s): " + ", ".join(f"{k} {v:.1f}" for k, v in tot.items()))
+    print("time split summed over legs (s): " + ", ".join(f"{k} {v:.1f}" for k, v in tot.items()))
+    # one leg for mission software: plan_leg in this process, after one warm-up leg
+    w = f.waypoints
+    planner.plan_leg(f, robot, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), config)
+    times = []
+    for i in range(len(w) - 1):
+        t0 = time.perf_counter()
+        leg = planner.plan_leg(f, robot, planner.waypoint_pose(w[i]), planner.waypoint_pose(w[i + 1]), config, index=i)
+        times.append(time.perf_counter() - t0)
+        same = leg.trajectory is not None and plan.legs[i].trajectory is not None and \
+            leg.trajectory.duration == plan.legs[i].trajectory.duration
+        if not same:
+            print(f"  leg {i}: plan_leg alone differs from the survey's leg")
+    print(f"planner.plan_leg on each leg: median {np.median(times):.2f} s, max {max(times):.2f} s "
+          f"(targets 0.5 and 2 s)")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "foulum", float(sys.argv[2]) if len(sys.argv) > 2 else 60.0)
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    main(args[0] if args else "foulum", float(args[1]) if len(args) > 1 else 60.0, profile="--profile" in sys.argv)

@@ -45,6 +45,7 @@ def leg_report(leg) -> dict:
         "planning_time_s": round(leg.planning_time_s, 3),
         "planning_time_breakdown_s": {k: round(v, 3) for k, v in leg.timings_s.items()},
         "sampling_cut_by_clock": bool(leg.sampling_cut_by_clock),
+        "raw_candidates": int(leg.raw_candidates),
     }
 
 

@@ -11,6 +11,7 @@ caller's process.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import pickle
@@ -86,6 +87,8 @@ class LegPlan:
     #: the wall-clock budget, not the count of validity checks, ended some candidate search:
     #: the one case where the same seed and configuration may give another plan of this leg
     sampling_cut_by_clock: bool = False
+    #: distinct candidate paths the search found (before smoothing)
+    raw_candidates: int = 0
 
     @property
     def success(self) -> bool:
@@ -456,7 +459,8 @@ def _finish_leg(index, from_id, to_id, start, goal, raws, field_, robot, config,
     t_start = time.perf_counter() - t_cand
     cands = _evaluate_raws(raws, field_, robot, config, timings)
     cands = _time_accepted(cands, robot, config, timings)
-    return _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut)
+    leg = _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut)
+    return dataclasses.replace(leg, raw_candidates=sum(1 for r in raws if r.poses.shape[0]))
 
 
 def _bearing(field_, w) -> str:
