@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 #: Columns of the trajectory table with their units (name_unit).
-COLUMNS = ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "v_m_s", "omega_rad_s",
+COLUMNS = ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "heading_deg", "v_m_s", "omega_rad_s",
            "beta1_rad", "beta2_rad", "beta3_rad", "beta4_rad",
            "phi1_rad_s", "phi2_rad_s", "phi3_rad_s", "phi4_rad_s", "kappa", "icr_distance_m")
 
@@ -84,9 +84,10 @@ def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
         t = np.append(t, traj.duration)
         smp = traj.sample(t)
         ll = plan.field.to_lonlat(smp["pose"][:, :2])
+        bearing = plan.field.bearing_from_heading(smp["pose"][:, 2], smp["pose"][:, :2])
         rows.append(np.column_stack([
             t0 + t, np.full(len(t), leg.index), smp["pose"][:, 0], smp["pose"][:, 1], ll[:, 0], ll[:, 1],
-            smp["pose"][:, 2], smp["v"], smp["omega"], smp["beta"], smp["wheel_speed"],
+            smp["pose"][:, 2], bearing, smp["v"], smp["omega"], smp["beta"], smp["wheel_speed"],
             np.where(smp["v"] > plan.config.engagement_speed_m_s, smp["kappa"], np.nan),
             np.minimum(smp["icr_distance"], 1e6)]))
         t0 += traj.duration + dwell.get(leg.to_id, 0.0)

@@ -54,7 +54,7 @@ def test_trajectory_csv_columns_units_and_consistency(example):
     with open(out / "trajectory.csv") as fh:
         rows = list(csv.DictReader(fh))
     cols = list(rows[0])
-    for c in ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "v_m_s", "omega_rad_s",
+    for c in ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "heading_deg", "v_m_s", "omega_rad_s",
               "beta1_rad", "beta4_rad", "phi1_rad_s", "phi4_rad_s", "kappa", "icr_distance_m"):
         assert c in cols
     t = np.array([float(r["t_s"]) for r in rows])
@@ -67,6 +67,20 @@ def test_trajectory_csv_columns_units_and_consistency(example):
     # the speed column is the derivative of the positions (m/s, not km/h or per step)
     fd = np.hypot(np.diff(x), np.diff(y)) / np.diff(tt)
     assert np.abs(fd - 0.5 * (v[1:] + v[:-1]))[5:-5].max() < 0.05
+    # heading_deg is the true bearing: along the rails (straight, no turning) it is the
+    # geodesic azimuth of the motion, one way or the other
+    from pyproj import Geod
+    lon = np.array([float(r["lon_deg"]) for r in leg0])
+    lat = np.array([float(r["lat_deg"]) for r in leg0])
+    hdg = np.array([float(r["heading_deg"]) for r in leg0])
+    om = np.array([float(r["omega_rad_s"]) for r in leg0])
+    az, _, dist = Geod(ellps="WGS84").inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
+    straight = (v[:-1] > 0.3) & (np.abs(om[:-1]) < 1e-6) & (np.abs(om[1:]) < 1e-6)
+    assert straight.sum() > 20
+    diff = np.abs((az[straight] - hdg[:-1][straight] + 90.0) % 180.0 - 90.0)
+    assert diff.max() < 0.05
+    # and the metres are ground metres: leg length against the geodesic length, to 0.1 %
+    assert np.hypot(np.diff(x), np.diff(y)).sum() == pytest.approx(dist.sum(), rel=1e-3)
 
 
 def test_report_json(example):
@@ -152,3 +166,35 @@ def test_bad_robot_file(content, match, tmp_path):
     assert proc.returncode == 2 and match in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_a_field_in_web_mercator_plans_in_ground_metres(tmp_path):
+    """EPSG:3857 stretches distances by 1/cos(latitude) (1.81 at Foulum): the plan's lengths
+    must still be ground lengths, checked against the geodesic length of its WGS84 output."""
+    from pyproj import Geod, Transformer
+    data = json.loads(Path(str(__import__("fields").example_path("small"))).read_text())
+    tr = Transformer.from_crs(4326, 3857, always_xy=True)
+
+    def conv(c):
+        if isinstance(c[0], (int, float)):
+            return list(tr.transform(c[0], c[1]))
+        return [conv(x) for x in c]
+    for feat in data["features"]:
+        feat["geometry"]["coordinates"] = conv(feat["geometry"]["coordinates"])
+    data["crs"] = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::3857"}}
+    src = tmp_path / "mercator.geojson"
+    src.write_text(json.dumps(data))
+    proc = run("plan", src, "-o", tmp_path / "out", "--time-budget", "15", "-q")
+    assert proc.returncode == 0, proc.stderr
+    with open(tmp_path / "out" / "trajectory.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    geod = Geod(ellps="WGS84")
+    for leg in {r["leg"] for r in rows}:
+        lr = [r for r in rows if r["leg"] == leg]
+        x, y = (np.array([float(r[k]) for r in lr]) for k in ("x_m", "y_m"))
+        lon, lat = (np.array([float(r[k]) for r in lr]) for k in ("lon_deg", "lat_deg"))
+        local = np.hypot(np.diff(x), np.diff(y)).sum()
+        assert local > 10
+        assert local == pytest.approx(geod.line_length(lon, lat), rel=1e-3)
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert rep["epsg"] == 32632
