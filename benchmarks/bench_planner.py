@@ -57,7 +57,7 @@ def car_like_leg(field_, robot, a, b, config, radius):
     mid[:, 2] += x.poses[-1, 2] - mid[0, 2]
     full = np.concatenate([x.poses, mid, y.poses[::-1]])
     full[:, 2] = np.unwrap(full[:, 2])
-    out = {"length": 0.0, "duration": 0.0, "kappa": 0.0, "icr": math.inf, "timed": True}
+    out = {"length": 0.0, "duration": 0.0, "kappa": 0.0, "icr": math.inf, "timed": True, "untimed": 0}
     for piece in split_at_cusps(full):
         path = smooth(piece, robot, 1e-5)
         if path is None:
@@ -71,6 +71,7 @@ def car_like_leg(field_, robot, a, b, config, radius):
             out["duration"] += tr.trajectory.duration
         else:
             out["timed"] = False
+            out["untimed"] += 1
     out["time"] = time.perf_counter() - t0
     return out
 
@@ -134,6 +135,8 @@ def main(name="foulum", budget=60.0, profile=False):
         print(f"| {label} | {r['kappa']:.3g} | {r['icr']:.2f} | {r['duration']:.0f} | {r['length']:.0f} | {r['time']:.1f} |")
     print()
     print(f"planning time fieldplan / car-like: {fp['time'] / cl['time']:.2f} (target <= 2; and <= 15 s)")
+    print(f"car-like pieces TOPPRA could not time (their duration is missing from the sum): "
+          f"{sum(c['untimed'] for _, c in legs)}")
     print(f"distinct raw candidates per leg: min {min(raw)}, median {int(np.median(raw))} (K = "
           f"{config.candidates_per_leg}); with a path after smoothing: {min(with_path)}-{max(with_path)}, "
           f"{sum(with_path)} in all; cut by the clock: {sum(l.sampling_cut_by_clock for l in plan.legs)} legs")

@@ -323,7 +323,7 @@ class Field:
         half = np.concatenate(half)
         keep = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1) > 1e-9
         segs, half = segs[keep], half[keep]
-        cell = 0.25
+        cell = 1.0                      # m: a cell lists the few rows within reach of it
         reach = 0.5                     # distances beyond this are reported as this lower bound
         minx, miny, maxx, maxy = self.boundary.bounds
         minx, miny = min(minx, segs[..., 0].min()) - 1, min(miny, segs[..., 1].min()) - 1
