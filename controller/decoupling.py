@@ -34,7 +34,7 @@ def drift(theta, beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
     d/dt(R^T Sigma eta) = R^T (Sigma eta_dot + N zeta eta) + (dR^T/dtheta) Sigma eta theta_dot,
     theta_dot = Sigma_3 eta, so alpha = -(dR^T/dtheta) Sigma Sigma_3 eta^2 (field frame). The
     printed (17) is this in the vehicle frame with the opposite sign and a sin for a cos
-    (MODEL_NOTES).
+    (docs/model.md, section 4.4).
     """
     th, b1, b2, et = broadcast_samples(theta=theta, beta1=beta1, beta2=beta2, eta=eta)
     (s1, s2, s3), _, _ = sigma_raw(b1, b2, robot)

@@ -1,4 +1,4 @@
-"""Dynamics of the mobility input eta: equations (6)-(13) with the errata of MODEL_NOTES.
+"""Dynamics of the mobility input eta: equations (6)-(13) with the errata of docs/model.md (4.3, 4.5).
 
 (10): h1(beta) eta_dot + Phi1(beta) zeta eta = Sigma^T E tau_phi, with E = J1^T J2^{-1} (3x4),
 h1 = Sigma^T (M + E J_phi E^T) Sigma (11) and Phi1 = Sigma^T (M + E J_phi E^T) N (12). Wheel spin
@@ -100,7 +100,7 @@ def drive_gain(beta1, beta2, robot: RobotParams) -> np.ndarray:
 def torque_distribution(beta1, beta2, total, robot: RobotParams) -> np.ndarray:
     """Wheel torques (N, 4) N m of least maximum magnitude with Sigma^T E tau = total.
 
-    tau_i = total sign(a_i) / sum_j |a_j| with a = Sigma^T E (MODEL_NOTES: the paper's sigma is the
+    tau_i = total sign(a_i) / sum_j |a_j| with a = Sigma^T E (docs/model.md, 4.5: the paper's sigma is the
     sum of absolute values). Where no wheel can drive eta (all a_i = 0) the torques are 0.
     """
     b1, b2, tot = broadcast_samples(beta1=beta1, beta2=beta2, total=total)

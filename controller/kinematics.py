@@ -3,7 +3,7 @@
 All functions take arrays of shape (N,) (or scalars, giving results without the N axis) and a
 :class:`RobotParams`. Angles in rad, lengths in m. Vehicle frame: x forward, y left.
 
-Conventions (MODEL_NOTES): R_theta xi_dot = Sigma(beta_1, beta_2) eta, so eta is the paper's
+Conventions (docs/model.md, sections 1-2): R_theta xi_dot = Sigma(beta_1, beta_2) eta, so eta is the paper's
 mobility input; for straight forward driving (beta = 0) Sigma = (-L, 0, 0) and eta = -v / L.
 Wheel i rolls along u_i = (cos beta_i, sin beta_i); steering angles are reported in
 (-pi/2, pi/2] and a wheel rolling against u_i has a negative spin rate.

@@ -1,6 +1,6 @@
 """Robot parameters of the 4WD4WS robot: one frozen, validated dataclass.
 
-Wheel layout (MODEL_NOTES): wheel 1 rear-left (-L/2, +W/2), wheel 2 front-left (+L/2, +W/2),
+Wheel layout (docs/model.md, section 2): wheel 1 rear-left (-L/2, +W/2), wheel 2 front-left (+L/2, +W/2),
 wheel 3 front-right (+L/2, -W/2), wheel 4 rear-right (-L/2, -W/2), in the vehicle frame
 (x forward, y left) with the origin at the reference point (centre of the wheel rectangle).
 So d12 = L (wheelbase) and d14 = W (track) in equations (1)-(2) of the paper.

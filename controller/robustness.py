@@ -4,7 +4,7 @@ With the law of Section 2 applied to the uncertain plant (18), the closed loop (
 nominal error dynamics z_dot = (A - BK) z driven through B by (P - I) v, P = delta Delta_g
 delta^{-1}. ||P - I|| = ||delta (Delta_g - I) delta^{-1}|| <= kappa(delta) ||Delta_g - I||
 (inequality (20)); a scalar part c I of Delta_g - I passes unamplified, so only the non-scalar
-part counts (MODEL_NOTES). By the small-gain theorem the loop stays stable while
+part counts (docs/model.md, section 7). By the small-gain theorem the loop stays stable while
 kappa u gamma < 1, gamma the H-infinity norm of K (sI - (A - BK))^{-1} B.
 """
 

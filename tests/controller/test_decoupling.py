@@ -1,5 +1,5 @@
 """delta, alpha and kappa against numpy, finite differences of a simulated motion, and the
-published values of MODEL_NOTES."""
+values listed in docs/model.md, section 5."""
 
 import numpy as np
 import pytest
@@ -70,7 +70,7 @@ def test_kappa_grows_like_one_over_eta():
 @pytest.mark.parametrize("radius,expected,tol", [(5.0, 2.3, 0.05), (1.0, 3.9, 0.05),
                                                  (0.6, 300.0, 5.0)])
 def test_published_values_heading_along_path(radius, expected, tol):
-    # MODEL_NOTES: L = 1.2, W = 1.0, 1 m/s, heading along the path
+    # docs/model.md, section 5: L = 1.2, W = 1.0, 1 m/s, heading along the path
     s = C.steering_from_twist([1.0, 0.0, 1.0 / radius], R0)
     k = C.kappa(s.beta[0], s.beta[1], s.eta, R0)
     assert k == pytest.approx(expected, abs=tol)

@@ -8,7 +8,7 @@ from controller import RobotParams, RobotParamsError
 def test_default_robot_is_the_brief_layout():
     r = RobotParams.default()
     assert (r.wheelbase_m, r.track_m) == (1.2, 1.0)
-    # MODEL_NOTES numbering: 1 rear-left, 2 front-left, 3 front-right, 4 rear-right
+    # docs/model.md numbering: 1 rear-left, 2 front-left, 3 front-right, 4 rear-right
     assert r.wheel_xy.tolist() == [[-0.6, 0.5], [0.6, 0.5], [0.6, -0.5], [-0.6, -0.5]]
     assert r.ell.tolist() == pytest.approx([math.hypot(0.6, 0.5)] * 4)
 

@@ -190,7 +190,7 @@ def test_timing_matches_the_bang_coast_bang_closed_form():
 
 
 def test_score_of_a_circle_matches_the_published_kappa():
-    # heading along a 1 m radius circle at 1 m/s: kappa about 3.9 (MODEL_NOTES)
+    # heading along a 1 m radius circle at 1 m/s: kappa about 3.9 (docs/model.md, section 5)
     th = np.linspace(0, np.pi, 400)
     poses = np.column_stack([np.cos(th - np.pi / 2), np.sin(th - np.pi / 2) + 1.0, th])
     path = smooth(poses, R0, 1e-7)
