@@ -21,7 +21,8 @@ import numpy as np
 import controller
 import fields
 import planner
-from planner.candidates import rails, shortest_dubins
+from planner.rails import rails
+from planner.search import shortest_dubins
 from planner.path import smooth
 from planner.scoring import score_path
 from planner.timing import time_path

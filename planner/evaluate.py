@@ -23,7 +23,7 @@ import numpy as np
 
 import controller
 
-from .candidates import rail_length_m, rails
+from .rails import rail_length_m, rails
 from .lifetime import die_with_parent
 from .timing import time_path
 from .uncertainty import UncertaintySpec

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .candidates import RawCandidate, leg_candidates, rail_length_m, rails
+from .candidates import RawCandidate, leg_candidates
+from .rails import rail_length_m, rails
 from .config import PlanConfig
 from .path import PiecewisePath, SmoothPath, as_pieces, fine_grid, rotation_length, smooth
 from .scoring import Score, score_path

@@ -276,31 +276,35 @@ def test_stops_between_pieces_leave_time_to_resteer_and_the_controller_tracks_th
 
 
 def test_heading_policies_on_a_found_route_follow_their_geometry():
-    from planner.candidates import _policy_on_route
+    from planner.families import policy_on_route
+    from planner.rails import RailEnds
 
     class Open:
         def all_clear(self, q, robot):
             return True
+
+    def ends(pa, pb):
+        return RailEnds(0, None, None, pa, pb, pa[2], pb[2], 0.0, 0.0)
 
     # an L: 4 m east, then 3 m north
     xy = np.r_[np.column_stack([np.linspace(0, 4, 41), np.zeros(41)]),
                np.column_stack([np.full(30, 4.0), np.linspace(0.1, 3, 30)])]
     route = np.column_stack([xy, np.zeros(len(xy))])
     pa, pb = np.array([0.0, 0.0, 0.0]), np.array([4.0, 3.0, np.pi / 2])
-    along = _policy_on_route(route, "along", pa, pb, 0.0, 0.0, Open(), R0)
+    along = policy_on_route(route, "along", ends(pa, pb), Open(), R0)
     np.testing.assert_allclose(along[:40, 2], 0.0, atol=1e-12)
     np.testing.assert_allclose(along[41:, 2], np.pi / 2, atol=1e-12)
     np.testing.assert_array_equal(along[:, :2], xy)
-    blend = _policy_on_route(route, "blend", pa, pb, 0.0, 0.0, Open(), R0)
+    blend = policy_on_route(route, "blend", ends(pa, pb), Open(), R0)
     arc = np.r_[0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
     np.testing.assert_allclose(blend[:, 2], np.pi / 2 * arc / arc[-1], atol=1e-12)
-    assert _policy_on_route(route, "fixed", pa, pb, 0.0, 0.0, Open(), R0) is None
-    fixed = _policy_on_route(route, "fixed", pa, np.array([4.0, 3.0, 0.0]), 0.0, 0.0, Open(), R0)
+    assert policy_on_route(route, "fixed", ends(pa, pb), Open(), R0) is None
+    fixed = policy_on_route(route, "fixed", ends(pa, np.array([4.0, 3.0, 0.0])), Open(), R0)
     np.testing.assert_allclose(fixed[:, 2], 0.0, atol=1e-12)
 
 
 def test_headland_routes_go_both_ways_round_on_their_lanes():
-    from planner.candidates import LANE_JOIN_M, headland_routes
+    from planner.lanes import LANE_JOIN_M, headland_routes
     f = fields.load_field(fields.example_path("foulum"))
     pa, pb = np.array([25.0, -118.0, 0.0]), np.array([-80.0, 130.0, 0.0])
     routes = headland_routes(f, pa, pb)

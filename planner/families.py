@@ -1,0 +1,250 @@
+"""Candidate families: the ways the headland part of a leg is searched, one class each.
+
+- :class:`Dubins` (``dubins-R``): car-like motion on a Dubins space of turning radius R,
+  heading along the path (or against it when the robot drives in reverse along both rails);
+  the shortest Dubins path first, then RRTConnect;
+- :class:`SpinDubins` (``spin-dubins-R``, ``dubins-spin-R``): a turn on the spot at the start
+  (or the end) and car-like motion, where the robot leaves driving one way round and must
+  arrive the other;
+- :class:`FreeSE2` (``se2-PLANNER``): free-heading SE(2) motion (crab and counter-phase turns
+  allowed);
+- :class:`Positions` (``xy-POLICY``): a position path in R^2, then a heading policy:
+  ``along`` the path, ``fixed`` along the rows, or ``blend`` from start to goal heading.
+
+A family is a frozen dataclass with its rail ends; ``name``, ``rank`` (its place in a round),
+``lead`` (it gets LEAD_SHARE of the first round's budget), ``reuses_route`` (the route it finds is
+also driven by the other families' motions) and ``stops`` (its paths can hold a turn on the spot,
+where the robot comes to rest) say how the search treats it, and ``sample`` runs one query.
+:func:`families` lists them for a leg; a new family is one class and one line there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .angles import wrap_pi
+from .rails import RailEnds
+from .search import shortest_dubins, solve, spin_poses
+
+#: Heading policies of a position path.
+POLICIES = ("along", "blend", "fixed")
+
+
+@dataclass(frozen=True)
+class SearchContext:
+    """What every query of a leg shares: the field, the robot, the configuration, and the
+    state validity checks (a pose; a position at the given headings)."""
+
+    field: object
+    robot: object
+    config: object
+    pose_valid: Callable
+    position_valid: Callable
+
+
+@dataclass(frozen=True)
+class Family:
+    """One way of searching the headland part between ``ends``."""
+
+    ends: RailEnds
+    rank = 0
+    lead = False
+    reuses_route = False
+    stops = False
+
+    @property
+    def name(self) -> str:
+        raise NotImplementedError
+
+    def sample(self, ctx: SearchContext, budget_s, checks, shortest, spent):
+        """One query: (poses (K, 3) of the headland part, or None; OMPL's status text)."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Dubins(Family):
+    radius: float = 1.0
+    rank = 1
+
+    @property
+    def name(self) -> str:
+        return "dubins-%g" % self.radius
+
+    def sample(self, ctx, budget_s, checks, shortest, spent, offset=None):
+        """The shortest Dubins path first (when ``shortest``), then RRTConnect on a Dubins space,
+        the robot's heading ``offset`` (default: the rail's) from the motion direction."""
+        from ompl import base as ob
+        e = self.ends
+        res = ctx.config.planner_resolution_m
+        offset = e.off_a if offset is None else offset
+        start, goal = (e.pa[0], e.pa[1], e.ma), (e.pb[0], e.pb[1], e.mb)
+
+        def valid(x, y, th):
+            return ctx.pose_valid(x, y, th + offset)
+
+        def all_valid(q):
+            return ctx.field.all_clear(q + np.array([0.0, 0.0, offset]), ctx.robot)
+
+        poses, status = None, ""
+        if shortest:
+            poses = shortest_dubins(self.radius, start, goal, all_valid, res)
+            status = "Exact solution" if poses is not None else ""
+        if poses is None:
+            poses, status = solve(ob.DubinsStateSpace(self.radius), valid, start, goal, "RRTConnect",
+                                  budget_s, checks, res, ctx.field, spent=spent)
+        if poses is not None:
+            poses[:, 2] = np.unwrap(poses[:, 2]) + offset
+        return poses, status
+
+
+@dataclass(frozen=True)
+class SpinDubins(Family):
+    """A turn on the spot by pi where the robot leaves its rail (``spin_first``) or reaches the
+    goal's, and a Dubins path with the other end's heading offset."""
+
+    radius: float = 1.0
+    spin_first: bool = True
+    stops = True
+
+    @property
+    def rank(self) -> int:
+        return 2 if self.spin_first else 1
+
+    @property
+    def name(self) -> str:
+        return ("spin-dubins-%g" if self.spin_first else "dubins-spin-%g") % self.radius
+
+    def sample(self, ctx, budget_s, checks, shortest, spent):
+        e = self.ends
+        offset = e.off_b if self.spin_first else e.off_a
+        best = None
+        for turn in (math.pi, -math.pi):
+            spun = spin_poses(e.pa, turn) if self.spin_first else \
+                spin_poses(np.array([e.pb[0], e.pb[1], e.pb[2] - turn]), turn)
+            if not all(ctx.pose_valid(*p) for p in spun[:: max(1, len(spun) // 40)]) or not all(
+                    ctx.pose_valid(*p) for p in spun[-1:]):
+                continue
+            best = spun
+            break
+        if best is None:
+            return None, "no room to turn on the spot"
+        dub, status = Dubins(e, self.radius).sample(ctx, budget_s, checks, shortest, spent, offset=offset)
+        if dub is None:
+            return None, status
+        dub[:, 2] = np.unwrap(dub[:, 2])
+        if self.spin_first:
+            dub[:, 2] += best[-1, 2] - dub[0, 2]
+            return np.concatenate([best, dub[1:]]), status
+        dub[:, 2] += best[0, 2] - dub[-1, 2]
+        return np.concatenate([dub, best[1:]]), status
+
+
+@dataclass(frozen=True)
+class FreeSE2(Family):
+    planner: str = "RRTConnect"
+    reuses_route = True
+
+    @property
+    def rank(self) -> int:
+        return 0 if self.lead else 5
+
+    @property
+    def lead(self) -> bool:
+        # free-heading RRTConnect (vectorized motion checks) finds long headland routes best
+        return self.planner == "RRTConnect"
+
+    @property
+    def name(self) -> str:
+        return f"se2-{self.planner}"
+
+    def sample(self, ctx, budget_s, checks, shortest, spent):
+        from ompl import base as ob
+        e, field, robot = self.ends, ctx.field, ctx.robot
+        return solve(ob.SE2StateSpace(), ctx.pose_valid, e.pa, e.pb, self.planner, budget_s,
+                     checks if self.lead else checks // 4, ctx.config.planner_resolution_m, field,
+                     motion=(lambda p0, p1, n: field.motion_clear(p0, p1, n, robot), 1), spent=spent)
+
+
+@dataclass(frozen=True)
+class Positions(Family):
+    policy: str = "along"
+    reuses_route = True
+
+    @property
+    def rank(self) -> int:
+        return {"along": 3, "blend": 4, "fixed": 6}[self.policy]
+
+    @property
+    def name(self) -> str:
+        return f"xy-{self.policy}"
+
+    def sample(self, ctx, budget_s, checks, shortest, spent):
+        from ompl import base as ob
+        e, field, robot = self.ends, ctx.field, ctx.robot
+        h0, h1 = e.pa[2], e.pb[2]
+        if self.policy == "fixed" and abs(wrap_pi(h0 - h1)) > 1e-6:
+            return None, "fixed heading needs equal start and goal headings"
+
+        def edge(p0, p1, n):
+            # the positions clear at the start heading and at the goal heading
+            return all(field.motion_clear(np.array([p0[0], p0[1], h]), np.array([p1[0], p1[1], h]), n, robot)
+                       for h in (h0, h1))
+        poses, status = solve(ob.RealVectorStateSpace(2), ctx.position_valid((h0, h1)), e.pa, e.pb,
+                              "RRTConnect", budget_s, checks, ctx.config.planner_resolution_m, field,
+                              motion=(edge, 2), spent=spent)
+        if poses is not None:
+            poses[:, 2] = headings(poses[:, :2], self.policy, h0, h1, e.off_a, e.off_b)
+        return poses, status
+
+
+def families(ends: RailEnds, config) -> list[Family]:
+    """The families searched between ``ends``, in their order within a rank."""
+    out: list[Family] = []
+    if not ends.reverses:
+        out += [Dubins(ends, r) for r in config.turning_radii_m]
+    else:
+        # the robot leaves driving one way round and must arrive the other: turn on the spot
+        # (ICR at the centre, far from every wheel) where it leaves the rail, then drive
+        # car-like; or drive car-like and turn where it reaches the goal's rail
+        for r in config.turning_radii_m:
+            out += [SpinDubins(ends, r, True), SpinDubins(ends, r, False)]
+    out += [FreeSE2(ends, p) for p in config.planners]
+    out += [Positions(ends, p) for p in POLICIES]
+    return out
+
+
+def headings(xy, policy, h0, h1, offset0, offset1):
+    """Heading along a position path by policy (xy (K, 2)): ``along`` the motion (plus an
+    offset blended from start to goal), ``fixed`` at h0, or ``blend`` from h0 to h1."""
+    seg = np.diff(xy, axis=0)
+    length = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+    frac = length / length[-1] if length[-1] > 0 else np.zeros(len(xy))
+    if policy == "blend":
+        dh = wrap_pi(h1 - h0)
+        return h0 + frac * dh
+    if policy == "fixed":
+        return np.full(len(xy), h0)
+    motion = np.arctan2(seg[:, 1], seg[:, 0])
+    motion = np.concatenate([motion, motion[-1:]])
+    motion = np.unwrap(motion)
+    off = offset0 + frac * wrap_pi(offset1 - offset0)
+    return motion + off
+
+
+def policy_on_route(poses, policy, ends: RailEnds, field, robot):
+    """The positions of a found route (K, 3) with headings by ``policy``; None when the
+    policy cannot join the end headings or a pose is not clear."""
+    pa, pb = ends.pa, ends.pb
+    h0, h1 = pa[2], pb[2]
+    if policy == "fixed" and abs(wrap_pi(h0 - h1)) > 1e-6:
+        return None
+    out = poses.copy()
+    out[:, 2] = headings(poses[:, :2], policy, h0, h1, ends.off_a, ends.off_b)
+    out[:, 2] += pa[2] - out[0, 2]
+    if abs(wrap_pi(out[-1, 2] - h1)) > 1e-6 or not field.all_clear(out, robot):
+        return None
+    return out

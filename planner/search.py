@@ -1,0 +1,161 @@
+"""OMPL queries for one part of a leg (``from ompl import base, geometric``): a planner run
+between two poses with the field's footprint as the validity check, the shortest Dubins or
+Reeds-Shepp path, and a turn on the spot.
+
+Validity is the field's wheel and body footprint query (compiled; an edge is one call, checked
+coarse to fine). Only EXACT solutions count. The OMPL objects live in function scope and the
+callbacks capture plain data only (a module-level OMPL object or a closure over one leaks at
+exit). OMPL's random numbers are process-global: the caller seeds its seed generator for every
+leg (planner.survey.plan_leg), so the same seed gives the same paths.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .angles import wrap_pi
+
+
+def _space_bounds(field, ob):
+    b = ob.RealVectorBounds(2)
+    minx, miny, maxx, maxy = field.boundary.bounds
+    b.setLow(0, minx)
+    b.setHigh(0, maxx)
+    b.setLow(1, miny)
+    b.setHigh(1, maxy)
+    return b
+
+def _planner(name, si, og):
+    """An OMPL geometric planner by name."""
+    return {"RRTConnect": og.RRTConnect, "RRTstar": og.RRTstar, "BITstar": og.BITstar,
+            "KPIECE1": og.KPIECE1, "LBKPIECE1": og.LBKPIECE1}[name](si)
+
+def _motion_validator(si, ob, motion_check, resolution_m, se2):
+    """A MotionValidator that checks an edge in one compiled call (poses every resolution_m,
+    coarse to fine, stopping at the first blocked one), not one Python call per state."""
+
+    class Motion(ob.MotionValidator):
+        def checkMotion(self, a, b):
+            if se2:
+                p0 = np.array([a.getX(), a.getY(), a.getYaw()])
+                p1 = np.array([b.getX(), b.getY(), b.getYaw()])
+                p1[2] = p0[2] + wrap_pi(p1[2] - p0[2])             # OMPL's SE2 interpolation
+            else:
+                p0 = np.array([a[0], a[1], 0.0])
+                p1 = np.array([b[0], b[1], 0.0])
+            n = max(2, int(math.ceil(math.hypot(p1[0] - p0[0], p1[1] - p0[1]) / resolution_m)) + 1)
+            return bool(motion_check(p0, p1, n))
+
+    return Motion(si)
+
+def solve(space, validity, start, goal, planner_name, budget_s, max_checks, resolution_m, field,
+           motion=None, range_m=8.0, spent=None):
+    """Run one OMPL query; returns (poses (K, 3) or None, status string). The query stops at
+    ``max_checks`` validity checks or, as a safety net, after ``budget_s``; ``spent`` (a list)
+    receives (checks used, whether the clock stopped it).
+
+    validity(x, y, theta) checks one state; motion = (check(p0, p1, n) -> bool, k) an edge of
+    n poses checked at k headings each, used as the motion validator where the space
+    interpolates linearly (SE2, R^2); it counts as 1 + k n / 50 checks.
+    """
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    space.setBounds(_space_bounds(field, ob))
+    ss = og.SimpleSetup(space)
+    counter = [0]
+
+    def check(state):
+        counter[0] += 1
+        if hasattr(state, "getYaw"):
+            return validity(state.getX(), state.getY(), state.getYaw())
+        return validity(state[0], state[1], None)
+
+    ss.setStateValidityChecker(check)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(max(resolution_m / space.getMaximumExtent(), 1e-6))
+    if motion is not None:
+        se2 = isinstance(space, ob.SE2StateSpace)
+        edge_check, per_pose = motion
+
+        def counted(p0, p1, n):
+            counter[0] += 1 + (per_pose * n) // 50      # one edge costs about that many single checks
+            return edge_check(p0, p1, n)
+
+        si.setMotionValidator(_motion_validator(si, ob, counted, resolution_m, se2))
+    a, b = space.allocState(), space.allocState()
+    for st, p in ((a, start), (b, goal)):
+        if hasattr(st, "setXY"):
+            st.setXY(float(p[0]), float(p[1]))
+            st.setYaw(wrap_pi(float(p[2])))
+        else:
+            st[0], st[1] = float(p[0]), float(p[1])
+    ss.setStartAndGoalStates(a, b)
+    planner = _planner(planner_name, si, og)
+    if hasattr(planner, "setRange"):
+        planner.setRange(range_m)
+    ss.setPlanner(planner)
+    deadline = time.monotonic() + budget_s
+    ptc = ob.PlannerTerminationCondition(
+        lambda: counter[0] > max_checks or time.monotonic() > deadline)
+    status = ss.solve(ptc)
+    text = status.asString()
+    if spent is not None:
+        spent.append((counter[0], counter[0] <= max_checks and time.monotonic() > deadline))
+    if not ss.haveExactSolutionPath():
+        return None, text
+    path = ss.getSolutionPath()
+    # shorten it (vertex reduction and shortcuts, bounded by step counts so the result is
+    # reproducible); simplifiers can return invalid paths, so keep the original then
+    simplified = og.PathGeometric(path)
+    ps = og.PathSimplifier(si)
+    ps.reduceVertices(simplified, 300, 60)
+    ps.partialShortcutPath(simplified, 200, 60)
+    ps.reduceVertices(simplified, 300, 60)
+    if simplified.check():
+        path = simplified
+    path.interpolate()
+    if hasattr(a, "getYaw"):
+        poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
+    else:
+        poses = np.array([[s[0], s[1], np.nan] for s in path.getStates()])
+    return poses, text
+
+def spin_poses(pose, d_heading, step_rad=0.02):
+    """Poses (K, 3) of a turn on the spot by d_heading (rad)."""
+    n = max(2, int(math.ceil(abs(d_heading) / step_rad)) + 1)
+    return np.column_stack([np.full(n, pose[0]), np.full(n, pose[1]), pose[2] + np.linspace(0.0, d_heading, n)])
+
+def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False):
+    """The shortest Dubins (or Reeds-Shepp) path between two poses as poses (K, 3) every
+    ``resolution_m``, or None when ``valid(poses)`` says they are not all clear (valid=None:
+    no check)."""
+    from ompl import base as ob
+    from ompl import geometric as og
+    space = ob.ReedsSheppStateSpace(radius) if reeds_shepp else ob.DubinsStateSpace(radius)
+    lo, hi = np.minimum(start[:2], goal[:2]) - 4 * radius - 10, np.maximum(start[:2], goal[:2]) + 4 * radius + 10
+    b = ob.RealVectorBounds(2)
+    b.setLow(0, float(lo[0]))
+    b.setHigh(0, float(hi[0]))
+    b.setLow(1, float(lo[1]))
+    b.setHigh(1, float(hi[1]))
+    space.setBounds(b)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(lambda st: True)
+    si.setup()
+    a, z = space.allocState(), space.allocState()
+    for st, p in ((a, start), (z, goal)):
+        st.setXY(float(p[0]), float(p[1]))
+        st.setYaw(wrap_pi(float(p[2])))
+    length = space.distance(a, z)
+    if not math.isfinite(length):
+        return None
+    path = og.PathGeometric(si, a, z)
+    path.interpolate(max(2, int(math.ceil(length / resolution_m)) + 1))
+    poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
+    if valid is not None and not valid(poses):
+        return None
+    return poses
