@@ -30,7 +30,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import shapely
-from pyproj import Geod, Transformer
+from pyproj import Transformer
 
 #: Tolerances of the checks: limits (relative, over the planner's own 1e-3 re-verification),
 #: poses at the ends (m, rad).
@@ -111,7 +111,7 @@ def draw_field(seed):
                "geometry": {"type": "LineString", "coordinates": ll(r)}} for r in rows]
     for i, (q, bearing) in enumerate(wps):
         lon, lat = ll([q])[0]
-        true = (bearing - 0.0) % 360.0
+        true = bearing % 360.0
         feats.append({"type": "Feature", "properties": {"role": "waypoint", "id": f"W{i}", "heading_deg": true},
                       "geometry": {"type": "Point", "coordinates": [lon, lat]}})
     return {"type": "FeatureCollection", "features": feats}, {"seed": seed, "lon": lon0, "lat": lat0}
@@ -144,7 +144,6 @@ def geometry_in(data, epsg):
 
 def verify(data, plan, robot):
     """Violations (list of str) of the plan's trajectories against the GeoJSON."""
-    import planner
     epsg = plan.field.epsg
     boundary, obst, bands, wps = geometry_in(data, epsg)
     for g in (boundary, obst, bands):
@@ -250,8 +249,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     seeds = range(args.first, args.first + args.n)
     t0 = time.perf_counter()
+    results = []
     with ProcessPoolExecutor(args.workers) as pool:
-        results = list(pool.map(soak_one, seeds, [args.budget] * args.n, [(s % REPLAN) == 0 for s in seeds]))
+        for r in pool.map(soak_one, seeds, [args.budget] * args.n, [(s % REPLAN) == 0 for s in seeds]):
+            results.append(r)
+            if len(results) % 50 == 0:
+                bad = sum(len(x.get("violations", [])) for x in results)
+                print(f"  {len(results)} fields, {bad} violations, {time.perf_counter() - t0:.0f} s",
+                      file=sys.stderr, flush=True)
     done = [r for r in results if "skipped" not in r]
     viol = [(r["seed"], v) for r in done for v in r["violations"]]
     legs = sum(r["legs"] for r in done)

@@ -285,14 +285,6 @@ class Field:
         """(N,) bool: no wheel contact patch on a crop band, with the field's clearance margin."""
         return self.wheel_clearance(poses, robot) >= self.clearance_m
 
-    def body_discs(self, poses, robot):
-        """Discs covering the body rectangle: centres (N, D, 2) and their radius (m)."""
-        q = _poses(poses)
-        offs, radius = _body_disc_offsets(robot)
-        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        centres = np.stack([q[:, 0:1] + c[:, None] * offs, q[:, 1:2] + s[:, None] * offs], -1)
-        return centres, radius
-
     def body_clearance(self, poses, robot) -> np.ndarray:
         """Distance (N,) m from the body to the edge of free ground (see
         :meth:`footprint_clearance`), negative when it sticks out."""

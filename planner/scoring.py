@@ -76,8 +76,7 @@ def score_path(path, field_, robot, config) -> Score:
         ds.append(d_)
         off += piece.length
     s, q, k, d = np.concatenate(ss), np.concatenate(qs), np.concatenate(ks), np.concatenate(ds)
-    wc = field_.wheel_clearance(q, robot)
-    bc = field_.body_clearance(q, robot)
+    wc, bc = field_.footprint_clearance(q, robot)
     ik = int(np.argmax(k))
     idd = int(np.argmin(d))
     kmax = config.kappa_limit
