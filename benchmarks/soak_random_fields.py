@@ -167,10 +167,12 @@ def verify(data, plan, robot):
         wx, wy = robot.wheel_xy[:, 0], robot.wheel_xy[:, 1]
         px = q[:, :1] + c[:, None] * wx - s[:, None] * wy
         py = q[:, 1:2] + s[:, None] * wx + c[:, None] * wy
-        d = shapely.distance(bands, shapely.points(px.ravel(), py.ravel())).reshape(-1, 4)
-        if (d < robot.wheel_width_m / 2).any():
-            i = int(np.argmin(d.min(1)))
-            out.append(f"{tag}: a wheel on a crop band at t = {t[i]:.3f} s ({robot.wheel_width_m / 2 - d.min():.3f} m in)")
+        pts = shapely.points(px.ravel(), py.ravel())
+        on = shapely.dwithin(bands, pts, robot.wheel_width_m / 2).reshape(-1, 4)
+        if on.any():
+            i = int(np.argmax(on.any(1)))
+            d = shapely.distance(bands, pts[4 * i: 4 * i + 4]).min()
+            out.append(f"{tag}: a wheel on a crop band at t = {t[i]:.3f} s ({robot.wheel_width_m / 2 - d:.3f} m in)")
         hl, hw = robot.body_length_m / 2, robot.body_width_m / 2
         corners = np.array([(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)])
         xs = q[:, :1] + c[:, None] * corners[:, 0] - s[:, None] * corners[:, 1]
@@ -219,13 +221,13 @@ def soak_one(seed, budget, replan):
     t0 = time.perf_counter()
     try:
         f = fields.load_field(data)
-        plan = planner.plan_survey(f, robot, cfg)
+        plan = planner.plan_survey(f, robot, cfg, workers=1)       # the soak runs fields side by side
     except ValueError as exc:                                    # refused: say what, as a violation
         return {"seed": seed, "legs": 0, "planned": 0, "violations": [f"refused: {exc}"], "samples": 0,
                 "time_s": time.perf_counter() - t0}
     viol, samples = verify(data, plan, robot)
     if replan:
-        again = planner.plan_survey(f, robot, cfg)
+        again = planner.plan_survey(f, robot, cfg, workers=1)
         for a, b in zip(plan.legs, again.legs):
             same = (a.status == b.status and (a.trajectory is None) == (b.trajectory is None) and
                     (a.trajectory is None or np.array_equal(
