@@ -252,13 +252,19 @@ def main(argv=None) -> int:
     seeds = range(args.first, args.first + args.n)
     t0 = time.perf_counter()
     results = []
-    with ProcessPoolExecutor(args.workers) as pool:
-        for r in pool.map(soak_one, seeds, [args.budget] * args.n, [(s % REPLAN) == 0 for s in seeds]):
-            results.append(r)
-            if len(results) % 50 == 0:
-                bad = sum(len(x.get("violations", [])) for x in results)
-                print(f"  {len(results)} fields, {bad} violations, {time.perf_counter() - t0:.0f} s",
-                      file=sys.stderr, flush=True)
+    try:
+        with ProcessPoolExecutor(args.workers) as pool:
+            for r in pool.map(soak_one, seeds, [args.budget] * args.n, [(s % REPLAN) == 0 for s in seeds]):
+                results.append(r)
+                for v in r.get("violations", []):
+                    print(f"  seed {r['seed']}: {v}", file=sys.stderr, flush=True)
+                if len(results) % 50 == 0:
+                    bad = sum(len(x.get("violations", [])) for x in results)
+                    print(f"  {len(results)} fields, {bad} violations, {time.perf_counter() - t0:.0f} s",
+                          file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        print(f"interrupted: the figures below are of the first {len(results)} fields")
+        seeds = seeds[:len(results)]
     done = [r for r in results if "skipped" not in r]
     viol = [(r["seed"], v) for r in done for v in r["violations"]]
     legs = sum(r["legs"] for r in done)

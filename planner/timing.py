@@ -95,6 +95,12 @@ def path_kinematics(path, s, robot) -> PathKinematics:
                           torque_cap=cap)
 
 
+#: The steering rate bound of the timing is this share of the limit: a wheel's steering rate
+#: per unit of path can change sharply between the dense samples where the bound is taken (near
+#: the ICR), and was measured 0.65 % over the limit there, sampled every 2 ms.
+STEER_RATE_MARGIN = 0.98
+
+
 def speed_bound_sq(k: PathKinematics, robot, v_max: float) -> np.ndarray:
     """Upper bound (N,) on s_dot^2 from the velocity-type limits."""
     rho = rotation_length(robot)
@@ -103,7 +109,7 @@ def speed_bound_sq(k: PathKinematics, robot, v_max: float) -> np.ndarray:
             v_max / np.hypot(k.dq[:, 0], k.dq[:, 1]),
             (v_max / rho) / np.abs(k.dq[:, 2]),
             (robot.max_wheel_speed_rad_s / k.spin).min(axis=1),
-            (robot.max_steering_rate_rad_s / np.abs(k.dbeta)).min(axis=1),
+            (STEER_RATE_MARGIN * robot.max_steering_rate_rad_s / np.abs(k.dbeta)).min(axis=1),
         ])
     return np.minimum(b, 1e6) ** 2
 
