@@ -6,7 +6,7 @@ Each field is drawn from its own seed: a concave boundary of 0.5-2 ha somewhere 
 in crop gaps heading along the rows, written as GeoJSON in WGS84 with true bearings. fieldplan
 plans it (library, seed 0). The check uses none of fields/: the GeoJSON as written, projected
 with pyproj into the plan's UTM zone, shapely for the geometry, and the trajectory sampled every
-2 ms:
+2 ms (the legs planned with planner.plan_leg, which plans each leg as plan_survey does):
 
 - wheels: no wheel contact patch (a disc of the wheel width) on a crop band, wheel centres and
   the body rectangle inside the boundary, the body off the obstacles;
@@ -208,6 +208,22 @@ def verify(data, plan, robot):
     return out, samples
 
 
+def plan_in_process(f, robot, cfg):
+    """planner.plan_survey's plan, its legs planned by planner.plan_leg in this process (the
+    same legs bit for bit, tested; the soak runs fields side by side, so no worker processes)."""
+    import planner
+    wps = list(f.waypoints)
+    for w in wps:
+        why = planner.pose_problem(f, robot, planner.waypoint_pose(w))
+        if why:
+            raise planner.PlanError(f"waypoint {w.id!r}: the robot cannot stand there: {why}")
+    t0 = time.perf_counter()
+    legs = [planner.plan_leg(f, robot, planner.waypoint_pose(a), planner.waypoint_pose(b), cfg, index=i,
+                             from_id=a.id, to_id=b.id) for i, (a, b) in enumerate(zip(wps[:-1], wps[1:]))]
+    return planner.SurveyPlan(field=f, robot=robot, config=cfg, order=tuple(w.id for w in wps),
+                              legs=tuple(legs), planning_time_s=time.perf_counter() - t0)
+
+
 def soak_one(seed, budget, replan):
     warnings.simplefilter("ignore")
     import controller
@@ -221,13 +237,13 @@ def soak_one(seed, budget, replan):
     t0 = time.perf_counter()
     try:
         f = fields.load_field(data)
-        plan = planner.plan_survey(f, robot, cfg, workers=1)       # the soak runs fields side by side
+        plan = plan_in_process(f, robot, cfg)
     except ValueError as exc:                                    # refused: say what, as a violation
         return {"seed": seed, "legs": 0, "planned": 0, "violations": [f"refused: {exc}"], "samples": 0,
                 "time_s": time.perf_counter() - t0}
     viol, samples = verify(data, plan, robot)
     if replan:
-        again = planner.plan_survey(f, robot, cfg, workers=1)
+        again = plan_in_process(f, robot, cfg)
         for a, b in zip(plan.legs, again.legs):
             same = (a.status == b.status and (a.trajectory is None) == (b.trajectory is None) and
                     (a.trajectory is None or np.array_equal(

@@ -1,4 +1,4 @@
-"""Legs planned in a fresh process: ``python -m planner._worker IN OUTDIR``.
+"""Legs planned in a fresh process: ``python -m planner._worker IN OUTDIR PARENT_PID``.
 
 IN holds a pickled (field, robot, config, legs), legs a list of (index, from_id, to_id, start,
 goal). Several workers may share OUTDIR: each takes the next leg k that nobody has claimed
@@ -21,8 +21,9 @@ from .lifetime import die_with_parent, parent_alive
 
 
 def main(argv) -> int:
-    src, outdir = argv
-    parent = die_with_parent(signal.SIGTERM)
+    src, outdir = argv[0], argv[1]
+    parent = int(argv[2]) if len(argv) > 2 else os.getppid()
+    die_with_parent(signal.SIGTERM)
 
     def on_term(signum, frame):
         if not parent_alive(parent):                 # nobody left to clean up
@@ -31,7 +32,7 @@ def main(argv) -> int:
 
     signal.signal(signal.SIGTERM, on_term)
     signal.signal(signal.SIGHUP, on_term)
-    if not parent_alive(parent):
+    if not parent_alive(parent):                     # it died before the request above
         on_term(signal.SIGTERM, None)
     with open(src, "rb") as fh:
         field_, robot, config, legs = pickle.load(fh)

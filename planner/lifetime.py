@@ -19,7 +19,8 @@ _PR_SET_PDEATHSIG = 1
 
 def die_with_parent(signum: int = signal.SIGTERM) -> int:
     """Ask for ``signum`` when the parent process dies; returns the parent's pid now (for
-    :func:`parent_alive`). Where the kernel has no such request, only the polling remains."""
+    :func:`parent_alive`; a parent that may have died before this call is better named by the
+    pid it gave the child). Where the kernel has no such request, only the polling remains."""
     parent = os.getppid()
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)

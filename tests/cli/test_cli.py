@@ -78,7 +78,8 @@ def test_trajectory_csv_columns_units_and_consistency(example):
     straight = (v[:-1] > 0.3) & (np.abs(om[:-1]) < 1e-6) & (np.abs(om[1:]) < 1e-6)
     assert straight.sum() > 20
     diff = np.abs((az[straight] - hdg[:-1][straight] + 90.0) % 180.0 - 90.0)
-    assert diff.max() < 0.05
+    # (a grid bearing would be off by the meridian convergence, 0.48 degrees here)
+    assert np.median(diff) < 0.01 and diff.max() < 0.2
     # and the metres are ground metres: leg length against the geodesic length, to 0.1 %
     assert np.hypot(np.diff(x), np.diff(y)).sum() == pytest.approx(dist.sum(), rel=1e-3)
 

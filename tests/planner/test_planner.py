@@ -199,11 +199,8 @@ def test_score_of_a_circle_matches_the_published_kappa():
         rows = ()
         clearance_m = 0.0
 
-        def wheel_clearance(self, q, robot):
-            return np.full(len(q), 10.0)
-
-        def body_clearance(self, q, robot):
-            return np.full(len(q), 10.0)
+        def footprint_clearance(self, q, robot):
+            return np.full(len(q), 10.0), np.full(len(q), 10.0)
 
     sc = score_path(path, Open(), R0, PlanConfig(cruise_speed_m_s=1.0))
     assert sc.max_kappa == pytest.approx(3.93, abs=0.05)
