@@ -113,8 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("example", help="write the shipped example field and plan it")
     sp.add_argument("--field", choices=("small", "foulum"), default="small",
-                    help="which example: small, a 40 x 30 m plot planned in about 15 s (default), or "
-                         "foulum, 7.6 ha and 19 legs (about 5 min)")
+                    help="which example: small, a 40 x 30 m plot planned in a few seconds (default), or "
+                         "foulum, 7.6 ha and 19 legs (about 20 s)")
     plan_options(sp)
 
     sp = sub.add_parser("check", help="validate a field and print what was understood")
