@@ -82,6 +82,8 @@ class Field:
     headland_m: float
     clearance_m: float
     notes: tuple[str, ...] = ()
+    guidance: tuple = ()                                 # guidance (AB) lines, local metres
+    start: Waypoint | None = None                        # the robot's gate or depot
     _to_utm: Transformer = field(repr=False, compare=False, default=None)
     _to_lonlat: Transformer = field(repr=False, compare=False, default=None)
     _cache: dict = field(repr=False, compare=False, default_factory=dict)

@@ -1,10 +1,19 @@
 """Field GeoJSON in (RFC 7946, WGS84 lon/lat), plan GeoJSON out.
 
 Feature roles (``properties.role``): ``boundary`` (Polygon or MultiPolygon; holes are keep-out;
-field-wide settings ``row_width_m``, ``headland_m``, ``clearance_m`` in its properties),
-``row`` (LineString, optional ``width`` m), ``obstacle`` (Polygon, or Point with ``radius`` m),
-``waypoint`` (Point with ``id``, optional ``heading_deg`` clockwise from North, optional
-``dwell_s``). Without roles: polygons are the boundary, lines rows, points waypoints.
+field-wide settings ``row_width_m``, ``headland_m``, ``clearance_m`` in its properties; its
+``name`` or FieldView's ``fieldName`` names the field), ``row`` (LineString, optional ``width``
+m), ``obstacle`` (Polygon, or Point with ``radius`` m), ``waypoint`` (Point with ``id``,
+optional ``heading_deg`` clockwise from true North, optional ``dwell_s``), ``start`` (Point,
+optional ``heading_deg``: the robot's gate or depot, the first leg starts there),
+``guidance`` (LineString, an AB line, or a Point with ``heading_deg``, an A+ line: the row
+angle of generated rows), ``headland`` (Polygon: the headland strip, or the worked area inside
+it; its mean width becomes ``headland_m`` unless the boundary gives one). Without roles:
+polygons are the boundary, lines rows, points waypoints.
+
+A file may hold a FeatureCollection, a bare Feature or a bare (Multi)Polygon; several
+boundaries are several fields (each other feature belongs to the boundary its ``field``
+property names, else to the nearest one).
 """
 
 from __future__ import annotations
@@ -22,7 +31,7 @@ from pyproj.exceptions import CRSError
 
 from .field import Field, FieldError, Row, Waypoint
 
-ROLES = ("boundary", "row", "obstacle", "waypoint")
+ROLES = ("boundary", "row", "obstacle", "waypoint", "start", "guidance", "headland")
 #: Largest bounding box of a field (km^2): no crop field is larger; coordinates that give a
 #: larger one were misread (local metres taken for degrees, say).
 MAX_EXTENT_KM2 = 100.0
@@ -265,8 +274,126 @@ def _number(props, key, where, default, lo=0.0, hi=1e4, allow_zero=True):
     return f
 
 
-def load_field(source) -> Field:
-    """Read a field GeoJSON (path or dict) into a :class:`Field` in local metres.
+def read_json(source):
+    """(data, name) of a GeoJSON file (path) or dict: the parsed JSON and the file's stem."""
+    return _read(source)
+
+
+def as_collection(data) -> dict:
+    """A FeatureCollection of a GeoJSON FeatureCollection, a bare Feature or a bare Polygon or
+    MultiPolygon (a FieldView export, a drawn boundary); FieldError for anything else."""
+    if not isinstance(data, dict):
+        raise FieldError(f"field file: expected a GeoJSON object, got {type(data).__name__}")
+    kind = data.get("type")
+    if kind == "FeatureCollection":
+        return data
+    if kind == "Feature":
+        out = {"type": "FeatureCollection", "features": [data]}
+        if "crs" in data:
+            out["crs"] = data["crs"]
+        return out
+    if kind in ("Polygon", "MultiPolygon"):
+        out = {"type": "FeatureCollection",
+               "features": [{"type": "Feature", "geometry": data, "properties": {"role": "boundary"}}]}
+        if "crs" in data:
+            out["crs"] = data["crs"]
+        return out
+    raise FieldError(f"field file: expected a GeoJSON FeatureCollection, Feature or (Multi)Polygon, "
+                     f"got {_short(kind)}")
+
+
+def field_name(props) -> str | None:
+    """The field's name given by a boundary's properties: ``name``, FieldView's ``fieldName``,
+    ``field_name`` or ``title``."""
+    if not isinstance(props, dict):
+        return None
+    for k in ("name", "fieldName", "field_name", "title"):
+        v = props.get(k)
+        if isinstance(v, (str, int)) and not isinstance(v, bool) and str(v).strip():
+            return str(v).strip()
+    return None
+
+
+def _role_of(feat):
+    """A feature's role: its ``role`` property, or one read from its geometry type (None when
+    neither says)."""
+    props = feat.get("properties") if isinstance(feat, dict) else None
+    role = props.get("role") if isinstance(props, dict) else None
+    if role is not None:
+        return role
+    geom = feat.get("geometry") if isinstance(feat, dict) else None
+    kind = geom.get("type") if isinstance(geom, dict) else None
+    return {"Polygon": "boundary", "MultiPolygon": "boundary", "LineString": "row",
+            "MultiLineString": "row", "Point": "waypoint"}.get(kind)
+
+
+def split_fields(data, name) -> list[tuple[str, dict]]:
+    """(name, FeatureCollection) of each field of a collection: one per boundary. Every other
+    feature goes to the boundary whose name its ``field`` property gives, else to the nearest
+    boundary (distance in lon/lat of the first position, enough to tell fields apart)."""
+    feats = data.get("features")
+    if not isinstance(feats, list):
+        return [(name, data)]
+    bidx = [i for i, f in enumerate(feats) if _role_of(f) == "boundary"]
+    if len(bidx) <= 1:
+        b = feats[bidx[0]].get("properties") if bidx else None
+        return [(field_name(b) or data.get("name") or name, data)]
+    names = []
+    for k, i in enumerate(bidx):
+        n = field_name(feats[i].get("properties")) or f"{name} {k + 1}"
+        names.append(n if n not in names else f"{n} ({k + 1})")
+    shapes = []
+    for i in bidx:
+        try:
+            shapes.append(shapely.geometry.shape(feats[i]["geometry"]))
+        except Exception:                   # an unreadable boundary: its own error comes later
+            shapes.append(None)
+    groups = [[i] for i in bidx]
+    for i, f in enumerate(feats):
+        if i in bidx:
+            continue
+        props = f.get("properties") if isinstance(f, dict) else None
+        want = props.get("field") if isinstance(props, dict) else None
+        k = names.index(str(want)) if want is not None and str(want) in names else None
+        if k is None:
+            k = _nearest(shapes, f)
+        groups[k].append(i)
+    out = []
+    for n, g in zip(names, groups):
+        sub = {k: v for k, v in data.items() if k != "features"}
+        sub["features"] = [feats[i] for i in sorted(g)]
+        sub["fieldplan_feature_index"] = sorted(g)
+        out.append((n, sub))
+    return out
+
+
+def _nearest(shapes, feat):
+    try:
+        g = shapely.geometry.shape(feat["geometry"])
+        p = shapely.Point(shapely.get_coordinates(g)[0])
+    except Exception:
+        return 0
+    d = [math.inf if s is None else s.distance(p) for s in shapes]
+    return int(np.argmin(d))
+
+
+def load_geojson(source) -> Field:
+    """Read a field GeoJSON (path or dict) holding one field into a :class:`Field`; see
+    :func:`build_field`."""
+    data, name = _read(source)
+    data = as_collection(data)
+    return build_field(data, field_name(_boundary_props(data)) or data.get("name") or name)
+
+
+def _boundary_props(data):
+    for f in data.get("features") or ():
+        if _role_of(f) == "boundary":
+            return f.get("properties")
+    return None
+
+
+def build_field(data: dict, name: str) -> Field:
+    """A :class:`Field` in local metres from a GeoJSON FeatureCollection (dict) of one field.
 
     Projects to the field's UTM zone (WGS84 / UTM, EPSG 326xx north or 327xx south, the zone
     of the boundary's centre) around a local origin at the boundary centroid rounded to the
@@ -276,17 +403,17 @@ def load_field(source) -> Field:
     meridian convergence at the waypoint. Raises FieldError naming the feature (index and id)
     and what is wrong, also for extents no crop field has.
     """
-    data, name = _read(source)
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
         raise FieldError("field file: expected a GeoJSON FeatureCollection, got "
                          f"{data.get('type') if isinstance(data, dict) else type(data).__name__}")
     feats = data.get("features")
     if not isinstance(feats, list) or not feats:
         raise FieldError("field file: the FeatureCollection has no features")
+    index = data.get("fieldplan_feature_index") or list(range(len(feats)))
     file_crs = _legacy_crs(data)
     notes: list[str] = []
     parsed = []
-    for i, feat in enumerate(feats):
+    for i, feat in zip(index, feats):
         if not isinstance(feat, dict) or feat.get("type") != "Feature":
             raise FieldError(f"feature {i}: expected a GeoJSON Feature")
         where = _label(i, feat)
@@ -338,6 +465,9 @@ def load_field(source) -> Field:
     _check_extent(to_xy(bpos), bpos, bwhere, epsg, file_crs is not None)
     boundary = _polygonal(bkind, bpos_, bwhere, notes, to_xy, keep_in=True)
     settings = {k: _number(bprops, k, bwhere, v) for k, v in DEFAULTS.items()}
+    headlands = [p for p in parsed if p[3] == "headland"]
+    if headlands and bprops.get("headland_m") is None:
+        settings["headland_m"] = _headland_width(boundary, headlands, notes, to_xy)
     if settings["row_width_m"] <= 0:
         raise FieldError(f"{bwhere}: property 'row_width_m' must be positive")
     inner = boundary.buffer(-settings["headland_m"])
@@ -346,7 +476,8 @@ def load_field(source) -> Field:
                          f"(nothing is left inside it; the field is at most "
                          f"{2 * _inradius(boundary):.1f} m across)")
 
-    obstacles, rows, waypoints = [], [], []
+    obstacles, rows, waypoints, guidance, starts = [], [], [], [], []
+    by_index = dict(zip(index, feats))
     for i, where, props, role, kind, pos in parsed:
         if role == "obstacle":
             if kind == "Point":
@@ -376,10 +507,16 @@ def load_field(source) -> Field:
                                      f"(more than the {settings['headland_m']:g} m headland): "
                                      "is it a row of this field?")
                 rows.append(Row(line=shapely.LineString(xy), width_m=width, feature_index=i))
+        elif role == "guidance":
+            guidance.append(_guidance_line(kind, pos, props, where, to_xy, boundary))
+        elif role == "start":
+            if kind != "Point":
+                raise FieldError(f"{where}: a start must be a Point, got {kind}")
+            starts.append((where, props, pos))
         elif role == "waypoint":
             if kind != "Point":
                 raise FieldError(f"{where}: a waypoint must be a Point, got {kind}")
-            wid = props.get("id", feats[i].get("id"))
+            wid = props.get("id", by_index[i].get("id"))
             if wid is None:
                 wid = f"wp{len(waypoints) + 1}"
                 notes.append(f"{where}: waypoint without id, named {wid!r}")
@@ -396,13 +533,38 @@ def load_field(source) -> Field:
     dup = sorted({x for x in ids if ids.count(x) > 1})
     if dup:
         raise FieldError(f"field file: duplicate waypoint id(s) {', '.join(map(repr, dup))}")
+    if len(starts) > 1:
+        raise FieldError(f"field file: {len(starts)} start points ({', '.join(w for w, _, _ in starts)}); "
+                         "expected at most one")
+    start = None
+    if starts:
+        where, props, pos = starts[0]
+        xy = to_xy(pos)[0]
+        hdg = _number(props, "heading_deg", where, None, lo=-360.0, hi=360.0)
+        i = parsed[[p[1] for p in parsed].index(where)][0]
+        start = (Waypoint(id=str(props.get("id", "start")), xy=(float(xy[0]), float(xy[1])),
+                          heading_rad=None, dwell_s=0.0, feature_index=i), hdg)
     fld = Field(name=name, epsg=epsg, origin_utm=origin, boundary=boundary,
                 obstacles=tuple(obstacles), rows=tuple(rows), waypoints=(),
                 row_width_m=settings["row_width_m"], headland_m=settings["headland_m"],
-                clearance_m=settings["clearance_m"], notes=(),
+                clearance_m=settings["clearance_m"], notes=(), guidance=tuple(guidance),
                 _to_utm=to_utm, _to_lonlat=to_lonlat)
-    fld = _with_headings(fld, waypoints, feats, notes)
-    _check_waypoints(fld, feats)
+    if any(isinstance(g, tuple) for g in guidance):
+        r = math.hypot(*np.ptp(np.asarray(boundary.bounds).reshape(2, 2), axis=0))
+        lines = []
+        for g in guidance:
+            if isinstance(g, tuple):
+                p, hdg = g
+                h = float(fld.heading_from_bearing(hdg, p[None])[0])
+                u = np.array([math.cos(h), math.sin(h)])
+                g = shapely.LineString([p - r * u, p + r * u])
+            lines.append(g)
+        fld = dataclasses.replace(fld, guidance=tuple(lines))
+    fld = _with_headings(fld, waypoints, by_index, notes)
+    if start is not None:
+        fld = dataclasses.replace(fld, start=_with_headings(fld, [start], by_index, notes).waypoints[0],
+                                  waypoints=fld.waypoints, notes=fld.notes)
+    _check_waypoints(fld, by_index)
     for n in notes:
         warnings.warn(n, FieldWarning, stacklevel=2)
     return fld
@@ -449,6 +611,40 @@ def _check_extent(xy, lonlat, where, epsg, projected):
                      + hint)
 
 
+def _guidance_line(kind, pos, props, where, to_xy, boundary):
+    """A guidance line in local metres: an AB line (LineString), or for an A+ line (a Point
+    with ``heading_deg``, a true bearing) its point and bearing, drawn across the field once
+    the field is projected."""
+    if kind == "LineString":
+        xy = to_xy(np.asarray(pos))
+        if len(xy) < 2 or np.allclose(xy[0], xy[-1]):
+            raise FieldError(f"{where}: a guidance line needs two distinct ends")
+        return shapely.LineString(xy)
+    if kind == "Point":
+        hdg = _number(props, "heading_deg", where, None, lo=-360.0, hi=360.0)
+        if hdg is None:
+            raise FieldError(f"{where}: a guidance Point (an A+ line) needs a 'heading_deg'")
+        return (to_xy(pos)[0], hdg)          # an A+ line: drawn once the field is projected
+    raise FieldError(f"{where}: a guidance must be a LineString (AB) or a Point with heading_deg (A+), got {kind}")
+
+
+def _headland_width(boundary, headlands, notes, to_xy):
+    """Mean width (m) of a headland polygon: its area over the boundary's perimeter, the
+    polygon read as the strip when it has holes (or does not cover the field's middle), else as
+    the worked area inside the strip."""
+    i, where, props, role, kind, pos = headlands[0]
+    if kind not in ("Polygon", "MultiPolygon"):
+        raise FieldError(f"{where}: a headland must be a Polygon, got {kind}")
+    h = _polygonal(kind, pos, where, notes, to_xy)
+    strip = h if any(len(p.interiors) for p in shapely.get_parts(h)) or \
+        not h.covers(boundary.representative_point()) else boundary.difference(h)
+    width = float(strip.area / boundary.exterior.length) if hasattr(boundary, "exterior") else \
+        float(strip.area / boundary.boundary.length)
+    width = round(width, 1)
+    notes.append(f"{where}: headland polygon read as a {width:g} m wide headland")
+    return width
+
+
 def _with_headings(fld, waypoints, feats, notes):
     """The field with its waypoints, headings turned from true bearings into grid headings; a
     waypoint without a heading that stands between rows heads along its row."""
@@ -487,7 +683,7 @@ def _inradius(poly) -> float:
 
 
 def _check_waypoints(fld: Field, feats):
-    for w in fld.waypoints:
+    for w in fld.waypoints + ((fld.start,) if fld.start is not None else ()):
         where = _label(w.feature_index, feats[w.feature_index])
         p = shapely.Point(w.xy)
         if not fld.boundary.covers(p):
@@ -502,48 +698,3 @@ def _check_waypoints(fld: Field, feats):
             if c < 0:
                 raise FieldError(f"{where}: waypoint {w.id!r} is on a crop band "
                                  f"({-c:.2f} m from free ground between the rows)")
-
-
-def generate_rows(field: Field, spacing: float, width: float, angle_deg: float,
-                  headland: float | None = None) -> Field:
-    """A copy of ``field`` with parallel crop rows clipped to the boundary minus the headland.
-
-    spacing, width, headland in m (headland default: the field's); angle_deg: row direction as
-    a true bearing (degrees clockwise from true North) at the boundary's centroid; the rows are
-    straight in the field's UTM grid. Rows lie at offsets k * spacing + spacing / 2 from the boundary
-    centroid, so a robot whose track is a multiple of the spacing straddles them.
-    """
-    for nm, v, lo in (("spacing", spacing, 0.0), ("width", width, 0.0)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > lo):
-            raise FieldError(f"generate_rows: {nm} = {v!r}, expected a positive number of metres")
-    if not width < spacing:
-        raise FieldError(f"generate_rows: width {width:g} m must be less than the spacing {spacing:g} m")
-    if not (isinstance(angle_deg, (int, float)) and math.isfinite(angle_deg)):
-        raise FieldError(f"generate_rows: angle_deg = {angle_deg!r}, expected degrees")
-    hl = field.headland_m if headland is None else float(headland)
-    if not (math.isfinite(hl) and hl >= 0):
-        raise FieldError(f"generate_rows: headland = {headland!r}, expected metres >= 0")
-    inner = field.boundary.buffer(-hl) if hl > 0 else field.boundary
-    if inner.is_empty:
-        raise FieldError(f"generate_rows: headland {hl:g} m is wider than the field")
-    for ob in field.obstacles:
-        inner = inner.difference(ob.buffer(hl))
-    c = np.asarray(field.boundary.centroid.coords[0])
-    a = math.pi / 2 - float(field.heading_from_bearing(angle_deg, c[None])[0])   # grid bearing
-    u = np.array([math.sin(a), math.cos(a)])          # along the rows (East, North)
-    nrm = np.array([u[1], -u[0]])
-    minx, miny, maxx, maxy = field.boundary.bounds
-    half = math.hypot(maxx - minx, maxy - miny)
-    k = np.arange(-int(half / spacing) - 1, int(half / spacing) + 1)
-    offs = (k + 0.5) * spacing
-    starts = c + offs[:, None] * nrm - half * u
-    ends = c + offs[:, None] * nrm + half * u
-    lines = shapely.linestrings(np.stack([starts, ends], 1))
-    clipped = shapely.intersection(lines, inner)
-    rows = []
-    for g in clipped:
-        for part in getattr(g, "geoms", [g]):
-            if part.geom_type == "LineString" and part.length > 1e-6:
-                rows.append(Row(line=part, width_m=float(width), feature_index=-1))
-    return dataclasses.replace(field, rows=tuple(rows), row_width_m=float(width),
-                               headland_m=hl, _cache={})
