@@ -1,4 +1,9 @@
-"""fieldplan: plan a survey over a field GeoJSON, check fields, simulate and evaluate plans.
+"""fieldplan: plan a survey over a field file, check fields, simulate and evaluate plans,
+export plans to ROS 2.
+
+Field files: GeoJSON, ISOXML task data (TASKDATA.XML, a folder or a zip), KML/KMZ, Shapefile
+(.shp or a .zip of one), GeoPackage. A bare boundary is enough: --row-spacing generates rows
+and --waypoints sampling points.
 
 Exit codes: 0 all legs planned, 1 some legs failed (the plan is still written), 2 bad input or
 usage, 3 an internal error of fieldplan, 128 + N stopped by signal N (130 Ctrl-C, 143 SIGTERM,
@@ -55,6 +60,18 @@ def _positive(kind, name):
     return conv
 
 
+def _row_angle(text):
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"row-angle must be 'auto' or a bearing in degrees, got {text!r}")
+    if not (math.isfinite(v) and -360 <= v <= 360):
+        raise argparse.ArgumentTypeError(f"row-angle must be in [-360, 360] degrees, got {text!r}")
+    return v
+
+
 def _nonneg_int(text):
     try:
         v = int(text)
@@ -83,8 +100,32 @@ def build_parser() -> argparse.ArgumentParser:
                              "constant, s), mass (relative, full-dynamics plant), friction (rolling "
                              "coefficient); 'nominal' for none; default eta=0.1,steer=0.02 (the paper's case)")
 
-    def plan_options(sp):
+    def field_options(sp, choose=True):
+        if choose:
+            sp.add_argument("--field", metavar="NAME|INDEX", dest="field_choice",
+                            help="which field of a file that holds several (see 'fieldplan check FILE')")
+        sp.add_argument("--row-spacing", type=_positive(float, "row-spacing"), metavar="M",
+                        help="generate crop rows this far apart (m) when the file has none")
+        sp.add_argument("--row-width", type=_positive(float, "row-width"), metavar="M",
+                        help="width of the generated crop bands, m (default: the field's, 0.15)")
+        sp.add_argument("--row-angle", type=_row_angle, default="auto", metavar="auto|DEG",
+                        help="direction of generated rows: a true bearing in degrees, or auto (the "
+                             "file's guidance (AB) line, else the boundary's long axis; default)")
+        sp.add_argument("--waypoints", metavar="SPEC",
+                        help="generate sampling points when the file has fewer than 2: grid:1ha, "
+                             "grid:2.5ac (a cell area in ha, ac or m2), count:N (spread evenly), "
+                             "zones:ZONES.geojson (one per zone polygon) or w:N (a W-shaped walk)")
+        sp.add_argument("--start", metavar="LON,LAT[,HEADING_DEG]",
+                        help="the robot's start pose (gate or depot; heading a true bearing): the "
+                             "first leg starts there (default: a point with role 'start', if any)")
+
+    def plan_options(sp, choose=True):
         sp.add_argument("-o", "--outdir", help="output folder (default: <field name>-plan beside the field)")
+        field_options(sp, choose)
+        sp.add_argument("--return", dest="return_to_start", action="store_true",
+                        help="add a last leg back to the start")
+        sp.add_argument("--ros", action="store_true",
+                        help="also write the legs as a ROS 2 bag (nav_msgs/Path, MCAP) into OUTDIR/ros2_bag")
         sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
         sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0): same seed, same plan")
         sp.add_argument("--candidates", type=_positive(int, "candidates"), default=8, metavar="K",
@@ -101,26 +142,46 @@ def build_parser() -> argparse.ArgumentParser:
                              "machine; most legs stop early, when they have their K candidates)")
         sp.add_argument("--cruise-speed", type=_positive(float, "cruise-speed"), default=0.8, metavar="V",
                         help="speed at which legs are scored and driven, m/s (default 0.8)")
-        sp.add_argument("--optimize-order", action="store_true",
-                        help="reorder waypoints to shorten the survey (default: the file's order)")
+        sp.add_argument("--optimize-order", action="store_true", default=None,
+                        help="reorder waypoints to shorten the survey (default: the file's order; "
+                             "generated waypoints are always ordered)")
         common(sp)
 
-    sp = sub.add_parser("plan", help="plan a survey over a field GeoJSON",
+    sp = sub.add_parser("plan", help="plan a survey over a field file",
                         description="Plan every leg between consecutive waypoints and write plan.geojson, "
-                                    "trajectory.csv, report.json, map.png and kappa.png.")
-    sp.add_argument("field", metavar="FIELD.geojson")
+                                    "plan.gpkg, plan.kml, trajectory.csv, report.json, map.png and kappa.png.")
+    sp.add_argument("field", metavar="FIELD", help="a field file: GeoJSON, ISOXML (TASKDATA.XML, its "
+                    "folder or a zip), KML/KMZ, Shapefile (.shp or .zip) or GeoPackage")
     plan_options(sp)
+    sp.add_argument("--all-fields", action="store_true",
+                    help="plan every field of the file, each into its own subfolder of -o DIR, with a "
+                         "summary table at the end")
+    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help="with --all-fields: plan the fields on a Dask cluster, e.g. tcp://host:8786")
 
     sp = sub.add_parser("example", help="write the shipped example field and plan it")
     sp.add_argument("--field", choices=("small", "foulum"), default="small",
                     help="which example: small, a 40 x 30 m plot planned in a few seconds (default), or "
                          "foulum, 7.6 ha and 19 legs (about 20 s)")
-    plan_options(sp)
+    plan_options(sp, choose=False)
 
-    sp = sub.add_parser("check", help="validate a field and print what was understood")
-    sp.add_argument("field", metavar="FIELD.geojson")
+    sp = sub.add_parser("check", help="validate a field file and print what was understood",
+                        description="Print the fields of a file, what was read by which rule, and what "
+                                    "would be generated with the options given; exit 0 when the field "
+                                    "can be planned so.")
+    sp.add_argument("field", metavar="FIELD", help="a field file (any format 'plan' reads)")
     sp.add_argument("--robot", metavar="ROBOT.toml", help="robot whose footprint must fit at every waypoint "
                     "(default: the default robot)")
+    field_options(sp)
+    common(sp)
+
+    sp = sub.add_parser("export-ros", help="write a planned survey as a ROS 2 bag",
+                        description="Write each planned leg of OUTDIR as a nav_msgs/msg/Path (poses every "
+                                    "0.1 s, REP-103 local ENU frame) into a ROS 2 bag (MCAP) in "
+                                    "OUTDIR/ros2_bag, with the frame's UTM origin on /tf_static and "
+                                    "/fieldplan/map_frame. No ROS installation is needed.")
+    sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
+    sp.add_argument("-o", "--output", metavar="BAG", help="bag folder to write (default OUTDIR/ros2_bag)")
     common(sp)
 
     sp = sub.add_parser("simulate", help="run a planned survey in closed loop",
@@ -165,6 +226,7 @@ def _robot(path):
 
 
 def _load_field(path, quiet=True):
+    """The only field of a file (evaluate), with the notes of reading it."""
     import fields
     if not os.path.exists(path):
         raise UsageError(f"field file {path!r} does not exist")
@@ -172,6 +234,45 @@ def _load_field(path, quiet=True):
         warnings.simplefilter("always")
         f = fields.load_field(path)
     return f, [str(w.message) for w in caught]
+
+
+def _sources(path):
+    import fields
+    if not os.path.exists(path):
+        raise UsageError(f"field file {path!r} does not exist")
+    return fields.read_fields(path)
+
+
+def _prepared(args, src, robot):
+    """(Completion, notes) of one field of a file: loaded, then completed with the row,
+    waypoint and start options."""
+    import fields
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        f = src.load()
+        zones = None
+        spec = fields.WaypointSpec.parse(args.waypoints) if args.waypoints else None
+        if spec is not None and spec.kind is fields.WaypointKind.ZONES and len(f.waypoints) < 2:
+            zones = fields.read_zones(spec.path, f)
+        comp = fields.complete_field(f, robot, row_spacing_m=args.row_spacing, row_width_m=args.row_width,
+                                     row_angle_deg=args.row_angle, waypoints=spec, zones=zones,
+                                     start=args.start)
+    notes = list(src.read) + [str(w.message) for w in caught] + list(comp.notes)
+    return comp, notes
+
+
+def _config(args, comp):
+    import planner
+    order = args.optimize_order if args.optimize_order is not None else comp.waypoints_generated > 0
+    return planner.PlanConfig(candidates_per_leg=args.candidates, seed=args.seed,
+                              kappa_max=args.kappa_max, uncertainty=args.uncertainty,
+                              time_budget_s=args.time_budget, cruise_speed_m_s=args.cruise_speed,
+                              optimize_order=order, return_to_start=args.return_to_start)
+
+
+def _folder_name(name) -> str:
+    import fields
+    return fields.layer_name(name)
 
 
 def _progress(quiet):
@@ -221,38 +322,113 @@ def _write_outputs(outdir, files: dict):
 
 # -- commands ---------------------------------------------------------------------------------
 
-def cmd_plan(args, field_path) -> int:
+def _plan_files(plan) -> dict:
+    """Every output of a plan, rendered (nothing written yet)."""
     import fields
-    import planner
     from planner import plots, report
-    robot = _robot(args.robot)
-    config = planner.PlanConfig(candidates_per_leg=args.candidates, seed=args.seed,
-                                kappa_max=args.kappa_max, uncertainty=args.uncertainty,
-                                time_budget_s=args.time_budget, cruise_speed_m_s=args.cruise_speed,
-                                optimize_order=args.optimize_order)
-    field_, notes = _load_field(field_path)
-    for n in notes:
-        log.info("note: %s", n)
-    outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(field_path)),
-                                         f"{field_.name}-plan")
-    if not args.quiet:
-        print(f"planning {len(field_.waypoints) - 1} legs of {field_.name} ({field_.area_ha:.1f} ha), "
-              f"kappa limit {config.kappa_limit:.1f}, up to {config.time_budget_s:g} s per leg")
-    plan = planner.plan_survey(field_, robot, config, progress=_progress(args.quiet))
     rep = report.survey_report(plan)
     files = {
         "plan.geojson": json.dumps(fields.plan_features(plan), allow_nan=False),
+        "plan.gpkg": fields.plan_gpkg(plan),
+        "plan.kml": fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit),
         "trajectory.csv": report.table_csv(report.trajectory_table(plan)),
         "report.json": json.dumps(rep, indent=1, allow_nan=False),
         "map.png": plots.map_png(plan),
         "kappa.png": plots.kappa_png(plan),
         "plan.pickle": pickle.dumps(plan, protocol=pickle.HIGHEST_PROTOCOL),
     }
+    return files
+
+
+def _write_plan(outdir, plan, ros: bool) -> list[str]:
+    files = _plan_files(plan)
     _write_outputs(outdir, files)
+    names = list(files)
+    if ros:
+        names.append(_export_ros(outdir, None, replace=True)["path"])
+    return names
+
+
+def cmd_plan(args, field_path) -> int:
+    import planner
+    robot = _robot(args.robot)
+    sources = _sources(field_path)
+    if getattr(args, "all_fields", False):
+        return _plan_all(args, field_path, sources, robot)
+    if getattr(args, "scheduler", None):
+        raise UsageError("--scheduler plans several fields: give it with --all-fields")
+    import fields
+    src = fields.pick_field(sources, getattr(args, "field_choice", None))
+    comp, notes = _prepared(args, src, robot)
+    field_ = comp.field
+    for n in notes:
+        log.info("note: %s", n)
+    config = _config(args, comp)
+    outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(field_path)),
+                                         f"{_folder_name(field_.name)}-plan")
+    if not args.quiet:
+        n_legs = len(field_.waypoints) - 1 + (field_.start is not None) + config.return_to_start
+        print(f"planning {n_legs} legs of {field_.name} ({field_.area_ha:.1f} ha), "
+              f"kappa limit {config.kappa_limit:.1f}, up to {config.time_budget_s:g} s per leg")
+    plan = planner.plan_survey(field_, robot, config, progress=_progress(args.quiet))
+    names = _write_plan(outdir, plan, args.ros)
     print(_table(plan))
     if not args.quiet:
-        print(f"wrote {', '.join(files)} to {outdir}")
+        print(f"wrote {', '.join(os.path.basename(n) for n in names)} to {outdir}")
     return 0 if plan.success else 1
+
+
+def _plan_all(args, field_path, sources, robot) -> int:
+    """Plan every field of a file into its own subfolder of -o DIR; a summary table at the end
+    (and summary.json). Fields that cannot be planned are listed with why."""
+    import planner
+    if not args.outdir:
+        raise UsageError("--all-fields needs -o DIR (each field is planned into a subfolder of it)")
+    if getattr(args, "field_choice", None) is not None:
+        raise UsageError("--all-fields and --field exclude each other")
+    tasks, skipped, folders = [], [], {}
+    for src in sources:
+        try:
+            comp, _ = _prepared(args, src, robot)
+            if len(comp.field.waypoints) + (comp.field.start is not None) < 2:
+                raise ValueError("fewer than 2 waypoints (give --waypoints to generate them)")
+            name = f"{src.index}:{src.name}"
+            tasks.append((name, comp.field, _config(args, comp)))
+            folders[name] = os.path.join(args.outdir, f"{src.index:03d}_{_folder_name(src.name)}")
+        except ValueError as exc:
+            skipped.append((src.index, src.name, " ".join(str(exc).split())))
+    if not args.quiet:
+        print(f"planning {len(tasks)} of {len(sources)} fields" + (f" on {args.scheduler}" if args.scheduler else ""))
+
+    def progress(done, total, name):
+        if not args.quiet:
+            print(f"  {done}/{total} {name} planned", file=sys.stderr)
+    rows = {}
+    for name, plan in planner.plan_fields(tasks, robot, scheduler=args.scheduler, progress=progress):
+        _write_plan(folders[name], plan, args.ros)
+        rows[name] = plan
+    lines = [f"{'field':>5s}  {'name':24s} {'ha':>7s} {'legs':>7s} {'length m':>9s} {'time min':>8s} "
+             f"{'max kappa':>9s}  folder"]
+    summary = []
+    for name, f, _ in tasks:
+        plan = rows[name]
+        idx, nm = name.split(":", 1)
+        ok = sum(l.success for l in plan.legs)
+        mk = [l.max_kappa for l in plan.legs if l.max_kappa]
+        lines.append(f"{idx:>5s}  {nm[:24]:24s} {f.area_ha:7.2f} {ok:>3d}/{len(plan.legs):<3d} "
+                     f"{plan.total_length_m:9.0f} {plan.total_duration_s / 60:8.1f} "
+                     f"{max(mk) if mk else float('nan'):9.2f}  {os.path.basename(folders[name])}")
+        summary.append({"index": int(idx), "name": nm, "area_ha": round(f.area_ha, 4), "status": plan.status,
+                        "legs": len(plan.legs), "planned": ok, "length_m": round(plan.total_length_m, 3),
+                        "duration_s": round(plan.total_duration_s, 3), "max_kappa": max(mk) if mk else None,
+                        "folder": os.path.basename(folders[name])})
+    for idx, nm, why in skipped:
+        lines.append(f"{idx:>5d}  {nm[:24]:24s} not planned: {why}")
+        summary.append({"index": idx, "name": nm, "status": "skipped", "reason": why})
+    _write_outputs(args.outdir, {"summary.json": json.dumps(sorted(summary, key=lambda r: r["index"]),
+                                                            indent=1, allow_nan=False)})
+    print("\n".join(lines))
+    return 0 if not skipped and all(p.success for p in rows.values()) else 1
 
 
 def cmd_example(args) -> int:
@@ -269,31 +445,109 @@ def cmd_example(args) -> int:
 
 
 def cmd_check(args) -> int:
-    field_, notes = _load_field(args.field)
-    f = field_
-    print(f"field {f.name}: {f.area_ha:.2f} ha, UTM EPSG:{f.epsg}, local origin E {f.origin_utm[0]:.0f} "
-          f"N {f.origin_utm[1]:.0f}")
+    import fields
+    import planner
+    sources = _sources(args.field)
+    if len(sources) > 1 and args.field_choice is None:
+        return _check_listing(sources)
+    src = fields.pick_field(sources, args.field_choice)
+    robot = _robot(args.robot)
+    comp, notes = _prepared(args, src, robot)
+    f = comp.field
+    print(f"field {f.name} ({src.format}): {f.area_ha:.2f} ha"
+          + (f" (the file states {src.stated_area_m2 / 1e4:.2f} ha)" if src.stated_area_m2 else "")
+          + f", UTM EPSG:{f.epsg}, local origin E {f.origin_utm[0]:.0f} N {f.origin_utm[1]:.0f}")
     widths = sorted({r.width_m for r in f.rows})
-    print(f"rows: {len(f.rows)}" + (f" (crop band {', '.join(f'{w:g}' for w in widths)} m)" if f.rows else ""))
+    print(f"rows: {len(f.rows)}" + (f" (crop band {', '.join(f'{w:g}' for w in widths)} m)" if f.rows else "")
+          + (f", generated at {comp.row_angle_deg:.1f} deg from {comp.row_angle_source}" if comp.rows_generated else ""))
+    if f.guidance:
+        print(f"guidance lines: {len(f.guidance)}")
     print(f"obstacles: {len(f.obstacles)}; headland {f.headland_m:g} m, clearance {f.clearance_m:g} m")
-    print(f"waypoints: {len(f.waypoints)}: " + ", ".join(
+    if f.start is not None:
+        print(f"start: {float(f.bearing_from_heading(f.start.heading_rad, [f.start.xy])[0]):.1f} deg at "
+              f"x {f.start.xy[0]:.1f}, y {f.start.xy[1]:.1f} m")
+    gen = f" generated by {comp.waypoint_spec}" if comp.waypoints_generated else ""
+    print(f"waypoints: {len(f.waypoints)}{gen}: " + ", ".join(
         w.id + ("" if w.heading_rad is None else
                 f" ({float(f.bearing_from_heading(w.heading_rad, [w.xy])[0]):.1f} deg)")
         for w in f.waypoints))
+    for r in comp.rejected:
+        print(f"rejected point: {r.message} ({r.reason.value})")
     for n in notes:
         print(f"note: {n}")
-    import planner
-    robot = _robot(args.robot)
     problems = []
-    for w in f.waypoints:
+    poses = ([("start", f.start)] if f.start is not None else []) + [(w.id, w) for w in f.waypoints]
+    for wid, w in poses:
         why = planner.pose_problem(f, robot, planner.waypoint_pose(w))
         if why:
-            problems.append(f"waypoint {w.id!r}: the robot cannot stand there: {why}")
-    if len(f.waypoints) < 2:
-        problems.append("fewer than 2 waypoints, nothing to plan")
+            problems.append(f"waypoint {wid!r}: the robot cannot stand there: {why}")
+    if len(poses) < 2:
+        problems.append("fewer than 2 waypoints, nothing to plan" +
+                        ("" if args.waypoints else " (generate them with --waypoints grid:1ha, count:N, "
+                         "zones:FILE or w:N)"))
     for p in problems:
         print(f"problem: {p}")
     return 1 if problems else 0
+
+
+def _check_listing(sources) -> int:
+    """The fields of a file: index, name, area, what is wrong; exit 0 when every one loads."""
+    print(f"{len(sources)} fields ({sources[0].format}); plan one with --field NAME|INDEX or all with "
+          "--all-fields -o DIR")
+    print(f"{'index':>5s}  {'name':30s} {'area ha':>8s} {'waypoints':>9s} {'rows':>6s}  notes")
+    bad = 0
+    for s in sources:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                f = s.load()
+            print(f"{s.index:5d}  {s.name[:30]:30s} {f.area_ha:8.2f} {len(f.waypoints):9d} {len(f.rows):6d}"
+                  + (f"  the file states {s.stated_area_m2 / 1e4:.2f} ha" if s.stated_area_m2 else ""))
+        except ValueError as exc:
+            bad += 1
+            print(f"{s.index:5d}  {s.name[:30]:30s} {'-':>8s} {'-':>9s} {'-':>6s}  {' '.join(str(exc).split())}")
+    return 1 if bad else 0
+
+
+def _export_ros(outdir, output, replace=False) -> dict:
+    import numpy as np
+
+    import planner
+    from planner.references import read_table
+    rep_path = os.path.join(outdir, "report.json")
+    csv_path = os.path.join(outdir, "trajectory.csv")
+    for p in (rep_path, csv_path):
+        if not os.path.exists(p):
+            raise UsageError(f"{p!r} not found: OUTDIR must be a folder written by 'fieldplan plan'")
+    try:
+        with open(rep_path) as fh:
+            rep = json.load(fh)
+        epsg, origin = int(rep["epsg"]), rep["origin_utm"]
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise UsageError(f"{rep_path!r} is not a fieldplan report with a UTM origin ({exc})") from None
+    table = read_table(csv_path)
+    bag = output or os.path.join(outdir, "ros2_bag")
+    if replace and os.path.isdir(bag) and os.path.exists(os.path.join(bag, "metadata.yaml")):
+        import shutil
+        old = bag + ".old"
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(bag, old)
+        try:
+            out = planner.write_bag(np.asarray(table), epsg, origin, bag)
+        except BaseException:
+            os.replace(old, bag)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+        return out
+    return planner.write_bag(np.asarray(table), epsg, origin, bag)
+
+
+def cmd_export_ros(args) -> int:
+    out = _export_ros(args.outdir, args.output)
+    if not args.quiet:
+        print(f"wrote {out['counts']['/fieldplan/legs']} legs as nav_msgs/msg/Path in frame "
+              f"{out['local_frame']} (origin on /tf_static from {out['utm_frame']}) to {out['path']}")
+    return 0
 
 
 def cmd_robot(args) -> int:
@@ -429,6 +683,7 @@ def main(argv=None) -> int:
     verbose = getattr(args, "verbose", False)
     logging.basicConfig(level=logging.DEBUG if verbose else (logging.WARNING if args.quiet else logging.INFO),
                         format="%(message)s")
+    logging.getLogger("pyogrio").setLevel(logging.DEBUG if verbose else logging.WARNING)
     if not verbose:
         warnings.simplefilter("ignore")
     for signum in (signal.SIGTERM, signal.SIGHUP):
@@ -446,6 +701,8 @@ def main(argv=None) -> int:
             return cmd_robot(args)
         if args.command == "evaluate":
             return cmd_evaluate(args)
+        if args.command == "export-ros":
+            return cmd_export_ros(args)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", signal.SIGINT)
         print(f"fieldplan: interrupted ({signal.Signals(signum).name}); nothing half-written was left",

@@ -7,8 +7,10 @@ from .field import Field, FieldError, Row, Waypoint
 from .generate import (GeneratedWaypoints, RejectedPoint, RejectReason, WaypointKind, WaypointSpec,
                        generate_rows, generate_waypoints, row_angle_deg, worked_area)
 from .geojson import FieldWarning
-from .sources import FieldSource, file_format, load_field, pick_field, read_fields
-from .plan_io import atomic_write, plan_features, save_plan
+from .complete import Completion, StartSpec, complete_field
+from .sources import FieldSource, file_format, load_field, pick_field, read_fields, read_zones
+from .plan_io import (LAYERS, atomic_write, kappa_colour, layer_name, plan_features, plan_gpkg, plan_kml,
+                      plan_records, save_plan)
 
 EXAMPLES = ("foulum", "small")
 
@@ -20,8 +22,9 @@ def example_path(name: str = "foulum"):
     return resources.files(__package__) / "examples" / f"{name}.geojson"
 
 
-__all__ = ["EXAMPLES", "Field", "FieldError", "FieldSource", "FieldWarning", "GeneratedWaypoints",
-           "RejectReason", "RejectedPoint", "Row", "Waypoint", "WaypointKind", "WaypointSpec",
-           "atomic_write", "example_path", "file_format", "generate_rows", "generate_waypoints",
-           "load_field", "pick_field", "plan_features", "read_fields", "row_angle_deg", "save_plan",
-           "worked_area"]
+__all__ = ["atomic_write", "complete_field", "Completion", "example_path", "EXAMPLES", "Field",
+           "FieldError", "FieldSource", "FieldWarning", "file_format", "generate_rows",
+           "generate_waypoints", "GeneratedWaypoints", "kappa_colour", "layer_name", "LAYERS",
+           "load_field", "pick_field", "plan_features", "plan_gpkg", "plan_kml", "plan_records",
+           "read_fields", "read_zones", "RejectedPoint", "RejectReason", "Row", "row_angle_deg",
+           "save_plan", "StartSpec", "Waypoint", "WaypointKind", "WaypointSpec", "worked_area"]

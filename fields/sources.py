@@ -161,3 +161,28 @@ def load_field(source, field=None) -> Field:
     element and what is wrong; repairs and guesses are FieldWarnings.
     """
     return pick_field(read_fields(source), field).load()
+
+
+def read_zones(path, field: Field) -> list[tuple[str, object]]:
+    """Management zones of a file (any format of :func:`read_fields`; every polygon is a zone,
+    whatever its role) as (name, polygon in ``field``'s local metres) pairs, in file order."""
+    import shapely
+    if not os.path.exists(os.fspath(path)):
+        raise FieldError(f"zones file {os.fspath(path)!r} does not exist")
+    out = []
+    for src in read_fields(path):
+        for f in src.collection.get("features") or ():
+            geom = f.get("geometry") if isinstance(f, dict) else None
+            if not isinstance(geom, dict) or geom.get("type") not in ("Polygon", "MultiPolygon"):
+                continue
+            try:
+                g = shapely.geometry.shape(geom)
+            except Exception as exc:
+                raise FieldError(f"zones file {os.fspath(path)!r}: unreadable polygon ({exc})") from None
+            local = shapely.make_valid(shapely.transform(g, lambda a: field.from_lonlat(a)))
+            props = f.get("properties") or {}
+            name = geojson.field_name(props) or props.get("id") or props.get("zone") or f"zone{len(out) + 1}"
+            out.append((str(name), local))
+    if not out:
+        raise FieldError(f"zones file {os.fspath(path)!r}: no polygon in it")
+    return out

@@ -3,12 +3,16 @@ timing, the survey (the paper's second mitigation)."""
 
 from .config import PLANNERS, PlanConfig, PlanConfigError
 from .evaluate import Evaluation, EvaluationError, evaluate
+from .farm import FarmError, plan_fields
 from .path import SmoothPath
 from .scoring import Score, score_path
 from .survey import (Candidate, LegPlan, PlanError, SurveyPlan, order_waypoints, plan_leg,
                      plan_survey, pose_problem, waypoint_pose)
+from .ros import RosExportError, frame_ids, write_bag
 from .timing import Trajectory, TimingResult, time_path
 
-__all__ = ["PLANNERS", "Candidate", "Evaluation", "EvaluationError", "evaluate", "LegPlan", "PlanConfig", "PlanConfigError", "PlanError",
-           "Score", "SmoothPath", "SurveyPlan", "TimingResult", "Trajectory", "order_waypoints",
-           "plan_leg", "plan_survey", "pose_problem", "score_path", "time_path", "waypoint_pose"]
+__all__ = ["PLANNERS", "Candidate", "Evaluation", "EvaluationError", "evaluate", "FarmError", "LegPlan",
+           "PlanConfig", "PlanConfigError", "PlanError", "RosExportError", "Score", "SmoothPath",
+           "SurveyPlan", "TimingResult", "Trajectory", "frame_ids", "order_waypoints", "plan_fields",
+           "plan_leg", "plan_survey", "pose_problem", "score_path", "time_path", "waypoint_pose",
+           "write_bag"]

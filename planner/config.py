@@ -28,7 +28,9 @@ class PlanConfig:
     kd, uncertainty). uncertainty: bound on the non-scalar part of Delta_g - I. d_min_m: least
     ICR-to-wheel distance. cruise_speed_m_s: speed at which kappa is scored. kp, kd: the tracking
     controller's gains. optimize_order: reorder waypoints by a nearest-neighbour plus 2-opt tour
-    over rail distances (else the file's order). turning_radii_m: radii of the car-like (Dubins)
+    over rail distances (else the file's order). return_to_start: add a last leg from the last
+    waypoint back to the field's start (its gate or depot; the field must have one).
+    turning_radii_m: radii of the car-like (Dubins)
     family. engagement_speed_m_s: below this speed the controller does not invert delta, so
     kappa is not required to be bounded there (start and stop).
     """
@@ -44,6 +46,7 @@ class PlanConfig:
     kp: float = 4.0
     kd: float = 4.0
     optimize_order: bool = False
+    return_to_start: bool = False
     turning_radii_m: tuple = (1.2, 2.0, 3.0)
     engagement_speed_m_s: float = 0.2
     score_step_m: float = 0.05
@@ -72,8 +75,9 @@ class PlanConfig:
         num("planner_resolution_m", 0, 1.0)
         if self.kappa_max is not None:
             num("kappa_max", 1.0, 1e12, lo_open=False)
-        if not isinstance(self.optimize_order, bool):
-            raise PlanConfigError(f"plan setting 'optimize_order' = {self.optimize_order!r}: expected true or false")
+        for name in ("optimize_order", "return_to_start"):
+            if not isinstance(getattr(self, name), bool):
+                raise PlanConfigError(f"plan setting {name!r} = {getattr(self, name)!r}: expected true or false")
         planners = tuple(self.planners)
         if not planners or any(p not in PLANNERS for p in planners):
             raise PlanConfigError(f"plan setting 'planners' = {self.planners!r}: expected names from "

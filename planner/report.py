@@ -54,7 +54,9 @@ def survey_report(plan) -> dict:
     kmax = [leg["max_kappa"] for leg in legs if leg["max_kappa"] is not None]
     icr = [leg["min_icr_distance_m"] for leg in legs if leg["min_icr_distance_m"] is not None]
     return {
-        "field": plan.field.name, "epsg": plan.field.epsg, "order": list(plan.order),
+        "field": plan.field.name, "epsg": plan.field.epsg,
+        "origin_utm": [float(plan.field.origin_utm[0]), float(plan.field.origin_utm[1])],
+        "order": list(plan.order),
         "status": plan.status, "kappa_limit": plan.config.kappa_limit,
         "d_min_m": plan.config.d_min_m, "config": {k: (list(v) if isinstance(v, tuple) else v)
                                                    for k, v in plan.config.as_dict().items()},

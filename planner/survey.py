@@ -479,10 +479,17 @@ def waypoint_pose(w) -> np.ndarray:
 def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int | None = None) -> SurveyPlan:
     """Plan every leg between consecutive waypoints (the file's order, or an optimised one).
 
-    progress: optional callable(done, total, leg) called after each leg. workers: processes
-    planning legs side by side (default: one per core); the plan does not depend on it.
+    A field with a start (its gate or depot, ``field_.start``) is left from there: the first leg
+    goes from the start to the first waypoint, and with ``config.return_to_start`` a last leg
+    comes back to it. progress: optional callable(done, total, leg) called after each leg.
+    workers: processes planning legs side by side (default: one per core); the plan does not
+    depend on it.
     """
-    wps = list(field_.waypoints)
+    start = getattr(field_, "start", None)
+    wps = ([start] if start is not None else []) + list(field_.waypoints)
+    if config.return_to_start and start is None:
+        raise PlanError(f"field {field_.name!r}: returning to the start needs a start (a point with "
+                        "role 'start', or --start)")
     if len(wps) < 2:
         raise PlanError(f"field {field_.name!r}: a survey needs at least 2 waypoints, got {len(wps)}")
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
@@ -493,7 +500,9 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int |
             raise PlanError(f"waypoint {w.id!r}: the robot cannot stand there with heading "
                             f"{_bearing(field_, w)}: {why}")
     if config.optimize_order:
-        wps = order_waypoints(field_, robot, wps)
+        wps = order_waypoints(field_, robot, wps, closed=config.return_to_start)
+    if config.return_to_start:
+        wps.append(start)
     t0 = time.perf_counter()
     legs = [(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b)) for i, (a, b) in enumerate(zip(wps[:-1], wps[1:]))]
     out = []
@@ -525,8 +534,9 @@ def rail_distance(field_, robot, a, b) -> float:
     return best
 
 
-def order_waypoints(field_, robot, wps):
-    """Nearest-neighbour tour from the first waypoint improved by 2-opt, on rail distances."""
+def order_waypoints(field_, robot, wps, closed: bool = False):
+    """Nearest-neighbour tour from the first waypoint improved by 2-opt, on rail distances;
+    ``closed``: the tour ends back at the first (its return leg counts)."""
     n = len(wps)
     cost = np.array([[0.0 if i == j else rail_distance(field_, robot, wps[i], wps[j]) for j in range(n)]
                      for i in range(n)])
@@ -543,7 +553,7 @@ def order_waypoints(field_, robot, wps):
             for j in range(i + 1, n):
                 a, b = order[i - 1], order[i]
                 c = order[j]
-                d = order[j + 1] if j + 1 < n else None
+                d = order[j + 1] if j + 1 < n else (order[0] if closed else None)
                 old = cost[a, b] + (cost[c, d] if d is not None else 0.0)
                 new = cost[a, c] + (cost[b, d] if d is not None else 0.0)
                 if new < old - 1e-9:

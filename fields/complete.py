@@ -1,0 +1,121 @@
+"""A field made plannable: rows, waypoints and a start added where the file has none.
+
+:func:`complete_field` is what ``fieldplan plan`` and ``check`` do to a file before planning:
+what is in the file wins over the options (and the result says so), what is missing is
+generated (fields.generate), and every decision is in the result as data.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from .field import Field, FieldError, Waypoint
+from . import generate
+from .generate import RejectedPoint, WaypointKind, WaypointSpec, generate_rows, generate_waypoints
+
+
+@dataclass(frozen=True)
+class StartSpec:
+    """A start pose in WGS84: lon, lat (degrees) and an optional true bearing (degrees)."""
+
+    lon: float
+    lat: float
+    heading_deg: float | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> "StartSpec":
+        """``LON,LAT`` or ``LON,LAT,HEADING_DEG`` (degrees; heading a true bearing)."""
+        parts = [p.strip() for p in str(text).split(",")]
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            vals = []
+        if len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
+            raise FieldError(f"start {text!r}: expected LON,LAT or LON,LAT,HEADING_DEG in degrees")
+        if not (-180 <= vals[0] <= 180 and -90 <= vals[1] <= 90):
+            raise FieldError(f"start {text!r}: longitude {vals[0]:g} or latitude {vals[1]:g} out of range "
+                             "(give LON first, then LAT)")
+        if len(vals) == 3 and not -360 <= vals[2] <= 360:
+            raise FieldError(f"start {text!r}: heading {vals[2]:g} deg out of [-360, 360]")
+        return cls(vals[0], vals[1], vals[2] if len(vals) == 3 else None)
+
+
+@dataclass(frozen=True)
+class Completion:
+    """The plannable field and what was done: rows generated (how many, at which angle and
+    from where), waypoints generated (by which spec) and the points that could not be placed,
+    and notes in words."""
+
+    field: Field
+    rows_generated: int = 0
+    row_angle_deg: float | None = None
+    row_angle_source: str | None = None
+    waypoints_generated: int = 0
+    waypoint_spec: str | None = None
+    rejected: tuple[RejectedPoint, ...] = ()
+    notes: tuple[str, ...] = ()
+
+
+def complete_field(field: Field, robot, *, row_spacing_m: float | None = None,
+                   row_width_m: float | None = None, row_angle_deg: float | str = "auto",
+                   waypoints: WaypointSpec | str | None = None, zones=None,
+                   start: StartSpec | str | None = None) -> Completion:
+    """``field`` with rows (``row_spacing_m``, ``row_width_m``, ``row_angle_deg``: 'auto' or a
+    true bearing in degrees) when it has none, waypoints (``waypoints``) when it has fewer than
+    two, and the start pose ``start`` (which replaces a start of the file). zones: for
+    ``zones:`` waypoints, (name, polygon in local metres) pairs. robot: the footprint the
+    generated points must fit (see :class:`fields.Field`)."""
+    notes = []
+    out = {}
+    f = field
+    if row_spacing_m is not None:
+        if f.rows:
+            notes.append(f"the file has {len(f.rows)} rows; they are used and --row-spacing is ignored")
+        else:
+            width = f.row_width_m if row_width_m is None else float(row_width_m)
+            if isinstance(row_angle_deg, str):
+                if row_angle_deg != "auto":
+                    raise FieldError(f"row angle {row_angle_deg!r}: expected 'auto' or degrees")
+                angle, source = generate.row_angle_deg(f)
+            else:
+                angle, source = float(row_angle_deg), "given"
+            f = generate_rows(f, spacing=float(row_spacing_m), width=width, angle_deg=angle)
+            if not f.rows:
+                raise FieldError(f"field {f.name!r}: no row fits inside the {f.headland_m:g} m headland")
+            out.update(rows_generated=len(f.rows), row_angle_deg=angle, row_angle_source=source)
+            notes.append(f"{len(f.rows)} rows generated, {row_spacing_m:g} m apart, {width:g} m crop bands, "
+                         f"at {angle:.1f} deg ({source})")
+    if start is not None:
+        s = StartSpec.parse(start) if isinstance(start, str) else start
+        if f.start is not None:
+            notes.append("the start of --start replaces the file's start")
+        xy = f.from_lonlat([s.lon], [s.lat])[0]
+        if not f.boundary.covers(shapely.Point(xy)):
+            raise FieldError(f"start {s.lon:.7f},{s.lat:.7f} lies {f.boundary.distance(shapely.Point(xy)):.1f} m "
+                             "outside the field boundary")
+        h = None if s.heading_deg is None else float(f.heading_from_bearing(s.heading_deg, xy[None])[0])
+        f = dataclasses.replace(f, start=Waypoint(id="start", xy=(float(xy[0]), float(xy[1])), heading_rad=h,
+                                                  dwell_s=0.0, feature_index=-1))
+    if waypoints is not None:
+        spec = WaypointSpec.parse(waypoints) if isinstance(waypoints, str) else waypoints
+        if len(f.waypoints) >= 2:
+            notes.append(f"the file has {len(f.waypoints)} waypoints; they are used and --waypoints is ignored")
+        else:
+            if spec.kind is WaypointKind.ZONES and zones is None:
+                raise FieldError(f"waypoints {spec}: the zone polygons were not given")
+            gen = generate_waypoints(f, spec, robot, zones=zones)
+            f = gen.field
+            notes.extend(gen.notes)
+            out.update(waypoints_generated=len(f.waypoints), waypoint_spec=str(spec), rejected=gen.rejected)
+    if f.start is not None and f.start.heading_rad is None:
+        # a start without a heading faces the first waypoint
+        target = f.waypoints[0].xy if f.waypoints else f.boundary.centroid.coords[0]
+        d = np.asarray(target) - np.asarray(f.start.xy)
+        f = dataclasses.replace(f, start=dataclasses.replace(f.start, heading_rad=float(math.atan2(d[1], d[0]))))
+        notes.append("the start has no heading; it faces the first waypoint")
+    return Completion(field=f, notes=tuple(notes), **out)

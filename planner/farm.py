@@ -1,0 +1,53 @@
+"""Many fields: plan each field of a farm export, on this machine or on a Dask cluster.
+
+Locally the fields are planned one after another, each with its legs side by side on every
+core (plan_survey's workers); on a cluster each field is one task (its legs planned in the
+task's own worker process). A field's plan does not depend on where it was planned: legs carry
+their own seeds.
+"""
+
+from __future__ import annotations
+
+import os
+
+from .survey import plan_survey
+
+
+class FarmError(ValueError):
+    """Planning several fields cannot start (a cluster out of reach); the message says why."""
+
+
+def _plan_task(task):
+    name, field_, robot, config = task
+    return name, plan_survey(field_, robot, config, workers=1)
+
+
+def plan_fields(tasks, robot, workers: int | None = None, scheduler: str | None = None, progress=None):
+    """Yield (name, SurveyPlan) for each (name, field, config) of ``tasks``, in the order they
+    finish. workers: local leg processes (default: all cores); scheduler: a Dask scheduler
+    address (``tcp://host:port``) to plan the fields on instead. progress(done, total, name)."""
+    tasks = list(tasks)
+    if not scheduler:
+        for k, (name, field_, config) in enumerate(tasks):
+            plan = plan_survey(field_, robot, config, workers=workers or os.cpu_count() or 1)
+            if progress:
+                progress(k + 1, len(tasks), name)
+            yield name, plan
+        return
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise FarmError("--scheduler needs dask.distributed: pip install 'fieldplan[dask]'") from None
+    try:
+        client = Client(scheduler, timeout="5s")
+    except (OSError, TimeoutError) as exc:
+        raise FarmError(f"cannot reach the Dask scheduler at {scheduler!r}: {exc}") from None
+    try:
+        futures = client.map(_plan_task, [(n, f, robot, c) for n, f, c in tasks], pure=False)
+        for k, fut in enumerate(as_completed(futures)):
+            name, plan = fut.result()
+            if progress:
+                progress(k + 1, len(tasks), name)
+            yield name, plan
+    finally:
+        client.close()
