@@ -629,18 +629,23 @@ def _guidance_line(kind, pos, props, where, to_xy, boundary):
 
 
 def _headland_width(boundary, headlands, notes, to_xy):
-    """Mean width (m) of a headland polygon: its area over the boundary's perimeter, the
-    polygon read as the strip when it has holes (or does not cover the field's middle), else as
-    the worked area inside the strip."""
+    """Width (m) of a headland polygon: the inward offset of the boundary whose strip has the
+    polygon's area (bisection), the polygon read as the strip when it has holes (or does not
+    cover the field's middle), else as the worked area inside the strip."""
     i, where, props, role, kind, pos = headlands[0]
     if kind not in ("Polygon", "MultiPolygon"):
         raise FieldError(f"{where}: a headland must be a Polygon, got {kind}")
     h = _polygonal(kind, pos, where, notes, to_xy)
     strip = h if any(len(p.interiors) for p in shapely.get_parts(h)) or \
         not h.covers(boundary.representative_point()) else boundary.difference(h)
-    width = float(strip.area / boundary.exterior.length) if hasattr(boundary, "exterior") else \
-        float(strip.area / boundary.boundary.length)
-    width = round(width, 1)
+    shell = shapely.union_all([shapely.Polygon(p.exterior) for p in shapely.get_parts(boundary)])
+    target = float(strip.intersection(shell).area)
+    lo, hi = 0.0, _inradius(shell)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        inner = shell.buffer(-mid, join_style="mitre")
+        lo, hi = (mid, hi) if shell.area - inner.area < target else (lo, mid)
+    width = round(0.5 * (lo + hi), 2)
     notes.append(f"{where}: headland polygon read as a {width:g} m wide headland")
     return width
 

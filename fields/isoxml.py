@@ -193,8 +193,10 @@ def _partfield(pfd, i, version, software):
     if keep_out:
         read.append(f"{len(keep_out)} keep-out polygon(s) (PLN types 3-6: "
                     f"{', '.join(sorted({w for _, w, _ in keep_out}))})")
+    for rings in headlands[:1]:                         # its width is found once projected
+        feats.append({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": rings},
+                      "properties": {"role": "headland", "name": "headland"}})
     if headlands:
-        props["fieldplan_headland_rings"] = headlands     # width computed once projected
         read.append(f"{len(headlands)} headland polygon(s) (PLN type 10)")
     flags = [p for p in pfd.findall("PNT") if p.get("A") == str(FLAG_TYPE)]
     for k, p in enumerate(flags):

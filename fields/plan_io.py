@@ -8,9 +8,18 @@ leg), ``length_m``, ``duration_s``, ``max_kappa``, ``min_icr_distance_m``, ``sta
 optionally ``rejected``: a sequence of (path_xy, reasons) pairs. The planner's SurveyPlan is
 such an object; fields/ needs nothing else of it.
 
-Attribute names are plain identifiers that are not SQL keywords (``from_id``, ``to_id``), every
-feature has a ``name`` (KML and GPX show it), coordinates are rounded alike (1e-9 degrees,
-about 0.1 mm), and the field itself (boundary, keep-out zones) is written too.
+Attribute names are plain identifiers of at most 10 characters that are not SQL keywords
+(``from_id``, ``to_id``; a Shapefile keeps them unchanged), every feature has a ``name`` (KML
+and GPX show it), coordinates are rounded alike (1e-9 degrees, about 0.1 mm), and the field
+itself (boundary, keep-out zones) is written too.
+
+=========  ==========================================================================
+legs       name, kind, leg, from_id, to_id, length_m, duration_s, max_kappa, min_icr_m
+           (least ICR-to-wheel distance, m), status
+rejected   name, kind, leg, candidate, reasons
+waypoints  name, kind (start or waypoint), id, hdg_deg (true bearing), dwell_s
+field      name, kind (boundary or obstacle), area_ha, headland_m
+=========  ==========================================================================
 """
 
 from __future__ import annotations
@@ -66,7 +75,7 @@ def plan_records(plan, include_rejected: bool = True) -> dict:
                 "name": f"leg {int(leg.index)}: {leg.from_id} to {leg.to_id}", "kind": "leg",
                 "leg": int(leg.index), "from_id": str(leg.from_id), "to_id": str(leg.to_id),
                 "length_m": _num(leg.length_m), "duration_s": _num(leg.duration_s),
-                "max_kappa": _num(leg.max_kappa), "min_icr_distance_m": _num(leg.min_icr_distance_m),
+                "max_kappa": _num(leg.max_kappa), "min_icr_m": _num(leg.min_icr_distance_m),
                 "status": str(leg.status)}))
         if include_rejected:
             for j, (xy, reasons) in enumerate(getattr(leg, "rejected", ()) or ()):
@@ -83,7 +92,7 @@ def plan_records(plan, include_rejected: bool = True) -> dict:
             round(float(field.bearing_from_heading(w.heading_rad, np.array([w.xy]))[0]), 6)
         role = "start" if k == 0 and w is getattr(field, "start", None) else "waypoint"
         out["waypoints"].append((shapely.Point(_lonlat(field, [w.xy])[0]), {
-            "name": str(w.id), "kind": role, "id": str(w.id), "heading_deg": hdg,
+            "name": str(w.id), "kind": role, "id": str(w.id), "hdg_deg": hdg,
             "dwell_s": float(w.dwell_s)}))
     out["field"].append((_polygon_lonlat(field, field.boundary), {
         "name": str(field.name), "kind": "boundary", "area_ha": round(field.area_ha, 4),

@@ -268,17 +268,21 @@ def test_save_plan_opens_in_gdal(tmp_path):
     xy = np.array([f.waypoints[0].xy, [0.0, 0.0], f.waypoints[1].xy])
     path = tmp_path / "plan.geojson"
     fields.save_plan(_Plan(f, [_Leg(0, xy)]), path)
-    info = pyogrio.read_info(path)
-    assert info["features"] == 1 + 1 + 2
     meta, _, geom_wkb, field_data = pyogrio.raw.read(path)
     names = list(meta["fields"])
-    kinds = field_data[names.index("kind")]
+    kinds = list(field_data[names.index("kind")])
+    # one leg, one rejected candidate, two waypoints, the boundary and each obstacle
+    assert sorted(kinds) == sorted(["leg", "rejected", "waypoint", "waypoint", "boundary"]
+                                   + ["obstacle"] * len(f.obstacles))
     legs = [shapely.from_wkb(g) for g, k in zip(geom_wkb, kinds) if k == "leg"]
-    assert len(legs) == 1
     got = np.asarray(legs[0].coords)
     np.testing.assert_allclose(f.from_lonlat(got[:, 0], got[:, 1]), xy, atol=0.01)
-    assert field_data[names.index("min_icr_distance_m")][list(kinds).index("leg")] is None or \
-        np.isnan(field_data[names.index("min_icr_distance_m")][list(kinds).index("leg")])
+    k = kinds.index("leg")
+    assert field_data[names.index("from_id")][k] == "A" and field_data[names.index("to_id")][k] == "B"
+    assert field_data[names.index("min_icr_m")][k] is None or np.isnan(field_data[names.index("min_icr_m")][k])
+    bnd = shapely.from_wkb(geom_wkb[kinds.index("boundary")])
+    local = shapely.transform(bnd, lambda a: f.from_lonlat(a))
+    assert local.symmetric_difference(f.boundary).area < 1e-4 * f.boundary.area
     assert not list(tmp_path.glob(".tmp-*"))
 
 
