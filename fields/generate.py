@@ -269,8 +269,10 @@ def _asked_points(field, spec, work, zones, notes):
                         skipped += 1
                     continue
                 centre = c + (i + 0.5) * a * u + (j + 0.5) * a * n
-                xy = centre if work.contains(shapely.Point(centre)) else \
-                    np.asarray(part.representative_point().coords[0])
+                if not work.contains(shapely.Point(centre)):     # the middle of the cell's part
+                    mid = part.centroid
+                    centre = np.asarray((mid if work.contains(mid) else part.representative_point()).coords[0])
+                xy = centre
                 out.append(xy)
         if len(out) > MAX_POINTS:
             raise FieldError(f"waypoints {spec}: {len(out)} points; at most {MAX_POINTS} (choose a larger cell)")
