@@ -361,9 +361,15 @@ def cmd_plan(args, field_path) -> int:
     src = fields.pick_field(sources, getattr(args, "field_choice", None))
     comp, notes = _prepared(args, src, robot)
     field_ = comp.field
-    for n in notes:
-        log.info("note: %s", n)
     config = _config(args, comp)
+    if len(field_.waypoints) + (field_.start is not None) < 2:
+        raise UsageError(f"field {field_.name!r} has {len(field_.waypoints)} waypoint(s), nothing to plan: "
+                         "generate sampling points with --waypoints grid:1ha, count:N, zones:FILE or w:N")
+    if config.return_to_start and field_.start is None:
+        raise UsageError("--return needs a start: --start LON,LAT[,HEADING_DEG] or a point with role 'start'")
+    if not args.quiet:
+        for n in notes:
+            print(f"note: {n}")
     outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(field_path)),
                                          f"{_folder_name(field_.name)}-plan")
     if not args.quiet:

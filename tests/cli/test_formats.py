@@ -1,0 +1,262 @@
+"""The files people have in, and plans out to GIS and ROS 2, end to end in subprocesses: a bare
+ISOXML boundary planned with generated rows and points, a farm file with two fields, a start
+and a return leg, the GeoPackage and KML read back by GDAL, the ROS 2 bag read back by
+rosbags and compared with trajectory.csv."""
+
+import csv
+import json
+import math
+import shutil
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+
+import fields
+
+ROOT = Path(__file__).resolve().parents[2]
+ISOXML = ROOT / "tests" / "data" / "isoxml"
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, str(ROOT / "cli.py"), *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def quiet(fn, *a, **k):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fn(*a, **k)
+
+
+def read_csv(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def start_return(tmp_path_factory):
+    """The small example from a start in its southern headland, back to it, with a bag."""
+    tmp = tmp_path_factory.mktemp("start")
+    src = tmp / "small.geojson"
+    shutil.copy(fields.example_path("small"), src)
+    f = quiet(fields.load_field, src)
+    minx, miny, maxx, maxy = f.boundary.bounds
+    xy = np.array([[0.5 * (minx + maxx), miny + 2.5]])
+    lon, lat = f.to_lonlat(xy)[0]
+    bearing = float(f.bearing_from_heading(0.0, xy)[0])          # heading grid East, along the edge
+    out = tmp / "out"
+    proc = run("plan", src, "--start", f"{lon:.9f},{lat:.9f},{bearing:.6f}", "--return", "--ros",
+               "--time-budget", "15", "-o", out)
+    return f, xy[0], out, proc
+
+
+def test_a_start_and_a_return_leg(start_return):
+    f, xy, out, proc = start_return
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["order"][0] == "start" and rep["order"][-1] == "start"
+    legs = rep["legs"]
+    assert legs[0]["from"] == "start" and legs[-1]["to"] == "start"
+    assert len(legs) == len(f.waypoints) + 1
+    rows = read_csv(out / "trajectory.csv")
+    first, last = rows[0], rows[-1]
+    for r in (first, last):
+        assert math.hypot(float(r["x_m"]) - xy[0], float(r["y_m"]) - xy[1]) < 0.01
+        assert abs(math.remainder(float(r["theta_rad"]), 2 * math.pi)) < 1e-3
+
+
+def test_ros2_bag_holds_the_trajectory(start_return):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    f, _, out, _ = start_return
+    rep = json.loads((out / "report.json").read_text())
+    rows = read_csv(out / "trajectory.csv")
+    by_leg = {}
+    for r in rows:
+        by_leg.setdefault(int(r["leg"]), []).append(r)
+    with AnyReader([out / "ros2_bag"], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        assert reader.connections[0].ext.serialization_format == "cdr"
+        msgs = {c.topic: [] for c in reader.connections}
+        for conn, t_ns, raw in reader.messages():
+            msgs[conn.topic].append((t_ns, reader.deserialize(raw, conn.msgtype)))
+    zone = f"utm{f.epsg % 100}N"
+    (tf,) = [m for _, m in msgs["/tf_static"]]
+    tr = tf.transforms[0]
+    assert tr.header.frame_id == zone and tr.child_frame_id == zone + "_local"
+    assert (tr.transform.translation.x, tr.transform.translation.y) == tuple(rep["origin_utm"])
+    note = json.loads(msgs["/fieldplan/map_frame"][0][1].data)
+    assert note["epsg"] == f.epsg == rep["epsg"]
+    paths = [m for _, m in msgs["/fieldplan/legs"]]
+    assert len(paths) == len(by_leg)
+    for path, leg in zip(paths, sorted(by_leg)):
+        ref = by_leg[leg]
+        assert path.header.frame_id == zone + "_local" and len(path.poses) == len(ref)
+        for p, r in zip(path.poses, ref):
+            assert abs(p.pose.position.x - float(r["x_m"])) < 1e-3 and abs(p.pose.position.y - float(r["y_m"])) < 1e-3
+            q = p.pose.orientation
+            assert abs(q.x) < 1e-12 and abs(q.y) < 1e-12 and abs(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2 - 1) < 1e-12
+            yaw = 2 * math.atan2(q.z, q.w)
+            assert abs(math.remainder(yaw - float(r["theta_rad"]), 2 * math.pi)) < 1e-5
+            assert abs(p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec - float(r["t_s"])) < 1e-6
+
+
+def test_export_ros_writes_the_same_bag_again(start_return, tmp_path):
+    _, _, out, _ = start_return
+    proc = run("export-ros", out, "-o", tmp_path / "bag")
+    assert proc.returncode == 0, proc.stderr
+    a = sorted(p.name for p in (out / "ros2_bag").iterdir())
+    b = sorted(p.name for p in (tmp_path / "bag").iterdir())
+    assert a == b
+    again = run("export-ros", out, "-o", tmp_path / "bag")
+    assert again.returncode == 2 and "exists" in again.stderr
+
+
+def test_gpkg_layers_convert_to_shapefile_and_gpx(start_return, tmp_path):
+    import pyogrio
+    import pyogrio.raw
+    _, _, out, _ = start_return
+    layers = [name for name, _ in pyogrio.list_layers(out / "plan.gpkg")]
+    assert layers == ["legs", "rejected", "waypoints", "field"] or layers == ["legs", "waypoints", "field"]
+    gj = json.loads((out / "plan.geojson").read_text())
+    assert " " not in gj["name"]
+    assert all(f["properties"].get("name") for f in gj["features"])
+    sql = {"from", "to", "select", "order", "group", "table", "index", "where"}
+    for layer in layers:
+        meta, _, geoms, values = pyogrio.raw.read(out / "plan.gpkg", layer=layer)
+        names = list(meta["fields"])
+        assert not sql & {n.lower() for n in names} and all(len(n) <= 10 for n in names)
+        # a Shapefile keeps every attribute name and value
+        shp = tmp_path / f"{layer}.shp"
+        pyogrio.raw.write(str(shp), geoms, field_data=values, fields=names, driver="ESRI Shapefile",
+                          crs="EPSG:4326", geometry_type=meta["geometry_type"])
+        m2, _, g2, v2 = pyogrio.raw.read(shp)
+        assert list(m2["fields"]) == names and len(g2) == len(geoms)
+        geojson_kind = [f for f in gj["features"] if f["properties"]["kind"] in
+                        {"legs": ("leg",), "rejected": ("rejected",), "waypoints": ("waypoint", "start"),
+                         "field": ("boundary", "obstacle")}[layer]]
+        assert len(geoms) == len(geojson_kind)
+    # waypoints and legs as GPX waypoints and routes, names kept
+    meta, _, geoms, values = pyogrio.raw.read(out / "plan.gpkg", layer="waypoints")
+    names = list(meta["fields"])
+    gpx = tmp_path / "plan.gpx"
+    pyogrio.raw.write(str(gpx), geoms, field_data=[values[names.index("name")]], fields=["name"], driver="GPX",
+                      layer="waypoints", crs="EPSG:4326", geometry_type="Point")
+    m3, _, g3, v3 = pyogrio.raw.read(gpx, layer="waypoints")
+    assert list(v3[list(m3["fields"]).index("name")]) == list(values[names.index("name")])
+
+
+def test_kml_legs_match_the_geojson_and_are_coloured_by_kappa(start_return):
+    import xml.etree.ElementTree as ET
+    import pyogrio.raw
+    _, _, out, _ = start_return
+    gj = json.loads((out / "plan.geojson").read_text())
+    legs = [f for f in gj["features"] if f["properties"]["kind"] == "leg"]
+    meta, _, geoms, values = pyogrio.raw.read(out / "plan.kml", layer="legs")
+    assert len(geoms) == len(legs)
+    for g, f in zip(geoms, legs):
+        np.testing.assert_allclose(np.asarray(shapely.from_wkb(g).coords)[:, :2],
+                                   np.asarray(f["geometry"]["coordinates"]), atol=1e-9)
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    root = ET.parse(out / "plan.kml").getroot()
+    colours = {s.get("id"): s.find("k:LineStyle/k:color", ns).text for s in root.iter("{%s}Style" % ns["k"])}
+    marks = [pm for pm in root.iter("{%s}Placemark" % ns["k"]) if pm.find("k:name", ns).text.startswith("leg ")]
+    kappa = [float(next(d.find("k:value", ns).text for d in pm.iter("{%s}Data" % ns["k"]) if d.get("name") == "max_kappa"))
+             for pm in marks]
+    red = [int(colours[pm.find("k:styleUrl", ns).text[1:]][6:8], 16) for pm in marks]   # aabbggrr
+    order = np.argsort(kappa)
+    assert np.all(np.diff(np.asarray(red)[order]) >= 0)      # more kappa, more red
+    limit = json.loads((out / "report.json").read_text())["kappa_limit"]
+    assert fields.kappa_colour(1.0, limit) == "ff00ff00" and fields.kappa_colour(limit, limit) == "ff0000ff"
+
+
+def test_a_bare_isoxml_boundary_plans_with_generated_rows_and_points(tmp_path):
+    src = ISOXML / "farmdok_deutz_xfr"
+    proc = run("check", src)
+    assert proc.returncode == 1 and "--waypoints" in proc.stdout
+    opts = ["--row-spacing", "0.5", "--waypoints", "count:3"]
+    proc = run("check", src, *opts)
+    assert proc.returncode == 0, proc.stdout
+    assert "ISOXML v4 from Farmdok" in proc.stdout and "the file states 2.13 ha" in proc.stdout
+    assert "generated at" in proc.stdout and "3 generated by count:3" in proc.stdout
+    proc = run("plan", src, *opts, "--time-budget", "15", "-o", tmp_path / "out")
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert rep["field"] == "TESTFELD" and rep["totals"]["planned"] == 2
+    assert rep["config"]["optimize_order"] is True
+
+
+def two_field_file(tmp_path):
+    """The small example twice, the copy 0.01 deg east, each with two waypoints."""
+    d = json.loads(fields.example_path("small").read_text())
+    feats = []
+    for name, dlon in (("West", 0.0), ("East", 0.01)):
+        for f in d["features"]:
+            if f["properties"].get("id") == "P03":
+                continue
+            g = json.loads(json.dumps(f))
+            g["geometry"]["coordinates"] = json.loads(json.dumps(g["geometry"]["coordinates"]),
+                                                      parse_float=float)
+            shifted = shapely.transform(shapely.geometry.shape(g["geometry"]), lambda a: a + [dlon, 0.0])
+            g["geometry"] = shapely.geometry.mapping(shifted)
+            if g["properties"].get("role") == "boundary":
+                g["properties"]["name"] = name
+            feats.append(g)
+    p = tmp_path / "farm.geojson"
+    p.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    return p
+
+
+def test_several_fields_listed_picked_and_all_planned(tmp_path):
+    p = two_field_file(tmp_path)
+    proc = run("check", p)
+    assert proc.returncode == 0, proc.stdout
+    assert "2 fields" in proc.stdout and "West" in proc.stdout and "East" in proc.stdout
+    proc = run("plan", p, "-o", tmp_path / "one")
+    assert proc.returncode == 2 and "holds 2 fields" in proc.stderr
+    proc = run("plan", p, "--field", "East", "--time-budget", "15", "-o", tmp_path / "one")
+    assert proc.returncode == 0, proc.stderr
+    one = json.loads((tmp_path / "one" / "report.json").read_text())
+    assert one["field"] == "East"
+    proc = run("plan", p, "--all-fields", "--time-budget", "15", "-o", tmp_path / "all")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "all" / "summary.json").read_text())
+    assert [(s["index"], s["name"], s["status"]) for s in summary] == [(0, "West", "planned"), (1, "East", "planned")]
+    east = json.loads((tmp_path / "all" / summary[1]["folder"] / "report.json").read_text())
+    assert east["legs"] == one["legs"] or [l["length_m"] for l in east["legs"]] == [l["length_m"] for l in one["legs"]]
+    assert "West" in proc.stdout and "East" in proc.stdout
+
+
+BAD = [
+    ["plan", "{small}", "--waypoints", "grid:abc"],
+    ["plan", "{small}", "--start", "9.5"],
+    ["plan", "{small}", "--start", "9.5,56.0"],
+    ["plan", "{small}", "--row-angle", "north"],
+    ["plan", "{small}", "--field", "7"],
+    ["plan", "{small}", "--all-fields"],
+    ["plan", "{small}", "--return"],
+    ["plan", "{small}", "--scheduler", "tcp://127.0.0.1:1"],
+    ["plan", "{isoxml}"],
+    ["plan", "{isoxml}", "--waypoints", "zones:/nonexistent.geojson"],
+    ["check", "{txt}"],
+    ["export-ros", "/nonexistent-folder"],
+]
+
+
+@pytest.mark.parametrize("args", BAD, ids=lambda a: "-".join(a)[:50])
+def test_bad_new_input_exit_2_one_line(args, tmp_path):
+    (tmp_path / "notes.txt").write_text("not a field")
+    sub = {"{small}": str(fields.example_path("small")), "{isoxml}": str(ISOXML / "farmdok_field_export"),
+           "{txt}": str(tmp_path / "notes.txt")}
+    full = [sub.get(a, a) for a in args]
+    if full[0] == "plan":
+        full += ["-o", tmp_path / "out"] if "--all-fields" not in full else []
+    proc = run(*full, cwd=tmp_path)
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()
