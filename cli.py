@@ -638,7 +638,8 @@ def cmd_evaluate(args) -> int:
         outdir = args.outdir or src
     else:
         field_, _ = _load_field(src)
-        outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(src)), f"{field_.name}-plan")
+        outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(src)),
+                                             f"{_folder_name(field_.name)}-plan")
         if not args.quiet:
             print(f"planning {field_.name} first ...")
         plan = planner.plan_survey(field_, _robot(None), planner.PlanConfig(time_budget_s=args.time_budget, seed=args.seed))

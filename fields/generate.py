@@ -300,14 +300,11 @@ def _asked_points(field, spec, work, zones, notes):
         want = int(spec.value)
         rect = shapely.minimum_rotated_rectangle(work)
         r = np.asarray(rect.exterior.coords)[:4]
-        e0, e1 = r[1] - r[0], r[3] - r[0]
+        e0, e1 = r[1] - r[0], r[3] - r[0]                  # e0 the long side
         if np.hypot(*e0) < np.hypot(*e1):
             e0, e1 = e1, e0
-            r0 = r[0]
-        else:
-            r0 = r[0]
         st = np.array([[0.1, 0.9], [0.3, 0.1], [0.5, 0.9], [0.7, 0.1], [0.9, 0.9]])
-        w = shapely.LineString(r0 + st[:, :1] * e0 + st[:, 1:] * e1)
+        w = shapely.LineString(r[0] + st[:, :1] * e0 + st[:, 1:] * e1)
         shapely.prepare(work)
         out = []
         for k in range(want):

@@ -377,21 +377,6 @@ def _nearest(shapes, feat):
     return int(np.argmin(d))
 
 
-def load_geojson(source) -> Field:
-    """Read a field GeoJSON (path or dict) holding one field into a :class:`Field`; see
-    :func:`build_field`."""
-    data, name = _read(source)
-    data = as_collection(data)
-    return build_field(data, field_name(_boundary_props(data)) or data.get("name") or name)
-
-
-def _boundary_props(data):
-    for f in data.get("features") or ():
-        if _role_of(f) == "boundary":
-            return f.get("properties")
-    return None
-
-
 def build_field(data: dict, name: str) -> Field:
     """A :class:`Field` in local metres from a GeoJSON FeatureCollection (dict) of one field.
 

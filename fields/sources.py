@@ -14,10 +14,7 @@ A file may hold several fields (a farm export, an ISOXML with hundreds of partfi
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import os
-import warnings
 from dataclasses import dataclass
 
 from . import geojson, isoxml, ogr

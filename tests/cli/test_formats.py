@@ -243,6 +243,9 @@ BAD = [
     ["plan", "{isoxml}"],
     ["plan", "{isoxml}", "--waypoints", "zones:/nonexistent.geojson"],
     ["check", "{txt}"],
+    ["plan", "{badxml}"],
+    ["check", "{badzip}"],
+    ["plan", "{badkml}"],
     ["export-ros", "/nonexistent-folder"],
 ]
 
@@ -250,8 +253,12 @@ BAD = [
 @pytest.mark.parametrize("args", BAD, ids=lambda a: "-".join(a)[:50])
 def test_bad_new_input_exit_2_one_line(args, tmp_path):
     (tmp_path / "notes.txt").write_text("not a field")
+    (tmp_path / "TASKDATA.XML").write_text("<ISO11783_TaskData VersionMajor='4'><PFD A='PFD1'")
+    (tmp_path / "export.zip").write_bytes(b"PK\x03\x04 truncated")
+    (tmp_path / "field.kml").write_text("<kml><Document><Placemark><Polygon>")
     sub = {"{small}": str(fields.example_path("small")), "{isoxml}": str(ISOXML / "farmdok_field_export"),
-           "{txt}": str(tmp_path / "notes.txt")}
+           "{txt}": str(tmp_path / "notes.txt"), "{badxml}": str(tmp_path / "TASKDATA.XML"),
+           "{badzip}": str(tmp_path / "export.zip"), "{badkml}": str(tmp_path / "field.kml")}
     full = [sub.get(a, a) for a in args]
     if full[0] == "plan":
         full += ["-o", tmp_path / "out"] if "--all-fields" not in full else []

@@ -5,7 +5,6 @@ geodesic azimuths."""
 
 import json
 import re
-import shutil
 import warnings
 import zipfile
 from pathlib import Path
