@@ -54,6 +54,13 @@ def read_gis(path) -> dict:
 
     path = os.fspath(path)
     src = path
+    if path.lower().endswith(".zip"):
+        import zipfile
+        if not zipfile.is_zipfile(path):
+            raise FieldError(f"{path!r} is not a readable zip file")
+        with zipfile.ZipFile(path) as z:
+            if not any(n.lower().endswith((".shp", ".gpkg", ".kml", ".geojson")) for n in z.namelist()):
+                raise FieldError(f"{path!r}: the zip holds no Shapefile (.shp), GeoPackage, KML or TASKDATA.XML")
     try:
         layers = pyogrio.list_layers(src)
     except (DataSourceError, DataLayerError, OSError) as exc:

@@ -216,7 +216,8 @@ BAD_FILES = {
                      "outside the lon/lat range"),
     "field.kml": ("<kml><Document><Placemark>", "cannot read"),
     "notes.txt": ("just some words", "unknown format"),
-    "empty.zip": (b"PK\x05\x06" + b"\0" * 18, "cannot read"),
+    "empty.zip": (b"PK\x05\x06" + b"\0" * 18, "the zip holds no Shapefile"),
+    "broken.zip": (b"PK\x03\x04 truncated", "not a readable zip file"),
 }
 
 
