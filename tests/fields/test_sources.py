@@ -279,3 +279,25 @@ def test_isoxml_keep_out_holes_flags_and_headland(tmp_path):
     assert abs(f.headland_m - 8.0) < 0.05
     assert [w.id for w in f.waypoints] == ["soil A", "soil B"]
     np.testing.assert_allclose([w.xy for w in f.waypoints], f.from_lonlat(ll), atol=2e-4)   # 1e-9 deg
+
+
+KML = DATA / "kml" / "stara_planting_fields.kml"
+
+
+def test_a_real_kml_of_planting_plots_is_four_fields_at_their_geodesic_areas():
+    text = KML.read_text()
+    rings = [np.array([[float(v) for v in p.split(",")[:2]] for p in c.split()])
+             for c in re.findall(r"<coordinates>(.*?)</coordinates>", text, re.S)]
+    names = re.findall(r"<Placemark>\s*<name>(.*?)</name>", text)
+    src = quiet(fields.read_fields, KML)
+    assert [s.name for s in src] == names == ["BRT - T1A", "BRT - T1B", "BRT - T2", "BRT - T3"]
+    for s, ring in zip(src, rings):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            f = s.load()
+        assert f.epsg == 32723                      # UTM 23 South: 47 W, 17 S
+        if s.name == "BRT - T2":                   # its outline crosses itself: repaired, and said so
+            assert any("repaired" in str(w.message) for w in caught)
+            continue
+        # 2 degrees west of the zone's central meridian areas grow by about 0.035 %
+        assert abs(f.area_ha * 1e4 / geodesic_area(ring) - 1.00035) < 2e-4
