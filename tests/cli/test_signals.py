@@ -17,11 +17,17 @@ import fields
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def default_sigint():
+    """In the child before exec: Ctrl-C acts, whoever started the tests (a job started with &
+    by a script inherits SIGINT ignored, and Python keeps an ignored SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(args, tmp):
     env = dict(os.environ, TMPDIR=str(tmp))
     return subprocess.Popen([sys.executable, str(ROOT / "cli.py"), *map(str, args)], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=default_sigint)
 
 
 def group_alive(pgid) -> bool:

@@ -97,9 +97,15 @@ def test_tasks_reject_bad_trials(plan):
         build_tasks(plan, 0, UncertaintySpec(), 0)
 
 
+def _default_sigint():
+    # Ctrl-C acts in the child even when the tests were started with SIGINT ignored (a job
+    # started with & by a script)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def run(*args, **kw):
     return subprocess.Popen([sys.executable, str(ROOT / "cli.py"), *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint, **kw)
 
 
 @pytest.fixture(scope="module")
