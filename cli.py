@@ -24,10 +24,12 @@ import sys
 import time
 import warnings
 
+from fieldplan import FieldplanError
+
 log = logging.getLogger("fieldplan")
 
 
-class UsageError(ValueError):
+class UsageError(FieldplanError):
     """A bad command-line value."""
 
 
@@ -397,11 +399,11 @@ def _plan_all(args, field_path, sources, robot) -> int:
         try:
             comp, _ = _prepared(args, src, robot)
             if len(comp.field.waypoints) + (comp.field.start is not None) < 2:
-                raise ValueError("fewer than 2 waypoints (give --waypoints to generate them)")
+                raise UsageError("fewer than 2 waypoints (give --waypoints to generate them)")
             name = f"{src.index}:{src.name}"
             tasks.append((name, comp.field, _config(args, comp)))
             folders[name] = os.path.join(args.outdir, f"{src.index:03d}_{_folder_name(src.name)}")
-        except ValueError as exc:
+        except FieldplanError as exc:
             skipped.append((src.index, src.name, " ".join(str(exc).split())))
     if not args.quiet:
         print(f"planning {len(tasks)} of {len(sources)} fields" + (f" on {args.scheduler}" if args.scheduler else ""))
@@ -509,7 +511,7 @@ def _check_listing(sources) -> int:
                 f = s.load()
             print(f"{s.index:5d}  {s.name[:30]:30s} {f.area_ha:8.2f} {len(f.waypoints):9d} {len(f.rows):6d}"
                   + (f"  the file states {s.stated_area_m2 / 1e4:.2f} ha" if s.stated_area_m2 else ""))
-        except ValueError as exc:
+        except FieldplanError as exc:
             bad += 1
             print(f"{s.index:5d}  {s.name[:30]:30s} {'-':>8s} {'-':>9s} {'-':>6s}  {' '.join(str(exc).split())}")
     return 1 if bad else 0
@@ -715,7 +717,7 @@ def main(argv=None) -> int:
         print(f"fieldplan: interrupted ({signal.Signals(signum).name}); nothing half-written was left",
               file=sys.stderr)
         return 128 + signum
-    except (ValueError, OSError) as exc:
+    except (FieldplanError, OSError) as exc:             # bad input: one line, exit 2
         if verbose:
             raise
         msg = " ".join(str(exc).split())

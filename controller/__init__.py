@@ -1,5 +1,7 @@
 """The 4WD4WS robot of Bendtsen, Andersen, Pedersen (2002): model, kappa, tracking control."""
 
+from fieldplan import FieldplanError
+
 from ._arrays import ModelInputError
 from .control import Command, ControllerError, FeedbackLinearizingController, all_steering_rates
 from .plants import FullDynamicsPlant, PlantError, UncertainPlant
@@ -13,7 +15,7 @@ from .kinematics import (SteeringState, icr, resteer_time, icr_wheel_distance, s
                          steering_from_twist, wheel_angles, wheel_turn)
 from .params import RobotParams, RobotParamsError
 
-__all__ = [
+__all__ = ["FieldplanError", 
     "coupling_matrix", "computed_torque", "drive_gain", "eta_acceleration", "h1",
     "inertia_matrix", "phi1", "rolling_jacobian", "torque_distribution", "wheel_speeds",
     "Command", "ControllerError", "FeedbackLinearizingController", "all_steering_rates",

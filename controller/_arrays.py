@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from fieldplan import FieldplanError
 
-class ModelInputError(ValueError):
+
+class ModelInputError(FieldplanError):
     """An argument of a model function has the wrong shape or a non-finite value."""
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fieldplan import FieldplanError
 from .decoupling import _rot_t, kappa
 from .dynamics import distribute, drive_terms
 from .kinematics import _fold, sigma_raw, steering_from_twist
@@ -26,7 +27,7 @@ STATUS_NAMES = {TRACKING: "tracking", SINGULAR: "singular", LOW_SPEED: "low_spee
 KAPPA_SINGULAR = 1e8
 
 
-class ControllerError(ValueError):
+class ControllerError(FieldplanError):
     """Bad gains, state or reference sample for the controller."""
 
 

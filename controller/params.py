@@ -16,8 +16,10 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from fieldplan import FieldplanError
 
-class RobotParamsError(ValueError):
+
+class RobotParamsError(FieldplanError):
     """A robot parameter is missing, of the wrong type or outside its allowed range."""
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from fieldplan import FieldplanError
 from .control import Command
 from .dynamics import drive_terms
 from .kinematics import sigma_raw
@@ -26,7 +27,7 @@ from .params import RobotParams
 STATE_SIZE = 8
 
 
-class PlantError(ValueError):
+class PlantError(FieldplanError):
     """Bad plant parameters."""
 
 

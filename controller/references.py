@@ -10,6 +10,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.special import erf
 
+from ._arrays import ModelInputError
+
 
 @dataclass(frozen=True)
 class CurveReference:
@@ -33,7 +35,7 @@ class CurveReference:
         for name in ("speed_m_s", "min_radius_m", "straight_m"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: expected a positive number, got {v!r}")
+                raise ModelInputError(f"{name}: expected a positive number, got {v!r}")
         s = np.linspace(0.0, self.length_m, int(self.length_m / 0.002) + 1)
         th = self._theta(s)
         ds = np.diff(s)

@@ -13,11 +13,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from fieldplan import FieldplanError
 from .decoupling import decoupling_matrix, kappa
 from .params import RobotParams
 
 
-class RobustnessError(ValueError):
+class RobustnessError(FieldplanError):
     """Bad gains or uncertainty bound."""
 
 

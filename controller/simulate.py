@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fieldplan import FieldplanError
 from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController, wrap_angle
 from .kinematics import steering_from_twist, wheel_angles
 from .decoupling import _rot_t
@@ -29,7 +30,7 @@ NUMPY, COMPILED = "numpy", "compiled"
 ENGINES = ("auto", NUMPY, COMPILED)
 
 
-class SimulationError(ValueError):
+class SimulationError(FieldplanError):
     """Bad simulation arguments or reference."""
 
 

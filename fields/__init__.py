@@ -1,6 +1,8 @@
 """Field files in (GeoJSON, ISOXML, KML, Shapefile, GeoPackage), the planner's metric world,
 generated rows and waypoints, plans out."""
 
+from fieldplan import FieldplanError
+
 from importlib import resources
 
 from .field import Field, FieldError, Row, Waypoint
@@ -22,7 +24,7 @@ def example_path(name: str = "foulum"):
     return resources.files(__package__) / "examples" / f"{name}.geojson"
 
 
-__all__ = ["atomic_write", "complete_field", "Completion", "example_path", "EXAMPLES", "Field",
+__all__ = ["FieldplanError", "atomic_write", "complete_field", "Completion", "example_path", "EXAMPLES", "Field",
            "FieldError", "FieldSource", "FieldWarning", "file_format", "generate_rows",
            "generate_waypoints", "GeneratedWaypoints", "kappa_colour", "layer_name", "LAYERS",
            "load_field", "pick_field", "plan_features", "plan_gpkg", "plan_kml", "plan_records",

@@ -17,10 +17,11 @@ import shapely
 from pyproj import Proj, Transformer
 from scipy import ndimage
 
+from fieldplan import FieldplanError
 from . import footprint
 
 
-class FieldError(ValueError):
+class FieldError(FieldplanError):
     """A field file, a field feature or a field query is wrong; the message names it."""
 
 

@@ -1,6 +1,8 @@
 """The planner: OMPL candidates around crop rows, C2 smoothing, kappa and ICR scoring, TOPPRA
 timing, the survey (the paper's second mitigation)."""
 
+from fieldplan import FieldplanError
+
 from .config import PLANNERS, PlanConfig, PlanConfigError
 from .evaluate import Evaluation, EvaluationError, evaluate
 from .farm import FarmError, plan_fields
@@ -11,7 +13,7 @@ from .survey import (Candidate, LegPlan, PlanError, SurveyPlan, order_waypoints,
 from .ros import RosExportError, frame_ids, write_bag
 from .timing import Trajectory, TimingResult, time_path
 
-__all__ = ["PLANNERS", "Candidate", "Evaluation", "EvaluationError", "evaluate", "FarmError", "LegPlan",
+__all__ = ["FieldplanError", "PLANNERS", "Candidate", "Evaluation", "EvaluationError", "evaluate", "FarmError", "LegPlan",
            "PlanConfig", "PlanConfigError", "PlanError", "RosExportError", "Score", "SmoothPath",
            "SurveyPlan", "TimingResult", "Trajectory", "frame_ids", "order_waypoints", "plan_fields",
            "plan_leg", "plan_survey", "pose_problem", "score_path", "time_path", "waypoint_pose",

@@ -7,10 +7,12 @@ from dataclasses import dataclass, field, fields
 
 import controller
 
+from fieldplan import FieldplanError
+
 PLANNERS = ("RRTConnect", "RRTstar", "BITstar", "KPIECE1", "LBKPIECE1")
 
 
-class PlanConfigError(ValueError):
+class PlanConfigError(FieldplanError):
     """A planner setting is out of range; the message names it."""
 
 

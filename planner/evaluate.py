@@ -23,6 +23,7 @@ import numpy as np
 
 import controller
 
+from fieldplan import FieldplanError
 from .rails import rail_length_m, rails
 from .lifetime import die_with_parent
 from .timing import time_path
@@ -32,7 +33,7 @@ from .uncertainty import UncertaintySpec
 RAIL_KEEP_M = 2.0
 
 
-class EvaluationError(ValueError):
+class EvaluationError(FieldplanError):
     """Bad evaluation arguments."""
 
 

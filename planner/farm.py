@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import os
 
+from fieldplan import FieldplanError
 from .survey import plan_survey
 
 
-class FarmError(ValueError):
+class FarmError(FieldplanError):
     """Planning several fields cannot start (a cluster out of reach); the message says why."""
 
 

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from fieldplan import FieldplanError
 from .report import COLUMNS
 
 
-class TableError(ValueError):
+class TableError(FieldplanError):
     """A trajectory table that is not one fieldplan wrote."""
 
 

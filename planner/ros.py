@@ -24,6 +24,7 @@ import tempfile
 
 import numpy as np
 
+from fieldplan import FieldplanError
 from .report import COLUMNS
 
 LEGS_TOPIC = "/fieldplan/legs"
@@ -31,7 +32,7 @@ FRAME_TOPIC = "/fieldplan/map_frame"
 TF_TOPIC = "/tf_static"
 
 
-class RosExportError(ValueError):
+class RosExportError(FieldplanError):
     """A plan cannot be written as a ROS 2 bag; the message says why."""
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fieldplan import FieldplanError
 from .candidates import RawCandidate, leg_candidates
 from .rails import rail_length_m, rails
 from .config import PlanConfig
@@ -38,7 +39,7 @@ RECHECK_FACTOR = 5
 DUPLICATE_DISTANCE_M = 0.5
 
 
-class PlanError(ValueError):
+class PlanError(FieldplanError):
     """Bad planning input (poses, waypoints): the message names it."""
 
 

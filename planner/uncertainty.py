@@ -15,8 +15,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from fieldplan import FieldplanError
 
-class UncertaintyError(ValueError):
+
+class UncertaintyError(FieldplanError):
     """A malformed uncertainty specification."""
 
 
