@@ -135,9 +135,10 @@ def build_parser() -> argparse.ArgumentParser:
         g = sp.add_mutually_exclusive_group()
         g.add_argument("--kappa-max", type=_positive(float, "kappa-max"), metavar="X",
                        help="largest accepted condition number kappa(delta) (default: certified limit)")
-        g.add_argument("--uncertainty", type=_positive(float, "uncertainty"), metavar="U", default=0.06,
-                       help="relative bound on the non-scalar model error the certified kappa limit "
-                            "guards against (default 0.06: +-10%% on eta, +-2%% on steering)")
+        g.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
+                       help="plant uncertainty the certified kappa limit guards against, as for simulate "
+                            "and evaluate (default eta=0.1,steer=0.02, the paper's case: its non-scalar "
+                            "part is at most 0.06)")
         sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=60.0, metavar="S",
                         help="upper bound on the candidate search of one leg in seconds (default 60; "
                              "spent as a count of validity checks, so the plan is the same on any "
@@ -593,13 +594,7 @@ def cmd_simulate(args) -> int:
     draw = spec.draw(rng, 1)
     ctl = controller.FeedbackLinearizingController(robot, kp=config.get("kp", 4.0), kd=config.get("kd", 4.0),
                                                    engagement_speed_m_s=config.get("engagement_speed_m_s", 0.2))
-    if spec.mass > 0 or spec.friction > 0:
-        s = float(draw["mass_scale"][0])
-        true = robot.replace(frame_mass_kg=robot.frame_mass_kg * s, frame_inertia_kgm2=robot.frame_inertia_kgm2 * s)
-        plant = controller.FullDynamicsPlant(robot, true, rolling_resistance=float(draw["rolling_resistance"][0]))
-    else:
-        plant = controller.UncertainPlant(robot, delta_g=draw["delta_g"][0], delta_f=float(draw["delta_f"][0]),
-                                          servo_time_constant_s=float(draw["servo_time_constant_s"][0]))
+    plant = spec.plant(robot, draw)
     rows, lines = [], ["leg,t_s,x_m,y_m,theta_rad,x_ref_m,y_ref_m,theta_ref_rad,error_m,kappa,status"]
     worst = 0.0
     statuses = []

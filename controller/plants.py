@@ -148,35 +148,42 @@ class FullDynamicsPlant:
     """Plant (c): the dynamics (10) driven by the commanded wheel torques, with true
     parameters that differ from the controller's nominal ones.
 
-    true_robot: the robot as it is (mass, inertia...); rolling_resistance: coefficient c_rr, a
-    force c_rr m g / 4 per wheel against its rolling (smoothed sign, 1 cm/s). mass_scale
-    (scalar or (M,)) multiplies all masses and inertias of true_robot per run. Steering rates
+    true_robot: the robot as it is (mass, inertia...); rolling_resistance (scalar or (M,) per
+    run): coefficient c_rr, a force c_rr m g / 4 per wheel against its rolling (smoothed sign,
+    1 cm/s). mass_scale (scalar or (M,)) multiplies all masses and inertias of true_robot per
+    run. Steering rates
     follow the command exactly (servo), within the rate limit when ``saturate``.
     """
 
     robot: RobotParams
     true_robot: RobotParams
-    rolling_resistance: float = 0.0
+    rolling_resistance: float | np.ndarray = 0.0
     saturate: bool = True
     mass_scale: float | np.ndarray = 1.0
 
     def __post_init__(self):
-        if not (np.isfinite(self.rolling_resistance) and 0 <= self.rolling_resistance < 1):
-            raise PlantError(f"rolling_resistance: expected a coefficient in [0, 1), got "
+        rr = _per_run("rolling_resistance", self.rolling_resistance)
+        if not np.all((rr >= 0) & (rr < 1)):
+            raise PlantError(f"rolling_resistance: expected coefficients in [0, 1), got "
                              f"{self.rolling_resistance!r}")
         ms = _per_run("mass_scale", self.mass_scale)
         if np.any(ms <= 0):
             raise PlantError("mass_scale: expected positive factors")
+        if ms.ndim and rr.ndim and ms.shape != rr.shape:
+            raise PlantError(f"mass_scale {ms.shape} and rolling_resistance {rr.shape}: expected one "
+                             "value per run for both")
         object.__setattr__(self, "mass_scale", ms)
+        object.__setattr__(self, "rolling_resistance", rr)
 
     @property
     def runs(self) -> int:
-        return int(np.size(self.mass_scale))
+        return int(max(np.size(self.mass_scale), np.size(self.rolling_resistance)))
 
     def select(self, rows) -> "FullDynamicsPlant":
         """The plant of the runs ``rows`` (index array into the M runs)."""
-        ms = self.mass_scale
-        return replace(self, mass_scale=ms[rows] if ms.ndim else ms)
+        ms, rr = self.mass_scale, self.rolling_resistance
+        return replace(self, mass_scale=ms[rows] if ms.ndim else ms,
+                       rolling_resistance=rr[rows] if rr.ndim else rr)
 
     def inputs(self, state, cmd: Command):
         tau, zeta = cmd.wheel_torques, cmd.zeta
@@ -193,9 +200,9 @@ class FullDynamicsPlant:
         d = drive_terms(b1, b2, true)
         scale = np.broadcast_to(self.mass_scale, b1.shape)
         gen = np.einsum("mi,mi->m", d.gain, tau)
-        if self.rolling_resistance > 0:
+        if np.any(self.rolling_resistance > 0):
             roll = d.j1sig                               # wheel speed per unit eta (m)
-            force = self.rolling_resistance * true.total_mass_kg * 9.81 / 4.0 * scale
+            force = np.broadcast_to(self.rolling_resistance, b1.shape) * true.total_mass_kg * 9.81 / 4.0 * scale
             v_wheel = roll * eta[:, None]
             gen = gen - force * np.sum(np.tanh(v_wheel / 0.01) * roll, axis=-1)
         eta_dot = (gen - np.einsum("mi,mi->m", d.phi1, zeta) * eta * scale) / (d.h1 * scale)

@@ -274,7 +274,7 @@ def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt
     else:
         kind, limits, integrated = kern.FULL_DYNAMICS, plant.robot, plant.true_robot
         pp[:, 0] = np.broadcast_to(plant.mass_scale, (m,))
-        pp[:, 1] = plant.rolling_resistance * integrated.total_mass_kg * 9.81 / 4.0
+        pp[:, 1] = np.broadcast_to(plant.rolling_resistance, (m,)) * integrated.total_mass_kg * 9.81 / 4.0
     acc = _accumulators(m)
     state = np.ascontiguousarray(state, dtype=float)
     packs = (kern.pack_robot(robot), kern.pack_robot(limits), kern.pack_robot(integrated),

@@ -104,7 +104,7 @@ def row_angle_deg(field: Field) -> tuple[float, str]:
 
 # -- waypoints ----------------------------------------------------------------------------------
 
-class WaypointKind(str, enum.Enum):
+class WaypointKind(enum.StrEnum):
     GRID = "grid"          # one point per cell of a regular grid
     COUNT = "count"        # N points spread evenly (a Halton sequence)
     ZONES = "zones"        # one point per management zone
@@ -160,7 +160,7 @@ class WaypointSpec:
         return f"{self.kind.value}:{int(self.value)}"
 
 
-class RejectReason(str, enum.Enum):
+class RejectReason(enum.StrEnum):
     OUTSIDE = "outside"          # no part of the worked area near it
     NO_FIT = "no_fit"            # the robot fits nowhere near it
 

@@ -12,9 +12,12 @@ from .survey import (Candidate, LegPlan, PlanError, SurveyPlan, order_waypoints,
                      plan_survey, pose_problem, waypoint_pose)
 from .ros import RosExportError, frame_ids, write_bag
 from .timing import Trajectory, TimingResult, time_path
+from .uncertainty import UncertaintyError, UncertaintySpec
+from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
-__all__ = ["FieldplanError", "PLANNERS", "Candidate", "Evaluation", "EvaluationError", "evaluate", "FarmError", "LegPlan",
-           "PlanConfig", "PlanConfigError", "PlanError", "RosExportError", "Score", "SmoothPath",
-           "SurveyPlan", "TimingResult", "Trajectory", "frame_ids", "order_waypoints", "plan_fields",
-           "plan_leg", "plan_survey", "pose_problem", "score_path", "time_path", "waypoint_pose",
-           "write_bag"]
+__all__ = ["Candidate", "evaluate", "Evaluation", "EvaluationError", "FarmError", "FieldplanError",
+           "frame_ids", "LegPlan", "LegStatus", "order_waypoints", "plan_fields", "plan_leg",
+           "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS", "pose_problem",
+           "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
+           "SurveyPlan", "time_path", "TimingResult", "Trajectory", "UncertaintyError",
+           "UncertaintySpec", "Verdict", "waypoint_pose", "write_bag"]

@@ -23,15 +23,16 @@ from .lifetime import die_with_parent, parent_alive
 def main(argv) -> int:
     src, outdir = argv[0], argv[1]
     parent = int(argv[2]) if len(argv) > 2 else os.getppid()
-    die_with_parent(signal.SIGTERM)
 
     def on_term(signum, frame):
         if not parent_alive(parent):                 # nobody left to clean up
             shutil.rmtree(outdir, ignore_errors=True)
         os._exit(128 + signum)
 
+    # the handler first, then the request: a parent dying in between still finds the handler
     signal.signal(signal.SIGTERM, on_term)
     signal.signal(signal.SIGHUP, on_term)
+    die_with_parent(signal.SIGTERM)
     if not parent_alive(parent):                     # it died before the request above
         on_term(signal.SIGTERM, None)
     with open(src, "rb") as fh:

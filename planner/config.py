@@ -6,8 +6,9 @@ import math
 from dataclasses import dataclass, field, fields
 
 import controller
-
 from fieldplan import FieldplanError
+
+from .uncertainty import UncertaintyError, UncertaintySpec
 
 PLANNERS = ("RRTConnect", "RRTstar", "BITstar", "KPIECE1", "LBKPIECE1")
 
@@ -27,7 +28,9 @@ class PlanConfig:
     third of what a 2-core machine checks, so that a machine three times slower or as busy
     still gives the same plan); a leg that finds its K candidates early stops early. seed: fixes every random choice. kappa_max: accept a path when
     max kappa(delta) along it is at most this; None takes controller.certified_kappa_limit(kp,
-    kd, uncertainty). uncertainty: bound on the non-scalar part of Delta_g - I. d_min_m: least
+    kd, the SPEC's non-scalar bound). uncertainty: the plant uncertainty the plan must withstand,
+    an UncertaintySpec or its SPEC text (planner.uncertainty; default the paper's case
+    eta=0.1,steer=0.02, whose non-scalar part of Delta_g - I is at most 0.06). d_min_m: least
     ICR-to-wheel distance. cruise_speed_m_s: speed at which kappa is scored. kp, kd: the tracking
     controller's gains. optimize_order: reorder waypoints by a nearest-neighbour plus 2-opt tour
     over rail distances (else the file's order). return_to_start: add a last leg from the last
@@ -42,7 +45,7 @@ class PlanConfig:
     time_budget_s: float = 60.0
     seed: int = 0
     kappa_max: float | None = None
-    uncertainty: float = 0.06
+    uncertainty: UncertaintySpec | str = "eta=0.1,steer=0.02"
     d_min_m: float = 0.3
     cruise_speed_m_s: float = 0.8
     kp: float = 4.0
@@ -67,7 +70,16 @@ class PlanConfig:
         num("candidates_per_leg", 1, 200, lo_open=False, integer=True)
         num("time_budget_s", 0, 3600)
         num("seed", 0, 2 ** 31 - 1, lo_open=False, integer=True)
-        num("uncertainty", 0, 10)
+        spec = self.uncertainty
+        if not isinstance(spec, UncertaintySpec):
+            if not isinstance(spec, str):
+                raise PlanConfigError(f"plan setting 'uncertainty' = {spec!r}: expected a SPEC such as "
+                                      "'eta=0.1,steer=0.02' (planner.uncertainty)")
+            try:
+                spec = UncertaintySpec.parse(spec)
+            except UncertaintyError as exc:
+                raise PlanConfigError(f"plan setting {exc}") from None
+        object.__setattr__(self, "uncertainty", spec)
         num("d_min_m", 0, 100, lo_open=False)
         num("cruise_speed_m_s", 0, 20)
         num("kp", 0, 1e4)
@@ -90,8 +102,12 @@ class PlanConfig:
             raise PlanConfigError(f"plan setting 'turning_radii_m' = {self.turning_radii_m!r}: "
                                   "expected radii in [0.1, 100] m")
         object.__setattr__(self, "turning_radii_m", radii)
+        if self.kappa_max is None and not self.uncertainty.nonscalar_bound > 0:
+            raise PlanConfigError(f"plan setting 'uncertainty' = {self.uncertainty}: the certified kappa "
+                                  "limit guards against actuator errors (eta, steer); with none, give "
+                                  "kappa_max (--kappa-max)")
         limit = float(self.kappa_max) if self.kappa_max is not None else \
-            controller.certified_kappa_limit(self.kp, self.kd, self.uncertainty)
+            controller.certified_kappa_limit(self.kp, self.kd, self.uncertainty.nonscalar_bound)
         object.__setattr__(self, "_kappa_limit", limit)
 
     @property
@@ -105,4 +121,7 @@ class PlanConfig:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        """The settings as plain values (the uncertainty as its SPEC text)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        out["uncertainty"] = str(self.uncertainty)
+        return out

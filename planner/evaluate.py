@@ -95,12 +95,7 @@ def run_tasks(tasks) -> list[dict]:
                                                    engagement_speed_m_s=t0.engagement_speed_m_s)
     cat = {k: np.concatenate([d[k] for d in draws]) for k in draws[0]}
     groups = np.concatenate([np.full(t.trials, i) for i, t in enumerate(tasks)])
-    if t0.spec.mass > 0 or t0.spec.friction > 0:
-        plant = controller.FullDynamicsPlant(robot, robot, rolling_resistance=float(t0.spec.friction) / 2,
-                                             mass_scale=cat["mass_scale"])
-    else:
-        plant = controller.UncertainPlant(robot, delta_g=cat["delta_g"], delta_f=cat["delta_f"],
-                                          servo_time_constant_s=cat["servo_time_constant_s"])
+    plant = t0.spec.plant(robot, cat)
     refs = [WindowReference(t.trajectory, *t.window) for t in tasks]
     res = controller.simulate_batch(refs, robot, ctl, plant, runs=len(groups), groups=groups)
     out = []

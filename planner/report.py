@@ -36,7 +36,7 @@ def leg_report(leg) -> dict:
         "family": c.family if c is not None else None,
         "candidates": leg.counts(),
         "candidate_details": [{"family": x.family, "route": x.route, "verdict": x.verdict,
-                               "reasons": list(x.reasons),
+                               "reasons": [r.as_dict() for r in x.reasons],
                                "max_kappa": _num(x.score.max_kappa) if x.score else None,
                                "min_icr_distance_m": _num(x.score.min_icr_distance_m) if x.score else None,
                                "length_m": _num(x.score.length_m) if x.score else None,

@@ -15,6 +15,7 @@ import numpy as np
 import controller
 
 from .path import as_pieces, fine_grid, rotation_length
+from .verdicts import Reason, ReasonKind, Verdict
 
 
 @dataclass(frozen=True)
@@ -30,12 +31,12 @@ class Score:
     min_icr_xy: tuple
     min_wheel_clearance_m: float
     min_body_clearance_m: float
-    verdict: str                      # "accepted" or "rejected"
-    reasons: tuple = field(default=())
+    verdict: Verdict                  # accepted or rejected
+    reasons: tuple = field(default=())   # Reason records
 
     @property
     def accepted(self) -> bool:
-        return self.verdict == "accepted"
+        return self.verdict is Verdict.ACCEPTED
 
 
 def body_twists(path, s, speed: float, robot) -> np.ndarray:
@@ -82,14 +83,16 @@ def score_path(path, field_, robot, config) -> Score:
     kmax = config.kappa_limit
     reasons = []
     if not k[ik] <= kmax:
-        reasons.append(f"kappa {k[ik]:.3g} > {kmax:.3g} at s = {s[ik]:.1f} m "
-                       f"(x {q[ik, 0]:.1f}, y {q[ik, 1]:.1f})")
+        reasons.append(Reason(ReasonKind.KAPPA, f"kappa {k[ik]:.3g} > {kmax:.3g} at s = {s[ik]:.1f} m "
+                              f"(x {q[ik, 0]:.1f}, y {q[ik, 1]:.1f})", float(s[ik]),
+                              (float(q[ik, 0]), float(q[ik, 1]))))
     if not d[idd] >= config.d_min_m:
-        reasons.append(f"ICR {d[idd]:.2f} m from a wheel < {config.d_min_m:g} m at s = {s[idd]:.1f} m "
-                       f"(x {q[idd, 0]:.1f}, y {q[idd, 1]:.1f})")
+        reasons.append(Reason(ReasonKind.ICR, f"ICR {d[idd]:.2f} m from a wheel < {config.d_min_m:g} m at "
+                              f"s = {s[idd]:.1f} m (x {q[idd, 0]:.1f}, y {q[idd, 1]:.1f})", float(s[idd]),
+                              (float(q[idd, 0]), float(q[idd, 1]))))
     return Score(length_m=float(path.length), max_kappa=float(k[ik]), max_kappa_at_m=float(s[ik]),
                  max_kappa_xy=(float(q[ik, 0]), float(q[ik, 1])),
                  min_icr_distance_m=float(d[idd]), min_icr_at_m=float(s[idd]),
                  min_icr_xy=(float(q[idd, 0]), float(q[idd, 1])),
                  min_wheel_clearance_m=float(wc.min()), min_body_clearance_m=float(bc.min()),
-                 verdict="rejected" if reasons else "accepted", reasons=tuple(reasons))
+                 verdict=Verdict.REJECTED if reasons else Verdict.ACCEPTED, reasons=tuple(reasons))

@@ -30,6 +30,7 @@ from .config import PlanConfig
 from .path import PiecewisePath, SmoothPath, as_pieces, fine_grid, rotation_length, smooth
 from .scoring import Score, score_path
 from .timing import Trajectory, time_path
+from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
 #: Smoothing penalties tried in turn (a smaller one follows the sampled path more closely).
 SMOOTHING_LAMBDAS = (1e-2, 1e-3, 1e-4, 1e-5)
@@ -51,8 +52,8 @@ class Candidate:
     route: int
     path: SmoothPath | None
     score: Score | None
-    verdict: str                 # accepted | rejected | dropped
-    reasons: tuple
+    verdict: Verdict
+    reasons: tuple               # Reason records
     trajectory: Trajectory | None = None
 
     @property
@@ -65,7 +66,8 @@ class Candidate:
     def worst_xy(self):
         if self.score is None:
             return None
-        if any(r.startswith("ICR") for r in self.reasons) and not any(r.startswith("kappa") for r in self.reasons):
+        kinds = {r.kind for r in self.reasons}
+        if ReasonKind.ICR in kinds and ReasonKind.KAPPA not in kinds:
             return self.score.min_icr_xy
         return self.score.max_kappa_xy
 
@@ -79,7 +81,7 @@ class LegPlan:
     to_id: str
     start: tuple
     goal: tuple
-    status: str                  # planned | failed
+    status: LegStatus
     reason: str
     trajectory: Trajectory | None
     chosen: Candidate | None
@@ -94,7 +96,7 @@ class LegPlan:
 
     @property
     def success(self) -> bool:
-        return self.status == "planned"
+        return self.status is LegStatus.PLANNED
 
     @property
     def path_xy(self):
@@ -120,7 +122,7 @@ class LegPlan:
     def rejected(self):
         """(path_xy, reasons) of the candidates not kept, for the plan file."""
         return [(c.path_xy, c.reasons) for c in self.candidates
-                if c.verdict == "rejected" and c.path is not None]
+                if c.verdict is Verdict.REJECTED and c.path is not None]
 
     def counts(self) -> dict:
         """Candidates by verdict and rejection reason kind."""
@@ -131,12 +133,14 @@ def count_candidates(cands) -> dict:
     """Candidates by verdict and rejection reason kind (a candidate may have several)."""
     out = {"accepted": 0, "rejected_kappa": 0, "rejected_icr": 0, "rejected_timing": 0, "dropped": 0}
     for c in cands:
-        if c.verdict in ("accepted", "dropped"):
-            out[c.verdict] += 1
+        if c.verdict in (Verdict.ACCEPTED, Verdict.DROPPED):
+            out[c.verdict.value] += 1
             continue
-        for kind, prefix in (("rejected_kappa", "kappa"), ("rejected_icr", "ICR"), ("rejected_timing", "timing")):
-            if any(r.startswith(prefix) for r in c.reasons):
-                out[kind] += 1
+        kinds = {r.kind for r in c.reasons}
+        for key, kind in (("rejected_kappa", ReasonKind.KAPPA), ("rejected_icr", ReasonKind.ICR),
+                          ("rejected_timing", ReasonKind.TIMING)):
+            if kind in kinds:
+                out[key] += 1
     return out
 
 
@@ -290,7 +294,8 @@ def _evaluate_raws(raws, field_, robot, config, timings):
         path, why = _smooth_checked(raw, field_, robot, config)
         timings["smoothing_s"] += time.perf_counter() - t0
         if path is None:
-            cands.append(Candidate(raw.family, raw.route, None, None, "dropped", (why,)))
+            cands.append(Candidate(raw.family, raw.route, None, None, Verdict.DROPPED,
+                                   (Reason(ReasonKind.SMOOTHING, why),)))
             continue
         if any(_distance(path, p) < DUPLICATE_DISTANCE_M for p in kept_paths):
             continue
@@ -308,30 +313,32 @@ def _time_accepted(cands, robot, config, timings):
     is left untimed (its verdict stays accepted, the reason says so). The choice is the same
     as timing them all."""
     out = list(cands)
-    order = sorted((i for i, c in enumerate(cands) if c.verdict == "accepted"),
+    order = sorted((i for i, c in enumerate(cands) if c.verdict is Verdict.ACCEPTED),
                    key=lambda i: min_duration_s(cands[i].path, robot, config))
     best = math.inf
     for i in order:
         c = cands[i]
         bound = min_duration_s(c.path, robot, config)
         if bound > best:
-            out[i] = Candidate(c.family, c.route, c.path, c.score, "accepted",
-                               (f"not timed: at least {bound:.1f} s, slower than the chosen "
-                                f"{best:.1f} s",))
+            out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.ACCEPTED,
+                               (Reason(ReasonKind.NOT_TIMED, f"not timed: at least {bound:.1f} s, slower "
+                                       f"than the chosen {best:.1f} s"),))
             continue
         t0 = time.perf_counter()
         res = time_path(c.path, robot, config)
         timings["timing_s"] += time.perf_counter() - t0
         if not res.success:
-            out[i] = Candidate(c.family, c.route, c.path, c.score, "rejected", (f"timing: {res.message}",))
+            out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.REJECTED,
+                               (Reason(ReasonKind.TIMING, f"timing: {res.message}"),))
             continue
         t0 = time.perf_counter()
         bad = kappa_on_trajectory(res.trajectory, config)
         timings["scoring_s"] += time.perf_counter() - t0
         if bad:
-            out[i] = Candidate(c.family, c.route, c.path, c.score, "rejected", (f"timing: {bad}",))
+            out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.REJECTED,
+                               (Reason(ReasonKind.TIMING, f"timing: {bad}"),))
             continue
-        out[i] = Candidate(c.family, c.route, c.path, c.score, "accepted", (), res.trajectory)
+        out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.ACCEPTED, (), res.trajectory)
         best = min(best, res.trajectory.duration)
     return out
 
@@ -365,12 +372,12 @@ def kappa_on_trajectory(traj: Trajectory, config) -> str:
 
 
 def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut):
-    accepted = [c for c in cands if c.verdict == "accepted"]
+    accepted = [c for c in cands if c.verdict is Verdict.ACCEPTED]
     timed = [c for c in accepted if c.trajectory is not None]
     head = (index, from_id, to_id, tuple(start), tuple(goal))
     if timed:
         best = min(timed, key=lambda c: (c.trajectory.duration, c.score.max_kappa))
-        return LegPlan(*head, "planned", f"{len(accepted)} of {len(cands)} candidates accepted",
+        return LegPlan(*head, LegStatus.PLANNED, f"{len(accepted)} of {len(cands)} candidates accepted",
                        best.trajectory, best, tuple(cands), time.perf_counter() - t_start,
                        dict(timings), bool(cut))
     if not cands:
@@ -386,7 +393,7 @@ def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, c
             # the search ended on its budget short of K: more budget is the first thing to try
             reason += (f" (only {found} of {config.candidates_per_leg} candidates found within the "
                        f"{config.time_budget_s:g} s budget: a larger time_budget_s searches further)")
-    return LegPlan(*head, "failed", reason, None, None, tuple(cands), time.perf_counter() - t_start,
+    return LegPlan(*head, LegStatus.FAILED, reason, None, None, tuple(cands), time.perf_counter() - t_start,
                    dict(timings), bool(cut))
 
 
@@ -446,12 +453,12 @@ def _leg_without_search(index, from_id, to_id, start, goal, field_, robot, t0):
     for name, p in (("start", start), ("goal", goal)):
         why = pose_problem(field_, robot, p)
         if why:
-            return LegPlan(*head, "failed", f"the robot cannot stand at the {name} pose "
+            return LegPlan(*head, LegStatus.FAILED, f"the robot cannot stand at the {name} pose "
                            f"(x {p[0]:.2f}, y {p[1]:.2f}, heading {math.degrees(p[2]):.1f} deg): {why}",
                            None, None, (), time.perf_counter() - t0, _new_timings())
     d_heading = abs(math.remainder(goal[2] - start[2], 2.0 * math.pi))
     if np.hypot(*(goal[:2] - start[:2])) < SAME_POSE_M and d_heading < SAME_POSE_RAD:
-        return LegPlan(*head, "planned", "start and goal are the same pose: nothing to drive", None,
+        return LegPlan(*head, LegStatus.PLANNED, "start and goal are the same pose: nothing to drive", None,
                        None, (), time.perf_counter() - t0, _new_timings())
     return None
 

@@ -6,6 +6,13 @@ Delta_f in 1/s, default 0), ``lag`` (largest steering-servo time constant in s, 
 ``mass`` (relative mass and inertia mismatch: runs the full-dynamics plant, default 0),
 ``friction`` (largest rolling-resistance coefficient of that plant, default 0). The paper's case
 is ``eta=0.1,steer=0.02``; ``nominal`` means all zero.
+
+:meth:`UncertaintySpec.plant` is the one way from a SPEC to a plant, used by ``plan`` (whose
+certified kappa limit guards against the SPEC's non-scalar bound), ``simulate`` and
+``evaluate`` alike: the actuator errors (eta, steer, f, lag) make the kinematic plant with
+actuator errors (controller.UncertainPlant), the physical ones (mass, friction) the
+full-dynamics plant (controller.FullDynamicsPlant); a SPEC naming both kinds is refused, since
+no plant has both.
 """
 
 from __future__ import annotations
@@ -33,6 +40,13 @@ class UncertaintySpec:
 
     def __post_init__(self):
         limits = {"eta": 0.9, "steer": 0.9, "f": 10.0, "lag": 2.0, "mass": 0.9, "friction": 0.5}
+        actuator = [n for n in ("eta", "steer", "f", "lag") if getattr(self, n)]
+        physical = [n for n in ("mass", "friction") if getattr(self, n)]
+        if actuator and physical:
+            raise UncertaintyError(f"uncertainty {', '.join(actuator + physical)}: {', '.join(physical)} "
+                                   f"run(s) the full-dynamics plant, which has no {', '.join(actuator)} "
+                                   "error; give the actuator errors (eta, steer, f, lag) and the physical "
+                                   "ones (mass, friction) in separate runs")
         for fl in fields(self):
             v = getattr(self, fl.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
@@ -71,6 +85,22 @@ class UncertaintySpec:
     def nonscalar_bound(self) -> float:
         """Worst non-scalar part of Delta_g - I over the box: (eta + steer) / 2."""
         return 0.5 * (self.eta + self.steer)
+
+    @property
+    def full_dynamics(self) -> bool:
+        """Whether the SPEC runs the full-dynamics plant (mass or friction given)."""
+        return self.mass > 0 or self.friction > 0
+
+    def plant(self, robot, draws: dict):
+        """The plant of the runs ``draws`` (from :meth:`draw`, M runs): an UncertainPlant with
+        per-run delta_g, delta_f and servo lag, or a FullDynamicsPlant whose masses and
+        inertias are all scaled per run and whose rolling resistance is drawn per run."""
+        import controller
+        if self.full_dynamics:
+            return controller.FullDynamicsPlant(robot, robot, rolling_resistance=draws["rolling_resistance"],
+                                                mass_scale=draws["mass_scale"])
+        return controller.UncertainPlant(robot, delta_g=draws["delta_g"], delta_f=draws["delta_f"],
+                                         servo_time_constant_s=draws["servo_time_constant_s"])
 
     def draw(self, rng: np.random.Generator, m: int) -> dict:
         """Parameters of m plants, uniform in the box: arrays keyed delta_g (m, 3), delta_f,

@@ -92,6 +92,56 @@ def test_uncertainty_spec_parsing_and_draws():
             UncertaintySpec.parse(bad)
 
 
+def test_one_factory_from_a_spec_to_a_plant():
+    """simulate, evaluate and plan read a SPEC one way: the actuator errors make the kinematic
+    plant with every drawn value per run, mass and friction the full-dynamics plant with all
+    masses and the rolling resistance drawn per run; a SPEC with both kinds is refused."""
+    robot = controller.RobotParams.default()
+    s = UncertaintySpec.parse("eta=0.2,steer=0.05,f=0.1,lag=0.05")
+    d = s.draw(np.random.default_rng(1), 7)
+    p = s.plant(robot, d)
+    assert isinstance(p, controller.UncertainPlant) and p.runs == 7
+    np.testing.assert_array_equal(p.delta_g, d["delta_g"])
+    np.testing.assert_array_equal(p.delta_f, d["delta_f"])
+    np.testing.assert_array_equal(p.servo_time_constant_s, d["servo_time_constant_s"])
+    s = UncertaintySpec.parse("mass=0.3,friction=0.1")
+    d = s.draw(np.random.default_rng(1), 7)
+    p = s.plant(robot, d)
+    assert isinstance(p, controller.FullDynamicsPlant) and p.runs == 7
+    np.testing.assert_array_equal(p.mass_scale, d["mass_scale"])
+    np.testing.assert_array_equal(p.rolling_resistance, d["rolling_resistance"])
+    assert np.all((d["rolling_resistance"] >= 0) & (d["rolling_resistance"] <= 0.1))
+    assert len(set(np.round(d["rolling_resistance"], 12))) == 7          # drawn per run
+    with pytest.raises(UncertaintyError, match="full-dynamics plant, which has no eta"):
+        UncertaintySpec.parse("eta=0.1,mass=0.2")
+    # plan: the certified limit guards against the SPEC's non-scalar part
+    a = planner.PlanConfig(uncertainty="eta=0.1,steer=0.02")
+    assert a.kappa_limit == pytest.approx(controller.certified_kappa_limit(4.0, 4.0, 0.06))
+    b = planner.PlanConfig(uncertainty="eta=0.2,steer=0.02")
+    assert b.kappa_limit < a.kappa_limit
+    with pytest.raises(planner.PlanConfigError, match="give kappa_max"):
+        planner.PlanConfig(uncertainty="mass=0.2")
+    assert planner.PlanConfig(uncertainty="mass=0.2", kappa_max=20.0).kappa_limit == 20.0
+    with pytest.raises(planner.PlanConfigError, match="expected a SPEC"):
+        planner.PlanConfig(uncertainty=0.06)
+
+
+def test_a_per_run_rolling_resistance_is_each_run_alone():
+    """A batch with one rolling resistance per run gives each run what it gives alone."""
+    robot = controller.RobotParams.default()
+    from controller.references import CurveReference
+    ref = CurveReference(speed_m_s=0.6, straight_m=2.0)
+    ctl = controller.FeedbackLinearizingController(robot)
+    rr = np.array([0.0, 0.05, 0.1])
+    batch = controller.simulate_batch(ref, robot, ctl, controller.FullDynamicsPlant(robot, robot, rolling_resistance=rr,
+                                                                                     mass_scale=np.ones(3)))
+    for k in range(3):
+        one = controller.simulate_batch(ref, robot, ctl, controller.FullDynamicsPlant(robot, robot,
+                                                                                       rolling_resistance=rr[k]))
+        assert batch.max_position_error[k] == pytest.approx(one.max_position_error[0], rel=1e-12, abs=1e-15)
+    assert batch.max_position_error[2] != batch.max_position_error[0]
+
+
 def test_tasks_reject_bad_trials(plan):
     with pytest.raises(ValueError, match="trials"):
         build_tasks(plan, 0, UncertaintySpec(), 0)

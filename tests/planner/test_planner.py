@@ -147,7 +147,8 @@ def test_tight_kappa_limit_rejects_all_and_says_why(small):
     assert res.status == "failed" and res.trajectory is None
     assert "by kappa" in res.reason
     assert all(c.verdict != "accepted" for c in res.candidates)
-    assert all(any(r.startswith("kappa") for r in c.reasons) for c in res.candidates if c.verdict == "rejected")
+    assert all(any(r.kind is planner.ReasonKind.KAPPA for r in c.reasons) for c in res.candidates
+               if c.verdict == "rejected")
     # short of K candidates, the reason says the budget ended the search
     found = sum(c.path is not None for c in res.candidates)
     assert ("larger time_budget_s" in res.reason) == (found < 8)
