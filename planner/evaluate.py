@@ -24,8 +24,9 @@ import numpy as np
 import controller
 
 from fieldplan import FieldplanError
+from fieldplan.lifetime import die_with_parent
+
 from .rails import rail_length_m, rails
-from .lifetime import die_with_parent
 from .timing import time_path
 from .uncertainty import UncertaintySpec
 

@@ -202,8 +202,8 @@ def stream_legs(field_, robot, config, legs, workers: int = 1):
             for w in range(max(1, min(int(workers), len(legs)))):
                 err_path = os.path.join(tmp, f"stderr{w}.txt")
                 with open(err_path, "wb") as err:
-                    procs.append(subprocess.Popen([sys.executable, "-m", "planner._worker", src, tmp,
-                                                   str(os.getpid())],
+                    procs.append(subprocess.Popen([sys.executable, "-m", "fieldplan.lifetime", str(os.getpid()),
+                                                   tmp, "planner._worker", src, tmp, str(os.getpid())],
                                                   stdout=subprocess.DEVNULL, stderr=err))
                 errs.append(err_path)
             for i in range(len(legs)):
