@@ -622,7 +622,7 @@ def cmd_simulate(args) -> int:
 def cmd_evaluate(args) -> int:
     import planner
     from planner import plots
-    from planner.evaluate import evaluate, runs_csv
+    from planner.montecarlo import evaluate, runs_csv
     from planner.uncertainty import UncertaintySpec
     spec = UncertaintySpec.parse(args.uncertainty)
     src = args.source

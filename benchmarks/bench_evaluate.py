@@ -14,7 +14,7 @@ import numpy as np
 import controller
 import fields
 import planner
-from planner.evaluate import evaluate
+from planner.montecarlo import evaluate
 
 
 def main(name="small", trials=50):

@@ -7,7 +7,7 @@ from .control import Command, ControllerError, FeedbackLinearizingController, al
 from .plants import FullDynamicsPlant, PlantError, UncertainPlant
 from .robustness import (certified_kappa_limit, loop_gain_hinf, nonscalar_uncertainty,
                          perturbation_bound)
-from .simulate import BatchResult, SimResult, SimulationError, simulate, simulate_batch
+from .closed_loop import BatchResult, SimResult, SimulationError, simulate, simulate_batch
 from .dynamics import (coupling_matrix, computed_torque, drive_gain, eta_acceleration, h1,
                        inertia_matrix, phi1, rolling_jacobian, torque_distribution, wheel_speeds)
 from .decoupling import decoupling_matrix, drift, kappa

@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from fieldplan import FieldplanError
-from .decoupling import _rot_t, kappa
+from fieldplan.angles import wrap_mpi2_pi2_upper, wrap_mpi_pi_upper
+from .decoupling import kappa, rotation_transpose
 from .dynamics import distribute, drive_terms
-from .kinematics import _fold, sigma_raw, steering_from_twist
+from .kinematics import sigma_raw, steering_from_twist
 from .params import RobotParams
 
 #: Command status codes.
@@ -65,11 +66,6 @@ def _gain(name, value):
         raise ControllerError(f"{name}: expected a positive number or three positive numbers "
                               f"(x, y, theta axes), got {value!r}")
     return g
-
-
-def wrap_angle(a):
-    """Angles wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 def all_steering_rates(b1, b2, zeta, robot: RobotParams) -> np.ndarray:
@@ -156,10 +152,10 @@ class FeedbackLinearizingController:
         x, y, th, eta, b1, b2 = (st[:, k] for k in range(6))
         d = drive_terms(b1, b2, robot)
         sig = d.sig
-        rt = _rot_t(th)
+        rt = rotation_transpose(th)
         xi_dot = np.einsum("mij,mj->mi", rt, sig) * eta[:, None]
         e = xi_r - st[:, :3]
-        e[:, 2] = wrap_angle(e[:, 2])
+        e[:, 2] = wrap_mpi_pi_upper(e[:, 2])
         ed = xid_r - xi_dot
         c, s = np.cos(th), np.sin(th)
         k3 = sig[:, 2] * eta * eta
@@ -193,8 +189,8 @@ class FeedbackLinearizingController:
             n2 = np.einsum("mi,mi->m", sl, sl)
             u[low, 0] = np.where(n2 > 1e-12, np.einsum("mi,mi->m", sl, v_loc) / np.where(n2 > 1e-12, n2, 1.0),
                                  self.eta_gain * (sref.eta - eta[low]))
-            u[low, 1] = self.steer_gain * _fold(target[:, 0] - b1[low])
-            u[low, 2] = self.steer_gain * _fold(target[:, 1] - b2[low])
+            u[low, 1] = self.steer_gain * wrap_mpi2_pi2_upper(target[:, 0] - b1[low])
+            u[low, 2] = self.steer_gain * wrap_mpi2_pi2_upper(target[:, 1] - b2[low])
         status = np.where(low, LOW_SPEED, np.where(sing, SINGULAR, TRACKING))
         nu, zeta = u[:, 0], u[:, 1:]
         rates = all_steering_rates(b1, b2, zeta, robot)

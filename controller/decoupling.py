@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._arrays import broadcast_samples
-from .kinematics import _cos_sin, sigma_raw
+from .kinematics import cos_sin, sigma_raw
 from .params import RobotParams
 
 #: Samples per block in :func:`kappa`: keeps the temporaries in cache.
@@ -25,7 +25,7 @@ def decoupling_matrix(theta, beta1, beta2, eta, robot: RobotParams) -> np.ndarra
     sig, n1, n2 = sigma_raw(b1, b2, robot)
     local = np.stack([np.stack(sig, -1), np.stack(n1, -1) * et[..., None],
                       np.stack(n2, -1) * et[..., None]], axis=-1)
-    return _rot_t(th) @ local
+    return rotation_transpose(th) @ local
 
 
 def drift(theta, beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
@@ -43,7 +43,7 @@ def drift(theta, beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
     return np.stack([k * (s * s1 + c * s2), k * (s * s2 - c * s1), np.zeros_like(k)], axis=-1)
 
 
-def _rot_t(theta: np.ndarray) -> np.ndarray:
+def rotation_transpose(theta: np.ndarray) -> np.ndarray:
     """R_theta^T (vehicle to field), shape (N, 3, 3)."""
     c, s = np.cos(theta), np.sin(theta)
     z, o = np.zeros_like(c), np.ones_like(c)
@@ -91,8 +91,8 @@ def _kappa_block(b1, b2, eta, robot):
     """
     h, g = 0.5 * robot.wheelbase_m, 0.5 * robot.track_m
     L2 = robot.wheelbase_m ** 2
-    c1, s1 = _cos_sin(b1)
-    c2, s2 = _cos_sin(b2)
+    c1, s1 = cos_sin(b1)
+    c2, s2 = cos_sin(b2)
     cc = c1 * c2
     sp = s1 * s2
     sc = s1 * c2

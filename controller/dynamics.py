@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._arrays import ModelInputError, as_rows, broadcast_samples
-from .kinematics import _wheel_angles_raw, sigma_raw
+from .kinematics import sigma_raw, wheel_angles_from_sigma
 from .params import RobotParams
 
 
@@ -65,7 +65,7 @@ def drive_terms(b1: np.ndarray, b2: np.ndarray, robot: RobotParams) -> DriveTerm
     sig_t, n1, n2 = sigma_raw(b1, b2, robot)
     sig = np.stack(sig_t, -1)
     nmat = np.stack([np.stack(n1, -1), np.stack(n2, -1)], -1)
-    beta = _wheel_angles_raw(sig_t, b1, b2, robot)
+    beta = wheel_angles_from_sigma(sig_t, b1, b2, robot)
     j1 = rolling_jacobian(beta, robot)
     j1sig = np.einsum("...ij,...j->...i", j1, sig)
     r = robot.wheel_radius_m

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fieldplan.angles import wrap_mpi2_pi2_upper
+
 from ._arrays import as_rows, broadcast_samples
 from .params import RobotParams
 
@@ -23,18 +25,13 @@ from .params import RobotParams
 SIGMA_SINGULAR_TOL = 1e-12
 
 
-def _fold(angle: np.ndarray) -> np.ndarray:
-    """Map angles to (-pi/2, pi/2] (a wheel direction is an axis, not a ray)."""
-    return np.pi / 2.0 - np.mod(np.pi / 2.0 - angle, np.pi)
-
-
 def wheel_turn(beta_from, beta_to) -> np.ndarray:
     """Smallest signed turn (rad, in (-pi/2, pi/2]) that takes a wheel from ``beta_from`` to
     ``beta_to``: a wheel's direction is an axis, so angles pi apart are the same setting."""
-    return _fold(np.asarray(beta_to, dtype=float) - np.asarray(beta_from, dtype=float))
+    return wrap_mpi2_pi2_upper(np.asarray(beta_to, dtype=float) - np.asarray(beta_from, dtype=float))
 
 
-def _cos_sin(angle: np.ndarray):
+def cos_sin(angle: np.ndarray):
     """(cos, sin) from one vectorised tan of the half angle (one transcendental call, not two)."""
     t = np.tan(0.5 * angle)
     t2 = t * t
@@ -52,8 +49,8 @@ def sigma_raw(b1: np.ndarray, b2: np.ndarray, robot: RobotParams):
     N2 = (h (sin S - sin D) - g cos D, -h cos S, -cos D), D = b1 - b2, S = b1 + b2.
     """
     h, g = 0.5 * robot.wheelbase_m, 0.5 * robot.track_m
-    cd, sd = _cos_sin(b1 - b2)
-    cs, ss = _cos_sin(b1 + b2)
+    cd, sd = cos_sin(b1 - b2)
+    cs, ss = cos_sin(b1 + b2)
     hcs = h * cs
     gcd = g * cd
     sig = (g * sd - h * (cd + cs), -h * ss, sd)
@@ -97,14 +94,16 @@ def wheel_angles(beta1, beta2, robot: RobotParams) -> np.ndarray:
     A wheel whose centre is the ICR (velocity zero, angle undefined) gets angle 0.
     """
     b1, b2 = broadcast_samples(beta1=beta1, beta2=beta2)
-    return _wheel_angles_raw(sigma_raw(b1, b2, robot)[0], b1, b2, robot)
+    return wheel_angles_from_sigma(sigma_raw(b1, b2, robot)[0], b1, b2, robot)
 
 
-def _wheel_angles_raw(sig, b1, b2, robot):
+def wheel_angles_from_sigma(sig, b1, b2, robot):
+    """Wheel angles (..., 4) in (-pi/2, pi/2] of the motion Sigma (its three components, as
+    :func:`sigma_raw` gives them) with the steering angles b1, b2 of wheels 1 and 2."""
     vx, vy = _wheel_velocities(sig, robot)
-    ang = _fold(np.arctan2(vy, vx))
-    ang[..., 0] = _fold(b1)
-    ang[..., 1] = _fold(b2)
+    ang = wrap_mpi2_pi2_upper(np.arctan2(vy, vx))
+    ang[..., 0] = wrap_mpi2_pi2_upper(b1)
+    ang[..., 1] = wrap_mpi2_pi2_upper(b2)
     return ang
 
 
@@ -185,7 +184,7 @@ def steering_from_twist(twist, robot: RobotParams) -> SteeringState:
     tw = as_rows("twist", twist, 3)
     vx = tw[..., 0:1] - tw[..., 2:3] * robot.wheel_xy[:, 1]
     vy = tw[..., 1:2] + tw[..., 2:3] * robot.wheel_xy[:, 0]
-    beta = _fold(np.arctan2(vy, vx))
+    beta = wrap_mpi2_pi2_upper(np.arctan2(vy, vx))
     wheel_speed = (np.cos(beta) * vx + np.sin(beta) * vy) / robot.wheel_radius_m
     sig, _, _ = sigma_raw(beta[..., 0], beta[..., 1], robot)
     sig = np.stack(sig, axis=-1)

@@ -18,6 +18,7 @@ from pyproj import Proj, Transformer
 from scipy import ndimage
 
 from fieldplan import FieldplanError
+from fieldplan.angles import wrap_mpi_pi
 from . import footprint
 
 
@@ -135,7 +136,7 @@ class Field:
         """Local headings (N,) rad, counter-clockwise from grid East, of true bearings (degrees
         clockwise from true North, as GNSS and farm software give them) at local points."""
         grid = np.radians(np.asarray(bearing_deg, dtype=float)) - self.meridian_convergence_rad(x, y)
-        return wrap_pi(0.5 * np.pi - grid)
+        return wrap_mpi_pi(0.5 * np.pi - grid)
 
     def bearing_from_heading(self, heading_rad, x, y=None) -> np.ndarray:
         """True bearings (N,) in [0, 360) degrees of local headings (rad, counter-clockwise from
@@ -429,11 +430,6 @@ def _pairs(name, a, b):
     if a.ndim != 1:
         raise FieldError(f"{name}: expected arrays of shape (N,), got shape {a.shape}")
     return a, b
-
-
-def wrap_pi(angle):
-    """Angles wrapped to [-pi, pi)."""
-    return np.mod(np.asarray(angle, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
 
 
 def _points(xy) -> np.ndarray:

@@ -4,7 +4,7 @@ timing, the survey (the paper's second mitigation)."""
 from fieldplan import FieldplanError
 
 from .config import PLANNERS, PlanConfig, PlanConfigError
-from .evaluate import Evaluation, EvaluationError, evaluate
+from .montecarlo import Evaluation, EvaluationError, evaluate
 from .farm import FarmError, plan_fields
 from .path import SmoothPath
 from .scoring import Score, score_path

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .angles import wrap_pi
+from fieldplan.angles import wrap_mpi_pi
+
 from .families import POLICIES, Positions, SearchContext, families, policy_on_route
 from .lanes import guided_dubins, headland_paths, spin_joins
 from .rails import in_crop, rail_ends
@@ -202,7 +203,7 @@ def _distinct_from(cands, found):
 
 def _direct(field, robot, start, goal):
     """A straight run when start and goal share a gap (or free ground) and a heading."""
-    if abs(wrap_pi(start[2] - goal[2])) > 1e-6:
+    if abs(wrap_mpi_pi(start[2] - goal[2])) > 1e-6:
         return None
     d = goal[:2] - start[:2]
     length = float(np.hypot(*d))

@@ -26,7 +26,8 @@ from typing import Callable
 
 import numpy as np
 
-from .angles import wrap_pi
+from fieldplan.angles import wrap_mpi_pi
+
 from .rails import RailEnds
 from .search import shortest_dubins, solve, spin_poses
 
@@ -186,7 +187,7 @@ class Positions(Family):
         from ompl import base as ob
         e, field, robot = self.ends, ctx.field, ctx.robot
         h0, h1 = e.pa[2], e.pb[2]
-        if self.policy == "fixed" and abs(wrap_pi(h0 - h1)) > 1e-6:
+        if self.policy == "fixed" and abs(wrap_mpi_pi(h0 - h1)) > 1e-6:
             return None, "fixed heading needs equal start and goal headings"
 
         def edge(p0, p1, n):
@@ -224,14 +225,14 @@ def headings(xy, policy, h0, h1, offset0, offset1):
     length = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
     frac = length / length[-1] if length[-1] > 0 else np.zeros(len(xy))
     if policy == "blend":
-        dh = wrap_pi(h1 - h0)
+        dh = wrap_mpi_pi(h1 - h0)
         return h0 + frac * dh
     if policy == "fixed":
         return np.full(len(xy), h0)
     motion = np.arctan2(seg[:, 1], seg[:, 0])
     motion = np.concatenate([motion, motion[-1:]])
     motion = np.unwrap(motion)
-    off = offset0 + frac * wrap_pi(offset1 - offset0)
+    off = offset0 + frac * wrap_mpi_pi(offset1 - offset0)
     return motion + off
 
 
@@ -240,11 +241,11 @@ def policy_on_route(poses, policy, ends: RailEnds, field, robot):
     policy cannot join the end headings or a pose is not clear."""
     pa, pb = ends.pa, ends.pb
     h0, h1 = pa[2], pb[2]
-    if policy == "fixed" and abs(wrap_pi(h0 - h1)) > 1e-6:
+    if policy == "fixed" and abs(wrap_mpi_pi(h0 - h1)) > 1e-6:
         return None
     out = poses.copy()
     out[:, 2] = headings(poses[:, :2], policy, h0, h1, ends.off_a, ends.off_b)
     out[:, 2] += pa[2] - out[0, 2]
-    if abs(wrap_pi(out[-1, 2] - h1)) > 1e-6 or not field.all_clear(out, robot):
+    if abs(wrap_mpi_pi(out[-1, 2] - h1)) > 1e-6 or not field.all_clear(out, robot):
         return None
     return out

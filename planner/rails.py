@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .angles import wrap_pi
+from fieldplan.angles import wrap_mpi_pi
 
 #: Step along a rail (m) and the margin driven past the last crop row before turning.
 RAIL_STEP_M = 0.1
@@ -121,14 +121,14 @@ class RailEnds:
         pa = rail_a.poses[-1] if rail_a is not None else np.asarray(start, dtype=float)
         pb = rail_b.poses[-1] if rail_b is not None else np.asarray(goal, dtype=float)
         ma = rail_a.direction if rail_a is not None else pa[2]
-        mb = wrap_pi(rail_b.direction + math.pi) if rail_b is not None else pb[2]
-        return cls(route, rail_a, rail_b, pa, pb, ma, mb, wrap_pi(pa[2] - ma), wrap_pi(pb[2] - mb))
+        mb = wrap_mpi_pi(rail_b.direction + math.pi) if rail_b is not None else pb[2]
+        return cls(route, rail_a, rail_b, pa, pb, ma, mb, wrap_mpi_pi(pa[2] - ma), wrap_mpi_pi(pb[2] - mb))
 
     @property
     def reverses(self) -> bool:
         """The robot leaves driving one way round and must arrive the other (a turn on the spot
         is needed somewhere)."""
-        return abs(wrap_pi(self.off_a - self.off_b)) > 1e-6
+        return abs(wrap_mpi_pi(self.off_a - self.off_b)) > 1e-6
 
     @property
     def gap_m(self) -> float:

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from .angles import wrap_pi
+from fieldplan.angles import wrap_mpi_pi
 
 
 def _space_bounds(field, ob):
@@ -42,7 +42,7 @@ def _motion_validator(si, ob, motion_check, resolution_m, se2):
             if se2:
                 p0 = np.array([a.getX(), a.getY(), a.getYaw()])
                 p1 = np.array([b.getX(), b.getY(), b.getYaw()])
-                p1[2] = p0[2] + wrap_pi(p1[2] - p0[2])             # OMPL's SE2 interpolation
+                p1[2] = p0[2] + wrap_mpi_pi(p1[2] - p0[2])             # OMPL's SE2 interpolation
             else:
                 p0 = np.array([a[0], a[1], 0.0])
                 p1 = np.array([b[0], b[1], 0.0])
@@ -90,7 +90,7 @@ def solve(space, validity, start, goal, planner_name, budget_s, max_checks, reso
     for st, p in ((a, start), (b, goal)):
         if hasattr(st, "setXY"):
             st.setXY(float(p[0]), float(p[1]))
-            st.setYaw(wrap_pi(float(p[2])))
+            st.setYaw(wrap_mpi_pi(float(p[2])))
         else:
             st[0], st[1] = float(p[0]), float(p[1])
     ss.setStartAndGoalStates(a, b)
@@ -149,7 +149,7 @@ def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False)
     a, z = space.allocState(), space.allocState()
     for st, p in ((a, start), (z, goal)):
         st.setXY(float(p[0]), float(p[1]))
-        st.setYaw(wrap_pi(float(p[2])))
+        st.setYaw(wrap_mpi_pi(float(p[2])))
     length = space.distance(a, z)
     if not math.isfinite(length):
         return None

@@ -1,11 +1,11 @@
 """The compiled closed loop against the array path it re-implements."""
 
-import sys
 
 import numpy as np
 import pytest
 
 import controller as C
+import controller.closed_loop as closed_loop_module
 from controller import RobotParams
 from controller import _compiled as K
 from controller.references import CurveReference
@@ -153,7 +153,7 @@ def test_compiled_time_series_equal_the_array_loop(case, monkeypatch):
         # the state goes non-finite after step 47: the arrays record its frozen state once more
         # at step 48, also when that step starts a new chunk of reference samples
         assert a.t[-1] == pytest.approx(0.48) and np.isfinite(a.pose).all()
-        monkeypatch.setattr(sys.modules["controller.simulate"], "_CHUNK", 48)
+        monkeypatch.setattr(closed_loop_module, "_CHUNK", 48)
         c = C.simulate(ref, R0, CTL, plant, engine="compiled")
         assert (c.status, c.message, len(c.t)) == (a.status, a.message, len(a.t))
     else:                                          # a blow-up differs in rounding only

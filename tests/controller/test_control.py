@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 import controller as C
+import controller.closed_loop as closed_loop_module
 from controller import RobotParams
 from controller.control import LOW_SPEED, SINGULAR, TRACKING
+from controller.closed_loop import initial_state
 from controller.references import CurveReference
 
 R0 = RobotParams.default()
@@ -64,7 +66,7 @@ def test_nominal_tracking_and_determinism():
     assert a.status == "tracked" and a.max_position_error < 0.01
     np.testing.assert_array_equal(a.pose, b.pose)
     # a perturbed start is pulled back to the reference
-    x0 = C.simulate.__globals__["initial_state"](ref, R0) + [0.1, -0.1, 0.05, 0, 0, 0, 0, 0]
+    x0 = initial_state(ref, R0) + [0.1, -0.1, 0.05, 0, 0, 0, 0, 0]
     c = C.simulate(ref, R0, CTL, C.UncertainPlant(R0), x0=x0)
     assert c.status == "tracked" and np.hypot(*c.error[-1, :2]) < 1e-3
 
@@ -225,8 +227,7 @@ class CallOnly:
 def test_vectorized_reference_sampling_and_dropping_finished_runs_change_nothing(monkeypatch):
     """xi_at gives the same numbers as calling the reference at each time, and the batch gives
     the same runs when finished and diverged runs are dropped every few steps."""
-    import sys
-    S = sys.modules["controller.simulate"]
+    S = closed_loop_module
     refs = [CurveReference(min_radius_m=0.8, straight_m=2.0), CurveReference(min_radius_m=0.52, straight_m=4.0)]
     # xi_at's derivatives are the central differences of its values
     t, h = np.linspace(0.5, refs[1].duration - 0.5, 57), 1e-5

@@ -15,7 +15,7 @@ from scipy.stats import binomtest
 import controller
 import fields
 import planner
-from planner.evaluate import build_tasks, evaluate, wilson
+from planner.montecarlo import build_tasks, evaluate, wilson
 from planner.uncertainty import UncertaintyError, UncertaintySpec
 
 ROOT = Path(__file__).resolve().parents[2]

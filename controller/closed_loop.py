@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fieldplan import FieldplanError
-from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController, wrap_angle
+from fieldplan.angles import wrap_mpi_pi_upper
+from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController
 from .kinematics import steering_from_twist, wheel_angles
-from .decoupling import _rot_t
+from .decoupling import rotation_transpose
 from .params import RobotParams
 from .plants import STATE_SIZE, FullDynamicsPlant, UncertainPlant
 
@@ -140,7 +141,7 @@ _CHUNK = 1000
 def initial_state(reference, robot: RobotParams) -> np.ndarray:
     """The state (8,) on the reference at t = 0, moving with it (wheels set, eta matched)."""
     xi, xid, _ = _sample(reference, 0.0)
-    tw = _rot_t(np.array([xi[2]]))[0].T @ xid
+    tw = rotation_transpose(np.array([xi[2]]))[0].T @ xid
     s = steering_from_twist(tw, robot)
     return np.array([xi[0], xi[1], xi[2], s.eta, s.beta[0], s.beta[1], 0.0, 0.0])
 
@@ -300,7 +301,7 @@ def _series(rec, dt_control, robot):
     rec = rec[~np.isnan(rec[:, 24])]
     pose, ref = rec[:, 0:3], rec[:, 6:9]
     err = ref - pose
-    err[:, 2] = wrap_angle(err[:, 2])
+    err[:, 2] = wrap_mpi_pi_upper(err[:, 2])
     out = {"t": np.arange(len(rec)) * dt_control, "pose": pose, "reference": ref, "error": err,
            "beta": wheel_angles(rec[:, 4], rec[:, 5], robot), "eta": rec[:, 3], "kappa": rec[:, 9],
            "nu": rec[:, 10], "zeta": rec[:, 11:13], "steering_rates": rec[:, 13:17],
@@ -341,7 +342,7 @@ def _loop_arrays(refs, durs, g, state, steps_run, robot, controller, plant, dt_c
         alive = acc["alive"]
         cmd = controller.step(t, state[:, :6], ref)
         err = np.asarray(ref[0]) - state[:, :3]
-        err[:, 2] = wrap_angle(err[:, 2])
+        err[:, 2] = wrap_mpi_pi_upper(err[:, 2])
         pos_err = np.hypot(err[:, 0], err[:, 1])
         bad = alive & active & ~(pos_err <= divergence_threshold_m)
         acc["diverged_at"][bad] = t
