@@ -5,9 +5,8 @@ plants.py, classical RK4 with the command held over the period), written per run
 it runs without temporaries. It is what ``simulate_batch(engine="compiled")`` uses; the array
 path stays the reference, and tests hold the two equal to 1e-9.
 
-Packed parameters (float64 arrays, built by :func:`pack_robot`, :func:`pack_controller`):
-robot (24,): half wheelbase h, half track g, wheel radius r, wheel inertia I_w, limits
-(steering rate, drive torque, wheel speed), M of (7) row-major (9), wheel_xy (8).
+Packed parameters, commands and records are float64 arrays laid out as controller.layouts
+names them (RobotPack, ControllerPack, Cmd, Rec); status codes are controller.control's.
 """
 
 from __future__ import annotations
@@ -17,16 +16,16 @@ import math
 import numpy as np
 from numba import njit
 
-# robot pack layout (offsets)
-_H, _G, _R, _IW, _RATE, _TORQUE, _SPIN, _M, _XY = 0, 1, 2, 3, 4, 5, 6, 7, 16
-# controller pack: kp (3), kd (3), engagement speed, steer gain, eta gain, kappa singular
+from .control import LOW_SPEED, SINGULAR, TRACKING
+from .layouts import Cmd, ControllerPack as CP, Rec, RobotPack as RP
+
 # plant kinds
 UNCERTAIN, FULL_DYNAMICS = 0, 1
-# sizes of a command record and of the scratch space of _command
-CMD_SIZE, W_SIZE = 24, 36
+#: Size of the scratch space of _command.
+W_SIZE = 36
+CMD_SIZE, REC_SIZE = int(Cmd.SIZE), int(Rec.SIZE)
 
 _HALF_PI = 0.5 * math.pi
-_TRACKING, _SINGULAR, _LOW_SPEED = 0, 1, 2      # control.py status codes
 # IEEE arithmetic (inf and nan, no ZeroDivisionError) as in the array path; the helpers are
 # inlined into the loop (one compiled function, no call overhead), compiled once and cached.
 _jit = njit(cache=True, error_model="numpy", inline="always")
@@ -34,17 +33,25 @@ _jit_entry = njit(cache=True, error_model="numpy")
 
 
 def pack_robot(robot) -> np.ndarray:
+    """The robot as RobotPack (controller.layouts)."""
     from .dynamics import inertia_matrix
-    return np.concatenate([[0.5 * robot.wheelbase_m, 0.5 * robot.track_m, robot.wheel_radius_m,
-                            robot.wheel_inertia_kgm2, robot.max_steering_rate_rad_s,
-                            robot.max_drive_torque_nm, robot.max_wheel_speed_rad_s],
-                           inertia_matrix(robot).ravel(),
-                           robot.wheel_xy.ravel()]).astype(float)
+    out = np.empty(RP.SIZE)
+    out[RP.H], out[RP.G] = 0.5 * robot.wheelbase_m, 0.5 * robot.track_m
+    out[RP.R], out[RP.IW] = robot.wheel_radius_m, robot.wheel_inertia_kgm2
+    out[RP.RATE], out[RP.TORQUE] = robot.max_steering_rate_rad_s, robot.max_drive_torque_nm
+    out[RP.SPIN] = robot.max_wheel_speed_rad_s
+    out[RP.M:RP.M + 9] = inertia_matrix(robot).ravel()
+    out[RP.XY:RP.XY + 8] = np.asarray(robot.wheel_xy, dtype=float).ravel()
+    return out
 
 
 def pack_controller(ctl) -> np.ndarray:
-    return np.array(list(ctl.kp) + list(ctl.kd) + [ctl.engagement_speed_m_s, ctl.steer_gain,
-                                                   ctl.eta_gain, ctl.kappa_singular], dtype=float)
+    """The controller's gains and thresholds as ControllerPack (controller.layouts)."""
+    out = np.empty(CP.SIZE)
+    out[CP.KP:CP.KP + 3], out[CP.KD:CP.KD + 3] = ctl.kp, ctl.kd
+    out[CP.ENGAGEMENT], out[CP.STEER_GAIN] = ctl.engagement_speed_m_s, ctl.steer_gain
+    out[CP.ETA_GAIN], out[CP.KAPPA_SINGULAR] = ctl.eta_gain, ctl.kappa_singular
+    return out
 
 
 @_jit
@@ -94,7 +101,7 @@ def _dot3(a, b):
 def _sigma(c1, s1, c2, s2, rp, sig, n1, n2):
     """Sigma, N1, N2 (kinematics.sigma_raw) from cos, sin of beta_1, beta_2 into the (3,)
     arrays sig, n1, n2."""
-    h, g = rp[_H], rp[_G]
+    h, g = rp[RP.H], rp[RP.G]
     cd, sd = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2
     cs, ss = c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
     hcs = h * cs
@@ -115,12 +122,12 @@ def _drive(c1, s1, c2, s2, sig, rp, gain, j1sig, ms):
     """dynamics.drive_terms with Sigma given: gain (4,), j1sig (4,), ms (3,); returns h1.
     Each wheel's (cos, sin) is its own velocity's direction (wheels 3, 4) or beta's (1, 2),
     folded; no angle is formed."""
-    r = rp[_R]
-    w = rp[_IW] / (r * r)
+    r = rp[RP.R]
+    w = rp[RP.IW] / (r * r)
     for k in range(3):
-        ms[k] = sig[0] * rp[_M + k] + sig[1] * rp[_M + 3 + k] + sig[2] * rp[_M + 6 + k]
+        ms[k] = sig[0] * rp[RP.M + k] + sig[1] * rp[RP.M + 3 + k] + sig[2] * rp[RP.M + 6 + k]
     for i in range(4):
-        x, y = rp[_XY + 2 * i], rp[_XY + 2 * i + 1]
+        x, y = rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1]
         if i == 0:
             c, s = _axis(c1, s1)
         elif i == 1:
@@ -143,7 +150,7 @@ def _drive(c1, s1, c2, s2, sig, rp, gain, j1sig, ms):
 def _kappa(c1, s1, c2, s2, eta, rp):
     """decoupling.kappa (closed form) from cos, sin of beta_1, beta_2; inf where delta is
     singular."""
-    h, g = rp[_H], rp[_G]
+    h, g = rp[RP.H], rp[RP.G]
     L2 = (2.0 * h) ** 2
     cc = c1 * c2
     sp = s1 * s2
@@ -220,10 +227,7 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
     """The controller law (control.FeedbackLinearizingController._step) for one state.
 
     st (8,) state; xr, xdr, xddr (3,) reference; steer (2,) wheel angles at rest (nan: none).
-    w, mat: scratch (W_SIZE,), (3, 3). Writes cmd (CMD_SIZE,): [0] nu, [1:3] zeta, [3] kappa,
-    [4] status, [5:8] clipped flags (steering rate, torque, wheel speed; 0 or 1), [8] the
-    largest |steering rate|, [9] h1, [10] and [23] Phi1, [11:15] drive gains, [15:19] the
-    four steering rates, [19:23] the four wheel torques.
+    w, mat: scratch (W_SIZE,), (3, 3). Writes cmd (Cmd.SIZE,), laid out as controller.layouts.Cmd.
     """
     th, eta, b1, b2 = st[2], st[3], st[4], st[5]
     sig, n1, n2 = w[0:3], w[3:6], w[6:9]
@@ -242,14 +246,14 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
     al0 = k3 * (s * sig[0] + c * sig[1])
     al1 = k3 * (s * sig[1] - c * sig[0])
     v = w[20:23]
-    v[0] = xddr[0] + cp[3] * (xdr[0] - xd0) + cp[0] * e0 + al0
-    v[1] = xddr[1] + cp[4] * (xdr[1] - xd1) + cp[1] * e1 + al1
-    v[2] = xddr[2] + cp[5] * (xdr[2] - xd2) + cp[2] * e2
+    v[0] = xddr[0] + cp[CP.KD] * (xdr[0] - xd0) + cp[CP.KP] * e0 + al0
+    v[1] = xddr[1] + cp[CP.KD + 1] * (xdr[1] - xd1) + cp[CP.KP + 1] * e1 + al1
+    v[2] = xddr[2] + cp[CP.KD + 2] * (xdr[2] - xd2) + cp[CP.KP + 2] * e2
     kap = _kappa(c1, s1, c2, s2, eta, rp)
     speed = abs(eta) * math.sqrt(sig[0] * sig[0] + sig[1] * sig[1])
     ref_speed = math.hypot(xdr[0], xdr[1])
-    low = speed < cp[6] or ref_speed < cp[6]
-    sing = (not low) and not (kap <= cp[9])
+    low = speed < cp[CP.ENGAGEMENT] or ref_speed < cp[CP.ENGAGEMENT]
+    sing = (not low) and not (kap <= cp[CP.KAPPA_SINGULAR])
     nu, z1, z2 = 0.0, 0.0, 0.0
     if not low and not sing:
         a = mat
@@ -266,8 +270,8 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
         q0, q1, q2 = (xddr[0], xddr[1], xddr[2]) if rest else (xdr[0], xdr[1], xdr[2])
         tw0, tw1, tw2 = c * q0 + s * q1, -s * q0 + c * q1, q2
         # steering_from_twist: wheels 1, 2 aligned with their velocity, eta of that Sigma
-        x1, y1 = rp[_XY], rp[_XY + 1]
-        x2, y2 = rp[_XY + 2], rp[_XY + 3]
+        x1, y1 = rp[RP.XY], rp[RP.XY + 1]
+        x2, y2 = rp[RP.XY + 2], rp[RP.XY + 3]
         t1 = _fold(math.atan2(tw1 + tw2 * x1, tw0 - tw2 * y1))
         t2 = _fold(math.atan2(tw1 + tw2 * x2, tw0 - tw2 * y2))
         rs, rn1, rn2 = w[26:29], w[29:32], w[32:35]
@@ -286,11 +290,11 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
         if n > 1e-12:
             nu = (sig[0] * l0 + sig[1] * l1 + sig[2] * l2) / n
         else:
-            nu = cp[8] * (eta_ref - eta)
-        z1 = cp[7] * _fold(t1 - b1)
-        z2 = cp[7] * _fold(t2 - b2)
-    cmd[0], cmd[1], cmd[2], cmd[3] = nu, z1, z2, kap
-    cmd[4] = _LOW_SPEED if low else (_SINGULAR if sing else _TRACKING)
+            nu = cp[CP.ETA_GAIN] * (eta_ref - eta)
+        z1 = cp[CP.STEER_GAIN] * _fold(t1 - b1)
+        z2 = cp[CP.STEER_GAIN] * _fold(t2 - b2)
+    cmd[Cmd.NU], cmd[Cmd.ZETA], cmd[Cmd.ZETA + 1], cmd[Cmd.KAPPA] = nu, z1, z2, kap
+    cmd[Cmd.STATUS] = LOW_SPEED if low else (SINGULAR if sing else TRACKING)
     # all four steering rates (control.all_steering_rates)
     ds0 = n1[0] * z1 + n2[0] * z2
     ds1 = n1[1] * z1 + n2[1] * z2
@@ -298,9 +302,9 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
     peak_rate = abs(z1)
     if abs(z2) > peak_rate or math.isnan(z2):
         peak_rate = abs(z2)
-    cmd[15], cmd[16] = z1, z2
+    cmd[Cmd.RATES], cmd[Cmd.RATES + 1] = z1, z2
     for i in range(2, 4):
-        x, y = rp[_XY + 2 * i], rp[_XY + 2 * i + 1]
+        x, y = rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1]
         vx, vy = sig[0] - sig[2] * y, sig[1] + sig[2] * x
         dvx, dvy = ds0 - ds2 * y, ds1 + ds2 * x
         num = vx * dvy - vy * dvx
@@ -311,7 +315,7 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
             rate = 0.0
         else:
             rate = math.copysign(math.inf, num)
-        cmd[15 + i] = rate
+        cmd[Cmd.RATES + i] = rate
         ar = abs(rate)
         if ar > peak_rate or math.isnan(ar):
             peak_rate = ar
@@ -324,44 +328,45 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, w, mat, cmd):
         gi = gain[i]
         sgn = 1.0 if gi > 0.0 else (-1.0 if gi < 0.0 else 0.0)
         tau = sgn * scale
-        cmd[19 + i] = tau
+        cmd[Cmd.TORQUES + i] = tau
         peak_tau = max(peak_tau, abs(tau))
         peak_spin = max(peak_spin, abs(gi * eta))
-        cmd[11 + i] = gi
-    cmd[5] = 0.0 if peak_rate <= rp[_RATE] else 1.0
-    cmd[6] = 1.0 if peak_tau > rp[_TORQUE] else 0.0
-    cmd[7] = 1.0 if peak_spin > rp[_SPIN] else 0.0
-    cmd[8] = peak_rate
-    cmd[9] = h1
-    cmd[10] = phi_1
-    cmd[23] = phi_2
+        cmd[Cmd.GAIN + i] = gi
+    cmd[Cmd.CLIPPED] = 0.0 if peak_rate <= rp[RP.RATE] else 1.0
+    cmd[Cmd.CLIPPED + 1] = 1.0 if peak_tau > rp[RP.TORQUE] else 0.0
+    cmd[Cmd.CLIPPED + 2] = 1.0 if peak_spin > rp[RP.SPIN] else 0.0
+    cmd[Cmd.PEAK_RATE] = peak_rate
+    cmd[Cmd.H1] = h1
+    cmd[Cmd.PHI1] = phi_1
+    cmd[Cmd.PHI2] = phi_2
 
 
 @_jit
 def _inputs(kind, cmd, eta, rp, sat, u):
     """Plant inputs held over the period (plants.*.inputs): u = (nu or unused, zeta1, zeta2,
     tau1..tau4); rp: the robot whose limits the plant applies."""
-    z1, z2 = cmd[1], cmd[2]
+    z1, z2 = cmd[Cmd.ZETA], cmd[Cmd.ZETA + 1]
     if sat:
-        peak = cmd[8]
-        lim = rp[_RATE]
+        peak = cmd[Cmd.PEAK_RATE]
+        lim = rp[RP.RATE]
         if peak > lim:
             k = lim / peak
             z1 *= k
             z2 *= k
     u[1], u[2] = z1, z2
     if kind == UNCERTAIN:
-        nu = cmd[0]
+        nu = cmd[Cmd.NU]
         if sat:
-            cor = (cmd[10] * z1 + cmd[23] * z2) * eta
-            cap = rp[_TORQUE] * (abs(cmd[11]) + abs(cmd[12]) + abs(cmd[13]) + abs(cmd[14]))
-            total = min(max(cmd[9] * nu + cor, -cap), cap)
-            nu = (total - cor) / cmd[9]
+            cor = (cmd[Cmd.PHI1] * z1 + cmd[Cmd.PHI2] * z2) * eta
+            cap = rp[RP.TORQUE] * (abs(cmd[Cmd.GAIN]) + abs(cmd[Cmd.GAIN + 1]) + abs(cmd[Cmd.GAIN + 2])
+                                   + abs(cmd[Cmd.GAIN + 3]))
+            total = min(max(cmd[Cmd.H1] * nu + cor, -cap), cap)
+            nu = (total - cor) / cmd[Cmd.H1]
         u[0] = nu
     else:
-        lim = rp[_TORQUE]
+        lim = rp[RP.TORQUE]
         for i in range(4):
-            tau = cmd[19 + i]
+            tau = cmd[Cmd.TORQUES + i]
             u[3 + i] = min(max(tau, -lim), lim) if sat else tau
 
 
@@ -468,13 +473,13 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             n_live[r] += 1.0
             max_err[r] = max(max_err[r], pos)
             sq_err[r] += pos * pos
-            if cmd[4] != _LOW_SPEED:
-                kv = cmd[3]
+            if cmd[Cmd.STATUS] != LOW_SPEED:
+                kv = cmd[Cmd.KAPPA]
                 max_kap[r] = kv if (math.isnan(kv) or kv > max_kap[r]) else max_kap[r]
-            if cmd[4] == _SINGULAR:
+            if cmd[Cmd.STATUS] == SINGULAR:
                 singular[r] = True
             for j in range(3):
-                clip_count[r, j] += cmd[5 + j]
+                clip_count[r, j] += cmd[Cmd.CLIPPED + j]
             if k >= last_step[r]:
                 break
             _inputs(kind, cmd, x[3], rp_limits, saturate, u)
@@ -522,20 +527,18 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
 
 #: Columns of a recorded row: state x, y, theta, eta, beta1, beta2; reference x, y, theta;
 #: kappa, nu, zeta (2), steering rates (4), wheel torques (4), clipped flags (3), status.
-REC_SIZE = 25
-
-
 @_jit
 def _record(rec, k, x, xr, cmd):
+    """Step k of a run's time series: rec[k] laid out as controller.layouts.Rec."""
     for j in range(6):
-        rec[k, j] = x[j]
+        rec[k, Rec.STATE + j] = x[j]
     for j in range(3):
-        rec[k, 6 + j] = xr[j]
-    rec[k, 9] = cmd[3]
-    rec[k, 10], rec[k, 11], rec[k, 12] = cmd[0], cmd[1], cmd[2]
+        rec[k, Rec.REF + j] = xr[j]
+    rec[k, Rec.KAPPA] = cmd[Cmd.KAPPA]
+    rec[k, Rec.NU], rec[k, Rec.ZETA], rec[k, Rec.ZETA + 1] = cmd[Cmd.NU], cmd[Cmd.ZETA], cmd[Cmd.ZETA + 1]
     for j in range(4):
-        rec[k, 13 + j] = cmd[15 + j]
-        rec[k, 17 + j] = cmd[19 + j]
+        rec[k, Rec.RATES + j] = cmd[Cmd.RATES + j]
+        rec[k, Rec.TORQUES + j] = cmd[Cmd.TORQUES + j]
     for j in range(3):
-        rec[k, 21 + j] = cmd[5 + j]
-    rec[k, 24] = cmd[4]
+        rec[k, Rec.CLIPPED + j] = cmd[Cmd.CLIPPED + j]
+    rec[k, Rec.STATUS] = cmd[Cmd.STATUS]

@@ -23,6 +23,7 @@ from fieldplan.angles import wrap_mpi_pi_upper
 from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController
 from .kinematics import steering_from_twist, wheel_angles
 from .decoupling import rotation_transpose
+from .layouts import Rec
 from .params import RobotParams
 from .plants import STATE_SIZE, FullDynamicsPlant, UncertainPlant
 
@@ -282,7 +283,7 @@ def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt
              kern.pack_controller(controller))
     groups, last = np.ascontiguousarray(g, dtype=np.int64), steps_run.astype(np.int64)
     k_end = int(last.max()) + 1                      # control steps of the longest run
-    rec = np.full((k_end + 1 if record else 0, kern.REC_SIZE), np.nan)
+    rec = np.full((k_end + 1 if record else 0, Rec.SIZE), np.nan)
     pending = np.zeros(m, bool)
     for k in range(0, k_end, _CHUNK):
         table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control))
@@ -298,15 +299,17 @@ def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt
 
 def _series(rec, dt_control, robot):
     """The time series of one run from the compiled loop's rows (as _record keeps them)."""
-    rec = rec[~np.isnan(rec[:, 24])]
-    pose, ref = rec[:, 0:3], rec[:, 6:9]
+    rec = rec[~np.isnan(rec[:, Rec.STATUS])]
+    pose, ref = rec[:, Rec.STATE:Rec.STATE + 3], rec[:, Rec.REF:Rec.REF + 3]
     err = ref - pose
     err[:, 2] = wrap_mpi_pi_upper(err[:, 2])
     out = {"t": np.arange(len(rec)) * dt_control, "pose": pose, "reference": ref, "error": err,
-           "beta": wheel_angles(rec[:, 4], rec[:, 5], robot), "eta": rec[:, 3], "kappa": rec[:, 9],
-           "nu": rec[:, 10], "zeta": rec[:, 11:13], "steering_rates": rec[:, 13:17],
-           "wheel_torques": rec[:, 17:21], "clipped": rec[:, 21:24] > 0.5,
-           "command_status": rec[:, 24].astype(int)}
+           "beta": wheel_angles(rec[:, Rec.STATE + 4], rec[:, Rec.STATE + 5], robot),
+           "eta": rec[:, Rec.STATE + 3], "kappa": rec[:, Rec.KAPPA], "nu": rec[:, Rec.NU],
+           "zeta": rec[:, Rec.ZETA:Rec.ZETA + 2], "steering_rates": rec[:, Rec.RATES:Rec.RATES + 4],
+           "wheel_torques": rec[:, Rec.TORQUES:Rec.TORQUES + 4],
+           "clipped": rec[:, Rec.CLIPPED:Rec.CLIPPED + 3] > 0.5,
+           "command_status": rec[:, Rec.STATUS].astype(int)}
     return {key: v[None] for key, v in out.items()}
 
 

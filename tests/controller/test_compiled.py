@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import controller as C
+from controller.layouts import Cmd, RobotPack
 import controller.closed_loop as closed_loop_module
 from controller import RobotParams
 from controller import _compiled as K
@@ -33,7 +34,7 @@ def random_states(rng, n):
 
 def compiled_commands(st, sample):
     rp, cp = K.pack_robot(R0), K.pack_controller(CTL)
-    w, mat, out = np.empty(K.W_SIZE), np.empty((3, 3)), np.empty((len(st), K.CMD_SIZE))
+    w, mat, out = np.empty(K.W_SIZE), np.empty((3, 3)), np.empty((len(st), Cmd.SIZE))
     x = np.zeros(8)
     for i in range(len(st)):
         x[:6] = st[i]
@@ -45,18 +46,28 @@ def test_compiled_law_equals_the_controller_step():
     st, sample = random_states(np.random.default_rng(3), 400)
     ref = CTL.step(0.0, st, sample)
     out = compiled_commands(st, sample)
-    np.testing.assert_array_equal(out[:, 4], ref.status)
+    np.testing.assert_array_equal(out[:, Cmd.STATUS], ref.status)
     assert {0, 1, 2} <= set(ref.status.tolist())               # tracking, singular, low speed all met
     fin = np.isfinite(ref.kappa)
-    np.testing.assert_allclose(out[fin, 3], ref.kappa[fin], rtol=1e-9)
-    assert np.all(np.isinf(out[~fin, 3]))
+    np.testing.assert_allclose(out[fin, Cmd.KAPPA], ref.kappa[fin], rtol=1e-9)
+    assert np.all(np.isinf(out[~fin, Cmd.KAPPA]))
     # the solve loses digits in proportion to kappa, as any solver does
     scale = 1e-12 * np.maximum(1.0, np.where(fin, ref.kappa, 1.0))[:, None]
-    for got, want in ((out[:, 0:1], ref.nu[:, None]), (out[:, 1:3], ref.zeta),
-                      (out[:, 15:19], ref.steering_rates), (out[:, 19:23], ref.wheel_torques)):
+    for got, want in ((out[:, Cmd.NU:Cmd.NU + 1], ref.nu[:, None]), (out[:, Cmd.ZETA:Cmd.ZETA + 2], ref.zeta),
+                      (out[:, Cmd.RATES:Cmd.RATES + 4], ref.steering_rates),
+                      (out[:, Cmd.TORQUES:Cmd.TORQUES + 4], ref.wheel_torques)):
         np.testing.assert_array_less(np.abs(got - want), scale * (1.0 + np.abs(want)))
     for k, flag in enumerate((ref.steering_rate_clipped, ref.torque_clipped, ref.wheel_speed_clipped)):
-        np.testing.assert_array_equal(out[:, 5 + k].astype(bool), flag)
+        np.testing.assert_array_equal(out[:, Cmd.CLIPPED + k].astype(bool), flag)
+
+
+def test_packs_follow_their_named_layouts():
+    rp, cp = K.pack_robot(R0), K.pack_controller(CTL)
+    assert rp.shape == (RobotPack.SIZE,) and rp[RobotPack.H] == 0.5 * R0.wheelbase_m
+    assert rp[RobotPack.G] == 0.5 * R0.track_m and rp[RobotPack.RATE] == R0.max_steering_rate_rad_s
+    np.testing.assert_array_equal(rp[RobotPack.XY:RobotPack.XY + 8].reshape(4, 2), R0.wheel_xy)
+    np.testing.assert_array_equal(rp[RobotPack.M:RobotPack.M + 9].reshape(3, 3), C.inertia_matrix(R0))
+    np.testing.assert_array_equal(cp[:6], list(CTL.kp) + list(CTL.kd))
 
 
 def test_compiled_kappa_matches_an_svd():

@@ -1,0 +1,69 @@
+"""The packed layouts of the compiled closed loop (controller._compiled), named once: the
+packers, the loop, the time-series reader (controller.closed_loop) and the tests index them by
+these names. Each is an IntEnum of offsets; a block of several slots is named by its first
+offset, and ``SIZE`` is the length of the pack.
+"""
+
+from __future__ import annotations
+
+import enum
+
+
+class RobotPack(enum.IntEnum):
+    """float64 (24,) of controller._compiled.pack_robot."""
+
+    H = 0                  # half wheelbase, m
+    G = 1                  # half track, m
+    R = 2                  # wheel radius, m
+    IW = 3                 # wheel inertia, kg m^2
+    RATE = 4               # steering-rate limit, rad/s
+    TORQUE = 5             # drive-torque limit, N m
+    SPIN = 6               # wheel-speed limit, rad/s
+    M = 7                  # M of (7), 9 slots, row-major
+    XY = 16                # wheel positions (4, 2), 8 slots
+    SIZE = 24
+
+
+class ControllerPack(enum.IntEnum):
+    """float64 (10,) of controller._compiled.pack_controller."""
+
+    KP = 0                 # 3 slots: x, y, theta
+    KD = 3                 # 3 slots
+    ENGAGEMENT = 6         # engagement speed, m/s
+    STEER_GAIN = 7         # steering gain at low speed, 1/s
+    ETA_GAIN = 8           # eta gain at low speed, 1/s
+    KAPPA_SINGULAR = 9     # kappa above which delta counts as singular
+    SIZE = 10
+
+
+class Cmd(enum.IntEnum):
+    """float64 (24,) command of one state, written by the control law."""
+
+    NU = 0
+    ZETA = 1               # 2 slots: zeta_1, zeta_2
+    KAPPA = 3
+    STATUS = 4             # controller.control TRACKING, SINGULAR, LOW_SPEED
+    CLIPPED = 5            # 3 slots (0 or 1): steering rate, torque, wheel speed over the limit
+    PEAK_RATE = 8          # the largest |steering rate|, rad/s
+    H1 = 9
+    PHI1 = 10              # Phi_1 . zeta part 1 (Phi_1 N1); PHI2 is part 2
+    GAIN = 11              # 4 slots: drive gains
+    RATES = 15             # 4 slots: the four steering rates, rad/s
+    TORQUES = 19           # 4 slots: the four wheel torques, N m
+    PHI2 = 23
+    SIZE = 24
+
+
+class Rec(enum.IntEnum):
+    """float64 (25,) record of one step of a run's time series."""
+
+    STATE = 0              # 6 slots: x, y, theta, eta, beta_1, beta_2
+    REF = 6                # 3 slots: reference x, y, theta
+    KAPPA = 9
+    NU = 10
+    ZETA = 11              # 2 slots
+    RATES = 13             # 4 slots
+    TORQUES = 17           # 4 slots
+    CLIPPED = 21           # 3 slots
+    STATUS = 24            # the command's status (nan: no record)
+    SIZE = 25
