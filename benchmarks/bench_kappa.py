@@ -1,6 +1,7 @@
 """kappa(delta) against numpy.linalg.cond on one million samples, side by side in one run.
 
-Prints both rates, their ratio (target: at least 20x) and the accuracy against numpy.
+Prints both rates, their ratio (target: at least 50x on one core) and the accuracy against numpy
+(target: relative error at most 1e-9 where kappa <= 1e6).
 Run: python benchmarks/bench_kappa.py [N]
 """
 
@@ -34,8 +35,8 @@ def main(n: int = 1_000_000, repeats: int = 5) -> float:
     print(f"samples                     {n}")
     print(f"controller.kappa            {n / a / 1e6:8.2f} M/s  ({a * 1e3:.1f} ms)")
     print(f"numpy.linalg.cond           {n / b / 1e6:8.2f} M/s  ({b * 1e3:.1f} ms)")
-    print(f"ratio                       {b / a:8.1f} x   (target >= 20)")
-    print(f"max relative error (<=1e6)  {rel.max():.2e}   (target <= 1e-6)")
+    print(f"ratio                       {b / a:8.1f} x   (target >= 50, one core)")
+    print(f"max relative error (<=1e6)  {rel.max():.2e}   (target <= 1e-9)")
     print(f"min kappa where numpy > 1e6 {ours[~ok].min() if (~ok).any() else float('nan'):.3g}")
     return b / a
 

@@ -16,8 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .control import LOW_SPEED, SINGULAR, TRACKING
-from .layouts import Cmd, ControllerPack as CP, Rec, RobotPack as RP
+from .layouts import LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP, Rec, RobotPack as RP
 
 # plant kinds
 UNCERTAIN, FULL_DYNAMICS = 0, 1
@@ -148,8 +147,27 @@ def _drive(c1, s1, c2, s2, sig, rp, gain, j1sig, ms):
 
 @_jit
 def _kappa(c1, s1, c2, s2, eta, rp):
-    """decoupling.kappa (closed form) from cos, sin of beta_1, beta_2; inf where delta is
-    singular."""
+    """The 2-norm condition number of delta(chi) of (16) from cos, sin of beta_1, beta_2 and eta;
+    inf where delta is singular: the one implementation of the closed form.
+
+    beta1, beta2 in rad, eta the mobility input. kappa does not depend on theta (R_theta is
+    orthogonal), and it is computed in closed form instead of by an SVD. With h = L/2, g = W/2,
+    S = beta1 + beta2, D = beta1 - beta2, rotating the columns N1, N2 into (N1 +- N2)/sqrt(2) and
+    the rows about z turns [Sigma, N1 eta, N2 eta] into an orthogonally equivalent matrix
+
+        [[sin S e,      eta L / sqrt2, sqrt2 eta sin S f],
+         [cos S e - h,  0,             sqrt2 eta cos S f],
+         [sin D,        0,             sqrt2 eta cos D  ]],   e = g sin D - h cos D,
+                                                              f = h sin D + g cos D,
+
+    whose determinant is eta^2 L^2 cos(beta1) cos(beta2): delta is singular exactly at eta = 0
+    and where wheel 1 or 2 is at 90 degrees (the ICR on the line through wheels 1 and 2). The
+    eigenvalues of A^T A are the roots of l^3 - p l^2 + q l - d^2 (p = ||A||_F^2, q the sum of
+    the squared 2x2 minors, both sums of squares here); the largest comes from the
+    trigonometric formula, the other two from lambda_2 + lambda_3 = (q - d^2 / lambda_1) /
+    lambda_1 and lambda_2 lambda_3 = d^2 / lambda_1, and kappa = lambda_1 sqrt(lambda_2) / |d|.
+    Relative error about machine epsilon times kappa, as for an SVD.
+    """
     h, g = rp[RP.H], rp[RP.G]
     L2 = (2.0 * h) ** 2
     cc = c1 * c2
@@ -195,6 +213,16 @@ def _kappa(c1, s1, c2, s2, eta, rp):
     if not out < math.inf:          # nan or inf: singular
         return math.inf
     return out
+
+
+@_jit_entry
+def kappa_samples(b1, b2, eta, rp, out):
+    """kappa (the closed form of :func:`_kappa`) of samples b1, b2, eta (N,) into out (N,):
+    what controller.kappa computes."""
+    for i in range(b1.shape[0]):
+        c1, s1 = _cos_sin(b1[i])
+        c2, s2 = _cos_sin(b2[i])
+        out[i] = _kappa(c1, s1, c2, s2, eta[i], rp)
 
 
 @_jit

@@ -18,10 +18,9 @@ from fieldplan.angles import wrap_mpi2_pi2_upper, wrap_mpi_pi_upper
 from .decoupling import kappa, rotation_transpose
 from .dynamics import distribute, drive_terms
 from .kinematics import sigma_raw, steering_from_twist
+from .layouts import LOW_SPEED, SINGULAR, TRACKING
 from .params import RobotParams
 
-#: Command status codes.
-TRACKING, SINGULAR, LOW_SPEED = 0, 1, 2
 STATUS_NAMES = {TRACKING: "tracking", SINGULAR: "singular", LOW_SPEED: "low_speed"}
 
 #: kappa above which delta is treated as singular and no inverse is applied.

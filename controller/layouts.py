@@ -8,6 +8,10 @@ from __future__ import annotations
 
 import enum
 
+#: Command status codes (the law's ``status``, Cmd.STATUS): plain ints, as the compiled loop
+#: compares them with floats.
+TRACKING, SINGULAR, LOW_SPEED = 0, 1, 2
+
 
 class RobotPack(enum.IntEnum):
     """float64 (24,) of controller._compiled.pack_robot."""
