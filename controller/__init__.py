@@ -7,7 +7,7 @@ from .control import Command, ControllerError, FeedbackLinearizingController, al
 from .plants import FullDynamicsPlant, PlantError, UncertainPlant
 from .robustness import (certified_kappa_limit, loop_gain_hinf, nonscalar_uncertainty,
                          perturbation_bound)
-from .closed_loop import BatchResult, SimResult, SimulationError, simulate, simulate_batch
+from .closed_loop import BatchResult, RunStatus, SimResult, SimulationError, simulate, simulate_batch
 from .dynamics import (coupling_matrix, computed_torque, drive_gain, eta_acceleration, h1,
                        inertia_matrix, phi1, rolling_jacobian, torque_distribution, wheel_speeds)
 from .decoupling import decoupling_matrix, drift, kappa
@@ -20,7 +20,7 @@ __all__ = ["FieldplanError",
     "inertia_matrix", "phi1", "rolling_jacobian", "torque_distribution", "wheel_speeds",
     "Command", "ControllerError", "FeedbackLinearizingController", "all_steering_rates",
     "FullDynamicsPlant", "PlantError", "UncertainPlant", "certified_kappa_limit",
-    "loop_gain_hinf", "nonscalar_uncertainty", "perturbation_bound", "BatchResult",
+    "loop_gain_hinf", "nonscalar_uncertainty", "perturbation_bound", "BatchResult", "RunStatus",
     "SimResult", "SimulationError", "simulate", "simulate_batch",
     "ModelInputError", "RobotParams", "RobotParamsError", "SteeringState",
     "decoupling_matrix", "drift", "icr", "resteer_time", "icr_wheel_distance", "kappa", "sigma",

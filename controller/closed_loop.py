@@ -14,6 +14,7 @@ between two motions.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,7 +28,15 @@ from .layouts import Rec
 from .params import RobotParams
 from .plants import STATE_SIZE, FullDynamicsPlant, UncertainPlant
 
-TRACKED, DIVERGED, SINGULAR_RUN = "tracked", "diverged", "singular"
+class RunStatus(enum.StrEnum):
+    """How a closed-loop run ended (equal to, and written as, its value)."""
+
+    TRACKED = "tracked"            # within the divergence threshold to the end
+    DIVERGED = "diverged"          # the position error passed the threshold (or the state blew up)
+    SINGULAR = "singular"          # the controller met a singular delta while tracking
+
+
+TRACKED, DIVERGED, SINGULAR_RUN = RunStatus.TRACKED, RunStatus.DIVERGED, RunStatus.SINGULAR
 NUMPY, COMPILED = "numpy", "compiled"
 ENGINES = ("auto", NUMPY, COMPILED)
 
