@@ -518,11 +518,8 @@ def _check_listing(sources) -> int:
     return 1 if bad else 0
 
 
-def _export_ros(outdir, output, replace=False) -> dict:
-    import numpy as np
-
-    import planner
-    from planner.references import read_table
+def _plan_folder(outdir):
+    """(report dict, report.json path, trajectory.csv path) of a folder written by plan."""
     rep_path = os.path.join(outdir, "report.json")
     csv_path = os.path.join(outdir, "trajectory.csv")
     for p in (rep_path, csv_path):
@@ -531,8 +528,22 @@ def _export_ros(outdir, output, replace=False) -> dict:
     try:
         with open(rep_path) as fh:
             rep = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{rep_path!r} is not a fieldplan report ({exc})") from None
+    if not isinstance(rep, dict):
+        raise UsageError(f"{rep_path!r} is not a fieldplan report")
+    return rep, rep_path, csv_path
+
+
+def _export_ros(outdir, output, replace=False) -> dict:
+    import numpy as np
+
+    import planner
+    from planner.references import read_table
+    rep, rep_path, csv_path = _plan_folder(outdir)
+    try:
         epsg, origin = int(rep["epsg"]), rep["origin_utm"]
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:
         raise UsageError(f"{rep_path!r} is not a fieldplan report with a UTM origin ({exc})") from None
     table = read_table(csv_path)
     bag = output or os.path.join(outdir, "ros2_bag")
@@ -575,17 +586,11 @@ def cmd_simulate(args) -> int:
     from planner.references import legs_from_table, read_table
     from planner.uncertainty import UncertaintySpec
     spec = UncertaintySpec.parse(args.uncertainty)
-    rep_path = os.path.join(args.outdir, "report.json")
-    csv_path = os.path.join(args.outdir, "trajectory.csv")
-    for p in (rep_path, csv_path):
-        if not os.path.exists(p):
-            raise UsageError(f"{p!r} not found: OUTDIR must be a folder written by 'fieldplan plan'")
+    rep, rep_path, csv_path = _plan_folder(args.outdir)
     try:
-        with open(rep_path) as fh:
-            rep = json.load(fh)
         robot = controller.RobotParams.from_dict(rep["robot"], source=rep_path)
         config = rep["config"]
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+    except (KeyError, TypeError) as exc:
         raise UsageError(f"{rep_path!r} is not a fieldplan report ({exc})") from None
     legs = legs_from_table(read_table(csv_path))
     if not legs:

@@ -571,13 +571,19 @@ def _reprojector(crs, where, notes):
            "its coordinates are reprojected through lon/lat into the field's UTM zone")
     if msg not in notes:
         notes.append(msg)
+    return lonlat_converter(crs, f"{where}: cannot reproject from {label}")
+
+
+def lonlat_converter(crs, failure: str):
+    """fn ((K, 2) coordinates in ``crs`` -> (K, 2) WGS84 lon/lat degrees); a point it cannot
+    transform raises FieldError(``failure``: pyproj's reason)."""
     tr = Transformer.from_crs(crs, 4326, always_xy=True)
 
     def fn(a):
         try:
             lon, lat = tr.transform(a[:, 0], a[:, 1], errcheck=True)
         except Exception as exc:   # pyproj.ProjError
-            raise FieldError(f"{where}: cannot reproject from {label}: {exc}") from None
+            raise FieldError(f"{failure}: {exc}") from None
         return np.stack([lon, lat], -1)
     return fn
 

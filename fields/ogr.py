@@ -24,10 +24,11 @@ import warnings
 
 import numpy as np
 import shapely
-from pyproj import CRS, Transformer
+from pyproj import CRS
 from pyproj.exceptions import CRSError
 
 from .field import FieldError
+from .geojson import lonlat_converter
 
 #: File name endings read through GDAL.
 SUFFIXES = (".kml", ".kmz", ".shp", ".zip", ".gpkg", ".gpx", ".gml", ".fgb", ".sqlite")
@@ -177,17 +178,9 @@ def _to_lonlat(crs_text, path, layer, notes):
         raise FieldError(f"{path!r}, layer {layer!r}: cannot understand its CRS ({exc})") from None
     if crs.equals(CRS.from_epsg(4326), ignore_axis_order=True) or crs.to_epsg() in (4326, 4979):
         return None
-    tr = Transformer.from_crs(crs, 4326, always_xy=True)
     label = f"EPSG:{crs.to_epsg()}" if crs.to_epsg() else crs.name
     notes.append(f"{path!r}, layer {layer!r}: coordinates in {label}, transformed to WGS84 lon/lat")
-
-    def fn(a):
-        try:
-            lon, lat = tr.transform(a[:, 0], a[:, 1], errcheck=True)
-        except Exception as exc:                      # pyproj.ProjError
-            raise FieldError(f"{path!r}, layer {layer!r}: cannot transform from {label}: {exc}") from None
-        return np.stack([lon, lat], -1)
-    return fn
+    return lonlat_converter(crs, f"{path!r}, layer {layer!r}: cannot transform from {label}")
 
 
 def _gdal_words(exc) -> str:

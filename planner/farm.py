@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 
 from fieldplan import FieldplanError
+from .cluster import dask_map
 from .survey import plan_survey
 
 
@@ -35,20 +36,8 @@ def plan_fields(tasks, robot, workers: int | None = None, scheduler: str | None 
                 progress(k + 1, len(tasks), name)
             yield name, plan
         return
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise FarmError("--scheduler needs dask.distributed: pip install 'fieldplan[dask]'") from None
-    try:
-        client = Client(scheduler, timeout="5s")
-    except (OSError, TimeoutError) as exc:
-        raise FarmError(f"cannot reach the Dask scheduler at {scheduler!r}: {exc}") from None
-    try:
-        futures = client.map(_plan_task, [(n, f, robot, c) for n, f, c in tasks], pure=False)
-        for k, fut in enumerate(as_completed(futures)):
-            name, plan = fut.result()
-            if progress:
-                progress(k + 1, len(tasks), name)
-            yield name, plan
-    finally:
-        client.close()
+    results = dask_map(_plan_task, [(n, f, robot, c) for n, f, c in tasks], scheduler, FarmError)
+    for k, (name, plan) in enumerate(results):
+        if progress:
+            progress(k + 1, len(tasks), name)
+        yield name, plan

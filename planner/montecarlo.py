@@ -26,6 +26,7 @@ import controller
 from fieldplan import FieldplanError
 from fieldplan.lifetime import die_with_parent
 
+from .cluster import dask_map
 from .rails import rail_length_m, rails
 from .timing import time_path
 from .uncertainty import UncertaintySpec
@@ -288,24 +289,12 @@ def _run_local(tasks, workers, progress, ev):
 
 
 def _run_dask(tasks, address, progress):
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise EvaluationError("--scheduler needs dask.distributed: pip install 'fieldplan[dask]'") from None
-    try:
-        client = Client(address, timeout="5s")
-    except (OSError, TimeoutError) as exc:
-        raise EvaluationError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
-    try:
-        futures = client.map(run_tasks, _by_leg(tasks), pure=False)
-        out = []
-        for f in as_completed(futures):
-            out.extend(f.result())
-            if progress:
-                progress(len(out), len(tasks))
-        return out
-    finally:
-        client.close()
+    out = []
+    for res in dask_map(run_tasks, _by_leg(tasks), address, EvaluationError):
+        out.extend(res)
+        if progress:
+            progress(len(out), len(tasks))
+    return out
 
 
 def runs_csv(ev: Evaluation) -> str:
