@@ -108,7 +108,7 @@ def test_simulate_and_check_and_robot(example, tmp_path):
 
 
 def test_help_on_every_command():
-    for cmd in ([], ["plan"], ["example"], ["check"], ["simulate"], ["robot"]):
+    for cmd in ([], ["plan"], ["example"], ["check"], ["simulate"], ["robot"], ["evaluate"], ["export-ros"]):
         proc = run(*cmd, "--help")
         assert proc.returncode == 0 and "usage" in proc.stdout
     assert "m/s" in run("plan", "--help").stdout and "seconds" in run("plan", "--help").stdout
