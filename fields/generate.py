@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from scipy.stats import qmc
 
 from .field import Field, FieldError, Row, Waypoint
 
@@ -284,6 +283,7 @@ def _asked_points(field, spec, work, zones, notes):
         want = int(spec.value)
         minx, miny, maxx, maxy = work.bounds
         shapely.prepare(work)
+        from scipy.stats import qmc                     # scipy.stats takes 0.7 s to import
         halton = qmc.Halton(d=2, scramble=False)
         halton.fast_forward(1)                      # the first point is the corner (0, 0)
         out = []
