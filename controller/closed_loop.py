@@ -146,6 +146,10 @@ def _samples(reference, t):
 
 #: Control steps of reference samples computed at once.
 _CHUNK = 1000
+#: Run-steps (runs x control steps) of one call of the compiled loop, about a second: a long
+#: batch returns to Python that often, so that Ctrl-C and SIGTERM stop it promptly (a chunk
+#: boundary changes no result).
+RUN_STEPS_PER_CALL = 2_000_000
 
 
 def initial_state(reference, robot: RobotParams) -> np.ndarray:
@@ -262,9 +266,9 @@ def _accumulators(m):
             "diverged_at": np.full(m, np.nan), "clip_count": np.zeros((m, 3))}
 
 
-def _tables(refs, durs, k, dt_control):
-    """Reference samples of control steps k .. k + _CHUNK - 1, each (G, _CHUNK, .)."""
-    times = np.arange(k, k + _CHUNK) * dt_control
+def _tables(refs, durs, k, dt_control, chunk=None):
+    """Reference samples of control steps k .. k + chunk - 1 (default _CHUNK), each (G, chunk, .)."""
+    times = np.arange(k, k + (_CHUNK if chunk is None else chunk)) * dt_control
     tables = [_samples(r, np.minimum(times, d)) for r, d in zip(refs, durs)]
     return tuple(np.stack([tb[j] for tb in tables]) for j in range(4))
 
@@ -294,9 +298,10 @@ def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt
     k_end = int(last.max()) + 1                      # control steps of the longest run
     rec = np.full((k_end + 1 if record else 0, Rec.SIZE), np.nan)
     pending = np.zeros(m, bool)
-    for k in range(0, k_end, _CHUNK):
-        table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control))
-        moving = kern.run_chunk(k, min(k + _CHUNK, k_end), float(dt_control),
+    chunk = int(max(1, min(_CHUNK, RUN_STEPS_PER_CALL // max(m, 1))))
+    for k in range(0, k_end, chunk):
+        table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control, chunk))
+        moving = kern.run_chunk(k, min(k + chunk, k_end), float(dt_control),
                                 substeps, float(threshold), *table, groups, last, state, kind,
                                 pp, bool(plant.saturate), *packs, acc["alive"], acc["max_err"],
                                 acc["sq_err"], acc["max_kap"], acc["n_live"], acc["singular"],
