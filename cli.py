@@ -240,9 +240,9 @@ def _load_field(path, quiet=True):
 
 
 def _sources(path):
-    import fields
-    if not os.path.exists(path):
+    if not os.path.exists(path):                  # before the heavy imports: a quick answer
         raise UsageError(f"field file {path!r} does not exist")
+    import fields
     return fields.read_fields(path)
 
 
@@ -353,9 +353,9 @@ def _write_plan(outdir, plan, ros: bool) -> list[str]:
 
 
 def cmd_plan(args, field_path) -> int:
-    import planner
-    robot = _robot(args.robot)
     sources = _sources(field_path)
+    robot = _robot(args.robot)
+    import planner
     if getattr(args, "all_fields", False):
         return _plan_all(args, field_path, sources, robot)
     if getattr(args, "scheduler", None):
