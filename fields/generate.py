@@ -202,6 +202,7 @@ def generate_waypoints(field: Field, spec: WaypointSpec, robot, zones=None) -> G
     worked area) with their names, as a sequence of (name, polygon).
     """
     work = worked_area(field)
+    shapely.prepare(work)                               # every point below is tested against it
     if work.is_empty:
         raise FieldError(f"field {field.name!r}: nothing is left inside the {field.headland_m:g} m headland")
     notes = []
@@ -256,7 +257,6 @@ def _asked_points(field, spec, work, zones, notes):
         jn = np.arange(math.floor(sn.min() / a), math.ceil(sn.max() / a))
         if len(iu) * len(jn) > 50 * MAX_POINTS:
             raise FieldError(f"waypoints {spec}: {len(iu) * len(jn)} grid cells; choose a larger cell")
-        shapely.prepare(work)
         out, skipped = [], 0
         for j in jn:
             for i in iu:
@@ -282,7 +282,6 @@ def _asked_points(field, spec, work, zones, notes):
     if kind is WaypointKind.COUNT:
         want = int(spec.value)
         minx, miny, maxx, maxy = work.bounds
-        shapely.prepare(work)
         from scipy.stats import qmc                     # scipy.stats takes 0.7 s to import
         halton = qmc.Halton(d=2, scramble=False)
         halton.fast_forward(1)                      # the first point is the corner (0, 0)
@@ -305,7 +304,6 @@ def _asked_points(field, spec, work, zones, notes):
             e0, e1 = e1, e0
         st = np.array([[0.1, 0.9], [0.3, 0.1], [0.5, 0.9], [0.7, 0.1], [0.9, 0.9]])
         w = shapely.LineString(r[0] + st[:, :1] * e0 + st[:, 1:] * e1)
-        shapely.prepare(work)
         out = []
         for k in range(want):
             p = w.interpolate((k + 0.5) / want, normalized=True)
@@ -330,7 +328,6 @@ def _asked_points(field, spec, work, zones, notes):
 def _place(field, robot, work, tree, rows, xy):
     """The pose (x, y, heading or None) nearest ``xy`` where the robot stands clear in a gap,
     and '' ; or None and why not."""
-    shapely.prepare(work)
     if tree is None:
         for d in ALONG_SHIFTS_M:
             for h in (0.0, math.pi / 2):

@@ -28,15 +28,13 @@ from pyproj import CRS
 from pyproj.exceptions import CRSError
 
 from .field import FieldError
-from .geojson import lonlat_converter
+from .geojson import ROLES, lonlat_converter
 
 #: File name endings read through GDAL.
 SUFFIXES = (".kml", ".kmz", ".shp", ".zip", ".gpkg", ".gpx", ".gml", ".fgb", ".sqlite")
 KEEP_OUT_WORDS = ("obstacle", "keep-out", "keepout", "keep out", "exclusion", "exclude", "no-go",
                   "pond", "water", "building", "tree", "pole", "mast", "rock", "wetland")
 GUIDANCE_WORDS = ("guidance", "ab line", "ab-line", "a-b", "a+b", "abline", "wayline", "track line")
-#: Roles an attribute may name (the same as GeoJSON's).
-ROLES = ("boundary", "row", "obstacle", "waypoint", "guidance", "headland", "start")
 #: Most features read from one file.
 MAX_FEATURES = 200_000
 
