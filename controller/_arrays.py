@@ -19,8 +19,8 @@ def as_samples(name: str, value, *, allow_inf: bool = False) -> np.ndarray:
         raise ModelInputError(f"{name}: expected numbers, got {type(value).__name__}") from None
     if arr.ndim > 1:
         raise ModelInputError(f"{name}: expected a scalar or an array of shape (N,), got shape {arr.shape}")
-    bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
-    if bad.any():
+    if np.isnan(arr).any() if allow_inf else not np.isfinite(arr).all():
+        bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
         i = int(np.flatnonzero(np.atleast_1d(bad))[0])
         raise ModelInputError(f"{name}: expected finite values, got {np.atleast_1d(arr)[i]!r} at index {i}")
     return arr

@@ -2,8 +2,11 @@
 
 The controller samples the state every ``dt_control`` seconds and its command is held (zero
 order) while the plant is integrated over the period with classical fourth-order Runge-Kutta
-(``substeps`` steps per period). Everything is vectorized over M runs that share one
-reference; :func:`simulate` is :func:`simulate_batch` with one run, so both give the same numbers.
+(``substeps`` steps per period). The loop runs compiled, one run after the other
+(controller.kernels.run_chunk), with the same law, plants and integrator that
+:meth:`FeedbackLinearizingController.step` and the plants' ``derivative`` and ``step`` give
+over arrays; :func:`simulate` is :func:`simulate_batch` with one run, so both give the same
+numbers.
 
 A reference is any object with ``duration`` (s) and ``__call__(t) -> (xi, xi_dot, xi_ddot)``,
 each (3,). It may also have ``xi_at(t)`` giving the same for times t (N,) as (N, 3) arrays (used
@@ -21,9 +24,10 @@ import numpy as np
 
 from fieldplan import FieldplanError
 from fieldplan.angles import wrap_mpi_pi_upper
-from .control import LOW_SPEED, SINGULAR, FeedbackLinearizingController
-from .kinematics import steering_from_twist, wheel_angles
+from .control import FeedbackLinearizingController, pack_controller
 from .decoupling import rotation_transpose
+from .dynamics import pack_robot
+from .kinematics import steering_from_twist, wheel_angles
 from .layouts import Rec
 from .params import RobotParams
 from .plants import STATE_SIZE, FullDynamicsPlant, UncertainPlant
@@ -37,8 +41,6 @@ class RunStatus(enum.StrEnum):
 
 
 TRACKED, DIVERGED, SINGULAR_RUN = RunStatus.TRACKED, RunStatus.DIVERGED, RunStatus.SINGULAR
-NUMPY, COMPILED = "numpy", "compiled"
-ENGINES = ("auto", NUMPY, COMPILED)
 
 
 class SimulationError(FieldplanError):
@@ -47,14 +49,35 @@ class SimulationError(FieldplanError):
 
 @dataclass(frozen=True)
 class SimResult:
-    """One closed-loop run.
+    """One closed-loop run with its time series (K control steps).
 
-    t (K,) s; pose (K, 3), reference (K, 3), error (K, 3) (reference - pose, heading wrapped);
-    beta (K, 4); eta (K,); kappa (K,); nu (K,); zeta (K, 2); steering_rates (K, 4);
-    wheel_torques (K, 4); clipped (K, 3) bool (steering rate, torque, wheel speed);
-    command_status (K,) int. max/rms position error in m; status: 'tracked', 'diverged'
-    (position error beyond the threshold or a non-finite state) or 'singular' (delta singular
-    while engaged); message says when and why.
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (K,)
+        Time, s.
+    pose, reference, error : numpy.ndarray, shape (K, 3)
+        Robot pose, reference pose and reference - pose (heading wrapped to (-pi, pi]); m, m, rad.
+    beta : numpy.ndarray, shape (K, 4)
+        Steering angles, rad.
+    eta, kappa, nu : numpy.ndarray, shape (K,)
+        Mobility input, kappa(delta) and the commanded eta acceleration.
+    zeta : numpy.ndarray, shape (K, 2)
+        Commanded steering rates of wheels 1, 2, rad/s.
+    steering_rates, wheel_torques : numpy.ndarray, shape (K, 4)
+        Commanded rates of all wheels (rad/s) and torques (N m).
+    clipped : numpy.ndarray of bool, shape (K, 3)
+        Steering-rate, torque, wheel-speed limit exceeded by the command.
+    command_status : numpy.ndarray of int, shape (K,)
+        The law's status at each step.
+    max_position_error, rms_position_error : float
+        Over the run while tracked, m.
+    max_kappa : float
+        Largest kappa while engaged.
+    status : str
+        A RunStatus: 'tracked', 'diverged' (position error beyond the threshold or a non-finite
+        state) or 'singular' (delta singular while engaged).
+    message : str
+        When and why, for people.
     """
 
     t: np.ndarray
@@ -83,7 +106,22 @@ class SimResult:
 
 @dataclass(frozen=True)
 class BatchResult:
-    """M runs: per-run summaries (M,) and, when recorded, the series (M, K, ...)."""
+    """M runs: per-run summaries and, when recorded, the time series.
+
+    Parameters
+    ----------
+    max_position_error, rms_position_error, max_kappa : numpy.ndarray, shape (M,)
+        As in :class:`SimResult`, per run.
+    status : numpy.ndarray of str, shape (M,)
+        RunStatus values.
+    diverged_at : numpy.ndarray, shape (M,)
+        Time of divergence in s, nan where the run did not diverge.
+    clipped_fraction : numpy.ndarray, shape (M, 3)
+        Share of control steps with a limit hit (steering rate, torque, wheel speed).
+    series : dict of numpy.ndarray, optional
+        With ``record=True``: the fields of :class:`SimResult` as (M, K, ...) arrays; rows after
+        a run's end are nan, its command_status -1 there.
+    """
 
     max_position_error: np.ndarray
     rms_position_error: np.ndarray
@@ -162,12 +200,44 @@ def initial_state(reference, robot: RobotParams) -> np.ndarray:
 
 def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingController, plant,
              dt_control: float = 0.01, duration: float | None = None, x0=None,
-             divergence_threshold_m: float = 1.0, substeps: int = 1, engine: str = "auto") -> SimResult:
-    """Run one closed loop; returns a :class:`SimResult` with the full time series (engine:
-    as for :func:`simulate_batch`)."""
+             divergence_threshold_m: float = 1.0, substeps: int = 1) -> SimResult:
+    """Run one closed loop and keep its time series.
+
+    Parameters
+    ----------
+    reference : object
+        Has ``duration`` (s) and ``__call__(t) -> (xi, xi_dot, xi_ddot)``; optionally ``xi_at``
+        and ``steer_at`` (module docstring).
+    robot : RobotParams
+        The robot (initial state).
+    controller : FeedbackLinearizingController
+        The law.
+    plant : UncertainPlant or FullDynamicsPlant
+        The plant of one run.
+    dt_control : float, optional
+        Control period, s (default 0.01).
+    duration : float, optional
+        Time to simulate, s (default the reference's).
+    x0 : array_like, shape (8,) or (6,), optional
+        Initial state (default on the reference, moving with it).
+    divergence_threshold_m : float, optional
+        Position error at which the run counts as diverged, m (default 1).
+    substeps : int, optional
+        RK4 steps per control period (default 1).
+
+    Returns
+    -------
+    SimResult
+        The run.
+
+    Raises
+    ------
+    SimulationError
+        If an argument or the reference is bad.
+    """
     res = simulate_batch(reference, robot, controller, plant, runs=1, dt_control=dt_control,
                          duration=duration, x0=x0, divergence_threshold_m=divergence_threshold_m,
-                         substeps=substeps, record=True, engine=engine)
+                         substeps=substeps, record=True)
     s = {k: v[0] for k, v in res.series.items()}
     status = str(res.status[0])
     if status == DIVERGED:
@@ -188,20 +258,50 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
 def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizingController,
                    plant, runs: int | None = None, dt_control: float = 0.01,
                    duration: float | None = None, x0=None, divergence_threshold_m: float = 1.0,
-                   substeps: int = 1, record: bool = False, groups=None,
-                   engine: str = "auto") -> BatchResult:
+                   substeps: int = 1, record: bool = False, groups=None) -> BatchResult:
     """M closed loops at once, one per set of plant parameters (plant arrays of length M).
 
-    reference: one reference for all runs, or a sequence of G references with ``groups`` (M,)
-    giving each run's (then each run ends at its own reference's duration; the numbers are the
-    same as running the groups apart). x0: (8,) or (M, 8) initial states (default: on the
-    reference, moving with it). A run that diverges is frozen at its last finite state.
-    record=True keeps the time series (memory M x K x 30 floats; one reference only).
-    engine: 'numpy' runs the loop in array operations across runs; 'compiled' runs the same
-    arithmetic compiled per run (controller._compiled, several times faster; UncertainPlant
-    and FullDynamicsPlant, time series for one run only); 'auto' (default) takes 'compiled'
-    where it applies.
-    The two agree to rounding (tested to 1e-9 on tracked runs).
+    Each run is the compiled loop (controller.kernels.run_chunk): the law's command held over the
+    control period while the plant is integrated by RK4. A run that diverges is frozen at its last
+    finite state.
+
+    Parameters
+    ----------
+    reference : object or sequence of objects
+        One reference for all runs, or G references with ``groups`` (then each run ends at its
+        own reference's duration; the numbers are the same as running the groups apart).
+    robot : RobotParams
+        The robot (initial states).
+    controller : FeedbackLinearizingController
+        The law.
+    plant : UncertainPlant or FullDynamicsPlant
+        Parameters for 1 or M runs.
+    runs : int, optional
+        M (default the plant's number of runs).
+    dt_control : float, optional
+        Control period, s (default 0.01).
+    duration : float, optional
+        Time to simulate, s (one reference; default its duration).
+    x0 : array_like, shape (8,) or (M, 8), optional
+        Initial states (default on the reference, moving with it).
+    divergence_threshold_m : float, optional
+        Position error at which a run counts as diverged, m (default 1).
+    substeps : int, optional
+        RK4 steps per control period (default 1).
+    record : bool, optional
+        Keep every run's time series (memory M x K x 25 floats; default False).
+    groups : array_like of int, shape (M,), optional
+        Each run's reference index, with a sequence of references.
+
+    Returns
+    -------
+    BatchResult
+        Per-run summaries, and the series with ``record``.
+
+    Raises
+    ------
+    SimulationError
+        If an argument, a reference or the plant is bad.
     """
     m = int(runs if runs is not None else getattr(plant, "runs", 1))
     if getattr(plant, "runs", 1) not in (1, m):
@@ -209,8 +309,6 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     if isinstance(reference, (list, tuple)):
         if not reference:
             raise SimulationError("reference: expected at least one reference")
-        if record:
-            raise SimulationError("record: time series are kept for one reference only")
         refs = list(reference)
         durs = np.array([_check_reference(r, None) for r in refs])
         g = np.asarray(groups)
@@ -235,19 +333,11 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
             x = np.concatenate([x, np.zeros(x.shape[:-1] + (2,))], -1)
         state = np.tile(x, (m, 1)) if x.ndim == 1 else x.copy()
     steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
-    if engine not in ENGINES:
-        raise SimulationError(f"engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
-    compiled = type(plant) in (UncertainPlant, FullDynamicsPlant) and (not record or m == 1)
-    if engine == COMPILED and not compiled:
-        raise SimulationError("engine: 'compiled' runs UncertainPlant and FullDynamicsPlant, "
-                              "with time series for one run; use 'numpy' for this plant or for "
-                              "the time series of several runs")
-    args = (refs, durs, g, state, steps_run, robot, controller, plant, dt_control, substeps,
-            divergence_threshold_m, record)
-    if compiled and engine != NUMPY:
-        full, series = _loop_compiled(*args)
-    else:
-        full, series = _loop_arrays(*args)
+    if not isinstance(plant, (UncertainPlant, FullDynamicsPlant)):
+        raise SimulationError(f"plant: expected an UncertainPlant or a FullDynamicsPlant, got "
+                              f"{type(plant).__name__}")
+    full, series = _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
+                         substeps, divergence_threshold_m, record)
     max_err, sq_err, max_kap, n_live = full["max_err"], full["sq_err"], full["max_kap"], full["n_live"]
     diverged_at, singular, clip_count = full["diverged_at"], full["singular"], full["clip_count"]
     status = np.where(~np.isnan(diverged_at), DIVERGED,
@@ -273,147 +363,50 @@ def _tables(refs, durs, k, dt_control, chunk=None):
     return tuple(np.stack([tb[j] for tb in tables]) for j in range(4))
 
 
-def _loop_compiled(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
-                   substeps, threshold, record):
-    """The closed loop of controller._compiled, one chunk of reference samples at a time;
-    with ``record`` (one run) also its time series."""
-    from . import _compiled as kern
+def _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control, substeps,
+          threshold, record):
+    """The compiled closed loop (controller.kernels.run_chunk), one chunk of reference samples
+    at a time; with ``record`` also every run's time series."""
+    from . import kernels
     m = len(g)
-    pp = np.zeros((m, 6))
-    if isinstance(plant, UncertainPlant):
-        kind, limits, integrated = kern.UNCERTAIN, plant.robot, plant.robot
-        pp[:, :3] = np.broadcast_to(plant.delta_g, (m, 3))
-        pp[:, 3] = np.broadcast_to(plant.delta_f, (m,))
-        pp[:, 4] = np.broadcast_to(plant.servo_time_constant_s, (m,))
-        pp[:, 5] = np.broadcast_to(plant.effective_g1, (m,))
-    else:
-        kind, limits, integrated = kern.FULL_DYNAMICS, plant.robot, plant.true_robot
-        pp[:, 0] = np.broadcast_to(plant.mass_scale, (m,))
-        pp[:, 1] = np.broadcast_to(plant.rolling_resistance, (m,)) * integrated.total_mass_kg * 9.81 / 4.0
     acc = _accumulators(m)
     state = np.ascontiguousarray(state, dtype=float)
-    packs = (kern.pack_robot(robot), kern.pack_robot(limits), kern.pack_robot(integrated),
-             kern.pack_controller(controller))
+    packs = (pack_robot(robot), pack_robot(plant.robot), pack_robot(plant.integrated_robot),
+             pack_controller(controller))
     groups, last = np.ascontiguousarray(g, dtype=np.int64), steps_run.astype(np.int64)
     k_end = int(last.max()) + 1                      # control steps of the longest run
-    rec = np.full((k_end + 1 if record else 0, Rec.SIZE), np.nan)
+    rec = np.full((m, k_end + 1, Rec.SIZE) if record else (0, 0, Rec.SIZE), np.nan)
     pending = np.zeros(m, bool)
     chunk = int(max(1, min(_CHUNK, RUN_STEPS_PER_CALL // max(m, 1))))
     for k in range(0, k_end, chunk):
         table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control, chunk))
-        moving = kern.run_chunk(k, min(k + chunk, k_end), float(dt_control),
-                                substeps, float(threshold), *table, groups, last, state, kind,
-                                pp, bool(plant.saturate), *packs, acc["alive"], acc["max_err"],
-                                acc["sq_err"], acc["max_kap"], acc["n_live"], acc["singular"],
-                                acc["diverged_at"], acc["clip_count"], rec, pending)
+        moving = kernels.run_chunk(k, min(k + chunk, k_end), float(dt_control), substeps,
+                                   float(threshold), *table, groups, last, state, int(plant.kind),
+                                   plant.packed(m), bool(plant.saturate), *packs, acc["alive"],
+                                   acc["max_err"], acc["sq_err"], acc["max_kap"], acc["n_live"],
+                                   acc["singular"], acc["diverged_at"], acc["clip_count"], rec, pending)
         if moving == 0:
             break
     return acc, (_series(rec, dt_control, robot) if record else {})
 
 
 def _series(rec, dt_control, robot):
-    """The time series of one run from the compiled loop's rows (as _record keeps them)."""
-    rec = rec[~np.isnan(rec[:, Rec.STATUS])]
-    pose, ref = rec[:, Rec.STATE:Rec.STATE + 3], rec[:, Rec.REF:Rec.REF + 3]
+    """The time series (M, K, ...) of the runs from the compiled loop's rows (M, K', Rec.SIZE)
+    (as kernels._record keeps them): K is the longest run's number of rows; the rows after a
+    shorter run's end are nan, its command_status there -1."""
+    kept = ~np.isnan(rec[:, :, Rec.STATUS])
+    rec = rec[:, :int(kept.sum(axis=1).max())]
+    pose, ref = rec[..., Rec.STATE:Rec.STATE + 3], rec[..., Rec.REF:Rec.REF + 3]
     err = ref - pose
-    err[:, 2] = wrap_mpi_pi_upper(err[:, 2])
-    out = {"t": np.arange(len(rec)) * dt_control, "pose": pose, "reference": ref, "error": err,
-           "beta": wheel_angles(rec[:, Rec.STATE + 4], rec[:, Rec.STATE + 5], robot),
-           "eta": rec[:, Rec.STATE + 3], "kappa": rec[:, Rec.KAPPA], "nu": rec[:, Rec.NU],
-           "zeta": rec[:, Rec.ZETA:Rec.ZETA + 2], "steering_rates": rec[:, Rec.RATES:Rec.RATES + 4],
-           "wheel_torques": rec[:, Rec.TORQUES:Rec.TORQUES + 4],
-           "clipped": rec[:, Rec.CLIPPED:Rec.CLIPPED + 3] > 0.5,
-           "command_status": rec[:, Rec.STATUS].astype(int)}
-    return {key: v[None] for key, v in out.items()}
-
-
-def _loop_arrays(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
-                 substeps, divergence_threshold_m, record):
-    """The closed loop in array operations across runs (the reference implementation)."""
-    m = len(g)
-    h = dt_control / substeps
-    # Per-run accumulators: the full (M,) arrays, and the same for the runs still simulated
-    # (``rows``): every _CHUNK steps, runs that ended or diverged are dropped from the batch.
-    full = _accumulators(m)
-    acc = {key: v.copy() for key, v in full.items()}
-    rows, sim_plant, gr, sr = np.arange(m), plant, g, steps_run
-    compact = not record and hasattr(plant, "select")
-    series = {k: [] for k in ("t", "pose", "reference", "error", "beta", "eta", "kappa", "nu",
-                              "zeta", "steering_rates", "wheel_torques", "clipped",
-                              "command_status")} if record else {}
-    for k in range(int(steps_run.max()) + 1):
-        t = k * dt_control
-        if k % _CHUNK == 0:
-            if compact and k > 0:
-                keep = acc["alive"] & (k <= sr)
-                if not keep.all():
-                    for key, v in acc.items():
-                        full[key][rows] = v
-                    acc = {key: v[keep] for key, v in acc.items()}
-                    rows, state, gr, sr = rows[keep], state[keep], gr[keep], sr[keep]
-                    sim_plant = plant.select(rows)
-            table = _tables(refs, durs, k, dt_control)
-        i = k % _CHUNK
-        ref = tuple(a[0, i] for a in table) if len(refs) == 1 else tuple(a[gr, i] for a in table)
-        active = k <= sr
-        alive = acc["alive"]
-        cmd = controller.step(t, state[:, :6], ref)
-        err = np.asarray(ref[0]) - state[:, :3]
-        err[:, 2] = wrap_mpi_pi_upper(err[:, 2])
-        pos_err = np.hypot(err[:, 0], err[:, 1])
-        bad = alive & active & ~(pos_err <= divergence_threshold_m)
-        acc["diverged_at"][bad] = t
-        alive &= ~bad
-        live = alive & active
-        acc["n_live"] += live
-        np.copyto(acc["max_err"], np.maximum(acc["max_err"], pos_err), where=live)
-        np.add(acc["sq_err"], pos_err ** 2, out=acc["sq_err"], where=live)
-        np.copyto(acc["max_kap"], np.maximum(acc["max_kap"], cmd.kappa), where=live & (cmd.status != LOW_SPEED))
-        acc["singular"] |= live & (cmd.status == SINGULAR)
-        clipped = np.stack([cmd.steering_rate_clipped, cmd.torque_clipped,
-                            cmd.wheel_speed_clipped], -1)
-        acc["clip_count"] += clipped & live[:, None]
-        if record:
-            _record(series, t, state, ref, err, cmd, clipped, robot)
-        moving = alive & (k < sr)
-        if not moving.any():
-            break
-        u = sim_plant.inputs(state, cmd)
-        new = state.copy()
-        with np.errstate(over="ignore", invalid="ignore"):   # a blow-up is caught just below
-            for _ in range(substeps):
-                new = _rk4(sim_plant, new, u, h)
-        nonfinite = moving & ~np.all(np.isfinite(new), axis=-1)
-        acc["diverged_at"][nonfinite] = t + dt_control
-        alive &= ~nonfinite
-        state = np.where((moving & ~nonfinite)[:, None], new, state)
-    for key, v in acc.items():
-        full[key][rows] = v
-    if record:
-        series = {key: np.stack(v, axis=1) for key, v in series.items()}
-    return full, series
-
-
-def _record(series, t, state, ref, err, cmd, clipped, robot):
-    m = state.shape[0]
-    series["t"].append(np.full(m, t))
-    series["pose"].append(state[:, :3].copy())
-    series["reference"].append(np.tile(ref[0], (m, 1)))
-    series["error"].append(err)
-    series["beta"].append(wheel_angles(state[:, 4], state[:, 5], robot))
-    series["eta"].append(state[:, 3].copy())
-    series["kappa"].append(cmd.kappa)
-    series["nu"].append(cmd.nu)
-    series["zeta"].append(cmd.zeta)
-    series["steering_rates"].append(cmd.steering_rates)
-    series["wheel_torques"].append(cmd.wheel_torques)
-    series["clipped"].append(clipped)
-    series["command_status"].append(cmd.status)
-
-
-def _rk4(plant, x, u, h):
-    k1 = plant.derivative(x, u)
-    k2 = plant.derivative(x + 0.5 * h * k1, u)
-    k3 = plant.derivative(x + 0.5 * h * k2, u)
-    k4 = plant.derivative(x + h * k3, u)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    err[..., 2] = wrap_mpi_pi_upper(err[..., 2])
+    status = rec[..., Rec.STATUS]
+    rows = ~np.isnan(status)
+    beta = np.full(rec.shape[:2] + (4,), np.nan)
+    beta[rows] = wheel_angles(rec[..., Rec.STATE + 4][rows], rec[..., Rec.STATE + 5][rows], robot)
+    return {"t": np.broadcast_to(np.arange(rec.shape[1]) * dt_control, rec.shape[:2]).copy(),
+            "pose": pose, "reference": ref, "error": err, "beta": beta,
+            "eta": rec[..., Rec.STATE + 3], "kappa": rec[..., Rec.KAPPA], "nu": rec[..., Rec.NU],
+            "zeta": rec[..., Rec.ZETA:Rec.ZETA + 2], "steering_rates": rec[..., Rec.RATES:Rec.RATES + 4],
+            "wheel_torques": rec[..., Rec.TORQUES:Rec.TORQUES + 4],
+            "clipped": rec[..., Rec.CLIPPED:Rec.CLIPPED + 3] > 0.5,
+            "command_status": np.where(np.isnan(status), -1, status).astype(int)}

@@ -14,11 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from fieldplan import FieldplanError
-from fieldplan.angles import wrap_mpi2_pi2_upper, wrap_mpi_pi_upper
-from .decoupling import kappa, rotation_transpose
-from .dynamics import distribute, drive_terms
-from .kinematics import sigma_raw, steering_from_twist
-from .layouts import LOW_SPEED, SINGULAR, TRACKING
+from . import equations as eq
+from .dynamics import pack_robot
+from .kinematics import sigma_raw
+from .layouts import LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP
 from .params import RobotParams
 
 STATUS_NAMES = {TRACKING: "tracking", SINGULAR: "singular", LOW_SPEED: "low_speed"}
@@ -33,12 +32,34 @@ class ControllerError(FieldplanError):
 
 @dataclass(frozen=True)
 class Command:
-    """What the eight motors get, for M states at once.
+    """What the eight motors get, for M states at once (written by the law, controller.kernels).
 
-    nu (M,) eta acceleration; zeta (M, 2) steering rates of wheels 1, 2 (rad/s);
-    steering_rates (M, 4) of all wheels; wheel_torques (M, 4) N m of (13) with the min-max
-    distribution; wheel_speeds (M, 4) rad/s now; kappa (M,); status (M,) int (TRACKING,
-    SINGULAR, LOW_SPEED); *_clipped (M,) bool: a RobotParams limit is exceeded by the command.
+    Parameters
+    ----------
+    nu : numpy.ndarray, shape (M,)
+        The commanded eta acceleration.
+    zeta : numpy.ndarray, shape (M, 2)
+        Steering rates of wheels 1, 2, rad/s.
+    steering_rates : numpy.ndarray, shape (M, 4)
+        Steering rates of all four wheels, rad/s.
+    wheel_torques : numpy.ndarray, shape (M, 4)
+        Drive torques of (13) with the min-max distribution, N m.
+    wheel_speeds : numpy.ndarray, shape (M, 4)
+        Wheel spin rates now, rad/s.
+    kappa : numpy.ndarray, shape (M,)
+        kappa(delta) at the state.
+    status : numpy.ndarray of int, shape (M,)
+        TRACKING, SINGULAR or LOW_SPEED (controller.layouts).
+    steering_rate_clipped, torque_clipped, wheel_speed_clipped : numpy.ndarray of bool, shape (M,)
+        Where the command exceeds a RobotParams limit.
+    eta, h1 : numpy.ndarray, shape (M,)
+        The state's eta and h1 of (11), for a plant that enforces the limits.
+    phi1 : numpy.ndarray, shape (M, 2)
+        Phi1 of (12) at the state.
+    drive_gain : numpy.ndarray, shape (M, 4)
+        Sigma^T E at the state.
+    packed : numpy.ndarray, shape (M, Cmd.SIZE)
+        All of it as the law wrote it (controller.layouts.Cmd), what the plants read.
     """
 
     nu: np.ndarray
@@ -56,6 +77,8 @@ class Command:
     h1: np.ndarray
     phi1: np.ndarray
     drive_gain: np.ndarray
+    #: (M, Cmd.SIZE) all of it as the law wrote it (controller.layouts.Cmd), what the plants read
+    packed: np.ndarray
 
 
 def _gain(name, value):
@@ -68,24 +91,33 @@ def _gain(name, value):
 
 
 def all_steering_rates(b1, b2, zeta, robot: RobotParams) -> np.ndarray:
-    """d beta_i / dt for the four wheels, (M, 4), from zeta = (beta1_dot, beta2_dot).
+    """d beta_i / dt of the four wheels from zeta = (beta1_dot, beta2_dot).
 
     beta_i is the direction of v_i = P_i Sigma, so beta_i_dot = (v_x dv_y - v_y dv_x) / |v_i|^2
     with dv_i = P_i N zeta. Where a wheel sits on the ICR (|v_i| = 0) the rate is inf (0 if the
     ICR is not moving relative to it).
+
+    Parameters
+    ----------
+    b1, b2 : array_like, shape (M,)
+        Steering angles of wheels 1, 2 in rad.
+    zeta : array_like, shape (M, 2)
+        Their rates in rad/s.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (M, 4)
+        Steering rates in rad/s.
     """
     sig, n1, n2 = sigma_raw(b1, b2, robot)
-    xy = robot.wheel_xy
-    dsig = [n1[k] * zeta[..., 0] + n2[k] * zeta[..., 1] for k in range(3)]
-    vx = sig[0][..., None] - sig[2][..., None] * xy[:, 1]
-    vy = sig[1][..., None] + sig[2][..., None] * xy[:, 0]
-    dvx = dsig[0][..., None] - dsig[2][..., None] * xy[:, 1]
-    dvy = dsig[1][..., None] + dsig[2][..., None] * xy[:, 0]
-    num = vx * dvy - vy * dvx
-    den = vx * vx + vy * vy
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rate = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0),
-                        np.where(num == 0.0, 0.0, np.copysign(np.inf, num)))
+    z = np.asarray(zeta, dtype=float)
+    dsig = tuple(n1[k] * z[..., 0] + n2[k] * z[..., 1] for k in range(3))
+    x, y = robot.wheel_xy[:, 0], robot.wheel_xy[:, 1]
+    vx, vy = eq.wheel_velocity(*(a[..., None] for a in sig), x, y)
+    dvx, dvy = eq.wheel_velocity(*(a[..., None] for a in dsig), x, y)
+    rate = np.array(eq.steering_rate(vx, vy, dvx, dvy), dtype=float)
     rate[..., 0] = zeta[..., 0]
     rate[..., 1] = zeta[..., 1]
     return rate
@@ -95,15 +127,36 @@ def all_steering_rates(b1, b2, zeta, robot: RobotParams) -> np.ndarray:
 class FeedbackLinearizingController:
     """The law of Section 2 with feed-forward; gains per axis (x, y, theta).
 
-    kp in 1/s^2, kd in 1/s. Below ``engagement_speed_m_s`` of reference and robot speed the
-    inverse of delta (whose condition number grows like 1/speed) is not used: the wheels are
-    steered towards the reference's wheel angles (gain ``steer_gain``, 1/s; the sample's
-    wheel angles when it carries them, else from the reference acceleration when the reference
-    is at rest, neither moving nor turning) and nu is the law's desired acceleration
-    projected on Sigma (the mobility direction), so the robot still closes the along-track
-    error; status LOW_SPEED. ``eta_gain`` (1/s) drives eta to the reference's where Sigma
-    vanishes. Where kappa exceeds ``kappa_singular`` the command
-    is zero and the status SINGULAR: the caller decides what to do.
+    [nu, zeta]^T = delta^{-1} (xi_ref_ddot + Kd e_dot + Kp e + alpha). Below
+    ``engagement_speed_m_s`` of reference and robot speed the inverse of delta (whose condition
+    number grows like 1/speed) is not used: the wheels are steered towards the reference's wheel
+    angles and nu is the law's desired acceleration projected on Sigma, so the robot still closes
+    the along-track error; status LOW_SPEED (docs/model.md, section 6). Where kappa exceeds
+    ``kappa_singular`` the command is zero and the status SINGULAR: the caller decides what to
+    do. The law is one compiled kernel (controller.kernels._command), the same the closed loop
+    runs.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The robot the law is written for (nominal parameters).
+    kp : float or tuple of 3 floats, optional
+        Position gains in 1/s^2 (default 4).
+    kd : float or tuple of 3 floats, optional
+        Velocity gains in 1/s (default 4).
+    engagement_speed_m_s : float, optional
+        Speed below which delta is not inverted (default 0.2 m/s).
+    steer_gain : float, optional
+        Gain steering the wheels to the reference's at low speed, 1/s (default 5).
+    eta_gain : float, optional
+        Gain driving eta to the reference's where Sigma vanishes, 1/s (default 2).
+    kappa_singular : float, optional
+        kappa above which delta counts as singular (default 1e8).
+
+    Raises
+    ------
+    ControllerError
+        If a gain is not positive or a threshold is negative or not finite.
     """
 
     robot: RobotParams
@@ -123,10 +176,29 @@ class FeedbackLinearizingController:
                 raise ControllerError(f"{name}: expected a non-negative number, got {v!r}")
 
     def step(self, t: float, state, reference) -> Command:
-        """Command for states (M, 6) (or (6,)) and a reference sample (xi, xi_dot, xi_ddot),
-        each (3,) (shared) or (M, 3) (one per state). The sample may carry a fourth array, the
-        wheel 1, 2 angles (2,) or (M, 2) rad to steer to while the reference is at rest (a
-        re-steer at a stop, which its zero motion cannot tell); nan where it has none."""
+        """The command for M states and a reference sample.
+
+        Parameters
+        ----------
+        t : float
+            Time in s (the law does not depend on it; kept for a uniform controller interface).
+        state : array_like, shape (M, 6) or (6,)
+            x, y (m), theta (rad), eta, beta1, beta2 (rad); more columns are ignored.
+        reference : tuple of array_like
+            (xi, xi_dot, xi_ddot), each (3,) (shared) or (M, 3) (one per state), and optionally the
+            wheel 1, 2 angles (2,) or (M, 2) in rad to steer to while the reference is at rest (a
+            re-steer at a stop, which its zero motion cannot tell); nan where it has none.
+
+        Returns
+        -------
+        Command
+            The command (without the M axis for a single state).
+
+        Raises
+        ------
+        ControllerError
+            If the state or the reference sample has the wrong shape or is not finite.
+        """
         st = np.asarray(state, dtype=float)
         if st.ndim not in (1, 2) or st.shape[-1] < 6:
             raise ControllerError(f"state: expected shape (6,) or (M, 6), got {st.shape}")
@@ -146,63 +218,37 @@ class FeedbackLinearizingController:
         return self._step(st, xi_r, xid_r, xidd_r, single, steer)
 
     def _step(self, st, xi_r, xid_r, xidd_r, single, steer=None):
-        robot = self.robot
-        kp, kd = np.array(self.kp), np.array(self.kd)
-        x, y, th, eta, b1, b2 = (st[:, k] for k in range(6))
-        d = drive_terms(b1, b2, robot)
-        sig = d.sig
-        rt = rotation_transpose(th)
-        xi_dot = np.einsum("mij,mj->mi", rt, sig) * eta[:, None]
-        e = xi_r - st[:, :3]
-        e[:, 2] = wrap_mpi_pi_upper(e[:, 2])
-        ed = xid_r - xi_dot
-        c, s = np.cos(th), np.sin(th)
-        k3 = sig[:, 2] * eta * eta
-        alpha = np.stack([k3 * (s * sig[:, 0] + c * sig[:, 1]),
-                          k3 * (s * sig[:, 1] - c * sig[:, 0]), np.zeros_like(k3)], -1)
-        v = xidd_r + kd * ed + kp * e + alpha
-        local = np.concatenate([sig[:, :, None], d.nmat * eta[:, None, None]], -1)
-        delta = rt @ local
-        kap = kappa(b1, b2, eta, robot)
-        speed = np.abs(eta) * np.linalg.norm(sig[:, :2], axis=-1)
-        ref_speed = np.hypot(xid_r[:, 0], xid_r[:, 1])
-        low = (speed < self.engagement_speed_m_s) | (ref_speed < self.engagement_speed_m_s)
-        sing = ~low & ~(kap <= self.kappa_singular)
-        ok = ~low & ~sing
-        u = np.zeros((st.shape[0], 3))
-        if ok.any():
-            u[ok] = np.linalg.solve(delta[ok], v[ok][..., None])[..., 0]
-        if low.any():
-            # wheels towards the reference's wheel angles (from its velocity, or from its
-            # acceleration when it is at rest), eta by the law projected on Sigma
-            rl = rt[low]
-            at_rest = ((ref_speed[low] < 1e-6) & (np.abs(xid_r[low, 2]) < 1e-6))[:, None]
-            tw_ref = np.einsum("mji,mj->mi", rl, np.where(at_rest, xidd_r[low], xid_r[low]))
-            sref = steering_from_twist(tw_ref, robot)
-            target = sref.beta[:, :2]
-            if steer is not None:
-                hint = steer[low]
-                target = np.where(np.isfinite(hint), hint, target)
-            v_loc = np.einsum("mji,mj->mi", rl, v[low] - alpha[low])
-            sl = sig[low]
-            n2 = np.einsum("mi,mi->m", sl, sl)
-            u[low, 0] = np.where(n2 > 1e-12, np.einsum("mi,mi->m", sl, v_loc) / np.where(n2 > 1e-12, n2, 1.0),
-                                 self.eta_gain * (sref.eta - eta[low]))
-            u[low, 1] = self.steer_gain * wrap_mpi2_pi2_upper(target[:, 0] - b1[low])
-            u[low, 2] = self.steer_gain * wrap_mpi2_pi2_upper(target[:, 1] - b2[low])
-        status = np.where(low, LOW_SPEED, np.where(sing, SINGULAR, TRACKING))
-        nu, zeta = u[:, 0], u[:, 1:]
-        rates = all_steering_rates(b1, b2, zeta, robot)
-        torques = distribute(d.gain, d.h1 * nu + np.einsum("mi,mi->m", d.phi1, zeta) * eta)
-        spins = d.gain * eta[:, None]
-        cmd = Command(
-            nu=nu, zeta=zeta, steering_rates=rates, wheel_torques=torques, wheel_speeds=spins,
-            kappa=kap, status=status,
-            steering_rate_clipped=~(np.abs(rates).max(-1) <= robot.max_steering_rate_rad_s),
-            torque_clipped=np.abs(torques).max(-1) > robot.max_drive_torque_nm,
-            wheel_speed_clipped=np.abs(spins).max(-1) > robot.max_wheel_speed_rad_s,
-            eta=eta, h1=d.h1, phi1=d.phi1, drive_gain=d.gain,
-        )
+        from . import kernels
+        m = st.shape[0]
+        steer = np.full((m, 2), np.nan) if steer is None else steer
+        rows = [np.ascontiguousarray(a, dtype=float) for a in (st, xi_r, xid_r, xidd_r, steer)]
+        out = np.empty((m, Cmd.SIZE))
+        kernels.commands(*rows, pack_robot(self.robot), pack_controller(self), out)
+        cmd = command_from_pack(out)
         if single:
             cmd = Command(**{k: getattr(cmd, k)[0] for k in cmd.__dataclass_fields__})
         return cmd
+
+
+def pack_controller(ctl: FeedbackLinearizingController) -> np.ndarray:
+    """The controller's gains and thresholds, float64 (ControllerPack.SIZE,) laid out as
+    :class:`controller.layouts.ControllerPack`."""
+    out = np.empty(CP.SIZE)
+    out[CP.KP:CP.KP + 3], out[CP.KD:CP.KD + 3] = ctl.kp, ctl.kd
+    out[CP.ENGAGEMENT], out[CP.STEER_GAIN] = ctl.engagement_speed_m_s, ctl.steer_gain
+    out[CP.ETA_GAIN], out[CP.KAPPA_SINGULAR] = ctl.eta_gain, ctl.kappa_singular
+    return out
+
+
+def command_from_pack(pack: np.ndarray) -> Command:
+    """The :class:`Command` of M packed commands (M, Cmd.SIZE), as the law writes them."""
+    gain, eta = pack[:, Cmd.GAIN:Cmd.GAIN + 4], pack[:, Cmd.ETA]
+    clipped = pack[:, Cmd.CLIPPED:Cmd.CLIPPED + 3] > 0.5
+    return Command(nu=pack[:, Cmd.NU], zeta=pack[:, Cmd.ZETA:Cmd.ZETA + 2],
+                   steering_rates=pack[:, Cmd.RATES:Cmd.RATES + 4],
+                   wheel_torques=pack[:, Cmd.TORQUES:Cmd.TORQUES + 4],
+                   wheel_speeds=gain * eta[:, None], kappa=pack[:, Cmd.KAPPA],
+                   status=pack[:, Cmd.STATUS].astype(int), steering_rate_clipped=clipped[:, 0],
+                   torque_clipped=clipped[:, 1], wheel_speed_clipped=clipped[:, 2], eta=eta,
+                   h1=pack[:, Cmd.H1], phi1=pack[:, [Cmd.PHI1, Cmd.PHI2]], drive_gain=gain,
+                   packed=pack)

@@ -8,37 +8,71 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import equations as eq
 from ._arrays import broadcast_samples
+from .dynamics import pack_robot
 from .kinematics import sigma_raw
 from .params import RobotParams
 
 
-
 def decoupling_matrix(theta, beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
-    """delta(chi) = R_theta^T [Sigma(beta), N(beta) eta] of (16), shape (N, 3, 3).
+    """delta(chi) = R_theta^T [Sigma(beta), N(beta) eta] of (16).
 
-    Columns: d xi_ddot / d nu (= R^T Sigma), d xi_ddot / d zeta_1, d xi_ddot / d zeta_2.
+    xi_ddot = delta(chi) [nu, zeta]^T - alpha(chi) (15). Columns: d xi_ddot / d nu (= R^T Sigma),
+    d xi_ddot / d zeta_1, d xi_ddot / d zeta_2.
+
+    Parameters
+    ----------
+    theta, beta1, beta2, eta : float or array_like, shape (N,)
+        Heading (rad), steering angles of wheels 1, 2 (rad) and the mobility input.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3, 3)
+        delta, field frame.
+
+    Raises
+    ------
+    ModelInputError
+        If an input is not finite or the shapes do not broadcast to (N,).
     """
     th, b1, b2, et = broadcast_samples(theta=theta, beta1=beta1, beta2=beta2, eta=eta)
     sig, n1, n2 = sigma_raw(b1, b2, robot)
-    local = np.stack([np.stack(sig, -1), np.stack(n1, -1) * et[..., None],
-                      np.stack(n2, -1) * et[..., None]], axis=-1)
-    return rotation_transpose(th) @ local
+    cols = eq.decoupling_columns(np.cos(th), np.sin(th), sig, n1, n2, et)
+    return np.stack([np.stack(col, -1) for col in cols], axis=-1)
 
 
 def drift(theta, beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
-    """alpha(chi) of (15), shape (N, 3), derived from d/dt (R_theta^T Sigma eta).
+    """alpha(chi) of (15), derived from d/dt (R_theta^T Sigma eta).
 
     d/dt(R^T Sigma eta) = R^T (Sigma eta_dot + N zeta eta) + (dR^T/dtheta) Sigma eta theta_dot,
     theta_dot = Sigma_3 eta, so alpha = -(dR^T/dtheta) Sigma Sigma_3 eta^2 (field frame). The
     printed (17) is this in the vehicle frame with the opposite sign and a sin for a cos
     (docs/model.md, section 4.4).
+
+    Parameters
+    ----------
+    theta, beta1, beta2, eta : float or array_like, shape (N,)
+        Heading (rad), steering angles of wheels 1, 2 (rad) and the mobility input.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        alpha in m/s^2, m/s^2, rad/s^2 (the third is 0).
+
+    Raises
+    ------
+    ModelInputError
+        If an input is not finite or the shapes do not broadcast to (N,).
     """
     th, b1, b2, et = broadcast_samples(theta=theta, beta1=beta1, beta2=beta2, eta=eta)
-    (s1, s2, s3), _, _ = sigma_raw(b1, b2, robot)
-    c, s = np.cos(th), np.sin(th)
-    k = s3 * et * et
-    return np.stack([k * (s * s1 + c * s2), k * (s * s2 - c * s1), np.zeros_like(k)], axis=-1)
+    sig, _, _ = sigma_raw(b1, b2, robot)
+    a0, a1 = eq.drift_terms(np.cos(th), np.sin(th), sig, et)
+    return np.stack([a0, a1, np.zeros_like(a0)], axis=-1)
 
 
 def rotation_transpose(theta: np.ndarray) -> np.ndarray:
@@ -49,20 +83,36 @@ def rotation_transpose(theta: np.ndarray) -> np.ndarray:
 
 
 def kappa(beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
-    """2-norm condition number of delta(chi) of (16), shape (N,); inf where delta is singular.
+    """2-norm condition number of delta(chi) of (16); inf where delta is singular.
 
-    beta1, beta2 in rad, eta the mobility input; kappa does not depend on theta (R_theta is
-    orthogonal). Computed in closed form, not by an SVD, by the compiled kernel the closed loop
-    uses too (controller._compiled._kappa, the one implementation of the formula; its
-    derivation is in docs/model.md, section 5): relative error about machine epsilon times
-    kappa, as for an SVD. delta is singular exactly at eta = 0 and where wheel 1 or 2 is at 90
-    degrees (det delta = eta^2 L^2 cos(beta1) cos(beta2)).
+    kappa does not depend on theta (R_theta is orthogonal). Computed in closed form, not by an
+    SVD, by the compiled kernel the closed loop uses too (controller.kernels._kappa, the one
+    implementation of the formula; its derivation is in docs/model.md, section 5): relative error
+    about machine epsilon times kappa, as for an SVD. delta is singular exactly at eta = 0 and
+    where wheel 1 or 2 is at 90 degrees (det delta = eta^2 L^2 cos(beta1) cos(beta2)).
+
+    Parameters
+    ----------
+    beta1, beta2, eta : float or array_like, shape (N,)
+        Steering angles of wheels 1, 2 (rad) and the mobility input.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        kappa >= 1, inf where delta is singular.
+
+    Raises
+    ------
+    ModelInputError
+        If an input is not finite or the shapes do not broadcast to (N,).
     """
-    from . import _compiled
+    from . import kernels
     b1, b2, et = broadcast_samples(beta1=beta1, beta2=beta2, eta=eta)
     shape = b1.shape
     b1, b2, et = (np.ascontiguousarray(np.ravel(a), dtype=float) for a in (b1, b2, et))
     out = np.empty(b1.shape)
-    _compiled.kappa_samples(b1, b2, et, _compiled.pack_robot(robot), out)
+    kernels.kappa_samples(b1, b2, et, pack_robot(robot), out)
     return out.reshape(shape)
 

@@ -9,27 +9,69 @@ Shapes: angles and eta (N,), zeta (N, 2), torques (N, 4) in N m.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import equations as eq
 from ._arrays import ModelInputError, as_rows, broadcast_samples
-from .kinematics import sigma_raw, wheel_angles_from_sigma
+from .kinematics import cos_sin, wheel_angles_from_sigma
+from .layouts import RobotPack as RP
 from .params import RobotParams
 
 
 def inertia_matrix(robot: RobotParams) -> np.ndarray:
-    """M of (7), (3, 3): [[m, 0, mu_s], [0, m, mu_c], [mu_s, mu_c, I_f + m_w sum l_i^2]].
+    """M of (7): [[m, 0, mu_s], [0, m, mu_c], [mu_s, mu_c, I_f + m_w sum l_i^2]].
 
-    The printed (3,3) entry has gamma_i^2 where the parallel-axis term l_i^2 belongs.
+    The printed (3, 3) entry has gamma_i^2 where the parallel-axis term l_i^2 belongs
+    (docs/model.md, section 4.3).
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        Entries in kg, kg m and kg m^2.
     """
     m = robot.total_mass_kg
     izz = robot.frame_inertia_kgm2 + robot.wheel_mass_kg * float(np.sum(robot.ell ** 2))
     return np.array([[m, 0.0, robot.mu_s], [0.0, m, robot.mu_c], [robot.mu_s, robot.mu_c, izz]])
 
 
+@functools.lru_cache(maxsize=32)
+def pack_robot(robot: RobotParams) -> np.ndarray:
+    """The robot as the kernels read it, float64 (RobotPack.SIZE,) laid out as
+    :class:`controller.layouts.RobotPack` (read-only; one array per robot, cached)."""
+    out = np.empty(RP.SIZE)
+    out[RP.H], out[RP.G] = 0.5 * robot.wheelbase_m, 0.5 * robot.track_m
+    out[RP.R], out[RP.IW] = robot.wheel_radius_m, robot.wheel_inertia_kgm2
+    out[RP.RATE], out[RP.TORQUE] = robot.max_steering_rate_rad_s, robot.max_drive_torque_nm
+    out[RP.SPIN] = robot.max_wheel_speed_rad_s
+    out[RP.M:RP.M + 9] = inertia_matrix(robot).ravel()
+    out[RP.XY:RP.XY + 8] = np.asarray(robot.wheel_xy, dtype=float).ravel()
+    out.flags.writeable = False
+    return out
+
+
 def rolling_jacobian(beta: np.ndarray, robot: RobotParams) -> np.ndarray:
-    """J1(beta) of (4), (N, 4, 3): row i = (cos b_i, sin b_i, l_i sin(b_i - gamma_i))."""
+    """J1(beta) of (4): row i = (cos b_i, sin b_i, l_i sin(b_i - gamma_i)).
+
+    Parameters
+    ----------
+    beta : array_like, shape (N, 4)
+        The four steering angles in rad.
+    robot : RobotParams
+        The robot (wheel positions).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 4, 3)
+        Rows in (1, 1, m).
+    """
     b = np.asarray(beta, dtype=float)
     x, y = robot.wheel_xy[:, 0], robot.wheel_xy[:, 1]
     c, s = np.cos(b), np.sin(b)
@@ -37,7 +79,20 @@ def rolling_jacobian(beta: np.ndarray, robot: RobotParams) -> np.ndarray:
 
 
 def coupling_matrix(beta: np.ndarray, robot: RobotParams) -> np.ndarray:
-    """E = J1^T J2^{-1} of (10), (N, 3, 4), with J2 = r I."""
+    """E = J1^T J2^{-1} of (10), with J2 = r I.
+
+    Parameters
+    ----------
+    beta : array_like, shape (N, 4)
+        The four steering angles in rad.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3, 4)
+        Entries in 1/m and 1 (third row).
+    """
     return np.swapaxes(rolling_jacobian(beta, robot), -1, -2) / robot.wheel_radius_m
 
 
@@ -62,19 +117,18 @@ class DriveTerms:
 
 def drive_terms(b1: np.ndarray, b2: np.ndarray, robot: RobotParams) -> DriveTerms:
     """:class:`DriveTerms` for angle arrays (N,) (unchecked: callers check at the boundary)."""
-    sig_t, n1, n2 = sigma_raw(b1, b2, robot)
+    b1, b2 = np.broadcast_arrays(np.asarray(b1, dtype=float), np.asarray(b2, dtype=float))
+    c1, s1 = cos_sin(b1)
+    c2, s2 = cos_sin(b2)
+    sig_t, n1, n2 = eq.sigma_terms(c1, s1, c2, s2, 0.5 * robot.wheelbase_m, 0.5 * robot.track_m)
+    j1sig, ms, h1 = eq.drive_terms(c1, s1, c2, s2, sig_t, pack_robot(robot))
     sig = np.stack(sig_t, -1)
     nmat = np.stack([np.stack(n1, -1), np.stack(n2, -1)], -1)
-    beta = wheel_angles_from_sigma(sig_t, b1, b2, robot)
-    j1 = rolling_jacobian(beta, robot)
-    j1sig = np.einsum("...ij,...j->...i", j1, sig)
-    r = robot.wheel_radius_m
-    # (M + E J E^T) Sigma = M Sigma + I_w / r^2 J1^T (J1 Sigma); M + E J E^T is symmetric
-    ms = sig @ inertia_matrix(robot) + (robot.wheel_inertia_kgm2 / r ** 2) * \
-        np.einsum("...ij,...i->...j", j1, j1sig)
-    return DriveTerms(sig=sig, nmat=nmat, beta=beta, j1sig=j1sig, ms=ms,
-                      h1=np.einsum("...i,...i->...", ms, sig),
-                      phi1=np.einsum("...i,...ij->...j", ms, nmat), gain=j1sig / r)
+    ms_a = np.stack(ms, -1)
+    j1sig = np.stack(j1sig, -1)
+    return DriveTerms(sig=sig, nmat=nmat, beta=wheel_angles_from_sigma(sig_t, b1, b2, robot),
+                      j1sig=j1sig, ms=ms_a, h1=h1, phi1=np.einsum("...i,...ij->...j", ms_a, nmat),
+                      gain=j1sig / robot.wheel_radius_m)
 
 
 def _effective_mass_terms(beta1, beta2, robot):
@@ -83,25 +137,99 @@ def _effective_mass_terms(beta1, beta2, robot):
 
 
 def h1(beta1, beta2, robot: RobotParams) -> np.ndarray:
-    """h1(beta) = Sigma^T (M + E J_phi E^T) Sigma of (11), (N,) in kg m^2 per unit eta^2."""
+    """h1(beta) = Sigma^T (M + E J_phi E^T) Sigma of (11).
+
+    Parameters
+    ----------
+    beta1, beta2 : float or array_like, shape (N,)
+        Steering angles of wheels 1 and 2 in rad.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        kg m^2 per unit eta^2.
+
+    Raises
+    ------
+    ModelInputError
+        If an angle is not finite or the shapes do not broadcast to (N,).
+    """
     return _effective_mass_terms(beta1, beta2, robot)[2].h1
 
 
 def phi1(beta1, beta2, robot: RobotParams) -> np.ndarray:
-    """Phi1(beta) = Sigma^T (M + E J_phi E^T) N(beta) of (12), (N, 2)."""
+    """Phi1(beta) = Sigma^T (M + E J_phi E^T) N(beta) of (12).
+
+    Parameters
+    ----------
+    beta1, beta2 : float or array_like, shape (N,)
+        Steering angles of wheels 1 and 2 in rad.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 2)
+        One entry per steering rate zeta_1, zeta_2.
+
+    Raises
+    ------
+    ModelInputError
+        If an angle is not finite or the shapes do not broadcast to (N,).
+    """
     return _effective_mass_terms(beta1, beta2, robot)[2].phi1
 
 
 def drive_gain(beta1, beta2, robot: RobotParams) -> np.ndarray:
-    """a = Sigma^T E, (N, 4): the total generalized force on eta is a . tau_phi."""
+    """a = Sigma^T E: the total generalized force on eta is a . tau_phi (10).
+
+    Parameters
+    ----------
+    beta1, beta2 : float or array_like, shape (N,)
+        Steering angles of wheels 1 and 2 in rad.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 4)
+        One gain per wheel, m per unit eta over m (dimensionless per N m of torque per m).
+
+    Raises
+    ------
+    ModelInputError
+        If an angle is not finite or the shapes do not broadcast to (N,).
+    """
     return _effective_mass_terms(beta1, beta2, robot)[2].gain
 
 
 def torque_distribution(beta1, beta2, total, robot: RobotParams) -> np.ndarray:
-    """Wheel torques (N, 4) N m of least maximum magnitude with Sigma^T E tau = total.
+    """Wheel torques of least maximum magnitude with Sigma^T E tau = total.
 
-    tau_i = total sign(a_i) / sum_j |a_j| with a = Sigma^T E (docs/model.md, 4.5: the paper's sigma is the
-    sum of absolute values). Where no wheel can drive eta (all a_i = 0) the torques are 0.
+    tau_i = total sign(a_i) / sum_j |a_j| with a = Sigma^T E (docs/model.md, section 4.5: the
+    paper's sigma is the sum of absolute values). Where no wheel can drive eta (all a_i = 0) the
+    torques are 0.
+
+    Parameters
+    ----------
+    beta1, beta2 : float or array_like, shape (N,)
+        Steering angles of wheels 1 and 2 in rad.
+    total : float or array_like, shape (N,)
+        The generalized force on eta to deliver.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 4)
+        Torques in N m.
+
+    Raises
+    ------
+    ModelInputError
+        If an input is not finite or the shapes do not broadcast to (N,).
     """
     b1, b2, tot = broadcast_samples(beta1=beta1, beta2=beta2, total=total)
     return distribute(drive_gain(b1, b2, robot), tot)
@@ -109,15 +237,33 @@ def torque_distribution(beta1, beta2, total, robot: RobotParams) -> np.ndarray:
 
 def distribute(gain: np.ndarray, total: np.ndarray) -> np.ndarray:
     """tau_i = total sign(a_i) / sum_j |a_j| for gains a (N, 4) and totals (N,) (0 where a = 0)."""
-    norm1 = np.abs(gain).sum(axis=-1)
-    scale = np.divide(total, norm1, out=np.zeros_like(total), where=norm1 > 0.0)
-    return np.sign(gain) * scale[..., None]
+    g = np.asarray(gain, dtype=float)
+    return np.stack(eq.distribute(g[..., 0], g[..., 1], g[..., 2], g[..., 3], np.asarray(total, dtype=float)), -1)
 
 
 def computed_torque(beta1, beta2, eta, nu, zeta, robot: RobotParams) -> np.ndarray:
-    """Wheel torques (N, 4) of (13): total h1 nu + Phi1 zeta eta, distributed min-max.
+    """Wheel torques of (13): the total h1 nu + Phi1 zeta eta, distributed min-max.
 
     With these torques (10) gives eta_dot = nu exactly (the partial linearization).
+
+    Parameters
+    ----------
+    beta1, beta2, eta, nu : float or array_like, shape (N,)
+        Steering angles of wheels 1, 2 (rad), the mobility input and its commanded rate.
+    zeta : array_like, shape (N, 2)
+        Steering rates of wheels 1, 2 in rad/s.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 4)
+        Torques in N m.
+
+    Raises
+    ------
+    ModelInputError
+        If an input is not finite or has the wrong shape.
     """
     b1, b2, et, n = broadcast_samples(beta1=beta1, beta2=beta2, eta=eta, nu=nu)
     z = as_rows("zeta", zeta, 2)
@@ -129,7 +275,29 @@ def computed_torque(beta1, beta2, eta, nu, zeta, robot: RobotParams) -> np.ndarr
 
 
 def eta_acceleration(beta1, beta2, eta, zeta, tau, robot: RobotParams) -> np.ndarray:
-    """eta_dot from (10) for given wheel torques tau (N, 4) and steering rates zeta (N, 2)."""
+    """eta_dot from (10) for given wheel torques and steering rates.
+
+    Parameters
+    ----------
+    beta1, beta2, eta : float or array_like, shape (N,)
+        Steering angles of wheels 1, 2 (rad) and the mobility input.
+    zeta : array_like, shape (N, 2)
+        Steering rates of wheels 1, 2 in rad/s.
+    tau : array_like, shape (N, 4)
+        Wheel torques in N m.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        eta_dot, per s.
+
+    Raises
+    ------
+    ModelInputError
+        If an input is not finite or has the wrong shape.
+    """
     b1, b2, et = broadcast_samples(beta1=beta1, beta2=beta2, eta=eta)
     z = as_rows("zeta", zeta, 2)
     t = as_rows("tau", tau, 4)
@@ -139,6 +307,24 @@ def eta_acceleration(beta1, beta2, eta, zeta, tau, robot: RobotParams) -> np.nda
 
 
 def wheel_speeds(beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
-    """Wheel spin rates phi_dot = J1 Sigma eta / r, (N, 4) rad/s (positive along u_i)."""
+    """Wheel spin rates phi_dot = J1 Sigma eta / r (positive rolling along u_i).
+
+    Parameters
+    ----------
+    beta1, beta2, eta : float or array_like, shape (N,)
+        Steering angles of wheels 1, 2 (rad) and the mobility input.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 4)
+        Spin rates in rad/s.
+
+    Raises
+    ------
+    ModelInputError
+        If an input is not finite or the shapes do not broadcast to (N,).
+    """
     b1, b2, et = broadcast_samples(beta1=beta1, beta2=beta2, eta=eta)
     return drive_terms(b1, b2, robot).gain * et[..., None]

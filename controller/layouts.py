@@ -1,6 +1,6 @@
-"""The packed layouts of the compiled closed loop (controller._compiled), named once: the
-packers, the loop, the time-series reader (controller.closed_loop) and the tests index them by
-these names. Each is an IntEnum of offsets; a block of several slots is named by its first
+"""The packed layouts of the compiled kernels (controller.kernels), named once: the packers,
+the kernels, the time-series reader (controller.closed_loop) and the tests index them by these
+names. Each is an IntEnum of offsets; a block of several slots is named by its first
 offset, and ``SIZE`` is the length of the pack.
 """
 
@@ -14,7 +14,7 @@ TRACKING, SINGULAR, LOW_SPEED = 0, 1, 2
 
 
 class RobotPack(enum.IntEnum):
-    """float64 (24,) of controller._compiled.pack_robot."""
+    """float64 (24,) of controller.dynamics.pack_robot."""
 
     H = 0                  # half wheelbase, m
     G = 1                  # half track, m
@@ -29,7 +29,7 @@ class RobotPack(enum.IntEnum):
 
 
 class ControllerPack(enum.IntEnum):
-    """float64 (10,) of controller._compiled.pack_controller."""
+    """float64 (10,) of controller.control.pack_controller."""
 
     KP = 0                 # 3 slots: x, y, theta
     KD = 3                 # 3 slots
@@ -40,8 +40,30 @@ class ControllerPack(enum.IntEnum):
     SIZE = 10
 
 
+class PlantKind(enum.IntEnum):
+    """Which plant a kernel integrates."""
+
+    UNCERTAIN = 0          # the uncertain model (18): controller.UncertainPlant
+    FULL_DYNAMICS = 1      # the dynamics (10) driven by torques: controller.FullDynamicsPlant
+
+
+class PlantPack(enum.IntEnum):
+    """float64 (6,) parameters of one run's plant (the plants' ``packed``); the slots mean
+    one thing for each PlantKind."""
+
+    G1 = 0                 # uncertain: Delta_g multipliers g1, g2, g3
+    G2 = 1
+    G3 = 2
+    DELTA_F = 3            # uncertain: Delta_f, 1/s
+    SERVO_TAU = 4          # uncertain: steering-servo time constant, s (0: none)
+    G1_EFFECTIVE = 5       # uncertain: g1 seen through the eta loop
+    MASS_SCALE = 0         # full dynamics: factor on all masses and inertias
+    ROLL_FORCE = 1         # full dynamics: rolling-resistance force per wheel, N
+    SIZE = 6
+
+
 class Cmd(enum.IntEnum):
-    """float64 (24,) command of one state, written by the control law."""
+    """float64 (25,) command of one state, written by the control law."""
 
     NU = 0
     ZETA = 1               # 2 slots: zeta_1, zeta_2
@@ -55,7 +77,8 @@ class Cmd(enum.IntEnum):
     RATES = 15             # 4 slots: the four steering rates, rad/s
     TORQUES = 19           # 4 slots: the four wheel torques, N m
     PHI2 = 23
-    SIZE = 24
+    ETA = 24               # eta of the state the command is for
+    SIZE = 25
 
 
 class Rec(enum.IntEnum):

@@ -50,9 +50,41 @@ _RANGES: dict[str, tuple[float, float, bool, str, str]] = {
 class RobotParams:
     """Geometry, inertia and actuator limits of the 4WD4WS robot.
 
-    All values SI. ``max_steering_angle_rad`` may be None (wheels steer without a stop).
-    Construction validates every field; a bad value raises :class:`RobotParamsError` naming
-    the field and its allowed range.
+    All values SI. Construction validates every field; a bad value raises
+    :class:`RobotParamsError` naming the field and its allowed range. Wheel layout:
+    docs/model.md, section 2.
+
+    Parameters
+    ----------
+    wheelbase_m, track_m : float
+        L (wheels 1 to 2) and W (wheels 1 to 4), m.
+    wheel_radius_m, wheel_width_m : float
+        Wheel radius r and tyre width, m.
+    body_length_m, body_width_m : float
+        The body's footprint, m (centred on the wheel rectangle).
+    frame_mass_kg, wheel_mass_kg : float
+        m_f and m_w of (7), kg.
+    frame_inertia_kgm2 : float
+        I_f, the frame's yaw inertia, kg m^2.
+    wheel_inertia_kgm2 : float
+        I_w, a wheel's spin inertia (J_phi = I_w I), kg m^2.
+    mu_s, mu_c : float
+        The mass-centre offsets of (7), kg m.
+    max_wheel_speed_rad_s : float
+        Wheel spin-rate limit, rad/s.
+    max_steering_angle_rad : float or None
+        Steering stop, rad; None for wheels that steer without a stop.
+    max_steering_rate_rad_s : float
+        Steering-rate limit, rad/s.
+    max_drive_torque_nm : float
+        Drive-torque limit per wheel, N m.
+    max_speed_m_s, max_accel_m_s2 : float
+        Body speed and acceleration limits the planner times with, m/s and m/s^2.
+
+    Raises
+    ------
+    RobotParamsError
+        If a value is missing, not a number or out of its range.
     """
 
     wheelbase_m: float
@@ -127,13 +159,17 @@ class RobotParams:
     def default(cls) -> "RobotParams":
         """A plausible survey robot for 0.5 m row crops.
 
-        From the product brief: wheelbase L = 1.2 m and track W = 1.0 m (two row spacings, so
-        both wheel tracks run between rows). Assumptions, not measured values: wheel radius
-        0.25 m, wheel width 0.12 m, body 1.6 x 1.2 m, frame 150 kg, wheels 10 kg each, frame
-        yaw inertia m_f (L^2 + W^2) / 12 plus equipment (40 kg m^2), wheel spin inertia
-        m_w r^2 / 2 = 0.3125 kg m^2, no mass-centre offsets, wheel speed up to 12 rad/s (3 m/s),
-        steering rate up to 2 rad/s, 60 N m drive torque per wheel, body speed up to 1.5 m/s
-        and acceleration up to 0.5 m/s^2, no steering stop.
+        Wheelbase L = 1.2 m and track W = 1.0 m (two row spacings, so both wheel tracks run between
+        rows). Assumed, not measured: wheel radius 0.25 m, wheel width 0.12 m, body 1.6 x 1.2 m,
+        frame 150 kg, wheels 10 kg each, frame yaw inertia m_f (L^2 + W^2) / 12 plus equipment
+        (40 kg m^2), wheel spin inertia m_w r^2 / 2 = 0.3125 kg m^2, no mass-centre offsets, wheel
+        speed up to 12 rad/s (3 m/s), steering rate up to 2 rad/s, 60 N m drive torque per wheel,
+        body speed up to 1.5 m/s and acceleration up to 0.5 m/s^2, no steering stop.
+
+        Returns
+        -------
+        RobotParams
+            The default robot.
         """
         return cls(
             wheelbase_m=1.2, track_m=1.0, wheel_radius_m=0.25, wheel_width_m=0.12,
@@ -145,15 +181,56 @@ class RobotParams:
         )
 
     def replace(self, **changes) -> "RobotParams":
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed, validated again.
+
+        Parameters
+        ----------
+        **changes
+            Field names and their new values.
+
+        Returns
+        -------
+        RobotParams
+            The new robot.
+
+        Raises
+        ------
+        RobotParamsError
+            If a changed value is out of its range.
+        """
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float | None]:
+        """The parameters as a mapping of field name to value.
+
+        Returns
+        -------
+        dict
+            ``{name: value}`` of every parameter (not the derived wheel positions).
+        """
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "wheel_xy"}
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "robot parameters") -> "RobotParams":
-        """Build from a mapping; keys missing take the default robot's values."""
+        """Build from a mapping; keys missing take the default robot's values.
+
+        Parameters
+        ----------
+        data : dict
+            ``{name: value}``.
+        source : str, optional
+            What the mapping came from, for the error message.
+
+        Returns
+        -------
+        RobotParams
+            The robot.
+
+        Raises
+        ------
+        RobotParamsError
+            If ``data`` is not a mapping, names an unknown parameter or a value is out of range.
+        """
         if not isinstance(data, dict):
             raise RobotParamsError(f"{source}: expected a table of parameters, got {type(data).__name__}")
         known = set(_RANGES)
@@ -171,7 +248,23 @@ class RobotParams:
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike) -> "RobotParams":
-        """Load from a TOML file of ``name = value`` lines (optionally under ``[robot]``)."""
+        """Load from a TOML file of ``name = value`` lines (optionally under ``[robot]``).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+
+        Returns
+        -------
+        RobotParams
+            The robot; parameters the file does not give take the default robot's values.
+
+        Raises
+        ------
+        RobotParamsError
+            If the file cannot be read, is not TOML or holds a bad value.
+        """
         try:
             with open(path, "rb") as fh:
                 data = tomllib.load(fh)
@@ -184,7 +277,13 @@ class RobotParams:
         return cls.from_dict(data, source=f"robot file {os.fspath(path)!r}")
 
     def to_toml(self, path: str | os.PathLike) -> None:
-        """Write a commented TOML file (atomically: a temporary file, then rename)."""
+        """Write a commented TOML file, atomically (a temporary file, then rename).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write.
+        """
         lines = ["# fieldplan robot parameters (SI units). Edit and pass with --robot.",
                  "# Wheel layout: 1 rear-left, 2 front-left, 3 front-right, 4 rear-right.", ""]
         for name, value in self.as_dict().items():

@@ -2,8 +2,11 @@
 
 State (M, 8): x, y, theta, eta, beta1, beta2, and the actual steering rates of wheels 1, 2 (used
 by a plant with a steering-servo lag; otherwise they equal the applied rates). Each plant turns a
-:class:`Command` into the inputs it holds over one control period (``inputs``; actuator limits
-applied here) and gives the state derivative (``derivative``).
+:class:`Command` into the inputs it holds over one control period (``inputs``, (M, 8); actuator
+limits applied here), gives the state derivative (``derivative``) and advances the state by
+classical RK4 with the inputs held (``step``). All three run the compiled kernels of
+:mod:`controller.kernels`, the same code as the closed loop of :func:`controller.simulate_batch`;
+a plant object only validates and packs its parameters (``packed``).
 
 Actuator limits (on by default, ``saturate=False`` reproduces the paper's unlimited case):
 the steering-rate command of all four wheels is scaled down together until the fastest wheel
@@ -20,8 +23,8 @@ import numpy as np
 
 from fieldplan import FieldplanError
 from .control import Command
-from .dynamics import drive_terms
-from .kinematics import sigma_raw
+from .dynamics import pack_robot
+from .layouts import PlantKind, PlantPack as PP
 from .params import RobotParams
 
 STATE_SIZE = 8
@@ -42,34 +45,137 @@ def _per_run(name, value, width=None):
     return a
 
 
-def steering_scale(rates: np.ndarray, robot: RobotParams) -> np.ndarray:
-    """Factor (M,) in (0, 1] that brings the fastest of the four wheel rates to the limit."""
-    peak = np.abs(rates).max(axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(peak > robot.max_steering_rate_rad_s,
-                        robot.max_steering_rate_rad_s / peak, 1.0)
+def _states(state):
+    x = np.ascontiguousarray(np.atleast_2d(np.asarray(state, dtype=float)))
+    if x.ndim != 2 or x.shape[1] != STATE_SIZE:
+        raise PlantError(f"state: expected shape ({STATE_SIZE},) or (M, {STATE_SIZE}), got {np.shape(state)}")
+    return x
 
 
-def kinematic_derivative(state, zeta_actual, robot):
-    """xi_dot = R^T Sigma eta and beta_dot = zeta for states (M, 8); returns (M, 3), (M, 2)."""
-    th, eta, b1, b2 = state[:, 2], state[:, 3], state[:, 4], state[:, 5]
-    sig = np.stack(sigma_raw(b1, b2, robot)[0], -1)
-    c, s = np.cos(th), np.sin(th)
-    vx, vy = sig[:, 0] * eta, sig[:, 1] * eta
-    return np.stack([c * vx - s * vy, s * vx + c * vy, sig[:, 2] * eta], -1), zeta_actual
+class _CompiledPlant:
+    """What both plants share: their kernels (controller.kernels) over M states."""
+
+    kind: PlantKind
+
+    def _packs(self, m):
+        pp = self.packed(m)
+        return pp, pack_robot(self.integrated_robot)
+
+    def inputs(self, state, cmd: Command) -> np.ndarray:
+        """The inputs held over one control period for the commands, after the actuator limits.
+
+        With ``saturate`` the steering rates of all four wheels are scaled down together until the
+        fastest is at the limit; the uncertain plant caps the total drive force at four wheels at the
+        torque limit, the full dynamics clips each wheel's torque.
+
+        Parameters
+        ----------
+        state : array_like, shape (M, 8)
+            The states the commands were computed at (kept for a uniform plant interface).
+        cmd : Command
+            The law's commands for the M states.
+
+        Returns
+        -------
+        numpy.ndarray, shape (M, 8)
+            (nu, zeta1, zeta2, tau1..tau4, 0): nu for the uncertain plant, the torques (N m) for the
+            full dynamics; zeta in rad/s.
+        """
+        from . import kernels
+        pack = np.ascontiguousarray(np.atleast_2d(cmd.packed))
+        out = np.empty((pack.shape[0], STATE_SIZE))
+        kernels.plant_inputs(int(self.kind), pack, pack_robot(self.robot), bool(self.saturate), out)
+        return out
+
+    def derivative(self, state, inputs) -> np.ndarray:
+        """d state / dt of the plant with the inputs held.
+
+        Parameters
+        ----------
+        state : array_like, shape (M, 8) or (8,)
+            x, y, theta, eta, beta1, beta2 and the actual steering rates of wheels 1, 2.
+        inputs : array_like, shape (M, 8) or (8,)
+            As :meth:`inputs` gives them.
+
+        Returns
+        -------
+        numpy.ndarray, shape (M, 8)
+            The derivative.
+
+        Raises
+        ------
+        PlantError
+            If the state does not have 8 columns.
+        """
+        from . import kernels
+        x = _states(state)
+        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), x.shape))
+        out = np.empty_like(x)
+        kernels.plant_derivatives(int(self.kind), x, u, *self._packs(len(x)), out)
+        return out
+
+    def step(self, state, inputs, dt: float, substeps: int = 1) -> np.ndarray:
+        """The states after ``dt`` seconds with the inputs held, by classical RK4.
+
+        The integrator of the closed loop (controller.kernels._rk4).
+
+        Parameters
+        ----------
+        state : array_like, shape (M, 8) or (8,)
+            The states now.
+        inputs : array_like, shape (M, 8) or (8,)
+            As :meth:`inputs` gives them.
+        dt : float
+            Time to advance, s.
+        substeps : int, optional
+            RK4 steps of dt / substeps each (default 1).
+
+        Returns
+        -------
+        numpy.ndarray, shape (M, 8)
+            The states after dt.
+
+        Raises
+        ------
+        PlantError
+            If the state does not have 8 columns.
+        """
+        from . import kernels
+        x = _states(state)
+        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), x.shape))
+        out = np.empty_like(x)
+        kernels.plant_steps(int(self.kind), x, u, *self._packs(len(x)), float(dt) / substeps,
+                            int(substeps), out)
+        return out
 
 
 @dataclass(frozen=True)
-class UncertainPlant:
-    """The uncertain model (18): eta_dot = Delta_f eta + (1 + Delta_g1) nu,
-    beta_dot = (I + Delta_g2) zeta, with Delta_g = diag(g1, g2, g3) given as the multipliers
-    (g1, g2, g3) (the paper's "diag{1.1, 0.98, 0.98}").
+class UncertainPlant(_CompiledPlant):
+    """The uncertain model (18): eta_dot = Delta_f eta + g1 nu, beta_dot = diag(g2, g3) zeta.
 
-    delta_g: (3,) or (M, 3); delta_f: scalar or (M,) in 1/s. servo_time_constant_s > 0 adds a
-    first-order lag between the commanded and actual steering rates (plant (b)).
-    eta_loop_gain k >= 0 is the paper's first mitigation, a local acceleration (torque) feedback
-    loop on eta: nu_applied = nu + k (nu - eta_dot), which turns the multiplier g1 into
-    g1 (1 + k) / (1 + k g1).
+    Delta_g = diag(g1, g2, g3) is given as the multipliers (the paper's "diag{1.1, 0.98,
+    0.98}"). Any parameter may be one value for all runs or one per run (M runs).
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The robot (kinematics and the actuator limits).
+    delta_g : array_like, shape (3,) or (M, 3), optional
+        Multipliers (g1, g2, g3) > 0 (default 1, 1, 1).
+    delta_f : float or array_like, shape (M,), optional
+        Delta_f in 1/s (default 0).
+    servo_time_constant_s : float or array_like, shape (M,), optional
+        A first-order lag between the commanded and actual steering rates, s (default 0: none).
+    eta_loop_gain : float, optional
+        k >= 0, the paper's first mitigation, a local acceleration (torque) feedback loop on eta:
+        nu_applied = nu + k (nu - eta_dot), which turns g1 into g1 (1 + k) / (1 + k g1).
+    saturate : bool, optional
+        Apply the actuator limits (default True; False is the paper's unlimited case).
+
+    Raises
+    ------
+    PlantError
+        If a multiplier is not positive, a time constant negative or a shape wrong.
     """
 
     robot: RobotParams
@@ -100,7 +206,18 @@ class UncertainPlant:
         return max(sizes)
 
     def select(self, rows) -> "UncertainPlant":
-        """The plant of the runs ``rows`` (index array into the M runs)."""
+        """The plant of some of the runs.
+
+        Parameters
+        ----------
+        rows : array_like of int
+            Indices into the M runs.
+
+        Returns
+        -------
+        UncertainPlant
+            The plant of those runs.
+        """
         g, f, tau = self.delta_g, self.delta_f, self.servo_time_constant_s
         return replace(self, delta_g=g[rows] if g.ndim == 2 else g, delta_f=f[rows] if f.ndim else f,
                        servo_time_constant_s=tau[rows] if tau.ndim else tau)
@@ -111,48 +228,59 @@ class UncertainPlant:
         k = self.eta_loop_gain
         return g1 * (1.0 + k) / (1.0 + k * g1)
 
-    def inputs(self, state, cmd: Command):
-        """(nu, zeta) held over one control period, after the actuator limits."""
-        nu, zeta = cmd.nu, cmd.zeta
-        if self.saturate:
-            zeta = zeta * steering_scale(cmd.steering_rates, self.robot)[:, None]
-            nu = _torque_limited_nu(cmd, nu, zeta, self.robot)
-        return nu, zeta
+    kind = PlantKind.UNCERTAIN
 
-    def derivative(self, state, inputs):
-        nu, zeta = inputs
-        g = self.delta_g
-        zeta_cmd = zeta * (g[..., 1:] if g.ndim == 2 else g[1:])
-        tau = self.servo_time_constant_s
-        lag = np.broadcast_to(tau, state.shape[:1]) > 0
-        zeta_act = np.where(lag[:, None], state[:, 6:8], zeta_cmd)
-        xi_dot, beta_dot = kinematic_derivative(state, zeta_act, self.robot)
-        eta_dot = self.delta_f * state[:, 3] + self.effective_g1 * nu
-        with np.errstate(divide="ignore", invalid="ignore"):
-            servo = np.where(lag[:, None], (zeta_cmd - state[:, 6:8]) /
-                             np.where(lag, np.broadcast_to(tau, lag.shape), 1.0)[:, None], 0.0)
-        return np.concatenate([xi_dot, eta_dot[:, None], beta_dot, servo], axis=-1)
+    @property
+    def integrated_robot(self) -> RobotParams:
+        """The robot whose kinematics the plant integrates."""
+        return self.robot
 
+    def packed(self, m: int) -> np.ndarray:
+        """The parameters of m runs as the kernels read them.
 
-def _torque_limited_nu(cmd: Command, nu, zeta, robot: RobotParams):
-    """nu reduced so the computed torque (13) stays within the per-wheel drive limit (uses the
-    command's h1, Phi1 and drive gains, evaluated at the same state)."""
-    coriolis = np.einsum("mi,mi->m", cmd.phi1, zeta) * cmd.eta
-    cap = robot.max_drive_torque_nm * np.abs(cmd.drive_gain).sum(-1)
-    total = np.clip(cmd.h1 * nu + coriolis, -cap, cap)
-    return (total - coriolis) / cmd.h1
+        Parameters
+        ----------
+        m : int
+            Number of runs.
+
+        Returns
+        -------
+        numpy.ndarray, shape (m, PlantPack.SIZE)
+            Laid out as controller.layouts.PlantPack.
+        """
+        pp = np.zeros((m, PP.SIZE))
+        pp[:, PP.G1:PP.G3 + 1] = np.broadcast_to(self.delta_g, (m, 3))
+        pp[:, PP.DELTA_F] = np.broadcast_to(self.delta_f, (m,))
+        pp[:, PP.SERVO_TAU] = np.broadcast_to(self.servo_time_constant_s, (m,))
+        pp[:, PP.G1_EFFECTIVE] = np.broadcast_to(self.effective_g1, (m,))
+        return pp
 
 
 @dataclass(frozen=True)
-class FullDynamicsPlant:
-    """Plant (c): the dynamics (10) driven by the commanded wheel torques, with true
-    parameters that differ from the controller's nominal ones.
+class FullDynamicsPlant(_CompiledPlant):
+    """Plant (c): the dynamics (10) driven by the commanded wheel torques, with true parameters that
+    differ from the controller's nominal ones.
 
-    true_robot: the robot as it is (mass, inertia...); rolling_resistance (scalar or (M,) per
-    run): coefficient c_rr, a force c_rr m g / 4 per wheel against its rolling (smoothed sign,
-    1 cm/s). mass_scale (scalar or (M,)) multiplies all masses and inertias of true_robot per
-    run. Steering rates
-    follow the command exactly (servo), within the rate limit when ``saturate``.
+    Steering rates follow the command exactly (servo), within the rate limit when ``saturate``.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The nominal robot (its actuator limits apply).
+    true_robot : RobotParams
+        The robot as it is (mass, inertia...).
+    rolling_resistance : float or array_like, shape (M,), optional
+        Coefficient c_rr in [0, 1): a force c_rr m g / 4 per wheel against its rolling (smoothed
+        sign, 1 cm/s); default 0.
+    saturate : bool, optional
+        Apply the actuator limits (default True).
+    mass_scale : float or array_like, shape (M,), optional
+        Factor on all masses and inertias of ``true_robot`` per run (default 1).
+
+    Raises
+    ------
+    PlantError
+        If a coefficient is out of range or the per-run shapes differ.
     """
 
     robot: RobotParams
@@ -180,31 +308,45 @@ class FullDynamicsPlant:
         return int(max(np.size(self.mass_scale), np.size(self.rolling_resistance)))
 
     def select(self, rows) -> "FullDynamicsPlant":
-        """The plant of the runs ``rows`` (index array into the M runs)."""
+        """The plant of some of the runs.
+
+        Parameters
+        ----------
+        rows : array_like of int
+            Indices into the M runs.
+
+        Returns
+        -------
+        FullDynamicsPlant
+            The plant of those runs.
+        """
         ms, rr = self.mass_scale, self.rolling_resistance
         return replace(self, mass_scale=ms[rows] if ms.ndim else ms,
                        rolling_resistance=rr[rows] if rr.ndim else rr)
 
-    def inputs(self, state, cmd: Command):
-        tau, zeta = cmd.wheel_torques, cmd.zeta
-        if self.saturate:
-            zeta = zeta * steering_scale(cmd.steering_rates, self.robot)[:, None]
-            lim = self.robot.max_drive_torque_nm
-            tau = np.clip(tau, -lim, lim)
-        return tau, zeta
+    kind = PlantKind.FULL_DYNAMICS
 
-    def derivative(self, state, inputs):
-        tau, zeta = inputs
-        true = self.true_robot
-        b1, b2, eta = state[:, 4], state[:, 5], state[:, 3]
-        d = drive_terms(b1, b2, true)
-        scale = np.broadcast_to(self.mass_scale, b1.shape)
-        gen = np.einsum("mi,mi->m", d.gain, tau)
-        if np.any(self.rolling_resistance > 0):
-            roll = d.j1sig                               # wheel speed per unit eta (m)
-            force = np.broadcast_to(self.rolling_resistance, b1.shape) * true.total_mass_kg * 9.81 / 4.0 * scale
-            v_wheel = roll * eta[:, None]
-            gen = gen - force * np.sum(np.tanh(v_wheel / 0.01) * roll, axis=-1)
-        eta_dot = (gen - np.einsum("mi,mi->m", d.phi1, zeta) * eta * scale) / (d.h1 * scale)
-        xi_dot, beta_dot = kinematic_derivative(state, zeta, true)
-        return np.concatenate([xi_dot, eta_dot[:, None], beta_dot, np.zeros_like(zeta)], axis=-1)
+    @property
+    def integrated_robot(self) -> RobotParams:
+        """The robot whose dynamics the plant integrates (the true one)."""
+        return self.true_robot
+
+    def packed(self, m: int) -> np.ndarray:
+        """The parameters of m runs as the kernels read them: the mass factor and the
+        rolling-resistance force c_rr m g / 4 per wheel.
+
+        Parameters
+        ----------
+        m : int
+            Number of runs.
+
+        Returns
+        -------
+        numpy.ndarray, shape (m, PlantPack.SIZE)
+            Laid out as controller.layouts.PlantPack.
+        """
+        pp = np.zeros((m, PP.SIZE))
+        pp[:, PP.MASS_SCALE] = np.broadcast_to(self.mass_scale, (m,))
+        pp[:, PP.ROLL_FORCE] = np.broadcast_to(self.rolling_resistance, (m,)) * \
+            self.true_robot.total_mass_kg * 9.81 / 4.0
+        return pp

@@ -40,8 +40,25 @@ def closed_loop_matrices(kp, kd):
 
 
 def loop_gain_hinf(kp, kd) -> float:
-    """gamma = sup_w sigma_max(K (jw I - (A - BK))^{-1} B), computed on a frequency grid and
-    refined by a bounded scalar search around the grid's peak."""
+    """gamma = sup_w sigma_max(K (jw I - (A - BK))^{-1} B), the loop gain of the small-gain test.
+
+    Computed on a frequency grid and refined by a bounded scalar search around the grid's peak.
+
+    Parameters
+    ----------
+    kp, kd : float or array_like, shape (3,)
+        Gains per axis (x, y, theta), 1/s^2 and 1/s.
+
+    Returns
+    -------
+    float
+        gamma.
+
+    Raises
+    ------
+    RobustnessError
+        If a gain is not positive and finite.
+    """
     acl, b, k = closed_loop_matrices(kp, kd)
     eye = np.eye(6)
 
@@ -64,17 +81,45 @@ def loop_gain_hinf(kp, kd) -> float:
 def nonscalar_uncertainty(delta_g) -> float:
     """Largest non-scalar part of Delta_g - I: min over c of max_i |g_i - 1 - c|.
 
-    delta_g: multipliers (3,) (one case) or (M, 3) (the worst of several)."""
+    A scalar part c I of Delta_g - I passes the loop unamplified (docs/model.md, section 7).
+
+    Parameters
+    ----------
+    delta_g : array_like, shape (3,) or (M, 3)
+        Multipliers (g1, g2, g3), one case or several (the worst is taken).
+
+    Returns
+    -------
+    float
+        The bound u.
+    """
     g = np.atleast_2d(np.asarray(delta_g, dtype=float))
     return float(np.max((g.max(-1) - g.min(-1)) / 2.0))
 
 
 def certified_kappa_limit(kp=4.0, kd=4.0, uncertainty=0.06) -> float:
-    """kappa_cert = 1 / (gamma u): along a path with kappa(delta) below it the loop is stable
-    for every Delta_g whose non-scalar relative error is at most ``uncertainty``.
+    """kappa_cert = 1 / (gamma u): below it along a path the loop is stable for every Delta_g whose
+    non-scalar relative error is at most ``uncertainty``.
 
-    The default u = 0.06 is the paper's case: +-10 % on eta, +-2 % on the steering rates
-    (worst non-scalar part (0.10 + 0.02) / 2). Sufficient, not necessary.
+    Sufficient, not necessary.
+
+    Parameters
+    ----------
+    kp, kd : float or array_like, shape (3,), optional
+        Gains per axis, 1/s^2 and 1/s (default 4 and 4).
+    uncertainty : float, optional
+        The non-scalar bound u; the default 0.06 is the paper's case, +-10 % on eta and +-2 % on
+        the steering rates (worst non-scalar part (0.10 + 0.02) / 2).
+
+    Returns
+    -------
+    float
+        The certified limit (14.4 for the defaults).
+
+    Raises
+    ------
+    RobustnessError
+        If ``uncertainty`` is not positive or a gain is not.
     """
     u = float(uncertainty)
     if not (np.isfinite(u) and u > 0):
@@ -83,8 +128,29 @@ def certified_kappa_limit(kp=4.0, kd=4.0, uncertainty=0.06) -> float:
 
 
 def perturbation_bound(beta1, beta2, eta, delta_g, robot: RobotParams):
-    """Both sides of (20) along samples (N,): (kappa sigma_max(Delta_g - I),
-    ||delta (Delta_g - I) delta^{-1}||_2), for one multiplier triple delta_g (3,)."""
+    """Both sides of inequality (20) along samples.
+
+    Parameters
+    ----------
+    beta1, beta2, eta : float or array_like, shape (N,)
+        Steering angles of wheels 1, 2 (rad) and the mobility input.
+    delta_g : array_like, shape (3,)
+        One multiplier triple (g1, g2, g3).
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    bound : numpy.ndarray, shape (N,)
+        kappa(delta) sigma_max(Delta_g - I).
+    actual : numpy.ndarray, shape (N,)
+        ||delta (Delta_g - I) delta^{-1}||_2 (inf where delta is singular).
+
+    Raises
+    ------
+    RobustnessError
+        If ``delta_g`` is not three multipliers.
+    """
     g = np.asarray(delta_g, dtype=float)
     if g.shape != (3,):
         raise RobustnessError(f"delta_g: expected three multipliers, got shape {g.shape}")

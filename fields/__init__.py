@@ -18,7 +18,23 @@ EXAMPLES = ("foulum", "small")
 
 
 def example_path(name: str = "foulum"):
-    """Path of a shipped example field: 'foulum' (about 7 ha near Foulum, DK) or 'small'."""
+    """Path of a shipped example field.
+
+    Parameters
+    ----------
+    name : str, optional
+        'foulum' (about 7 ha near Foulum, DK; the default) or 'small'.
+
+    Returns
+    -------
+    importlib.resources.abc.Traversable
+        The GeoJSON file.
+
+    Raises
+    ------
+    FieldError
+        If there is no such example.
+    """
     if name not in EXAMPLES:
         raise FieldError(f"unknown example field {name!r}; expected one of {', '.join(EXAMPLES)}")
     return resources.files(__package__) / "examples" / f"{name}.geojson"

@@ -21,7 +21,15 @@ from .generate import RejectedPoint, WaypointKind, WaypointSpec, generate_rows, 
 
 @dataclass(frozen=True)
 class StartSpec:
-    """A start pose in WGS84: lon, lat (degrees) and an optional true bearing (degrees)."""
+    """A start pose in WGS84.
+
+    Parameters
+    ----------
+    lon, lat : float
+        Degrees.
+    heading_deg : float or None, optional
+        A true bearing in degrees; None for a free heading.
+    """
 
     lon: float
     lat: float
@@ -29,7 +37,23 @@ class StartSpec:
 
     @classmethod
     def parse(cls, text: str) -> "StartSpec":
-        """``LON,LAT`` or ``LON,LAT,HEADING_DEG`` (degrees; heading a true bearing)."""
+        """A start pose from its text.
+
+        Parameters
+        ----------
+        text : str
+            ``LON,LAT`` or ``LON,LAT,HEADING_DEG`` (degrees; heading a true bearing).
+
+        Returns
+        -------
+        StartSpec
+            The pose.
+
+        Raises
+        ------
+        FieldError
+            If the text is not two or three numbers in range.
+        """
         parts = [p.strip() for p in str(text).split(",")]
         try:
             vals = [float(p) for p in parts]
@@ -47,9 +71,27 @@ class StartSpec:
 
 @dataclass(frozen=True)
 class Completion:
-    """The plannable field and what was done: rows generated (how many, at which angle and
-    from where), waypoints generated (by which spec) and the points that could not be placed,
-    and notes in words."""
+    """The plannable field and what was done to it.
+
+    Parameters
+    ----------
+    field : Field
+        The field, completed.
+    rows_generated : int, optional
+        How many rows were generated.
+    row_angle_deg : float or None, optional
+        Their direction, a true bearing in degrees.
+    row_angle_source : str or None, optional
+        Where the direction came from.
+    waypoints_generated : int, optional
+        How many waypoints were generated.
+    waypoint_spec : str or None, optional
+        By which spec.
+    rejected : tuple of RejectedPoint, optional
+        The points that could not be placed.
+    notes : tuple of str, optional
+        What was done, in words.
+    """
 
     field: Field
     rows_generated: int = 0
@@ -65,11 +107,36 @@ def complete_field(field: Field, robot, *, row_spacing_m: float | None = None,
                    row_width_m: float | None = None, row_angle_deg: float | str = "auto",
                    waypoints: WaypointSpec | str | None = None, zones=None,
                    start: StartSpec | str | None = None) -> Completion:
-    """``field`` with rows (``row_spacing_m``, ``row_width_m``, ``row_angle_deg``: 'auto' or a
-    true bearing in degrees) when it has none, waypoints (``waypoints``) when it has fewer than
-    two, and the start pose ``start`` (which replaces a start of the file). zones: for
-    ``zones:`` waypoints, (name, polygon in local metres) pairs. robot: the footprint the
-    generated points must fit (see :class:`fields.Field`)."""
+    """A field made plannable: rows when it has none, waypoints when it has fewer than two, a start.
+
+    Parameters
+    ----------
+    field : Field
+        The field as read.
+    robot : RobotParams
+        The footprint the generated points must fit.
+    row_spacing_m, row_width_m : float, optional
+        Spacing and band width of generated rows, m (needed when the field has no rows).
+    row_angle_deg : float or 'auto', optional
+        Direction of generated rows, a true bearing in degrees; 'auto' takes the guidance line,
+        else the long axis of the boundary.
+    waypoints : WaypointSpec or str, optional
+        How to generate waypoints (``grid:1ha``, ``count:N``, ``zones:FILE``, ``w:N``).
+    zones : sequence of (str, shapely.Polygon), optional
+        For ``zones:`` waypoints: names and polygons in local metres.
+    start : StartSpec or str, optional
+        A start pose, which replaces a start of the file.
+
+    Returns
+    -------
+    Completion
+        The plannable field and what was done.
+
+    Raises
+    ------
+    FieldError
+        If the field cannot be completed (no rows and no spacing given, a bad spec...).
+    """
     notes = []
     out = {}
     f = field

@@ -28,6 +28,21 @@ class FieldError(FieldplanError):
 
 @dataclass(frozen=True)
 class Waypoint:
+    """A measurement point of the survey.
+
+    Parameters
+    ----------
+    id : str
+        Its name.
+    xy : tuple of 2 floats
+        Position in the field's local metres.
+    heading_rad : float or None
+        Heading to stand in, rad counter-clockwise from grid East; None for a free heading.
+    dwell_s : float
+        Time to stand there, s.
+    feature_index : int
+        The feature of the file it came from (-1 when generated).
+    """
     id: str
     xy: tuple[float, float]
     heading_rad: float | None      # CCW from East, None: free
@@ -37,6 +52,17 @@ class Waypoint:
 
 @dataclass(frozen=True)
 class Row:
+    """A crop row.
+
+    Parameters
+    ----------
+    line : shapely.LineString
+        Its centreline, local metres.
+    width_m : float
+        Width of the crop band, m.
+    feature_index : int
+        The feature of the file it came from (-1 when generated).
+    """
     line: shapely.LineString       # centreline, local metres
     width_m: float                 # crop band width
     feature_index: int
@@ -71,7 +97,37 @@ class _Sdf:
 
 @dataclass(frozen=True)
 class Field:
-    """A field in local metres with its CRS transform. Build with :func:`fields.load_field`."""
+    """A field in local metres with its CRS transform. Build with :func:`fields.load_field`.
+
+    Parameters
+    ----------
+    name : str
+        The field's name.
+    epsg : int
+        EPSG code of its UTM zone (WGS84).
+    origin_utm : tuple of 2 floats
+        The local origin, UTM easting and northing in m.
+    boundary : shapely.Polygon or shapely.MultiPolygon
+        The outer boundary in local metres; holes are keep-out.
+    obstacles : tuple of shapely.Polygon
+        Keep-out polygons, local metres.
+    rows : tuple of Row
+        Crop rows.
+    waypoints : tuple of Waypoint
+        Measurement points, in the file's order.
+    row_width_m : float
+        Default crop band width, m.
+    headland_m : float
+        Headland width inside the boundary, m.
+    clearance_m : float
+        Margin kept between the robot and crop bands and the edge of free ground, m.
+    notes : tuple of str, optional
+        What the reader repaired or guessed, in words.
+    guidance : tuple of shapely.LineString, optional
+        Guidance (AB) lines, local metres.
+    start : Waypoint or None, optional
+        The robot's gate or depot.
+    """
 
     name: str
     epsg: int
@@ -101,8 +157,23 @@ class Field:
 
     # -- coordinates --------------------------------------------------------------------------
     def from_lonlat(self, lon, lat=None) -> np.ndarray:
-        """Local metres (N, 2) from WGS84 degrees: separate arrays ``lon``, ``lat`` (N,), or one
-        (N, 2) array of (lon, lat) rows."""
+        """Local metres from WGS84 degrees.
+
+        Parameters
+        ----------
+        lon, lat : array_like, shape (N,)
+            Degrees; or ``lon`` an (N, 2) array of (lon, lat) rows and ``lat`` None.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 2)
+            Local metres.
+
+        Raises
+        ------
+        FieldError
+            If the shapes do not match.
+        """
         lon, lat = _pairs("lon/lat", lon, lat)
         try:
             e, n = self._to_utm.transform(lon, lat, errcheck=True)
@@ -111,8 +182,23 @@ class Field:
         return np.stack([np.asarray(e) - self.origin_utm[0], np.asarray(n) - self.origin_utm[1]], -1)
 
     def to_lonlat(self, x, y=None) -> np.ndarray:
-        """WGS84 (lon, lat) degrees (N, 2) from local metres: separate arrays ``x``, ``y`` (N,),
-        or one (N, 2) array of (x, y) rows."""
+        """WGS84 (lon, lat) degrees from local metres.
+
+        Parameters
+        ----------
+        x, y : array_like, shape (N,)
+            Local metres; or ``x`` an (N, 2) array of (x, y) rows and ``y`` None.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 2)
+            (lon, lat) degrees.
+
+        Raises
+        ------
+        FieldError
+            If the shapes do not match.
+        """
         x, y = _pairs("x/y", x, y)
         try:
             lon, lat = self._to_lonlat.transform(x + self.origin_utm[0], y + self.origin_utm[1],
@@ -122,9 +208,21 @@ class Field:
         return np.stack([np.asarray(lon), np.asarray(lat)], -1)
 
     def meridian_convergence_rad(self, x, y=None) -> np.ndarray:
-        """Meridian convergence (N,) rad at local points: the angle from true North to grid
-        North, clockwise (positive east of the zone's central meridian in the northern
-        hemisphere), so that grid bearing = true bearing - convergence."""
+        """Meridian convergence at local points: the angle from true North to grid North, clockwise.
+
+        Positive east of the zone's central meridian in the northern hemisphere, so that grid
+        bearing = true bearing - convergence.
+
+        Parameters
+        ----------
+        x, y : array_like, shape (N,)
+            Local metres; or ``x`` an (N, 2) array of (x, y) rows and ``y`` None.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Convergence in rad.
+        """
         ll = self.to_lonlat(x, y)
         proj = self._cache.get("proj")
         if proj is None:
@@ -133,14 +231,38 @@ class Field:
                                      dtype=float).reshape(-1))
 
     def heading_from_bearing(self, bearing_deg, x, y=None) -> np.ndarray:
-        """Local headings (N,) rad, counter-clockwise from grid East, of true bearings (degrees
-        clockwise from true North, as GNSS and farm software give them) at local points."""
+        """Local headings of true bearings at local points.
+
+        Parameters
+        ----------
+        bearing_deg : array_like, shape (N,)
+            True bearings, degrees clockwise from true North (as GNSS and farm software give them).
+        x, y : array_like, shape (N,)
+            Local metres; or ``x`` an (N, 2) array of (x, y) rows and ``y`` None.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Headings, rad counter-clockwise from grid East.
+        """
         grid = np.radians(np.asarray(bearing_deg, dtype=float)) - self.meridian_convergence_rad(x, y)
         return wrap_mpi_pi(0.5 * np.pi - grid)
 
     def bearing_from_heading(self, heading_rad, x, y=None) -> np.ndarray:
-        """True bearings (N,) in [0, 360) degrees of local headings (rad, counter-clockwise from
-        grid East) at local points: the inverse of :meth:`heading_from_bearing`."""
+        """True bearings of local headings at local points: the inverse of :meth:`heading_from_bearing`.
+
+        Parameters
+        ----------
+        heading_rad : array_like, shape (N,)
+            Headings, rad counter-clockwise from grid East.
+        x, y : array_like, shape (N,)
+            Local metres; or ``x`` an (N, 2) array of (x, y) rows and ``y`` None.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Bearings in [0, 360) degrees, clockwise from true North.
+        """
         grid = 0.5 * np.pi - np.asarray(heading_rad, dtype=float)
         b = np.mod(np.degrees(grid + self.meridian_convergence_rad(x, y)), 360.0)
         return np.where(b > 360.0 - 1e-9, 0.0, b)        # North is 0, not 360 - epsilon
@@ -170,9 +292,25 @@ class Field:
         return float(self.boundary.area) / 1e4
 
     def headland_lane(self, distance_m: float):
-        """The closed line (shapely LineString, counter-clockwise, local metres) at
-        ``distance_m`` inside the field's outer edge: a lane round the headland. Of a boundary
-        that falls apart when shrunk, the largest piece's; None when nothing is left."""
+        """A lane round the headland: the closed line at ``distance_m`` inside the field's outer edge.
+
+        Of a boundary that falls apart when shrunk, the largest piece's.
+
+        Parameters
+        ----------
+        distance_m : float
+            Distance inside the outer edge, m.
+
+        Returns
+        -------
+        shapely.LineString or None
+            Counter-clockwise, local metres; None when nothing is left.
+
+        Raises
+        ------
+        FieldError
+            If ``distance_m`` is not a positive number.
+        """
         d = float(distance_m)
         if not (math.isfinite(d) and d > 0):
             raise FieldError(f"headland lane distance: expected a positive number of metres, got {distance_m!r}")
@@ -191,7 +329,18 @@ class Field:
         return self._cache[key]
 
     def edge_distance(self, xy) -> np.ndarray:
-        """Distance (N,) m from points (N, 2) to the field's edge (outer ring and holes)."""
+        """Distance from points to the field's edge (outer ring and holes).
+
+        Parameters
+        ----------
+        xy : array_like, shape (N, 2)
+            Local metres.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Distance in m.
+        """
         p = _points(xy)
         edge = self._cache.get("edge")
         if edge is None:
@@ -201,8 +350,20 @@ class Field:
 
     # -- footprint queries ---------------------------------------------------------------------
     def band_clearance(self, xy) -> np.ndarray:
-        """Distance (N,) m from points (N, 2) to the nearest crop band edge: negative inside a
-        band. Points farther than the index reach get a lower bound (the reach)."""
+        """Distance from points to the nearest crop band edge, negative inside a band.
+
+        Points farther than the index reach get a lower bound (the reach).
+
+        Parameters
+        ----------
+        xy : array_like, shape (N, 2)
+            Local metres.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Distance in m.
+        """
         p = np.ascontiguousarray(_points(xy))
         idx = self._row_index()
         if idx is None:
@@ -212,7 +373,20 @@ class Field:
         return out
 
     def wheel_points(self, poses, robot) -> np.ndarray:
-        """Wheel centres (N, 4, 2) in local metres for poses (N, 3)."""
+        """Wheel centres of poses.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 3)
+            x, y (m), theta (rad).
+        robot : RobotParams
+            The wheel layout.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 4, 2)
+            Local metres.
+        """
         q = _poses(poses)
         c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
         wx, wy = robot.wheel_xy[:, 0], robot.wheel_xy[:, 1]
@@ -220,12 +394,28 @@ class Field:
                          q[:, 1:2] + s[:, None] * wx + c[:, None] * wy], -1)
 
     def footprint_clearance(self, poses, robot, wheels: bool = True, body: bool = True):
-        """(wheel, body) clearances (N,) m of poses (N, 3), one compiled pass: the least
-        distance between a wheel's contact patch (a disc of the wheel width around its centre,
-        since wheels steer) and a crop band (negative on a band; inf without rows), and the
-        distance from the body to the edge of free ground (boundary, holes, obstacles;
-        negative when it sticks out), conservative: the body is covered by discs and the
-        signed-distance raster is lowered by its cell diagonal. A part not asked for is inf."""
+        """Wheel and body clearances of poses, in one compiled pass.
+
+        The wheel clearance is the least distance between a wheel's contact patch (a disc of the
+        wheel width around its centre, since wheels steer) and a crop band (negative on a band; inf
+        without rows); the body clearance the distance from the body to the edge of free ground
+        (boundary, holes, obstacles; negative when it sticks out), conservative: the body is covered
+        by discs and the signed-distance raster is lowered by its cell diagonal.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 3)
+            x, y (m), theta (rad).
+        robot : RobotParams
+            The footprint.
+        wheels, body : bool, optional
+            Which parts to compute (a part not asked for is inf).
+
+        Returns
+        -------
+        wheel, body : numpy.ndarray, shape (N,)
+            Clearances in m.
+        """
         q = np.ascontiguousarray(_poses(poses))
         wheel_xy, offsets, table, segs, sdf, prm, _, _ = self._packed(robot)
         out = np.empty((q.shape[0], 2))
@@ -234,20 +424,63 @@ class Field:
         return out[:, 0] - robot.wheel_width_m / 2.0, out[:, 1]
 
     def all_clear(self, poses, robot) -> bool:
-        """Whether :meth:`pose_clear` holds for every pose of poses (N, 3); stops at the first
-        that is not."""
+        """Whether :meth:`pose_clear` holds for every pose; stops at the first that is not.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 3)
+            x, y (m), theta (rad).
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        bool
+            True when all are clear.
+        """
         q = np.ascontiguousarray(_poses(poses))
         return footprint.all_clear(q, *self._packed(robot))
 
     def clear_at(self, x: float, y: float, theta: float, robot) -> bool:
-        """:meth:`pose_clear` of one pose given as three numbers, without the array checks
-        (the state-by-state validity check of a sampling planner)."""
+        """:meth:`pose_clear` of one pose given as three numbers, without the array checks.
+
+        The state-by-state validity check of a sampling planner.
+
+        Parameters
+        ----------
+        x, y : float
+            Local metres.
+        theta : float
+            Heading, rad.
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        bool
+            True when the pose is clear.
+        """
         return footprint.pose_clear(float(x), float(y), float(theta), *self._packed(robot))
 
     def motion_clear(self, start, end, n: int, robot) -> bool:
-        """Whether the n poses start + f (end - start), f = 0 .. 1 evenly, are all clear
-        (:meth:`pose_clear`); start, end (3,) arrays. Stops at the first pose that is not,
-        checking coarse to fine."""
+        """Whether the n poses start + f (end - start), f = 0 .. 1 evenly, are all clear.
+
+        Stops at the first pose that is not, checking coarse to fine.
+
+        Parameters
+        ----------
+        start, end : numpy.ndarray, shape (3,)
+            Poses x, y (m), theta (rad).
+        n : int
+            Number of poses.
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        bool
+            True when all are clear (:meth:`pose_clear`).
+        """
         return footprint.motion_clear(np.asarray(start, dtype=float), np.asarray(end, dtype=float),
                                       int(n), *self._packed(robot))
 
@@ -281,25 +514,87 @@ class Field:
         return prm
 
     def wheel_clearance(self, poses, robot) -> np.ndarray:
-        """Least distance (N,) m between a wheel's contact patch and a crop band (see
-        :meth:`footprint_clearance`); negative on a band."""
+        """Least distance between a wheel's contact patch and a crop band, negative on a band
+        (see :meth:`footprint_clearance`).
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 3)
+            x, y (m), theta (rad).
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Distance in m.
+        """
         return self.footprint_clearance(poses, robot, body=False)[0]
 
     def wheels_clear(self, poses, robot) -> np.ndarray:
-        """(N,) bool: no wheel contact patch on a crop band, with the field's clearance margin."""
+        """Whether no wheel's contact patch is on a crop band, with the field's clearance margin.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 3)
+            x, y (m), theta (rad).
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        numpy.ndarray of bool, shape (N,)
+        """
         return self.wheel_clearance(poses, robot) >= self.clearance_m
 
     def body_clearance(self, poses, robot) -> np.ndarray:
-        """Distance (N,) m from the body to the edge of free ground (see
-        :meth:`footprint_clearance`), negative when it sticks out."""
+        """Distance from the body to the edge of free ground, negative when it sticks out
+        (see :meth:`footprint_clearance`).
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 3)
+            x, y (m), theta (rad).
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Distance in m.
+        """
         return self.footprint_clearance(poses, robot, wheels=False)[1]
 
     def body_clear(self, poses, robot) -> np.ndarray:
-        """(N,) bool: the body rectangle lies on free ground with the clearance margin."""
+        """Whether the body rectangle lies on free ground with the clearance margin.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 3)
+            x, y (m), theta (rad).
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        numpy.ndarray of bool, shape (N,)
+        """
         return self.body_clearance(poses, robot) >= self.clearance_m
 
     def pose_clear(self, poses, robot) -> np.ndarray:
-        """(N,) bool: wheels_clear and body_clear."""
+        """Whether the robot can stand at the poses: :meth:`wheels_clear` and :meth:`body_clear`.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 3)
+            x, y (m), theta (rad).
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        numpy.ndarray of bool, shape (N,)
+        """
         wheel, body = self.footprint_clearance(poses, robot)
         return (wheel >= self.clearance_m) & (body >= self.clearance_m)
 

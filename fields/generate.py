@@ -36,10 +36,30 @@ def generate_rows(field: Field, spacing: float, width: float, angle_deg: float,
                   headland: float | None = None) -> Field:
     """A copy of ``field`` with parallel crop rows clipped to the boundary minus the headland.
 
-    spacing, width, headland in m (headland default: the field's); angle_deg: row direction as
-    a true bearing (degrees clockwise from true North) at the boundary's centroid; the rows are
-    straight in the field's UTM grid. Rows lie at offsets k * spacing + spacing / 2 from the
-    boundary centroid, so a robot whose track is a multiple of the spacing straddles them.
+    The rows are straight in the field's UTM grid and lie at offsets k * spacing + spacing / 2
+    from the boundary's centroid, so a robot whose track is a multiple of the spacing straddles
+    them.
+
+    Parameters
+    ----------
+    field : Field
+        The field.
+    spacing, width : float
+        Row spacing and crop band width, m.
+    angle_deg : float
+        Row direction, a true bearing (degrees clockwise from true North) at the centroid.
+    headland : float, optional
+        Headland width, m (default the field's).
+
+    Returns
+    -------
+    Field
+        The field with the rows.
+
+    Raises
+    ------
+    FieldError
+        If a size is not positive or no row fits.
     """
     for nm, v, lo in (("spacing", spacing, 0.0), ("width", width, 0.0)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > lo):
@@ -82,9 +102,23 @@ def generate_rows(field: Field, spacing: float, width: float, angle_deg: float,
 
 
 def row_angle_deg(field: Field) -> tuple[float, str]:
-    """The row direction for generated rows, a true bearing in [0, 180) degrees, and where it
-    comes from: the first guidance (AB) line of the field when it has one, else the long axis
-    of the boundary's minimum rotated rectangle."""
+    """The row direction for generated rows, and where it comes from.
+
+    The first guidance (AB) line of the field when it has one, else the long axis of the
+    boundary's minimum rotated rectangle.
+
+    Parameters
+    ----------
+    field : Field
+        The field.
+
+    Returns
+    -------
+    angle_deg : float
+        A true bearing in [0, 180) degrees.
+    source : str
+        Where it comes from, in words.
+    """
     if field.guidance:
         line = field.guidance[0]
         xy = np.asarray(line.coords)
@@ -112,8 +146,17 @@ class WaypointKind(enum.StrEnum):
 
 @dataclass(frozen=True)
 class WaypointSpec:
-    """How to generate sampling points: ``kind`` and its number (cell area m^2 for a grid, a
-    count for count and w) or the zones file."""
+    """How to generate sampling points.
+
+    Parameters
+    ----------
+    kind : WaypointKind
+        grid, count, zones or w.
+    value : float, optional
+        The cell area in m^2 for a grid, a count for count and w.
+    path : str or None, optional
+        The zones file.
+    """
 
     kind: WaypointKind
     value: float = 0.0
@@ -121,8 +164,24 @@ class WaypointSpec:
 
     @classmethod
     def parse(cls, text: str) -> "WaypointSpec":
-        """``grid:AREA`` (AREA a number with ha, ac or m2: grid:1ha, grid:2.5ac), ``count:N``,
-        ``zones:FILE`` or ``w:N``."""
+        """A waypoint spec from its text.
+
+        Parameters
+        ----------
+        text : str
+            ``grid:AREA`` (AREA a number with ha, ac or m2: grid:1ha, grid:2.5ac), ``count:N``,
+            ``zones:FILE`` or ``w:N``.
+
+        Returns
+        -------
+        WaypointSpec
+            The spec.
+
+        Raises
+        ------
+        FieldError
+            If the text is not one of these.
+        """
         if not isinstance(text, str) or ":" not in text:
             raise FieldError(f"waypoints {text!r}: expected grid:AREA (1ha, 2.5ac, 5000m2), count:N, "
                              "zones:FILE or w:N")
@@ -166,8 +225,17 @@ class RejectReason(enum.StrEnum):
 
 @dataclass(frozen=True)
 class RejectedPoint:
-    """A point that could not be placed: where it was asked for (local m), why (a kind and
-    words)."""
+    """A point that could not be placed.
+
+    Parameters
+    ----------
+    xy : tuple of 2 floats
+        Where it was asked for, local m.
+    reason : RejectReason
+        Why, as a kind.
+    message : str
+        Why, in words.
+    """
 
     xy: tuple[float, float]
     reason: RejectReason
@@ -176,8 +244,17 @@ class RejectedPoint:
 
 @dataclass(frozen=True)
 class GeneratedWaypoints:
-    """The field with its generated waypoints, the points that could not be placed, and notes
-    (what was done, in words)."""
+    """The field with its generated waypoints, the points that could not be placed, and notes.
+
+    Parameters
+    ----------
+    field : Field
+        The field with the waypoints.
+    rejected : tuple of RejectedPoint
+        The points that could not be placed.
+    notes : tuple of str
+        What was done, in words.
+    """
 
     field: Field
     rejected: tuple[RejectedPoint, ...]
@@ -185,7 +262,18 @@ class GeneratedWaypoints:
 
 
 def worked_area(field: Field):
-    """The area where generated points may lie: the boundary minus the headland and obstacles."""
+    """The area where generated points may lie: the boundary minus the headland and obstacles.
+
+    Parameters
+    ----------
+    field : Field
+        The field.
+
+    Returns
+    -------
+    shapely.Polygon or shapely.MultiPolygon
+        Local metres (may be empty).
+    """
     g = field.boundary.buffer(-field.headland_m) if field.headland_m > 0 else field.boundary
     if field.obstacles:
         g = g.difference(shapely.union_all(field.obstacles))
@@ -194,12 +282,32 @@ def worked_area(field: Field):
 
 def generate_waypoints(field: Field, spec: WaypointSpec, robot, zones=None) -> GeneratedWaypoints:
     """Sampling points for ``field`` by ``spec``, each moved to the nearest pose where the robot
-    stands in a crop gap (its wheels between the bands, or straddling a row), heading along the
-    row, outside the headland and clear of obstacles by its footprint (``field.pose_clear``).
+    stands.
 
-    robot: the footprint (see :class:`fields.Field`). zones: for ``zones``, shapely polygons in
-    the field's local metres (one point per polygon, its representative point within the
-    worked area) with their names, as a sequence of (name, polygon).
+    That is: in a crop gap (its wheels between the bands, or straddling a row), heading along
+    the row, outside the headland and clear of obstacles by its footprint (``field.pose_clear``).
+
+    Parameters
+    ----------
+    field : Field
+        The field, with rows.
+    spec : WaypointSpec
+        How many points and how they are laid out.
+    robot : RobotParams
+        The footprint.
+    zones : sequence of (str, shapely.Polygon), optional
+        For ``zones``: names and polygons in local metres (one point per polygon, its
+        representative point within the worked area).
+
+    Returns
+    -------
+    GeneratedWaypoints
+        The field with its waypoints, the points that could not be placed, notes.
+
+    Raises
+    ------
+    FieldError
+        If the field has no rows or no worked area, or zones are missing for a zones spec.
     """
     work = worked_area(field)
     shapely.prepare(work)                               # every point below is tested against it

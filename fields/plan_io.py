@@ -50,7 +50,18 @@ def _num(v):
 
 
 def layer_name(name: str) -> str:
-    """A layer or folder name without spaces or punctuation: letters, digits, '_' and '-'."""
+    """A layer or folder name without spaces or punctuation.
+
+    Parameters
+    ----------
+    name : str
+        Any name.
+
+    Returns
+    -------
+    str
+        Letters, digits, '_' and '-' only.
+    """
     s = re.sub(r"[^0-9A-Za-z_-]+", "_", str(name)).strip("_")
     return s or "field"
 
@@ -65,8 +76,20 @@ def _polygon_lonlat(field, poly):
 
 
 def plan_records(plan, include_rejected: bool = True) -> dict:
-    """The plan's features by layer (``LAYERS``): lists of (shapely geometry in lon/lat,
-    properties dict); the one source of every plan format."""
+    """The plan's features by layer: the one source of every plan format.
+
+    Parameters
+    ----------
+    plan : planner.SurveyPlan
+        The plan.
+    include_rejected : bool, optional
+        Also the rejected candidates' paths (default True).
+
+    Returns
+    -------
+    dict
+        ``{layer: [(shapely geometry in lon/lat, properties dict), ...]}`` for each of ``LAYERS``.
+    """
     field = plan.field
     out = {k: [] for k in LAYERS}
     for leg in plan.legs:
@@ -105,8 +128,20 @@ def plan_records(plan, include_rejected: bool = True) -> dict:
 
 
 def plan_features(plan, include_rejected: bool = True) -> dict:
-    """The plan as a GeoJSON FeatureCollection (dict): legs, rejected candidates, waypoints,
-    then the field (boundary and obstacles)."""
+    """The plan as a GeoJSON FeatureCollection: legs, rejected candidates, waypoints, then the field.
+
+    Parameters
+    ----------
+    plan : planner.SurveyPlan
+        The plan.
+    include_rejected : bool, optional
+        Also the rejected candidates' paths (default True).
+
+    Returns
+    -------
+    dict
+        The FeatureCollection, WGS84 lon/lat.
+    """
     recs = plan_records(plan, include_rejected)
     feats = [{"type": "Feature", "geometry": shapely.geometry.mapping(g), "properties": p}
              for k in LAYERS for g, p in recs[k]]
@@ -114,8 +149,22 @@ def plan_features(plan, include_rejected: bool = True) -> dict:
 
 
 def plan_gpkg(plan, include_rejected: bool = True) -> bytes:
-    """The plan as a GeoPackage (bytes), one layer per kind (``LAYERS``; empty kinds left
-    out), WGS84 (EPSG:4326): ``ogr2ogr`` turns each layer into a Shapefile or GPX unchanged."""
+    """The plan as a GeoPackage, one layer per kind (``LAYERS``; empty kinds left out).
+
+    WGS84 (EPSG:4326): ``ogr2ogr`` turns each layer into a Shapefile or GPX unchanged.
+
+    Parameters
+    ----------
+    plan : planner.SurveyPlan
+        The plan.
+    include_rejected : bool, optional
+        Also the rejected candidates' paths (default True).
+
+    Returns
+    -------
+    bytes
+        The GeoPackage file.
+    """
     import pyogrio.raw
     recs = plan_records(plan, include_rejected)
     with tempfile.TemporaryDirectory(prefix="fieldplan-gpkg-") as tmp:
@@ -150,8 +199,20 @@ def _column(values):
 
 
 def kappa_colour(kappa, limit) -> str:
-    """KML colour (aabbggrr) of a leg's max kappa: green at 1, through yellow, to red at the
-    limit (log scale); grey when unknown."""
+    """KML colour of a leg's max kappa: green at 1, through yellow, to red at the limit (log scale).
+
+    Parameters
+    ----------
+    kappa : float or None
+        The leg's max kappa.
+    limit : float or None
+        The kappa limit the plan used.
+
+    Returns
+    -------
+    str
+        ``aabbggrr`` hex; grey when kappa or the limit is unknown.
+    """
     if kappa is None or not math.isfinite(kappa) or not (limit and limit > 1):
         return "ff888888"
     f = min(max(math.log(max(kappa, 1.0)) / math.log(limit), 0.0), 1.0)
@@ -160,9 +221,23 @@ def kappa_colour(kappa, limit) -> str:
 
 
 def plan_kml(plan, kappa_limit: float | None = None) -> str:
-    """The plan as KML 2.2 for Google Earth: legs coloured by max kappa (green to red at
-    ``kappa_limit``), waypoints, the boundary and obstacles; each feature's attributes in
-    ExtendedData."""
+    """The plan as KML 2.2 for Google Earth.
+
+    Legs coloured by max kappa (green to red at ``kappa_limit``), waypoints, the boundary and
+    obstacles; each feature's attributes in ExtendedData.
+
+    Parameters
+    ----------
+    plan : planner.SurveyPlan
+        The plan.
+    kappa_limit : float, optional
+        The limit that colours red (default: the plan's).
+
+    Returns
+    -------
+    str
+        The KML document.
+    """
     recs = plan_records(plan, include_rejected=False)
     ns = "http://www.opengis.net/kml/2.2"
     kml = ET.Element("kml", xmlns=ns)
@@ -239,7 +314,22 @@ def _kml_geometry(parent, g):
 
 
 def atomic_write(path, data) -> None:
-    """Write text or bytes to path through a temporary file in the same folder and a rename."""
+    """Write text or bytes to a file through a temporary file in the same folder and a rename.
+
+    An interrupted write leaves the old file or none, never half a file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    data : str or bytes
+        What to write (text as UTF-8).
+
+    Raises
+    ------
+    FieldError
+        If the folder does not exist.
+    """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     try:
@@ -260,5 +350,15 @@ def atomic_write(path, data) -> None:
 
 
 def save_plan(plan, path, include_rejected: bool = True) -> None:
-    """Write the plan as GeoJSON (WGS84) atomically."""
+    """Write the plan as GeoJSON (WGS84), atomically.
+
+    Parameters
+    ----------
+    plan : planner.SurveyPlan
+        The plan.
+    path : str or os.PathLike
+        The file.
+    include_rejected : bool, optional
+        Also the rejected candidates' paths (default True).
+    """
     atomic_write(path, json.dumps(plan_features(plan, include_rejected), allow_nan=False))

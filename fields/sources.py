@@ -23,10 +23,25 @@ from .field import Field, FieldError
 
 @dataclass(frozen=True)
 class FieldSource:
-    """One field of a file, before it is projected: its place in the file, its name, its
-    features as a GeoJSON FeatureCollection (WGS84 lon/lat, roles set), the format, what was
-    read and by which rule, the area the file states (m^2, or None), and why it cannot be
-    planned (None when nothing is known to be wrong)."""
+    """One field of a file, before it is projected.
+
+    Parameters
+    ----------
+    index : int
+        Its place in the file.
+    name : str
+        Its name.
+    collection : dict
+        Its features as a GeoJSON FeatureCollection (WGS84 lon/lat, roles set).
+    format : str
+        The file's format.
+    read : tuple of str, optional
+        What was read and by which rule, in words.
+    stated_area_m2 : float or None, optional
+        The area the file states, m^2.
+    problem : str or None, optional
+        Why it cannot be planned (None when nothing is known to be wrong).
+    """
 
     index: int
     name: str
@@ -37,14 +52,41 @@ class FieldSource:
     problem: str | None = None
 
     def load(self) -> Field:
-        """The field in local metres (:func:`fields.geojson.build_field`)."""
+        """The field in local metres (:func:`fields.geojson.build_field`).
+
+        Returns
+        -------
+        Field
+            The field.
+
+        Raises
+        ------
+        FieldError
+            If the field has a known problem or cannot be built.
+        """
         if self.problem:
             raise FieldError(self.problem)
         return geojson.build_field(self.collection, self.name)
 
 
 def file_format(path) -> str:
-    """'geojson', 'isoxml' or 'gis' (GDAL) for a field file, by its name and first bytes."""
+    """The format of a field file, by its name and first bytes.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file or folder.
+
+    Returns
+    -------
+    str
+        'geojson', 'isoxml' or 'gis' (read by GDAL).
+
+    Raises
+    ------
+    FieldError
+        If the file does not exist or its format is not known.
+    """
     path = os.fspath(path)
     if isoxml.is_isoxml(path):
         return "isoxml"
@@ -70,9 +112,26 @@ def file_format(path) -> str:
 
 
 def read_fields(source) -> list[FieldSource]:
-    """The fields of a file (path) or of a GeoJSON dict, in file order. Raises FieldError
-    naming the file, element or feature and what is wrong when the file cannot be read at all;
-    a field that cannot be used says so in its ``problem``."""
+    """The fields of a file or of a GeoJSON dict, in file order.
+
+    A field that cannot be used says so in its ``problem``.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or dict
+        GeoJSON, ISOXML (TASKDATA.XML, its folder or a zip), or a GDAL format (KML/KMZ,
+        Shapefile or a zip of one, GeoPackage, GPX); or a GeoJSON dict.
+
+    Returns
+    -------
+    list of FieldSource
+        The fields.
+
+    Raises
+    ------
+    FieldError
+        Naming the file, element or feature and what is wrong, when the file cannot be read at all.
+    """
     if isinstance(source, dict):
         data, stem, fmt = geojson.as_collection(source), "field", "GeoJSON"
         notes = []
@@ -118,8 +177,26 @@ def _gdal_format(path):
 
 
 def pick_field(sources: list[FieldSource], field=None) -> FieldSource:
-    """The field chosen by name or index (int, or a string of digits when no field has that
-    name); the only one when ``field`` is None. FieldError listing the fields otherwise."""
+    """The field chosen by name or index.
+
+    Parameters
+    ----------
+    sources : list of FieldSource
+        The fields of a file.
+    field : str or int, optional
+        A name, or an index (an int, or a string of digits when no field has that name); None
+        for the only one.
+
+    Returns
+    -------
+    FieldSource
+        The field.
+
+    Raises
+    ------
+    FieldError
+        Listing the fields, when none or several match.
+    """
     if not sources:
         raise FieldError("the file holds no field")
     if field is None:
@@ -150,19 +227,51 @@ def _listing(sources, n=6):
 
 
 def load_field(source, field=None) -> Field:
-    """Read a field file (path; any format of :func:`read_fields`) or a GeoJSON dict into a
-    :class:`Field` in local metres; ``field`` (a name or an index) chooses one of several.
+    """Read a field file or a GeoJSON dict into a :class:`Field` in local metres.
 
     Projects to the field's UTM zone around a local origin (see
-    :func:`fields.geojson.build_field`). Raises FieldError naming the file, the feature or the
-    element and what is wrong; repairs and guesses are FieldWarnings.
+    :func:`fields.geojson.build_field`); repairs and guesses are FieldWarnings.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or dict
+        A path (any format of :func:`read_fields`) or a GeoJSON dict.
+    field : str or int, optional
+        A name or an index, to choose one of several fields.
+
+    Returns
+    -------
+    Field
+        The field.
+
+    Raises
+    ------
+    FieldError
+        Naming the file, the feature or the element and what is wrong.
     """
     return pick_field(read_fields(source), field).load()
 
 
 def read_zones(path, field: Field) -> list[tuple[str, object]]:
-    """Management zones of a file (any format of :func:`read_fields`; every polygon is a zone,
-    whatever its role) as (name, polygon in ``field``'s local metres) pairs, in file order."""
+    """Management zones of a file: every polygon is a zone, whatever its role.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Any format of :func:`read_fields`.
+    field : Field
+        The field whose local metres the zones are given in.
+
+    Returns
+    -------
+    list of (str, shapely.Polygon)
+        Names and polygons, in file order.
+
+    Raises
+    ------
+    FieldError
+        If the file holds no polygon.
+    """
     import shapely
     if not os.path.exists(os.fspath(path)):
         raise FieldError(f"zones file {os.fspath(path)!r} does not exist")

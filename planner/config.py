@@ -21,23 +21,50 @@ class PlanConfigError(FieldplanError):
 class PlanConfig:
     """Settings of one survey plan (units in the names).
 
-    candidates_per_leg: distinct candidate paths sought per leg (K). planners: OMPL geometric
-    planners used for the free-heading and position families. time_budget_s: upper bound on
-    a leg's candidate search (rails, lanes and sampling; the wall clock stops it there), spent
-    as a count of validity checks (planner.candidates.CHECKS_PER_BUDGET_S per second, about a
-    third of what a 2-core machine checks, so that a machine three times slower or as busy
-    still gives the same plan); a leg that finds its K candidates early stops early. seed: fixes every random choice. kappa_max: accept a path when
-    max kappa(delta) along it is at most this; None takes controller.certified_kappa_limit(kp,
-    kd, the SPEC's non-scalar bound). uncertainty: the plant uncertainty the plan must withstand,
-    an UncertaintySpec or its SPEC text (planner.uncertainty; default the paper's case
-    eta=0.1,steer=0.02, whose non-scalar part of Delta_g - I is at most 0.06). d_min_m: least
-    ICR-to-wheel distance. cruise_speed_m_s: speed at which kappa is scored. kp, kd: the tracking
-    controller's gains. optimize_order: reorder waypoints by a nearest-neighbour plus 2-opt tour
-    over rail distances (else the file's order). return_to_start: add a last leg from the last
-    waypoint back to the field's start (its gate or depot; the field must have one).
-    turning_radii_m: radii of the car-like (Dubins)
-    family. engagement_speed_m_s: below this speed the controller does not invert delta, so
-    kappa is not required to be bounded there (start and stop).
+    Parameters
+    ----------
+    candidates_per_leg : int, optional
+        Distinct candidate paths sought per leg, K (default 8).
+    planners : tuple of str, optional
+        OMPL geometric planners of the free-heading and position families.
+    time_budget_s : float, optional
+        Upper bound on a leg's candidate search (rails, lanes and sampling; the wall clock
+        stops it there), spent as a count of validity checks
+        (planner.candidates.CHECKS_PER_BUDGET_S per second, about a third of what a 2-core
+        machine checks, so that a slower or busy machine still gives the same plan); a leg that
+        finds its K candidates early stops early. Default 60 s.
+    seed : int, optional
+        Fixes every random choice (default 0).
+    kappa_max : float or None, optional
+        Accept a path when max kappa(delta) along it is at most this; None takes
+        controller.certified_kappa_limit(kp, kd, the SPEC's non-scalar bound).
+    uncertainty : UncertaintySpec or str, optional
+        The plant uncertainty the plan must withstand, or its SPEC text (default the paper's
+        case eta=0.1,steer=0.02, whose non-scalar part of Delta_g - I is at most 0.06).
+    d_min_m : float, optional
+        Least ICR-to-wheel distance, m (default 0.3).
+    cruise_speed_m_s : float, optional
+        Speed at which kappa is scored, m/s (default 0.8).
+    kp, kd : float, optional
+        The tracking controller's gains, 1/s^2 and 1/s (default 4, 4).
+    optimize_order : bool, optional
+        Reorder waypoints by a nearest-neighbour plus 2-opt tour over rail distances (else the
+        file's order).
+    return_to_start : bool, optional
+        Add a last leg back to the field's start (the field must have one).
+    turning_radii_m : tuple of float, optional
+        Radii of the car-like (Dubins) family, m.
+    engagement_speed_m_s : float, optional
+        Below this speed the controller does not invert delta, so kappa is not bounded there.
+    score_step_m : float, optional
+        Arc-length step of the scoring samples, m (default 0.05).
+    planner_resolution_m : float, optional
+        OMPL's motion-check resolution, m (default 0.05).
+
+    Raises
+    ------
+    PlanConfigError
+        If a setting is out of range.
     """
 
     candidates_per_leg: int = 8
@@ -117,11 +144,34 @@ class PlanConfig:
         return self._kappa_limit
 
     def replace(self, **changes) -> "PlanConfig":
+        """A copy with some settings changed, validated again.
+
+        Parameters
+        ----------
+        **changes
+            Setting names and their new values.
+
+        Returns
+        -------
+        PlanConfig
+            The new settings.
+
+        Raises
+        ------
+        PlanConfigError
+            If a changed setting is out of range.
+        """
         import dataclasses
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
-        """The settings as plain values (the uncertainty as its SPEC text)."""
+        """The settings as plain values (the uncertainty as its SPEC text).
+
+        Returns
+        -------
+        dict
+            ``{name: value}``.
+        """
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
         out["uncertainty"] = str(self.uncertainty)
         return out

@@ -25,9 +25,28 @@ def _plan_task(task):
 
 
 def plan_fields(tasks, robot, workers: int | None = None, scheduler: str | None = None, progress=None):
-    """Yield (name, SurveyPlan) for each (name, field, config) of ``tasks``, in the order they
-    finish. workers: local leg processes (default: all cores); scheduler: a Dask scheduler
-    address (``tcp://host:port``) to plan the fields on instead. progress(done, total, name)."""
+    """Plan several fields, yielding each as it finishes.
+
+    Parameters
+    ----------
+    tasks : sequence of (str, Field, PlanConfig)
+        Name, field and settings of each field.
+    robot : RobotParams
+        The robot.
+    workers : int, optional
+        Local leg processes (default: all cores).
+    scheduler : str, optional
+        A Dask scheduler address (``tcp://host:port``) to plan the fields on instead.
+    progress : callable, optional
+        progress(done, total, name) after each field.
+
+    Yields
+    ------
+    name : str
+        The field's name.
+    plan : SurveyPlan
+        Its plan.
+    """
     tasks = list(tasks)
     if not scheduler:
         for k, (name, field_, config) in enumerate(tasks):

@@ -180,6 +180,24 @@ def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int) -> tuple[li
 
 @dataclass
 class Evaluation:
+    """The closed-loop runs of every candidate of a plan.
+
+    Parameters
+    ----------
+    runs : list of dict, optional
+        One result per candidate (leg, candidate, family, verdict, max_kappa,
+        min_icr_distance_m, and per run status, max_error; see ``run_task``).
+    skipped : list of dict, optional
+        Candidates that could not be run (not timed), with why.
+    kappa_limit : float, optional
+        The certified limit the plan used.
+    spec : UncertaintySpec or None, optional
+        The uncertainty the plants were drawn from.
+    trials : int, optional
+        Runs per candidate.
+    interrupted : bool, optional
+        True when the evaluation was stopped before all candidates ran.
+    """
     runs: list = field(default_factory=list)        # per task result dicts (see run_task)
     skipped: list = field(default_factory=list)
     kappa_limit: float = math.nan
@@ -188,6 +206,16 @@ class Evaluation:
     interrupted: bool = False
 
     def summary(self) -> dict:
+        """The evaluation as plain values: per candidate and per group (accepted, rejected).
+
+        Returns
+        -------
+        dict
+            ``candidates`` (runs, stable, stability_rate, wilson95 interval, median max error per
+            candidate), ``overall`` (the same per group), ``certified_kappa_limit``,
+            ``empirical_failure_kappa`` (the least max kappa of a candidate with a failed run) and
+            their ratio, ``trials_per_candidate``, ``uncertainty``, ``skipped``, ``interrupted``.
+        """
         per_cand = []
         groups = {"accepted": [0, 0], "rejected": [0, 0]}
         fail_kappas = []
@@ -228,10 +256,34 @@ def _f(v):
 
 def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None = None, seed: int = 0,
              workers: int | None = None, scheduler: str | None = None, progress=None) -> Evaluation:
-    """Run every candidate of ``plan`` (a SurveyPlan) ``trials`` times in closed loop.
+    """Run every candidate of a plan ``trials`` times in closed loop on plants drawn from a SPEC.
 
-    workers: local processes (default: the machine's cores); scheduler: address of a Dask
-    distributed scheduler (``tcp://host:port``) to run the same tasks on instead.
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan (accepted and rejected candidates are all run).
+    trials : int, optional
+        Runs per candidate (default 200).
+    uncertainty : UncertaintySpec or str, optional
+        The plant box (default the plan's).
+    seed : int, optional
+        Seeds every draw (default 0); the result does not depend on the workers.
+    workers : int, optional
+        Local processes (default: the machine's cores).
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:port``) to run the same tasks on.
+    progress : callable, optional
+        progress(done, total) after each candidate.
+
+    Returns
+    -------
+    Evaluation
+        The runs.
+
+    Raises
+    ------
+    EvaluationError
+        If ``trials`` or ``workers`` is not a positive integer.
     """
     spec = uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty or "")
     if workers is not None and not (isinstance(workers, int) and workers >= 1):

@@ -24,8 +24,15 @@ def rotation_length(robot) -> float:
 class SmoothPath:
     """A C2 path over s in [0, length]: ``path(s, order)`` gives (N, 3) values or derivatives.
 
-    ``spline``: a scipy PPoly of the three components (x, y, theta) over s. Implements
-    toppra's geometric-path interface (``__call__(s, order)``, ``dof``, ``path_interval``).
+    Implements toppra's geometric-path interface (``__call__(s, order)``, ``dof``,
+    ``path_interval``).
+
+    Parameters
+    ----------
+    spline : scipy.interpolate.PPoly
+        The three components (x, y, theta) over s.
+    length : float
+        The arc length, m.
     """
 
     def __init__(self, spline, length):
@@ -49,11 +56,34 @@ class SmoothPath:
         return self._d[order](np.asarray(s, dtype=float))
 
     def eval(self, s):
+        """The pose at path positions (toppra's interface).
+
+        Parameters
+        ----------
+        s : array_like, shape (N,)
+            Positions along the path, m.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 3)
+            x, y (m), theta (rad).
+        """
         return self(s, 0)
 
     def shifted(self, offset) -> "SmoothPath":
-        """The same path moved by a constant ``offset`` (3,) in (x, y, theta): the constant
-        term of every piece moves, the derivatives are unchanged."""
+        """The same path moved by a constant offset: the constant term of every piece moves, the
+        derivatives are unchanged.
+
+        Parameters
+        ----------
+        offset : array_like, shape (3,)
+            (x, y, theta) in m, m, rad.
+
+        Returns
+        -------
+        SmoothPath
+            The moved path.
+        """
         c = self._spline.c.copy()
         c[-1] += np.asarray(offset, dtype=float)
         return SmoothPath(PPoly(c, self._spline.x), self.length)

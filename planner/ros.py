@@ -37,8 +37,23 @@ class RosExportError(FieldplanError):
 
 
 def frame_ids(epsg: int) -> tuple[str, str]:
-    """(UTM zone frame, local frame) ids of a WGS84 / UTM EPSG code: 32632 -> ('utm32N',
-    'utm32N_local')."""
+    """The ROS frame ids of a WGS84 / UTM zone: 32632 -> ('utm32N', 'utm32N_local').
+
+    Parameters
+    ----------
+    epsg : int
+        The EPSG code.
+
+    Returns
+    -------
+    zone, local : str
+        The UTM zone frame and the field's local frame (REP-103, x East, y North).
+
+    Raises
+    ------
+    RosExportError
+        If the code is not a WGS84 / UTM zone.
+    """
     if not (32601 <= epsg <= 32660 or 32701 <= epsg <= 32760):
         raise RosExportError(f"EPSG:{epsg} is not a WGS84 / UTM zone")
     zone = f"utm{epsg % 100}{'N' if epsg < 32700 else 'S'}"
@@ -51,10 +66,33 @@ def _stamp(ts, t_s):
 
 
 def write_bag(table: np.ndarray, epsg: int, origin_utm, path) -> dict:
-    """Write the legs of a trajectory table (rows as planner.report.trajectory_table gives,
-    columns ``COLUMNS``) as a ROS 2 bag folder at ``path`` (which must not exist; written
-    beside it and renamed into place, so an interrupted export leaves nothing). Returns a
-    summary: topics, message counts, frame ids."""
+    """Write the legs of a trajectory table as a ROS 2 bag folder (MCAP).
+
+    One nav_msgs/Path per leg every 0.1 s, /tf_static from the zone frame to the local frame
+    with the origin, and /fieldplan/map_frame. The bag is written beside ``path`` and renamed
+    into place, so an interrupted export leaves nothing.
+
+    Parameters
+    ----------
+    table : numpy.ndarray, shape (K, len(COLUMNS))
+        Rows as planner.report.trajectory_table gives them.
+    epsg : int
+        The field's UTM EPSG code.
+    origin_utm : tuple of 2 floats
+        The local origin, UTM m.
+    path : str or os.PathLike
+        The bag folder, which must not exist.
+
+    Returns
+    -------
+    dict
+        A summary: topics, message counts, frame ids.
+
+    Raises
+    ------
+    RosExportError
+        If ``path`` exists or the EPSG code is not a UTM zone.
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 

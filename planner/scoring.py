@@ -20,7 +20,23 @@ from .verdicts import Reason, ReasonKind, Verdict
 
 @dataclass(frozen=True)
 class Score:
-    """Scores of one path. *_at_m: s (m along the path) and xy_* (x, y) where each extreme is."""
+    """Scores of one path.
+
+    Parameters
+    ----------
+    length_m : float
+        Path length, m.
+    max_kappa, max_kappa_at_m, max_kappa_xy : float, float, tuple
+        Largest kappa(delta) at the cruise speed, where along the path (m) and where (x, y).
+    min_icr_distance_m, min_icr_at_m, min_icr_xy : float, float, tuple
+        Least ICR-to-wheel distance (m), and where.
+    min_wheel_clearance_m, min_body_clearance_m : float
+        Least wheel-to-band and body-to-edge clearances, m.
+    verdict : Verdict
+        Accepted or rejected.
+    reasons : tuple of Reason, optional
+        Why it was rejected.
+    """
 
     length_m: float
     max_kappa: float
@@ -65,7 +81,24 @@ def score_path(path, field_, robot, config) -> Score:
     """Score and judge a path: accepted when max kappa <= kappa_max and min ICR distance >= d_min.
 
     A PiecewisePath is scored piece by piece (each driven at the cruise speed) with s counted
-    along the whole path."""
+    along the whole path.
+
+    Parameters
+    ----------
+    path : SmoothPath or PiecewisePath
+        The path.
+    field_ : Field
+        The field (clearances).
+    robot : RobotParams
+        The robot.
+    config : PlanConfig
+        Limits and the scoring step.
+
+    Returns
+    -------
+    Score
+        The scores and the verdict.
+    """
     ss, qs, ks, ds = [], [], [], []
     off = 0.0
     for piece in as_pieces(path):

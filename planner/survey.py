@@ -46,7 +46,25 @@ class PlanError(FieldplanError):
 
 @dataclass(frozen=True)
 class Candidate:
-    """One candidate of a leg, with its scores and why it was kept or not."""
+    """One candidate of a leg, with its scores and why it was kept or not.
+
+    Parameters
+    ----------
+    family : str
+        The family that proposed it (rail, lane, Dubins, OMPL...).
+    route : int
+        Which route of the family.
+    path : SmoothPath or None
+        The smoothed path (None when smoothing failed).
+    score : Score or None
+        Its scores.
+    verdict : Verdict
+        Accepted, rejected or chosen.
+    reasons : tuple of Reason
+        Why it was not chosen.
+    trajectory : Trajectory or None, optional
+        The timed path, for the candidates that were timed.
+    """
 
     family: str
     route: int
@@ -74,7 +92,36 @@ class Candidate:
 
 @dataclass(frozen=True)
 class LegPlan:
-    """The plan of one leg: the chosen trajectory (or none) and all candidates."""
+    """The plan of one leg: the chosen trajectory (or none) and all candidates.
+
+    Parameters
+    ----------
+    index : int
+        Its place in the survey.
+    from_id, to_id : str
+        The waypoints it joins.
+    start, goal : tuple of 3 floats
+        Poses x, y (m), theta (rad), local metres.
+    status : LegStatus
+        Planned or failed.
+    reason : str
+        Why it failed, in words ('' when planned).
+    trajectory : Trajectory or None
+        The chosen timed path.
+    chosen : Candidate or None
+        The chosen candidate.
+    candidates : tuple of Candidate
+        All candidates, accepted and rejected.
+    planning_time_s : float
+        Wall time, s.
+    timings_s : dict, optional
+        Wall time by stage, s.
+    sampling_cut_by_clock : bool, optional
+        The wall-clock budget, not the count of validity checks, ended some candidate search:
+        the one case where the same seed and configuration may give another plan of this leg.
+    raw_candidates : int, optional
+        Distinct candidate paths the search found, before smoothing.
+    """
 
     index: int
     from_id: str
@@ -125,7 +172,13 @@ class LegPlan:
                 if c.verdict is Verdict.REJECTED and c.path is not None]
 
     def counts(self) -> dict:
-        """Candidates by verdict and rejection reason kind."""
+        """Candidates by verdict and rejection reason kind.
+
+        Returns
+        -------
+        dict
+            ``{name: count}``.
+        """
         return count_candidates(self.candidates)
 
 
@@ -146,7 +199,23 @@ def count_candidates(cands) -> dict:
 
 @dataclass(frozen=True)
 class SurveyPlan:
-    """All legs of a survey in order, with totals."""
+    """All legs of a survey in order, with totals.
+
+    Parameters
+    ----------
+    field : Field
+        The field planned.
+    robot : RobotParams
+        The robot.
+    config : PlanConfig
+        The settings.
+    order : tuple of str
+        Waypoint ids in driving order.
+    legs : tuple of LegPlan
+        The legs.
+    planning_time_s : float
+        Wall time, s.
+    """
 
     field: object
     robot: object
@@ -403,14 +472,32 @@ def _new_timings():
 
 def plan_leg(field_, robot, start_pose, goal_pose, config: PlanConfig, *, index: int = 0,
              from_id: str = "start", to_id: str = "goal") -> LegPlan:
-    """Plan one leg between two poses (x, y, theta) in the field's local metres, in this
-    process.
+    """Plan one leg between two poses, in this process.
 
-    index: the leg's place in a survey; it seeds the search (OMPL's seed generator is reset
-    for every leg), so leg k of :func:`plan_survey` is the same as ``plan_leg`` of its poses
-    with ``index=k``. A start or goal where the robot cannot stand, or start and goal at one
-    pose, give a leg without a search (failed with the reason, or planned with nothing to
-    drive).
+    A start or goal where the robot cannot stand, or start and goal at one pose, give a leg
+    without a search (failed with the reason, or planned with nothing to drive).
+
+    Parameters
+    ----------
+    field_ : Field
+        The field.
+    robot : RobotParams
+        The robot.
+    start_pose, goal_pose : array_like, shape (3,)
+        x, y (m), theta (rad), local metres.
+    config : PlanConfig
+        The settings.
+    index : int, optional
+        The leg's place in a survey; it seeds the search (OMPL's seed generator is reset for
+        every leg), so leg k of :func:`plan_survey` is the same as ``plan_leg`` of its poses with
+        ``index=k``.
+    from_id, to_id : str, optional
+        Names of the ends, for the report.
+
+    Returns
+    -------
+    LegPlan
+        The leg.
     """
     start = _pose("start_pose", start_pose)
     goal = _pose("goal_pose", goal_pose)
@@ -434,7 +521,23 @@ SAME_POSE_RAD = 1e-4
 
 
 def pose_problem(field_, robot, pose) -> str:
-    """'' when the robot can stand at ``pose`` (x, y, theta); else what is in the way."""
+    """What keeps the robot from standing at a pose.
+
+    Parameters
+    ----------
+    field_ : Field
+        The field.
+    robot : RobotParams
+        The footprint.
+    pose : array_like, shape (3,)
+        x, y (m), theta (rad).
+
+    Returns
+    -------
+    str
+        '' when the robot can stand there; else which wheel on which band, or the body past
+        free ground.
+    """
     q = np.asarray(pose, dtype=float)[None]
     wheels = field_.band_clearance(field_.wheel_points(q, robot)[0]) - robot.wheel_width_m / 2.0
     bad = [f"wheel {i + 1} on a crop band ({-c:.2f} m in)" if c < 0 else
@@ -480,7 +583,18 @@ def _bearing(field_, w) -> str:
 
 
 def waypoint_pose(w) -> np.ndarray:
-    """Pose of a waypoint; a free heading takes 0 (East)."""
+    """The pose of a waypoint; a free heading takes 0 (East).
+
+    Parameters
+    ----------
+    w : Waypoint
+        The waypoint.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        x, y (m), theta (rad).
+    """
     return np.array([w.xy[0], w.xy[1], 0.0 if w.heading_rad is None else w.heading_rad])
 
 
@@ -489,9 +603,32 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int |
 
     A field with a start (its gate or depot, ``field_.start``) is left from there: the first leg
     goes from the start to the first waypoint, and with ``config.return_to_start`` a last leg
-    comes back to it. progress: optional callable(done, total, leg) called after each leg.
-    workers: processes planning legs side by side (default: one per core); the plan does not
-    depend on it.
+    comes back to it.
+
+    Parameters
+    ----------
+    field_ : Field
+        The field, with at least two waypoints (or one and a start).
+    robot : RobotParams
+        The robot.
+    config : PlanConfig
+        The settings.
+    progress : callable, optional
+        progress(done, total, leg) after each leg.
+    workers : int, optional
+        Processes planning legs side by side (default: one per core); the plan does not depend
+        on it.
+
+    Returns
+    -------
+    SurveyPlan
+        The plan.
+
+    Raises
+    ------
+    PlanError
+        If there are too few waypoints, a waypoint where the robot cannot stand, or no start for
+        ``return_to_start``.
     """
     start = getattr(field_, "start", None)
     wps = ([start] if start is not None else []) + list(field_.waypoints)
@@ -543,8 +680,25 @@ def rail_distance(field_, robot, a, b) -> float:
 
 
 def order_waypoints(field_, robot, wps, closed: bool = False):
-    """Nearest-neighbour tour from the first waypoint improved by 2-opt, on rail distances;
-    ``closed``: the tour ends back at the first (its return leg counts)."""
+    """A driving order of waypoints: nearest-neighbour tour from the first, improved by 2-opt, on
+    rail distances.
+
+    Parameters
+    ----------
+    field_ : Field
+        The field.
+    robot : RobotParams
+        The robot.
+    wps : sequence of Waypoint
+        The waypoints; the first stays first.
+    closed : bool, optional
+        The tour ends back at the first (its return leg counts).
+
+    Returns
+    -------
+    list of Waypoint
+        The waypoints in driving order.
+    """
     n = len(wps)
     cost = np.array([[0.0 if i == j else rail_distance(field_, robot, wps[i], wps[j]) for j in range(n)]
                      for i in range(n)])

@@ -153,6 +153,17 @@ class _Constraint(toppra.constraint.LinearConstraint):
 
 @dataclass(frozen=True)
 class TimingResult:
+    """A timed path or why it could not be timed.
+
+    Parameters
+    ----------
+    trajectory : Trajectory or None
+        The timed path.
+    status : str
+        "timed" or "failed".
+    message : str
+        Why, in words.
+    """
     trajectory: "Trajectory | None"
     status: str                 # "timed" or "failed"
     message: str
@@ -163,8 +174,26 @@ class TimingResult:
 
 
 def time_path(path, robot, config, field_=None) -> TimingResult:
-    """Time ``path`` rest to rest with TOPPRA and re-verify it; a PiecewisePath is timed piece
-    by piece (at rest between pieces) into a ChainTrajectory."""
+    """Time a path rest to rest with TOPPRA and re-verify it on a 5x finer grid.
+
+    A PiecewisePath is timed piece by piece (at rest between pieces) into a ChainTrajectory.
+
+    Parameters
+    ----------
+    path : SmoothPath or PiecewisePath
+        The path.
+    robot : RobotParams
+        Its limits.
+    config : PlanConfig
+        Cruise speed and engagement speed.
+    field_ : Field, optional
+        For the footprint re-check of the timed path.
+
+    Returns
+    -------
+    TimingResult
+        The trajectory or why it could not be timed.
+    """
     if isinstance(path, PiecewisePath):
         trajs = []
         for k, piece in enumerate(path.pieces):
@@ -247,8 +276,21 @@ def verify_limits(traj, robot, v_max, kin_fine=None) -> float:
 
 class Trajectory:
     """A timed path: piecewise constant path acceleration between grid points (as TOPPRA's
-    solution), sampled at any t. Called with t it returns (xi, xi_dot, xi_ddot), each (3,), so
-    controller.simulate accepts it as a reference.
+    solution), sampled at any t.
+
+    Called with t it returns (xi, xi_dot, xi_ddot), each (3,), so controller.simulate accepts it
+    as a reference.
+
+    Parameters
+    ----------
+    path : SmoothPath
+        The path.
+    grid : numpy.ndarray, shape (G,)
+        Path positions of the TOPPRA grid, m.
+    sd : numpy.ndarray, shape (G,)
+        Path speeds at the grid points, m/s.
+    robot : RobotParams
+        The robot (wheel angles and speeds of :meth:`sample`).
     """
 
     def __init__(self, path, grid, sd, robot):
@@ -267,15 +309,41 @@ class Trajectory:
         return float(self.t_grid[-1])
 
     def speed_at_s(self, s, left: bool = False):
-        """(s_dot, s_ddot) at path positions s (N,); at a grid point s_ddot is the next
-        interval's (its right limit), or the previous one's with ``left``."""
+        """Path speed and acceleration at path positions.
+
+        At a grid point s_ddot is the next interval's (its right limit), or the previous one's with
+        ``left``.
+
+        Parameters
+        ----------
+        s : array_like, shape (N,)
+            Positions, m.
+        left : bool, optional
+            Take the left limit at grid points.
+
+        Returns
+        -------
+        s_dot, s_ddot : numpy.ndarray, shape (N,)
+            m/s, m/s^2.
+        """
         s = np.asarray(s, dtype=float)
         i = np.clip(np.searchsorted(self.grid, s, side="left" if left else "right") - 1, 0, len(self.u) - 1)
         x = self.sd[i] ** 2 + 2.0 * self.u[i] * (s - self.grid[i])
         return np.sqrt(np.maximum(x, 0.0)), self.u[i]
 
     def s_at(self, t):
-        """(s, s_dot, s_ddot) at times t (N,) in [0, duration] (clamped)."""
+        """Path position, speed and acceleration at times (clamped to [0, duration]).
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Times, s.
+
+        Returns
+        -------
+        s, s_dot, s_ddot : numpy.ndarray, shape (N,)
+            m, m/s, m/s^2.
+        """
         t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
         i = np.clip(np.searchsorted(self.t_grid, t, side="right") - 1, 0, len(self.u) - 1)
         tau = t - self.t_grid[i]
@@ -290,8 +358,18 @@ class Trajectory:
         return _at_one(self, t)
 
     def xi_at(self, t):
-        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3): the reference of
-        controller.simulate for many times at once."""
+        """The reference of controller.simulate for many times at once.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Times, s.
+
+        Returns
+        -------
+        xi, xi_dot, xi_ddot : numpy.ndarray, shape (N, 3)
+            Pose and its derivatives, field frame.
+        """
         return self._xi(*self.s_at(t))
 
     def _xi(self, s, sd, sdd):
@@ -299,8 +377,19 @@ class Trajectory:
         return q, dq * sd[:, None], ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
 
     def sample(self, t) -> dict:
-        """Everything at times t (N,): pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame),
-        v (m/s), omega, beta (N, 4), eta, wheel_speed (N, 4), kappa, icr_distance (m)."""
+        """Everything at times t.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Times, s.
+
+        Returns
+        -------
+        dict
+            pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame), v (m/s), omega, beta (N, 4), eta,
+            wheel_speed (N, 4), kappa, icr_distance (m).
+        """
         s, sd, sdd = self.s_at(t)
         q, xid, xidd = self._xi(s, sd, sdd)
         c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])

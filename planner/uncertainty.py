@@ -31,6 +31,32 @@ class UncertaintyError(FieldplanError):
 
 @dataclass(frozen=True)
 class UncertaintySpec:
+    """A box of plant uncertainty, from which each closed-loop run's plant is drawn uniformly.
+
+    The actuator errors (eta, steer, f, lag) give an UncertainPlant, the physical ones (mass,
+    friction) a FullDynamicsPlant; one spec gives one kind.
+
+    Parameters
+    ----------
+    eta : float, optional
+        Relative error of the eta (speed) input, the multiplier g1 in [1 - eta, 1 + eta]
+        (default 0.1).
+    steer : float, optional
+        Relative error of the steering rates, g2, g3 (default 0.02).
+    f : float, optional
+        Bound of Delta_f, 1/s.
+    lag : float, optional
+        Largest steering-servo time constant, s.
+    mass : float, optional
+        Relative error of all masses and inertias (full-dynamics plant).
+    friction : float, optional
+        Largest rolling-resistance coefficient (full-dynamics plant).
+
+    Raises
+    ------
+    UncertaintyError
+        If a bound is out of range, or actuator and physical errors are mixed.
+    """
     eta: float = 0.10
     steer: float = 0.02
     f: float = 0.0
@@ -56,6 +82,24 @@ class UncertaintySpec:
 
     @classmethod
     def parse(cls, text: str) -> "UncertaintySpec":
+        """An uncertainty spec from its SPEC text.
+
+        Parameters
+        ----------
+        text : str
+            ``name=value`` pairs such as ``eta=0.1,steer=0.02``; ``paper`` (or empty) for the
+            paper's case, ``nominal`` for none.
+
+        Returns
+        -------
+        UncertaintySpec
+            The spec.
+
+        Raises
+        ------
+        UncertaintyError
+            If a pair is malformed or names an unknown bound.
+        """
         text = (text or "").strip()
         if text in ("", "paper"):
             return cls()
@@ -92,9 +136,22 @@ class UncertaintySpec:
         return self.mass > 0 or self.friction > 0
 
     def plant(self, robot, draws: dict):
-        """The plant of the runs ``draws`` (from :meth:`draw`, M runs): an UncertainPlant with
-        per-run delta_g, delta_f and servo lag, or a FullDynamicsPlant whose masses and
-        inertias are all scaled per run and whose rolling resistance is drawn per run."""
+        """The plant of M runs drawn by :meth:`draw`.
+
+        Parameters
+        ----------
+        robot : RobotParams
+            The nominal robot.
+        draws : dict
+            From :meth:`draw`.
+
+        Returns
+        -------
+        UncertainPlant or FullDynamicsPlant
+            An UncertainPlant with per-run delta_g, delta_f and servo lag, or a FullDynamicsPlant
+            whose masses and inertias are all scaled per run and whose rolling resistance is drawn
+            per run.
+        """
         import controller
         if self.full_dynamics:
             return controller.FullDynamicsPlant(robot, robot, rolling_resistance=draws["rolling_resistance"],
@@ -103,8 +160,21 @@ class UncertaintySpec:
                                          servo_time_constant_s=draws["servo_time_constant_s"])
 
     def draw(self, rng: np.random.Generator, m: int) -> dict:
-        """Parameters of m plants, uniform in the box: arrays keyed delta_g (m, 3), delta_f,
-        servo_time_constant_s, mass_scale, rolling_resistance (m,)."""
+        """Parameters of m plants, uniform in the box.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The random source.
+        m : int
+            Number of plants.
+
+        Returns
+        -------
+        dict
+            Arrays keyed delta_g (m, 3), delta_f, servo_time_constant_s, mass_scale,
+            rolling_resistance (m,).
+        """
         g1 = 1.0 + rng.uniform(-self.eta, self.eta, m)
         g23 = 1.0 + rng.uniform(-self.steer, self.steer, (m, 2))
         return {"delta_g": np.column_stack([g1, g23]),

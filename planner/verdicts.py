@@ -33,8 +33,19 @@ class ReasonKind(enum.StrEnum):
 
 @dataclass(frozen=True)
 class Reason:
-    """Why a candidate was not chosen: its kind, the words, and where (arc length s_m along
-    the path, local x, y in m) when it is one place."""
+    """Why a candidate was not chosen, as data.
+
+    Parameters
+    ----------
+    kind : ReasonKind
+        What kind of reason (kappa, ICR distance, clearance, timing...).
+    message : str
+        The words.
+    s_m : float or None, optional
+        Where along the path, m, when it is one place.
+    xy : tuple of 2 floats or None, optional
+        Where in local metres, when it is one place.
+    """
 
     kind: ReasonKind
     message: str
@@ -45,5 +56,12 @@ class Reason:
         return self.message
 
     def as_dict(self) -> dict:
+        """The reason as plain values.
+
+        Returns
+        -------
+        dict
+            ``kind``, ``message``, ``s_m``, ``xy_m``.
+        """
         return {"kind": self.kind.value, "message": self.message, "s_m": self.s_m,
                 "xy_m": list(self.xy) if self.xy is not None else None}

@@ -224,9 +224,9 @@ class CallOnly:
         return self.ref(t)
 
 
-def test_vectorized_reference_sampling_and_dropping_finished_runs_change_nothing(monkeypatch):
+def test_vectorized_reference_sampling_and_chunks_change_nothing(monkeypatch):
     """xi_at gives the same numbers as calling the reference at each time, and the batch gives
-    the same runs when finished and diverged runs are dropped every few steps."""
+    the same runs whatever the chunk of reference samples and of compiled steps."""
     S = closed_loop_module
     refs = [CurveReference(min_radius_m=0.8, straight_m=2.0), CurveReference(min_radius_m=0.52, straight_m=4.0)]
     # xi_at's derivatives are the central differences of its values
@@ -237,10 +237,11 @@ def test_vectorized_reference_sampling_and_dropping_finished_runs_change_nothing
     g = np.array([[1.0, 1.0, 1.0], [1.1, 0.98, 0.98], [0.6, 1.2, 0.8], [1.05, 1.0, 1.01]])
     groups = np.array([0, 1, 1, 0])
     plain = C.simulate_batch([CallOnly(r) for r in refs], R0, CTL, C.UncertainPlant(R0, delta_g=g, saturate=False),
-                             groups=groups, divergence_threshold_m=0.3, engine="numpy")
+                             groups=groups, divergence_threshold_m=0.3)
     monkeypatch.setattr(S, "_CHUNK", 37)
+    monkeypatch.setattr(S, "RUN_STEPS_PER_CALL", 50)
     dropped = C.simulate_batch(refs, R0, CTL, C.UncertainPlant(R0, delta_g=g, saturate=False), groups=groups,
-                               divergence_threshold_m=0.3, engine="numpy")
+                               divergence_threshold_m=0.3)
     assert "diverged" in list(plain.status) and "tracked" in list(plain.status)
     assert list(plain.status) == list(dropped.status)
     np.testing.assert_allclose(dropped.max_position_error, plain.max_position_error, rtol=1e-9, atol=1e-12)

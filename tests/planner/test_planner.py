@@ -265,12 +265,14 @@ def test_stops_between_pieces_leave_time_to_resteer_and_the_controller_tracks_th
         sim = controller.simulate(traj, R0, ctl, controller.UncertainPlant(R0, delta_g=g))
         assert sim.status == "tracked" and sim.max_position_error < 0.05, (g, sim.message)
     # the compiled loop goes through the stops (wheel angles given at rest) and the spin as the
-    # array loop does
+    # array oracle of the law and the loop does
+    from tests.controller import array_reference
     plant = controller.UncertainPlant(R0, delta_g=[(1.0, 1.0, 1.0), (1.1, 0.98, 0.98), (0.9, 1.02, 1.02)])
-    a, b = (controller.simulate_batch(traj, R0, ctl, plant, engine=e) for e in ("numpy", "compiled"))
-    assert list(a.status) == list(b.status) == ["tracked"] * 3
-    np.testing.assert_allclose(b.max_position_error, a.max_position_error, rtol=1e-9)
-    np.testing.assert_allclose(b.rms_position_error, a.rms_position_error, rtol=1e-9)
+    a = array_reference.simulate_batch([traj], R0, ctl, plant, np.zeros(3, int))
+    b = controller.simulate_batch(traj, R0, ctl, plant)
+    assert list(a["status"]) == list(b.status) == ["tracked"] * 3
+    np.testing.assert_allclose(b.max_position_error, a["max_position_error"], rtol=1e-9)
+    np.testing.assert_allclose(b.rms_position_error, a["rms_position_error"], rtol=1e-9)
 
 
 def test_heading_policies_on_a_found_route_follow_their_geometry():

@@ -1,0 +1,219 @@
+"""The model's formulas, each written once, for arrays and for the compiled closed loop alike.
+
+Every function here is plain arithmetic in the part of numpy that numba compiles. Called with
+arrays it broadcasts: :mod:`controller.kinematics`, :mod:`controller.dynamics` and
+:mod:`controller.decoupling` build the public array API on it. :mod:`controller.kernels`
+compiles the same functions with numba for scalars and inlines them into the control law, the
+plants and the closed loop. So a formula changed here changes both, and there is no second copy
+to keep in step (docs/model.md, section 8).
+
+Arguments and results are tuples of components, not stacked arrays, so that one body serves
+arrays and scalars; a branch is a :func:`where` with safe operands (no division by zero is
+evaluated). Each function is registered with numba (``register_jitable``): called from Python it
+is the plain function, referenced from compiled code it is compiled and inlined there. Angles in
+rad, lengths in m; ``rp`` is a robot packed as :class:`controller.layouts.RobotPack`
+(:func:`controller.dynamics.pack_robot`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba.extending import overload, register_jitable
+
+from fieldplan.angles import wrap_mpi2_pi2_upper, wrap_mpi_pi_upper
+
+from .layouts import RobotPack as RP
+
+_formula = register_jitable
+# the angle wraps of fieldplan.angles, compiled where a formula uses them
+for _f in (wrap_mpi2_pi2_upper, wrap_mpi_pi_upper):
+    _formula(_f)
+
+
+def where(cond, a, b):
+    """``a`` where ``cond``, else ``b``: numpy.where on arrays; a plain choice in compiled code
+    (numba's own numpy.where would make a 0-d array of two scalars)."""
+    return np.where(cond, a, b)
+
+
+@overload(where)
+def _where_compiled(cond, a, b):
+    return lambda cond, a, b: a if cond else b
+
+#: |Sigma|^2 below this (m^2) is the crab singularity beta_1 = beta_2 = +-pi/2, where
+#: (beta_1, beta_2) no longer determine a motion (docs/model.md, section 5).
+SIGMA_SINGULAR_TOL2 = 1e-24
+
+
+@_formula
+def cos_sin(angle):
+    """(cos, sin) of ``angle`` from one tan of the half angle (one transcendental call, not two)."""
+    t = np.tan(0.5 * angle)
+    t2 = t * t
+    inv = 1.0 / (1.0 + t2)
+    return (1.0 - t2) * inv, 2.0 * t * inv
+
+
+@_formula
+def safe_ratio(num, den):
+    """num / den where den > 0, else 0 (den >= 0)."""
+    ok = den > 0.0
+    return where(ok, num / where(ok, den, 1.0), 0.0)
+
+
+@_formula
+def sigma_terms(c1, s1, c2, s2, h, g):
+    """Sigma and its Jacobian columns N1, N2 (Section 2, (12)) from cos, sin of beta_1, beta_2.
+
+    h = L/2, g = W/2 (wheel 1 at (-h, g), wheel 2 at (h, g)). With D = beta_1 - beta_2,
+    S = beta_1 + beta_2 (docs/model.md, sections 2-3):
+    Sigma = (g sin D - h (cos D + cos S), -h sin S, sin D),
+    N1 = (h (sin S + sin D) + g cos D, -h cos S, cos D),
+    N2 = (h (sin S - sin D) - g cos D, -h cos S, -cos D).
+    Returns three 3-tuples (Sigma, N1, N2), components in (m, m, 1).
+    """
+    cd, sd = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2
+    cs, ss = c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
+    hcs = h * cs
+    gcd = g * cd
+    return ((g * sd - h * (cd + cs), -h * ss, sd),
+            (h * (ss + sd) + gcd, -hcs, cd),
+            (h * (ss - sd) - gcd, -hcs, -cd))
+
+
+@_formula
+def wheel_velocity(v0, v1, v2, x, y):
+    """Velocity (vx, vy) of the point (x, y) of the body moving with twist (v0, v1, v2)
+    (vehicle frame): v0 - v2 y, v1 + v2 x."""
+    return v0 - v2 * y, v1 + v2 * x
+
+
+@_formula
+def body_to_field(c, s, vx, vy):
+    """R_theta^T (vx, vy): a vehicle-frame vector in the field frame, with c, s of theta."""
+    return c * vx - s * vy, s * vx + c * vy
+
+
+@_formula
+def field_to_body(c, s, vx, vy):
+    """R_theta (vx, vy): a field-frame vector in the vehicle frame, with c, s of theta."""
+    return c * vx + s * vy, -s * vx + c * vy
+
+
+@_formula
+def wheel_axis(c, s):
+    """A wheel direction (cos, sin) folded to an angle in (-pi/2, pi/2]: a wheel's direction
+    is an axis, so (c, s) and (-c, -s) are the same setting."""
+    k = 1.0 - 2.0 * ((c < 0.0) | ((c == 0.0) & (s < 0.0)))
+    return c * k, s * k
+
+
+@_formula
+def wheel_direction(vx, vy):
+    """The unit direction (cos, sin) of a wheel centre's velocity, (1, 0) where it is zero (the
+    wheel sits on the ICR and its angle is free)."""
+    n = np.hypot(vx, vy)
+    ok = n > 0.0
+    n = where(ok, n, 1.0)
+    return where(ok, vx / n, 1.0), where(ok, vy / n, 0.0)
+
+
+@_formula
+def wheel_angle(vx, vy):
+    """The steering angle (rad, in (-pi/2, pi/2]) that aligns a wheel with its velocity (vx, vy),
+    the geometric form of (1)-(2): every wheel normal passes through the ICR."""
+    return wrap_mpi2_pi2_upper(np.arctan2(vy, vx))
+
+
+@_formula
+def steering_rate(vx, vy, dvx, dvy):
+    """d beta / dt of a wheel whose velocity (vx, vy) changes at (dvx, dvy):
+    (vx dvy - vy dvx) / |v|^2; +-inf where the wheel sits on the ICR (|v| = 0) and the ICR moves
+    relative to it, 0 where it does not."""
+    num = vx * dvy - vy * dvx
+    den = vx * vx + vy * vy
+    ok = den > 0.0
+    return where(ok, num / where(ok, den, 1.0),
+                    where(num == 0.0, 0.0, np.copysign(np.inf, num)))
+
+
+@_formula
+def _wheel_drive(c, s, x, y, sig0, sig1, sig2, w, ms0, ms1, ms2):
+    """One wheel's row of J1 Sigma (4) and its share of Sigma^T E J_phi E^T."""
+    j3 = x * s - y * c
+    js = c * sig0 + s * sig1 + j3 * sig2
+    return js, ms0 + w * c * js, ms1 + w * s * js, ms2 + w * j3 * js
+
+
+@_formula
+def drive_terms(c1, s1, c2, s2, sig, rp):
+    """The terms of (10)-(13) at one wheel configuration (docs/model.md, section 4).
+
+    c1, s1, c2, s2: cos, sin of beta_1, beta_2; sig: Sigma (3-tuple). Each wheel's direction is
+    its own velocity's (wheels 3, 4) or beta's (wheels 1, 2), folded; no angle is formed.
+    Returns (j1sig, ms, h1): j1sig the four rows of J1 Sigma (m per unit eta; the wheel speeds
+    times r over eta), ms = Sigma^T (M + E J_phi E^T) (3-tuple), h1 = ms . Sigma of (11). The
+    drive gains Sigma^T E of (10) are j1sig / r.
+    """
+    sig0, sig1, sig2 = sig
+    r = rp[RP.R]
+    w = rp[RP.IW] / (r * r)
+    m = RP.M
+    ms0 = sig0 * rp[m] + sig1 * rp[m + 3] + sig2 * rp[m + 6]
+    ms1 = sig0 * rp[m + 1] + sig1 * rp[m + 4] + sig2 * rp[m + 7]
+    ms2 = sig0 * rp[m + 2] + sig1 * rp[m + 5] + sig2 * rp[m + 8]
+    xy = RP.XY
+    ca, sa = wheel_axis(c1, s1)
+    ja, ms0, ms1, ms2 = _wheel_drive(ca, sa, rp[xy], rp[xy + 1], sig0, sig1, sig2, w, ms0, ms1, ms2)
+    cb, sb = wheel_axis(c2, s2)
+    jb, ms0, ms1, ms2 = _wheel_drive(cb, sb, rp[xy + 2], rp[xy + 3], sig0, sig1, sig2, w, ms0, ms1, ms2)
+    vx, vy = wheel_velocity(sig0, sig1, sig2, rp[xy + 4], rp[xy + 5])
+    dx, dy = wheel_direction(vx, vy)
+    cc, sc = wheel_axis(dx, dy)
+    jc, ms0, ms1, ms2 = _wheel_drive(cc, sc, rp[xy + 4], rp[xy + 5], sig0, sig1, sig2, w, ms0, ms1, ms2)
+    vx, vy = wheel_velocity(sig0, sig1, sig2, rp[xy + 6], rp[xy + 7])
+    dx, dy = wheel_direction(vx, vy)
+    cd, sd = wheel_axis(dx, dy)
+    jd, ms0, ms1, ms2 = _wheel_drive(cd, sd, rp[xy + 6], rp[xy + 7], sig0, sig1, sig2, w, ms0, ms1, ms2)
+    return (ja, jb, jc, jd), (ms0, ms1, ms2), ms0 * sig0 + ms1 * sig1 + ms2 * sig2
+
+
+@_formula
+def dot3(a, b):
+    """a . b of two 3-tuples."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@_formula
+def distribute(g0, g1, g2, g3, total):
+    """Wheel torques of least maximum magnitude with sum_i g_i tau_i = total (docs/model.md,
+    section 4.5): tau_i = total sign(g_i) / sum_j |g_j|, all 0 where no wheel can drive."""
+    scale = safe_ratio(total, np.abs(g0) + np.abs(g1) + np.abs(g2) + np.abs(g3))
+    return np.sign(g0) * scale, np.sign(g1) * scale, np.sign(g2) * scale, np.sign(g3) * scale
+
+
+@_formula
+def drift_terms(c, s, sig, eta):
+    """alpha(chi) of (15) in the field frame, its x and y components (the third is 0):
+    alpha = -(dR^T/dtheta) Sigma Sigma_3 eta^2 (docs/model.md, section 4.4); c, s of theta."""
+    k = sig[2] * eta * eta
+    return k * (s * sig[0] + c * sig[1]), k * (s * sig[1] - c * sig[0])
+
+
+@_formula
+def decoupling_columns(c, s, sig, n1, n2, eta):
+    """delta(chi) = R_theta^T [Sigma, N1 eta, N2 eta] of (16) as its three columns (3-tuples),
+    with c, s of theta."""
+    f0, f1 = body_to_field(c, s, sig[0], sig[1])
+    g0, g1 = body_to_field(c, s, n1[0], n1[1])
+    h0, h1 = body_to_field(c, s, n2[0], n2[1])
+    return (f0, f1, sig[2]), (g0 * eta, g1 * eta, n1[2] * eta), (h0 * eta, h1 * eta, n2[2] * eta)
+
+
+@_formula
+def eta_of_twist(sig, v0, v1, v2):
+    """The mobility input that realises the body twist (v0, v1, v2) with Sigma:
+    Sigma . v / |Sigma|^2, 0 at the crab singularity (|Sigma| = 0)."""
+    norm2 = dot3(sig, sig)
+    ok = norm2 > SIGMA_SINGULAR_TOL2
+    return where(ok, (sig[0] * v0 + sig[1] * v1 + sig[2] * v2) / where(ok, norm2, 1.0), 0.0)
