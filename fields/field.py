@@ -68,12 +68,19 @@ class Row:
     feature_index: int
 
 
+#: A row index up to this size (bytes) lists every cell of its grid, so that a query finds its
+#: cell by the cell's id; a larger one (a large, sparsely planted bounding box) lists only the
+#: cells some row reaches and finds them by binary search.
+DENSE_ROW_INDEX_BYTES = 64 * 2 ** 20
+
+
 @dataclass
 class _RowIndex:
-    """Row segments binned into square cells: only the cells that some segment reaches are
-    stored (their ids iy * nx + ix, sorted, each with its padded list of segment ids, -1
-    empty), so the index grows with the rows, not with the field's bounding box. Packed for
-    the compiled queries (fields.footprint)."""
+    """Row segments binned into square cells, each cell with its id iy * nx + ix and its padded
+    list of segment ids (-1 empty), sorted by id: every cell of the grid when that fits in
+    DENSE_ROW_INDEX_BYTES (row = id), else only the cells that some segment reaches, so the
+    index grows with the rows, not with the field's bounding box. Packed for the compiled
+    queries (fields.footprint)."""
 
     table: np.ndarray              # (U, 1 + K) int64: cell id, then segment ids
     segs: np.ndarray               # (S, 6) float64: start, vector, squared length, half width
@@ -462,6 +469,48 @@ class Field:
         """
         return footprint.pose_clear(float(x), float(y), float(theta), *self._packed(robot))
 
+    def pose_checker(self, robot):
+        """A fast :meth:`clear_at` for ``robot``: the compiled query with its inputs bound once.
+
+        For a sampling planner's validity callback, called hundreds of thousands of times.
+
+        Parameters
+        ----------
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        callable
+            ``check(x, y, theta) -> bool`` (floats, local metres and rad).
+        """
+        w, o, t, sg, sdf, prm, wm, bm = self._packed(robot)
+        clear = footprint.pose_clear
+
+        def check(x, y, theta):
+            return clear(x, y, theta, w, o, t, sg, sdf, prm, wm, bm)
+        return check
+
+    def motion_checker(self, robot):
+        """A fast :meth:`motion_clear` for ``robot``: the compiled query with its inputs bound.
+
+        Parameters
+        ----------
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        callable
+            ``check(start, end, n) -> bool`` with start, end float arrays (3,) and n an int.
+        """
+        w, o, t, sg, sdf, prm, wm, bm = self._packed(robot)
+        clear = footprint.motion_clear
+
+        def check(start, end, n):
+            return clear(start, end, n, w, o, t, sg, sdf, prm, wm, bm)
+        return check
+
     def motion_clear(self, start, end, n: int, robot) -> bool:
         """Whether the n poses start + f (end - start), f = 0 .. 1 evenly, are all clear.
 
@@ -657,6 +706,12 @@ class Field:
         table = np.full((len(ids), 1 + k), -1, dtype=np.int64)
         table[:, 0] = ids
         table[row, 1 + slot] = seg_id
+        if nx * ny * (1 + k) * 8 <= DENSE_ROW_INDEX_BYTES:
+            # every cell of the grid a row of its own, found by its id without a search
+            dense = np.full((nx * ny, 1 + k), -1, dtype=np.int64)
+            dense[:, 0] = np.arange(nx * ny)
+            dense[ids] = table
+            table = dense
         d = segs[:, 1] - segs[:, 0]
         packed = np.column_stack([segs[:, 0], d, np.einsum("ij,ij->i", d, d), half])
         idx = _RowIndex(table=table, segs=np.ascontiguousarray(packed), nx=nx, ny=ny, x0=float(minx),

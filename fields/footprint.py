@@ -30,8 +30,9 @@ S_AX, S_AY, S_DX, S_DY, S_DD, S_HALF = range(6)
 def _band_distance(px, py, table, segs, prm):
     """Distance from (px, py) to the nearest crop band edge (negative inside a band), at
     most the reach: the segments listed in the point's cell. table (U, 1 + K) int64: per
-    occupied cell, sorted by it, the cell id iy * nx + ix and its segment ids (-1: none);
-    found by binary search."""
+    cell, sorted by it, the cell id iy * nx + ix and its segment ids (-1: none); every cell
+    of the grid (U = nx * ny: the row is the id) or only the occupied ones (found by binary
+    search)."""
     reach = prm[P_REACH]
     nx = np.int64(prm[P_NX])
     fx = math.floor((px - prm[P_X0]) / prm[P_CELL])
@@ -39,13 +40,16 @@ def _band_distance(px, py, table, segs, prm):
     if not (fx >= 0 and fx < nx and fy >= 0 and fy < prm[P_NY]):
         return reach
     cid = np.int64(fy) * nx + np.int64(fx)
-    lo, hi = 0, table.shape[0]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if table[mid, 0] < cid:
-            lo = mid + 1
-        else:
-            hi = mid
+    if table.shape[0] == nx * np.int64(prm[P_NY]):
+        lo = cid
+    else:
+        lo, hi = 0, table.shape[0]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if table[mid, 0] < cid:
+                lo = mid + 1
+            else:
+                hi = mid
     if lo >= table.shape[0] or table[lo, 0] != cid:
         return reach
     best = reach
@@ -167,12 +171,62 @@ def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel
                        wheel_margin, body_margin)
 
 
+#: Lipschitz constant of the bilinear raster (each partial derivative at most 1, the raster
+#: being a distance function), against which a body disc's motion is measured.
+_SDF_LIPSCHITZ = math.sqrt(2.0)
+
+
+@_jit
+def _pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
+    """How far (m) a pose is inside the tests of :func:`_pose_clear`: the least of each wheel
+    centre's band distance minus ``wheel_margin`` and each body disc's raster value minus its
+    margin over the raster's Lipschitz constant. Negative (or nan) when the pose is not clear.
+    Both distances are 1-Lipschitz in the point (the band distance is min(distance, reach)),
+    so a pose whose wheels and discs move less than the slack is clear too."""
+    c, s = math.cos(th), math.sin(th)
+    lower = prm[P_RADIUS] + prm[P_SRES] * math.sqrt(2.0)
+    slack = math.inf
+    for k in range(disc_offsets.shape[0]):
+        o = disc_offsets[k]
+        v = (_sdf_at(sdf, prm[P_SX0], prm[P_SY0], prm[P_SRES], x + c * o, y + s * o) - lower - body_margin) \
+            / _SDF_LIPSCHITZ
+        if not (v >= slack):
+            slack = v
+    if table.shape[0] > 0:
+        for k in range(wheel_xy.shape[0]):
+            wx, wy = wheel_xy[k, 0], wheel_xy[k, 1]
+            v = _band_distance(x + c * wx - s * wy, y + s * wx + c * wy, table, segs, prm) - wheel_margin
+            if not (v >= slack):
+                slack = v
+    return slack
+
+
 @_jit_entry
 def all_clear(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
-    """Whether every pose of poses (N, 3) is clear (:func:`_pose_clear`); stops at the first
-    that is not."""
-    for i in range(poses.shape[0]):
-        if not _pose_clear(poses[i, 0], poses[i, 1], poses[i, 2], wheel_xy, disc_offsets, table, segs,
-                           sdf, prm, wheel_margin, body_margin):
+    """Whether every pose of poses (N, 3) is clear (:func:`_pose_clear`), with the verdict of
+    checking each pose, computed faster: a clear pose's slack (:func:`_pose_slack`) covers
+    the poses after it while the wheels and discs have moved less (the motion of a point at
+    distance l from the reference point bounded by |dxy| + l |dtheta| per step, summed), and
+    only the first pose beyond is computed. Stops at the first pose that is not clear."""
+    arm = 0.0
+    for k in range(wheel_xy.shape[0]):
+        arm = max(arm, math.hypot(wheel_xy[k, 0], wheel_xy[k, 1]))
+    for k in range(disc_offsets.shape[0]):
+        arm = max(arm, abs(disc_offsets[k]))
+    n = poses.shape[0]
+    i = 0
+    while i < n:
+        slack = _pose_slack(poses[i, 0], poses[i, 1], poses[i, 2], wheel_xy, disc_offsets, table, segs,
+                            sdf, prm, wheel_margin, body_margin)
+        if not (slack >= 0.0):
             return False
+        moved = 0.0
+        j = i + 1
+        while j < n:
+            moved += math.hypot(poses[j, 0] - poses[j - 1, 0], poses[j, 1] - poses[j - 1, 1]) \
+                + arm * abs(poses[j, 2] - poses[j - 1, 2])
+            if not (moved <= slack):
+                break
+            j += 1
+        i = j
     return True

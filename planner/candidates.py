@@ -93,14 +93,13 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     goal = np.asarray(goal, dtype=float)
     routes = rail_ends(field, robot, start, goal)
 
-    def pose_valid(x, y, th):
-        return field.clear_at(x, y, th, robot)
+    pose_valid = field.pose_checker(robot)
 
     def position_valid(headings):
         # a position path has no heading yet: it must be clear at the start and goal headings
         # (the heading policy's result is checked again after smoothing)
         def valid(x, y, _):
-            return all(field.clear_at(x, y, h, robot) for h in headings)
+            return all(pose_valid(x, y, h) for h in headings)
         return valid
 
     ctx = SearchContext(field, robot, config, pose_valid, position_valid)

@@ -167,7 +167,7 @@ class FreeSE2(Family):
         e, field, robot = self.ends, ctx.field, ctx.robot
         return solve(ob.SE2StateSpace(), ctx.pose_valid, e.pa, e.pb, self.planner, budget_s,
                      checks if self.lead else checks // 4, ctx.config.planner_resolution_m, field,
-                     motion=(lambda p0, p1, n: field.motion_clear(p0, p1, n, robot), 1), spent=spent)
+                     motion=(field.motion_checker(robot), 1), spent=spent)
 
 
 @dataclass(frozen=True)
@@ -190,9 +190,11 @@ class Positions(Family):
         if self.policy == "fixed" and abs(wrap_mpi_pi(h0 - h1)) > 1e-6:
             return None, "fixed heading needs equal start and goal headings"
 
+        motion_clear = field.motion_checker(robot)
+
         def edge(p0, p1, n):
             # the positions clear at the start heading and at the goal heading
-            return all(field.motion_clear(np.array([p0[0], p0[1], h]), np.array([p1[0], p1[1], h]), n, robot)
+            return all(motion_clear(np.array([p0[0], p0[1], h]), np.array([p1[0], p1[1], h]), n)
                        for h in (h0, h1))
         poses, status = solve(ob.RealVectorStateSpace(2), ctx.position_valid((h0, h1)), e.pa, e.pb,
                               "RRTConnect", budget_s, checks, ctx.config.planner_resolution_m, field,

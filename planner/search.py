@@ -18,6 +18,8 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
+from .dubins import dubins_poses
+
 
 def _space_bounds(field, ob):
     b = ob.RealVectorBounds(2)
@@ -68,11 +70,14 @@ def solve(space, validity, start, goal, planner_name, budget_s, max_checks, reso
     ss = og.SimpleSetup(space)
     counter = [0]
 
-    def check(state):
-        counter[0] += 1
-        if hasattr(state, "getYaw"):
+    if isinstance(space, ob.SE2StateSpace):
+        def check(state):
+            counter[0] += 1
             return validity(state.getX(), state.getY(), state.getYaw())
-        return validity(state[0], state[1], None)
+    else:
+        def check(state):
+            counter[0] += 1
+            return validity(state[0], state[1], None)
 
     ss.setStateValidityChecker(check)
     si = ss.getSpaceInformation()
@@ -132,10 +137,16 @@ def spin_poses(pose, d_heading, step_rad=0.02):
 def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False):
     """The shortest Dubins (or Reeds-Shepp) path between two poses as poses (K, 3) every
     ``resolution_m``, or None when ``valid(poses)`` says they are not all clear (valid=None:
-    no check)."""
+    no check). Dubins paths in closed form (planner.dubins, OMPL's construction); Reeds-Shepp
+    paths from OMPL's ReedsSheppStateSpace."""
+    if not reeds_shepp:
+        a = (float(start[0]), float(start[1]), wrap_mpi_pi(float(start[2])))
+        poses = dubins_poses(radius, a, (float(goal[0]), float(goal[1]), wrap_mpi_pi(float(goal[2]))),
+                             resolution_m)
+        return None if valid is not None and not valid(poses) else poses
     from ompl import base as ob
     from ompl import geometric as og
-    space = ob.ReedsSheppStateSpace(radius) if reeds_shepp else ob.DubinsStateSpace(radius)
+    space = ob.ReedsSheppStateSpace(radius)
     lo, hi = np.minimum(start[:2], goal[:2]) - 4 * radius - 10, np.maximum(start[:2], goal[:2]) + 4 * radius + 10
     b = ob.RealVectorBounds(2)
     b.setLow(0, float(lo[0]))

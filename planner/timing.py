@@ -104,7 +104,7 @@ STEER_RATE_MARGIN = 0.98
 def speed_bound_sq(k: PathKinematics, robot, v_max: float) -> np.ndarray:
     """Upper bound (N,) on s_dot^2 from the velocity-type limits."""
     rho = rotation_length(robot)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         b = np.minimum.reduce([
             v_max / np.hypot(k.dq[:, 0], k.dq[:, 1]),
             (v_max / rho) / np.abs(k.dq[:, 2]),

@@ -413,3 +413,37 @@ def test_a_waypoint_without_heading_between_rows_heads_along_them():
     d = row[-1] - row[0]
     assert b.heading_rad is not None
     assert abs(math.sin(b.heading_rad - math.atan2(d[1], d[0]))) < 1e-9   # along the row, one way or the other
+
+
+def test_all_clear_gives_the_verdict_of_checking_every_pose():
+    """all_clear skips the poses a clear pose's slack covers: its verdict must be that of
+    pose_clear on every pose, on paths that stay in a gap, cross bands, brush them by a few
+    millimetres for one pose only, or leave the field."""
+    f = load_quiet(fields.example_path("foulum"))
+    rng = np.random.default_rng(7)
+    wp = f.waypoints
+    verdicts = []
+    for trial in range(300):
+        w = wp[trial % len(wp)]
+        x0, y0, h = w.xy[0], w.xy[1], w.heading_rad
+        kind = trial % 4
+        n = int(rng.integers(200, 3000))
+        s = np.linspace(0.0, rng.uniform(1.0, 30.0), n)
+        if kind == 0:            # along the gap, a gentle weave
+            ang = h + 0.02 * np.sin(s / rng.uniform(1, 5))
+        elif kind == 1:          # across the rows at some angle
+            ang = np.full(n, h + rng.uniform(0.2, 1.5))
+        else:                    # along the gap with a turn somewhere
+            ang = h + rng.uniform(-0.6, 0.6) * np.clip((s - s[-1] / 2) / 3.0, 0, 1)
+        ds = np.diff(s, prepend=0.0)
+        xy = np.column_stack([x0 + np.cumsum(np.cos(ang) * ds), y0 + np.cumsum(np.sin(ang) * ds)])
+        poses = np.column_stack([xy, ang + (math.pi if trial % 7 == 0 else 0.0)])
+        if kind == 3:            # one pose nudged sideways by a little, towards a band
+            k = int(rng.integers(1, n - 1))
+            nudge = rng.uniform(0.0, 0.3)
+            poses[k, 0] += -math.sin(ang[k]) * nudge
+            poses[k, 1] += math.cos(ang[k]) * nudge
+        want = bool(f.pose_clear(poses, R0).all())
+        assert f.all_clear(poses, R0) == want, trial
+        verdicts.append(want)
+    assert 30 < sum(verdicts) < 270                 # both verdicts are met often
