@@ -154,8 +154,10 @@ class Field:
     _cache: dict = field(repr=False, compare=False, default_factory=dict)
 
     def __getstate__(self):
+        # the compiled queries' indexes travel with the field (a worker process then need not
+        # build them again: 0.8 s for the Foulum example); the rest is rebuilt on first use
         state = dict(self.__dict__)
-        state["_cache"] = {}                 # indexes are rebuilt on first use
+        state["_cache"] = {k: v for k, v in self._cache.items() if k in ("rows", "sdf")}
         return state
 
     def __setstate__(self, state):

@@ -663,10 +663,12 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int |
                       legs=tuple(out), planning_time_s=time.perf_counter() - t0)
 
 
-def rail_distance(field_, robot, a, b) -> float:
-    """Cheap leg cost: along A's gap to the headland, across, along B's gap (m)."""
+def rail_distance(field_, robot, a, b, rails_a=None, rails_b=None) -> float:
+    """Cheap leg cost: along A's gap to the headland, across, along B's gap (m); the rails of
+    A and B may be given (as planner.rails.rails finds them) when they are known."""
     pa, pb = waypoint_pose(a), waypoint_pose(b)
-    ra, rb = rails(field_, robot, pa), rails(field_, robot, pb)
+    ra = rails(field_, robot, pa) if rails_a is None else rails_a
+    rb = rails(field_, robot, pb) if rails_b is None else rails_b
     if not ra or not rb:
         return float(np.hypot(*(pa[:2] - pb[:2])))
     best = math.inf
@@ -700,8 +702,9 @@ def order_waypoints(field_, robot, wps, closed: bool = False):
         The waypoints in driving order.
     """
     n = len(wps)
-    cost = np.array([[0.0 if i == j else rail_distance(field_, robot, wps[i], wps[j]) for j in range(n)]
-                     for i in range(n)])
+    found = [rails(field_, robot, waypoint_pose(w)) for w in wps]       # each waypoint's once
+    cost = np.array([[0.0 if i == j else rail_distance(field_, robot, wps[i], wps[j], found[i], found[j])
+                      for j in range(n)] for i in range(n)])
     order = [0]
     left = set(range(1, n))
     while left:

@@ -27,6 +27,7 @@ import toppra.algorithm as ta
 import toppra.constraint
 
 import controller
+from controller.dynamics import drive_terms
 
 from .path import PiecewisePath, rotation_length
 
@@ -77,15 +78,14 @@ def path_kinematics(path, s, robot) -> PathKinematics:
                          np.where(np.abs(num) > 1e-18, np.inf, 0.0))
     st = controller.steering_from_twist(tw, robot)
     b1, b2 = st.beta[:, 0], st.beta[:, 1]
-    sig = controller.sigma(b1, b2, robot)
-    nmat = controller.sigma_jacobian(b1, b2, robot)
+    d = drive_terms(b1, b2, robot)               # Sigma, N, h1, Phi1 and the gains at once
+    sig, nmat = d.sig, d.nmat
     n2 = np.einsum("ni,ni->n", sig, sig)
     ok = st.parametrizable & (n2 > 1e-18)
     resid = dtw - np.einsum("nij,nj->ni", nmat, dbeta[:, :2]) * st.eta[:, None]
     deta = np.where(ok, np.einsum("ni,ni->n", sig, resid) / np.where(ok, n2, 1.0), 0.0)
-    h = controller.h1(b1, b2, robot)
-    phi = controller.phi1(b1, b2, robot)
-    a_sum = np.abs(controller.drive_gain(b1, b2, robot)).sum(-1)
+    h, phi = d.h1, d.phi1
+    a_sum = np.abs(d.gain).sum(-1)
     db12 = np.where(np.isfinite(dbeta[:, :2]), dbeta[:, :2], 0.0)
     ta = np.where(ok, h * st.eta, 0.0)
     tb = np.where(ok, h * deta + np.einsum("ni,ni->n", phi, db12) * st.eta, 0.0)
