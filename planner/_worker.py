@@ -2,7 +2,8 @@
 planner._worker IN OUTDIR PARENT_PID`` (guarded from its first moment by fieldplan.lifetime).
 
 IN holds a pickled (field, robot, config, legs), legs a list of (index, from_id, to_id, start,
-goal). Several workers may share OUTDIR: each takes the next leg k that nobody has claimed
+goal); a worker imports the planner first and then waits for IN, which its parent may write
+after starting it. Several workers may share OUTDIR: each takes the next leg k that nobody has claimed
 (OUTDIR/claim{k}, created exclusively), plans it with planner.survey.plan_leg and writes
 OUTDIR/leg{k}.pkl, the pickled LegPlan, whole (temporary file and rename). A leg's plan depends
 on its own seed only, so who plans it does not matter. A fresh interpreter keeps OMPL's native
@@ -16,6 +17,7 @@ import os
 import pickle
 import signal
 import sys
+import time
 
 from fieldplan.lifetime import guard, parent_alive
 
@@ -25,9 +27,13 @@ def main(argv) -> int:
     parent = int(argv[2]) if len(argv) > 2 else os.getppid()
     guard(parent, outdir)                            # again, when started without fieldplan.lifetime
 
+    from .survey import plan_leg                     # while the parent prepares the legs
+    while not os.path.exists(src):                   # written whole, then renamed into place
+        if not parent_alive(parent):
+            os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.005)
     with open(src, "rb") as fh:
         field_, robot, config, legs = pickle.load(fh)
-    from .survey import plan_leg
     for k, (index, from_id, to_id, start, goal) in enumerate(legs):
         if not parent_alive(parent):
             os.kill(os.getpid(), signal.SIGTERM)     # the guard's handler cleans up and exits

@@ -258,23 +258,28 @@ def stream_legs(field_, robot, config, legs, workers: int = 1):
     each LegPlan in order as soon as it and those before it are done. Each worker takes the
     next leg nobody has taken yet; a leg's result depends on its own seed only, so the plan is
     the same for any number of workers. The workers and their folder end with this generator
-    (closed, interrupted or failed)."""
-    legs = list(legs)
-    if not legs:
-        return
+    (closed, interrupted or failed).
+
+    ``legs`` may also be a callable returning them: the workers are started first and import
+    the planner while the caller's callable prepares the legs (checks the waypoints, orders
+    them), and get the legs when it returns; ``workers`` is then the number to start."""
     with tempfile.TemporaryDirectory(prefix="fieldplan-", ignore_cleanup_errors=True) as tmp:
         src = os.path.join(tmp, "in.pkl")
-        with open(src, "wb") as fh:
-            pickle.dump((field_, robot, config, legs), fh, protocol=pickle.HIGHEST_PROTOCOL)
         procs, errs = [], []
         try:
-            for w in range(max(1, min(int(workers), len(legs)))):
+            n_start = int(workers) if callable(legs) else min(int(workers), len(legs))
+            for w in range(max(1, n_start)):
                 err_path = os.path.join(tmp, f"stderr{w}.txt")
                 with open(err_path, "wb") as err:
                     procs.append(subprocess.Popen([sys.executable, "-m", "fieldplan.lifetime", str(os.getpid()),
                                                    tmp, "planner._worker", src, tmp, str(os.getpid())],
                                                   stdout=subprocess.DEVNULL, stderr=err))
                 errs.append(err_path)
+            legs = list(legs() if callable(legs) else legs)
+            part = src + ".part"
+            with open(part, "wb") as fh:
+                pickle.dump((field_, robot, config, legs), fh, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(part, src)                    # the workers wait for the whole file
             for i in range(len(legs)):
                 path = os.path.join(tmp, f"leg{i}.pkl")
                 deadline = time.monotonic() + WORKER_SLACK * config.time_budget_s + 120.0
@@ -639,19 +644,27 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int |
         raise PlanError(f"field {field_.name!r}: a survey needs at least 2 waypoints, got {len(wps)}")
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise PlanError(f"workers: expected a positive whole number, got {workers!r}")
-    for w in wps:
-        why = pose_problem(field_, robot, waypoint_pose(w))
-        if why:
-            raise PlanError(f"waypoint {w.id!r}: the robot cannot stand there with heading "
-                            f"{_bearing(field_, w)}: {why}")
-    if config.optimize_order:
-        wps = order_waypoints(field_, robot, wps, closed=config.return_to_start)
-    if config.return_to_start:
-        wps.append(start)
-    t0 = time.perf_counter()
-    legs = [(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b)) for i, (a, b) in enumerate(zip(wps[:-1], wps[1:]))]
+    n_legs = len(wps) - 1 + (1 if config.return_to_start else 0)
+    ready = {}
+
+    def prepare():
+        # in this process while the workers start: the waypoints checked and ordered
+        order = wps
+        for w in order:
+            why = pose_problem(field_, robot, waypoint_pose(w))
+            if why:
+                raise PlanError(f"waypoint {w.id!r}: the robot cannot stand there with heading "
+                                f"{_bearing(field_, w)}: {why}")
+        if config.optimize_order:
+            order = order_waypoints(field_, robot, order, closed=config.return_to_start)
+        if config.return_to_start:
+            order = list(order) + [start]
+        ready["order"], ready["t0"] = order, time.perf_counter()
+        return [(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b))
+                for i, (a, b) in enumerate(zip(order[:-1], order[1:]))]
+
     out = []
-    stream = stream_legs(field_, robot, config, legs, workers or os.cpu_count() or 1)
+    stream = stream_legs(field_, robot, config, prepare, min(workers or os.cpu_count() or 1, n_legs))
     try:
         for leg in stream:
             out.append(leg)
@@ -659,8 +672,8 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int |
                 progress(len(out), len(legs), leg)
     finally:
         stream.close()
-    return SurveyPlan(field=field_, robot=robot, config=config, order=tuple(w.id for w in wps),
-                      legs=tuple(out), planning_time_s=time.perf_counter() - t0)
+    return SurveyPlan(field=field_, robot=robot, config=config, order=tuple(w.id for w in ready["order"]),
+                      legs=tuple(out), planning_time_s=time.perf_counter() - ready["t0"])
 
 
 def rail_distance(field_, robot, a, b, rails_a=None, rails_b=None) -> float:
