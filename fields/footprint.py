@@ -145,30 +145,55 @@ def pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_ma
     return _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
+@_jit
+def _motion_pose_slack(p0, p1, f, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
+    return _pose_slack(p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), p0[2] + f * (p1[2] - p0[2]),
+                       wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
+
+
 @_jit_entry
 def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
-    """Whether all n poses p0 + f (p1 - p0), f = i / (n - 1), are clear: checked coarse to fine
-    (the end, the middle, the quarters, ...; the start last) and stopped at the first that is
-    not, so a blocked motion is found after a few poses instead of all of them."""
-    s = 1
-    while s < n:
-        s *= 2
+    """Whether all n poses p0 + f (p1 - p0), f = i / (n - 1), are clear, with the verdict of
+    checking each, found faster: the end first, then each interval of poses not yet covered at
+    its middle, coarse to fine (so a blocked motion is found after a few poses), and a clear
+    pose's slack (:func:`_pose_slack`) covers the poses on either side whose wheels and discs
+    have moved less than it (each step moves a point at distance l from the reference point at
+    most (|dxy| + l |dtheta|) / (n - 1))."""
+    if n < 1:
+        return True
+    arm = 0.0
+    for k in range(wheel_xy.shape[0]):
+        arm = max(arm, math.hypot(wheel_xy[k, 0], wheel_xy[k, 1]))
+    for k in range(disc_offsets.shape[0]):
+        arm = max(arm, abs(disc_offsets[k]))
     inv = 1.0 / (n - 1) if n > 1 else 0.0
-    while s >= 1:
-        i = s if s < n else n - 1
-        step = 2 * s
-        while i < n:
-            f = i * inv
-            if not _pose_clear(p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]),
-                               p0[2] + f * (p1[2] - p0[2]), wheel_xy, disc_offsets, table, segs,
-                               sdf, prm, wheel_margin, body_margin):
-                return False
-            if i == n - 1 and s >= n:
-                break
-            i += step
-        s //= 2
-    return _pose_clear(p0[0], p0[1], p0[2], wheel_xy, disc_offsets, table, segs, sdf, prm,
-                       wheel_margin, body_margin)
+    step = (math.hypot(p1[0] - p0[0], p1[1] - p0[1]) + arm * abs(p1[2] - p0[2])) * inv
+    slack = _motion_pose_slack(p0, p1, 1.0 if n > 1 else 0.0, wheel_xy, disc_offsets, table, segs, sdf, prm,
+                               wheel_margin, body_margin)
+    if not (slack >= 0.0):
+        return False
+    cover = n if not (step > 0.0) else int(min(slack / step, float(n)))
+    queue = np.empty((n + 1, 2), dtype=np.int64)      # intervals [lo, hi] still to check, FIFO
+    head, tail = 0, 0
+    if n - 2 - cover >= 0:
+        queue[tail, 0], queue[tail, 1] = 0, n - 2 - cover
+        tail += 1
+    while head < tail:
+        lo, hi = queue[head, 0], queue[head, 1]
+        head += 1
+        i = (lo + hi) // 2
+        slack = _motion_pose_slack(p0, p1, i * inv, wheel_xy, disc_offsets, table, segs, sdf, prm,
+                                   wheel_margin, body_margin)
+        if not (slack >= 0.0):
+            return False
+        cover = n if not (step > 0.0) else int(min(slack / step, float(n)))
+        if lo <= i - cover - 1:
+            queue[tail, 0], queue[tail, 1] = lo, i - cover - 1
+            tail += 1
+        if i + cover + 1 <= hi:
+            queue[tail, 0], queue[tail, 1] = i + cover + 1, hi
+            tail += 1
+    return True
 
 
 #: Lipschitz constant of the bilinear raster (each partial derivative at most 1, the raster

@@ -447,3 +447,31 @@ def test_all_clear_gives_the_verdict_of_checking_every_pose():
         assert f.all_clear(poses, R0) == want, trial
         verdicts.append(want)
     assert 30 < sum(verdicts) < 270                 # both verdicts are met often
+
+
+def test_motion_clear_gives_the_verdict_of_checking_every_pose():
+    """motion_clear covers poses with a clear pose's slack: its verdict must be that of
+    pose_clear on each of the n interpolated poses, for edges in gaps, across bands, turning on
+    the spot and leaving the field."""
+    f = load_quiet(fields.example_path("foulum"))
+    rng = np.random.default_rng(11)
+    wp = f.waypoints
+    verdicts = []
+    for trial in range(600):
+        w = wp[trial % len(wp)]
+        h = w.heading_rad
+        p0 = np.array([w.xy[0], w.xy[1], h + rng.normal(0, 0.05)])
+        kind = trial % 3
+        if kind == 0:                        # along the gap
+            length = rng.uniform(0.0, 8.0)
+            p1 = p0 + np.array([length * math.cos(h), length * math.sin(h), rng.normal(0, 0.05)])
+        elif kind == 1:                      # anywhere nearby, any heading
+            p1 = p0 + np.array([*rng.normal(0, 3.0, 2), rng.uniform(-math.pi, math.pi)])
+        else:                                # a turn on the spot
+            p1 = p0 + np.array([0.0, 0.0, rng.uniform(-3.0, 3.0)])
+        n = int(rng.integers(1, 200))
+        poses = p0 + np.linspace(0.0, 1.0, n)[:, None] * (p1 - p0) if n > 1 else p0[None]
+        want = bool(f.pose_clear(poses, R0).all())
+        assert f.motion_clear(p0, p1, n, R0) == want, trial
+        verdicts.append(want)
+    assert 60 < sum(verdicts) < 540
