@@ -669,7 +669,7 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int |
         for leg in stream:
             out.append(leg)
             if progress is not None:
-                progress(len(out), len(legs), leg)
+                progress(len(out), n_legs, leg)
     finally:
         stream.close()
     return SurveyPlan(field=field_, robot=robot, config=config, order=tuple(w.id for w in ready["order"]),

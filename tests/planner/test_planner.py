@@ -378,8 +378,11 @@ def test_body_acceleration_holds_between_grid_points_sampled_every_2_ms(timed_ca
 
 def test_the_plan_is_the_same_for_one_and_two_workers_and_for_a_leg_planned_alone(small):
     cfg = PlanConfig(time_budget_s=18.0)
+    seen = []
     one = planner.plan_survey(small, R0, cfg, workers=1)
-    two = planner.plan_survey(small, R0, cfg, workers=2)
+    two = planner.plan_survey(small, R0, cfg, workers=2, progress=lambda d, n, leg: seen.append((d, n, leg.index)))
+    n = len(small.waypoints) - 1
+    assert seen == [(k + 1, n, k) for k in range(n)]        # each leg reported once, in order
     w = small.waypoints
     alone = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]), cfg, index=1)
     for a, b in zip(one.legs, two.legs):
