@@ -62,6 +62,23 @@ def _positive(kind, name):
     return conv
 
 
+def _kappa_max(text):
+    if text.strip().startswith("calibrated:"):
+        return text.strip()
+    return _positive(float, "kappa-max")(text)
+
+
+def _gains(text):
+    parts = text.split(",")
+    try:
+        kp, kd = (float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"gains must be KP,KD (two numbers, 1/s^2 and 1/s), got {text!r}")
+    if not all(math.isfinite(v) and v > 0 for v in (kp, kd)):
+        raise argparse.ArgumentTypeError(f"gains must be positive, got {text!r}")
+    return kp, kd
+
+
 def _row_angle(text):
     if text.strip().lower() == "auto":
         return "auto"
@@ -133,8 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--candidates", type=_positive(int, "candidates"), default=8, metavar="K",
                         help="distinct candidate paths sought per leg (default 8)")
         g = sp.add_mutually_exclusive_group()
-        g.add_argument("--kappa-max", type=_positive(float, "kappa-max"), metavar="X",
-                       help="largest accepted condition number kappa(delta) (default: certified limit)")
+        g.add_argument("--kappa-max", type=_kappa_max, metavar="X|calibrated:FILE",
+                       help="largest accepted condition number kappa(delta): a number, or "
+                            "calibrated:DIR/calibration.json (the smaller limit of 'fieldplan "
+                            "calibrate'); default: the certified limit")
         g.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
                        help="plant uncertainty the certified kappa limit guards against, as for simulate "
                             "and evaluate (default eta=0.1,steer=0.02, the paper's case: its non-scalar "
@@ -212,6 +231,26 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=60.0, metavar="S",
                     help="upper bound on the candidate search of one leg in seconds when planning a "
                          "field first (default 60)")
+    common(sp)
+
+    sp = sub.add_parser("calibrate", help="calibrate the kappa limit from closed-loop runs",
+                        description="Run a library of short manoeuvres spanning max kappa from about 2 to "
+                                    "1e8 (turns onto the line through wheels 1 and 2, crab towards 90 "
+                                    "degrees, the ICR onto wheel 4, decelerations) M times each on plants "
+                                    "drawn from SPEC, and find kappa_stable and kappa_precise; writes "
+                                    "calibration.json and calibration.png. Plan with it by "
+                                    "--kappa-max calibrated:DIR/calibration.json.")
+    sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
+    spec_option(sp, "each run's plant is drawn from these bounds")
+    sp.add_argument("--trials", type=_positive(int, "trials"), default=200, metavar="M",
+                    help="closed-loop runs per manoeuvre (default 200)")
+    sp.add_argument("--gains", type=_gains, default=(4.0, 4.0), metavar="KP,KD",
+                    help="the controller's gains, 1/s^2 and 1/s (default 4,4)")
+    sp.add_argument("--error-budget", type=_positive(float, "error-budget"), default=None, metavar="M",
+                    help="largest 95th-percentile tracking error for kappa_precise, m (default: half "
+                         "the crop gap minus half the wheel width, 0.115 for the default robot and rows)")
+    sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed of the plant draws (default 0)")
+    sp.add_argument("-o", "--outdir", default="calibration", help="output folder (default ./calibration)")
     common(sp)
 
     sp = sub.add_parser("robot", help="write the default robot parameters to edit")
@@ -378,7 +417,7 @@ def cmd_plan(args, field_path) -> int:
     if not args.quiet:
         n_legs = len(field_.waypoints) - 1 + (field_.start is not None) + config.return_to_start
         print(f"planning {n_legs} legs of {field_.name} ({field_.area_ha:.1f} ha), "
-              f"kappa limit {config.kappa_limit:.1f}, up to {config.time_budget_s:g} s per leg")
+              f"kappa limit {config.kappa_limit:.1f} ({config.kappa_source}), up to {config.time_budget_s:g} s per leg")
     plan = planner.plan_survey(field_, robot, config, progress=_progress(args.quiet))
     names = _write_plan(outdir, plan, args.ros)
     print(_table(plan))
@@ -686,6 +725,33 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_calibrate(args) -> int:
+    from planner import plots
+    from planner.calibration import calibrate
+    robot = _robot(args.robot)
+    kp, kd = args.gains
+    t0 = time.perf_counter()
+    cal = calibrate(robot, uncertainty=args.uncertainty, trials=args.trials, kp=kp, kd=kd,
+                    error_budget=args.error_budget, seed=args.seed)
+    data = cal.as_dict()
+    data["wall_time_s"] = round(time.perf_counter() - t0, 1)
+    _write_outputs(args.outdir, {"calibration.json": json.dumps(data, indent=1, allow_nan=False),
+                                 "calibration.png": plots.calibration_png(cal)})
+    runs = sum(b["runs"] for b in cal.bins)
+    fmt = lambda v: "none (the first bin fails)" if v is None else f"{v:.3g}"
+    print(f"{runs} runs under {data['provenance']['uncertainty']}, gains {kp:g},{kd:g}")
+    print(f"kappa_stable  {fmt(cal.kappa_stable)} (point estimate {fmt(cal.kappa_stable_point)}): "
+          f"failure share below {100 * data['failure_share']:g} % (Wilson upper bound)")
+    print(f"kappa_precise {fmt(cal.kappa_precise)} (point estimate {fmt(cal.kappa_precise_point)}): "
+          f"95th-percentile error within {100 * cal.error_budget_m:.1f} cm")
+    value, name = cal.limit
+    print(f"limit for planning: {fmt(value)} ({name}); plan with --kappa-max "
+          f"calibrated:{os.path.join(args.outdir, 'calibration.json')}")
+    if not args.quiet:
+        print(f"wrote calibration.json, calibration.png to {args.outdir} ({data['wall_time_s']} s)")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -712,6 +778,8 @@ def main(argv=None) -> int:
             return cmd_evaluate(args)
         if args.command == "export-ros":
             return cmd_export_ros(args)
+        if args.command == "calibrate":
+            return cmd_calibrate(args)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", signal.SIGINT)
         print(f"fieldplan: interrupted ({signal.Signals(signum).name}); nothing half-written was left",

@@ -35,9 +35,10 @@ class PlanConfig:
         finds its K candidates early stops early. Default 60 s.
     seed : int, optional
         Fixes every random choice (default 0).
-    kappa_max : float or None, optional
-        Accept a path when max kappa(delta) along it is at most this; None takes
-        controller.certified_kappa_limit(kp, kd, the SPEC's non-scalar bound).
+    kappa_max : float, str or None, optional
+        Accept a path when max kappa(delta) along it is at most this; ``"calibrated:FILE"`` takes
+        the smaller limit of a calibration file (planner.calibration, ``fieldplan calibrate``);
+        None takes controller.certified_kappa_limit(kp, kd, the SPEC's non-scalar bound).
     uncertainty : UncertaintySpec or str, optional
         The plant uncertainty the plan must withstand, or its SPEC text (default the paper's
         case eta=0.1,steer=0.02, whose non-scalar part of Delta_g - I is at most 0.06).
@@ -71,7 +72,7 @@ class PlanConfig:
     planners: tuple = ("RRTConnect", "RRTstar")
     time_budget_s: float = 60.0
     seed: int = 0
-    kappa_max: float | None = None
+    kappa_max: float | str | None = None
     uncertainty: UncertaintySpec | str = "eta=0.1,steer=0.02"
     d_min_m: float = 0.3
     cruise_speed_m_s: float = 0.8
@@ -84,6 +85,7 @@ class PlanConfig:
     score_step_m: float = 0.05
     planner_resolution_m: float = 0.05
     _kappa_limit: float = field(init=False, repr=False, compare=False, default=math.nan)
+    _kappa_source: str = field(init=False, repr=False, compare=False, default="")
 
     def __post_init__(self):
         def num(name, lo, hi, lo_open=True, integer=False):
@@ -114,7 +116,18 @@ class PlanConfig:
         num("engagement_speed_m_s", 0, 5, lo_open=False)
         num("score_step_m", 0, 0.05)
         num("planner_resolution_m", 0, 1.0)
-        if self.kappa_max is not None:
+        source = None
+        if isinstance(self.kappa_max, str):
+            text = self.kappa_max.strip()
+            if not text.startswith("calibrated:") or not text[len("calibrated:"):]:
+                raise PlanConfigError(f"plan setting 'kappa_max' = {self.kappa_max!r}: expected a number "
+                                      "or calibrated:FILE (a calibration.json of 'fieldplan calibrate')")
+            from .calibration import CalibrationError, load_limit
+            try:
+                calibrated, source = load_limit(text[len("calibrated:"):])
+            except CalibrationError as exc:
+                raise PlanConfigError(f"plan setting 'kappa_max': {exc}") from None
+        elif self.kappa_max is not None:
             num("kappa_max", 1.0, 1e12, lo_open=False)
         for name in ("optimize_order", "return_to_start"):
             if not isinstance(getattr(self, name), bool):
@@ -133,9 +146,20 @@ class PlanConfig:
             raise PlanConfigError(f"plan setting 'uncertainty' = {self.uncertainty}: the certified kappa "
                                   "limit guards against actuator errors (eta, steer); with none, give "
                                   "kappa_max (--kappa-max)")
-        limit = float(self.kappa_max) if self.kappa_max is not None else \
-            controller.certified_kappa_limit(self.kp, self.kd, self.uncertainty.nonscalar_bound)
+        if source is not None:
+            limit = calibrated
+        elif self.kappa_max is not None:
+            limit, source = float(self.kappa_max), "given"
+        else:
+            limit = controller.certified_kappa_limit(self.kp, self.kd, self.uncertainty.nonscalar_bound)
+            source = f"certified for kp {self.kp:g}, kd {self.kd:g} under {self.uncertainty}"
         object.__setattr__(self, "_kappa_limit", limit)
+        object.__setattr__(self, "_kappa_source", source)
+
+    @property
+    def kappa_source(self) -> str:
+        """Where the kappa limit in force comes from: certified, given, or a calibration file."""
+        return self._kappa_source
 
     @property
     def kappa_limit(self) -> float:

@@ -177,3 +177,38 @@ def evaluation_png(ev) -> bytes:
            title="stability rate by kappa (runs per bin marked)")
     fig.tight_layout()
     return _png(fig)
+
+
+def calibration_png(cal) -> bytes:
+    """The calibration: share tracked per kappa bin with its Wilson interval and the monotone
+    fit, and the 95th-percentile tracking error with its upper bound, the fit and the budget;
+    the two limits drawn."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5), dpi=110)
+    mids = np.array([np.sqrt(b["lo"] * b["hi"]) for b in cal.bins])
+    share = np.array([b["tracked"] / b["runs"] for b in cal.bins])
+    lo = np.array([b["wilson95"][0] for b in cal.bins])
+    hi = np.array([b["wilson95"][1] for b in cal.bins])
+    a1.errorbar(mids, share, yerr=[np.maximum(share - lo, 0.0), np.maximum(hi - share, 0.0)], fmt="o", capsize=3,
+                label="tracked (Wilson 95 %)")
+    a1.semilogx(mids, [b["tracked_fit"] for b in cal.bins], "-", label="monotone fit")
+    a1.axhline(0.99, color="0.5", ls=":", label="99 %")
+    a2.set_xscale("log")
+    big = 10.0
+    e = [b["error_p95_m"] if b["error_p95_m"] is not None else big for b in cal.bins]
+    eu = [b["error_p95_upper_m"] if b["error_p95_upper_m"] is not None else big for b in cal.bins]
+    ef = [b["error_p95_fit_m"] if b["error_p95_fit_m"] is not None else big for b in cal.bins]
+    a2.loglog(mids, e, "o", label="95th percentile of max error")
+    a2.loglog(mids, eu, "v", alpha=0.6, label="its upper bound (95 %)")
+    a2.loglog(mids, ef, "-", label="monotone fit")
+    a2.axhline(cal.error_budget_m, color="0.5", ls=":", label=f"error budget {100 * cal.error_budget_m:.1f} cm")
+    for ax in (a1, a2):
+        for value, name, ls in ((cal.kappa_stable, "kappa_stable", "--"), (cal.kappa_precise, "kappa_precise", "-.")):
+            if value is not None:
+                ax.axvline(value, color="k", ls=ls, label=f"{name} {value:.3g}")
+        ax.set_xlabel("max kappa(delta) of the manoeuvre (at cruise speed)")
+        ax.legend(fontsize=8)
+    a1.set(ylabel="share of runs tracked", ylim=(-0.05, 1.05))
+    a2.set(ylabel="max position error [m] (failed runs off the top)")
+    fig.tight_layout()
+    return _png(fig)

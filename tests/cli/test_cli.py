@@ -199,3 +199,27 @@ def test_a_field_in_web_mercator_plans_in_ground_metres(tmp_path):
         assert local == pytest.approx(geod.line_length(lon, lat), rel=1e-3)
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
     assert rep["epsg"] == 32632
+
+
+def test_calibrate_writes_its_limits_and_plan_uses_them(tmp_path):
+    out = tmp_path / "cal"
+    r = run("calibrate", "--uncertainty", "nominal", "--trials", "1", "-o", out)
+    assert r.returncode == 0, r.stderr
+    data = json.loads((out / "calibration.json").read_text())
+    assert data["provenance"]["uncertainty"].startswith("eta=0,steer=0")
+    assert (out / "calibration.png").read_bytes()[:4] == b"\x89PNG"
+    assert "kappa_stable" in r.stdout and "kappa_precise" in r.stdout
+    # a file that gives a limit plans with it; the report says where it came from
+    (tmp_path / "c.json").write_text(json.dumps({"limit": 12.0, "limit_from": "kappa_stable"}))
+    src = ROOT / "fields" / "examples" / "small.geojson"
+    r = run("plan", src, "-o", tmp_path / "plan", "--kappa-max", f"calibrated:{tmp_path / 'c.json'}",
+            "--time-budget", "10")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "plan" / "report.json").read_text())
+    assert rep["kappa_limit"] == 12.0 and "kappa_stable" in rep["kappa_limit_source"]
+    assert all(leg["max_kappa"] <= 12.0 for leg in rep["legs"])
+    r = run("plan", src, "-o", tmp_path / "plan2", "--kappa-max", f"calibrated:{tmp_path / 'missing.json'}")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "calibration file" in r.stderr
+    assert not (tmp_path / "plan2").exists()
+    r = run("calibrate", "--gains", "4,x", "-o", tmp_path / "cal2")
+    assert r.returncode == 2 and "gains" in r.stderr

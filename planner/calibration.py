@@ -1,0 +1,472 @@
+"""Where kappa starts to hurt: a kappa limit calibrated from closed-loop runs.
+
+A library of short manoeuvres spans max kappa(delta) from about 2 to 1e8 along each of the ways
+a path gets ill-conditioned (:class:`ManoeuvreKind`): turns whose tightest part brings the ICR to
+the line through wheels 1 and 2, from outside and from inside; crab angles towards 90 degrees;
+turns whose ICR approaches wheel 4 (kappa stays low, the ICR distance does not); decelerations
+towards the engagement speed. Each is run M times on plants drawn from an uncertainty SPEC with
+the actuator limits on (:func:`calibrate`). The runs are binned by the manoeuvre's max kappa
+(its nominal value at the cruise speed, where the controller is engaged), and per bin the share
+tracked (with its Wilson interval) and the 95th percentile of the tracking error are fitted
+monotone in kappa (isotonic regression). Two limits follow (:class:`Calibration`):
+
+- kappa_stable, the largest kappa up to which every bin's failure share has a Wilson upper bound
+  below 1 % (its point estimate: the fitted failure share below 1 %);
+- kappa_precise, the largest kappa up to which every bin's 95th-percentile error stays within an
+  error budget (default: the lateral wheel margin in a crop gap), with the distribution-free
+  upper confidence bound of that percentile (its point estimate: the fitted percentile itself).
+
+``PlanConfig(kappa_max="calibrated:FILE")`` plans with the smaller of the two.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+import controller
+from controller.references import CurveReference
+from fieldplan import FieldplanError
+
+from .montecarlo import wilson
+from .scoring import kappa_and_icr
+from .uncertainty import UncertaintySpec
+
+#: Bins of max kappa: BINS_PER_DECADE a decade from 1 to 10^KAPPA_DECADES.
+BINS_PER_DECADE = 2
+KAPPA_DECADES = 9
+#: A bin's failure share must have a Wilson upper bound below this for kappa_stable.
+FAILURE_SHARE = 0.01
+#: The percentile of the tracking error held against the error budget.
+ERROR_PERCENTILE = 95.0
+
+
+class CalibrationError(FieldplanError):
+    """Bad calibration arguments or a calibration file that cannot be used."""
+
+
+class ManoeuvreKind(enum.StrEnum):
+    """The ways a manoeuvre gets ill-conditioned (equal to, and written as, its value)."""
+
+    LINE12_OUTSIDE = "icr-line12-outside"   # left turns, ICR just outside the left side line
+    LINE12_INSIDE = "icr-line12-inside"     # left turns, ICR just inside it
+    CRAB = "crab"                           # straight crab towards 90 degrees
+    WHEEL4 = "icr-wheel4"                   # right turns with the ICR approaching wheel 4
+    DECELERATION = "deceleration"           # a straight run slowing towards the engagement speed
+
+
+@dataclass(frozen=True)
+class Spiral:
+    """A path whose curvature changes smoothly from k0 to k1 over its length, driven at constant
+    speed, heading along the path: k(s) = k0 + (k1 - k0) (3 u^2 - 2 u^3), u = s / length.
+
+    Parameters
+    ----------
+    speed_m_s : float
+        Speed, m/s.
+    k0, k1 : float
+        Curvature at the start and the end, 1/m (positive: left).
+    length_m : float
+        Path length, m.
+    """
+
+    speed_m_s: float
+    k0: float
+    k1: float
+    length_m: float
+
+    def _theta(self, s):
+        u = s / self.length_m
+        return self.k0 * s + (self.k1 - self.k0) * self.length_m * (u ** 3 - 0.5 * u ** 4)
+
+    def _xy(self, s):
+        grid = np.linspace(0.0, self.length_m, int(self.length_m / 0.001) + 1)
+        th = self._theta(grid)
+        ds = np.diff(grid)
+        x = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(th[1:]) + np.cos(th[:-1])) * ds)])
+        y = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(th[1:]) + np.sin(th[:-1])) * ds)])
+        from scipy.interpolate import CubicSpline
+        return CubicSpline(grid, np.stack([x, y], -1))(s)
+
+    def xi_at(self, t):
+        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3), at the constant speed."""
+        v = self.speed_m_s
+        s = np.clip(np.asarray(t, dtype=float) * v, 0.0, self.length_m)
+        u = s / self.length_m
+        th = self._theta(s)
+        k = self.k0 + (self.k1 - self.k0) * (3 * u ** 2 - 2 * u ** 3)
+        dk = (self.k1 - self.k0) * (6 * u - 6 * u ** 2) / self.length_m
+        c, sn = np.cos(th), np.sin(th)
+        xi = np.column_stack([self._xy(s), th])
+        return xi, np.column_stack([v * c, v * sn, v * k]), np.column_stack([-v * v * k * sn, v * v * k * c, v * v * dk])
+
+
+def _plateau_radius(radius, turn, ramp):
+    """The min_radius_m of a CurveReference whose tightest curvature is exactly 1 / radius: its
+    plateau of length turn r is smoothed by erf over ``ramp``, which lowers the peak to
+    erf(turn r / (2 ramp)) / r."""
+    from scipy.special import erf
+    r = radius
+    for _ in range(200):
+        r = radius * float(erf(abs(turn) * r / (2.0 * ramp)))
+    return r
+
+
+@dataclass(frozen=True)
+class Manoeuvre:
+    """A short reference for the closed loop: a straight-curve-straight path driven with the body
+    at a constant crab angle to the path, at a speed that may fall linearly in s.
+
+    Parameters
+    ----------
+    kind : ManoeuvreKind
+        How it gets ill-conditioned.
+    value : float
+        Its parameter (distance of the ICR to the singular place in m, crab margin to 90 degrees
+        in rad, or end speed in m/s).
+    curve : CurveReference or Spiral
+        The path and its speed at the start (``speed_m_s``).
+    crab_rad : float, optional
+        The body's heading to the path, rad.
+    end_speed_m_s : float, optional
+        Speed at the end of the path (default: the start's).
+    """
+
+    kind: ManoeuvreKind
+    value: float
+    curve: CurveReference | Spiral
+    crab_rad: float = 0.0
+    end_speed_m_s: float | None = None
+
+    @property
+    def _accel(self) -> float:
+        v0, v1 = self.curve.speed_m_s, self.end_speed_m_s
+        return 0.0 if v1 is None else (v1 * v1 - v0 * v0) / (2.0 * self.curve.length_m)
+
+    @property
+    def duration(self) -> float:
+        """Time to drive the path, s."""
+        a, v0 = self._accel, self.curve.speed_m_s
+        return self.curve.length_m / v0 if a == 0.0 else (self.end_speed_m_s - v0) / a
+
+    def __call__(self, t):
+        xi, xid, xidd = self.xi_at(np.array([float(t)]))
+        return xi[0], xid[0], xidd[0]
+
+    def xi_at(self, t):
+        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3) (controller.simulate's
+        reference)."""
+        v0, a = self.curve.speed_m_s, self._accel
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        s = np.minimum(v0 * t + 0.5 * a * t * t, self.curve.length_m)
+        sd = v0 + a * t
+        base, bd, bdd = self.curve.xi_at(s / v0)          # at constant speed v0: p' v0, p'' v0^2
+        xi = base.copy()
+        xi[:, 2] += self.crab_rad
+        xid = bd / v0 * sd[:, None]
+        xidd = bdd / (v0 * v0) * (sd * sd)[:, None] + bd / v0 * a
+        return xi, xid, xidd
+
+    def max_kappa(self, robot, engagement_speed_m_s: float, dt: float = 0.01):
+        """Nominal max kappa(delta) and min ICR-to-wheel distance (m) along the manoeuvre, where
+        the reference moves at least at the engagement speed."""
+        t = np.arange(0.0, self.duration + 0.5 * dt, dt)
+        xi, xid, _ = self.xi_at(t)
+        c, s = np.cos(xi[:, 2]), np.sin(xi[:, 2])
+        tw = np.column_stack([c * xid[:, 0] + s * xid[:, 1], -s * xid[:, 0] + c * xid[:, 1], xid[:, 2]])
+        engaged = np.hypot(tw[:, 0], tw[:, 1]) >= engagement_speed_m_s
+        k, d = kappa_and_icr(tw[engaged], robot)
+        return float(k.max()) if len(k) else 1.0, float(d.min()) if len(d) else math.inf
+
+
+def manoeuvres(robot, speed_m_s: float = 0.8, per_kind: int = 24) -> list[Manoeuvre]:
+    """The manoeuvre library for ``robot`` at the cruise speed: ``per_kind`` of each kind,
+    their parameter log-spaced so that max kappa spans about 2 to 1e8.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The robot (its track places the line through wheels 1 and 2, its wheels wheel 4).
+    speed_m_s : float, optional
+        The cruise speed, m/s (default 0.8, the planner's).
+    per_kind : int, optional
+        Manoeuvres of each kind (default 24).
+
+    Returns
+    -------
+    list of Manoeuvre
+    """
+    half_w = 0.5 * robot.track_m
+    d = np.geomspace(0.3, 3e-5, per_kind)
+    out = []
+    for v in d:
+        # a left 90-degree turn whose tightest radius puts the ICR v outside the line through
+        # wheels 1 and 2 (coming from straight, the ICR comes from outside)
+        r = _plateau_radius(half_w + v, math.pi / 2, 0.3)
+        out.append(Manoeuvre(ManoeuvreKind.LINE12_OUTSIDE, float(v), CurveReference(speed_m_s, math.pi / 2, r, 3.0)))
+        # a left turn widening from radius 0.6 W/2 until the ICR is v inside that line
+        inner = max(half_w - v, 0.6 * half_w)
+        out.append(Manoeuvre(ManoeuvreKind.LINE12_INSIDE, float(v),
+                             Spiral(speed_m_s, 1.0 / (0.6 * half_w), 1.0 / inner, 2.0)))
+    for e in np.geomspace(1.0, 1e-3, per_kind):    # straight, crab 90 degrees minus e
+        out.append(Manoeuvre(ManoeuvreKind.CRAB, float(e), CurveReference(speed_m_s, 0.0, 1.0, 3.0),
+                             crab_rad=math.pi / 2 - e))
+    x4, y4 = robot.wheel_xy[3]
+    arm = math.hypot(x4, y4)
+    crab4 = math.atan2(-x4, -y4)                     # the ICR of a right turn onto wheel 4
+    for v in np.geomspace(0.5, 1e-6, per_kind):
+        out.append(Manoeuvre(ManoeuvreKind.WHEEL4, float(v),
+                             CurveReference(speed_m_s, -math.pi / 2, arm * (1.0 + v), 3.0), crab_rad=crab4))
+    for v1 in np.linspace(speed_m_s, 0.21, max(2, per_kind // 4)):
+        out.append(Manoeuvre(ManoeuvreKind.DECELERATION, float(v1), CurveReference(speed_m_s, 0.0, 1.0, 3.0),
+                             end_speed_m_s=float(v1)))
+    return out
+
+
+def error_budget_m(robot, row_spacing_m: float = 0.5, row_width_m: float = 0.15) -> float:
+    """The lateral wheel margin in a crop gap: half the gap minus half the wheel width, m.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The robot (wheel width).
+    row_spacing_m, row_width_m : float, optional
+        Crop row spacing and band width, m (defaults 0.5 and 0.15: 11.5 cm for the default robot).
+
+    Returns
+    -------
+    float
+        The budget, m.
+    """
+    return 0.5 * (row_spacing_m - row_width_m) - 0.5 * robot.wheel_width_m
+
+
+def _isotonic(y, w, increasing):
+    from scipy.optimize import isotonic_regression
+    return isotonic_regression(np.asarray(y, dtype=float), weights=np.asarray(w, dtype=float),
+                               increasing=increasing).x
+
+
+def _quantile_upper(errors, q=ERROR_PERCENTILE / 100.0, level=0.95):
+    """Distribution-free upper confidence bound (at ``level``) of the q-quantile of ``errors``:
+    the order statistic X_(k), k the least with P(Binomial(n, q) < k) >= level."""
+    from scipy.stats import binom
+    x = np.sort(np.asarray(errors, dtype=float))
+    n = len(x)
+    k = int(binom.ppf(level, n, q)) + 1
+    return float(x[k - 1]) if k <= n else math.inf
+
+
+def _largest_ok(edges_hi, ok):
+    """The upper edge of the last bin of the leading run of ``ok`` bins (None: the first fails)."""
+    last = None
+    for hi, good in zip(edges_hi, ok):
+        if not good:
+            break
+        last = hi
+    return last
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A calibrated kappa limit and where it comes from.
+
+    Parameters
+    ----------
+    bins : list of dict
+        Per kappa bin: lo, hi, runs, tracked, wilson95 (tracked share), tracked_fit (isotonic),
+        error_p95_m, error_p95_upper_m, error_p95_fit_m.
+    kappa_stable, kappa_stable_point : float or None
+        The stability limit (Wilson upper bound of the failure share below 1 %) and its point
+        estimate (the fitted failure share below 1 %); None when the first bin fails already.
+    kappa_precise, kappa_precise_point : float or None
+        The precision limit (upper confidence bound of the 95th-percentile error within the
+        budget) and its point estimate (the fitted percentile within it).
+    error_budget_m : float
+        The error budget, m.
+    provenance : dict
+        Robot, uncertainty, gains, trials, seed, speed and the manoeuvres' summaries.
+    """
+
+    bins: list
+    kappa_stable: float | None
+    kappa_stable_point: float | None
+    kappa_precise: float | None
+    kappa_precise_point: float | None
+    error_budget_m: float
+    provenance: dict
+
+    @property
+    def limit(self) -> tuple:
+        """(the smaller of the two limits, which one: 'kappa_stable' or 'kappa_precise')."""
+        cands = [(v, name) for v, name in ((self.kappa_stable, "kappa_stable"),
+                                           (self.kappa_precise, "kappa_precise")) if v is not None]
+        if not cands:
+            return None, None
+        return min(cands)
+
+    def as_dict(self) -> dict:
+        """The calibration as plain values (calibration.json).
+
+        Returns
+        -------
+        dict
+        """
+        value, name = self.limit
+        return {"kappa_stable": self.kappa_stable, "kappa_stable_point": self.kappa_stable_point,
+                "kappa_precise": self.kappa_precise, "kappa_precise_point": self.kappa_precise_point,
+                "limit": value, "limit_from": name, "error_budget_m": self.error_budget_m,
+                "failure_share": FAILURE_SHARE, "error_percentile": ERROR_PERCENTILE,
+                "bins": self.bins, "provenance": self.provenance}
+
+
+def summarize(kappas, tracked, errors, budget_m, provenance=None) -> Calibration:
+    """The binned runs, their monotone fits and the two limits.
+
+    Parameters
+    ----------
+    kappas : array_like, shape (R,)
+        Each run's manoeuvre's max kappa.
+    tracked : array_like of bool, shape (R,)
+        Whether the run tracked.
+    errors : array_like, shape (R,)
+        Each run's max position error, m (failed runs count as infinite).
+    budget_m : float
+        The error budget, m.
+    provenance : dict, optional
+        What the runs were.
+
+    Returns
+    -------
+    Calibration
+    """
+    k = np.asarray(kappas, dtype=float)
+    ok = np.asarray(tracked, dtype=bool)
+    err = np.where(ok, np.asarray(errors, dtype=float), math.inf)
+    lk = np.log10(np.clip(np.where(np.isfinite(k), k, 10.0 ** KAPPA_DECADES), 1.0, 10.0 ** KAPPA_DECADES))
+    idx = np.minimum((lk * BINS_PER_DECADE).astype(int), BINS_PER_DECADE * KAPPA_DECADES - 1)
+    bins = []
+    for b in np.unique(idx):
+        m = idx == b
+        n, t = int(m.sum()), int(ok[m].sum())
+        lo, hi = wilson(t, n)
+        e = err[m]
+        bins.append({"lo": 10.0 ** (b / BINS_PER_DECADE), "hi": 10.0 ** ((b + 1) / BINS_PER_DECADE),
+                     "runs": n, "tracked": t, "wilson95": [lo, hi],
+                     "error_p95_m": float(np.percentile(e, ERROR_PERCENTILE, method="higher")),
+                     "error_p95_upper_m": _quantile_upper(e)})
+    w = [b["runs"] for b in bins]
+    share = _isotonic([b["tracked"] / b["runs"] for b in bins], w, increasing=False)
+    big = 1e3                                           # an infinite percentile, fitted as large
+    p95 = _isotonic([min(b["error_p95_m"], big) for b in bins], w, increasing=True)
+    for b, s_fit, e_fit in zip(bins, share, p95):
+        b["tracked_fit"] = float(s_fit)
+        b["error_p95_fit_m"] = float(e_fit) if e_fit < big else math.inf
+    his = [b["hi"] for b in bins]
+    stable = _largest_ok(his, [1.0 - b["wilson95"][0] < FAILURE_SHARE for b in bins])
+    stable_pt = _largest_ok(his, [1.0 - b["tracked_fit"] < FAILURE_SHARE for b in bins])
+    precise = _largest_ok(his, [b["error_p95_upper_m"] <= budget_m for b in bins])
+    precise_pt = _largest_ok(his, [b["error_p95_fit_m"] <= budget_m for b in bins])
+    for b in bins:                                      # JSON: no infinities
+        for key in ("error_p95_m", "error_p95_upper_m", "error_p95_fit_m"):
+            b[key] = b[key] if math.isfinite(b[key]) else None
+    return Calibration(bins=bins, kappa_stable=stable, kappa_stable_point=stable_pt,
+                       kappa_precise=precise, kappa_precise_point=precise_pt,
+                       error_budget_m=float(budget_m), provenance=dict(provenance or {}))
+
+
+def calibrate(robot, uncertainty: UncertaintySpec | str = "eta=0.1,steer=0.02", trials: int = 200,
+              kp: float = 4.0, kd: float = 4.0, error_budget: float | None = None, seed: int = 0,
+              speed_m_s: float = 0.8, engagement_speed_m_s: float = 0.2, per_kind: int = 24) -> Calibration:
+    """Run the manoeuvre library in closed loop and calibrate the kappa limits.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The robot (nominal parameters of the controller; its actuator limits are on).
+    uncertainty : UncertaintySpec or str, optional
+        The plants each run's is drawn from (default the paper's case).
+    trials : int, optional
+        Runs per manoeuvre (default 200).
+    kp, kd : float, optional
+        The controller's gains (default 4, 4).
+    error_budget : float, optional
+        Error budget of kappa_precise, m (default :func:`error_budget_m` of the robot).
+    seed : int, optional
+        Seeds the plant draws (default 0).
+    speed_m_s : float, optional
+        Cruise speed of the manoeuvres, m/s (default 0.8).
+    engagement_speed_m_s : float, optional
+        The controller's engagement speed, m/s (default 0.2).
+    per_kind : int, optional
+        Manoeuvres of each kind (default 24).
+
+    Returns
+    -------
+    Calibration
+
+    Raises
+    ------
+    CalibrationError
+        If ``trials`` is not a positive integer or the budget not a positive number.
+    """
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise CalibrationError(f"trials: expected a positive whole number, got {trials!r}")
+    spec = uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty)
+    budget = error_budget_m(robot) if error_budget is None else float(error_budget)
+    if not (math.isfinite(budget) and budget > 0):
+        raise CalibrationError(f"error budget: expected a positive number of metres, got {error_budget!r}")
+    lib = manoeuvres(robot, speed_m_s, per_kind)
+    nominal = [m.max_kappa(robot, engagement_speed_m_s) for m in lib]
+    ctl = controller.FeedbackLinearizingController(robot, kp=kp, kd=kd, engagement_speed_m_s=engagement_speed_m_s)
+    rng = np.random.default_rng(seed)
+    groups = np.repeat(np.arange(len(lib)), trials)
+    plant = spec.plant(robot, spec.draw(rng, len(groups)))
+    res = controller.simulate_batch(lib, robot, ctl, plant, groups=groups)
+    tracked = res.status == "tracked"
+    kap = np.array([nominal[g][0] for g in groups])
+    fin = lambda v: v if math.isfinite(v) else None            # JSON: no infinities
+    per = [{"kind": str(m.kind), "value": m.value, "max_kappa": fin(nominal[i][0]), "min_icr_m": fin(nominal[i][1]),
+            "runs": trials, "tracked": int(tracked[groups == i].sum())} for i, m in enumerate(lib)]
+    prov = {"robot": robot.as_dict(), "uncertainty": str(spec), "kp": kp, "kd": kd, "trials": trials,
+            "seed": seed, "speed_m_s": speed_m_s, "engagement_speed_m_s": engagement_speed_m_s,
+            "manoeuvres": per}
+    return summarize(kap, tracked, res.max_position_error, budget, prov)
+
+
+def load_limit(path) -> tuple:
+    """The limit a calibration file gives.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A calibration.json written by :func:`calibrate` (``fieldplan calibrate``).
+
+    Returns
+    -------
+    limit : float
+        The smaller of kappa_stable and kappa_precise.
+    source : str
+        Which one, and the file.
+
+    Raises
+    ------
+    CalibrationError
+        If the file cannot be read or gives no limit.
+    """
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except OSError as exc:
+        raise CalibrationError(f"calibration file {str(path)!r}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise CalibrationError(f"calibration file {str(path)!r} is not JSON: {exc}") from None
+    value, name = (data.get("limit"), data.get("limit_from")) if isinstance(data, dict) else (None, None)
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not (math.isfinite(value) and value >= 1):
+        raise CalibrationError(f"calibration file {str(path)!r} gives no kappa limit (its runs found "
+                               "none: every bin failed already)")
+    return float(value), f"{name} of {path}"
