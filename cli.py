@@ -718,8 +718,8 @@ def cmd_evaluate(args) -> int:
     print(f"accepted candidates: {rate(acc)}")
     print(f"rejected candidates: {rate(rej)}")
     emp = summary["empirical_failure_kappa"]
-    print(f"failures appear from max kappa {emp:.3g}; certified limit {summary['certified_kappa_limit']:.3g}"
-          if emp is not None else f"no failures; certified limit {summary['certified_kappa_limit']:.3g}")
+    limit = f"the plan's kappa limit {summary['kappa_limit']:.3g} ({summary['kappa_limit_source']})"
+    print(f"failures appear from max kappa {emp:.3g}; {limit}" if emp is not None else f"no failures; {limit}")
     if not args.quiet:
         print(f"wrote evaluation.csv, evaluation.json, evaluation.png to {outdir} ({summary['wall_time_s']} s)")
     return 0

@@ -3,6 +3,7 @@ timing, the survey (the paper's second mitigation)."""
 
 from fieldplan import FieldplanError
 
+from .calibration import Calibration, CalibrationError, Manoeuvre, ManoeuvreKind, calibrate
 from .config import PLANNERS, PlanConfig, PlanConfigError
 from .montecarlo import Evaluation, EvaluationError, evaluate
 from .farm import FarmError, plan_fields
@@ -15,7 +16,7 @@ from .timing import Trajectory, TimingResult, time_path
 from .uncertainty import UncertaintyError, UncertaintySpec
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
-__all__ = ["Candidate", "evaluate", "Evaluation", "EvaluationError", "FarmError", "FieldplanError",
+__all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "calibrate", "Candidate", "evaluate", "Evaluation", "EvaluationError", "FarmError", "FieldplanError",
            "frame_ids", "LegPlan", "LegStatus", "order_waypoints", "plan_fields", "plan_leg",
            "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS", "pose_problem",
            "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",

@@ -158,8 +158,18 @@ class Manoeuvre:
         return xi[0], xid[0], xidd[0]
 
     def xi_at(self, t):
-        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3) (controller.simulate's
-        reference)."""
+        """The reference of controller.simulate for many times at once.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Times, s (clamped to [0, duration]).
+
+        Returns
+        -------
+        xi, xi_dot, xi_ddot : numpy.ndarray, shape (N, 3)
+            Pose and its derivatives, field frame.
+        """
         v0, a = self.curve.speed_m_s, self._accel
         t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
         s = np.minimum(v0 * t + 0.5 * a * t * t, self.curve.length_m)
@@ -172,8 +182,25 @@ class Manoeuvre:
         return xi, xid, xidd
 
     def max_kappa(self, robot, engagement_speed_m_s: float, dt: float = 0.01):
-        """Nominal max kappa(delta) and min ICR-to-wheel distance (m) along the manoeuvre, where
-        the reference moves at least at the engagement speed."""
+        """Nominal max kappa(delta) and min ICR-to-wheel distance along the manoeuvre, where the
+        reference moves at least at the engagement speed (the controller inverts delta there only).
+
+        Parameters
+        ----------
+        robot : RobotParams
+            The robot.
+        engagement_speed_m_s : float
+            The controller's engagement speed, m/s.
+        dt : float, optional
+            Sampling step, s (default 0.01, the control period).
+
+        Returns
+        -------
+        max_kappa : float
+            inf where delta is singular.
+        min_icr_m : float
+            m; inf for a pure translation.
+        """
         t = np.arange(0.0, self.duration + 0.5 * dt, dt)
         xi, xid, _ = self.xi_at(t)
         c, s = np.cos(xi[:, 2]), np.sin(xi[:, 2])

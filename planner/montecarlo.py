@@ -190,7 +190,9 @@ class Evaluation:
     skipped : list of dict, optional
         Candidates that could not be run (not timed), with why.
     kappa_limit : float, optional
-        The certified limit the plan used.
+        The kappa limit the plan used (certified, given or calibrated).
+    kappa_source : str, optional
+        Where that limit came from.
     spec : UncertaintySpec or None, optional
         The uncertainty the plants were drawn from.
     trials : int, optional
@@ -201,6 +203,7 @@ class Evaluation:
     runs: list = field(default_factory=list)        # per task result dicts (see run_task)
     skipped: list = field(default_factory=list)
     kappa_limit: float = math.nan
+    kappa_source: str = ""
     spec: UncertaintySpec | None = None
     trials: int = 0
     interrupted: bool = False
@@ -212,7 +215,8 @@ class Evaluation:
         -------
         dict
             ``candidates`` (runs, stable, stability_rate, wilson95 interval, median max error per
-            candidate), ``overall`` (the same per group), ``certified_kappa_limit``,
+            candidate), ``overall`` (the same per group), ``kappa_limit`` and its
+            ``kappa_limit_source`` (``certified_kappa_limit``: the same number, for older readers),
             ``empirical_failure_kappa`` (the least max kappa of a candidate with a failed run) and
             their ratio, ``trials_per_candidate``, ``uncertainty``, ``skipped``, ``interrupted``.
         """
@@ -241,6 +245,7 @@ class Evaluation:
         emp = min(fail_kappas) if fail_kappas else None
         return {"trials_per_candidate": self.trials, "uncertainty": str(self.spec),
                 "candidates": per_cand, "skipped": self.skipped, "overall": overall,
+                "kappa_limit": self.kappa_limit, "kappa_limit_source": self.kappa_source,
                 "certified_kappa_limit": self.kappa_limit,
                 "empirical_failure_kappa": _f(emp),
                 "empirical_over_certified": _f(emp / self.kappa_limit) if emp is not None else None,
@@ -289,7 +294,8 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise EvaluationError(f"workers: expected a positive whole number, got {workers!r}")
     tasks, skipped = build_tasks(plan, trials, spec, seed)
-    ev = Evaluation(skipped=skipped, kappa_limit=plan.config.kappa_limit, spec=spec, trials=trials)
+    ev = Evaluation(skipped=skipped, kappa_limit=plan.config.kappa_limit,
+                    kappa_source=getattr(plan.config, "kappa_source", ""), spec=spec, trials=trials)
     if scheduler:
         results = _run_dask(tasks, scheduler, progress)
     else:

@@ -152,7 +152,7 @@ def evaluation_png(ev) -> bytes:
             allk += ks
     a1.set_xscale("log")
     a1.set_yscale("log")
-    a1.axvline(ev.kappa_limit, color="k", ls="--", label=f"certified kappa limit {ev.kappa_limit:.1f}")
+    a1.axvline(ev.kappa_limit, color="k", ls="--", label=f"the plan's kappa limit {ev.kappa_limit:.1f}")
     a1.axhline(1.0, color="0.5", ls=":", label="divergence threshold 1 m")
     a1.set(xlabel="max kappa(delta) of the candidate (scored at cruise speed)", ylabel="max position error [m]")
     a1.legend(fontsize=8)
