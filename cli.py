@@ -241,7 +241,10 @@ def build_parser() -> argparse.ArgumentParser:
                                     "calibration.json and calibration.png. Plan with it by "
                                     "--kappa-max calibrated:DIR/calibration.json.")
     sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
-    spec_option(sp, "each run's plant is drawn from these bounds")
+    sp.add_argument("--uncertainty", default=None, metavar="SPEC",
+                    help="plant uncertainty each run's plant is drawn from, as for evaluate (default: "
+                         "the paper's case eta=0.1,steer=0.02 with steering lags up to the robot's "
+                         "steering_lag_s)")
     sp.add_argument("--trials", type=_positive(int, "trials"), default=200, metavar="M",
                     help="closed-loop runs per manoeuvre (default 200)")
     sp.add_argument("--gains", type=_gains, default=(4.0, 4.0), metavar="KP,KD",

@@ -43,6 +43,7 @@ _RANGES: dict[str, tuple[float, float, bool, str, str]] = {
     "max_drive_torque_nm": (0.0, 1e5, False, "N m", "largest drive torque of one wheel"),
     "max_speed_m_s": (0.0, 100.0, False, "m/s", "largest body speed"),
     "max_accel_m_s2": (0.0, 100.0, False, "m/s^2", "largest body acceleration along the path"),
+    "steering_lag_s": (0.0, 2.0, True, "s", "time constant of the steering servos, first order (0: none)"),
 }
 
 
@@ -80,6 +81,9 @@ class RobotParams:
         Drive-torque limit per wheel, N m.
     max_speed_m_s, max_accel_m_s2 : float
         Body speed and acceleration limits the planner times with, m/s and m/s^2.
+    steering_lag_s : float, optional
+        Time constant of the steering servos (a first-order lag), s; 0 (the default) for none.
+        ``fieldplan calibrate`` draws its plants' lags up to it.
 
     Raises
     ------
@@ -105,6 +109,7 @@ class RobotParams:
     max_drive_torque_nm: float
     max_speed_m_s: float
     max_accel_m_s2: float
+    steering_lag_s: float = 0.0
     # derived, not part of the parameter set
     wheel_xy: np.ndarray = field(init=False, repr=False, compare=False)
 

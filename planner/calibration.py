@@ -406,7 +406,23 @@ def summarize(kappas, tracked, errors, budget_m, provenance=None) -> Calibration
                        error_budget_m=float(budget_m), provenance=dict(provenance or {}))
 
 
-def calibrate(robot, uncertainty: UncertaintySpec | str = "eta=0.1,steer=0.02", trials: int = 200,
+def default_spec(robot) -> UncertaintySpec:
+    """The calibration's default plants: the paper's case (eta=0.1, steer=0.02) with steering
+    servo lags up to the robot's ``steering_lag_s``.
+
+    Parameters
+    ----------
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    UncertaintySpec
+    """
+    return UncertaintySpec(eta=0.1, steer=0.02, lag=float(robot.steering_lag_s))
+
+
+def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: int = 200,
               kp: float = 4.0, kd: float = 4.0, error_budget: float | None = None, seed: int = 0,
               speed_m_s: float = 0.8, engagement_speed_m_s: float = 0.2, per_kind: int = 24) -> Calibration:
     """Run the manoeuvre library in closed loop and calibrate the kappa limits.
@@ -416,7 +432,8 @@ def calibrate(robot, uncertainty: UncertaintySpec | str = "eta=0.1,steer=0.02", 
     robot : RobotParams
         The robot (nominal parameters of the controller; its actuator limits are on).
     uncertainty : UncertaintySpec or str, optional
-        The plants each run's is drawn from (default the paper's case).
+        The plants each run's is drawn from (default :func:`default_spec`: the paper's case with
+        the robot's steering lag).
     trials : int, optional
         Runs per manoeuvre (default 200).
     kp, kd : float, optional
@@ -443,7 +460,8 @@ def calibrate(robot, uncertainty: UncertaintySpec | str = "eta=0.1,steer=0.02", 
     """
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise CalibrationError(f"trials: expected a positive whole number, got {trials!r}")
-    spec = uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty)
+    spec = default_spec(robot) if uncertainty is None else \
+        uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty)
     budget = error_budget_m(robot) if error_budget is None else float(error_budget)
     if not (math.isfinite(budget) and budget > 0):
         raise CalibrationError(f"error budget: expected a positive number of metres, got {error_budget!r}")

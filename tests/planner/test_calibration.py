@@ -12,8 +12,8 @@ import fields
 import planner
 from controller import RobotParams
 from planner import PlanConfig, PlanConfigError
-from planner.calibration import (BINS_PER_DECADE, ManoeuvreKind, calibrate, error_budget_m, manoeuvres,
-                                 summarize)
+from planner.calibration import (BINS_PER_DECADE, ManoeuvreKind, calibrate, default_spec, error_budget_m,
+                                 manoeuvres, summarize)
 from planner.verdicts import ReasonKind
 
 R0 = RobotParams.default()
@@ -89,3 +89,15 @@ def test_the_planner_plans_with_a_calibration_file(tmp_path):
     (tmp_path / "none.json").write_text(json.dumps({"limit": None}))
     with pytest.raises(PlanConfigError, match="no kappa limit"):
         PlanConfig(kappa_max=f"calibrated:{tmp_path / 'none.json'}")
+
+
+def test_the_default_plants_carry_the_robot_s_steering_lag(tmp_path):
+    robot = R0.replace(steering_lag_s=0.05)
+    spec = default_spec(robot)
+    assert (spec.eta, spec.steer, spec.lag) == (0.1, 0.02, 0.05)
+    cal = calibrate(robot, trials=1, per_kind=4)
+    assert "lag=0.05" in cal.provenance["uncertainty"]
+    # the robot file carries it
+    robot.to_toml(tmp_path / "robot.toml")
+    assert RobotParams.from_toml(tmp_path / "robot.toml").steering_lag_s == 0.05
+    assert default_spec(R0).lag == 0.0
