@@ -235,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("calibrate", help="calibrate the kappa limit from closed-loop runs",
                         description="Run a library of short manoeuvres spanning max kappa from about 2 to "
-                                    "1e8 (turns onto the line through wheels 1 and 2, crab towards 90 "
+                                    "1e9 (turns onto the line through wheels 1 and 2, crab towards 90 "
                                     "degrees, the ICR onto wheel 4, decelerations) M times each on plants "
                                     "drawn from SPEC, and find kappa_stable and kappa_precise; writes "
                                     "calibration.json and calibration.png. Plan with it by "
@@ -251,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the controller's gains, 1/s^2 and 1/s (default 4,4)")
     sp.add_argument("--error-budget", type=_positive(float, "error-budget"), default=None, metavar="M",
                     help="largest 95th-percentile tracking error for kappa_precise, m (default: half "
-                         "the crop gap minus half the wheel width, 0.115 for the default robot and rows)")
+                         "the crop gap of 0.5 m rows with 0.15 m bands minus half the wheel width, "
+                         "0.115 for the default robot)")
     sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed of the plant draws (default 0)")
     sp.add_argument("-o", "--outdir", default="calibration", help="output folder (default ./calibration)")
     common(sp)
