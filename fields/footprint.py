@@ -146,6 +146,18 @@ def pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_ma
 
 
 @_jit
+def _arm(wheel_xy, disc_offsets):
+    """The farthest wheel centre or body disc from the reference point, m: a pose's change
+    (dxy, dtheta) moves none of them more than |dxy| + arm |dtheta|."""
+    arm = 0.0
+    for k in range(wheel_xy.shape[0]):
+        arm = max(arm, math.hypot(wheel_xy[k, 0], wheel_xy[k, 1]))
+    for k in range(disc_offsets.shape[0]):
+        arm = max(arm, abs(disc_offsets[k]))
+    return arm
+
+
+@_jit
 def _motion_pose_slack(p0, p1, f, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     return _pose_slack(p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), p0[2] + f * (p1[2] - p0[2]),
                        wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
@@ -161,11 +173,7 @@ def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel
     most (|dxy| + l |dtheta|) / (n - 1))."""
     if n < 1:
         return True
-    arm = 0.0
-    for k in range(wheel_xy.shape[0]):
-        arm = max(arm, math.hypot(wheel_xy[k, 0], wheel_xy[k, 1]))
-    for k in range(disc_offsets.shape[0]):
-        arm = max(arm, abs(disc_offsets[k]))
+    arm = _arm(wheel_xy, disc_offsets)
     inv = 1.0 / (n - 1) if n > 1 else 0.0
     step = (math.hypot(p1[0] - p0[0], p1[1] - p0[1]) + arm * abs(p1[2] - p0[2])) * inv
     slack = _motion_pose_slack(p0, p1, 1.0 if n > 1 else 0.0, wheel_xy, disc_offsets, table, segs, sdf, prm,
@@ -233,11 +241,7 @@ def all_clear(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin
     the poses after it while the wheels and discs have moved less (the motion of a point at
     distance l from the reference point bounded by |dxy| + l |dtheta| per step, summed), and
     only the first pose beyond is computed. Stops at the first pose that is not clear."""
-    arm = 0.0
-    for k in range(wheel_xy.shape[0]):
-        arm = max(arm, math.hypot(wheel_xy[k, 0], wheel_xy[k, 1]))
-    for k in range(disc_offsets.shape[0]):
-        arm = max(arm, abs(disc_offsets[k]))
+    arm = _arm(wheel_xy, disc_offsets)
     n = poses.shape[0]
     i = 0
     while i < n:
