@@ -117,16 +117,8 @@ def spin_joins(poses, min_turn_rad=1.0):
     min_turn_rad) in poses (K, 3): where the robot must come to rest."""
     d = np.diff(poses, axis=0)
     still = (np.hypot(d[:, 0], d[:, 1]) < 1e-9) & (np.abs(d[:, 2]) > 0)
-    joins = []
-    k = 0
-    while k < len(still):
-        if still[k]:
-            j = k
-            while j < len(still) and still[j]:
-                j += 1
-            if abs(poses[j, 2] - poses[k, 2]) >= min_turn_rad:
-                joins += [k, j]
-            k = j
-        else:
-            k += 1
-    return tuple(i for i in joins if 0 < i < len(poses) - 1)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
+    starts, ends = edges[0::2], edges[1::2]              # each run of still steps: [start, end)
+    turn = np.abs(poses[ends, 2] - poses[starts, 2]) >= min_turn_rad
+    joins = np.column_stack([starts[turn], ends[turn]]).ravel()
+    return tuple(int(i) for i in joins if 0 < i < len(poses) - 1)

@@ -394,3 +394,20 @@ def test_the_plan_is_the_same_for_one_and_two_workers_and_for_a_leg_planned_alon
     assert [c.family for c in alone.candidates] == [c.family for c in leg.candidates]
     t = np.linspace(0.0, leg.trajectory.duration, 500)
     np.testing.assert_array_equal(alone.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
+
+
+def test_spin_joins_are_the_ends_of_the_turns_on_the_spot():
+    from planner.lanes import spin_joins
+    straight = np.column_stack([np.linspace(0, 2, 21), np.zeros(21), np.zeros(21)])
+    spin = np.column_stack([np.full(16, 2.0), np.zeros(16), np.linspace(0, 1.5, 16)])
+    small = np.column_stack([np.full(6, 2.0), np.zeros(6), np.linspace(0.0, 0.4, 6)])
+    back = np.column_stack([2.0 + np.linspace(0, 1, 11) * math.cos(1.9), np.linspace(0, 1, 11) * math.sin(1.9),
+                            np.full(11, 1.9)])
+    poses = np.concatenate([straight, spin[1:], back[1:]])
+    assert spin_joins(poses) == (20, 35)                 # the spin's first and last pose
+    # a turn on the spot smaller than min_turn_rad is no join; one at an end of the path neither
+    back2 = np.column_stack([2.0 + np.linspace(0, 1, 11) * math.cos(0.4), np.linspace(0, 1, 11) * math.sin(0.4),
+                             np.full(11, 0.4)])
+    poses2 = np.concatenate([straight, small[1:], back2[1:]])
+    assert spin_joins(poses2) == ()
+    assert spin_joins(np.concatenate([spin, back[1:]])) == (15,)
