@@ -122,12 +122,60 @@ def solve(space, validity, start, goal, planner_name, budget_s, max_checks, reso
     ps.reduceVertices(simplified, 300, 60)
     if simplified.check():
         path = simplified
-    path.interpolate()
-    if hasattr(a, "getYaw"):
-        poses = np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
-    else:
-        poses = np.array([[s[0], s[1], np.nan] for s in path.getStates()])
-    return poses, text
+    return interpolated_poses(space, path, ob, og), text
+
+
+def interpolated_poses(space, path, ob, og):
+    """The poses of a solution path interpolated as OMPL's PathGeometric.interpolate() does.
+
+    validSegmentCount(s1, s2) - 1 states between two vertices, at t = j / n. A linear space (SE2: x,
+    y and the shorter way round in yaw; R^2, whose heading is nan) is interpolated here from its
+    vertices with OMPL's arithmetic in numpy (the same poses to the bit); a Dubins space by OMPL
+    along its curves.
+
+    Parameters
+    ----------
+    space : ompl.base.StateSpace
+        The space the path lives in (SE2, Dubins or R^2).
+    path : ompl.geometric.PathGeometric
+        The path, not interpolated (a Dubins path is interpolated in place).
+    ob, og : module
+        ``ompl.base`` and ``ompl.geometric``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, 3)
+        x, y (m), heading (rad; nan in R^2).
+    """
+    if isinstance(space, ob.DubinsStateSpace):
+        path.interpolate()
+        return np.array([[s.getX(), s.getY(), s.getYaw()] for s in path.getStates()])
+    states = path.getStates()
+    se2 = isinstance(space, ob.SE2StateSpace)
+    v = np.array([[s.getX(), s.getY(), s.getYaw()] if se2 else [s[0], s[1], np.nan] for s in states])
+    pieces = []
+    for i in range(len(states) - 1):
+        n = int(space.validSegmentCount(states[i], states[i + 1]))
+        t = np.arange(n) / float(n)                    # j / n; j = 0 is the vertex itself
+        p0, p1 = v[i], v[i + 1]
+        block = np.empty((n, 3))
+        block[:, 0] = p0[0] + (p1[0] - p0[0]) * t
+        block[:, 1] = p0[1] + (p1[1] - p0[1]) * t
+        if se2:
+            diff = p1[2] - p0[2]
+            if abs(diff) <= math.pi:
+                block[:, 2] = p0[2] + diff * t
+            else:                                      # the shorter way round (SO2's interpolate)
+                diff = 2.0 * math.pi - diff if diff > 0.0 else -2.0 * math.pi - diff
+                yaw = p0[2] - diff * t
+                yaw = np.where(yaw > math.pi, yaw - 2.0 * math.pi, np.where(yaw < -math.pi, yaw + 2.0 * math.pi, yaw))
+                block[:, 2] = yaw
+        else:
+            block[:, 2] = np.nan
+        block[0] = p0                                  # the vertex as it is
+        pieces.append(block)
+    pieces.append(v[-1:])
+    return np.concatenate(pieces)
 
 def spin_poses(pose, d_heading, step_rad=0.02):
     """Poses (K, 3) of a turn on the spot by d_heading (rad)."""
