@@ -28,7 +28,7 @@ from . import equations as eq
 from .layouts import (LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP, PlantKind,
                       PlantPack as PP, Rec, RobotPack as RP)
 
-CMD_SIZE, REC_SIZE = int(Cmd.SIZE), int(Rec.SIZE)
+CMD_SIZE = int(Cmd.SIZE)
 UNCERTAIN, FULL_DYNAMICS = int(PlantKind.UNCERTAIN), int(PlantKind.FULL_DYNAMICS)
 
 # IEEE arithmetic (inf and nan, no ZeroDivisionError) as numpy's; the helpers are inlined into
@@ -40,13 +40,10 @@ _jit_inline = njit(cache=True, error_model="numpy", inline="always")
 _fold = _jit(angles.wrap_mpi2_pi2_upper)
 _wrap = _jit(angles.wrap_mpi_pi_upper)
 _cos_sin = _jit_inline(eq.cos_sin)
-_safe_ratio = _jit(eq.safe_ratio)
 _sigma_terms = _jit(eq.sigma_terms)
 _wheel_velocity = _jit(eq.wheel_velocity)
 _body_to_field = _jit(eq.body_to_field)
 _field_to_body = _jit(eq.field_to_body)
-_wheel_axis = _jit(eq.wheel_axis)
-_wheel_direction = _jit(eq.wheel_direction)
 _wheel_angle = _jit(eq.wheel_angle)
 _steering_rate = _jit(eq.steering_rate)
 _drive_terms = _jit(eq.drive_terms)

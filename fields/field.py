@@ -486,12 +486,7 @@ class Field:
         callable
             ``check(x, y, theta) -> bool`` (floats, local metres and rad).
         """
-        w, o, t, sg, sdf, prm, wm, bm = self._packed(robot)
-        clear = footprint.pose_clear
-
-        def check(x, y, theta):
-            return clear(x, y, theta, w, o, t, sg, sdf, prm, wm, bm)
-        return check
+        return self._bound(footprint.pose_clear, robot)
 
     def motion_checker(self, robot):
         """A fast :meth:`motion_clear` for ``robot``: the compiled query with its inputs bound.
@@ -506,11 +501,15 @@ class Field:
         callable
             ``check(start, end, n) -> bool`` with start, end float arrays (3,) and n an int.
         """
-        w, o, t, sg, sdf, prm, wm, bm = self._packed(robot)
-        clear = footprint.motion_clear
+        return self._bound(footprint.motion_clear, robot)
 
-        def check(start, end, n):
-            return clear(start, end, n, w, o, t, sg, sdf, prm, wm, bm)
+    def _bound(self, query, robot):
+        """``query(a, b, c, *packed)`` of fields.footprint with the packed inputs for ``robot``
+        bound once: a callable of (a, b, c)."""
+        w, o, t, sg, sdf, prm, wm, bm = self._packed(robot)
+
+        def check(a, b, c):
+            return query(a, b, c, w, o, t, sg, sdf, prm, wm, bm)
         return check
 
     def motion_clear(self, start, end, n: int, robot) -> bool:

@@ -124,19 +124,9 @@ def pose_clearance(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, out):
 @_jit
 def _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether one pose keeps every wheel centre ``wheel_margin`` from the bands and the body
-    discs ``body_margin`` inside free ground (the tests of :func:`pose_clearance`)."""
-    c, s = math.cos(th), math.sin(th)
-    lower = prm[P_RADIUS] + prm[P_SRES] * math.sqrt(2.0)
-    for k in range(disc_offsets.shape[0]):
-        o = disc_offsets[k]
-        if not (_sdf_at(sdf, prm[P_SX0], prm[P_SY0], prm[P_SRES], x + c * o, y + s * o) - lower >= body_margin):
-            return False
-    if table.shape[0] > 0:
-        for k in range(wheel_xy.shape[0]):
-            wx, wy = wheel_xy[k, 0], wheel_xy[k, 1]
-            if not (_band_distance(x + c * wx - s * wy, y + s * wx + c * wy, table, segs, prm) >= wheel_margin):
-                return False
-    return True
+    discs ``body_margin`` inside free ground (the tests of :func:`pose_clearance`): its
+    :func:`_pose_slack` is not negative."""
+    return _pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin) >= 0.0
 
 
 @_jit_entry
@@ -215,7 +205,8 @@ def _pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_m
     centre's band distance minus ``wheel_margin`` and each body disc's raster value minus its
     margin over the raster's Lipschitz constant. Negative (or nan) when the pose is not clear.
     Both distances are 1-Lipschitz in the point (the band distance is min(distance, reach)),
-    so a pose whose wheels and discs move less than the slack is clear too."""
+    so a pose whose wheels and discs move less than the slack is clear too. Returns at the
+    first test that fails (its negative or nan margin)."""
     c, s = math.cos(th), math.sin(th)
     lower = prm[P_RADIUS] + prm[P_SRES] * math.sqrt(2.0)
     slack = math.inf
@@ -223,14 +214,16 @@ def _pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_m
         o = disc_offsets[k]
         v = (_sdf_at(sdf, prm[P_SX0], prm[P_SY0], prm[P_SRES], x + c * o, y + s * o) - lower - body_margin) \
             / _SDF_LIPSCHITZ
-        if not (v >= slack):
-            slack = v
+        if not (v >= 0.0):
+            return v
+        slack = min(slack, v)
     if table.shape[0] > 0:
         for k in range(wheel_xy.shape[0]):
             wx, wy = wheel_xy[k, 0], wheel_xy[k, 1]
             v = _band_distance(x + c * wx - s * wy, y + s * wx + c * wy, table, segs, prm) - wheel_margin
-            if not (v >= slack):
-                slack = v
+            if not (v >= 0.0):
+                return v
+            slack = min(slack, v)
     return slack
 
 

@@ -24,11 +24,12 @@ from __future__ import annotations
 import enum
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 import controller
+from controller.equations import field_to_body
 from controller.references import CurveReference
 from fieldplan import FieldplanError
 
@@ -78,19 +79,21 @@ class Spiral:
     k0: float
     k1: float
     length_m: float
+    _spline: object = field(init=False, repr=False, compare=False, default=None)
 
-    def _theta(self, s):
-        u = s / self.length_m
-        return self.k0 * s + (self.k1 - self.k0) * self.length_m * (u ** 3 - 0.5 * u ** 4)
-
-    def _xy(self, s):
+    def __post_init__(self):
+        # positions: the trapezoid of cos/sin of the heading on a 1 mm grid, then a C2 spline
+        from scipy.interpolate import CubicSpline
         grid = np.linspace(0.0, self.length_m, int(self.length_m / 0.001) + 1)
         th = self._theta(grid)
         ds = np.diff(grid)
         x = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(th[1:]) + np.cos(th[:-1])) * ds)])
         y = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(th[1:]) + np.sin(th[:-1])) * ds)])
-        from scipy.interpolate import CubicSpline
-        return CubicSpline(grid, np.stack([x, y], -1))(s)
+        object.__setattr__(self, "_spline", CubicSpline(grid, np.stack([x, y], -1)))
+
+    def _theta(self, s):
+        u = s / self.length_m
+        return self.k0 * s + (self.k1 - self.k0) * self.length_m * (u ** 3 - 0.5 * u ** 4)
 
     def xi_at(self, t):
         """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3), at the constant speed."""
@@ -101,7 +104,7 @@ class Spiral:
         k = self.k0 + (self.k1 - self.k0) * (3 * u ** 2 - 2 * u ** 3)
         dk = (self.k1 - self.k0) * (6 * u - 6 * u ** 2) / self.length_m
         c, sn = np.cos(th), np.sin(th)
-        xi = np.column_stack([self._xy(s), th])
+        xi = np.column_stack([self._spline(s), th])
         return xi, np.column_stack([v * c, v * sn, v * k]), np.column_stack([-v * v * k * sn, v * v * k * c, v * v * dk])
 
 
@@ -203,8 +206,8 @@ class Manoeuvre:
         """
         t = np.arange(0.0, self.duration + 0.5 * dt, dt)
         xi, xid, _ = self.xi_at(t)
-        c, s = np.cos(xi[:, 2]), np.sin(xi[:, 2])
-        tw = np.column_stack([c * xid[:, 0] + s * xid[:, 1], -s * xid[:, 0] + c * xid[:, 1], xid[:, 2]])
+        vx, vy = field_to_body(np.cos(xi[:, 2]), np.sin(xi[:, 2]), xid[:, 0], xid[:, 1])
+        tw = np.column_stack([vx, vy, xid[:, 2]])
         engaged = np.hypot(tw[:, 0], tw[:, 1]) >= engagement_speed_m_s
         k, d = kappa_and_icr(tw[engaged], robot)
         return float(k.max()) if len(k) else 1.0, float(d.min()) if len(d) else math.inf
