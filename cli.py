@@ -164,6 +164,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "machine; most legs stop early, when they have their K candidates)")
         sp.add_argument("--cruise-speed", type=_positive(float, "cruise-speed"), default=0.8, metavar="V",
                         help="speed at which legs are scored and driven, m/s (default 0.8)")
+        sp.add_argument("--steering-pair", choices=("paper", "best"), default="paper",
+                        help="the tracking controller the plan is for: 'paper' writes its law in "
+                             "the angles of wheels 1 and 2 (default), 'best' in those of the pair "
+                             "whose decoupling matrix is best conditioned at each moment, which "
+                             "also tracks a sideways crab; paths are scored with its kappa")
         sp.add_argument("--optimize-order", action="store_true", default=None,
                         help="reorder waypoints to shorten the survey (default: the file's order; "
                              "generated waypoints are always ordered)")
@@ -254,6 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "the crop gap of 0.5 m rows with 0.15 m bands minus half the wheel width, "
                          "0.115 for the default robot)")
     sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed of the plant draws (default 0)")
+    sp.add_argument("--steering-pair", choices=("paper", "best"), default="paper",
+                    help="the controller calibrated: 'paper' (the law in the angles of wheels 1 "
+                         "and 2, default) or 'best' (the best-conditioned steering pair)")
     sp.add_argument("-o", "--outdir", default="calibration", help="output folder (default ./calibration)")
     common(sp)
 
@@ -313,7 +321,8 @@ def _config(args, comp):
     return planner.PlanConfig(candidates_per_leg=args.candidates, seed=args.seed,
                               kappa_max=args.kappa_max, uncertainty=args.uncertainty,
                               time_budget_s=args.time_budget, cruise_speed_m_s=args.cruise_speed,
-                              optimize_order=order, return_to_start=args.return_to_start)
+                              optimize_order=order, return_to_start=args.return_to_start,
+                              steering_pair=args.steering_pair)
 
 
 def _folder_name(name) -> str:
@@ -641,7 +650,8 @@ def cmd_simulate(args) -> int:
     rng = np.random.default_rng(args.seed)
     draw = spec.draw(rng, 1)
     ctl = controller.FeedbackLinearizingController(robot, kp=config.get("kp", 4.0), kd=config.get("kd", 4.0),
-                                                   engagement_speed_m_s=config.get("engagement_speed_m_s", 0.2))
+                                                   engagement_speed_m_s=config.get("engagement_speed_m_s", 0.2),
+                                                   steering_pair=config.get("steering_pair", "paper"))
     plant = spec.plant(robot, draw)
     rows, lines = [], ["leg,t_s,x_m,y_m,theta_rad,x_ref_m,y_ref_m,theta_ref_rad,error_m,kappa,status"]
     worst = 0.0
@@ -722,7 +732,8 @@ def cmd_evaluate(args) -> int:
     print(f"accepted candidates: {rate(acc)}")
     print(f"rejected candidates: {rate(rej)}")
     emp = summary["empirical_failure_kappa"]
-    limit = f"the plan's kappa limit {summary['kappa_limit']:.3g} ({summary['kappa_limit_source']})"
+    limit = (f"the plan's kappa limit {summary['kappa_limit']:.3g} ({summary['kappa_limit_source']}), "
+             f"steering pair {summary['steering_pair']}")
     print(f"failures appear from max kappa {emp:.3g}; {limit}" if emp is not None else f"no failures; {limit}")
     if not args.quiet:
         print(f"wrote evaluation.csv, evaluation.json, evaluation.png to {outdir} ({summary['wall_time_s']} s)")
@@ -736,14 +747,15 @@ def cmd_calibrate(args) -> int:
     kp, kd = args.gains
     t0 = time.perf_counter()
     cal = calibrate(robot, uncertainty=args.uncertainty, trials=args.trials, kp=kp, kd=kd,
-                    error_budget=args.error_budget, seed=args.seed)
+                    error_budget=args.error_budget, seed=args.seed, steering_pair=args.steering_pair)
     data = cal.as_dict()
     data["wall_time_s"] = round(time.perf_counter() - t0, 1)
     _write_outputs(args.outdir, {"calibration.json": json.dumps(data, indent=1, allow_nan=False),
                                  "calibration.png": plots.calibration_png(cal)})
     runs = sum(b["runs"] for b in cal.bins)
     fmt = lambda v: "none (the first bin fails)" if v is None else f"{v:.3g}"
-    print(f"{runs} runs under {data['provenance']['uncertainty']}, gains {kp:g},{kd:g}")
+    print(f"{runs} runs under {data['provenance']['uncertainty']}, gains {kp:g},{kd:g}, "
+          f"steering pair {args.steering_pair}")
     print(f"kappa_stable  {fmt(cal.kappa_stable)} (point estimate {fmt(cal.kappa_stable_point)}): "
           f"failure share below {100 * data['failure_share']:g} % (Wilson upper bound)")
     print(f"kappa_precise {fmt(cal.kappa_precise)} (point estimate {fmt(cal.kappa_precise_point)}): "

@@ -10,10 +10,12 @@ from .robustness import (certified_kappa_limit, loop_gain_hinf, nonscalar_uncert
 from .closed_loop import BatchResult, RunStatus, SimResult, SimulationError, simulate, simulate_batch
 from .dynamics import (coupling_matrix, computed_torque, drive_gain, eta_acceleration, h1,
                        inertia_matrix, phi1, rolling_jacobian, torque_distribution, wheel_speeds)
-from .decoupling import decoupling_matrix, drift, kappa
+from .decoupling import decoupling_matrix, drift, kappa, pair_kappa
 from .kinematics import (SteeringState, icr, resteer_time, icr_wheel_distance, sigma, sigma_jacobian,
                          steering_from_twist, wheel_angles, wheel_turn)
 from .params import RobotParams, RobotParamsError
+from .layouts import STEERING_PAIRS
+from .states import paper_chart, state_from_steering, state_from_twist, twist_norm
 
 __all__ = ["FieldplanError", 
     "coupling_matrix", "computed_torque", "drive_gain", "eta_acceleration", "h1",
@@ -25,4 +27,6 @@ __all__ = ["FieldplanError",
     "ModelInputError", "RobotParams", "RobotParamsError", "SteeringState",
     "decoupling_matrix", "drift", "icr", "resteer_time", "icr_wheel_distance", "kappa", "sigma",
     "sigma_jacobian", "steering_from_twist", "wheel_angles", "wheel_turn",
+    "STEERING_PAIRS", "paper_chart", "state_from_steering", "state_from_twist", "twist_norm",
+    "pair_kappa",
 ]

@@ -10,7 +10,7 @@ numbers.
 
 A reference is any object with ``duration`` (s) and ``__call__(t) -> (xi, xi_dot, xi_ddot)``,
 each (3,). It may also have ``xi_at(t)`` giving the same for times t (N,) as (N, 3) arrays (used
-instead of one call per control step) and ``steer_at(t)`` -> (N, 2), the wheel 1, 2 angles to
+instead of one call per control step) and ``steer_at(t)`` -> (N, 4), the four wheel angles to
 steer to while it is at rest (nan where it has none), which the controller needs at a stop
 between two motions.
 """
@@ -27,10 +27,11 @@ from fieldplan.angles import wrap_mpi_pi_upper
 from .control import FeedbackLinearizingController, pack_controller
 from .decoupling import rotation_transpose
 from .dynamics import pack_robot
-from .kinematics import steering_from_twist, wheel_angles
+from .kinematics import steering_from_twist
 from .layouts import Rec
 from .params import RobotParams
-from .plants import STATE_SIZE, FullDynamicsPlant, UncertainPlant
+from .plants import FullDynamicsPlant, UncertainPlant
+from .states import STATE_SIZE, state_from_twist
 
 class RunStatus(enum.StrEnum):
     """How a closed-loop run ended (equal to, and written as, its value)."""
@@ -59,10 +60,14 @@ class SimResult:
         Robot pose, reference pose and reference - pose (heading wrapped to (-pi, pi]); m, m, rad.
     beta : numpy.ndarray, shape (K, 4)
         Steering angles, rad.
+    speed : numpy.ndarray, shape (K,)
+        The robot's speed (root mean square of its wheel centres'), m/s.
+    pair : numpy.ndarray of int, shape (K,)
+        The steering pair the law used (index into controller.STEERING_PAIRS).
     eta, kappa, nu : numpy.ndarray, shape (K,)
-        Mobility input, kappa(delta) and the commanded eta acceleration.
+        Mobility input, kappa(delta) and the commanded eta acceleration, in that pair's chart.
     zeta : numpy.ndarray, shape (K, 2)
-        Commanded steering rates of wheels 1, 2, rad/s.
+        Commanded steering rates of the pair's wheels, rad/s.
     steering_rates, wheel_torques : numpy.ndarray, shape (K, 4)
         Commanded rates of all wheels (rad/s) and torques (N m).
     clipped : numpy.ndarray of bool, shape (K, 3)
@@ -85,6 +90,8 @@ class SimResult:
     reference: np.ndarray
     error: np.ndarray
     beta: np.ndarray
+    speed: np.ndarray
+    pair: np.ndarray
     eta: np.ndarray
     kappa: np.ndarray
     nu: np.ndarray
@@ -158,12 +165,12 @@ def _sample(reference, t):
 
 def _samples(reference, t):
     """(xi, xi_dot, xi_ddot) at times t (N,), each (N, 3), checked, and the wheel 1, 2 angles
-    to steer to at rest (N, 2) (the reference's ``steer_at``; nan where it has none): the
+    to steer to at rest (N, 4) (the reference's ``steer_at``; nan where it has none): the
     reference's ``xi_at`` when it has one (all times at once), else one call per time."""
     steer_at = getattr(reference, "steer_at", None)
-    steer = np.full((len(t), 2), np.nan) if steer_at is None else np.asarray(steer_at(t), dtype=float)
-    if steer.shape != (len(t), 2):
-        raise SimulationError(f"reference.steer_at: expected shape ({len(t)}, 2), got {steer.shape}")
+    steer = np.full((len(t), 4), np.nan) if steer_at is None else np.asarray(steer_at(t), dtype=float)
+    if steer.shape != (len(t), 4):
+        raise SimulationError(f"reference.steer_at: expected shape ({len(t)}, 4), got {steer.shape}")
     many = getattr(reference, "xi_at", None)
     if many is None:
         rows = [_sample(reference, float(ti)) for ti in t]
@@ -191,11 +198,12 @@ RUN_STEPS_PER_CALL = 2_000_000
 
 
 def initial_state(reference, robot: RobotParams) -> np.ndarray:
-    """The state (8,) on the reference at t = 0, moving with it (wheels set, eta matched)."""
-    xi, xid, _ = _sample(reference, 0.0)
-    tw = rotation_transpose(np.array([xi[2]]))[0].T @ xid
-    s = steering_from_twist(tw, robot)
-    return np.array([xi[0], xi[1], xi[2], s.eta, s.beta[0], s.beta[1], 0.0, 0.0])
+    """The state (State.SIZE,) on the reference at t = 0, moving with it; at rest, with the
+    wheels set for the way the reference starts to move (its acceleration)."""
+    xi, xid, xidd = _sample(reference, 0.0)
+    rot = rotation_transpose(np.array([xi[2]]))[0].T
+    tw, start = rot @ xid, rot @ xidd
+    return state_from_twist(xi, tw, robot, at_rest=start if np.any(start != 0) else None)
 
 
 def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingController, plant,
@@ -218,8 +226,8 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
         Control period, s (default 0.01).
     duration : float, optional
         Time to simulate, s (default the reference's).
-    x0 : array_like, shape (8,) or (6,), optional
-        Initial state (default on the reference, moving with it).
+    x0 : array_like, shape (10,) or (7,), optional
+        Initial chart-free state (default on the reference, moving with it).
     divergence_threshold_m : float, optional
         Position error at which the run counts as diverged, m (default 1).
     substeps : int, optional
@@ -247,7 +255,8 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
     else:
         msg = f"tracked, max position error {res.max_position_error[0]:.3g} m"
     return SimResult(t=s["t"], pose=s["pose"], reference=s["reference"], error=s["error"],
-                     beta=s["beta"], eta=s["eta"], kappa=s["kappa"], nu=s["nu"], zeta=s["zeta"],
+                     beta=s["beta"], speed=s["speed"], pair=s["pair"],
+                     eta=s["eta"], kappa=s["kappa"], nu=s["nu"], zeta=s["zeta"],
                      steering_rates=s["steering_rates"], wheel_torques=s["wheel_torques"],
                      clipped=s["clipped"], command_status=s["command_status"],
                      max_position_error=float(res.max_position_error[0]),
@@ -282,8 +291,9 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         Control period, s (default 0.01).
     duration : float, optional
         Time to simulate, s (one reference; default its duration).
-    x0 : array_like, shape (8,) or (M, 8), optional
-        Initial states (default on the reference, moving with it).
+    x0 : array_like, shape (10,) or (M, 10), optional
+        Initial chart-free states, or their first 7 columns (default on the reference, moving
+        with it).
     divergence_threshold_m : float, optional
         Position error at which a run counts as diverged, m (default 1).
     substeps : int, optional
@@ -327,10 +337,11 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         state = np.stack([starts[k] for k in g])
     else:
         x = np.asarray(x0, dtype=float)
-        if x.shape not in ((STATE_SIZE,), (m, STATE_SIZE), (6,), (m, 6)) or not np.all(np.isfinite(x)):
-            raise SimulationError(f"x0: expected finite shape (8,) or ({m}, 8), got {x.shape}")
-        if x.shape[-1] == 6:
-            x = np.concatenate([x, np.zeros(x.shape[:-1] + (2,))], -1)
+        if x.shape not in ((STATE_SIZE,), (m, STATE_SIZE), (7,), (m, 7)) or not np.all(np.isfinite(x)):
+            raise SimulationError(f"x0: expected finite shape ({STATE_SIZE},) or ({m}, {STATE_SIZE}), "
+                                  f"got {x.shape}")
+        if x.shape[-1] == 7:
+            x = np.concatenate([x, np.zeros(x.shape[:-1] + (STATE_SIZE - 7,))], -1)
         state = np.tile(x, (m, 1)) if x.ndim == 1 else x.copy()
     steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
     if not isinstance(plant, (UncertainPlant, FullDynamicsPlant)):
@@ -377,11 +388,12 @@ def _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
     k_end = int(last.max()) + 1                      # control steps of the longest run
     rec = np.full((m, k_end + 1, Rec.SIZE) if record else (0, 0, Rec.SIZE), np.nan)
     pending = np.zeros(m, bool)
+    pairs = np.full(m, -1, dtype=np.int64)
     chunk = int(max(1, min(_CHUNK, RUN_STEPS_PER_CALL // max(m, 1))))
     for k in range(0, k_end, chunk):
         table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control, chunk))
         moving = kernels.run_chunk(k, min(k + chunk, k_end), float(dt_control), substeps,
-                                   float(threshold), *table, groups, last, state, int(plant.kind),
+                                   float(threshold), *table, groups, last, state, pairs, int(plant.kind),
                                    plant.packed(m), bool(plant.saturate), *packs, acc["alive"],
                                    acc["max_err"], acc["sq_err"], acc["max_kap"], acc["n_live"],
                                    acc["singular"], acc["diverged_at"], acc["clip_count"], rec, pending)
@@ -402,10 +414,12 @@ def _series(rec, dt_control, robot):
     status = rec[..., Rec.STATUS]
     rows = ~np.isnan(status)
     beta = np.full(rec.shape[:2] + (4,), np.nan)
-    beta[rows] = wheel_angles(rec[..., Rec.STATE + 4][rows], rec[..., Rec.STATE + 5][rows], robot)
+    beta[rows] = steering_from_twist(rec[..., Rec.STATE + 4:Rec.STATE + 7][rows], robot).beta
+    pair = np.where(rows, rec[..., Rec.PAIR], -1).astype(int)
     return {"t": np.broadcast_to(np.arange(rec.shape[1]) * dt_control, rec.shape[:2]).copy(),
             "pose": pose, "reference": ref, "error": err, "beta": beta,
-            "eta": rec[..., Rec.STATE + 3], "kappa": rec[..., Rec.KAPPA], "nu": rec[..., Rec.NU],
+            "speed": rec[..., Rec.STATE + 3], "pair": pair,
+            "eta": rec[..., Rec.ETA], "kappa": rec[..., Rec.KAPPA], "nu": rec[..., Rec.NU],
             "zeta": rec[..., Rec.ZETA:Rec.ZETA + 2], "steering_rates": rec[..., Rec.RATES:Rec.RATES + 4],
             "wheel_torques": rec[..., Rec.TORQUES:Rec.TORQUES + 4],
             "clipped": rec[..., Rec.CLIPPED:Rec.CLIPPED + 3] > 0.5,

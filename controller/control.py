@@ -4,7 +4,10 @@
 wrapped to (-pi, pi]). With a perfect model this gives e_ddot + Kd e_dot + Kp e = 0 per axis.
 The law is a pure function of (t, state, reference sample); it keeps no state.
 
-State layout (M, 6): x, y, theta (field frame, m, rad), eta (mobility input), beta1, beta2 (rad).
+The law is written in the chart of a steering pair: the paper's (wheels 1, 2), a fixed other
+pair, or the best-conditioned pair at each state, switching with hysteresis (docs/model.md,
+section 9). The state it reads is chart-free (controller.layouts.State, the first 7 columns):
+x, y (m), theta (rad) in the field frame, speed (m/s) and the twist direction.
 """
 
 from __future__ import annotations
@@ -17,13 +20,17 @@ from fieldplan import FieldplanError
 from . import equations as eq
 from .dynamics import pack_robot
 from .kinematics import sigma_raw
-from .layouts import LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP
+from .layouts import (BEST_PAIR, LOW_SPEED, SINGULAR, STEERING_PAIRS, TRACKING, Cmd,
+                      ControllerPack as CP)
 from .params import RobotParams
 
 STATUS_NAMES = {TRACKING: "tracking", SINGULAR: "singular", LOW_SPEED: "low_speed"}
 
 #: kappa above which delta is treated as singular and no inverse is applied.
 KAPPA_SINGULAR = 1e8
+#: A controller choosing its steering pair leaves its pair for a better one when that pair's
+#: kappa is this many times lower (no chattering between two pairs of similar kappa).
+PAIR_HYSTERESIS = 2.0
 
 
 class ControllerError(FieldplanError):
@@ -37,9 +44,9 @@ class Command:
     Parameters
     ----------
     nu : numpy.ndarray, shape (M,)
-        The commanded eta acceleration.
+        The commanded eta acceleration, in the chart of the steering pair.
     zeta : numpy.ndarray, shape (M, 2)
-        Steering rates of wheels 1, 2, rad/s.
+        Steering rates of the pair's two wheels, rad/s.
     steering_rates : numpy.ndarray, shape (M, 4)
         Steering rates of all four wheels, rad/s.
     wheel_torques : numpy.ndarray, shape (M, 4)
@@ -53,11 +60,13 @@ class Command:
     steering_rate_clipped, torque_clipped, wheel_speed_clipped : numpy.ndarray of bool, shape (M,)
         Where the command exceeds a RobotParams limit.
     eta, h1 : numpy.ndarray, shape (M,)
-        The state's eta and h1 of (11), for a plant that enforces the limits.
+        The state's eta and h1 of (11) in the pair's chart, for a plant that enforces the limits.
     phi1 : numpy.ndarray, shape (M, 2)
         Phi1 of (12) at the state.
     drive_gain : numpy.ndarray, shape (M, 4)
         Sigma^T E at the state.
+    pair : numpy.ndarray of int, shape (M,)
+        Index into controller.STEERING_PAIRS of the chart the law was written in.
     packed : numpy.ndarray, shape (M, Cmd.SIZE)
         All of it as the law wrote it (controller.layouts.Cmd), what the plants read.
     """
@@ -77,6 +86,7 @@ class Command:
     h1: np.ndarray
     phi1: np.ndarray
     drive_gain: np.ndarray
+    pair: np.ndarray
     #: (M, Cmd.SIZE) all of it as the law wrote it (controller.layouts.Cmd), what the plants read
     packed: np.ndarray
 
@@ -152,11 +162,19 @@ class FeedbackLinearizingController:
         Gain driving eta to the reference's where Sigma vanishes, 1/s (default 2).
     kappa_singular : float, optional
         kappa above which delta counts as singular (default 1e8).
+    steering_pair : {"paper", "best"} or tuple of 2 ints, optional
+        The chart of the law: "paper" (wheels 1, 2, the paper's, default), a fixed pair of
+        wheel numbers from controller.STEERING_PAIRS such as (1, 4), or "best": at each state
+        the pair whose delta is best conditioned, kept until another is ``pair_hysteresis``
+        times better (docs/model.md, section 9).
+    pair_hysteresis : float, optional
+        That ratio, >= 1 (default PAIR_HYSTERESIS = 2).
 
     Raises
     ------
     ControllerError
-        If a gain is not positive or a threshold is negative or not finite.
+        If a gain is not positive, a threshold is negative or not finite, or the steering pair
+        is not one of the choices.
     """
 
     robot: RobotParams
@@ -166,6 +184,8 @@ class FeedbackLinearizingController:
     steer_gain: float = 5.0
     eta_gain: float = 2.0
     kappa_singular: float = KAPPA_SINGULAR
+    steering_pair: str | tuple = "paper"
+    pair_hysteresis: float = PAIR_HYSTERESIS
 
     def __post_init__(self):
         object.__setattr__(self, "kp", tuple(_gain("kp", self.kp)))
@@ -174,20 +194,28 @@ class FeedbackLinearizingController:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise ControllerError(f"{name}: expected a non-negative number, got {v!r}")
+        pair_mode(self.steering_pair)
+        h = self.pair_hysteresis
+        if not (isinstance(h, (int, float)) and np.isfinite(h) and h >= 1):
+            raise ControllerError(f"pair_hysteresis: expected a ratio >= 1, got {h!r}")
 
-    def step(self, t: float, state, reference) -> Command:
+    def step(self, t: float, state, reference, previous_pair=None) -> Command:
         """The command for M states and a reference sample.
 
         Parameters
         ----------
         t : float
             Time in s (the law does not depend on it; kept for a uniform controller interface).
-        state : array_like, shape (M, 6) or (6,)
-            x, y (m), theta (rad), eta, beta1, beta2 (rad); more columns are ignored.
+        state : array_like, shape (M, 7) or (7,)
+            The chart-free state (controller.layouts.State): x, y (m), theta (rad), speed (m/s),
+            twist direction (controller.state_from_twist makes one); more columns are ignored.
         reference : tuple of array_like
             (xi, xi_dot, xi_ddot), each (3,) (shared) or (M, 3) (one per state), and optionally the
-            wheel 1, 2 angles (2,) or (M, 2) in rad to steer to while the reference is at rest (a
+            four wheel angles (4,) or (M, 4) in rad to steer to while the reference is at rest (a
             re-steer at a stop, which its zero motion cannot tell); nan where it has none.
+        previous_pair : array_like of int, shape (M,), optional
+            The pairs of the last commands (``Command.pair``), for the hysteresis of
+            ``steering_pair="best"``; default none (the best pair is taken).
 
         Returns
         -------
@@ -200,8 +228,8 @@ class FeedbackLinearizingController:
             If the state or the reference sample has the wrong shape or is not finite.
         """
         st = np.asarray(state, dtype=float)
-        if st.ndim not in (1, 2) or st.shape[-1] < 6:
-            raise ControllerError(f"state: expected shape (6,) or (M, 6), got {st.shape}")
+        if st.ndim not in (1, 2) or st.shape[-1] < 7 or not np.all(np.isfinite(st[..., :7])):
+            raise ControllerError(f"state: expected finite values of shape (7,) or (M, 7), got {st.shape}")
         single = st.ndim == 1
         st = np.atleast_2d(st)
         refs = [np.asarray(a, dtype=float) for a in reference]
@@ -210,20 +238,20 @@ class FeedbackLinearizingController:
                                               for a in refs[:3]):
             raise ControllerError("reference sample: expected three finite arrays (xi, xi_dot, xi_ddot) "
                                   "of shape (3,) or (M, 3)")
-        if len(refs) == 4 and refs[3].shape not in ((2,), (m, 2)):
-            raise ControllerError(f"reference sample wheel angles: expected shape (2,) or ({m}, 2), "
+        if len(refs) == 4 and refs[3].shape not in ((4,), (m, 4)):
+            raise ControllerError(f"reference sample wheel angles: expected shape (4,) or ({m}, 4), "
                                   f"got {refs[3].shape}")
         xi_r, xid_r, xidd_r = (np.broadcast_to(a, (m, 3)) for a in refs[:3])
-        steer = np.broadcast_to(refs[3], (m, 2)) if len(refs) == 4 else None
-        return self._step(st, xi_r, xid_r, xidd_r, single, steer)
-
-    def _step(self, st, xi_r, xid_r, xidd_r, single, steer=None):
+        steer = np.broadcast_to(refs[3], (m, 4)) if len(refs) == 4 else np.full((m, 4), np.nan)
+        prev = np.full(m, -1) if previous_pair is None else np.asarray(previous_pair)
+        if prev.shape not in ((), (m,)) or not np.issubdtype(prev.dtype, np.integer) \
+                or np.any((prev < -1) | (prev >= len(STEERING_PAIRS))):
+            raise ControllerError(f"previous_pair: expected {m} indices into STEERING_PAIRS (or -1)")
         from . import kernels
-        m = st.shape[0]
-        steer = np.full((m, 2), np.nan) if steer is None else steer
         rows = [np.ascontiguousarray(a, dtype=float) for a in (st, xi_r, xid_r, xidd_r, steer)]
         out = np.empty((m, Cmd.SIZE))
-        kernels.commands(*rows, pack_robot(self.robot), pack_controller(self), out)
+        kernels.commands(*rows, np.ascontiguousarray(np.broadcast_to(prev, (m,)), dtype=np.int64),
+                         pack_robot(self.robot), pack_controller(self), out)
         cmd = command_from_pack(out)
         if single:
             cmd = Command(**{k: getattr(cmd, k)[0] for k in cmd.__dataclass_fields__})
@@ -237,7 +265,43 @@ def pack_controller(ctl: FeedbackLinearizingController) -> np.ndarray:
     out[CP.KP:CP.KP + 3], out[CP.KD:CP.KD + 3] = ctl.kp, ctl.kd
     out[CP.ENGAGEMENT], out[CP.STEER_GAIN] = ctl.engagement_speed_m_s, ctl.steer_gain
     out[CP.ETA_GAIN], out[CP.KAPPA_SINGULAR] = ctl.eta_gain, ctl.kappa_singular
+    out[CP.PAIR_MODE], out[CP.HYSTERESIS] = pair_mode(ctl.steering_pair), ctl.pair_hysteresis
     return out
+
+
+def pair_mode(steering_pair) -> int:
+    """ControllerPack.PAIR_MODE of a ``steering_pair`` choice: BEST_PAIR for "best", else the
+    pair's index into STEERING_PAIRS ("paper" is (1, 2), index 0).
+
+    Parameters
+    ----------
+    steering_pair : {"paper", "best"} or tuple of 2 ints
+        As :class:`FeedbackLinearizingController` takes it.
+
+    Returns
+    -------
+    int
+        BEST_PAIR (-1) or an index into STEERING_PAIRS.
+
+    Raises
+    ------
+    ControllerError
+        If it is none of these.
+    """
+    if isinstance(steering_pair, str):
+        if steering_pair == "best":
+            return BEST_PAIR
+        if steering_pair == "paper":
+            return 0
+    else:
+        try:
+            key = tuple(sorted(int(w) for w in steering_pair))
+        except (TypeError, ValueError):
+            key = None
+        if key in STEERING_PAIRS:
+            return STEERING_PAIRS.index(key)
+    raise ControllerError(f"steering_pair: expected 'paper', 'best' or two wheel numbers of "
+                          f"{', '.join(map(str, STEERING_PAIRS))}, got {steering_pair!r}")
 
 
 def command_from_pack(pack: np.ndarray) -> Command:
@@ -251,4 +315,4 @@ def command_from_pack(pack: np.ndarray) -> Command:
                    status=pack[:, Cmd.STATUS].astype(int), steering_rate_clipped=clipped[:, 0],
                    torque_clipped=clipped[:, 1], wheel_speed_clipped=clipped[:, 2], eta=eta,
                    h1=pack[:, Cmd.H1], phi1=pack[:, [Cmd.PHI1, Cmd.PHI2]], drive_gain=gain,
-                   packed=pack)
+                   pair=pack[:, Cmd.PAIR].astype(int), packed=pack)

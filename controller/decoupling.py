@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import equations as eq
-from ._arrays import broadcast_samples
+from ._arrays import as_rows, broadcast_samples
 from .dynamics import pack_robot
 from .kinematics import sigma_raw
 from .params import RobotParams
@@ -116,3 +116,56 @@ def kappa(beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
     kernels.kappa_samples(b1, b2, et, pack_robot(robot), out)
     return out.reshape(shape)
 
+
+
+def pair_kappa(twist, robot: RobotParams, steering_pair="best",
+               pair_hysteresis: float | None = None, engagement_speed_m_s: float = 0.2):
+    """kappa of delta along a sampled motion in the chart the controller would write its law in.
+
+    For ``steering_pair="best"`` the pair is chosen sample after sample as
+    :class:`controller.FeedbackLinearizingController` chooses it (the best-conditioned pair,
+    kept within the hysteresis ratio), so the largest value is what the law meets along the
+    motion; "paper" gives :func:`kappa` of the same twists (docs/model.md, section 9).
+
+    Parameters
+    ----------
+    twist : array_like, shape (N, 3)
+        Body twists (vx, vy, omega) in m/s, m/s, rad/s, in the order the robot moves through
+        them.
+    robot : RobotParams
+        The robot.
+    steering_pair : {"paper", "best"} or tuple of 2 ints, optional
+        As the controller takes it (default "best").
+    pair_hysteresis : float, optional
+        As the controller takes it (default controller.control.PAIR_HYSTERESIS).
+    engagement_speed_m_s : float, optional
+        The controller's engagement speed: pairs are compared at least at this speed (default
+        0.2 m/s).
+
+    Returns
+    -------
+    kappa : numpy.ndarray, shape (N,)
+        kappa >= 1, inf where delta is singular (at rest among them).
+    pair : numpy.ndarray of int, shape (N,)
+        The pair used, an index into controller.STEERING_PAIRS.
+
+    Raises
+    ------
+    ModelInputError
+        If the twists have the wrong shape or are not finite.
+    controller.ControllerError
+        If the steering pair or the hysteresis ratio is not valid.
+    """
+    from . import kernels
+    from .control import PAIR_HYSTERESIS, FeedbackLinearizingController, pack_controller
+    from .states import twist_norm
+    tw = np.atleast_2d(as_rows("twist", twist, 3))
+    ctl = FeedbackLinearizingController(
+        robot, steering_pair=steering_pair, engagement_speed_m_s=engagement_speed_m_s,
+        pair_hysteresis=PAIR_HYSTERESIS if pair_hysteresis is None else pair_hysteresis)
+    speed = twist_norm(tw, robot)
+    u = np.where(speed[:, None] > 0, tw / np.where(speed > 0, speed, 1.0)[:, None], [1.0, 0.0, 0.0])
+    kap, pair = np.empty(len(tw)), np.empty(len(tw), dtype=np.int64)
+    kernels.pair_kappa_samples(np.ascontiguousarray(u), np.ascontiguousarray(speed),
+                               pack_robot(robot), pack_controller(ctl), kap, pair)
+    return kap, pair

@@ -121,7 +121,7 @@ def drive_terms(b1: np.ndarray, b2: np.ndarray, robot: RobotParams) -> DriveTerm
     c1, s1 = cos_sin(b1)
     c2, s2 = cos_sin(b2)
     sig_t, n1, n2 = eq.sigma_terms(c1, s1, c2, s2, 0.5 * robot.wheelbase_m, 0.5 * robot.track_m)
-    j1sig, ms, h1 = eq.drive_terms(c1, s1, c2, s2, sig_t, pack_robot(robot))
+    j1sig, ms, h1 = eq.drive_terms(sig_t, pack_robot(robot))
     sig = np.stack(sig_t, -1)
     nmat = np.stack([np.stack(n1, -1), np.stack(n2, -1)], -1)
     ms_a = np.stack(ms, -1)

@@ -62,23 +62,52 @@ def safe_ratio(num, den):
 
 
 @_formula
-def sigma_terms(c1, s1, c2, s2, h, g):
-    """Sigma and its Jacobian columns N1, N2 (Section 2, (12)) from cos, sin of beta_1, beta_2.
+def cross3(a, b):
+    """a x b of two 3-tuples."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
-    h = L/2, g = W/2 (wheel 1 at (-h, g), wheel 2 at (h, g)). With D = beta_1 - beta_2,
-    S = beta_1 + beta_2 (docs/model.md, sections 2-3):
+
+@_formula
+def pair_sigma_terms(ci, si, xi, yi, cj, sj, xj, yj):
+    """Sigma_p and its Jacobian columns N_i, N_j in the chart of the steering pair p = (i, j)
+    (docs/model.md, section 9): wheel i at (xi, yi) steered to beta_i (cos ci, sin si), wheel j
+    likewise.
+
+    Wheel k rolls without side slip when n_k . v = 0 for the body twist v, with
+    n_k = (-sin beta_k, cos beta_k, xk cos beta_k + yk sin beta_k) (its lateral velocity).
+    The two constraints leave one direction, Sigma_p = n_j x n_i; N_i = n_j x dn_i/dbeta_i,
+    N_j = dn_j/dbeta_j x n_i, dn_k/dbeta_k = (-cos beta_k, -sin beta_k,
+    yk cos beta_k - xk sin beta_k). For the paper's pair (wheels 1, 2) this is Sigma, N1, N2 of
+    (12) (:func:`sigma_terms`). Returns three 3-tuples, components in (m, m, 1).
+    """
+    ni = (-si, ci, xi * ci + yi * si)
+    nj = (-sj, cj, xj * cj + yj * sj)
+    di = (-ci, -si, yi * ci - xi * si)
+    dj = (-cj, -sj, yj * cj - xj * sj)
+    return cross3(nj, ni), cross3(nj, di), cross3(dj, ni)
+
+
+@_formula
+def sigma_terms(c1, s1, c2, s2, h, g):
+    """Sigma and its Jacobian columns N1, N2 (Section 2, (12)) from cos, sin of beta_1, beta_2:
+    the chart of the paper's pair (:func:`pair_sigma_terms` with wheel 1 at (-h, g), wheel 2 at
+    (h, g); h = L/2, g = W/2).
+
+    In closed form, with D = beta_1 - beta_2, S = beta_1 + beta_2 (docs/model.md, sections 2-3):
     Sigma = (g sin D - h (cos D + cos S), -h sin S, sin D),
     N1 = (h (sin S + sin D) + g cos D, -h cos S, cos D),
     N2 = (h (sin S - sin D) - g cos D, -h cos S, -cos D).
     Returns three 3-tuples (Sigma, N1, N2), components in (m, m, 1).
     """
-    cd, sd = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2
-    cs, ss = c1 * c2 - s1 * s2, s1 * c2 + c1 * s2
-    hcs = h * cs
-    gcd = g * cd
-    return ((g * sd - h * (cd + cs), -h * ss, sd),
-            (h * (ss + sd) + gcd, -hcs, cd),
-            (h * (ss - sd) - gcd, -hcs, -cd))
+    return pair_sigma_terms(c1, s1, -h, g, c2, s2, h, g)
+
+
+@_formula
+def twist_dot(a, b, rho2):
+    """a . b of two body twists (3-tuples) in the metric diag(1, 1, rho2), rho2 = h^2 + g^2 the
+    mean squared distance of the wheels from the body's centre: |v|^2 is the mean squared speed
+    of the four wheel centres (m^2/s^2 for a twist in m/s, m/s, rad/s)."""
+    return a[0] * b[0] + a[1] * b[1] + rho2 * a[2] * b[2]
 
 
 @_formula
@@ -146,14 +175,15 @@ def _wheel_drive(c, s, x, y, sig0, sig1, sig2, w, ms0, ms1, ms2):
 
 
 @_formula
-def drive_terms(c1, s1, c2, s2, sig, rp):
-    """The terms of (10)-(13) at one wheel configuration (docs/model.md, section 4).
+def drive_terms(sig, rp):
+    """The terms of (10)-(13) for the body twist direction ``sig`` (docs/model.md, section 4).
 
-    c1, s1, c2, s2: cos, sin of beta_1, beta_2; sig: Sigma (3-tuple). Each wheel's direction is
-    its own velocity's (wheels 3, 4) or beta's (wheels 1, 2), folded; no angle is formed.
-    Returns (j1sig, ms, h1): j1sig the four rows of J1 Sigma (m per unit eta; the wheel speeds
-    times r over eta), ms = Sigma^T (M + E J_phi E^T) (3-tuple), h1 = ms . Sigma of (11). The
-    drive gains Sigma^T E of (10) are j1sig / r.
+    sig: Sigma (3-tuple), or any twist the robot moves with per unit of its speed variable.
+    Each wheel's direction is its own velocity's, folded (every wheel rolls along its velocity;
+    a wheel on the ICR, whose velocity is zero, contributes nothing); no angle is formed, and no
+    chart of steering angles is needed. Returns (j1sig, ms, h1): j1sig the four rows of J1 Sigma
+    (m per unit eta; the wheel speeds times r over eta), ms = Sigma^T (M + E J_phi E^T)
+    (3-tuple), h1 = ms . Sigma of (11). The drive gains Sigma^T E of (10) are j1sig / r.
     """
     sig0, sig1, sig2 = sig
     r = rp[RP.R]
@@ -163,9 +193,13 @@ def drive_terms(c1, s1, c2, s2, sig, rp):
     ms1 = sig0 * rp[m + 1] + sig1 * rp[m + 4] + sig2 * rp[m + 7]
     ms2 = sig0 * rp[m + 2] + sig1 * rp[m + 5] + sig2 * rp[m + 8]
     xy = RP.XY
-    ca, sa = wheel_axis(c1, s1)
+    vx, vy = wheel_velocity(sig0, sig1, sig2, rp[xy], rp[xy + 1])
+    dx, dy = wheel_direction(vx, vy)
+    ca, sa = wheel_axis(dx, dy)
     ja, ms0, ms1, ms2 = _wheel_drive(ca, sa, rp[xy], rp[xy + 1], sig0, sig1, sig2, w, ms0, ms1, ms2)
-    cb, sb = wheel_axis(c2, s2)
+    vx, vy = wheel_velocity(sig0, sig1, sig2, rp[xy + 2], rp[xy + 3])
+    dx, dy = wheel_direction(vx, vy)
+    cb, sb = wheel_axis(dx, dy)
     jb, ms0, ms1, ms2 = _wheel_drive(cb, sb, rp[xy + 2], rp[xy + 3], sig0, sig1, sig2, w, ms0, ms1, ms2)
     vx, vy = wheel_velocity(sig0, sig1, sig2, rp[xy + 4], rp[xy + 5])
     dx, dy = wheel_direction(vx, vy)

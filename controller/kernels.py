@@ -25,8 +25,8 @@ from numba import njit
 
 from fieldplan import angles
 from . import equations as eq
-from .layouts import (LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP, PlantKind,
-                      PlantPack as PP, Rec, RobotPack as RP)
+from .layouts import (LOW_SPEED, SINGULAR, STEERING_PAIRS, TRACKING, Cmd, ControllerPack as CP,
+                      PlantKind, PlantPack as PP, Rec, RobotPack as RP)
 
 CMD_SIZE = int(Cmd.SIZE)
 UNCERTAIN, FULL_DYNAMICS = int(PlantKind.UNCERTAIN), int(PlantKind.FULL_DYNAMICS)
@@ -40,7 +40,6 @@ _jit_inline = njit(cache=True, error_model="numpy", inline="always")
 _fold = _jit(angles.wrap_mpi2_pi2_upper)
 _wrap = _jit(angles.wrap_mpi_pi_upper)
 _cos_sin = _jit_inline(eq.cos_sin)
-_sigma_terms = _jit(eq.sigma_terms)
 _wheel_velocity = _jit(eq.wheel_velocity)
 _body_to_field = _jit(eq.body_to_field)
 _field_to_body = _jit(eq.field_to_body)
@@ -52,6 +51,18 @@ _distribute = _jit(eq.distribute)
 _drift_terms = _jit(eq.drift_terms)
 _eta_of_twist = _jit(eq.eta_of_twist)
 _decoupling_columns = _jit(eq.decoupling_columns)
+_cross3 = _jit(eq.cross3)
+_pair_sigma_terms = _jit(eq.pair_sigma_terms)
+_twist_dot = _jit(eq.twist_dot)
+_wheel_direction = _jit(eq.wheel_direction)
+_wheel_axis = _jit(eq.wheel_axis)
+
+#: The wheels (0-based) of each steering pair of controller.layouts.STEERING_PAIRS.
+_PAIR_WHEELS = np.array(STEERING_PAIRS, dtype=np.int64) - 1
+N_PAIRS = len(STEERING_PAIRS)
+#: Speed (m/s) at which the steering pairs are compared when the robot is slower (at rest every
+#: kappa is infinite): the law's choice exists before the robot moves.
+CHART_MIN_SPEED = 0.1
 
 
 #: Chebyshev coefficients (on u = 2 y - 1) of cos(acos(y) / 3 * 2) for y in [0, 1], the
@@ -146,6 +157,14 @@ def _kappa(c1, s1, c2, s2, eta, rp):
         + ((f2 + 1.0) * sS2 + cc * cc * 4.0) * (2.0 * h * h)
     q *= e2
     d = e2 * (L2 * cc)
+    return _kappa_pqd(p, q, d)
+
+
+@_jit_inline
+def _kappa_pqd(p, q, d):
+    """The 2-norm condition number of a 3x3 matrix A from p = ||A||_F^2, q = the sum of its
+    squared 2x2 minors and d = det A (the coefficients of the characteristic polynomial
+    l^3 - p l^2 + q l - d^2 of A^T A); inf where A is singular (docs/model.md, section 5)."""
     r = d * d
     p3 = p * (1.0 / 3.0)
     m2 = max(p3 * p3 - q * (1.0 / 3.0), 0.0)
@@ -162,6 +181,16 @@ def _kappa(c1, s1, c2, s2, eta, rp):
     ad = abs(d)
     out = math.sqrt((disc + ssum) * 0.5) * lam1 / (ad if ad > 0.0 else 1.0)
     return out if (ad > 0.0 and out < math.inf) else math.inf   # nan or inf: singular
+
+
+@_jit_inline
+def _kappa_columns(a, b, c):
+    """kappa of the 3x3 matrix with columns a, b, c (3-tuples) by :func:`_kappa_pqd`: the 2x2
+    minors are the components of the columns' pairwise cross products."""
+    ab, bc, ca = _cross3(a, b), _cross3(b, c), _cross3(c, a)
+    p = _dot3(a, a) + _dot3(b, b) + _dot3(c, c)
+    q = _dot3(ab, ab) + _dot3(bc, bc) + _dot3(ca, ca)
+    return _kappa_pqd(p, q, _dot3(a, bc))
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
@@ -201,39 +230,105 @@ def _solve3(m, b, out):
 
 
 
-@_jit
-def _command(st, xr, xdr, xddr, steer, rp, cp, mat, vec, cmd):
-    """The law of Section 2 with feed-forward (docs/model.md, sections 3, 4.6, 6) for one state.
+@_jit_inline
+def _chart(u0, u1, u2, pair, rp):
+    """The steering pair's chart at the twist direction (u0, u1, u2) (docs/model.md, section 9).
 
-    [nu, zeta]^T = delta^{-1} (xi_ref_ddot + Kd e_dot + Kp e + alpha), e = xi_ref - xi with the
-    heading error in (-pi, pi]; below the engagement speed the low-speed branch (wheels steered
-    towards the reference's, nu the law projected on Sigma); where kappa exceeds the controller's
-    limit no inverse (status SINGULAR). st (>= 6,) state x, y, theta, eta, beta1, beta2; xr, xdr,
-    xddr (3,) reference; steer (2,) wheel angles at rest (nan: none); mat (3, 3), vec (6,)
+    Each of the pair's wheels rolls along its velocity (folded, no angle formed). Returns
+    (ci, si, cj, sj, sig, ni, nj, sigma): cos, sin of the two wheels' angles, Sigma_p, N_i, N_j
+    of :func:`controller.equations.pair_sigma_terms`, and sigma with Sigma_p = sigma * u (the
+    chart's eta is speed / sigma; sigma = 0 where the chart is singular: the ICR on the line
+    through its two wheels).
+    """
+    i, j = _PAIR_WHEELS[pair, 0], _PAIR_WHEELS[pair, 1]
+    xi, yi = rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1]
+    xj, yj = rp[RP.XY + 2 * j], rp[RP.XY + 2 * j + 1]
+    vx, vy = _wheel_velocity(u0, u1, u2, xi, yi)
+    dx, dy = _wheel_direction(vx, vy)
+    ci, si = _wheel_axis(dx, dy)
+    vx, vy = _wheel_velocity(u0, u1, u2, xj, yj)
+    dx, dy = _wheel_direction(vx, vy)
+    cj, sj = _wheel_axis(dx, dy)
+    sig, ni, nj = _pair_sigma_terms(ci, si, xi, yi, cj, sj, xj, yj)
+    h, g = rp[RP.H], rp[RP.G]
+    rho2 = h * h + g * g
+    sigma = _twist_dot((u0, u1, u2), sig, rho2) / _twist_dot((u0, u1, u2), (u0, u1, u2), rho2)
+    return ci, si, cj, sj, sig, ni, nj, sigma
+
+
+@_jit_inline
+def _chart_kappa(u0, u1, u2, speed, pair, rp):
+    """kappa of delta in the pair's chart (its columns Sigma_p, N_i eta, N_j eta) for the
+    motion speed * u; inf where the chart is singular."""
+    _, _, _, _, sig, ni, nj, sigma = _chart(u0, u1, u2, pair, rp)
+    if not sigma * sigma > eq.SIGMA_SINGULAR_TOL2:
+        return math.inf
+    eta = speed / sigma
+    return _kappa_columns(sig, (ni[0] * eta, ni[1] * eta, ni[2] * eta),
+                          (nj[0] * eta, nj[1] * eta, nj[2] * eta))
+
+
+@_jit_inline
+def _choose_pair(u0, u1, u2, speed, previous, rp, cp):
+    """The steering pair of the law at the motion speed * u: the controller's fixed pair, or the
+    best-conditioned one (docs/model.md, section 9), kept while its kappa is within the
+    hysteresis ratio of the best. Pairs are compared at the speed, or at the engagement speed
+    (at least CHART_MIN_SPEED) when slower, so that a choice exists at rest; previous < 0: none
+    yet."""
+    mode = int(cp[CP.PAIR_MODE])
+    if mode >= 0:
+        return mode
+    at = max(abs(speed), cp[CP.ENGAGEMENT], CHART_MIN_SPEED)
+    best, k_best = 0, math.inf
+    for p in range(N_PAIRS):
+        k = _chart_kappa(u0, u1, u2, at, p, rp)
+        if k < k_best:
+            best, k_best = p, k
+    if previous < 0 or previous == best:
+        return best
+    k_prev = _chart_kappa(u0, u1, u2, at, previous, rp)
+    return previous if k_prev <= cp[CP.HYSTERESIS] * k_best else best
+
+
+@_jit
+def _command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
+    """The law of Section 2 with feed-forward (docs/model.md, sections 3, 4.6, 6, 9) for one
+    state, in the chart of the steering pair :func:`_choose_pair` gives.
+
+    [nu, zeta]^T = delta_p^{-1} (xi_ref_ddot + Kd e_dot + Kp e + alpha), e = xi_ref - xi with
+    the heading error in (-pi, pi]; below the engagement speed the low-speed branch (the pair's
+    wheels steered towards the reference's, nu the law projected on Sigma_p); where kappa
+    exceeds the controller's limit no inverse (status SINGULAR). st (>= 7,) the chart-free
+    state (controller.layouts.State); xr, xdr, xddr (3,) reference; steer (4,) wheel angles at
+    rest (nan: none); previous: the pair of the last command (-1: none); mat (3, 3), vec (6,)
     scratch. Writes cmd (Cmd.SIZE,), laid out as controller.layouts.Cmd.
     """
-    th, eta, b1, b2 = st[2], st[3], st[4], st[5]
-    c1, s1 = _cos_sin(b1)
-    c2, s2 = _cos_sin(b2)
-    sig, n1, n2 = _sigma_terms(c1, s1, c2, s2, rp[RP.H], rp[RP.G])
-    j1sig, ms, h1 = _drive_terms(c1, s1, c2, s2, sig, rp)
+    th, spd, u0, u1, u2 = st[2], st[3], st[4], st[5], st[6]
+    pair = _choose_pair(u0, u1, u2, spd, previous, rp, cp)
+    ci, si, cj, sj, sig, n1, n2, sigma = _chart(u0, u1, u2, pair, rp)
+    regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
+    eta = spd / sigma if regular else 0.0
+    wi, wj = _PAIR_WHEELS[pair, 0], _PAIR_WHEELS[pair, 1]
+    j1sig, ms, h1 = _drive_terms(sig, rp)
     phi_1, phi_2 = _dot3(ms, n1), _dot3(ms, n2)
     c, s = _cos_sin(th)
-    f0, f1 = _body_to_field(c, s, sig[0], sig[1])
-    xd0, xd1, xd2 = f0 * eta, f1 * eta, sig[2] * eta
+    # the motion itself (chart-free): twist speed * u
+    f0, f1 = _body_to_field(c, s, spd * u0, spd * u1)
+    xd0, xd1, xd2 = f0, f1, spd * u2
     e0, e1, e2 = xr[0] - st[0], xr[1] - st[1], _wrap(xr[2] - th)
-    al0, al1 = _drift_terms(c, s, sig, eta)
+    al0, al1 = _drift_terms(c, s, (u0, u1, u2), spd)
     v0 = xddr[0] + cp[CP.KD] * (xdr[0] - xd0) + cp[CP.KP] * e0 + al0
     v1 = xddr[1] + cp[CP.KD + 1] * (xdr[1] - xd1) + cp[CP.KP + 1] * e1 + al1
     v2 = xddr[2] + cp[CP.KD + 2] * (xdr[2] - xd2) + cp[CP.KP + 2] * e2
-    kap = _kappa(c1, s1, c2, s2, eta, rp)
-    speed = abs(eta) * math.sqrt(sig[0] * sig[0] + sig[1] * sig[1])
+    kap = _kappa_columns(sig, (n1[0] * eta, n1[1] * eta, n1[2] * eta),
+                         (n2[0] * eta, n2[1] * eta, n2[2] * eta)) if regular else math.inf
+    speed = abs(spd) * math.sqrt(u0 * u0 + u1 * u1)
     ref_speed = math.hypot(xdr[0], xdr[1])
     low = speed < cp[CP.ENGAGEMENT] or ref_speed < cp[CP.ENGAGEMENT]
     sing = (not low) and not (kap <= cp[CP.KAPPA_SINGULAR])
     nu, z1, z2 = 0.0, 0.0, 0.0
     if not low and not sing:
-        # delta(chi) of (16): columns R^T Sigma, R^T N1 eta, R^T N2 eta
+        # delta_p(chi) of (16): columns R^T Sigma_p, R^T N_i eta, R^T N_j eta
         cols = _decoupling_columns(c, s, sig, n1, n2, eta)
         for j in range(3):
             for i in range(3):
@@ -247,42 +342,46 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, mat, vec, cmd):
         q0, q1, q2 = (xddr[0], xddr[1], xddr[2]) if rest else (xdr[0], xdr[1], xdr[2])
         tw0, tw1 = _field_to_body(c, s, q0, q1)
         tw2 = q2
-        # the reference's wheel 1, 2 angles (each wheel along its velocity) and its eta
-        vx, vy = _wheel_velocity(tw0, tw1, tw2, rp[RP.XY], rp[RP.XY + 1])
+        # the reference's angles of the pair's wheels (each along its velocity) and its eta
+        vx, vy = _wheel_velocity(tw0, tw1, tw2, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1])
         t1 = _wheel_angle(vx, vy)
-        vx, vy = _wheel_velocity(tw0, tw1, tw2, rp[RP.XY + 2], rp[RP.XY + 3])
+        vx, vy = _wheel_velocity(tw0, tw1, tw2, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
         t2 = _wheel_angle(vx, vy)
         ct1, st1 = _cos_sin(t1)
         ct2, st2 = _cos_sin(t2)
-        rs, _, _ = _sigma_terms(ct1, st1, ct2, st2, rp[RP.H], rp[RP.G])
+        rs, _, _ = _pair_sigma_terms(ct1, st1, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1],
+                                     ct2, st2, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
         eta_ref = _eta_of_twist(rs, tw0, tw1, tw2)
-        if math.isfinite(steer[0]):
-            t1 = steer[0]
-        if math.isfinite(steer[1]):
-            t2 = steer[1]
+        if math.isfinite(steer[wi]):
+            t1 = steer[wi]
+        if math.isfinite(steer[wj]):
+            t2 = steer[wj]
         l0, l1 = _field_to_body(c, s, v0 - al0, v1 - al1)
         n = _dot3(sig, sig)
         if n > 1e-12:
             nu = (sig[0] * l0 + sig[1] * l1 + sig[2] * v2) / n
         else:
             nu = cp[CP.ETA_GAIN] * (eta_ref - eta)
-        z1 = cp[CP.STEER_GAIN] * _fold(t1 - b1)
-        z2 = cp[CP.STEER_GAIN] * _fold(t2 - b2)
+        z1 = cp[CP.STEER_GAIN] * _fold(t1 - math.atan2(si, ci))
+        z2 = cp[CP.STEER_GAIN] * _fold(t2 - math.atan2(sj, cj))
     cmd[Cmd.NU], cmd[Cmd.ZETA], cmd[Cmd.ZETA + 1], cmd[Cmd.KAPPA] = nu, z1, z2, kap
     cmd[Cmd.STATUS] = LOW_SPEED if low else (SINGULAR if sing else TRACKING)
-    # all four steering rates: wheels 3, 4 follow their velocities P_i Sigma as Sigma moves by N zeta
+    # all four steering rates: the others follow their velocities P_k Sigma_p as Sigma_p moves
+    # by N zeta
     ds0 = n1[0] * z1 + n2[0] * z2
     ds1 = n1[1] * z1 + n2[1] * z2
     ds2 = n1[2] * z1 + n2[2] * z2
-    peak_rate = abs(z1)
-    if abs(z2) > peak_rate or math.isnan(z2):
-        peak_rate = abs(z2)
-    cmd[Cmd.RATES], cmd[Cmd.RATES + 1] = z1, z2
-    for i in range(2, 4):
-        x, y = rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1]
-        vx, vy = _wheel_velocity(sig[0], sig[1], sig[2], x, y)
-        dvx, dvy = _wheel_velocity(ds0, ds1, ds2, x, y)
-        rate = _steering_rate(vx, vy, dvx, dvy)
+    peak_rate = 0.0
+    for i in range(4):
+        if i == wi:
+            rate = z1
+        elif i == wj:
+            rate = z2
+        else:
+            x, y = rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1]
+            vx, vy = _wheel_velocity(sig[0], sig[1], sig[2], x, y)
+            dvx, dvy = _wheel_velocity(ds0, ds1, ds2, x, y)
+            rate = _steering_rate(vx, vy, dvx, dvy)
         cmd[Cmd.RATES + i] = rate
         ar = abs(rate)
         if ar > peak_rate or math.isnan(ar):
@@ -305,18 +404,20 @@ def _command(st, xr, xdr, xddr, steer, rp, cp, mat, vec, cmd):
     cmd[Cmd.PHI1] = phi_1
     cmd[Cmd.PHI2] = phi_2
     cmd[Cmd.ETA] = eta
+    cmd[Cmd.PAIR] = pair
 
 
 @_jit
 def _inputs(kind, cmd, rp, sat, u):
     """The plant inputs held over a control period, after the actuator limits of rp (the robot
-    whose limits the plant applies): u (8,) = (nu, zeta1, zeta2, tau1..tau4, unused); the
-    uncertain plant reads nu and zeta, the full dynamics the torques and zeta.
+    whose limits the plant applies): u (8,) = (nu, zeta_i, zeta_j, tau1..tau4, pair), in the
+    chart of the command's steering pair; the uncertain plant reads nu and zeta, the full
+    dynamics the torques and zeta.
 
     The steering rates of all four wheels are scaled down together until the fastest is at the
-    rate limit (wheels 3, 4 follow wheels 1, 2 through (1)-(2), so they cannot be clipped one by
-    one); the uncertain plant caps the total drive force at four wheels at the torque limit
-    (nu reduced so that (13) stays within it), the full dynamics clips each wheel's torque.
+    rate limit (the other two wheels follow the pair through (1)-(2), so they cannot be clipped
+    one by one); the uncertain plant caps the total drive force at four wheels at the torque
+    limit (nu reduced so that (13) stays within it), the full dynamics clips each wheel's torque.
     """
     z1, z2 = cmd[Cmd.ZETA], cmd[Cmd.ZETA + 1]
     if sat:
@@ -327,7 +428,7 @@ def _inputs(kind, cmd, rp, sat, u):
             z1 *= k
             z2 *= k
     u[1], u[2] = z1, z2
-    u[7] = 0.0
+    u[7] = cmd[Cmd.PAIR]
     if kind == UNCERTAIN:
         nu = cmd[Cmd.NU]
         eta = cmd[Cmd.ETA]
@@ -350,72 +451,113 @@ def _inputs(kind, cmd, rp, sat, u):
 
 @_jit
 def _derivative(kind, x, u, pp, rp, out):
-    """State derivative (8,) of a plant at state x (8,) with inputs u (8,) held (_inputs).
+    """State derivative (State.SIZE,) of a plant at the chart-free state x with inputs u (8,)
+    held (:func:`_inputs`), whose rates are in the chart of the pair u[7] (docs/model.md,
+    section 9).
 
-    Uncertain plant (18): xi_dot = R^T Sigma eta, eta_dot = Delta_f eta + g1_eff nu,
-    beta_dot = (g2, g3) zeta, through a first-order servo lag when its time constant is > 0.
-    Full dynamics: eta_dot of (10) with the torques, on the true robot rp, all masses scaled
-    and rolling resistance against each wheel's rolling (smoothed sign, 1 cm/s).
-    pp (PlantPack.SIZE,) laid out as controller.layouts.PlantPack.
+    The pair's wheels turn at (zeta_i, zeta_j): Sigma_p moves by N_i zeta_i + N_j zeta_j, so the
+    direction u = Sigma_p / sigma turns at its part normal to u over sigma. Uncertain plant
+    (18) in that chart: eta_p_dot = Delta_f eta_p + g1_eff nu, the pair's wheels at
+    (g2, g3) zeta, through a first-order servo lag on the direction's rate when the time
+    constant is > 0; speed = sigma eta_p. Full dynamics: (10) on the true robot rp,
+    u^T M (speed_dot u + speed u_dot) = u^T E tau, all masses scaled and rolling resistance
+    against each wheel's rolling (smoothed sign, 1 cm/s). Where the pair's chart is singular
+    (sigma = 0) its rates cannot turn the direction and the speed only drifts. pp
+    (PlantPack.SIZE,) laid out as controller.layouts.PlantPack.
     """
-    th, eta, b1, b2 = x[2], x[3], x[4], x[5]
-    c1, s1 = _cos_sin(b1)
-    c2, s2 = _cos_sin(b2)
-    sig, n1, n2 = _sigma_terms(c1, s1, c2, s2, rp[RP.H], rp[RP.G])
+    th, spd, u0, u1, u2 = x[2], x[3], x[4], x[5], x[6]
+    pair = int(u[7])
+    _, _, _, _, sig, ni, nj, sigma = _chart(u0, u1, u2, pair, rp)
+    h, g = rp[RP.H], rp[RP.G]
+    rho2 = h * h + g * g
+    regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
     c, s = _cos_sin(th)
-    out[0], out[1] = _body_to_field(c, s, sig[0] * eta, sig[1] * eta)
-    out[2] = sig[2] * eta
+    out[0], out[1] = _body_to_field(c, s, spd * u0, spd * u1)
+    out[2] = spd * u2
+    zi, zj = u[1], u[2]
     if kind == UNCERTAIN:
-        zc1, zc2 = u[1] * pp[PP.G2], u[2] * pp[PP.G3]
-        tau = pp[PP.SERVO_TAU]
-        out[3] = pp[PP.DELTA_F] * eta + pp[PP.G1_EFFECTIVE] * u[0]
-        if tau > 0.0:
-            out[4], out[5] = x[6], x[7]
-            out[6] = (zc1 - x[6]) / tau
-            out[7] = (zc2 - x[7]) / tau
-        else:
-            out[4], out[5] = zc1, zc2
-            out[6], out[7] = 0.0, 0.0
+        zi, zj = zi * pp[PP.G2], zj * pp[PP.G3]
+    ds = (ni[0] * zi + nj[0] * zj, ni[1] * zi + nj[1] * zj, ni[2] * zi + nj[2] * zj)
+    norm2 = _twist_dot((u0, u1, u2), (u0, u1, u2), rho2)
+    along = _twist_dot((u0, u1, u2), ds, rho2) / norm2
+    d0, d1, d2 = 0.0, 0.0, 0.0
+    if regular:
+        d0, d1, d2 = (ds[0] - along * u0) / sigma, (ds[1] - along * u1) / sigma, (ds[2] - along * u2) / sigma
+    tau = pp[PP.SERVO_TAU] if kind == UNCERTAIN else 0.0
+    if tau > 0.0:
+        # the direction turns at the lagged rate (its part normal to u)
+        q0, q1, q2 = x[7], x[8], x[9]
+        out[7], out[8], out[9] = (d0 - q0) / tau, (d1 - q1) / tau, (d2 - q2) / tau
+        qa = _twist_dot((u0, u1, u2), (q0, q1, q2), rho2) / norm2
+        d0, d1, d2 = q0 - qa * u0, q1 - qa * u1, q2 - qa * u2
+        # sigma's rate along the lagged turn: the pair's wheels at the rates that turn brings
+        wi, wj = _PAIR_WHEELS[pair, 0], _PAIR_WHEELS[pair, 1]
+        vx, vy = _wheel_velocity(u0, u1, u2, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1])
+        dvx, dvy = _wheel_velocity(d0, d1, d2, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1])
+        ri = _steering_rate(vx, vy, dvx, dvy)
+        vx, vy = _wheel_velocity(u0, u1, u2, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
+        dvx, dvy = _wheel_velocity(d0, d1, d2, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
+        rj = _steering_rate(vx, vy, dvx, dvy)
+        ri = ri if math.isfinite(ri) else 0.0
+        rj = rj if math.isfinite(rj) else 0.0
+        along = _twist_dot((u0, u1, u2), (ni[0] * ri + nj[0] * rj, ni[1] * ri + nj[1] * rj,
+                                          ni[2] * ri + nj[2] * rj), rho2) / norm2
     else:
-        j1sig, ms, h1 = _drive_terms(c1, s1, c2, s2, sig, rp)
+        out[7], out[8], out[9] = 0.0, 0.0, 0.0
+    out[4], out[5], out[6] = d0, d1, d2
+    if kind == UNCERTAIN:
+        if regular:
+            eta = spd / sigma
+            out[3] = along * eta + sigma * (pp[PP.DELTA_F] * eta + pp[PP.G1_EFFECTIVE] * u[0])
+        else:
+            out[3] = pp[PP.DELTA_F] * spd
+    else:
+        j1u, msu, h1u = _drive_terms((u0, u1, u2), rp)
         r = rp[RP.R]
         scale, force = pp[PP.MASS_SCALE], pp[PP.ROLL_FORCE]
-        gen = j1sig[0] / r * u[3] + j1sig[1] / r * u[4] + j1sig[2] / r * u[5] + j1sig[3] / r * u[6]
+        gen = j1u[0] / r * u[3] + j1u[1] / r * u[4] + j1u[2] / r * u[5] + j1u[3] / r * u[6]
         if force > 0.0:
             roll = 0.0
             for i in range(4):
-                roll += math.tanh(j1sig[i] * eta / 0.01) * j1sig[i]
+                roll += math.tanh(j1u[i] * spd / 0.01) * j1u[i]
             gen -= force * scale * roll
-        phi_1, phi_2 = _dot3(ms, n1), _dot3(ms, n2)
-        out[3] = (gen - (phi_1 * u[1] + phi_2 * u[2]) * eta * scale) / (h1 * scale)
-        out[4], out[5] = u[1], u[2]
-        out[6], out[7] = 0.0, 0.0
+        out[3] = (gen - spd * scale * _dot3(msu, (d0, d1, d2))) / (h1u * scale)
 
 
 @_jit
 def _rk4(kind, x, u, pp, rp, h, kd, acc):
     """One classical fourth-order Runge-Kutta step of length h of the plant with the inputs u
-    held: x (8,) is advanced in place; kd (4, 8), acc (8,) scratch."""
+    held: x (State.SIZE,) is advanced in place, then its direction is scaled back to unit
+    length (the speed scaled the other way: the same twist); kd (4, State.SIZE), acc
+    (State.SIZE,) scratch."""
+    n = x.shape[0]
     for stage in range(4):
         if stage == 0:
-            for j in range(8):
+            for j in range(n):
                 acc[j] = x[j]
         else:
             a = h if stage == 3 else 0.5 * h
-            for j in range(8):
+            for j in range(n):
                 acc[j] = x[j] + a * kd[stage - 1, j]
         _derivative(kind, acc, u, pp, rp, kd[stage])
-    for j in range(8):
+    for j in range(n):
         x[j] = x[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
+    hh, g = rp[RP.H], rp[RP.G]
+    norm = math.sqrt(_twist_dot((x[4], x[5], x[6]), (x[4], x[5], x[6]), hh * hh + g * g))
+    if norm > 0.0 and math.isfinite(norm):
+        x[3] *= norm
+        for j in range(4, 7):
+            x[j] /= norm
 
 
 @_jit_entry
-def commands(st, xi, xd, xdd, steer, rp, cp, out):
-    """The law (:func:`_command`) for M states st (M, >= 6) and reference samples xi, xd, xdd
-    (M, 3), steer (M, 2), into out (M, Cmd.SIZE)."""
+def commands(st, xi, xd, xdd, steer, previous, rp, cp, out):
+    """The law (:func:`_command`) for M states st (M, >= 7) and reference samples xi, xd, xdd
+    (M, 3), steer (M, 4), the pairs of the last commands previous (M,) int (-1: none), into out
+    (M, Cmd.SIZE)."""
     mat, vec = np.empty((3, 3)), np.empty(6)
     for i in range(st.shape[0]):
-        _command(st[i], xi[i], xd[i], xdd[i], steer[i], rp, cp, mat, vec, out[i])
+        _command(st[i], xi[i], xd[i], xdd[i], steer[i], previous[i], rp, cp, mat, vec, out[i])
 
 
 @_jit_entry
@@ -427,47 +569,64 @@ def plant_inputs(kind, cmd, rp, sat, out):
 
 @_jit_entry
 def plant_derivatives(kind, x, u, pp, rp, out):
-    """:func:`_derivative` of states x (M, 8) with inputs u (M, 8) and plant packs pp (M, .)
-    into out (M, 8)."""
+    """:func:`_derivative` of states x (M, State.SIZE) with inputs u (M, 8) and plant packs pp
+    (M, .) into out (M, State.SIZE)."""
     for i in range(x.shape[0]):
         _derivative(kind, x[i], u[i], pp[i], rp, out[i])
 
 
 @_jit_entry
 def plant_steps(kind, x, u, pp, rp, h, substeps, out):
-    """x (M, 8) advanced by ``substeps`` RK4 steps of length h each (:func:`_rk4`) into out."""
-    kd, acc = np.empty((4, 8)), np.empty(8)
+    """x (M, State.SIZE) advanced by ``substeps`` RK4 steps of length h each (:func:`_rk4`)
+    into out."""
+    n = x.shape[1]
+    kd, acc = np.empty((4, n)), np.empty(n)
     for i in range(x.shape[0]):
-        for j in range(8):
+        for j in range(n):
             out[i, j] = x[i, j]
         for _ in range(substeps):
             _rk4(kind, out[i], u[i], pp[i], rp, h, kd, acc)
 
 
 @_jit_entry
+def pair_kappa_samples(u, speed, rp, cp, kappa, pair):
+    """The controller's steering pair (:func:`_choose_pair`, with its hysteresis, sample after
+    sample) and kappa of delta in that pair's chart along a sampled motion: directions u (N, 3),
+    speeds (N,), into kappa (N,) and pair (N,) int."""
+    previous = -1
+    for k in range(u.shape[0]):
+        p = _choose_pair(u[k, 0], u[k, 1], u[k, 2], speed[k], previous, rp, cp)
+        kappa[k] = _chart_kappa(u[k, 0], u[k, 1], u[k, 2], speed[k], p, rp)
+        pair[k] = p
+        previous = p
+
+
+@_jit_entry
 def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, table_steer,
-              groups, last_step, state, kind, plant_params, saturate, rp_ctl, rp_limits, rp_plant, cp,
-              alive, max_err, sq_err, max_kap, n_live, singular, diverged_at, clip_count, rec, pending):
+              groups, last_step, state, pairs, kind, plant_params, saturate, rp_ctl, rp_limits,
+              rp_plant, cp, alive, max_err, sq_err, max_kap, n_live, singular, diverged_at,
+              clip_count, rec, pending):
     """Control steps k0 <= k < k1 for every run (the loop of simulate_batch).
 
     At each step the law's command (:func:`_command`) is held while the plant is integrated over
     the period by ``substeps`` RK4 steps (:func:`_rk4`). table_*: (G, k1 - k0, .) reference
-    samples of the chunk; groups (M,) reference per run; last_step (M,) int; state (M, 8)
-    updated in place, as are the accumulators (M,) / (M, 3); plant_params (M, PlantPack.SIZE);
-    robots packed: the controller's, the one whose limits the plant applies, the one the plant
-    integrates. rec (M, K, Rec.SIZE): the time series of every run (one row per control step,
-    see _record), or (0, 0, Rec.SIZE) for none; pending (M,) bool: a run whose state went
-    non-finite at the end of the previous chunk still owes the row of its frozen state.
+    samples of the chunk; groups (M,) reference per run; last_step (M,) int; state (M,
+    State.SIZE) updated in place, as are the pairs of the last commands (M,) int (-1: none) and
+    the accumulators (M,) / (M, 3); plant_params (M, PlantPack.SIZE); robots packed: the
+    controller's, the one whose limits the plant applies, the one the plant integrates. rec
+    (M, K, Rec.SIZE): the time series of every run (one row per control step, see _record), or
+    (0, 0, Rec.SIZE) for none; pending (M,) bool: a run whose state went non-finite at the end
+    of the previous chunk still owes the row of its frozen state.
     Returns the number of runs still moving (or owing a row) after the chunk.
     """
-    m = state.shape[0]
+    m, n = state.shape[0], state.shape[1]
     cmd = np.empty(CMD_SIZE)
     mat, vec = np.empty((3, 3)), np.empty(6)
     u = np.empty(8)
-    x = np.empty(8)
-    xt = np.empty(8)
-    acc = np.empty(8)
-    kd = np.empty((4, 8))
+    x = np.empty(n)
+    xt = np.empty(n)
+    acc = np.empty(n)
+    kd = np.empty((4, n))
     h = dt / substeps
     moving_after = 0
     recording = rec.shape[0] > 0
@@ -477,12 +636,12 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
         if pending[r]:
             pending[r] = False
             _command(state[r], table_xi[gi, 0], table_xd[gi, 0], table_xdd[gi, 0], table_steer[gi, 0],
-                     rp_ctl, cp, mat, vec, cmd)
+                     pairs[r], rp_ctl, cp, mat, vec, cmd)
             _record(rec[r], k0, state[r], table_xi[gi, 0], cmd)
         if not alive[r]:
             continue
         pp = plant_params[r]
-        for j in range(8):
+        for j in range(n):
             x[j] = state[r, j]
         for k in range(k0, k1):
             if k > last_step[r] or not alive[r]:
@@ -490,7 +649,8 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             i = k - k0
             t = k * dt
             _command(x, table_xi[gi, i], table_xd[gi, i], table_xdd[gi, i], table_steer[gi, i],
-                     rp_ctl, cp, mat, vec, cmd)
+                     pairs[r], rp_ctl, cp, mat, vec, cmd)
+            pairs[r] = int(cmd[Cmd.PAIR])
             if recording:
                 _record(rec[r], k, x, table_xi[gi, i], cmd)
             e0 = table_xi[gi, i, 0] - x[0]
@@ -513,12 +673,12 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             if k >= last_step[r]:
                 break
             _inputs(kind, cmd, rp_limits, saturate, u)
-            for j in range(8):
+            for j in range(n):
                 xt[j] = x[j]
             for _ in range(substeps):
                 _rk4(kind, xt, u, pp, rp_plant, h, kd, acc)
             finite = True
-            for j in range(8):
+            for j in range(n):
                 if not math.isfinite(xt[j]):
                     finite = False
             if not finite:
@@ -528,15 +688,15 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
                     # the frozen state is recorded once more, at the next step
                     if i + 1 < k1 - k0:
                         _command(x, table_xi[gi, i + 1], table_xd[gi, i + 1], table_xdd[gi, i + 1],
-                                 table_steer[gi, i + 1], rp_ctl, cp, mat, vec, cmd)
+                                 table_steer[gi, i + 1], pairs[r], rp_ctl, cp, mat, vec, cmd)
                         _record(rec[r], k + 1, x, table_xi[gi, i + 1], cmd)
                     else:
                         pending[r] = True
                         owing += 1
                 break
-            for j in range(8):
+            for j in range(n):
                 x[j] = xt[j]
-        for j in range(8):
+        for j in range(n):
             state[r, j] = x[j]
         if alive[r] and k1 <= last_step[r]:
             moving_after += 1
@@ -546,7 +706,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
 @_jit
 def _record(rec, k, x, xr, cmd):
     """Step k of a run's time series: rec[k] laid out as controller.layouts.Rec."""
-    for j in range(6):
+    for j in range(7):
         rec[k, Rec.STATE + j] = x[j]
     for j in range(3):
         rec[k, Rec.REF + j] = xr[j]
@@ -558,6 +718,8 @@ def _record(rec, k, x, xr, cmd):
     for j in range(3):
         rec[k, Rec.CLIPPED + j] = cmd[Cmd.CLIPPED + j]
     rec[k, Rec.STATUS] = cmd[Cmd.STATUS]
+    rec[k, Rec.PAIR] = cmd[Cmd.PAIR]
+    rec[k, Rec.ETA] = cmd[Cmd.ETA]
 
 
 def _key_cache_by_sources():

@@ -12,6 +12,31 @@ import enum
 #: compares them with floats.
 TRACKING, SINGULAR, LOW_SPEED = 0, 1, 2
 
+#: The six steering pairs (wheel numbers 1-4: rear left, front left, front right, rear right)
+#: whose angles can serve as the law's steering coordinates; index 0 is the paper's pair.
+STEERING_PAIRS = ((1, 2), (1, 4), (1, 3), (2, 3), (2, 4), (3, 4))
+#: ControllerPack.PAIR_MODE of a controller that chooses its pair (otherwise the pair's index).
+BEST_PAIR = -1
+
+
+class State(enum.IntEnum):
+    """float64 (10,) chart-free state of a plant and the closed loop (controller.plants).
+
+    The body moves with the twist speed * direction (vehicle frame); direction has unit length
+    in the metric of controller.equations.twist_dot, so speed is the root mean square speed of
+    the four wheel centres (m/s, signed). Every wheel rolls along its velocity, so the
+    direction also fixes the four steering angles; it is defined at rest and for any motion,
+    a sideways crab included.
+    """
+
+    X = 0                  # field frame, m
+    Y = 1
+    THETA = 2              # heading, rad
+    SPEED = 3              # m/s
+    DIRECTION = 4          # 3 slots: body twist per unit speed (1, 1, 1/m)
+    DIRECTION_RATE = 7     # 3 slots: its actual rate, for a plant with a steering-servo lag
+    SIZE = 10
+
 
 class RobotPack(enum.IntEnum):
     """float64 (24,) of controller.dynamics.pack_robot."""
@@ -37,7 +62,9 @@ class ControllerPack(enum.IntEnum):
     STEER_GAIN = 7         # steering gain at low speed, 1/s
     ETA_GAIN = 8           # eta gain at low speed, 1/s
     KAPPA_SINGULAR = 9     # kappa above which delta counts as singular
-    SIZE = 10
+    PAIR_MODE = 10         # index into STEERING_PAIRS, or BEST_PAIR
+    HYSTERESIS = 11        # a better pair is taken when its kappa is this many times lower
+    SIZE = 12
 
 
 class PlantKind(enum.IntEnum):
@@ -63,10 +90,10 @@ class PlantPack(enum.IntEnum):
 
 
 class Cmd(enum.IntEnum):
-    """float64 (25,) command of one state, written by the control law."""
+    """float64 (26,) command of one state, written by the control law."""
 
-    NU = 0
-    ZETA = 1               # 2 slots: zeta_1, zeta_2
+    NU = 0                 # eta acceleration in the pair's chart
+    ZETA = 1               # 2 slots: steering rates of the pair's two wheels
     KAPPA = 3
     STATUS = 4             # controller.control TRACKING, SINGULAR, LOW_SPEED
     CLIPPED = 5            # 3 slots (0 or 1): steering rate, torque, wheel speed over the limit
@@ -77,20 +104,23 @@ class Cmd(enum.IntEnum):
     RATES = 15             # 4 slots: the four steering rates, rad/s
     TORQUES = 19           # 4 slots: the four wheel torques, N m
     PHI2 = 23
-    ETA = 24               # eta of the state the command is for
-    SIZE = 25
+    ETA = 24               # eta of the state the command is for, in the pair's chart
+    PAIR = 25              # index into STEERING_PAIRS of the chart the law was written in
+    SIZE = 26
 
 
 class Rec(enum.IntEnum):
-    """float64 (25,) record of one step of a run's time series."""
+    """float64 (28,) record of one step of a run's time series."""
 
-    STATE = 0              # 6 slots: x, y, theta, eta, beta_1, beta_2
-    REF = 6                # 3 slots: reference x, y, theta
-    KAPPA = 9
-    NU = 10
-    ZETA = 11              # 2 slots
-    RATES = 13             # 4 slots
-    TORQUES = 17           # 4 slots
-    CLIPPED = 21           # 3 slots
-    STATUS = 24            # the command's status (nan: no record)
-    SIZE = 25
+    STATE = 0              # 7 slots: x, y, theta, speed, direction (State's first seven)
+    REF = 7                # 3 slots: reference x, y, theta
+    KAPPA = 10
+    NU = 11
+    ZETA = 12              # 2 slots
+    RATES = 14             # 4 slots
+    TORQUES = 18           # 4 slots
+    CLIPPED = 22           # 3 slots
+    STATUS = 25            # the command's status (nan: no record)
+    PAIR = 26              # the command's steering pair
+    ETA = 27               # eta in that pair's chart
+    SIZE = 28

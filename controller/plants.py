@@ -1,7 +1,10 @@
 """Plant models for closed-loop simulation, vectorized over M runs.
 
-State (M, 8): x, y, theta, eta, beta1, beta2, and the actual steering rates of wheels 1, 2 (used
-by a plant with a steering-servo lag; otherwise they equal the applied rates). Each plant turns a
+State (M, 10): the chart-free state of controller.layouts.State (x, y, theta, speed, the twist
+direction and its actual rate, which a plant with a steering-servo lag integrates; controller.
+state_from_twist makes one). The inputs are in the chart of the steering pair the law used
+(controller.layouts.STEERING_PAIRS, the command's ``pair``), and the plant turns the pair's
+wheels at those rates, whatever pair it is (docs/model.md, section 9). Each plant turns a
 :class:`Command` into the inputs it holds over one control period (``inputs``, (M, 8); actuator
 limits applied here), gives the state derivative (``derivative``) and advances the state by
 classical RK4 with the inputs held (``step``). All three run the compiled kernels of
@@ -10,8 +13,8 @@ a plant object only validates and packs its parameters (``packed``).
 
 Actuator limits (on by default, ``saturate=False`` reproduces the paper's unlimited case):
 the steering-rate command of all four wheels is scaled down together until the fastest wheel
-is at ``max_steering_rate_rad_s`` (wheels 3, 4 follow wheels 1, 2 through (1)-(2), so the rates
-cannot be clipped one by one), and the total drive force is capped at what four wheels at
+is at ``max_steering_rate_rad_s`` (the other two wheels follow the pair through (1)-(2), so the
+rates cannot be clipped one by one), and the total drive force is capped at what four wheels at
 ``max_drive_torque_nm`` deliver.
 """
 
@@ -26,8 +29,7 @@ from .control import Command
 from .dynamics import pack_robot
 from .layouts import PlantKind, PlantPack as PP
 from .params import RobotParams
-
-STATE_SIZE = 8
+from .states import STATE_SIZE
 
 
 class PlantError(FieldplanError):
@@ -70,7 +72,7 @@ class _CompiledPlant:
 
         Parameters
         ----------
-        state : array_like, shape (M, 8)
+        state : array_like, shape (M, 10)
             The states the commands were computed at (kept for a uniform plant interface).
         cmd : Command
             The law's commands for the M states.
@@ -78,12 +80,13 @@ class _CompiledPlant:
         Returns
         -------
         numpy.ndarray, shape (M, 8)
-            (nu, zeta1, zeta2, tau1..tau4, 0): nu for the uncertain plant, the torques (N m) for the
-            full dynamics; zeta in rad/s.
+            (nu, zeta_i, zeta_j, tau1..tau4, pair): nu for the uncertain plant, the torques (N m)
+            for the full dynamics; the rates (rad/s) of the pair's wheels; the pair's index into
+            controller.STEERING_PAIRS (0, the paper's, when an input row is made by hand).
         """
         from . import kernels
         pack = np.ascontiguousarray(np.atleast_2d(cmd.packed))
-        out = np.empty((pack.shape[0], STATE_SIZE))
+        out = np.empty((pack.shape[0], 8))
         kernels.plant_inputs(int(self.kind), pack, pack_robot(self.robot), bool(self.saturate), out)
         return out
 
@@ -92,24 +95,24 @@ class _CompiledPlant:
 
         Parameters
         ----------
-        state : array_like, shape (M, 8) or (8,)
-            x, y, theta, eta, beta1, beta2 and the actual steering rates of wheels 1, 2.
+        state : array_like, shape (M, 10) or (10,)
+            Chart-free states (controller.layouts.State).
         inputs : array_like, shape (M, 8) or (8,)
             As :meth:`inputs` gives them.
 
         Returns
         -------
-        numpy.ndarray, shape (M, 8)
+        numpy.ndarray, shape (M, 10)
             The derivative.
 
         Raises
         ------
         PlantError
-            If the state does not have 8 columns.
+            If the state does not have 10 columns.
         """
         from . import kernels
         x = _states(state)
-        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), x.shape))
+        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), (len(x), 8)))
         out = np.empty_like(x)
         kernels.plant_derivatives(int(self.kind), x, u, *self._packs(len(x)), out)
         return out
@@ -121,7 +124,7 @@ class _CompiledPlant:
 
         Parameters
         ----------
-        state : array_like, shape (M, 8) or (8,)
+        state : array_like, shape (M, 10) or (10,)
             The states now.
         inputs : array_like, shape (M, 8) or (8,)
             As :meth:`inputs` gives them.
@@ -132,17 +135,17 @@ class _CompiledPlant:
 
         Returns
         -------
-        numpy.ndarray, shape (M, 8)
+        numpy.ndarray, shape (M, 10)
             The states after dt.
 
         Raises
         ------
         PlantError
-            If the state does not have 8 columns.
+            If the state does not have 10 columns.
         """
         from . import kernels
         x = _states(state)
-        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), x.shape))
+        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), (len(x), 8)))
         out = np.empty_like(x)
         kernels.plant_steps(int(self.kind), x, u, *self._packs(len(x)), float(dt) / substeps,
                             int(substeps), out)
@@ -151,7 +154,8 @@ class _CompiledPlant:
 
 @dataclass(frozen=True)
 class UncertainPlant(_CompiledPlant):
-    """The uncertain model (18): eta_dot = Delta_f eta + g1 nu, beta_dot = diag(g2, g3) zeta.
+    """The uncertain model (18): eta_dot = Delta_f eta + g1 nu, beta_dot = diag(g2, g3) zeta, in
+    the chart of the law's steering pair (its two wheels turn at g2, g3 times the command).
 
     Delta_g = diag(g1, g2, g3) is given as the multipliers (the paper's "diag{1.1, 0.98,
     0.98}"). Any parameter may be one value for all runs or one per run (M runs).

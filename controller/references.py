@@ -89,3 +89,62 @@ class CurveReference:
         xid = np.column_stack([v * c, v * sn, v * k])
         xidd = np.column_stack([-v * v * k * sn, v * v * k * c, v * v * dk])
         return xi, xid, xidd
+
+
+@dataclass(frozen=True)
+class ShiftReference:
+    """A translation from rest to rest: the body keeps its heading and moves ``distance_m`` in
+    the direction ``direction_rad`` of its own frame (pi/2: a pure sideways crab to the left),
+    the distance covered as the quintic d(t) = D (10 u^3 - 15 u^4 + 6 u^5), u = t / duration,
+    whose speed peaks at ``peak_speed_m_s`` halfway (duration = 15 D / (8 peak speed)).
+
+    Parameters
+    ----------
+    distance_m : float
+        Distance, m (> 0).
+    direction_rad : float, optional
+        Direction of travel in the body frame, rad (default pi/2).
+    peak_speed_m_s : float, optional
+        Largest speed, m/s (default 0.5).
+    heading_rad : float, optional
+        The body's heading in the field, rad (default 0).
+
+    Raises
+    ------
+    ModelInputError
+        If the distance or the speed is not a positive number.
+    """
+
+    distance_m: float
+    direction_rad: float = np.pi / 2
+    peak_speed_m_s: float = 0.5
+    heading_rad: float = 0.0
+
+    def __post_init__(self):
+        for name in ("distance_m", "peak_speed_m_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ModelInputError(f"{name}: expected a positive number, got {v!r}")
+
+    @property
+    def duration(self) -> float:
+        """Time from rest to rest, s."""
+        return 15.0 * self.distance_m / (8.0 * self.peak_speed_m_s)
+
+    def __call__(self, t):
+        xi, xid, xidd = self.xi_at(np.array([float(t)]))
+        return xi[0], xid[0], xidd[0]
+
+    def xi_at(self, t):
+        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3)."""
+        T = self.duration
+        u = np.clip(np.asarray(t, dtype=float), 0.0, T) / T
+        d = self.distance_m * (10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5)
+        v = self.distance_m * (30 * u ** 2 - 60 * u ** 3 + 30 * u ** 4) / T
+        a = self.distance_m * (60 * u - 180 * u ** 2 + 120 * u ** 3) / T ** 2
+        ang = self.heading_rad + self.direction_rad
+        c, s = np.cos(ang), np.sin(ang)
+        th = np.full_like(u, self.heading_rad)
+        z = np.zeros_like(u)
+        return (np.column_stack([c * d, s * d, th]), np.column_stack([c * v, s * v, z]),
+                np.column_stack([c * a, s * a, z]))

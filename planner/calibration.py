@@ -184,7 +184,7 @@ class Manoeuvre:
         xidd = bdd / (v0 * v0) * (sd * sd)[:, None] + bd / v0 * a
         return xi, xid, xidd
 
-    def max_kappa(self, robot, engagement_speed_m_s: float, dt: float = 0.01):
+    def max_kappa(self, robot, engagement_speed_m_s: float, dt: float = 0.01, steering_pair: str = "paper"):
         """Nominal max kappa(delta) and min ICR-to-wheel distance along the manoeuvre, where the
         reference moves at least at the engagement speed (the controller inverts delta there only).
 
@@ -196,6 +196,8 @@ class Manoeuvre:
             The controller's engagement speed, m/s.
         dt : float, optional
             Sampling step, s (default 0.01, the control period).
+        steering_pair : {"paper", "best"}, optional
+            The controller whose kappa is meant (default "paper").
 
         Returns
         -------
@@ -209,7 +211,7 @@ class Manoeuvre:
         vx, vy = field_to_body(np.cos(xi[:, 2]), np.sin(xi[:, 2]), xid[:, 0], xid[:, 1])
         tw = np.column_stack([vx, vy, xid[:, 2]])
         engaged = np.hypot(tw[:, 0], tw[:, 1]) >= engagement_speed_m_s
-        k, d = kappa_and_icr(tw[engaged], robot)
+        k, d = kappa_and_icr(tw[engaged], robot, steering_pair, engagement_speed_m_s)
         return float(k.max()) if len(k) else 1.0, float(d.min()) if len(d) else math.inf
 
 
@@ -427,7 +429,8 @@ def default_spec(robot) -> UncertaintySpec:
 
 def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: int = 200,
               kp: float = 4.0, kd: float = 4.0, error_budget: float | None = None, seed: int = 0,
-              speed_m_s: float = 0.8, engagement_speed_m_s: float = 0.2, per_kind: int = 24) -> Calibration:
+              speed_m_s: float = 0.8, engagement_speed_m_s: float = 0.2, per_kind: int = 24,
+              steering_pair: str = "paper") -> Calibration:
     """Run the manoeuvre library in closed loop and calibrate the kappa limits.
 
     Parameters
@@ -451,6 +454,9 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
         The controller's engagement speed, m/s (default 0.2).
     per_kind : int, optional
         Manoeuvres of each kind (default 24).
+    steering_pair : {"paper", "best"}, optional
+        The controller calibrated (controller.FeedbackLinearizingController's steering pair;
+        default "paper"); the manoeuvres' kappa is that controller's.
 
     Returns
     -------
@@ -469,8 +475,9 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     if not (math.isfinite(budget) and budget > 0):
         raise CalibrationError(f"error budget: expected a positive number of metres, got {error_budget!r}")
     lib = manoeuvres(robot, speed_m_s, per_kind)
-    nominal = [m.max_kappa(robot, engagement_speed_m_s) for m in lib]
-    ctl = controller.FeedbackLinearizingController(robot, kp=kp, kd=kd, engagement_speed_m_s=engagement_speed_m_s)
+    nominal = [m.max_kappa(robot, engagement_speed_m_s, steering_pair=steering_pair) for m in lib]
+    ctl = controller.FeedbackLinearizingController(robot, kp=kp, kd=kd, engagement_speed_m_s=engagement_speed_m_s,
+                                                   steering_pair=steering_pair)
     rng = np.random.default_rng(seed)
     groups = np.repeat(np.arange(len(lib)), trials)
     plant = spec.plant(robot, spec.draw(rng, len(groups)))
@@ -482,17 +489,20 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
             "runs": trials, "tracked": int(tracked[groups == i].sum())} for i, m in enumerate(lib)]
     prov = {"robot": robot.as_dict(), "uncertainty": str(spec), "kp": kp, "kd": kd, "trials": trials,
             "seed": seed, "speed_m_s": speed_m_s, "engagement_speed_m_s": engagement_speed_m_s,
+            "steering_pair": steering_pair,
             "manoeuvres": per}
     return summarize(kap, tracked, res.max_position_error, budget, prov)
 
 
-def load_limit(path) -> tuple:
+def load_limit(path, steering_pair: str = "paper") -> tuple:
     """The limit a calibration file gives.
 
     Parameters
     ----------
     path : str or os.PathLike
         A calibration.json written by :func:`calibrate` (``fieldplan calibrate``).
+    steering_pair : {"paper", "best"}, optional
+        The controller the limit is for; the file must calibrate that one (default "paper").
 
     Returns
     -------
@@ -504,7 +514,7 @@ def load_limit(path) -> tuple:
     Raises
     ------
     CalibrationError
-        If the file cannot be read or gives no limit.
+        If the file cannot be read, gives no limit or calibrates another controller.
     """
     try:
         with open(path, encoding="utf-8") as fh:
@@ -517,4 +527,10 @@ def load_limit(path) -> tuple:
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not (math.isfinite(value) and value >= 1):
         raise CalibrationError(f"calibration file {str(path)!r} gives no kappa limit (its runs found "
                                "none: every bin failed already)")
+    prov = data.get("provenance") if isinstance(data.get("provenance"), dict) else {}
+    calibrated = prov.get("steering_pair", "paper")
+    if calibrated != steering_pair:
+        raise CalibrationError(f"calibration file {str(path)!r} calibrates the controller with steering pair "
+                               f"{calibrated!r}, not {steering_pair!r} (run 'fieldplan calibrate "
+                               f"--steering-pair {steering_pair}')")
     return float(value), f"{name} of {path}"

@@ -11,6 +11,8 @@ from fieldplan import FieldplanError
 from .uncertainty import UncertaintyError, UncertaintySpec
 
 PLANNERS = ("RRTConnect", "RRTstar", "BITstar", "KPIECE1", "LBKPIECE1")
+#: The controllers a plan can be made for: the paper's steering pair, or the best-conditioned.
+STEERING_PAIR_CHOICES = ("paper", "best")
 
 
 class PlanConfigError(FieldplanError):
@@ -61,6 +63,10 @@ class PlanConfig:
         Arc-length step of the scoring samples, m (default 0.05).
     planner_resolution_m : float, optional
         OMPL's motion-check resolution, m (default 0.05).
+    steering_pair : {"paper", "best"}, optional
+        The chart of the tracking controller the plan is for (controller.
+        FeedbackLinearizingController): "paper" (wheels 1, 2, default) or "best" (the
+        best-conditioned pair at each state). Paths are scored with that controller's kappa.
 
     Raises
     ------
@@ -84,6 +90,7 @@ class PlanConfig:
     engagement_speed_m_s: float = 0.2
     score_step_m: float = 0.05
     planner_resolution_m: float = 0.05
+    steering_pair: str = "paper"
     _kappa_limit: float = field(init=False, repr=False, compare=False, default=math.nan)
     _kappa_source: str = field(init=False, repr=False, compare=False, default="")
 
@@ -116,6 +123,9 @@ class PlanConfig:
         num("engagement_speed_m_s", 0, 5, lo_open=False)
         num("score_step_m", 0, 0.05)
         num("planner_resolution_m", 0, 1.0)
+        if self.steering_pair not in STEERING_PAIR_CHOICES:
+            raise PlanConfigError(f"plan setting 'steering_pair' = {self.steering_pair!r}: expected one of "
+                                  f"{', '.join(STEERING_PAIR_CHOICES)}")
         source = None
         if isinstance(self.kappa_max, str):
             text = self.kappa_max.strip()
@@ -124,7 +134,7 @@ class PlanConfig:
                                       "or calibrated:FILE (a calibration.json of 'fieldplan calibrate')")
             from .calibration import CalibrationError, load_limit
             try:
-                calibrated, source = load_limit(text[len("calibrated:"):])
+                calibrated, source = load_limit(text[len("calibrated:"):], self.steering_pair)
             except CalibrationError as exc:
                 raise PlanConfigError(f"plan setting 'kappa_max': {exc}") from None
         elif self.kappa_max is not None:

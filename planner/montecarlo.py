@@ -65,6 +65,7 @@ class Task:
     spec: UncertaintySpec
     trials: int
     seed: tuple
+    steering_pair: str = "paper"
 
 
 class WindowReference:
@@ -83,7 +84,7 @@ class WindowReference:
     def steer_at(self, t):
         t = self.t0 + np.asarray(t, dtype=float)
         at = getattr(self.traj, "steer_at", None)
-        return np.full((len(t), 2), np.nan) if at is None else at(t)
+        return np.full((len(t), 4), np.nan) if at is None else at(t)
 
 
 def run_tasks(tasks) -> list[dict]:
@@ -94,7 +95,8 @@ def run_tasks(tasks) -> list[dict]:
     t0 = tasks[0]
     robot = t0.robot
     ctl = controller.FeedbackLinearizingController(robot, kp=t0.kp, kd=t0.kd,
-                                                   engagement_speed_m_s=t0.engagement_speed_m_s)
+                                                   engagement_speed_m_s=t0.engagement_speed_m_s,
+                                                   steering_pair=t0.steering_pair)
     cat = {k: np.concatenate([d[k] for d in draws]) for k in draws[0]}
     groups = np.concatenate([np.full(t.trials, i) for i, t in enumerate(tasks)])
     plant = t0.spec.plant(robot, cat)
@@ -174,7 +176,8 @@ def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int) -> tuple[li
                               max_kappa=c.score.max_kappa, min_icr_distance_m=c.score.min_icr_distance_m,
                               trajectory=traj, window=_window(plan.field, robot, leg, traj), robot=robot,
                               kp=cfg.kp, kd=cfg.kd, engagement_speed_m_s=cfg.engagement_speed_m_s,
-                              spec=spec, trials=trials, seed=(int(seed), leg.index, j)))
+                              spec=spec, trials=trials, seed=(int(seed), leg.index, j),
+                              steering_pair=cfg.steering_pair))
     return tasks, skipped
 
 
@@ -193,6 +196,8 @@ class Evaluation:
         The kappa limit the plan used (certified, given or calibrated).
     kappa_source : str, optional
         Where that limit came from.
+    steering_pair : str, optional
+        The controller's steering pair ("paper" or "best") the runs used.
     spec : UncertaintySpec or None, optional
         The uncertainty the plants were drawn from.
     trials : int, optional
@@ -204,6 +209,7 @@ class Evaluation:
     skipped: list = field(default_factory=list)
     kappa_limit: float = math.nan
     kappa_source: str = ""
+    steering_pair: str = "paper"
     spec: UncertaintySpec | None = None
     trials: int = 0
     interrupted: bool = False
@@ -246,7 +252,7 @@ class Evaluation:
         return {"trials_per_candidate": self.trials, "uncertainty": str(self.spec),
                 "candidates": per_cand, "skipped": self.skipped, "overall": overall,
                 "kappa_limit": self.kappa_limit, "kappa_limit_source": self.kappa_source,
-                "certified_kappa_limit": self.kappa_limit,
+                "steering_pair": self.steering_pair, "certified_kappa_limit": self.kappa_limit,
                 "empirical_failure_kappa": _f(emp),
                 "empirical_over_certified": _f(emp / self.kappa_limit) if emp is not None else None,
                 "interrupted": self.interrupted}
@@ -295,7 +301,8 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
         raise EvaluationError(f"workers: expected a positive whole number, got {workers!r}")
     tasks, skipped = build_tasks(plan, trials, spec, seed)
     ev = Evaluation(skipped=skipped, kappa_limit=plan.config.kappa_limit,
-                    kappa_source=getattr(plan.config, "kappa_source", ""), spec=spec, trials=trials)
+                    kappa_source=getattr(plan.config, "kappa_source", ""),
+                    steering_pair=getattr(plan.config, "steering_pair", "paper"), spec=spec, trials=trials)
     if scheduler:
         results = _run_dask(tasks, scheduler, progress)
     else:

@@ -58,7 +58,7 @@ def survey_report(plan) -> dict:
         "origin_utm": [float(plan.field.origin_utm[0]), float(plan.field.origin_utm[1])],
         "order": list(plan.order),
         "status": plan.status, "kappa_limit": plan.config.kappa_limit,
-        "kappa_limit_source": plan.config.kappa_source,
+        "kappa_limit_source": plan.config.kappa_source, "steering_pair": plan.config.steering_pair,
         "d_min_m": plan.config.d_min_m, "config": {k: (list(v) if isinstance(v, tuple) else v)
                                                    for k, v in plan.config.as_dict().items()},
         "robot": plan.robot.as_dict(),

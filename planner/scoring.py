@@ -2,8 +2,9 @@
 
 Along s at most ``score_step_m`` apart the body twist is the path tangent scaled to the cruise
 speed (translation at cruise speed; a turn on the spot at cruise speed / rho in yaw), turned
-into wheel set-points by controller.steering_from_twist, and scored with controller.kappa and
-controller.icr_wheel_distance.
+into wheel set-points by controller.steering_from_twist, and scored with the kappa of the
+controller the plan is for (controller.kappa for the paper's steering pair, controller.pair_kappa
+for the controller that chooses its pair) and controller.icr_wheel_distance.
 """
 
 from __future__ import annotations
@@ -68,11 +69,15 @@ def body_twists(path, s, speed: float, robot) -> np.ndarray:
     return np.column_stack([vx, vy, dq[:, 2]]) * sd[:, None]
 
 
-def kappa_and_icr(twists, robot):
-    """kappa (N,) and ICR-to-wheel distance (N,) for vehicle-frame twists (N, 3)."""
+def kappa_and_icr(twists, robot, steering_pair: str = "paper", engagement_speed_m_s: float = 0.2):
+    """kappa (N,) and ICR-to-wheel distance (N,) for vehicle-frame twists (N, 3), driven in
+    that order, with the kappa of the controller whose chart is ``steering_pair``."""
     st = controller.steering_from_twist(twists, robot)
-    k = controller.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, robot)
-    k = np.where(st.parametrizable, k, np.inf)
+    if steering_pair == "paper":
+        k = controller.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, robot)
+        k = np.where(st.parametrizable, k, np.inf)
+    else:
+        k = controller.pair_kappa(twists, robot, steering_pair, engagement_speed_m_s=engagement_speed_m_s)[0]
     d = controller.icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], robot)
     return k, d
 
@@ -103,7 +108,8 @@ def score_path(path, field_, robot, config) -> Score:
     off = 0.0
     for piece in as_pieces(path):
         sp = fine_grid(piece.length, config.score_step_m)
-        k_, d_ = kappa_and_icr(body_twists(piece, sp, config.cruise_speed_m_s, robot), robot)
+        k_, d_ = kappa_and_icr(body_twists(piece, sp, config.cruise_speed_m_s, robot), robot,
+                               config.steering_pair, config.engagement_speed_m_s)
         ss.append(sp + off)
         qs.append(piece(sp, 0))
         ks.append(k_)

@@ -239,7 +239,7 @@ def _time_piece(path, robot, config) -> TimingResult:
         if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok or out[1] is None:
             return TimingResult(None, "failed", f"TOPPRA could not time the path ({inst.problem_data.return_code.name})")
         sd = np.maximum(np.asarray(out[1], dtype=float), 0.0)
-        traj = Trajectory(path, grid, sd, robot)
+        traj = Trajectory(path, grid, sd, robot, config.steering_pair, config.engagement_speed_m_s)
         worst = verify_limits(traj, robot, v_max, kin_dense)
         if worst <= VERIFY_RTOL:
             return TimingResult(traj, "timed", f"timed, {traj.duration:.1f} s")
@@ -291,13 +291,19 @@ class Trajectory:
         Path speeds at the grid points, m/s.
     robot : RobotParams
         The robot (wheel angles and speeds of :meth:`sample`).
+    steering_pair : {"paper", "best"}, optional
+        The controller whose kappa :meth:`sample` gives (default "paper").
+    engagement_speed_m_s : float, optional
+        That controller's engagement speed, m/s (default 0.2).
     """
 
-    def __init__(self, path, grid, sd, robot):
+    def __init__(self, path, grid, sd, robot, steering_pair: str = "paper",
+                 engagement_speed_m_s: float = 0.2):
         self.path = path
         self.grid = np.asarray(grid, dtype=float)
         self.sd = np.asarray(sd, dtype=float)
         self.robot = robot
+        self.steering_pair, self.engagement_speed_m_s = steering_pair, engagement_speed_m_s
         ds = np.diff(self.grid)
         vsum = self.sd[:-1] + self.sd[1:]
         dt = np.where(vsum > 0, 2.0 * ds / np.where(vsum > 0, vsum, 1.0), 0.0)
@@ -395,8 +401,12 @@ class Trajectory:
         c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
         tw = np.column_stack([c * xid[:, 0] + sn * xid[:, 1], -sn * xid[:, 0] + c * xid[:, 1], xid[:, 2]])
         st = controller.steering_from_twist(tw, self.robot)
-        kap = controller.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, self.robot)
-        kap = np.where(st.parametrizable, kap, np.inf)
+        if self.steering_pair == "paper":
+            kap = controller.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, self.robot)
+            kap = np.where(st.parametrizable, kap, np.inf)
+        else:
+            kap = controller.pair_kappa(tw, self.robot, self.steering_pair,
+                                        engagement_speed_m_s=self.engagement_speed_m_s)[0]
         icr = controller.icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], self.robot)
         return {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
                 "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
@@ -425,7 +435,7 @@ def end_wheel_angles(path, robot, s) -> np.ndarray:
 class Dwell:
     """At rest at ``pose`` for ``duration`` s while the wheels turn from ``beta_from`` to
     ``beta_to`` (4,) at the steering-rate limit, then hold; the interface of
-    :class:`Trajectory`, plus ``steer_at``, the wheel 1, 2 angles the controller should steer to."""
+    :class:`Trajectory`, plus ``steer_at``, the four wheel angles the controller should steer to."""
 
     def __init__(self, pose, beta_from, beta_to, duration, robot):
         self.pose = np.asarray(pose, dtype=float)
@@ -448,7 +458,7 @@ class Dwell:
         return _at_one(self, t)
 
     def steer_at(self, t):
-        return np.tile(self.beta_to[:2], (np.size(t), 1))
+        return np.tile(self.beta_to, (np.size(t), 1))
 
     def sample(self, t) -> dict:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -520,10 +530,10 @@ class ChainTrajectory:
         return self._gather(t, lambda k, part, tl: part.xi_at(tl), [(3,), (3,), (3,)])
 
     def steer_at(self, t):
-        """Wheel 1, 2 angles (N, 2) to steer to while at rest at a join; nan while moving."""
+        """The four wheel angles (N, 4) to steer to while at rest at a join; nan while moving."""
         def one(k, part, tl):
-            return (part.steer_at(tl),) if isinstance(part, Dwell) else (np.full((len(tl), 2), np.nan),)
-        return self._gather(t, one, [(2,)])[0]
+            return (part.steer_at(tl),) if isinstance(part, Dwell) else (np.full((len(tl), 4), np.nan),)
+        return self._gather(t, one, [(4,)])[0]
 
     def sample(self, t) -> dict:
         t, idx = self._piece(t)

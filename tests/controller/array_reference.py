@@ -1,11 +1,14 @@
 """The tracking law, the plants and the closed loop in numpy array operations: test oracles.
 
-They are written on the public array API (decoupling_matrix, drift, steering_from_twist,
-all_steering_rates, computed_torque, h1, phi1, drive_gain, wheel_speeds, sigma) and
-numpy.linalg.solve, not on the compiled kernels, and integrate with an RK4 written out here:
-the compiled law, plants and loop of controller.kernels are held against them. The model's
-formulas themselves (Sigma, N, the drive terms, kappa) have oracles of their own in
-test_kinematics, test_dynamics and test_decoupling.
+They are written in the paper's chart (eta, beta_1, beta_2) on the public array API
+(decoupling_matrix, drift, steering_from_twist, all_steering_rates, computed_torque, h1, phi1,
+drive_gain, wheel_speeds, sigma, sigma_jacobian) and numpy.linalg.solve, not on the compiled
+kernels, and integrate with an RK4 written out here. A chart-free state (controller.layouts.
+State) enters through controller.paper_chart, and the paper chart's derivative leaves by the
+chain rule (the twist Sigma eta and its direction): the compiled law, plants and loop of
+controller.kernels, which work chart-free, are held against them. The model's formulas
+themselves (Sigma, N, the drive terms, kappa) have oracles of their own in test_kinematics,
+test_dynamics and test_decoupling.
 """
 
 from __future__ import annotations
@@ -17,12 +20,23 @@ from controller.layouts import LOW_SPEED, SINGULAR, TRACKING
 from fieldplan.angles import wrap_mpi2_pi2_upper, wrap_mpi_pi_upper
 
 
+def rho2(robot):
+    return (0.5 * robot.wheelbase_m) ** 2 + (0.5 * robot.track_m) ** 2
+
+
+def gdot(a, b, robot):
+    """Rows' dot products in the metric diag(1, 1, h^2 + g^2)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + rho2(robot) * a[:, 2] * b[:, 2]
+
+
 def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
-    """The law of Section 2 for states (M, >= 6) and reference samples (M, 3): a dict of
-    arrays named as :class:`controller.Command`'s fields."""
+    """The law of Section 2 in the paper's chart for chart-free states (M, >= 7) and reference
+    samples (M, 3): a dict of arrays named as :class:`controller.Command`'s fields."""
     robot = ctl.robot
     kp, kd = np.array(ctl.kp), np.array(ctl.kd)
-    th, eta, b1, b2 = st[:, 2], st[:, 3], st[:, 4], st[:, 5]
+    eta, beta = C.paper_chart(st, robot)
+    th, b1, b2 = st[:, 2], beta[:, 0], beta[:, 1]
+    steer = None if steer is None else steer[:, :2]
     delta = C.decoupling_matrix(th, b1, b2, eta, robot)
     xi_dot = delta[:, :, 0] * eta[:, None]
     e = xi_r - st[:, :3]
@@ -67,7 +81,7 @@ def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
                 torque_clipped=np.abs(torques).max(-1) > robot.max_drive_torque_nm,
                 wheel_speed_clipped=np.abs(spins).max(-1) > robot.max_wheel_speed_rad_s,
                 eta=eta, h1=C.h1(b1, b2, robot), phi1=C.phi1(b1, b2, robot),
-                drive_gain=C.drive_gain(b1, b2, robot))
+                drive_gain=C.drive_gain(b1, b2, robot), pair=np.zeros(len(st), int))
 
 
 def inputs(plant, cmd):
@@ -92,53 +106,93 @@ def inputs(plant, cmd):
 
 
 def derivative(plant, state, held):
-    """d state / dt (M, 8) of the plant with the inputs ``held`` of :func:`inputs`."""
-    th, eta, b1, b2 = state[:, 2], state[:, 3], state[:, 4], state[:, 5]
+    """d state / dt (M, 10) of the plant with the inputs ``held`` of :func:`inputs`: eta_dot
+    and beta_dot of (18) or (10) in the paper's chart, carried to the chart-free state by the
+    chain rule (speed = sigma eta with Sigma = sigma u, u_dot = the part of Sigma_dot normal
+    to u over sigma)."""
     robot = plant.robot if isinstance(plant, C.UncertainPlant) else plant.true_robot
-    delta = C.decoupling_matrix(th, b1, b2, eta, robot)
-    xi_dot = delta[:, :, 0] * eta[:, None]
+    th = state[:, 2]
+    eta, beta = C.paper_chart(state, robot)
+    b1, b2 = beta[:, 0], beta[:, 1]
+    u, speed = state[:, 4:7], state[:, 3]
+    sig = C.sigma(b1, b2, robot)
+    nmat = C.sigma_jacobian(b1, b2, robot)                 # (M, 3, 2)
+    norm2 = gdot(u, u, robot)                              # 1 but in a Runge-Kutta stage
+    sigma = gdot(u, sig, robot) / norm2
+    c, s = np.cos(th), np.sin(th)
+    pose_dot = np.column_stack([c * speed * u[:, 0] - s * speed * u[:, 1],
+                                s * speed * u[:, 0] + c * speed * u[:, 1], speed * u[:, 2]])
+
+    def normal_part(v):
+        return v - (gdot(u, v, robot) / norm2)[:, None] * u
+
+    def beta_rates(udot):
+        """d beta_1, beta_2 / dt of wheels 1, 2 as the direction turns at udot: each wheel's
+        angle atan2(v_y, v_x) of its velocity v = P_i u."""
+        out = []
+        for x, y in robot.wheel_xy[:2]:
+            vx, vy = u[:, 0] - u[:, 2] * y, u[:, 1] + u[:, 2] * x
+            dx, dy = udot[:, 0] - udot[:, 2] * y, udot[:, 1] + udot[:, 2] * x
+            out.append((vx * dy - vy * dx) / (vx * vx + vy * vy))
+        return np.column_stack(out)
+
     if isinstance(plant, C.UncertainPlant):
         nu, zeta = held
         g = np.broadcast_to(plant.delta_g, (len(state), 3))
         zeta_cmd = zeta * g[:, 1:]
+        udot_cmd = normal_part(np.einsum("mij,mj->mi", nmat, zeta_cmd)) / sigma[:, None]
         tau = np.broadcast_to(plant.servo_time_constant_s, (len(state),))
         lag = tau > 0
-        beta_dot = np.where(lag[:, None], state[:, 6:8], zeta_cmd)
-        servo = np.where(lag[:, None], (zeta_cmd - state[:, 6:8]) / np.where(lag, tau, 1.0)[:, None], 0.0)
+        udot = np.where(lag[:, None], normal_part(state[:, 7:10]), udot_cmd)
+        servo = np.where(lag[:, None], (udot_cmd - state[:, 7:10]) / np.where(lag, tau, 1.0)[:, None], 0.0)
+        beta_dot = np.where(lag[:, None], beta_rates(udot), zeta_cmd)
         eta_dot = plant.delta_f * eta + plant.effective_g1 * nu
-        return np.column_stack([xi_dot, eta_dot, beta_dot, servo])
-    torques, zeta = held
-    scale = np.broadcast_to(plant.mass_scale, (len(state),))
-    gain = C.drive_gain(b1, b2, robot)
-    gen = np.einsum("mi,mi->m", gain, torques)
-    rr = np.broadcast_to(plant.rolling_resistance, (len(state),))
-    if np.any(rr > 0):
-        roll = gain * robot.wheel_radius_m                 # J1 Sigma: wheel speed per unit eta, m
-        force = rr * robot.total_mass_kg * 9.81 / 4.0 * scale
-        gen = gen - force * np.sum(np.tanh(roll * eta[:, None] / 0.01) * roll, axis=-1)
-    eta_dot = (gen - np.einsum("mi,mi->m", C.phi1(b1, b2, robot), zeta) * eta * scale) / \
-        (C.h1(b1, b2, robot) * scale)
-    return np.column_stack([xi_dot, eta_dot, zeta, np.zeros_like(zeta)])
+    else:
+        torques, zeta = held
+        scale = np.broadcast_to(plant.mass_scale, (len(state),))
+        gain = C.drive_gain(b1, b2, robot)
+        gen = np.einsum("mi,mi->m", gain, torques)
+        rr = np.broadcast_to(plant.rolling_resistance, (len(state),))
+        if np.any(rr > 0):
+            roll = gain * robot.wheel_radius_m                 # J1 Sigma: wheel speed per unit eta, m
+            force = rr * robot.total_mass_kg * 9.81 / 4.0 * scale
+            gen = gen - force * np.sum(np.tanh(roll * eta[:, None] / 0.01) * roll, axis=-1)
+        eta_dot = (gen - np.einsum("mi,mi->m", C.phi1(b1, b2, robot), zeta) * eta * scale) / \
+            (C.h1(b1, b2, robot) * scale)
+        beta_dot = zeta
+        udot = normal_part(np.einsum("mij,mj->mi", nmat, zeta)) / sigma[:, None]
+        servo = np.zeros_like(udot)
+    sigma_dot = gdot(u, np.einsum("mij,mj->mi", nmat, beta_dot), robot) / norm2
+    speed_dot = sigma_dot * eta + sigma * eta_dot
+    return np.column_stack([pose_dot, speed_dot, udot, servo])
 
 
 def rk4(plant, x, held, h):
-    """One classical Runge-Kutta step (Butcher tableau 0, 1/2, 1/2, 1; weights 1, 2, 2, 1 / 6)."""
+    """One classical Runge-Kutta step (Butcher tableau 0, 1/2, 1/2, 1; weights 1, 2, 2, 1 / 6),
+    then the direction scaled back to unit length (the speed the other way: the same twist)."""
     k1 = derivative(plant, x, held)
     k2 = derivative(plant, x + 0.5 * h * k1, held)
     k3 = derivative(plant, x + 0.5 * h * k2, held)
     k4 = derivative(plant, x + h * k3, held)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    out = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    robot = plant.robot if isinstance(plant, C.UncertainPlant) else plant.true_robot
+    with np.errstate(invalid="ignore"):
+        n = np.sqrt(gdot(out[:, 4:7], out[:, 4:7], robot))
+        ok = np.isfinite(n) & (n > 0)
+        out[:, 3] = np.where(ok, out[:, 3] * n, out[:, 3])
+        out[:, 4:7] = np.where(ok[:, None], out[:, 4:7] / np.where(ok, n, 1.0)[:, None], out[:, 4:7])
+    return out
 
 
 def _sample(refs, durs, groups, t):
     """Each run's reference sample at time t (clamped to its reference's end), (M, 3) x 3 and
-    the wheel angles at rest (M, 2) (nan where the reference gives none)."""
+    the wheel angles at rest (M, 4) (nan where the reference gives none)."""
     rows = []
     for r, d in zip(refs, durs):
         tt = min(t, d)
         xi, xid, xidd = (np.asarray(a, dtype=float) for a in r(tt))
         steer = np.asarray(r.steer_at(np.array([tt]))[0], dtype=float) if hasattr(r, "steer_at") \
-            else np.full(2, np.nan)
+            else np.full(4, np.nan)
         rows.append((xi, xid, xidd, steer))
     return tuple(np.stack([rows[k][j] for k in groups]) for j in range(4))
 
@@ -179,7 +233,7 @@ def simulate_batch(refs, robot, ctl, plant, groups, dt_control=0.01, substeps=1,
         singular |= live & (cmd["status"] == SINGULAR)
         flags = np.stack([cmd["steering_rate_clipped"], cmd["torque_clipped"], cmd["wheel_speed_clipped"]], -1)
         clip += flags & live[:, None]
-        for key, val in (("pose", state[:, :3].copy()), ("error", err), ("eta", state[:, 3].copy()),
+        for key, val in (("pose", state[:, :3].copy()), ("error", err), ("eta", cmd["eta"]),
                          ("clipped", flags), ("command_status", cmd["status"])):
             series[key].append(val)
         for key in ("kappa", "nu", "zeta", "steering_rates", "wheel_torques"):

@@ -14,13 +14,20 @@ R0 = RobotParams.default()
 CTL = C.FeedbackLinearizingController(R0)
 
 
+def paper(*rows):
+    """Chart-free states of rows (x, y, theta, eta, beta1, beta2) in the paper's chart."""
+    r = np.atleast_2d(np.asarray(rows, dtype=float).reshape(-1, 6))
+    out = C.state_from_steering(r[:, :3], r[:, 3], r[:, 4], r[:, 5], R0)
+    return out if np.ndim(rows[0]) > 1 or len(rows) > 1 else out[0]
+
+
 def test_law_linearizes_the_nominal_model():
     """With the nominal model the commanded input gives xi_ddot = xi_ref_ddot + Kd e_dot + Kp e."""
     rng = np.random.default_rng(0)
     state = np.column_stack([rng.uniform(-1, 1, (20, 3)), rng.uniform(-1.5, -0.5, 20),
                              rng.uniform(-0.8, 0.8, (20, 2))])
     ref = (np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.2, 0.1]), np.array([0.05, -0.1, 0.2]))
-    cmd = C.FeedbackLinearizingController(R0, engagement_speed_m_s=0.0).step(0.0, state, ref)
+    cmd = C.FeedbackLinearizingController(R0, engagement_speed_m_s=0.0).step(0.0, paper(state), ref)
     assert np.all(cmd.status == TRACKING)
     th, eta, b1, b2 = state[:, 2], state[:, 3], state[:, 4], state[:, 5]
     delta = C.decoupling_matrix(th, b1, b2, eta, R0)
@@ -40,7 +47,7 @@ def test_law_linearizes_the_nominal_model():
 
 
 def test_heading_error_is_wrapped():
-    state = np.array([0.0, 0.0, np.pi - 0.05, -1.0, 0.0, 0.0])
+    state = paper([0.0, 0.0, np.pi - 0.05, -1.0, 0.0, 0.0])
     ref = (np.array([0.0, 0.0, -np.pi + 0.05]), np.zeros(3) + [0.8, 0, 0], np.zeros(3))
     a = CTL.step(0.0, state, ref)
     b = CTL.step(0.0, state, (np.array([0.0, 0.0, np.pi + 0.05]), ref[1], ref[2]))
@@ -50,12 +57,12 @@ def test_heading_error_is_wrapped():
 
 def test_singular_and_low_speed_are_reported_not_nan():
     ref = (np.zeros(3), np.array([1.0, 0, 0]), np.zeros(3))
-    crab = CTL.step(0.0, np.array([0, 0, 0, -1.0, np.pi / 2, 0.3]), ref)      # ICR on wheel 2
+    crab = CTL.step(0.0, paper([0, 0, 0, -1.0, np.pi / 2, 0.3]), ref)      # ICR on wheel 2
     assert crab.status == SINGULAR and np.isfinite(crab.nu) and np.all(np.isfinite(crab.zeta))
-    rest = CTL.step(0.0, np.array([0, 0, 0, 0.0, 0.0, 0.0]), ref)
+    rest = CTL.step(0.0, paper([0, 0, 0, 0.0, 0.0, 0.0]), ref)
     assert rest.status == LOW_SPEED and rest.nu < 0          # accelerates forward (eta < 0)
     # a reference at rest that accelerates sideways-left: the wheels turn towards +90 degrees
-    side = CTL.step(0.0, np.array([0, 0, 0, 0.0, 0.0, 0.0]), (np.zeros(3), np.zeros(3), np.array([0, 0.5, 0])))
+    side = CTL.step(0.0, paper([0, 0, 0, 0.0, 0.0, 0.0]), (np.zeros(3), np.zeros(3), np.array([0, 0.5, 0])))
     assert side.status == LOW_SPEED and np.all(side.zeta > 0)
 
 
@@ -66,7 +73,7 @@ def test_nominal_tracking_and_determinism():
     assert a.status == "tracked" and a.max_position_error < 0.01
     np.testing.assert_array_equal(a.pose, b.pose)
     # a perturbed start is pulled back to the reference
-    x0 = initial_state(ref, R0) + [0.1, -0.1, 0.05, 0, 0, 0, 0, 0]
+    x0 = initial_state(ref, R0) + [0.1, -0.1, 0.05, 0, 0, 0, 0, 0, 0, 0]
     c = C.simulate(ref, R0, CTL, C.UncertainPlant(R0), x0=x0)
     assert c.status == "tracked" and np.hypot(*c.error[-1, :2]) < 1e-3
 
@@ -87,7 +94,7 @@ def test_divergence_is_detected_and_frozen():
     res = C.simulate(ref, R0, CTL, C.UncertainPlant(R0, delta_g=(0.05, 1, 1)), x0=None,
                      divergence_threshold_m=0.05)
     assert res.status in ("diverged", "tracked")
-    x0 = np.array([2.0, 0.0, 0.0, -0.8, 0.0, 0.0, 0.0, 0.0])        # 2 m off the reference
+    x0 = paper([2.0, 0.0, 0.0, -0.8, 0.0, 0.0])                     # 2 m off the reference
     res = C.simulate(ref, R0, CTL, C.UncertainPlant(R0), x0=x0)
     assert res.status == "diverged" and "t = 0.00" in res.message
 
@@ -197,7 +204,7 @@ def spin_angles(robot):
 
 
 def test_at_rest_the_wheels_turn_to_a_spinning_reference_or_the_given_angles():
-    straight = np.array([[0.0, 0.0, 0.3, 0.0, 0.0, 0.0]])
+    straight = paper([[0.0, 0.0, 0.3, 0.0, 0.0, 0.0]])
     target = spin_angles(R0)[:2]
     # a reference turning on the spot: no translation, but not at rest
     spin = (np.array([0.0, 0.0, 0.3]), np.array([0.0, 0.0, 0.8]), np.zeros(3))
@@ -206,10 +213,10 @@ def test_at_rest_the_wheels_turn_to_a_spinning_reference_or_the_given_angles():
     np.testing.assert_allclose(cmd.zeta[0], CTL.steer_gain * target, rtol=1e-9)
     # at rest the sample's wheel angles say where to steer; nan means none given
     rest = (np.array([0.0, 0.0, 0.3]), np.zeros(3), np.zeros(3))
-    hint = np.array([0.4, -0.2])
+    hint = np.array([0.4, -0.2, np.nan, np.nan])
     cmd = CTL.step(0.0, straight, rest + (hint,))
-    np.testing.assert_allclose(cmd.zeta[0], CTL.steer_gain * hint, rtol=1e-9)
-    assert np.array_equal(CTL.step(0.0, straight, rest + (np.full(2, np.nan),)).zeta, CTL.step(0.0, straight, rest).zeta)
+    np.testing.assert_allclose(cmd.zeta[0], CTL.steer_gain * hint[:2], rtol=1e-9)
+    assert np.array_equal(CTL.step(0.0, straight, rest + (np.full(4, np.nan),)).zeta, CTL.step(0.0, straight, rest).zeta)
     with pytest.raises(C.ControllerError, match="wheel angles"):
         CTL.step(0.0, straight, rest + (np.zeros(3),))
 

@@ -13,7 +13,7 @@ from controller import RobotParams
 from controller import kernels as K
 from controller.control import pack_controller
 from controller.dynamics import pack_robot
-from controller.layouts import TRACKING, Cmd, RobotPack
+from controller.layouts import TRACKING, RobotPack
 from controller.references import CurveReference
 from fieldplan import angles
 
@@ -24,8 +24,8 @@ CTL = C.FeedbackLinearizingController(R0)
 
 
 def random_states(rng, n):
-    """States (n, 6) and reference samples around them: moving, slow, at rest, near 90-degree
-    wheels (ill-conditioned) and exactly singular."""
+    """Chart-free states (n, 10) and reference samples around them: moving, slow, at rest, near
+    90-degree wheels (ill-conditioned) and exactly singular, drawn in the paper's chart."""
     st = np.column_stack([rng.normal(0, 1, n), rng.normal(0, 1, n), rng.uniform(-7, 7, n),
                           rng.normal(0, 1.0, n), rng.uniform(-1.6, 1.6, n), rng.uniform(-1.6, 1.6, n)])
     st[: n // 8, 3] *= 0.05                                    # slow: below the engagement speed
@@ -35,9 +35,10 @@ def random_states(rng, n):
     xidd = rng.normal(0, 0.5, (n, 3))
     xid[n // 4: n // 3] = 0.0                                  # reference at rest
     xid[n // 3: 3 * n // 8, :2] = 0.0                          # a turn on the spot
-    steer = np.full((n, 2), np.nan)
-    steer[n // 4: n // 3: 2] = rng.uniform(-1.5, 1.5, (len(range(n // 4, n // 3, 2)), 2))
-    return st, (xi, xid, xidd, steer)
+    steer = np.full((n, 4), np.nan)
+    rows = range(n // 4, n // 3, 2)
+    steer[n // 4: n // 3: 2] = C.wheel_angles(*rng.uniform(-1.5, 1.5, (2, len(rows))), R0)
+    return C.state_from_steering(st[:, :3], st[:, 3], st[:, 4], st[:, 5], R0), (xi, xid, xidd, steer)
 
 
 def test_compiled_law_equals_the_array_law():
@@ -54,10 +55,15 @@ def test_compiled_law_equals_the_array_law():
     assert np.all(np.isinf(got.kappa[~fin]))
     # the solve loses digits in proportion to kappa, as any solver does
     scale = 1e-12 * np.maximum(1.0, np.where(fin, ref["kappa"], 1.0))[:, None]
+    # where the paper's chart has no Sigma (the ICR at wheel 1 or 2 or on their line), the other
+    # wheels' rates are not defined in it: such states are compared by status and kappa only
+    eta, beta = C.paper_chart(st, R0)
+    chart = np.linalg.norm(C.sigma(beta[:, 0], beta[:, 1], R0), axis=-1) > 1e-6
+    assert chart.sum() > 300
     for name in ("nu", "zeta", "steering_rates", "wheel_torques", "wheel_speeds", "h1", "phi1", "drive_gain"):
         g, w = np.atleast_1d(getattr(got, name)), np.atleast_1d(ref[name])
-        g, w = g.reshape(len(st), -1), w.reshape(len(st), -1)
-        np.testing.assert_array_less(np.abs(g - w), scale * (1.0 + np.abs(w)), err_msg=name)
+        g, w = g.reshape(len(st), -1)[chart], w.reshape(len(st), -1)[chart]
+        np.testing.assert_array_less(np.abs(g - w), scale[chart] * (1.0 + np.abs(w)), err_msg=name)
     for name in ("steering_rate_clipped", "torque_clipped", "wheel_speed_clipped"):
         np.testing.assert_array_equal(getattr(got, name), ref[name], err_msg=name)
 
@@ -69,7 +75,8 @@ def test_law_gives_the_linear_error_dynamics():
     cmd = CTL.step(0.0, st, (xi, xid, xidd))
     ok = cmd.status == TRACKING
     assert ok.sum() > 100
-    th, eta, b1, b2 = st[ok, 2], st[ok, 3], st[ok, 4], st[ok, 5]
+    eta, beta = C.paper_chart(st[ok], R0)
+    th, b1, b2 = st[ok, 2], beta[:, 0], beta[:, 1]
     delta = C.decoupling_matrix(th, b1, b2, eta, R0)
     u = np.column_stack([cmd.nu[ok], cmd.zeta[ok]])
     xi_ddot = np.einsum("mij,mj->mi", delta, u) - C.drift(th, b1, b2, eta, R0)
@@ -151,7 +158,7 @@ def test_compiled_loop_diverges_where_the_arrays_do():
     assert_same_runs(a, b)
     np.testing.assert_allclose(b.diverged_at, a["diverged_at"], equal_nan=True)
     # a run that starts 2 m off diverges at once
-    x0 = np.array([2.0, 0.0, 0.0, -0.8, 0.0, 0.0, 0.0, 0.0])
+    x0 = C.state_from_twist([2.0, 0.0, 0.0], [0.8 * R0.wheelbase_m, 0.0, 0.0], R0)
     c = C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0), x0=x0)
     assert c.status[0] == "diverged" and c.diverged_at[0] == 0.0
 
@@ -163,7 +170,7 @@ def test_plant_and_runs_are_checked():
     with pytest.raises(C.SimulationError, match="UncertainPlant or a FullDynamicsPlant"):
         C.simulate_batch(ref, R0, CTL, object())
     with pytest.raises(C.PlantError, match="state"):
-        C.UncertainPlant(R0).derivative(np.zeros((3, 5)), np.zeros((3, 8)))
+        C.UncertainPlant(R0).derivative(np.zeros((3, 8)), np.zeros((3, 8)))
 
 
 SERIES = ("pose", "error", "eta", "kappa", "nu", "zeta", "steering_rates", "wheel_torques")
@@ -187,10 +194,11 @@ def test_compiled_time_series_equal_the_array_loop(case, monkeypatch):
     assert len(sa["pose"]) == len(b.t)
     np.testing.assert_allclose(b.t, np.arange(len(b.t)) * 0.01, atol=1e-12)
     if case == "lag blow-up":
-        # the state goes non-finite after step 47: its frozen state is recorded once more at
-        # step 48, also when that step starts a new chunk of reference samples
-        assert b.t[-1] == pytest.approx(0.48) and np.isfinite(b.pose).all()
-        monkeypatch.setattr(closed_loop_module, "_CHUNK", 48)
+        # the state goes non-finite after step n - 1: its frozen state is recorded once more at
+        # step n, also when that step starts a new chunk of reference samples
+        n = len(b.t) - 1
+        assert 0 < n < 100 and b.message == f"diverged at t = {b.t[-1]:.2f} s" and np.isfinite(b.pose).all()
+        monkeypatch.setattr(closed_loop_module, "_CHUNK", n)
         c = C.simulate(ref, R0, CTL, plant)
         assert (c.status, c.message, len(c.t)) == (b.status, b.message, len(b.t))
     else:                                          # a blow-up differs in rounding only
@@ -225,11 +233,12 @@ def test_plant_inputs_derivative_and_step_equal_the_arrays(name):
     m = 50
     plant = PLANTS[name](m, rng)
     st, (xi, xid, xidd, steer) = random_states(rng, m)
-    st = np.column_stack([st, rng.normal(0, 0.3, (m, 2))])
-    ok = np.isfinite(CTL.step(0.0, st[:, :6], (xi, xid, xidd)).kappa) & (np.abs(st[:, 4:6]) < 1.4).all(1)
+    st[:, 7:10] = rng.normal(0, 0.3, (m, 3))
+    beta = C.paper_chart(st, R0)[1]
+    ok = np.isfinite(CTL.step(0.0, st, (xi, xid, xidd)).kappa) & (np.abs(beta[:, :2]) < 1.4).all(1)
     st, xi, xid, xidd = st[ok], xi[ok], xid[ok], xidd[ok]
     plant = plant.select(np.flatnonzero(ok)) if plant.runs > 1 else plant
-    cmd = CTL.step(0.0, st[:, :6], (xi, xid, xidd))
+    cmd = CTL.step(0.0, st, (xi, xid, xidd))
     u = plant.inputs(st, cmd)
     held = A.inputs(plant, {k: getattr(cmd, k) for k in cmd.__dataclass_fields__})
     kind_u = u[:, 0] if isinstance(plant, C.UncertainPlant) else u[:, 3:7]
@@ -242,20 +251,22 @@ def test_plant_inputs_derivative_and_step_equal_the_arrays(name):
 
 def test_rk4_converges_at_fourth_order_to_the_exact_motion():
     """A straight run with eta_dot = Delta_f eta (nu = 0, wheels fixed): eta(t) = eta0 exp(f t)
-    and x(t) = x0 - L eta0 (exp(f t) - 1) / f. Classical RK4 multiplies eta by the Taylor
-    polynomial 1 + z + z^2/2 + z^3/6 + z^4/24 (z = f h) each step, and halving the step
-    divides the error by 2^4."""
+    and x(t) = x0 - L eta0 (exp(f t) - 1) / f; the speed is L |eta| (Sigma = (-L, 0, 0)).
+    Classical RK4 multiplies it by the Taylor polynomial 1 + z + z^2/2 + z^3/6 + z^4/24
+    (z = f h) each step, and halving the step divides the error by 2^4."""
     f, eta0, t = -0.7, -0.5, 2.0
     plant = C.UncertainPlant(R0, delta_f=f)
-    x0 = np.array([[0.0, 0.0, 0.0, eta0, 0.0, 0.0, 0.0, 0.0]])
-    exact_x = -R0.wheelbase_m * eta0 * (math.exp(f * t) - 1.0) / f
-    exact_eta = eta0 * math.exp(f * t)
+    x0 = C.state_from_steering([[0.0, 0.0, 0.0]], eta0, 0.0, 0.0, R0)
+    s0, v0 = x0[0, 3], x0[0, 3] * x0[0, 4]
+    assert v0 == pytest.approx(-R0.wheelbase_m * eta0)
+    exact_x = v0 * (math.exp(f * t) - 1.0) / f
+    exact_s = s0 * math.exp(f * t)
     errors = []
     for n in (10, 20, 40, 80):
         x = plant.step(x0, np.zeros((1, 8)), t, substeps=n)[0]
         z = f * t / n
-        assert x[3] == pytest.approx(eta0 * (1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) ** n, rel=1e-13)
-        errors.append(abs(x[0] - exact_x) + abs(x[3] - exact_eta))
+        assert x[3] == pytest.approx(s0 * (1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) ** n, rel=1e-13)
+        errors.append(abs(x[0] - exact_x) + abs(x[3] - exact_s))
         assert x[1] == 0.0 and x[2] == 0.0
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     np.testing.assert_allclose(ratios, 16.0, rtol=0.08)
@@ -301,8 +312,10 @@ def test_kappa_of_the_loop_and_of_the_api_agree():
     closed loop's) are the one kernel: equal to rounding."""
     st, sample = random_states(np.random.default_rng(12), 300)
     law = CTL.step(0.0, st, sample).kappa
-    api = C.kappa(st[:, 4], st[:, 5], st[:, 3], R0)
-    fin = np.isfinite(api)
-    assert np.array_equal(fin, np.isfinite(law))
+    eta, beta = C.paper_chart(st, R0)
+    api = C.kappa(beta[:, 0], beta[:, 1], eta, R0)
+    fin = np.isfinite(api) & np.isfinite(law)
+    # a state made singular is singular in both, up to the rounding of its wheel angles
+    assert np.all(np.isinf(api) <= (law > 1e14)) and np.all(np.isinf(law) <= (api > 1e14))
     # equal to eps * kappa (at float(pi/2) the cosine itself is known to an ulp only)
     assert np.all(np.abs(law[fin] - api[fin]) <= 1e-13 * api[fin] * np.maximum(1.0, api[fin]))

@@ -101,3 +101,22 @@ def test_the_default_plants_carry_the_robot_s_steering_lag(tmp_path):
     robot.to_toml(tmp_path / "robot.toml")
     assert RobotParams.from_toml(tmp_path / "robot.toml").steering_lag_s == 0.05
     assert default_spec(R0).lag == 0.0
+
+
+def test_a_calibration_is_for_one_controller(tmp_path):
+    """The best-pair controller's calibration: its library's kappa stays low (the manoeuvres
+    that drive the paper's kappa to 1e9 are regular in another pair's chart), and a file is
+    only taken for the controller it calibrates."""
+    best = calibrate(R0, uncertainty="nominal", trials=1, per_kind=4, steering_pair="best")
+    paper = calibrate(R0, uncertainty="nominal", trials=1, per_kind=4)
+    assert best.provenance["steering_pair"] == "best" and paper.provenance["steering_pair"] == "paper"
+    kap = lambda cal: max(m["max_kappa"] or math.inf for m in cal.provenance["manoeuvres"])
+    assert kap(paper) > 1e6 and kap(best) < 20
+    data = dict(best.as_dict(), limit=10.0, limit_from="kappa_stable")   # one run each: no limit yet
+    path = tmp_path / "calibration.json"
+    path.write_text(json.dumps(data))
+    assert PlanConfig(kappa_max=f"calibrated:{path}", steering_pair="best").kappa_limit == 10.0
+    with pytest.raises(PlanConfigError, match="steering pair 'best', not 'paper'"):
+        PlanConfig(kappa_max=f"calibrated:{path}")
+    with pytest.raises(PlanConfigError, match="steering_pair"):
+        PlanConfig(steering_pair="wheels 1 and 4")

@@ -411,3 +411,42 @@ def test_spin_joins_are_the_ends_of_the_turns_on_the_spot():
     poses2 = np.concatenate([straight, small[1:], back2[1:]])
     assert spin_joins(poses2) == ()
     assert spin_joins(np.concatenate([spin, back[1:]])) == (15,)
+
+
+def test_a_plan_for_the_best_pair_controller_is_scored_with_its_kappa():
+    """Scored with the controller it is for: at every scoring sample of the chosen path the
+    best-pair controller's kappa is within its hysteresis of the best of the six pairs' SVD
+    condition numbers, which is at most the paper pair's; and the evaluation runs that
+    controller."""
+    import controller as C
+    from planner.path import as_pieces, fine_grid
+    from planner.scoring import body_twists
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        small = fields.load_field(fields.example_path("small"))
+    w = small.waypoints
+    cfg = planner.PlanConfig(time_budget_s=10.0, steering_pair="best")
+    leg = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), cfg)
+    assert leg.chosen is not None and leg.chosen.score.max_kappa <= cfg.kappa_limit
+    worst_best, worst_paper = 0.0, 0.0
+    for piece in as_pieces(leg.chosen.path):
+        tw = body_twists(piece, fine_grid(piece.length, cfg.score_step_m), cfg.cruise_speed_m_s, R0)
+        beta = C.steering_from_twist(tw, R0).beta
+        svd = []
+        for i, j in C.STEERING_PAIRS:
+            (xi, yi), (xj, yj) = R0.wheel_xy[i - 1], R0.wheel_xy[j - 1]
+            b_i, b_j = beta[:, i - 1], beta[:, j - 1]
+            sig, ni, nj = (np.stack(a, -1) for a in C.equations.pair_sigma_terms(
+                np.cos(b_i), np.sin(b_i), xi, yi, np.cos(b_j), np.sin(b_j), xj, yj))
+            n2 = np.einsum("ni,ni->n", sig, sig)
+            eta = np.einsum("ni,ni->n", sig, tw) / np.where(n2 > 0, n2, 1.0)
+            s = np.linalg.svd(np.stack([sig, ni * eta[:, None], nj * eta[:, None]], -1), compute_uv=False)
+            with np.errstate(divide="ignore"):
+                svd.append(np.where(n2 > 1e-24, s[:, 0] / s[:, 2], np.inf))
+        svd = np.array(svd)
+        k = C.pair_kappa(tw, R0, "best")[0]
+        assert np.all(k <= C.control.PAIR_HYSTERESIS * svd.min(axis=0) * (1 + 1e-6))
+        worst_best = max(worst_best, k.max())
+        worst_paper = max(worst_paper, svd[0].max())
+    assert leg.chosen.score.max_kappa == pytest.approx(worst_best, rel=1e-9)
+    assert worst_best <= C.control.PAIR_HYSTERESIS * worst_paper

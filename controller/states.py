@@ -1,0 +1,171 @@
+"""The chart-free state of the robot (controller.layouts.State) and its paper chart.
+
+The state is the pose, a signed speed and the direction of the body twist (unit length in the
+metric of :func:`controller.equations.twist_dot`): the twist is speed * direction and every
+wheel rolls along its velocity, so the direction also fixes the four steering angles, at rest
+as in motion, for a sideways crab as for a turn about a wheel. The paper's coordinates
+(eta, beta_1, beta_2) are one chart of it, singular where the ICR lies on the line through
+wheels 1 and 2 (docs/model.md, section 9). Shapes: (M, .) or one state without the M axis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import equations as eq
+from ._arrays import ModelInputError, as_rows
+from .kinematics import sigma_raw, steering_from_twist
+from .layouts import State
+from .params import RobotParams
+
+STATE_SIZE = int(State.SIZE)
+
+
+def _rho2(robot: RobotParams) -> float:
+    return (0.5 * robot.wheelbase_m) ** 2 + (0.5 * robot.track_m) ** 2
+
+
+def twist_norm(twist, robot: RobotParams) -> np.ndarray:
+    """|v| of body twists in the metric of :func:`controller.equations.twist_dot`: the root mean
+    square speed of the four wheel centres, m/s.
+
+    Parameters
+    ----------
+    twist : array_like, shape (M, 3) or (3,)
+        (vx, vy, omega) in m/s, m/s, rad/s, vehicle frame.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (M,)
+        The norm, m/s.
+
+    Raises
+    ------
+    ModelInputError
+        If the twist has the wrong shape or is not finite.
+    """
+    tw = as_rows("twist", twist, 3)
+    t = (tw[..., 0], tw[..., 1], tw[..., 2])
+    return np.sqrt(eq.twist_dot(t, t, _rho2(robot)))
+
+
+def state_from_twist(pose, twist, robot: RobotParams, at_rest=None) -> np.ndarray:
+    """The chart-free state of a robot at ``pose`` moving with body twist ``twist``.
+
+    Parameters
+    ----------
+    pose : array_like, shape (M, 3) or (3,)
+        x, y (m), theta (rad), field frame.
+    twist : array_like, shape (M, 3) or (3,)
+        (vx, vy, omega) in m/s, m/s, rad/s, vehicle frame.
+    robot : RobotParams
+        The robot.
+    at_rest : array_like, shape (M, 3) or (3,), optional
+        Where the twist is zero, the twist whose direction the wheels are set for (default
+        straight ahead, (1, 0, 0)).
+
+    Returns
+    -------
+    numpy.ndarray, shape (M, State.SIZE)
+        x, y, theta, speed, direction, and a direction rate of 0.
+
+    Raises
+    ------
+    ModelInputError
+        If an argument has the wrong shape or is not finite.
+    """
+    p = as_rows("pose", pose, 3)
+    tw = as_rows("twist", twist, 3)
+    rest = as_rows("at_rest", (1.0, 0.0, 0.0) if at_rest is None else at_rest, 3)
+    p, tw, rest = np.broadcast_arrays(p, tw, rest)
+    n = twist_norm(tw, robot)
+    n_rest = twist_norm(rest, robot)
+    if np.any((n == 0) & (n_rest == 0)):
+        raise ModelInputError("at_rest: expected a non-zero twist where the twist is zero")
+    moving = n > 0
+    direction = np.where(moving[..., None], tw / np.where(moving, n, 1.0)[..., None],
+                         rest / np.where(n_rest > 0, n_rest, 1.0)[..., None])
+    out = np.zeros(p.shape[:-1] + (STATE_SIZE,))
+    out[..., State.X:State.THETA + 1] = p
+    out[..., State.SPEED] = n
+    out[..., State.DIRECTION:State.DIRECTION + 3] = direction
+    return out
+
+
+def state_from_steering(pose, eta, beta1, beta2, robot: RobotParams) -> np.ndarray:
+    """The chart-free state of the paper's coordinates: twist Sigma(beta_1, beta_2) eta.
+
+    Where Sigma is zero (beta_1 = beta_2 = +-pi/2, the crab the paper's chart cannot
+    describe) the wheels point sideways, the direction is the sideways translation and the
+    speed 0.
+
+    Parameters
+    ----------
+    pose : array_like, shape (M, 3) or (3,)
+        x, y (m), theta (rad).
+    eta : float or array_like, shape (M,)
+        The mobility input.
+    beta1, beta2 : float or array_like, shape (M,)
+        Steering angles of wheels 1, 2, rad.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (M, State.SIZE)
+        The state.
+
+    Raises
+    ------
+    ModelInputError
+        If an argument has the wrong shape or is not finite.
+    """
+    p = as_rows("pose", pose, 3)
+    et, b1, b2 = (np.asarray(a, dtype=float) for a in (eta, beta1, beta2))
+    if not all(np.all(np.isfinite(a)) for a in (et, b1, b2)):
+        raise ModelInputError("eta, beta1, beta2: expected finite values")
+    sig = np.stack(sigma_raw(b1, b2, robot)[0], -1)
+    n = twist_norm(sig, robot)
+    crab = n <= 1e-12
+    side = np.stack([np.cos(b1), np.sin(b1), np.zeros_like(b1)], -1)
+    direction = np.where(crab[..., None], side, sig / np.where(crab, 1.0, n)[..., None])
+    speed = np.where(crab, 0.0, n * et)
+    return state_from_twist(p, direction * speed[..., None], robot, at_rest=direction)
+
+
+def paper_chart(state, robot: RobotParams):
+    """The paper's coordinates of chart-free states: eta and the four wheel angles.
+
+    Parameters
+    ----------
+    state : array_like, shape (M, >= 7) or (>= 7,)
+        Chart-free states (controller.layouts.State).
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    eta : numpy.ndarray, shape (M,)
+        speed / sigma with Sigma(beta_1, beta_2) = sigma * direction; 0 where the paper's
+        chart is singular (Sigma = 0).
+    beta : numpy.ndarray, shape (M, 4)
+        Steering angles of the four wheels, rad in (-pi/2, pi/2].
+
+    Raises
+    ------
+    ModelInputError
+        If the states have the wrong shape or are not finite.
+    """
+    st = np.asarray(state, dtype=float)
+    if st.shape[-1:] < (7,) or st.ndim not in (1, 2) or not np.all(np.isfinite(st[..., :7])):
+        raise ModelInputError(f"state: expected finite values of shape (M, >= 7), got {st.shape}")
+    u = st[..., State.DIRECTION:State.DIRECTION + 3]
+    beta = steering_from_twist(u, robot).beta
+    sig = sigma_raw(beta[..., 0], beta[..., 1], robot)[0]
+    ut = tuple(u[..., k] for k in range(3))
+    sigma = eq.twist_dot(ut, sig, _rho2(robot)) / eq.twist_dot(ut, ut, _rho2(robot))
+    ok = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
+    eta = np.where(ok, st[..., State.SPEED] / np.where(ok, sigma, 1.0), 0.0)
+    return eta, beta

@@ -1,0 +1,274 @@
+"""The law in the chart of any steering pair, and the controller that chooses its pair.
+
+Independent truths: the rolling constraints of the two wheels and finite differences (Sigma_p
+and N of a pair), an SVD (kappa of every pair), geometry (where each pair is singular), the
+physical command being one motion whatever chart it was computed in, and the feedback
+linearization itself checked on the plant's derivative (xi_ddot = xi_ref_ddot + Kd e_dot + Kp e).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import controller as C
+from controller import RobotParams
+from controller import equations as eq
+from controller.layouts import LOW_SPEED, TRACKING
+from controller.references import ShiftReference
+from planner.calibration import Manoeuvre, ManoeuvreKind, Spiral
+from planner.uncertainty import UncertaintySpec
+
+R0 = RobotParams.default()
+PAIRS = C.STEERING_PAIRS
+
+
+def chart_terms(pair, b_i, b_j, robot=R0):
+    i, j = pair[0] - 1, pair[1] - 1
+    (xi, yi), (xj, yj) = robot.wheel_xy[i], robot.wheel_xy[j]
+    return eq.pair_sigma_terms(np.cos(b_i), np.sin(b_i), xi, yi, np.cos(b_j), np.sin(b_j), xj, yj)
+
+
+def lateral(b, x, y, v):
+    """A wheel's velocity across its rolling direction for the body twist v (3,)."""
+    vx, vy = v[0] - v[2] * y, v[1] + v[2] * x
+    return -math.sin(b) * vx + math.cos(b) * vy
+
+
+@pytest.mark.parametrize("pair", PAIRS)
+def test_sigma_of_a_pair_keeps_both_wheels_rolling_and_n_is_its_derivative(pair):
+    rng = np.random.default_rng(sum(pair))
+    i, j = pair[0] - 1, pair[1] - 1
+    (xi, yi), (xj, yj) = R0.wheel_xy[i], R0.wheel_xy[j]
+    for b_i, b_j in rng.uniform(-1.5, 1.5, (20, 2)):
+        sig, ni, nj = (np.array(a) for a in chart_terms(pair, b_i, b_j))
+        assert abs(lateral(b_i, xi, yi, sig)) < 1e-14 and abs(lateral(b_j, xj, yj, sig)) < 1e-14
+        h = 1e-6
+        fd_i = (np.array(chart_terms(pair, b_i + h, b_j)[0]) - np.array(chart_terms(pair, b_i - h, b_j)[0])) / (2 * h)
+        fd_j = (np.array(chart_terms(pair, b_i, b_j + h)[0]) - np.array(chart_terms(pair, b_i, b_j - h)[0])) / (2 * h)
+        np.testing.assert_allclose(ni, fd_i, atol=1e-8)
+        np.testing.assert_allclose(nj, fd_j, atol=1e-8)
+
+
+def test_the_paper_pair_is_the_printed_sigma():
+    """(12) as printed (docs/model.md, sections 2-3) is the chart of wheels 1 and 2."""
+    rng = np.random.default_rng(1)
+    b1, b2 = rng.uniform(-3, 3, (2, 200))
+    h, g = 0.5 * R0.wheelbase_m, 0.5 * R0.track_m
+    D, S = b1 - b2, b1 + b2
+    printed = ((g * np.sin(D) - h * (np.cos(D) + np.cos(S)), -h * np.sin(S), np.sin(D)),
+               (h * (np.sin(S) + np.sin(D)) + g * np.cos(D), -h * np.cos(S), np.cos(D)),
+               (h * (np.sin(S) - np.sin(D)) - g * np.cos(D), -h * np.cos(S), -np.cos(D)))
+    for got, want in zip(chart_terms((1, 2), b1, b2), printed):
+        np.testing.assert_allclose(np.array(got), np.array(want), atol=1e-14)
+
+
+def direction_of(twist):
+    tw = np.asarray(twist, dtype=float)
+    return tw / C.twist_norm(tw, R0)[..., None]
+
+
+def chart_kappa(twist, pair):
+    """kappa of [Sigma_p, N_i eta, N_j eta] by an SVD, the wheels along the twist's velocities."""
+    beta = C.steering_from_twist(twist, R0).beta
+    i, j = pair[0] - 1, pair[1] - 1
+    sig, ni, nj = (np.array(a) for a in chart_terms(pair, beta[i], beta[j]))
+    eta = np.dot(sig, twist) / np.dot(sig, sig)
+    s = np.linalg.svd(np.column_stack([sig, ni * eta, nj * eta]), compute_uv=False)
+    return s[0] / s[2] if s[2] > 0 else math.inf
+
+
+@pytest.mark.parametrize("pair", PAIRS)
+def test_kappa_of_every_pair_is_its_svd_condition_number(pair):
+    rng = np.random.default_rng(7 + sum(pair))
+    tw = rng.normal(0, 1, (60, 3)) * [0.8, 0.8, 0.6]
+    got, used = C.pair_kappa(tw, R0, pair)
+    assert np.all(used == PAIRS.index(pair))
+    want = np.array([chart_kappa(t, pair) for t in tw])
+    ok = want < 1e8
+    assert ok.sum() > 50
+    np.testing.assert_allclose(got[ok], want[ok], rtol=1e-8)
+
+
+def test_each_pair_is_singular_where_the_icr_is_on_its_line():
+    """Geometry: a pair's delta is singular when the ICR lies on the line through its wheels
+    (at infinity for a straight or sideways translation along that line's normal); the other
+    pairs stay regular there, so a controller with six pairs is singular only at rest (and with
+    the ICR at a wheel)."""
+    xy = R0.wheel_xy
+    cases = {"straight": [0.8, 0.0, 0.0], "crab": [0.0, 0.8, 0.0]}
+    # a turn whose ICR is on the line through wheels 1 and 3, beyond wheel 3
+    p = xy[2] + 1.5 * (xy[2] - xy[0])
+    cases["diagonal 1-3"] = [p[1] * 0.4, -p[0] * 0.4, 0.4]        # v = omega x (-p)
+    singular_for = {"straight": {(1, 4), (2, 3)}, "crab": {(1, 2), (3, 4)}, "diagonal 1-3": {(1, 3)}}
+    for name, tw in cases.items():
+        for pair in PAIRS:
+            k = C.pair_kappa([tw], R0, pair)[0][0]
+            if pair in singular_for[name]:
+                assert k > 1e12, (name, pair, k)
+            else:
+                assert k < 1e3, (name, pair, k)
+        assert C.pair_kappa([tw], R0, "best")[0][0] < 1e3
+    assert np.isinf(C.pair_kappa([[0.0, 0.0, 0.0]], R0, "best")[0][0])
+
+
+def test_the_best_pair_is_within_the_hysteresis_of_the_best_and_switches_only_beyond_it():
+    """Along a motion from straight driving into a crab and back the chosen pair's kappa is at
+    most the hysteresis ratio times the best pair's, and a switch happens only where the pair
+    held so far has become that much worse than the best one."""
+    a = np.concatenate([np.linspace(0, np.pi / 2, 200), np.linspace(np.pi / 2, 0, 200)])
+    tw = np.column_stack([0.8 * np.cos(a), 0.8 * np.sin(a), 0.05 * np.sin(3 * a)])
+    k, pair = C.pair_kappa(tw, R0, "best")
+    each = np.column_stack([C.pair_kappa(tw, R0, p)[0] for p in PAIRS])
+    best = each.min(axis=1)
+    ratio = C.control.PAIR_HYSTERESIS
+    assert np.all(k <= ratio * best * (1 + 1e-9))
+    np.testing.assert_allclose(k, each[np.arange(len(tw)), pair], rtol=1e-12)
+    switches = np.flatnonzero(np.diff(pair) != 0) + 1
+    assert len(switches) >= 1 and pair[0] != pair[199]   # it leaves its first pair for the crab
+    assert PAIRS[pair[199]] not in ((1, 2), (3, 4))       # whose line the crab's ICR is on
+    for s in switches:
+        assert each[s, pair[s - 1]] > ratio * best[s] * (1 - 1e-9)
+    assert np.all(np.isfinite(k)) and k.max() < 50
+    assert C.pair_kappa(tw, R0, "paper")[0].max() > 100 * k.max()
+
+
+def regular_states(rng, n):
+    """Chart-free states moving at 0.4-1 m/s in directions where every pair is regular, and
+    reference samples near them."""
+    tw = rng.normal(0, 1, (4 * n, 3)) * [0.7, 0.7, 0.5]
+    each = np.column_stack([C.pair_kappa(tw, R0, p)[0] for p in PAIRS])
+    tw = tw[(each < 1e3).all(axis=1)][:n]
+    pose = rng.normal(0, 1, (len(tw), 3))
+    st = C.state_from_twist(pose, tw, R0)
+    st[:, 3] = np.abs(st[:, 3]) * rng.uniform(0.5, 1.2, len(tw)) / np.maximum(np.abs(st[:, 3]), 1e-9)
+    ref = (pose + rng.normal(0, 0.05, pose.shape), rng.normal(0, 0.6, pose.shape) + [0.5, 0, 0],
+           rng.normal(0, 0.4, pose.shape))
+    return st, ref
+
+
+def pose_acceleration(plant, st, u):
+    """xi_ddot of the plant with inputs u held, from its derivative:
+    d/dt R^T (speed * u) = (dR^T/dtheta) theta_dot (speed * u) + R^T (speed_dot u + speed u_dot)."""
+    d = plant.derivative(st, u)
+    th, spd, dirn = st[:, 2], st[:, 3], st[:, 4:7]
+    acc = d[:, 3:4] * dirn + spd[:, None] * d[:, 4:7]
+    c, s = np.cos(th), np.sin(th)
+    vx, vy = spd * dirn[:, 0], spd * dirn[:, 1]
+    w = d[:, 2]
+    ax = c * acc[:, 0] - s * acc[:, 1] + w * (-s * vx - c * vy)
+    ay = s * acc[:, 0] + c * acc[:, 1] + w * (c * vx - s * vy)
+    return np.column_stack([ax, ay, acc[:, 2]])
+
+
+@pytest.mark.parametrize("pair", list(PAIRS) + ["best"])
+def test_the_law_linearizes_the_nominal_plant_in_every_chart(pair):
+    rng = np.random.default_rng(2)
+    st, (xi, xid, xidd) = regular_states(rng, 60)
+    ctl = C.FeedbackLinearizingController(R0, steering_pair=pair)
+    cmd = ctl.step(0.0, st, (xi, xid, xidd))
+    ok = cmd.status == TRACKING
+    assert ok.sum() > 40
+    plant = C.UncertainPlant(R0, saturate=False)
+    got = pose_acceleration(plant, st[ok], plant.inputs(st[ok], cmd_rows(cmd, ok)))
+    th = st[ok, 2]
+    vel = np.column_stack([np.cos(th) * st[ok, 3] * st[ok, 4] - np.sin(th) * st[ok, 3] * st[ok, 5],
+                           np.sin(th) * st[ok, 3] * st[ok, 4] + np.cos(th) * st[ok, 3] * st[ok, 5],
+                           st[ok, 3] * st[ok, 6]])
+    e = xi[ok] - st[ok, :3]
+    e[:, 2] = (e[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    want = xidd[ok] + 4.0 * (xid[ok] - vel) + 4.0 * e
+    np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-8)
+
+
+def cmd_rows(cmd, rows):
+    return C.Command(**{k: getattr(cmd, k)[rows] for k in cmd.__dataclass_fields__})
+
+
+def test_the_command_is_one_motion_whatever_pair_it_is_written_in():
+    """The physical command (the four steering rates, the four torques, the motion it gives the
+    plant) is the same in every regular chart: a switch of pairs is continuous in what the
+    motors get."""
+    rng = np.random.default_rng(5)
+    st, ref = regular_states(rng, 40)
+    cmds = {p: C.FeedbackLinearizingController(R0, steering_pair=p).step(0.0, st, ref) for p in PAIRS}
+    ok = np.all([c.status == TRACKING for c in cmds.values()], axis=0)
+    assert ok.sum() > 25
+    base = cmds[(1, 2)]
+    plant = C.UncertainPlant(R0, saturate=False)
+    full = C.FullDynamicsPlant(R0, R0, saturate=False)
+    d0 = plant.derivative(st[ok], plant.inputs(st[ok], cmd_rows(base, ok)))
+    f0 = full.derivative(st[ok], full.inputs(st[ok], cmd_rows(base, ok)))
+    for p, c in cmds.items():
+        assert np.all(c.pair == PAIRS.index(p))
+        np.testing.assert_allclose(c.steering_rates[ok], base.steering_rates[ok], rtol=1e-7, atol=1e-7, err_msg=str(p))
+        np.testing.assert_allclose(c.wheel_torques[ok], base.wheel_torques[ok], rtol=1e-7, atol=1e-6, err_msg=str(p))
+        np.testing.assert_allclose(plant.derivative(st[ok], plant.inputs(st[ok], cmd_rows(c, ok))), d0,
+                                   rtol=1e-7, atol=1e-7, err_msg=str(p))
+        np.testing.assert_allclose(full.derivative(st[ok], full.inputs(st[ok], cmd_rows(c, ok))), f0,
+                                   rtol=1e-7, atol=1e-7, err_msg=str(p))
+
+
+def test_the_paper_pair_cannot_start_a_crab_and_the_best_pair_can():
+    """At rest with the wheels sideways (Sigma(pi/2, pi/2) = 0) the paper's chart has no eta;
+    the best pair's chart has, and the controller drives the crab."""
+    st = C.state_from_twist([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], R0, at_rest=[0.0, 1.0, 0.0])
+    ref = (np.array([0.0, 0.05, 0.0]), np.array([0.0, 0.5, 0.0]), np.zeros(3))
+    paper = C.FeedbackLinearizingController(R0).step(0.0, st, ref)
+    best = C.FeedbackLinearizingController(R0, steering_pair="best").step(0.0, st, ref)
+    assert paper.status == LOW_SPEED and paper.eta == 0.0 and paper.pair == 0
+    assert best.status == LOW_SPEED and PAIRS[best.pair] in ((1, 4), (2, 3)) and best.nu != 0
+    plant = C.UncertainPlant(R0)
+    for cmd, moves in ((paper, False), (best, True)):
+        d = plant.derivative(st, plant.inputs(st, cmd))[0]
+        assert (abs(d[3]) > 0.1) == moves
+
+
+def sideways_shift():
+    """A pure 90-degree crab from rest to rest: 1.5 m sideways across a headland."""
+    return ShiftReference(1.5, math.pi / 2, 0.5)
+
+
+def onto_line12():
+    """A left turn tightening until the ICR lies on the line through wheels 1 and 2."""
+    g = 0.5 * R0.track_m
+    return Manoeuvre(ManoeuvreKind.LINE12_INSIDE, 0.0, Spiral(0.8, 1.0 / (0.6 * g), 1.0 / g, 2.0))
+
+
+def test_a_shift_reference_is_its_quintic():
+    ref = ShiftReference(1.5, math.pi / 2, 0.5, heading_rad=0.3)
+    t = np.linspace(0, ref.duration, 2001)
+    xi, xid, xidd = ref.xi_at(t)
+    np.testing.assert_allclose(xi[[0, -1], :2], [[0, 0], [1.5 * math.cos(0.3 + math.pi / 2), 1.5 * math.sin(0.3 + math.pi / 2)]], atol=1e-12)
+    assert np.hypot(xid[:, 0], xid[:, 1]).max() == pytest.approx(0.5, rel=1e-6)
+    np.testing.assert_allclose(xid[1:-1], np.gradient(xi, t, axis=0)[1:-1], atol=1e-5)
+    np.testing.assert_allclose(xidd[1:-1], np.gradient(xid, t, axis=0)[1:-1], atol=1e-4)
+    assert np.all(xi[:, 2] == 0.3) and np.all(xid[[0, -1]] == 0)
+
+
+def uncertain_runs(runs=12):
+    spec = UncertaintySpec.parse("eta=0.1,steer=0.02")
+    return spec.plant(R0, spec.draw(np.random.default_rng(0), runs))
+
+
+def test_a_sideways_crab_is_tracked_by_the_best_pair_and_not_by_the_paper_pair():
+    """From rest the paper's chart has no eta for the sideways wheels: the robot stays and the
+    reference leaves it; the best pair drives the shift within millimetres."""
+    ref, plant = sideways_shift(), uncertain_runs()
+    paper = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0), plant)
+    best = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0, steering_pair="best"), plant)
+    assert np.all(best.status == "tracked") and best.max_position_error.max() < 0.02
+    assert best.max_kappa.max() < 10
+    assert np.all(paper.status != "tracked") and paper.max_position_error.min() > 0.5
+
+
+def test_a_curve_onto_the_wheel_1_2_line_is_tracked_by_the_best_pair():
+    """The ICR reaches the line through wheels 1 and 2: the paper's kappa passes 1e5 in every
+    run and most runs meet a singular delta; the best pair keeps kappa near 3 and tracks all."""
+    ref, plant = onto_line12(), uncertain_runs()
+    paper = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0), plant)
+    best = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0, steering_pair="best"), plant)
+    assert np.all(best.status == "tracked") and best.max_position_error.max() < 0.01
+    assert best.max_kappa.max() < 10
+    assert paper.max_kappa.min() > 1e5 and np.mean(paper.status != "tracked") >= 0.5
+    assert paper.max_position_error.max() > 3 * best.max_position_error.max()
