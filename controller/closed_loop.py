@@ -164,7 +164,7 @@ def _sample(reference, t):
 
 
 def _samples(reference, t):
-    """(xi, xi_dot, xi_ddot) at times t (N,), each (N, 3), checked, and the wheel 1, 2 angles
+    """(xi, xi_dot, xi_ddot) at times t (N,), each (N, 3), checked, and the four wheel angles
     to steer to at rest (N, 4) (the reference's ``steer_at``; nan where it has none): the
     reference's ``xi_at`` when it has one (all times at once), else one call per time."""
     steer_at = getattr(reference, "steer_at", None)

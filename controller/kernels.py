@@ -257,10 +257,9 @@ def _chart(u0, u1, u2, pair, rp):
 
 
 @_jit_inline
-def _chart_kappa(u0, u1, u2, speed, pair, rp):
-    """kappa of delta in the pair's chart (its columns Sigma_p, N_i eta, N_j eta) for the
-    motion speed * u; inf where the chart is singular."""
-    _, _, _, _, sig, ni, nj, sigma = _chart(u0, u1, u2, pair, rp)
+def _columns_kappa(sig, ni, nj, sigma, speed):
+    """kappa of delta_p (columns Sigma_p, N_i eta, N_j eta, eta = speed / sigma) for the motion
+    of that speed; inf where the chart is singular (sigma = 0)."""
     if not sigma * sigma > eq.SIGMA_SINGULAR_TOL2:
         return math.inf
     eta = speed / sigma
@@ -269,24 +268,57 @@ def _chart_kappa(u0, u1, u2, speed, pair, rp):
 
 
 @_jit_inline
-def _choose_pair(u0, u1, u2, speed, previous, rp, cp):
+def _chart_kappa(u0, u1, u2, speed, pair, rp):
+    """kappa of delta in the pair's chart for the motion speed * u; inf where the chart is
+    singular."""
+    _, _, _, _, sig, ni, nj, sigma = _chart(u0, u1, u2, pair, rp)
+    return _columns_kappa(sig, ni, nj, sigma, speed)
+
+
+@_jit_inline
+def _target_kappa(target, speed, pair, rp):
+    """kappa of delta in the pair's chart with the wheels at the angles ``target`` (4,) (where
+    the law steers them at low speed), for a motion of that speed."""
+    i, j = _PAIR_WHEELS[pair, 0], _PAIR_WHEELS[pair, 1]
+    ci, si = _cos_sin(target[i])
+    cj, sj = _cos_sin(target[j])
+    sig, ni, nj = _pair_sigma_terms(ci, si, rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1],
+                                    cj, sj, rp[RP.XY + 2 * j], rp[RP.XY + 2 * j + 1])
+    h, g = rp[RP.H], rp[RP.G]
+    sigma = math.sqrt(_twist_dot(sig, sig, h * h + g * g))
+    return _columns_kappa(sig, ni, nj, sigma, speed)
+
+
+@_jit_inline
+def _pair_score(u0, u1, u2, at, pair, target, aiming, rp):
+    """How well the pair's chart serves: kappa at the state, and while the law steers the
+    wheels to ``target`` (``aiming``) the larger of that and kappa at the target (a pair singular
+    where the wheels are going cannot take them there)."""
+    k = _chart_kappa(u0, u1, u2, at, pair, rp)
+    if aiming:
+        k = max(k, _target_kappa(target, at, pair, rp))
+    return k
+
+
+@_jit_inline
+def _choose_pair(u0, u1, u2, speed, previous, target, aiming, rp, cp):
     """The steering pair of the law at the motion speed * u: the controller's fixed pair, or the
-    best-conditioned one (docs/model.md, section 9), kept while its kappa is within the
-    hysteresis ratio of the best. Pairs are compared at the speed, or at the engagement speed
-    (at least CHART_MIN_SPEED) when slower, so that a choice exists at rest; previous < 0: none
-    yet."""
+    best-conditioned one (docs/model.md, section 9), kept while its score is within the
+    hysteresis ratio of the best (:func:`_pair_score`: at low speed also where the wheels are
+    steered to). Pairs are compared at the speed, or at the engagement speed (at least
+    CHART_MIN_SPEED) when slower, so that a choice exists at rest; previous < 0: none yet."""
     mode = int(cp[CP.PAIR_MODE])
     if mode >= 0:
         return mode
     at = max(abs(speed), cp[CP.ENGAGEMENT], CHART_MIN_SPEED)
     best, k_best = 0, math.inf
     for p in range(N_PAIRS):
-        k = _chart_kappa(u0, u1, u2, at, p, rp)
+        k = _pair_score(u0, u1, u2, at, p, target, aiming, rp)
         if k < k_best:
             best, k_best = p, k
     if previous < 0 or previous == best:
         return best
-    k_prev = _chart_kappa(u0, u1, u2, at, previous, rp)
+    k_prev = _pair_score(u0, u1, u2, at, previous, target, aiming, rp)
     return previous if k_prev <= cp[CP.HYSTERESIS] * k_best else best
 
 
@@ -300,18 +332,38 @@ def _command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
     wheels steered towards the reference's, nu the law projected on Sigma_p); where kappa
     exceeds the controller's limit no inverse (status SINGULAR). st (>= 7,) the chart-free
     state (controller.layouts.State); xr, xdr, xddr (3,) reference; steer (4,) wheel angles at
-    rest (nan: none); previous: the pair of the last command (-1: none); mat (3, 3), vec (6,)
+    rest (nan: none); previous: the pair of the last command (-1: none); mat (3, 3), vec (10,)
     scratch. Writes cmd (Cmd.SIZE,), laid out as controller.layouts.Cmd.
     """
     th, spd, u0, u1, u2 = st[2], st[3], st[4], st[5], st[6]
-    pair = _choose_pair(u0, u1, u2, spd, previous, rp, cp)
+    c, s = _cos_sin(th)
+    speed = abs(spd) * math.sqrt(u0 * u0 + u1 * u1)
+    ref_speed = math.hypot(xdr[0], xdr[1])
+    low = speed < cp[CP.ENGAGEMENT] or ref_speed < cp[CP.ENGAGEMENT]
+    # at low speed: the wheel angles the law steers to (each wheel along the reference's
+    # velocity, or its acceleration at rest; the sample's angles where it gives them)
+    target = vec[0:4]
+    aiming = False
+    tw0, tw1, tw2 = 0.0, 0.0, 0.0
+    if low:
+        rest = ref_speed < 1e-6 and abs(xdr[2]) < 1e-6
+        q0, q1, q2 = (xddr[0], xddr[1], xddr[2]) if rest else (xdr[0], xdr[1], xdr[2])
+        tw0, tw1 = _field_to_body(c, s, q0, q1)
+        tw2 = q2
+        aiming = tw0 != 0.0 or tw1 != 0.0 or tw2 != 0.0
+        for k in range(4):
+            vx, vy = _wheel_velocity(tw0, tw1, tw2, rp[RP.XY + 2 * k], rp[RP.XY + 2 * k + 1])
+            target[k] = _wheel_angle(vx, vy)
+            if math.isfinite(steer[k]):
+                target[k] = steer[k]
+                aiming = True
+    pair = _choose_pair(u0, u1, u2, spd, previous, target, aiming, rp, cp)
     ci, si, cj, sj, sig, n1, n2, sigma = _chart(u0, u1, u2, pair, rp)
     regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
     eta = spd / sigma if regular else 0.0
     wi, wj = _PAIR_WHEELS[pair, 0], _PAIR_WHEELS[pair, 1]
     j1sig, ms, h1 = _drive_terms(sig, rp)
     phi_1, phi_2 = _dot3(ms, n1), _dot3(ms, n2)
-    c, s = _cos_sin(th)
     # the motion itself (chart-free): twist speed * u
     f0, f1 = _body_to_field(c, s, spd * u0, spd * u1)
     xd0, xd1, xd2 = f0, f1, spd * u2
@@ -322,9 +374,6 @@ def _command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
     v2 = xddr[2] + cp[CP.KD + 2] * (xdr[2] - xd2) + cp[CP.KP + 2] * e2
     kap = _kappa_columns(sig, (n1[0] * eta, n1[1] * eta, n1[2] * eta),
                          (n2[0] * eta, n2[1] * eta, n2[2] * eta)) if regular else math.inf
-    speed = abs(spd) * math.sqrt(u0 * u0 + u1 * u1)
-    ref_speed = math.hypot(xdr[0], xdr[1])
-    low = speed < cp[CP.ENGAGEMENT] or ref_speed < cp[CP.ENGAGEMENT]
     sing = (not low) and not (kap <= cp[CP.KAPPA_SINGULAR])
     nu, z1, z2 = 0.0, 0.0, 0.0
     if not low and not sing:
@@ -333,29 +382,20 @@ def _command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
         for j in range(3):
             for i in range(3):
                 mat[i, j] = cols[j][i]
-        b, u = vec[0:3], vec[3:6]
+        b, u = vec[4:7], vec[7:10]
         b[0], b[1], b[2] = v0, v1, v2
         _solve3(mat, b, u)
         nu, z1, z2 = u[0], u[1], u[2]
     elif low:
-        rest = ref_speed < 1e-6 and abs(xdr[2]) < 1e-6
-        q0, q1, q2 = (xddr[0], xddr[1], xddr[2]) if rest else (xdr[0], xdr[1], xdr[2])
-        tw0, tw1 = _field_to_body(c, s, q0, q1)
-        tw2 = q2
-        # the reference's angles of the pair's wheels (each along its velocity) and its eta
+        # the reference's eta in the pair's chart (its wheels along the reference's velocity)
         vx, vy = _wheel_velocity(tw0, tw1, tw2, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1])
-        t1 = _wheel_angle(vx, vy)
+        ct1, st1 = _cos_sin(_wheel_angle(vx, vy))
         vx, vy = _wheel_velocity(tw0, tw1, tw2, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
-        t2 = _wheel_angle(vx, vy)
-        ct1, st1 = _cos_sin(t1)
-        ct2, st2 = _cos_sin(t2)
+        ct2, st2 = _cos_sin(_wheel_angle(vx, vy))
         rs, _, _ = _pair_sigma_terms(ct1, st1, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1],
                                      ct2, st2, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
         eta_ref = _eta_of_twist(rs, tw0, tw1, tw2)
-        if math.isfinite(steer[wi]):
-            t1 = steer[wi]
-        if math.isfinite(steer[wj]):
-            t2 = steer[wj]
+        t1, t2 = target[wi], target[wj]
         l0, l1 = _field_to_body(c, s, v0 - al0, v1 - al1)
         n = _dot3(sig, sig)
         if n > 1e-12:
@@ -555,7 +595,7 @@ def commands(st, xi, xd, xdd, steer, previous, rp, cp, out):
     """The law (:func:`_command`) for M states st (M, >= 7) and reference samples xi, xd, xdd
     (M, 3), steer (M, 4), the pairs of the last commands previous (M,) int (-1: none), into out
     (M, Cmd.SIZE)."""
-    mat, vec = np.empty((3, 3)), np.empty(6)
+    mat, vec = np.empty((3, 3)), np.empty(10)
     for i in range(st.shape[0]):
         _command(st[i], xi[i], xd[i], xdd[i], steer[i], previous[i], rp, cp, mat, vec, out[i])
 
@@ -594,8 +634,9 @@ def pair_kappa_samples(u, speed, rp, cp, kappa, pair):
     sample) and kappa of delta in that pair's chart along a sampled motion: directions u (N, 3),
     speeds (N,), into kappa (N,) and pair (N,) int."""
     previous = -1
+    none = np.zeros(4)
     for k in range(u.shape[0]):
-        p = _choose_pair(u[k, 0], u[k, 1], u[k, 2], speed[k], previous, rp, cp)
+        p = _choose_pair(u[k, 0], u[k, 1], u[k, 2], speed[k], previous, none, False, rp, cp)
         kappa[k] = _chart_kappa(u[k, 0], u[k, 1], u[k, 2], speed[k], p, rp)
         pair[k] = p
         previous = p
@@ -621,7 +662,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
     """
     m, n = state.shape[0], state.shape[1]
     cmd = np.empty(CMD_SIZE)
-    mat, vec = np.empty((3, 3)), np.empty(6)
+    mat, vec = np.empty((3, 3)), np.empty(10)
     u = np.empty(8)
     x = np.empty(n)
     xt = np.empty(n)

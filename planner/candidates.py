@@ -170,13 +170,13 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
         # align the planned part with the rails' headings (unwrap across the joins)
         poses[:, 2] = np.unwrap(poses[:, 2])
         poses[:, 2] += ends.pa[2] - poses[0, 2]
-        found = [(fam.name, poses, fam.stops)]
+        found = [(fam.name, poses, fam.joins)]
         if fam.reuses_route:
             # car-like motion along the route this search found (Dubins arcs through its corners)
             for r in config.turning_radii_m:
                 g = guided_dubins(poses, r, ends, field, robot, config)
                 if g is not None:
-                    found.append((f"dubins-{r:g}-guided", g, True))
+                    found.append((f"dubins-{r:g}-guided", g, spin_joins))
             # and the other heading policies on the same positions (a long headland route is
             # costly to find and cheap to re-use)
             for policy in POLICIES:
@@ -184,13 +184,13 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
                     continue
                 p = policy_on_route(poses, policy, ends, field, robot)
                 if p is not None:
-                    found.append((f"{policy}-on-{fam.name}", p, False))
-        for fam_name, p, stops in found:
+                    found.append((f"{policy}-on-{fam.name}", p, None))
+        for fam_name, p, joins in found:
             full = ends.assemble(p)
             sig = path_signature(full)
             if any(c.near(sig) for c in out):
                 continue
-            out.append(RawCandidate(fam_name, ends.route, full, status, spin_joins(full) if stops else ()))
+            out.append(RawCandidate(fam_name, ends.route, full, status, joins(full) if joins else ()))
     fill = config.candidates_per_leg - sum(1 for o in out if o.poses.shape[0])
     return out + _distinct_from(lanes, out)[:max(0, fill)], clock_cut
 

@@ -9,7 +9,11 @@
 - :class:`FreeSE2` (``se2-PLANNER``): free-heading SE(2) motion (crab and counter-phase turns
   allowed);
 - :class:`Positions` (``xy-POLICY``): a position path in R^2, then a heading policy:
-  ``along`` the path, ``fixed`` along the rows, or ``blend`` from start to goal heading.
+  ``along`` the path, ``fixed`` along the rows, or ``blend`` from start to goal heading;
+- :class:`Crab` (``crab``): for a controller that chooses its steering pair only, a straight
+  sideways shift at a fixed heading from one crop gap to another across the headland, the robot
+  at rest at both ends to re-steer, instead of a turn (it leaves its gap forwards and enters the
+  other backwards).
 
 A family is a frozen dataclass with its rail ends; ``name``, ``rank`` (its place in a round),
 ``lead`` (it gets LEAD_SHARE of the first round's budget), ``reuses_route`` (the route it finds is
@@ -28,6 +32,7 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
+from .lanes import corner_joins, spin_joins
 from .rails import RailEnds
 from .search import shortest_dubins, solve, spin_poses
 
@@ -64,6 +69,11 @@ class Family:
     def sample(self, ctx: SearchContext, budget_s, checks, shortest, spent):
         """One query: (poses (K, 3) of the headland part, or None; OMPL's status text)."""
         raise NotImplementedError
+
+    def joins(self, full) -> tuple:
+        """Indices into the whole leg's poses where the robot comes to rest: its turns on the
+        spot when the family's paths can hold them."""
+        return spin_joins(full) if self.stops else ()
 
 
 @dataclass(frozen=True)
@@ -204,6 +214,46 @@ class Positions(Family):
         return poses, status
 
 
+@dataclass(frozen=True)
+class Crab(Family):
+    """A straight shift from rail A's end to rail B's at one heading: sideways across the
+    headland when the gaps' ends face each other, with a turn on the spot by pi at B's end
+    when B is to be entered the other way round. The poses are checked every planner
+    resolution (the smoothed path is checked again); the robot stops at the corners and for the
+    turn."""
+
+    rank = 1
+    stops = True
+
+    @property
+    def name(self) -> str:
+        return "crab"
+
+    def sample(self, ctx, budget_s, checks, shortest, spent):
+        e = self.ends
+        turn = wrap_mpi_pi(e.pb[2] - e.pa[2])
+        n = max(2, int(math.ceil(e.gap_m / ctx.config.planner_resolution_m)) + 1)
+        u = np.linspace(0.0, 1.0, n)[:, None]
+        poses = np.column_stack([e.pa[:2] + u * (e.pb[:2] - e.pa[:2]), np.full(n, e.pa[2])])
+        if abs(turn) > 1e-6:
+            if abs(abs(turn) - math.pi) > 1e-6:
+                return None, "a crab joins rail ends whose headings are equal or opposite"
+            for d in (turn, -turn):
+                spun = spin_poses(poses[-1], d)
+                if ctx.field.all_clear(spun, ctx.robot):
+                    break
+            else:
+                return None, "no room to turn on the spot"
+            poses = np.concatenate([poses, spun[1:]])
+        spent.append((len(poses), False))
+        if not ctx.field.all_clear(poses, ctx.robot):
+            return None, "no room to shift sideways"
+        return poses, "Exact solution (crab)"
+
+    def joins(self, full) -> tuple:
+        return tuple(sorted(set(spin_joins(full)) | set(corner_joins(full))))
+
+
 def families(ends: RailEnds, config) -> list[Family]:
     """The families searched between ``ends``, in their order within a rank."""
     out: list[Family] = []
@@ -215,6 +265,10 @@ def families(ends: RailEnds, config) -> list[Family]:
         # car-like; or drive car-like and turn where it reaches the goal's rail
         for r in config.turning_radii_m:
             out += [SpinDubins(ends, r, True), SpinDubins(ends, r, False)]
+    if config.steering_pair == "best" and ends.rail_a is not None and ends.rail_b is not None:
+        # the controller that chooses its steering pair can shift sideways between the gaps
+        # (the paper's pair cannot: a crab is singular in its chart)
+        out.append(Crab(ends))
     out += [FreeSE2(ends, p) for p in config.planners]
     out += [Positions(ends, p) for p in POLICIES]
     return out

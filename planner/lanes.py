@@ -112,6 +112,21 @@ def guided_dubins(poses, radius, ends, field, robot, config):
     return out
 
 
+def corner_joins(poses, min_turn_rad=1.0):
+    """Indices of the corners of a position path in poses (K, 3), where the direction of travel
+    turns by at least min_turn_rad from one step to the next while the heading holds (a crab
+    joined to a run along the rows): where the robot must come to rest and re-steer."""
+    d = np.diff(poses, axis=0)
+    moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
+    idx = np.flatnonzero(moving)
+    if len(idx) < 2:
+        return ()
+    ang = np.arctan2(d[idx, 1], d[idx, 0])
+    turn = np.abs(np.angle(np.exp(1j * np.diff(ang))))
+    corners = idx[1:][turn >= min_turn_rad]
+    return tuple(int(i) for i in corners if 0 < i < len(poses) - 1)
+
+
 def spin_joins(poses, min_turn_rad=1.0):
     """Start and end indices of the turns on the spot (runs of pure rotation of at least
     min_turn_rad) in poses (K, 3): where the robot must come to rest."""

@@ -223,3 +223,21 @@ def test_calibrate_writes_its_limits_and_plan_uses_them(tmp_path):
     assert not (tmp_path / "plan2").exists()
     r = run("calibrate", "--gains", "4,x", "-o", tmp_path / "cal2")
     assert r.returncode == 2 and "gains" in r.stderr
+
+
+def test_plan_for_the_controller_that_chooses_its_steering_pair(tmp_path):
+    src = ROOT / "fields" / "examples" / "small.geojson"
+    r = run("plan", src, "-o", tmp_path / "best", "--steering-pair", "best", "--time-budget", "10")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "best" / "report.json").read_text())
+    assert rep["steering_pair"] == "best" and rep["config"]["steering_pair"] == "best"
+    families = {c["family"] for leg in rep["legs"] for c in leg["candidate_details"]}
+    assert "crab" in families                                  # the family only this controller has
+    # a calibration of the paper's controller is refused for it, in one line, nothing written
+    (tmp_path / "c.json").write_text(json.dumps({"limit": 12.0, "limit_from": "kappa_stable"}))
+    r = run("plan", src, "-o", tmp_path / "mixed", "--steering-pair", "best",
+            "--kappa-max", f"calibrated:{tmp_path / 'c.json'}")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "steering pair" in r.stderr
+    assert not (tmp_path / "mixed").exists()
+    r = run("plan", src, "-o", tmp_path / "bad", "--steering-pair", "wheels")
+    assert r.returncode == 2 and "steering-pair" in r.stderr

@@ -272,3 +272,42 @@ def test_a_curve_onto_the_wheel_1_2_line_is_tracked_by_the_best_pair():
     assert best.max_kappa.max() < 10
     assert paper.max_kappa.min() > 1e5 and np.mean(paper.status != "tracked") >= 0.5
     assert paper.max_position_error.max() > 3 * best.max_position_error.max()
+
+
+class Hold:
+    """At rest at the origin for ``duration`` s, the wheels to be steered to ``beta`` (4,)."""
+
+    def __init__(self, beta, duration=4.0):
+        self.beta, self.duration = np.asarray(beta, dtype=float), duration
+
+    def __call__(self, t):
+        return np.zeros(3), np.zeros(3), np.zeros(3)
+
+    def xi_at(self, t):
+        n = np.size(t)
+        return np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+
+    def steer_at(self, t):
+        return np.tile(self.beta, (np.size(t), 1))
+
+
+def spin_angles():
+    xy = R0.wheel_xy
+    return C.wheel_turn(0.0, np.arctan2(xy[:, 0], -xy[:, 1]))
+
+
+@pytest.mark.parametrize("start, goal", [("spin", "straight"), ("straight", "spin"), ("straight", "crab"),
+                                         ("crab", "spin")])
+def test_at_rest_the_best_pair_steers_the_wheels_where_they_are_to_go(start, goal):
+    """A re-steer at a stop (the joins of a path) from one wheel setting to another: the pair
+    is one whose chart is regular both where the wheels are and where they are going, so all
+    four wheels arrive (within 1 mrad) and the robot stays put."""
+    twist = {"spin": [0.0, 0.0, 1.0], "straight": [1.0, 0.0, 0.0], "crab": [0.0, 1.0, 0.0]}
+    beta = {k: C.steering_from_twist(v, R0).beta for k, v in twist.items()}
+    np.testing.assert_allclose(np.abs(beta["spin"]), np.abs(spin_angles()), atol=1e-12)
+    x0 = C.state_from_twist([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], R0, at_rest=twist[start])
+    ctl = C.FeedbackLinearizingController(R0, steering_pair="best")
+    res = C.simulate(Hold(beta[goal]), R0, ctl, C.UncertainPlant(R0), x0=x0)
+    assert res.status == "tracked" and res.max_position_error < 1e-9
+    turn = C.wheel_turn(res.beta[-1], beta[goal])
+    assert np.all(np.abs(turn) < 1e-3), (turn, np.unique(res.pair))

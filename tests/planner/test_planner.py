@@ -450,3 +450,49 @@ def test_a_plan_for_the_best_pair_controller_is_scored_with_its_kappa():
         worst_paper = max(worst_paper, svd[0].max())
     assert leg.chosen.score.max_kappa == pytest.approx(worst_best, rel=1e-9)
     assert worst_best <= C.control.PAIR_HYSTERESIS * worst_paper
+
+
+def test_corner_joins_are_where_the_direction_of_travel_turns():
+    from planner.lanes import corner_joins
+    # north 3 steps, then east 2 steps (heading held), then a turn on the spot
+    poses = np.array([[0, 0, 1.0], [0, 1, 1.0], [0, 2, 1.0], [1, 2, 1.0], [2, 2, 1.0], [2, 2, 2.0], [2, 2, 3.0]])
+    assert corner_joins(poses) == (2,)
+    assert corner_joins(poses[:3]) == ()                  # straight: no corner
+    gentle = np.column_stack([np.cos(np.linspace(0, 0.5, 20)), np.sin(np.linspace(0, 0.5, 20)), np.zeros(20)])
+    assert corner_joins(gentle) == ()                     # a curve turns little per step
+
+
+def test_a_crab_shift_is_offered_only_for_the_best_pair_controller():
+    """The crab family: a straight shift at a fixed heading between the rails' ends (sideways to
+    the rows), with the robot at rest at both corners (and for the turn on the spot when the
+    other gap is entered the other way round), clear of the crop, scored with the controller's
+    kappa; the paper's controller gets no such candidate (a crab is singular in its chart)."""
+    from planner.path import as_pieces
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        small = fields.load_field(fields.example_path("small"))
+    w = small.waypoints
+    a, b = planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1])
+    paper = planner.plan_leg(small, R0, a, b, PlanConfig(time_budget_s=10.0))
+    assert not any(c.family == "crab" for c in paper.candidates)
+    cfg = PlanConfig(time_budget_s=10.0, steering_pair="best")
+    leg = planner.plan_leg(small, R0, a, b, cfg)
+    crabs = [c for c in leg.candidates if c.family == "crab" and c.score is not None and c.score.accepted]
+    assert crabs
+    for c in crabs:
+        pieces = as_pieces(c.path)
+        assert len(pieces) >= 3                              # rail A | shift (| spin) | rail B
+        shifted = []
+        for p in pieces:
+            s = np.linspace(0.0, p.length, 200)
+            q, dq = p(s, 0), p(s, 1)
+            moving = np.hypot(dq[:, 0], dq[:, 1]) > 0.5
+            if not moving.any():
+                continue
+            # angle between the heading and the direction of travel
+            crab = np.abs(np.angle(np.exp(1j * (np.arctan2(dq[moving, 1], dq[moving, 0]) - q[moving, 2]))))
+            shifted.append(np.median(np.minimum(crab, np.pi - crab)))
+        assert max(shifted) > np.radians(80)                 # one piece moves sideways
+        assert c.score.max_kappa <= cfg.kappa_limit and np.isfinite(c.score.max_kappa)
+        q = c.path(np.linspace(0.0, c.path.length, 4000), 0)
+        assert small.all_clear(q, R0)
