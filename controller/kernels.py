@@ -25,10 +25,11 @@ from numba import njit
 
 from fieldplan import angles
 from . import equations as eq
-from .layouts import (LOW_SPEED, SINGULAR, STEERING_PAIRS, TRACKING, Cmd, ControllerPack as CP,
+from .layouts import (LOW_SPEED, SINGULAR, STEERING_PAIRS, TRACKING, Chart, Cmd, ControllerPack as CP,
                       PlantKind, PlantPack as PP, Rec, RobotPack as RP)
 
 CMD_SIZE = int(Cmd.SIZE)
+CHART_SIZE = int(Chart.SIZE)
 UNCERTAIN, FULL_DYNAMICS = int(PlantKind.UNCERTAIN), int(PlantKind.FULL_DYNAMICS)
 
 # IEEE arithmetic (inf and nan, no ZeroDivisionError) as numpy's; the helpers are inlined into
@@ -489,105 +490,145 @@ def _inputs(kind, cmd, rp, sat, u):
             u[3 + i] = min(max(tau, -lim), lim) if sat else tau
 
 
-@_jit
-def _derivative(kind, x, u, pp, rp, out):
-    """State derivative (State.SIZE,) of a plant at the chart-free state x with inputs u (8,)
-    held (:func:`_inputs`), whose rates are in the chart of the pair u[7] (docs/model.md,
-    section 9).
-
-    The pair's wheels turn at (zeta_i, zeta_j): Sigma_p moves by N_i zeta_i + N_j zeta_j, so the
-    direction u = Sigma_p / sigma turns at its part normal to u over sigma. Uncertain plant
-    (18) in that chart: eta_p_dot = Delta_f eta_p + g1_eff nu, the pair's wheels at
-    (g2, g3) zeta, through a first-order servo lag on the direction's rate when the time
-    constant is > 0; speed = sigma eta_p. Full dynamics: (10) on the true robot rp,
-    u^T M (speed_dot u + speed u_dot) = u^T E tau, all masses scaled and rolling resistance
-    against each wheel's rolling (smoothed sign, 1 cm/s). Where the pair's chart is singular
-    (sigma = 0) its rates cannot turn the direction and the speed only drifts. pp
-    (PlantPack.SIZE,) laid out as controller.layouts.PlantPack.
-    """
-    th, spd, u0, u1, u2 = x[2], x[3], x[4], x[5], x[6]
-    pair = int(u[7])
-    _, _, _, _, sig, ni, nj, sigma = _chart(u0, u1, u2, pair, rp)
-    h, g = rp[RP.H], rp[RP.G]
-    rho2 = h * h + g * g
+@_jit_inline
+def _to_chart(x, pair, rp, y):
+    """The chart coordinates y (Chart.SIZE,) of the chart-free state x in the pair's chart:
+    pose, eta = speed / sigma, the pair's wheel angles (folded) and actual rates. Returns
+    whether the chart is regular there (sigma != 0); where it is not, eta is 0."""
+    ci, si, cj, sj, _, _, _, sigma = _chart(x[4], x[5], x[6], pair, rp)
     regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
-    c, s = _cos_sin(th)
-    out[0], out[1] = _body_to_field(c, s, spd * u0, spd * u1)
-    out[2] = spd * u2
-    zi, zj = u[1], u[2]
-    if kind == UNCERTAIN:
-        zi, zj = zi * pp[PP.G2], zj * pp[PP.G3]
-    ds = (ni[0] * zi + nj[0] * zj, ni[1] * zi + nj[1] * zj, ni[2] * zi + nj[2] * zj)
-    norm2 = _twist_dot((u0, u1, u2), (u0, u1, u2), rho2)
-    along = _twist_dot((u0, u1, u2), ds, rho2) / norm2
-    d0, d1, d2 = 0.0, 0.0, 0.0
-    if regular:
-        d0, d1, d2 = (ds[0] - along * u0) / sigma, (ds[1] - along * u1) / sigma, (ds[2] - along * u2) / sigma
-    tau = pp[PP.SERVO_TAU] if kind == UNCERTAIN else 0.0
-    if tau > 0.0:
-        # the direction turns at the lagged rate (its part normal to u)
-        q0, q1, q2 = x[7], x[8], x[9]
-        out[7], out[8], out[9] = (d0 - q0) / tau, (d1 - q1) / tau, (d2 - q2) / tau
-        qa = _twist_dot((u0, u1, u2), (q0, q1, q2), rho2) / norm2
-        d0, d1, d2 = q0 - qa * u0, q1 - qa * u1, q2 - qa * u2
-        # sigma's rate along the lagged turn: the pair's wheels at the rates that turn brings
-        wi, wj = _PAIR_WHEELS[pair, 0], _PAIR_WHEELS[pair, 1]
-        vx, vy = _wheel_velocity(u0, u1, u2, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1])
-        dvx, dvy = _wheel_velocity(d0, d1, d2, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1])
-        ri = _steering_rate(vx, vy, dvx, dvy)
-        vx, vy = _wheel_velocity(u0, u1, u2, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
-        dvx, dvy = _wheel_velocity(d0, d1, d2, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
-        rj = _steering_rate(vx, vy, dvx, dvy)
-        ri = ri if math.isfinite(ri) else 0.0
-        rj = rj if math.isfinite(rj) else 0.0
-        along = _twist_dot((u0, u1, u2), (ni[0] * ri + nj[0] * rj, ni[1] * ri + nj[1] * rj,
-                                          ni[2] * ri + nj[2] * rj), rho2) / norm2
+    y[0], y[1], y[2] = x[0], x[1], x[2]
+    y[3] = x[3] / sigma if regular else 0.0
+    y[4], y[5] = math.atan2(si, ci), math.atan2(sj, cj)
+    y[6], y[7] = x[7 + _PAIR_WHEELS[pair, 0]], x[7 + _PAIR_WHEELS[pair, 1]]
+    return regular
+
+
+@_jit_inline
+def _from_chart(y, pair, rp, x):
+    """The chart-free state x of chart coordinates y: direction Sigma_p / |Sigma_p|, speed
+    |Sigma_p| eta (where Sigma_p vanishes, the pair's wheels both across their line: the
+    translation along wheel i, at rest), and the four wheels' rates, the others' following
+    the pair's through Sigma_p_dot = N_i rate_i + N_j rate_j (0 for a wheel on the ICR)."""
+    wi, wj = _PAIR_WHEELS[pair, 0], _PAIR_WHEELS[pair, 1]
+    xi, yi = rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1]
+    xj, yj = rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1]
+    ci, si = _cos_sin(y[4])
+    cj, sj = _cos_sin(y[5])
+    sig, ni, nj = _pair_sigma_terms(ci, si, xi, yi, cj, sj, xj, yj)
+    h, g = rp[RP.H], rp[RP.G]
+    n = math.sqrt(_twist_dot(sig, sig, h * h + g * g))
+    x[0], x[1], x[2] = y[0], y[1], y[2]
+    if n > 1e-12:
+        x[3] = n * y[3]
+        x[4], x[5], x[6] = sig[0] / n, sig[1] / n, sig[2] / n
     else:
-        out[7], out[8], out[9] = 0.0, 0.0, 0.0
-    out[4], out[5], out[6] = d0, d1, d2
-    if kind == UNCERTAIN:
-        if regular:
-            eta = spd / sigma
-            out[3] = along * eta + sigma * (pp[PP.DELTA_F] * eta + pp[PP.G1_EFFECTIVE] * u[0])
+        x[3] = 0.0
+        x[4], x[5], x[6] = ci, si, 0.0
+    ri, rj = y[6], y[7]
+    ds0, ds1, ds2 = ni[0] * ri + nj[0] * rj, ni[1] * ri + nj[1] * rj, ni[2] * ri + nj[2] * rj
+    for k in range(4):
+        if k == wi:
+            rate = ri
+        elif k == wj:
+            rate = rj
         else:
-            out[3] = pp[PP.DELTA_F] * spd
+            px, py = rp[RP.XY + 2 * k], rp[RP.XY + 2 * k + 1]
+            vx, vy = _wheel_velocity(sig[0], sig[1], sig[2], px, py)
+            dvx, dvy = _wheel_velocity(ds0, ds1, ds2, px, py)
+            rate = _steering_rate(vx, vy, dvx, dvy)
+            rate = rate if math.isfinite(rate) else 0.0
+        x[7 + k] = rate
+
+
+@_jit
+def _derivative(kind, y, u, pp, rp, out):
+    """d y / dt (Chart.SIZE,) of a plant in the chart of the steering pair u[7], at chart
+    coordinates y with the inputs u (8,) held (:func:`_inputs`): the paper's plants, written
+    for any pair (docs/model.md, section 9).
+
+    Uncertain plant (18): xi_dot = R^T Sigma_p eta, eta_dot = Delta_f eta + g1_eff nu, the
+    pair's wheels at (g2, g3) zeta, through a first-order servo lag when its time constant is
+    > 0 (the actual rates y[6:8] follow the commanded). Full dynamics: eta_dot of (10) with the
+    torques, on the true robot rp, all masses scaled and rolling resistance against each
+    wheel's rolling (smoothed sign, 1 cm/s). pp (PlantPack.SIZE,) laid out as
+    controller.layouts.PlantPack.
+    """
+    pair = int(u[7])
+    th, eta = y[2], y[3]
+    ci, si = _cos_sin(y[4])
+    cj, sj = _cos_sin(y[5])
+    wi, wj = _PAIR_WHEELS[pair, 0], _PAIR_WHEELS[pair, 1]
+    sig, ni, nj = _pair_sigma_terms(ci, si, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1],
+                                    cj, sj, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
+    c, s = _cos_sin(th)
+    out[0], out[1] = _body_to_field(c, s, sig[0] * eta, sig[1] * eta)
+    out[2] = sig[2] * eta
+    if kind == UNCERTAIN:
+        zc1, zc2 = u[1] * pp[PP.G2], u[2] * pp[PP.G3]
+        tau = pp[PP.SERVO_TAU]
+        out[3] = pp[PP.DELTA_F] * eta + pp[PP.G1_EFFECTIVE] * u[0]
+        if tau > 0.0:
+            out[4], out[5] = y[6], y[7]
+            out[6] = (zc1 - y[6]) / tau
+            out[7] = (zc2 - y[7]) / tau
+        else:
+            out[4], out[5] = zc1, zc2
+            out[6], out[7] = 0.0, 0.0
     else:
-        j1u, msu, h1u = _drive_terms((u0, u1, u2), rp)
+        j1sig, ms, h1 = _drive_terms(sig, rp)
         r = rp[RP.R]
         scale, force = pp[PP.MASS_SCALE], pp[PP.ROLL_FORCE]
-        gen = j1u[0] / r * u[3] + j1u[1] / r * u[4] + j1u[2] / r * u[5] + j1u[3] / r * u[6]
+        gen = j1sig[0] / r * u[3] + j1sig[1] / r * u[4] + j1sig[2] / r * u[5] + j1sig[3] / r * u[6]
         if force > 0.0:
             roll = 0.0
             for i in range(4):
-                roll += math.tanh(j1u[i] * spd / 0.01) * j1u[i]
+                roll += math.tanh(j1sig[i] * eta / 0.01) * j1sig[i]
             gen -= force * scale * roll
-        out[3] = (gen - spd * scale * _dot3(msu, (d0, d1, d2))) / (h1u * scale)
+        phi_1, phi_2 = _dot3(ms, ni), _dot3(ms, nj)
+        out[3] = (gen - (phi_1 * u[1] + phi_2 * u[2]) * eta * scale) / (h1 * scale)
+        out[4], out[5] = u[1], u[2]
+        out[6], out[7] = 0.0, 0.0
 
 
 @_jit
-def _rk4(kind, x, u, pp, rp, h, kd, acc):
+def _rk4(kind, x, u, pp, rp, h, kd, acc, y):
     """One classical fourth-order Runge-Kutta step of length h of the plant with the inputs u
-    held: x (State.SIZE,) is advanced in place, then its direction is scaled back to unit
-    length (the speed scaled the other way: the same twist); kd (4, State.SIZE), acc
-    (State.SIZE,) scratch."""
-    n = x.shape[0]
+    held, in the chart of their steering pair: x (State.SIZE,) is taken into the chart
+    (:func:`_to_chart`), advanced there (:func:`_derivative`) and brought back
+    (:func:`_from_chart`), in place. Where the chart is singular at x (the pair's command
+    cannot act) the body keeps its twist, the speed drifting by Delta_f. kd (4, Chart.SIZE),
+    acc, y (Chart.SIZE,) scratch."""
+    pair = int(u[7])
+    if not _to_chart(x, pair, rp, y):
+        f = pp[PP.DELTA_F] if kind == UNCERTAIN else 0.0
+        for stage in range(4):
+            a = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
+            th = x[2] + (a * kd[stage - 1, 2] if stage else 0.0)
+            sp = x[3] + (a * kd[stage - 1, 3] if stage else 0.0)
+            c, s = _cos_sin(th)
+            kd[stage, 0], kd[stage, 1] = _body_to_field(c, s, sp * x[4], sp * x[5])
+            kd[stage, 2], kd[stage, 3] = sp * x[6], f * sp
+        for j in range(4):
+            x[j] = x[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
+        return
+    n = y.shape[0]
     for stage in range(4):
         if stage == 0:
             for j in range(n):
-                acc[j] = x[j]
+                acc[j] = y[j]
         else:
             a = h if stage == 3 else 0.5 * h
             for j in range(n):
-                acc[j] = x[j] + a * kd[stage - 1, j]
+                acc[j] = y[j] + a * kd[stage - 1, j]
         _derivative(kind, acc, u, pp, rp, kd[stage])
     for j in range(n):
-        x[j] = x[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
-    hh, g = rp[RP.H], rp[RP.G]
-    norm = math.sqrt(_twist_dot((x[4], x[5], x[6]), (x[4], x[5], x[6]), hh * hh + g * g))
-    if norm > 0.0 and math.isfinite(norm):
-        x[3] *= norm
-        for j in range(4, 7):
-            x[j] /= norm
+        y[j] = y[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
+    if not (kind == UNCERTAIN and pp[PP.SERVO_TAU] > 0.0):
+        # without a servo lag the wheels turn at the applied rates
+        g2, g3 = (pp[PP.G2], pp[PP.G3]) if kind == UNCERTAIN else (1.0, 1.0)
+        y[6], y[7] = u[1] * g2, u[2] * g3
+    _from_chart(y, pair, rp, x)
 
 
 @_jit_entry
@@ -608,11 +649,21 @@ def plant_inputs(kind, cmd, rp, sat, out):
 
 
 @_jit_entry
-def plant_derivatives(kind, x, u, pp, rp, out):
-    """:func:`_derivative` of states x (M, State.SIZE) with inputs u (M, 8) and plant packs pp
-    (M, .) into out (M, State.SIZE)."""
+def plant_charts(x, u, rp, out):
+    """The chart coordinates (:func:`_to_chart`) of states x (M, State.SIZE) in the charts of
+    the inputs' pairs u[:, 7], into out (M, Chart.SIZE)."""
     for i in range(x.shape[0]):
-        _derivative(kind, x[i], u[i], pp[i], rp, out[i])
+        _to_chart(x[i], int(u[i, 7]), rp, out[i])
+
+
+@_jit_entry
+def plant_derivatives(kind, x, u, pp, rp, out):
+    """:func:`_derivative` at the states x (M, State.SIZE), taken into the charts of the inputs
+    u (M, 8), with plant packs pp (M, .), into out (M, Chart.SIZE)."""
+    y = np.empty(CHART_SIZE)
+    for i in range(x.shape[0]):
+        _to_chart(x[i], int(u[i, 7]), rp, y)
+        _derivative(kind, y, u[i], pp[i], rp, out[i])
 
 
 @_jit_entry
@@ -620,12 +671,12 @@ def plant_steps(kind, x, u, pp, rp, h, substeps, out):
     """x (M, State.SIZE) advanced by ``substeps`` RK4 steps of length h each (:func:`_rk4`)
     into out."""
     n = x.shape[1]
-    kd, acc = np.empty((4, n)), np.empty(n)
+    kd, acc, y = np.empty((4, CHART_SIZE)), np.empty(CHART_SIZE), np.empty(CHART_SIZE)
     for i in range(x.shape[0]):
         for j in range(n):
             out[i, j] = x[i, j]
         for _ in range(substeps):
-            _rk4(kind, out[i], u[i], pp[i], rp, h, kd, acc)
+            _rk4(kind, out[i], u[i], pp[i], rp, h, kd, acc, y)
 
 
 @_jit_entry
@@ -666,8 +717,8 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
     u = np.empty(8)
     x = np.empty(n)
     xt = np.empty(n)
-    acc = np.empty(n)
-    kd = np.empty((4, n))
+    acc, y = np.empty(CHART_SIZE), np.empty(CHART_SIZE)
+    kd = np.empty((4, CHART_SIZE))
     h = dt / substeps
     moving_after = 0
     recording = rec.shape[0] > 0
@@ -717,7 +768,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             for j in range(n):
                 xt[j] = x[j]
             for _ in range(substeps):
-                _rk4(kind, xt, u, pp, rp_plant, h, kd, acc)
+                _rk4(kind, xt, u, pp, rp_plant, h, kd, acc, y)
             finite = True
             for j in range(n):
                 if not math.isfinite(xt[j]):

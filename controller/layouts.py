@@ -20,7 +20,7 @@ BEST_PAIR = -1
 
 
 class State(enum.IntEnum):
-    """float64 (10,) chart-free state of a plant and the closed loop (controller.plants).
+    """float64 (11,) chart-free state of a plant and the closed loop (controller.plants).
 
     The body moves with the twist speed * direction (vehicle frame); direction has unit length
     in the metric of controller.equations.twist_dot, so speed is the root mean square speed of
@@ -34,8 +34,21 @@ class State(enum.IntEnum):
     THETA = 2              # heading, rad
     SPEED = 3              # m/s
     DIRECTION = 4          # 3 slots: body twist per unit speed (1, 1, 1/m)
-    DIRECTION_RATE = 7     # 3 slots: its actual rate, for a plant with a steering-servo lag
-    SIZE = 10
+    WHEEL_RATES = 7        # 4 slots: the wheels' actual steering rates, rad/s (a servo's lag)
+    SIZE = 11
+
+
+class Chart(enum.IntEnum):
+    """float64 (8,) coordinates of a state in the chart of a steering pair (i, j): what a plant
+    integrates over a control period (controller.kernels)."""
+
+    X = 0
+    Y = 1
+    THETA = 2
+    ETA = 3                # the chart's mobility input: twist = Sigma_p eta
+    BETA = 4               # 2 slots: steering angles of wheels i, j, rad
+    RATE = 6               # 2 slots: their actual steering rates, rad/s
+    SIZE = 8
 
 
 class RobotPack(enum.IntEnum):

@@ -1,10 +1,12 @@
 """Plant models for closed-loop simulation, vectorized over M runs.
 
-State (M, 10): the chart-free state of controller.layouts.State (x, y, theta, speed, the twist
-direction and its actual rate, which a plant with a steering-servo lag integrates; controller.
-state_from_twist makes one). The inputs are in the chart of the steering pair the law used
-(controller.layouts.STEERING_PAIRS, the command's ``pair``), and the plant turns the pair's
-wheels at those rates, whatever pair it is (docs/model.md, section 9). Each plant turns a
+State (M, 11): the chart-free state of controller.layouts.State (x, y, theta, speed, the twist
+direction and the four wheels' actual steering rates, which a plant with a steering-servo lag
+integrates; controller.state_from_twist makes one). The inputs are in the chart of the steering
+pair the law used (controller.layouts.STEERING_PAIRS, the command's ``pair``): over a control
+period the plant integrates in that chart (controller.layouts.Chart: the pose, the chart's eta,
+the pair's wheel angles and rates), which for the paper's pair is the paper's plant itself, and
+the state leaves the period chart-free again (docs/model.md, section 9). Each plant turns a
 :class:`Command` into the inputs it holds over one control period (``inputs``, (M, 8); actuator
 limits applied here), gives the state derivative (``derivative``) and advances the state by
 classical RK4 with the inputs held (``step``). All three run the compiled kernels of
@@ -27,9 +29,11 @@ import numpy as np
 from fieldplan import FieldplanError
 from .control import Command
 from .dynamics import pack_robot
-from .layouts import PlantKind, PlantPack as PP
+from .layouts import Chart, PlantKind, PlantPack as PP
 from .params import RobotParams
 from .states import STATE_SIZE
+
+CHART_SIZE = int(Chart.SIZE)
 
 
 class PlantError(FieldplanError):
@@ -72,7 +76,7 @@ class _CompiledPlant:
 
         Parameters
         ----------
-        state : array_like, shape (M, 10)
+        state : array_like, shape (M, 11)
             The states the commands were computed at (kept for a uniform plant interface).
         cmd : Command
             The law's commands for the M states.
@@ -90,41 +94,71 @@ class _CompiledPlant:
         kernels.plant_inputs(int(self.kind), pack, pack_robot(self.robot), bool(self.saturate), out)
         return out
 
-    def derivative(self, state, inputs) -> np.ndarray:
-        """d state / dt of the plant with the inputs held.
+    def chart(self, state, inputs) -> np.ndarray:
+        """The coordinates of the states in the chart of the inputs' steering pair, what the
+        plant integrates over a control period.
 
         Parameters
         ----------
-        state : array_like, shape (M, 10) or (10,)
+        state : array_like, shape (M, 11) or (11,)
+            Chart-free states (controller.layouts.State).
+        inputs : array_like, shape (M, 8) or (8,)
+            As :meth:`inputs` gives them (their last column is the pair).
+
+        Returns
+        -------
+        numpy.ndarray, shape (M, 8)
+            x, y, theta, eta, the pair's wheel angles (rad) and actual rates (rad/s), laid out
+            as controller.layouts.Chart; eta is 0 where the chart is singular.
+
+        Raises
+        ------
+        PlantError
+            If the state does not have 11 columns.
+        """
+        from . import kernels
+        x = _states(state)
+        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), (len(x), 8)))
+        out = np.empty((len(x), CHART_SIZE))
+        kernels.plant_charts(x, u, pack_robot(self.integrated_robot), out)
+        return out
+
+    def derivative(self, state, inputs) -> np.ndarray:
+        """d/dt of the chart coordinates (:meth:`chart`) of the plant with the inputs held.
+
+        Parameters
+        ----------
+        state : array_like, shape (M, 11) or (11,)
             Chart-free states (controller.layouts.State).
         inputs : array_like, shape (M, 8) or (8,)
             As :meth:`inputs` gives them.
 
         Returns
         -------
-        numpy.ndarray, shape (M, 10)
-            The derivative.
+        numpy.ndarray, shape (M, 8)
+            The derivative, laid out as controller.layouts.Chart.
 
         Raises
         ------
         PlantError
-            If the state does not have 10 columns.
+            If the state does not have 11 columns.
         """
         from . import kernels
         x = _states(state)
         u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), (len(x), 8)))
-        out = np.empty_like(x)
+        out = np.empty((len(x), CHART_SIZE))
         kernels.plant_derivatives(int(self.kind), x, u, *self._packs(len(x)), out)
         return out
 
     def step(self, state, inputs, dt: float, substeps: int = 1) -> np.ndarray:
         """The states after ``dt`` seconds with the inputs held, by classical RK4.
 
-        The integrator of the closed loop (controller.kernels._rk4).
+        The integrator of the closed loop (controller.kernels._rk4), in the chart of the
+        inputs' steering pair.
 
         Parameters
         ----------
-        state : array_like, shape (M, 10) or (10,)
+        state : array_like, shape (M, 11) or (11,)
             The states now.
         inputs : array_like, shape (M, 8) or (8,)
             As :meth:`inputs` gives them.
@@ -135,13 +169,13 @@ class _CompiledPlant:
 
         Returns
         -------
-        numpy.ndarray, shape (M, 10)
+        numpy.ndarray, shape (M, 11)
             The states after dt.
 
         Raises
         ------
         PlantError
-            If the state does not have 10 columns.
+            If the state does not have 11 columns.
         """
         from . import kernels
         x = _states(state)

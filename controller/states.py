@@ -69,7 +69,7 @@ def state_from_twist(pose, twist, robot: RobotParams, at_rest=None) -> np.ndarra
     Returns
     -------
     numpy.ndarray, shape (M, State.SIZE)
-        x, y, theta, speed, direction, and a direction rate of 0.
+        x, y, theta, speed, direction, and steering rates of 0.
 
     Raises
     ------
@@ -95,7 +95,8 @@ def state_from_twist(pose, twist, robot: RobotParams, at_rest=None) -> np.ndarra
 
 
 def state_from_steering(pose, eta, beta1, beta2, robot: RobotParams) -> np.ndarray:
-    """The chart-free state of the paper's coordinates: twist Sigma(beta_1, beta_2) eta.
+    """The chart-free state of the paper's coordinates: twist Sigma(beta_1, beta_2) eta, the
+    direction Sigma / |Sigma| and the speed |Sigma| eta (signed).
 
     Where Sigma is zero (beta_1 = beta_2 = +-pi/2, the crab the paper's chart cannot
     describe) the wheels point sideways, the direction is the sideways translation and the
@@ -126,17 +127,23 @@ def state_from_steering(pose, eta, beta1, beta2, robot: RobotParams) -> np.ndarr
     et, b1, b2 = (np.asarray(a, dtype=float) for a in (eta, beta1, beta2))
     if not all(np.all(np.isfinite(a)) for a in (et, b1, b2)):
         raise ModelInputError("eta, beta1, beta2: expected finite values")
+    p, et, b1, b2 = np.broadcast_arrays(p, *(a[..., None] for a in (et, b1, b2)))
+    et, b1, b2 = et[..., 0], b1[..., 0], b2[..., 0]
     sig = np.stack(sigma_raw(b1, b2, robot)[0], -1)
     n = twist_norm(sig, robot)
     crab = n <= 1e-12
     side = np.stack([np.cos(b1), np.sin(b1), np.zeros_like(b1)], -1)
-    direction = np.where(crab[..., None], side, sig / np.where(crab, 1.0, n)[..., None])
-    speed = np.where(crab, 0.0, n * et)
-    return state_from_twist(p, direction * speed[..., None], robot, at_rest=direction)
+    out = np.zeros(p.shape[:-1] + (STATE_SIZE,))
+    out[..., State.X:State.THETA + 1] = p
+    out[..., State.SPEED] = np.where(crab, 0.0, n * et)
+    out[..., State.DIRECTION:State.DIRECTION + 3] = np.where(crab[..., None], side,
+                                                             sig / np.where(crab, 1.0, n)[..., None])
+    return out
 
 
 def paper_chart(state, robot: RobotParams):
-    """The paper's coordinates of chart-free states: eta and the four wheel angles.
+    """The paper's coordinates of chart-free states: eta and the four wheel angles (the plants'
+    ``chart`` gives any pair's).
 
     Parameters
     ----------

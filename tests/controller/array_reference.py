@@ -2,11 +2,11 @@
 
 They are written in the paper's chart (eta, beta_1, beta_2) on the public array API
 (decoupling_matrix, drift, steering_from_twist, all_steering_rates, computed_torque, h1, phi1,
-drive_gain, wheel_speeds, sigma, sigma_jacobian) and numpy.linalg.solve, not on the compiled
-kernels, and integrate with an RK4 written out here. A chart-free state (controller.layouts.
-State) enters through controller.paper_chart, and the paper chart's derivative leaves by the
-chain rule (the twist Sigma eta and its direction): the compiled law, plants and loop of
-controller.kernels, which work chart-free, are held against them. The model's formulas
+drive_gain, wheel_speeds, sigma) and numpy.linalg.solve, not on the compiled kernels, and
+integrate with an RK4 written out here. A chart-free state (controller.layouts.State) enters
+through controller.paper_chart and leaves through controller.state_from_steering: the compiled
+law, plants and loop of controller.kernels, which keep the state chart-free between control
+periods, are held against them. The model's formulas
 themselves (Sigma, N, the drive terms, kappa) have oracles of their own in test_kinematics,
 test_dynamics and test_decoupling.
 """
@@ -18,15 +18,6 @@ import numpy as np
 import controller as C
 from controller.layouts import LOW_SPEED, SINGULAR, TRACKING
 from fieldplan.angles import wrap_mpi2_pi2_upper, wrap_mpi_pi_upper
-
-
-def rho2(robot):
-    return (0.5 * robot.wheelbase_m) ** 2 + (0.5 * robot.track_m) ** 2
-
-
-def gdot(a, b, robot):
-    """Rows' dot products in the metric diag(1, 1, h^2 + g^2)."""
-    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + rho2(robot) * a[:, 2] * b[:, 2]
 
 
 def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
@@ -105,82 +96,68 @@ def inputs(plant, cmd):
     return tau, zeta
 
 
-def derivative(plant, state, held):
-    """d state / dt (M, 10) of the plant with the inputs ``held`` of :func:`inputs`: eta_dot
-    and beta_dot of (18) or (10) in the paper's chart, carried to the chart-free state by the
-    chain rule (speed = sigma eta with Sigma = sigma u, u_dot = the part of Sigma_dot normal
-    to u over sigma)."""
-    robot = plant.robot if isinstance(plant, C.UncertainPlant) else plant.true_robot
-    th = state[:, 2]
+def chart(state, robot):
+    """The paper-chart coordinates (M, 8) of chart-free states: x, y, theta, eta, beta_1, beta_2
+    and the actual steering rates of wheels 1, 2."""
     eta, beta = C.paper_chart(state, robot)
-    b1, b2 = beta[:, 0], beta[:, 1]
-    u, speed = state[:, 4:7], state[:, 3]
-    sig = C.sigma(b1, b2, robot)
-    nmat = C.sigma_jacobian(b1, b2, robot)                 # (M, 3, 2)
-    norm2 = gdot(u, u, robot)                              # 1 but in a Runge-Kutta stage
-    sigma = gdot(u, sig, robot) / norm2
-    c, s = np.cos(th), np.sin(th)
-    pose_dot = np.column_stack([c * speed * u[:, 0] - s * speed * u[:, 1],
-                                s * speed * u[:, 0] + c * speed * u[:, 1], speed * u[:, 2]])
+    return np.column_stack([state[:, :3], eta, beta[:, :2], state[:, 7:9]])
 
-    def normal_part(v):
-        return v - (gdot(u, v, robot) / norm2)[:, None] * u
 
-    def beta_rates(udot):
-        """d beta_1, beta_2 / dt of wheels 1, 2 as the direction turns at udot: each wheel's
-        angle atan2(v_y, v_x) of its velocity v = P_i u."""
-        out = []
-        for x, y in robot.wheel_xy[:2]:
-            vx, vy = u[:, 0] - u[:, 2] * y, u[:, 1] + u[:, 2] * x
-            dx, dy = udot[:, 0] - udot[:, 2] * y, udot[:, 1] + udot[:, 2] * x
-            out.append((vx * dy - vy * dx) / (vx * vx + vy * vy))
-        return np.column_stack(out)
-
+def derivative(plant, y, held):
+    """d y / dt (M, 8) of the plant in the paper's chart (x, y, theta, eta, beta_1, beta_2, and
+    the actual rates of wheels 1, 2) with the inputs ``held`` of :func:`inputs`: (18) or (10)."""
+    th, eta, b1, b2 = y[:, 2], y[:, 3], y[:, 4], y[:, 5]
+    robot = plant.robot if isinstance(plant, C.UncertainPlant) else plant.true_robot
+    delta = C.decoupling_matrix(th, b1, b2, eta, robot)
+    xi_dot = delta[:, :, 0] * eta[:, None]
     if isinstance(plant, C.UncertainPlant):
         nu, zeta = held
-        g = np.broadcast_to(plant.delta_g, (len(state), 3))
+        g = np.broadcast_to(plant.delta_g, (len(y), 3))
         zeta_cmd = zeta * g[:, 1:]
-        udot_cmd = normal_part(np.einsum("mij,mj->mi", nmat, zeta_cmd)) / sigma[:, None]
-        tau = np.broadcast_to(plant.servo_time_constant_s, (len(state),))
+        tau = np.broadcast_to(plant.servo_time_constant_s, (len(y),))
         lag = tau > 0
-        udot = np.where(lag[:, None], normal_part(state[:, 7:10]), udot_cmd)
-        servo = np.where(lag[:, None], (udot_cmd - state[:, 7:10]) / np.where(lag, tau, 1.0)[:, None], 0.0)
-        beta_dot = np.where(lag[:, None], beta_rates(udot), zeta_cmd)
+        beta_dot = np.where(lag[:, None], y[:, 6:8], zeta_cmd)
+        servo = np.where(lag[:, None], (zeta_cmd - y[:, 6:8]) / np.where(lag, tau, 1.0)[:, None], 0.0)
         eta_dot = plant.delta_f * eta + plant.effective_g1 * nu
-    else:
-        torques, zeta = held
-        scale = np.broadcast_to(plant.mass_scale, (len(state),))
-        gain = C.drive_gain(b1, b2, robot)
-        gen = np.einsum("mi,mi->m", gain, torques)
-        rr = np.broadcast_to(plant.rolling_resistance, (len(state),))
-        if np.any(rr > 0):
-            roll = gain * robot.wheel_radius_m                 # J1 Sigma: wheel speed per unit eta, m
-            force = rr * robot.total_mass_kg * 9.81 / 4.0 * scale
-            gen = gen - force * np.sum(np.tanh(roll * eta[:, None] / 0.01) * roll, axis=-1)
-        eta_dot = (gen - np.einsum("mi,mi->m", C.phi1(b1, b2, robot), zeta) * eta * scale) / \
-            (C.h1(b1, b2, robot) * scale)
-        beta_dot = zeta
-        udot = normal_part(np.einsum("mij,mj->mi", nmat, zeta)) / sigma[:, None]
-        servo = np.zeros_like(udot)
-    sigma_dot = gdot(u, np.einsum("mij,mj->mi", nmat, beta_dot), robot) / norm2
-    speed_dot = sigma_dot * eta + sigma * eta_dot
-    return np.column_stack([pose_dot, speed_dot, udot, servo])
+        return np.column_stack([xi_dot, eta_dot, beta_dot, servo])
+    torques, zeta = held
+    scale = np.broadcast_to(plant.mass_scale, (len(y),))
+    gain = C.drive_gain(b1, b2, robot)
+    gen = np.einsum("mi,mi->m", gain, torques)
+    rr = np.broadcast_to(plant.rolling_resistance, (len(y),))
+    if np.any(rr > 0):
+        roll = gain * robot.wheel_radius_m                 # J1 Sigma: wheel speed per unit eta, m
+        force = rr * robot.total_mass_kg * 9.81 / 4.0 * scale
+        gen = gen - force * np.sum(np.tanh(roll * eta[:, None] / 0.01) * roll, axis=-1)
+    eta_dot = (gen - np.einsum("mi,mi->m", C.phi1(b1, b2, robot), zeta) * eta * scale) / \
+        (C.h1(b1, b2, robot) * scale)
+    return np.column_stack([xi_dot, eta_dot, zeta, np.zeros_like(zeta)])
 
 
 def rk4(plant, x, held, h):
-    """One classical Runge-Kutta step (Butcher tableau 0, 1/2, 1/2, 1; weights 1, 2, 2, 1 / 6),
-    then the direction scaled back to unit length (the speed the other way: the same twist)."""
-    k1 = derivative(plant, x, held)
-    k2 = derivative(plant, x + 0.5 * h * k1, held)
-    k3 = derivative(plant, x + 0.5 * h * k2, held)
-    k4 = derivative(plant, x + h * k3, held)
-    out = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """One classical Runge-Kutta step (Butcher tableau 0, 1/2, 1/2, 1; weights 1, 2, 2, 1 / 6)
+    of chart-free states x in the paper's chart, and back: the direction of Sigma eta, the four
+    wheels' rates from wheels 1, 2's (the applied ones without a servo lag)."""
     robot = plant.robot if isinstance(plant, C.UncertainPlant) else plant.true_robot
-    with np.errstate(invalid="ignore"):
-        n = np.sqrt(gdot(out[:, 4:7], out[:, 4:7], robot))
-        ok = np.isfinite(n) & (n > 0)
-        out[:, 3] = np.where(ok, out[:, 3] * n, out[:, 3])
-        out[:, 4:7] = np.where(ok[:, None], out[:, 4:7] / np.where(ok, n, 1.0)[:, None], out[:, 4:7])
+    y = chart(x, robot)
+    k1 = derivative(plant, y, held)
+    k2 = derivative(plant, y + 0.5 * h * k1, held)
+    k3 = derivative(plant, y + 0.5 * h * k2, held)
+    k4 = derivative(plant, y + h * k3, held)
+    y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if isinstance(plant, C.UncertainPlant):
+        lag = np.broadcast_to(plant.servo_time_constant_s, (len(y),)) > 0
+        applied = held[1] * np.broadcast_to(plant.delta_g, (len(y), 3))[:, 1:]
+    else:
+        lag, applied = np.zeros(len(y), bool), held[1]
+    y[:, 6:8] = np.where(lag[:, None], y[:, 6:8], applied)
+    out = np.full((len(y), x.shape[1]), np.nan)             # a blown-up state stays non-finite
+    ok = np.all(np.isfinite(y), axis=1)
+    if ok.any():
+        out[ok] = C.state_from_steering(y[ok, :3], y[ok, 3], y[ok, 4], y[ok, 5], robot)
+        with np.errstate(all="ignore"):
+            rates = C.all_steering_rates(y[ok, 4], y[ok, 5], y[ok, 6:8], robot)
+        out[ok, 7:11] = np.where(np.isfinite(rates), rates, 0.0)
     return out
 
 

@@ -73,7 +73,7 @@ def test_nominal_tracking_and_determinism():
     assert a.status == "tracked" and a.max_position_error < 0.01
     np.testing.assert_array_equal(a.pose, b.pose)
     # a perturbed start is pulled back to the reference
-    x0 = initial_state(ref, R0) + [0.1, -0.1, 0.05, 0, 0, 0, 0, 0, 0, 0]
+    x0 = initial_state(ref, R0) + np.r_[0.1, -0.1, 0.05, np.zeros(8)]
     c = C.simulate(ref, R0, CTL, C.UncertainPlant(R0), x0=x0)
     assert c.status == "tracked" and np.hypot(*c.error[-1, :2]) < 1e-3
 

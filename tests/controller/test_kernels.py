@@ -24,7 +24,7 @@ CTL = C.FeedbackLinearizingController(R0)
 
 
 def random_states(rng, n):
-    """Chart-free states (n, 10) and reference samples around them: moving, slow, at rest, near
+    """Chart-free states (n, 11) and reference samples around them: moving, slow, at rest, near
     90-degree wheels (ill-conditioned) and exactly singular, drawn in the paper's chart."""
     st = np.column_stack([rng.normal(0, 1, n), rng.normal(0, 1, n), rng.uniform(-7, 7, n),
                           rng.normal(0, 1.0, n), rng.uniform(-1.6, 1.6, n), rng.uniform(-1.6, 1.6, n)])
@@ -233,7 +233,7 @@ def test_plant_inputs_derivative_and_step_equal_the_arrays(name):
     m = 50
     plant = PLANTS[name](m, rng)
     st, (xi, xid, xidd, steer) = random_states(rng, m)
-    st[:, 7:10] = rng.normal(0, 0.3, (m, 3))
+    st[:, 7:11] = rng.normal(0, 0.3, (m, 4))
     beta = C.paper_chart(st, R0)[1]
     ok = np.isfinite(CTL.step(0.0, st, (xi, xid, xidd)).kappa) & (np.abs(beta[:, :2]) < 1.4).all(1)
     st, xi, xid, xidd = st[ok], xi[ok], xid[ok], xidd[ok]
@@ -244,7 +244,8 @@ def test_plant_inputs_derivative_and_step_equal_the_arrays(name):
     kind_u = u[:, 0] if isinstance(plant, C.UncertainPlant) else u[:, 3:7]
     np.testing.assert_allclose(kind_u, held[0], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(u[:, 1:3], held[1], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(plant.derivative(st, u), A.derivative(plant, st, held), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(plant.chart(st, u), A.chart(st, R0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(plant.derivative(st, u), A.derivative(plant, A.chart(st, R0), held), rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(plant.step(st, u, 0.01, substeps=2),
                                A.rk4(plant, A.rk4(plant, st, held, 0.005), held, 0.005), rtol=1e-9, atol=1e-9)
 

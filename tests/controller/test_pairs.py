@@ -148,17 +148,22 @@ def regular_states(rng, n):
 
 
 def pose_acceleration(plant, st, u):
-    """xi_ddot of the plant with inputs u held, from its derivative:
-    d/dt R^T (speed * u) = (dR^T/dtheta) theta_dot (speed * u) + R^T (speed_dot u + speed u_dot)."""
-    d = plant.derivative(st, u)
-    th, spd, dirn = st[:, 2], st[:, 3], st[:, 4:7]
-    acc = d[:, 3:4] * dirn + spd[:, None] * d[:, 4:7]
-    c, s = np.cos(th), np.sin(th)
-    vx, vy = spd * dirn[:, 0], spd * dirn[:, 1]
-    w = d[:, 2]
-    ax = c * acc[:, 0] - s * acc[:, 1] + w * (-s * vx - c * vy)
-    ay = s * acc[:, 0] + c * acc[:, 1] + w * (c * vx - s * vy)
-    return np.column_stack([ax, ay, acc[:, 2]])
+    """xi_ddot of the plant with inputs u held, from its derivative in the inputs' chart:
+    d/dt R^T Sigma_p eta = (dR^T/dtheta) theta_dot Sigma_p eta + R^T (Sigma_p eta_dot
+    + (N_i beta_i_dot + N_j beta_j_dot) eta)."""
+    y, d = plant.chart(st, u), plant.derivative(st, u)
+    out = []
+    for k in range(len(y)):
+        pair = PAIRS[int(u[k, 7])]
+        sig, ni, nj = (np.array(a) for a in chart_terms(pair, y[k, 4], y[k, 5], plant.integrated_robot))
+        eta = y[k, 3]
+        acc = sig * d[k, 3] + (ni * d[k, 4] + nj * d[k, 5]) * eta
+        v = sig * eta
+        c, s = math.cos(y[k, 2]), math.sin(y[k, 2])
+        w = d[k, 2]
+        out.append([c * acc[0] - s * acc[1] + w * (-s * v[0] - c * v[1]),
+                    s * acc[0] + c * acc[1] + w * (c * v[0] - s * v[1]), acc[2]])
+    return np.array(out)
 
 
 @pytest.mark.parametrize("pair", list(PAIRS) + ["best"])
@@ -197,16 +202,17 @@ def test_the_command_is_one_motion_whatever_pair_it_is_written_in():
     base = cmds[(1, 2)]
     plant = C.UncertainPlant(R0, saturate=False)
     full = C.FullDynamicsPlant(R0, R0, saturate=False)
-    d0 = plant.derivative(st[ok], plant.inputs(st[ok], cmd_rows(base, ok)))
-    f0 = full.derivative(st[ok], full.inputs(st[ok], cmd_rows(base, ok)))
+    d0 = pose_acceleration(plant, st[ok], plant.inputs(st[ok], cmd_rows(base, ok)))
+    f0 = pose_acceleration(full, st[ok], full.inputs(st[ok], cmd_rows(base, ok)))
     for p, c in cmds.items():
         assert np.all(c.pair == PAIRS.index(p))
         np.testing.assert_allclose(c.steering_rates[ok], base.steering_rates[ok], rtol=1e-7, atol=1e-7, err_msg=str(p))
         np.testing.assert_allclose(c.wheel_torques[ok], base.wheel_torques[ok], rtol=1e-7, atol=1e-6, err_msg=str(p))
-        np.testing.assert_allclose(plant.derivative(st[ok], plant.inputs(st[ok], cmd_rows(c, ok))), d0,
+        np.testing.assert_allclose(pose_acceleration(plant, st[ok], plant.inputs(st[ok], cmd_rows(c, ok))), d0,
                                    rtol=1e-7, atol=1e-7, err_msg=str(p))
-        np.testing.assert_allclose(full.derivative(st[ok], full.inputs(st[ok], cmd_rows(c, ok))), f0,
+        np.testing.assert_allclose(pose_acceleration(full, st[ok], full.inputs(st[ok], cmd_rows(c, ok))), f0,
                                    rtol=1e-7, atol=1e-7, err_msg=str(p))
+
 
 
 def test_the_paper_pair_cannot_start_a_crab_and_the_best_pair_can():
@@ -220,8 +226,8 @@ def test_the_paper_pair_cannot_start_a_crab_and_the_best_pair_can():
     assert best.status == LOW_SPEED and PAIRS[best.pair] in ((1, 4), (2, 3)) and best.nu != 0
     plant = C.UncertainPlant(R0)
     for cmd, moves in ((paper, False), (best, True)):
-        d = plant.derivative(st, plant.inputs(st, cmd))[0]
-        assert (abs(d[3]) > 0.1) == moves
+        u = plant.inputs(st, cmd)
+        assert (np.linalg.norm(pose_acceleration(plant, st[None], u)) > 0.1) == moves
 
 
 def sideways_shift():
