@@ -441,7 +441,7 @@ def test_a_plan_for_the_best_pair_controller_is_scored_with_its_kappa():
             n2 = np.einsum("ni,ni->n", sig, sig)
             eta = np.einsum("ni,ni->n", sig, tw) / np.where(n2 > 0, n2, 1.0)
             s = np.linalg.svd(np.stack([sig, ni * eta[:, None], nj * eta[:, None]], -1), compute_uv=False)
-            with np.errstate(divide="ignore"):
+            with np.errstate(divide="ignore", invalid="ignore"):
                 svd.append(np.where(n2 > 1e-24, s[:, 0] / s[:, 2], np.inf))
         svd = np.array(svd)
         k = C.pair_kappa(tw, R0, "best")[0]
