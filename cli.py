@@ -753,7 +753,8 @@ def cmd_calibrate(args) -> int:
     _write_outputs(args.outdir, {"calibration.json": json.dumps(data, indent=1, allow_nan=False),
                                  "calibration.png": plots.calibration_png(cal)})
     runs = sum(b["runs"] for b in cal.bins)
-    fmt = lambda v: "none (the first bin fails)" if v is None else f"{v:.3g}"
+    fmt = lambda v: "none (not even the first bin is shown within it: fails, or too few --trials)" \
+        if v is None else f"{v:.3g}"
     print(f"{runs} runs under {data['provenance']['uncertainty']}, gains {kp:g},{kd:g}, "
           f"steering pair {args.steering_pair}")
     print(f"kappa_stable  {fmt(cal.kappa_stable)} (point estimate {fmt(cal.kappa_stable_point)}): "
