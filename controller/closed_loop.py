@@ -31,7 +31,7 @@ from .kinematics import steering_from_twist
 from .layouts import Rec
 from .params import RobotParams
 from .plants import FullDynamicsPlant, UncertainPlant
-from .states import STATE_SIZE, state_from_twist
+from .states import STATE_SIZE, state_from_twist, twist_norm
 
 class RunStatus(enum.StrEnum):
     """How a closed-loop run ended (equal to, and written as, its value)."""
@@ -343,6 +343,13 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         if x.shape[-1] == 7:
             x = np.concatenate([x, np.zeros(x.shape[:-1] + (STATE_SIZE - 7,))], -1)
         state = np.tile(x, (m, 1)) if x.ndim == 1 else x.copy()
+        # the direction to unit length, the speed the other way (the same twist)
+        norm = twist_norm(state[:, 4:7], robot)
+        if np.any(norm == 0):
+            raise SimulationError("x0: its twist direction (columns 5-7) is zero; "
+                                  "controller.state_from_twist makes a state")
+        state[:, 3] *= norm
+        state[:, 4:7] /= norm[:, None]
     steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
     if not isinstance(plant, (UncertainPlant, FullDynamicsPlant)):
         raise SimulationError(f"plant: expected an UncertainPlant or a FullDynamicsPlant, got "

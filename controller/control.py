@@ -225,13 +225,17 @@ class FeedbackLinearizingController:
         Raises
         ------
         ControllerError
-            If the state or the reference sample has the wrong shape or is not finite.
+            If the state or the reference sample has the wrong shape or is not finite, or a
+            state's twist direction is zero.
         """
         st = np.asarray(state, dtype=float)
         if st.ndim not in (1, 2) or st.shape[-1] < 7 or not np.all(np.isfinite(st[..., :7])):
             raise ControllerError(f"state: expected finite values of shape (7,) or (M, 7), got {st.shape}")
         single = st.ndim == 1
         st = np.atleast_2d(st)
+        if np.any(np.all(st[:, 4:7] == 0.0, axis=1)):
+            raise ControllerError("state: its twist direction (columns 5-7) is zero; "
+                                  "controller.state_from_twist makes a state")
         refs = [np.asarray(a, dtype=float) for a in reference]
         m = st.shape[0]
         if len(refs) not in (3, 4) or not all(a.shape in ((3,), (m, 3)) and np.all(np.isfinite(a))

@@ -141,6 +141,7 @@ def test_inequality_20_holds():
 @pytest.mark.parametrize("kwargs,match", [
     (dict(dt_control=0.0), "dt_control"), (dict(dt_control=-1.0), "dt_control"),
     (dict(duration=float("nan")), "duration"), (dict(x0=np.zeros(5)), "x0"),
+    (dict(x0=np.zeros(11)), "twist direction"),
 ])
 def test_bad_simulation_arguments(kwargs, match):
     ref = CurveReference(min_radius_m=1.0, straight_m=1.0)
@@ -255,3 +256,18 @@ def test_vectorized_reference_sampling_and_chunks_change_nothing(monkeypatch):
     np.testing.assert_allclose(dropped.rms_position_error, plain.rms_position_error, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(dropped.diverged_at, plain.diverged_at, equal_nan=True)
     np.testing.assert_allclose(dropped.clipped_fraction, plain.clipped_fraction)
+
+
+def test_a_state_is_its_twist_whatever_the_length_of_its_direction():
+    """x0 = (speed, direction) and (speed / 2, 2 direction) are one motion: the same run; a
+    zero direction is no motion at all and is refused by the law too."""
+    ref = CurveReference(min_radius_m=1.0, straight_m=1.0)
+    x0 = initial_state(ref, R0)
+    x1 = x0.copy()
+    x1[3] /= 2.0
+    x1[4:7] *= 2.0
+    a = C.simulate(ref, R0, CTL, C.UncertainPlant(R0), x0=x0)
+    b = C.simulate(ref, R0, CTL, C.UncertainPlant(R0), x0=x1)
+    np.testing.assert_allclose(a.pose, b.pose, rtol=0, atol=1e-12)
+    with pytest.raises(C.ControllerError, match="twist direction"):
+        CTL.step(0.0, np.zeros(11), (np.zeros(3), np.zeros(3), np.zeros(3)))
