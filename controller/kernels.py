@@ -3,17 +3,21 @@ implementation of each (docs/model.md, section 8).
 
 The model's formulas come from :mod:`controller.equations`, compiled here for scalars and inlined;
 what is written here is what only the closed loop needs: the law of Section 2 with its low-speed
-branch (:func:`_command`), the plants (:func:`_inputs`, :func:`_derivative`), classical RK4
-(:func:`_rk4`) and kappa in closed form (:func:`_kappa`). Each is exposed over arrays by a
-compiled loop (``commands``, ``plant_inputs``, ``plant_derivatives``, ``plant_steps``,
-``kappa_samples``), which the public API calls (:class:`controller.FeedbackLinearizingController`,
-:class:`controller.UncertainPlant`, :class:`controller.FullDynamicsPlant`,
-:func:`controller.kappa`), and :func:`run_chunk` runs the whole closed loop of
-:func:`controller.simulate_batch` per run without temporaries.
+branch, in the chart of a steering pair it chooses (:func:`_command`, :func:`_choose_pair`), the
+plants in the chart of the command (:func:`_inputs`, :func:`_derivative`, :func:`_to_chart`,
+:func:`_from_chart`), classical RK4 (:func:`_rk4`) and kappa in closed form (:func:`_kappa`
+for the paper's pair, :func:`_kappa_columns` for any 3x3 matrix). Each is exposed over arrays by
+a compiled loop (``commands``, ``plant_inputs``, ``plant_charts``, ``plant_derivatives``,
+``plant_steps``, ``kappa_samples``, ``pair_kappa_samples``), which the public API calls
+(:class:`controller.FeedbackLinearizingController`, :class:`controller.UncertainPlant`,
+:class:`controller.FullDynamicsPlant`, :func:`controller.kappa`, :func:`controller.pair_kappa`),
+and :func:`run_chunk` runs the whole closed loop of :func:`controller.simulate_batch` per run
+without temporaries.
 
-Packed parameters, commands and records are float64 arrays laid out as controller.layouts names
-them (RobotPack, ControllerPack, PlantPack, Cmd, Rec); status codes and plant kinds are
-controller.layouts'. Compiled on first use and cached (docs/model.md, section 8).
+Packed parameters, states, commands and records are float64 arrays laid out as
+controller.layouts names them (RobotPack, ControllerPack, PlantPack, State, Chart, Cmd, Rec);
+status codes, plant kinds and steering pairs are controller.layouts'. Compiled on first use and
+cached (docs/model.md, section 8).
 """
 
 from __future__ import annotations
