@@ -317,3 +317,22 @@ def test_at_rest_the_best_pair_steers_the_wheels_where_they_are_to_go(start, goa
     assert res.status == "tracked" and res.max_position_error < 1e-9
     turn = C.wheel_turn(res.beta[-1], beta[goal])
     assert np.all(np.abs(turn) < 1e-3), (turn, np.unique(res.pair))
+
+
+def test_with_six_pairs_kappa_is_bounded_for_every_motion():
+    """Whatever the direction of motion (20,000 drawn, crabs and turns about a wheel among
+    them), some pair's delta is well conditioned: at 0.8 m/s the best pair's kappa stays below
+    2.8 and the controller's (within its hysteresis) below 5.6; the paper's pair alone reaches
+    1e12 on the same draws. At the engagement speed (0.2 m/s) the bound is 8.6."""
+    rng = np.random.default_rng(11)
+    u = rng.normal(size=(20000, 3))
+    u /= C.twist_norm(u, R0)[:, None]
+    # a crab, straight, a turn on the spot, a turn about wheel 4 (the ICR at (-L/2, -W/2))
+    x4, y4 = R0.wheel_xy[3]
+    u[:4] = direction_of([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [y4, -x4, 1.0]])
+    for speed, bound in ((0.8, 2.8), (0.2, 8.6)):
+        tw = u * speed
+        each = np.column_stack([C.pair_kappa(tw, R0, p)[0] for p in PAIRS])
+        assert each.min(axis=1).max() < bound
+        assert C.pair_kappa(tw, R0, "best")[0].max() < C.control.PAIR_HYSTERESIS * bound
+        assert each[:, 0].max() > 1e12
