@@ -100,7 +100,10 @@ def test_each_pair_is_singular_where_the_icr_is_on_its_line():
     # a turn whose ICR is on the line through wheels 1 and 3, beyond wheel 3
     p = xy[2] + 1.5 * (xy[2] - xy[0])
     cases["diagonal 1-3"] = [p[1] * 0.4, -p[0] * 0.4, 0.4]        # v = omega x (-p)
-    singular_for = {"straight": {(1, 4), (2, 3)}, "crab": {(1, 2), (3, 4)}, "diagonal 1-3": {(1, 3)}}
+    # a turn about wheel 4: the ICR on the lines of wheel 4's three pairs
+    cases["about wheel 4"] = [xy[3, 1] * 0.5, -xy[3, 0] * 0.5, 0.5]
+    singular_for = {"straight": {(1, 4), (2, 3)}, "crab": {(1, 2), (3, 4)}, "diagonal 1-3": {(1, 3)},
+                    "about wheel 4": {(1, 4), (2, 4), (3, 4)}}
     for name, tw in cases.items():
         for pair in PAIRS:
             k = C.pair_kappa([tw], R0, pair)[0][0]
