@@ -273,6 +273,21 @@ def _columns_kappa(sig, ni, nj, sigma, speed):
 
 
 @_jit_inline
+def _wheel_rate(k, wi, wj, ri, rj, sig, ni, nj, rp):
+    """The steering rate of wheel k while the pair's wheels wi, wj turn at ri, rj: theirs, or
+    for the other two that of the wheel's velocity P_k Sigma_p as Sigma_p moves by
+    N_i ri + N_j rj (+-inf for a wheel on a moving ICR)."""
+    if k == wi:
+        return ri
+    if k == wj:
+        return rj
+    x, y = rp[RP.XY + 2 * k], rp[RP.XY + 2 * k + 1]
+    vx, vy = _wheel_velocity(sig[0], sig[1], sig[2], x, y)
+    dvx, dvy = _wheel_velocity(ni[0] * ri + nj[0] * rj, ni[1] * ri + nj[1] * rj, ni[2] * ri + nj[2] * rj, x, y)
+    return _steering_rate(vx, vy, dvx, dvy)
+
+
+@_jit_inline
 def _chart_kappa(u0, u1, u2, speed, pair, rp):
     """kappa of delta in the pair's chart for the motion speed * u; inf where the chart is
     singular."""
@@ -411,22 +426,10 @@ def _command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
         z2 = cp[CP.STEER_GAIN] * _fold(t2 - math.atan2(sj, cj))
     cmd[Cmd.NU], cmd[Cmd.ZETA], cmd[Cmd.ZETA + 1], cmd[Cmd.KAPPA] = nu, z1, z2, kap
     cmd[Cmd.STATUS] = LOW_SPEED if low else (SINGULAR if sing else TRACKING)
-    # all four steering rates: the others follow their velocities P_k Sigma_p as Sigma_p moves
-    # by N zeta
-    ds0 = n1[0] * z1 + n2[0] * z2
-    ds1 = n1[1] * z1 + n2[1] * z2
-    ds2 = n1[2] * z1 + n2[2] * z2
+    # all four steering rates
     peak_rate = 0.0
     for i in range(4):
-        if i == wi:
-            rate = z1
-        elif i == wj:
-            rate = z2
-        else:
-            x, y = rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1]
-            vx, vy = _wheel_velocity(sig[0], sig[1], sig[2], x, y)
-            dvx, dvy = _wheel_velocity(ds0, ds1, ds2, x, y)
-            rate = _steering_rate(vx, vy, dvx, dvy)
+        rate = _wheel_rate(i, wi, wj, z1, z2, sig, n1, n2, rp)
         cmd[Cmd.RATES + i] = rate
         ar = abs(rate)
         if ar > peak_rate or math.isnan(ar):
@@ -529,20 +532,9 @@ def _from_chart(y, pair, rp, x):
     else:
         x[3] = 0.0
         x[4], x[5], x[6] = ci, si, 0.0
-    ri, rj = y[6], y[7]
-    ds0, ds1, ds2 = ni[0] * ri + nj[0] * rj, ni[1] * ri + nj[1] * rj, ni[2] * ri + nj[2] * rj
     for k in range(4):
-        if k == wi:
-            rate = ri
-        elif k == wj:
-            rate = rj
-        else:
-            px, py = rp[RP.XY + 2 * k], rp[RP.XY + 2 * k + 1]
-            vx, vy = _wheel_velocity(sig[0], sig[1], sig[2], px, py)
-            dvx, dvy = _wheel_velocity(ds0, ds1, ds2, px, py)
-            rate = _steering_rate(vx, vy, dvx, dvy)
-            rate = rate if math.isfinite(rate) else 0.0
-        x[7 + k] = rate
+        rate = _wheel_rate(k, wi, wj, y[6], y[7], sig, ni, nj, rp)
+        x[7 + k] = rate if math.isfinite(rate) else 0.0
 
 
 @_jit

@@ -58,6 +58,12 @@ def _states(state):
     return x
 
 
+def _rows(state, inputs):
+    """States (M, 11) and the inputs (M, 8) held at them, as the kernels read them."""
+    x = _states(state)
+    return x, np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), (len(x), 8)))
+
+
 class _CompiledPlant:
     """What both plants share: their kernels (controller.kernels) over M states."""
 
@@ -117,8 +123,7 @@ class _CompiledPlant:
             If the state does not have 11 columns.
         """
         from . import kernels
-        x = _states(state)
-        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), (len(x), 8)))
+        x, u = _rows(state, inputs)
         out = np.empty((len(x), CHART_SIZE))
         kernels.plant_charts(x, u, pack_robot(self.integrated_robot), out)
         return out
@@ -144,8 +149,7 @@ class _CompiledPlant:
             If the state does not have 11 columns.
         """
         from . import kernels
-        x = _states(state)
-        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), (len(x), 8)))
+        x, u = _rows(state, inputs)
         out = np.empty((len(x), CHART_SIZE))
         kernels.plant_derivatives(int(self.kind), x, u, *self._packs(len(x)), out)
         return out
@@ -178,8 +182,7 @@ class _CompiledPlant:
             If the state does not have 11 columns.
         """
         from . import kernels
-        x = _states(state)
-        u = np.ascontiguousarray(np.broadcast_to(np.asarray(inputs, dtype=float), (len(x), 8)))
+        x, u = _rows(state, inputs)
         out = np.empty_like(x)
         kernels.plant_steps(int(self.kind), x, u, *self._packs(len(x)), float(dt) / substeps,
                             int(substeps), out)
