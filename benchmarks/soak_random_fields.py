@@ -17,6 +17,8 @@ with pyproj into the plan's UTM zone, shapely for the geometry, and the trajecto
 
 Prints the counts and every violation with its field seed; exit 1 if there was one.
 Run: python benchmarks/soak_random_fields.py N [--workers W] [--first SEED] [--budget S]
+[--steering-pair paper|best] (the controller the plans are for; with "best" the crab family is
+searched too, and the legs that use it are counted)
 """
 
 from __future__ import annotations
@@ -224,7 +226,7 @@ def plan_in_process(f, robot, cfg):
                               legs=tuple(legs), planning_time_s=time.perf_counter() - t0)
 
 
-def soak_one(seed, budget, replan):
+def soak_one(seed, budget, replan, steering_pair="paper"):
     warnings.simplefilter("ignore")
     import controller
     import fields
@@ -233,7 +235,7 @@ def soak_one(seed, budget, replan):
     if data is None:
         return {"seed": seed, "skipped": "no room for waypoints"}
     robot = controller.RobotParams.default()
-    cfg = planner.PlanConfig(time_budget_s=budget)
+    cfg = planner.PlanConfig(time_budget_s=budget, steering_pair=steering_pair)
     t0 = time.perf_counter()
     try:
         f = fields.load_field(data)
@@ -255,6 +257,7 @@ def soak_one(seed, budget, replan):
     return {"seed": seed, "legs": len(plan.legs), "planned": sum(leg.success for leg in plan.legs),
             "violations": viol, "samples": samples, "time_s": time.perf_counter() - t0,
             "failed_reasons": reasons, "lat": facts["lat"], "lon": facts["lon"],
+            "families": [leg.chosen.family for leg in plan.legs if leg.chosen is not None],
             "cut_by_clock": sum(leg.sampling_cut_by_clock for leg in plan.legs)}
 
 
@@ -264,13 +267,16 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--first", type=int, default=0, help="seed of the first field")
     ap.add_argument("--budget", type=float, default=60.0, help="time_budget_s per leg")
+    ap.add_argument("--steering-pair", choices=("paper", "best"), default="paper",
+                    help="the controller the plans are for (default paper)")
     args = ap.parse_args(argv)
     seeds = range(args.first, args.first + args.n)
     t0 = time.perf_counter()
     results = []
     try:
         with ProcessPoolExecutor(args.workers) as pool:
-            for r in pool.map(soak_one, seeds, [args.budget] * args.n, [(s % REPLAN) == 0 for s in seeds]):
+            for r in pool.map(soak_one, seeds, [args.budget] * args.n, [(s % REPLAN) == 0 for s in seeds],
+                              [args.steering_pair] * args.n):
                 results.append(r)
                 for v in r.get("violations", []):
                     print(f"  seed {r['seed']}: {v}", file=sys.stderr, flush=True)
@@ -291,6 +297,9 @@ def main(argv=None) -> int:
           f"replanned for reproducibility: {sum(1 for s in seeds if s % REPLAN == 0)} fields")
     print(f"wall time {time.perf_counter() - t0:.0f} s on {args.workers} workers; "
           f"median per field {np.median([r['time_s'] for r in done]):.1f} s")
+    fams = [f for r in done for f in r.get("families", [])]
+    print(f"steering pair {args.steering_pair}: chosen legs by family: " +
+          ", ".join(f"{f} {fams.count(f)}" for f in sorted(set(fams))))
     print(f"violations: {len(viol)}")
     for seed, v in viol:
         print(f"  seed {seed}: {v}")
