@@ -13,6 +13,32 @@ from scipy.special import erf
 from ._arrays import ModelInputError
 
 
+def positions_along(theta, length_m: float, step_m: float) -> CubicSpline:
+    """Positions (x, y) of a path from its heading: the trapezoid of (cos, sin) of theta(s) on
+    a grid ``step_m`` apart from s = 0 (at the origin) to ``length_m``, as a C2 spline of s.
+
+    Parameters
+    ----------
+    theta : callable
+        Heading (rad) at path positions s (N,) in m.
+    length_m : float
+        Path length, m.
+    step_m : float
+        Grid step, m.
+
+    Returns
+    -------
+    scipy.interpolate.CubicSpline
+        s (m) -> (x, y) (m).
+    """
+    s = np.linspace(0.0, length_m, int(length_m / step_m) + 1)
+    th = theta(s)
+    ds = np.diff(s)
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(th[1:]) + np.cos(th[:-1])) * ds)])
+    y = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(th[1:]) + np.sin(th[:-1])) * ds)])
+    return CubicSpline(s, np.stack([x, y], -1))
+
+
 @dataclass(frozen=True)
 class CurveReference:
     """Constant speed along a straight-curve-straight path, heading along the path.
@@ -36,13 +62,7 @@ class CurveReference:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ModelInputError(f"{name}: expected a positive number, got {v!r}")
-        s = np.linspace(0.0, self.length_m, int(self.length_m / 0.002) + 1)
-        th = self._theta(s)
-        ds = np.diff(s)
-        # trapezoid of cos/sin on a 2 mm grid, then a C2 spline for positions
-        x = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(th[1:]) + np.cos(th[:-1])) * ds)])
-        y = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(th[1:]) + np.sin(th[:-1])) * ds)])
-        object.__setattr__(self, "_spline", CubicSpline(s, np.stack([x, y], -1)))
+        object.__setattr__(self, "_spline", positions_along(self._theta, self.length_m, 0.002))
 
     @property
     def length_m(self) -> float:

@@ -30,7 +30,7 @@ import numpy as np
 
 import controller
 from controller.equations import field_to_body
-from controller.references import CurveReference
+from controller.references import CurveReference, positions_along
 from fieldplan import FieldplanError
 
 from .montecarlo import wilson
@@ -82,14 +82,7 @@ class Spiral:
     _spline: object = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self):
-        # positions: the trapezoid of cos/sin of the heading on a 1 mm grid, then a C2 spline
-        from scipy.interpolate import CubicSpline
-        grid = np.linspace(0.0, self.length_m, int(self.length_m / 0.001) + 1)
-        th = self._theta(grid)
-        ds = np.diff(grid)
-        x = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(th[1:]) + np.cos(th[:-1])) * ds)])
-        y = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(th[1:]) + np.sin(th[:-1])) * ds)])
-        object.__setattr__(self, "_spline", CubicSpline(grid, np.stack([x, y], -1)))
+        object.__setattr__(self, "_spline", positions_along(self._theta, self.length_m, 0.001))
 
     def _theta(self, s):
         u = s / self.length_m
