@@ -653,6 +653,14 @@ def plant_charts(x, u, rp, out):
 
 
 @_jit_entry
+def chart_states(y, pairs, rp, out):
+    """The chart-free states (:func:`_from_chart`) of chart coordinates y (M, Chart.SIZE) in the
+    charts of pairs (M,) int, into out (M, State.SIZE)."""
+    for i in range(y.shape[0]):
+        _from_chart(y[i], pairs[i], rp, out[i])
+
+
+@_jit_entry
 def plant_derivatives(kind, x, u, pp, rp, out):
     """:func:`_derivative` at the states x (M, State.SIZE), taken into the charts of the inputs
     u (M, 8), with plant packs pp (M, .), into out (M, Chart.SIZE)."""

@@ -14,8 +14,9 @@ import numpy as np
 
 from . import equations as eq
 from ._arrays import ModelInputError, as_rows
-from .kinematics import sigma_raw, steering_from_twist
-from .layouts import State
+from .kinematics import steering_from_twist
+from .dynamics import pack_robot
+from .layouts import Chart, State
 from .params import RobotParams
 
 STATE_SIZE = int(State.SIZE)
@@ -127,18 +128,16 @@ def state_from_steering(pose, eta, beta1, beta2, robot: RobotParams) -> np.ndarr
     et, b1, b2 = (np.asarray(a, dtype=float) for a in (eta, beta1, beta2))
     if not all(np.all(np.isfinite(a)) for a in (et, b1, b2)):
         raise ModelInputError("eta, beta1, beta2: expected finite values")
+    from . import kernels
     p, et, b1, b2 = np.broadcast_arrays(p, *(a[..., None] for a in (et, b1, b2)))
-    et, b1, b2 = et[..., 0], b1[..., 0], b2[..., 0]
-    sig = np.stack(sigma_raw(b1, b2, robot)[0], -1)
-    n = twist_norm(sig, robot)
-    crab = n <= 1e-12
-    side = np.stack([np.cos(b1), np.sin(b1), np.zeros_like(b1)], -1)
-    out = np.zeros(p.shape[:-1] + (STATE_SIZE,))
-    out[..., State.X:State.THETA + 1] = p
-    out[..., State.SPEED] = np.where(crab, 0.0, n * et)
-    out[..., State.DIRECTION:State.DIRECTION + 3] = np.where(crab[..., None], side,
-                                                             sig / np.where(crab, 1.0, n)[..., None])
-    return out
+    shape = p.shape[:-1]
+    y = np.zeros(shape + (int(Chart.SIZE),))
+    y[..., Chart.X:Chart.THETA + 1] = p
+    y[..., Chart.ETA], y[..., Chart.BETA], y[..., Chart.BETA + 1] = et[..., 0], b1[..., 0], b2[..., 0]
+    y = np.ascontiguousarray(y.reshape(-1, int(Chart.SIZE)))
+    out = np.empty((len(y), STATE_SIZE))
+    kernels.chart_states(y, np.zeros(len(y), dtype=np.int64), pack_robot(robot), out)
+    return out.reshape(shape + (STATE_SIZE,))
 
 
 def paper_chart(state, robot: RobotParams):
@@ -168,11 +167,10 @@ def paper_chart(state, robot: RobotParams):
     st = np.asarray(state, dtype=float)
     if st.shape[-1:] < (7,) or st.ndim not in (1, 2) or not np.all(np.isfinite(st[..., :7])):
         raise ModelInputError(f"state: expected finite values of shape (M, >= 7), got {st.shape}")
-    u = st[..., State.DIRECTION:State.DIRECTION + 3]
-    beta = steering_from_twist(u, robot).beta
-    sig = sigma_raw(beta[..., 0], beta[..., 1], robot)[0]
-    ut = tuple(u[..., k] for k in range(3))
-    sigma = eq.twist_dot(ut, sig, _rho2(robot)) / eq.twist_dot(ut, ut, _rho2(robot))
-    ok = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
-    eta = np.where(ok, st[..., State.SPEED] / np.where(ok, sigma, 1.0), 0.0)
-    return eta, beta
+    from . import kernels
+    rows = np.zeros((int(np.prod(st.shape[:-1], dtype=int)), STATE_SIZE))
+    rows[:, :7] = st[..., :7].reshape(-1, 7)
+    y = np.empty((len(rows), int(Chart.SIZE)))
+    kernels.plant_charts(rows, np.zeros((len(rows), 8)), pack_robot(robot), y)    # the paper's pair
+    beta = steering_from_twist(st[..., State.DIRECTION:State.DIRECTION + 3], robot).beta
+    return y[:, Chart.ETA].reshape(st.shape[:-1]), beta

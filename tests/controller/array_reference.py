@@ -4,9 +4,10 @@ They are written in the paper's chart (eta, beta_1, beta_2) on the public array 
 (decoupling_matrix, drift, steering_from_twist, all_steering_rates, computed_torque, h1, phi1,
 drive_gain, wheel_speeds, sigma) and numpy.linalg.solve, not on the compiled kernels, and
 integrate with an RK4 written out here. A chart-free state (controller.layouts.State) enters
-through controller.paper_chart and leaves through controller.state_from_steering: the compiled
-law, plants and loop of controller.kernels, which keep the state chart-free between control
-periods, are held against them. The model's formulas
+and leaves through conversions written here (:func:`paper_coordinates`, :func:`state_of`):
+the compiled law, plants and loop of controller.kernels, which keep the state chart-free
+between control periods, and controller.paper_chart and state_from_steering, which run the
+kernels' conversions, are held against them. The model's formulas
 themselves (Sigma, N, the drive terms, kappa) have oracles of their own in test_kinematics,
 test_dynamics and test_decoupling.
 """
@@ -25,7 +26,7 @@ def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
     samples (M, 3): a dict of arrays named as :class:`controller.Command`'s fields."""
     robot = ctl.robot
     kp, kd = np.array(ctl.kp), np.array(ctl.kd)
-    eta, beta = C.paper_chart(st, robot)
+    eta, beta = paper_coordinates(st, robot)
     th, b1, b2 = st[:, 2], beta[:, 0], beta[:, 1]
     steer = None if steer is None else steer[:, :2]
     delta = C.decoupling_matrix(th, b1, b2, eta, robot)
@@ -96,10 +97,46 @@ def inputs(plant, cmd):
     return tau, zeta
 
 
+def gdot(a, b, robot):
+    """Rows' dot products in the metric diag(1, 1, h^2 + g^2) of the chart-free direction."""
+    rho2 = (0.5 * robot.wheelbase_m) ** 2 + (0.5 * robot.track_m) ** 2
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + rho2 * a[:, 2] * b[:, 2]
+
+
+def paper_coordinates(state, robot):
+    """eta and the four wheel angles (M, 4) of chart-free states: each wheel along its
+    velocity for the direction u, and eta = speed / sigma with Sigma(beta_1, beta_2) = sigma u
+    (0 where Sigma vanishes)."""
+    u = state[:, 4:7]
+    beta = C.steering_from_twist(u, robot).beta
+    sig = C.sigma(beta[:, 0], beta[:, 1], robot)
+    sigma = gdot(u, sig, robot) / gdot(u, u, robot)
+    ok = sigma * sigma > 1e-24
+    return np.where(ok, state[:, 3] / np.where(ok, sigma, 1.0), 0.0), beta
+
+
+def state_of(y, robot):
+    """Chart-free states (M, 11) of paper-chart coordinates y (M, 8): the direction
+    Sigma / |Sigma|, the speed |Sigma| eta (the translation along wheel 1 at rest where Sigma
+    vanishes), and the four wheels' rates from wheels 1, 2's."""
+    sig = C.sigma(y[:, 4], y[:, 5], robot)
+    n = np.sqrt(gdot(sig, sig, robot))
+    crab = n <= 1e-12
+    side = np.column_stack([np.cos(y[:, 4]), np.sin(y[:, 4]), np.zeros(len(y))])
+    out = np.zeros((len(y), 11))
+    out[:, :3] = y[:, :3]
+    out[:, 3] = np.where(crab, 0.0, n * y[:, 3])
+    out[:, 4:7] = np.where(crab[:, None], side, sig / np.where(crab, 1.0, n)[:, None])
+    with np.errstate(all="ignore"):
+        rates = C.all_steering_rates(y[:, 4], y[:, 5], y[:, 6:8], robot)
+    out[:, 7:11] = np.where(np.isfinite(rates), rates, 0.0)
+    return out
+
+
 def chart(state, robot):
     """The paper-chart coordinates (M, 8) of chart-free states: x, y, theta, eta, beta_1, beta_2
     and the actual steering rates of wheels 1, 2."""
-    eta, beta = C.paper_chart(state, robot)
+    eta, beta = paper_coordinates(state, robot)
     return np.column_stack([state[:, :3], eta, beta[:, :2], state[:, 7:9]])
 
 
@@ -154,10 +191,7 @@ def rk4(plant, x, held, h):
     out = np.full((len(y), x.shape[1]), np.nan)             # a blown-up state stays non-finite
     ok = np.all(np.isfinite(y), axis=1)
     if ok.any():
-        out[ok] = C.state_from_steering(y[ok, :3], y[ok, 3], y[ok, 4], y[ok, 5], robot)
-        with np.errstate(all="ignore"):
-            rates = C.all_steering_rates(y[ok, 4], y[ok, 5], y[ok, 6:8], robot)
-        out[ok, 7:11] = np.where(np.isfinite(rates), rates, 0.0)
+        out[ok] = state_of(y[ok], robot)
     return out
 
 

@@ -320,3 +320,19 @@ def test_kappa_of_the_loop_and_of_the_api_agree():
     assert np.all(np.isinf(api) <= (law > 1e14)) and np.all(np.isinf(law) <= (api > 1e14))
     # equal to eps * kappa (at float(pi/2) the cosine itself is known to an ulp only)
     assert np.all(np.abs(law[fin] - api[fin]) <= 1e-13 * api[fin] * np.maximum(1.0, api[fin]))
+
+
+def test_the_paper_chart_conversions_equal_the_arrays():
+    """controller.paper_chart and state_from_steering (the kernels' conversions) against the
+    oracle's, written in numpy: also at a crab, whose Sigma(pi/2, pi/2) is zero."""
+    st, _ = random_states(np.random.default_rng(21), 200)
+    eta, beta = C.paper_chart(st, R0)
+    want_eta, want_beta = A.paper_coordinates(st, R0)
+    np.testing.assert_allclose(beta, want_beta, rtol=0, atol=1e-12)
+    fin = np.abs(want_eta) < 1e6
+    np.testing.assert_allclose(eta[fin], want_eta[fin], rtol=1e-9, atol=1e-12)
+    y = np.column_stack([st[:, :3], want_eta, want_beta[:, :2], np.zeros((200, 2))])
+    y[0, 3:6] = [0.7, np.pi / 2, np.pi / 2]
+    got = C.state_from_steering(y[:, :3], y[:, 3], y[:, 4], y[:, 5], R0)
+    np.testing.assert_allclose(got, A.state_of(y, R0), rtol=1e-12, atol=1e-12)
+    assert got[0, 3] == 0.0 and np.allclose(got[0, 4:7], [0.0, 1.0, 0.0], atol=1e-15)
