@@ -69,15 +69,23 @@ def body_twists(path, s, speed: float, robot) -> np.ndarray:
     return np.column_stack([vx, vy, dq[:, 2]]) * sd[:, None]
 
 
+def controller_kappa(twists, steering, robot, steering_pair: str = "paper",
+                     engagement_speed_m_s: float = 0.2) -> np.ndarray:
+    """kappa (N,) of the controller whose chart is ``steering_pair`` along vehicle-frame twists
+    (N, 3) driven in that order, ``steering`` their controller.steering_from_twist: the paper's
+    from the closed form (controller.kappa, inf where its chart cannot describe the motion),
+    the best pair's as the controller chooses it (controller.pair_kappa)."""
+    if steering_pair == "paper":
+        k = controller.kappa(steering.beta[:, 0], steering.beta[:, 1], steering.eta, robot)
+        return np.where(steering.parametrizable, k, np.inf)
+    return controller.pair_kappa(twists, robot, steering_pair, engagement_speed_m_s=engagement_speed_m_s)[0]
+
+
 def kappa_and_icr(twists, robot, steering_pair: str = "paper", engagement_speed_m_s: float = 0.2):
     """kappa (N,) and ICR-to-wheel distance (N,) for vehicle-frame twists (N, 3), driven in
     that order, with the kappa of the controller whose chart is ``steering_pair``."""
     st = controller.steering_from_twist(twists, robot)
-    if steering_pair == "paper":
-        k = controller.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, robot)
-        k = np.where(st.parametrizable, k, np.inf)
-    else:
-        k = controller.pair_kappa(twists, robot, steering_pair, engagement_speed_m_s=engagement_speed_m_s)[0]
+    k = controller_kappa(twists, st, robot, steering_pair, engagement_speed_m_s)
     d = controller.icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], robot)
     return k, d
 

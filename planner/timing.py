@@ -30,6 +30,7 @@ import controller
 from controller.dynamics import drive_terms
 
 from .path import PiecewisePath, rotation_length
+from .scoring import controller_kappa
 
 #: Solver grid step (m of s) and the largest number of solver grid points.
 GRID_STEP_M = 0.2
@@ -401,12 +402,7 @@ class Trajectory:
         c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
         tw = np.column_stack([c * xid[:, 0] + sn * xid[:, 1], -sn * xid[:, 0] + c * xid[:, 1], xid[:, 2]])
         st = controller.steering_from_twist(tw, self.robot)
-        if self.steering_pair == "paper":
-            kap = controller.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, self.robot)
-            kap = np.where(st.parametrizable, kap, np.inf)
-        else:
-            kap = controller.pair_kappa(tw, self.robot, self.steering_pair,
-                                        engagement_speed_m_s=self.engagement_speed_m_s)[0]
+        kap = controller_kappa(tw, st, self.robot, self.steering_pair, self.engagement_speed_m_s)
         icr = controller.icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], self.robot)
         return {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
                 "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
