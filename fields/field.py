@@ -734,12 +734,22 @@ class Field:
         free = self.free
         shapely.prepare(free)
         inside = shapely.contains_xy(free, gx.ravel(), gy.ravel()).reshape(ny, nx)
-        d_in = ndimage.distance_transform_edt(inside) * res
-        d_out = ndimage.distance_transform_edt(~inside) * res
+        d_in = _cell_distance(inside) * res
+        d_out = _cell_distance(~inside) * res
         values = np.where(inside, d_in - 0.5 * res, -(d_out - 0.5 * res)).astype(np.float32)
         sdf = _Sdf(values=values, x0=x0, y0=y0, res=res)
         self._cache["sdf"] = sdf
         return sdf
+
+
+def _cell_distance(mask) -> np.ndarray:
+    """For each cell of ``mask`` (H, W) the distance (in cells) to the nearest cell where it is
+    False: scipy.ndimage.distance_transform_edt's values, from its feature transform with the
+    squared distances summed in integers (the same numbers, at less than half the cost)."""
+    ft = ndimage.distance_transform_edt(mask, return_distances=False, return_indices=True)
+    dy = ft[0] - np.arange(mask.shape[0], dtype=ft.dtype)[:, None]
+    dx = ft[1] - np.arange(mask.shape[1], dtype=ft.dtype)[None, :]
+    return np.sqrt((dy * dy + dx * dx).astype(np.float64))
 
 
 def _rows(name, value, width, what):

@@ -1,51 +1,24 @@
-"""Legs planned in a fresh process: ``python -m fieldplan.lifetime PARENT_PID OUTDIR
-planner._worker IN OUTDIR PARENT_PID`` (guarded from its first moment by fieldplan.lifetime).
+"""A survey's worker in a fresh interpreter: ``python -m fieldplan.lifetime PARENT_PID OUTDIR
+planner._worker IN OUTDIR PARENT_PID ERR`` (guarded from its first moment by
+fieldplan.lifetime), for a caller that cannot fork its workers (planner.survey.stream_legs).
 
-IN holds a pickled (field, robot, config, legs), legs a list of (index, from_id, to_id, start,
-goal); a worker imports the planner first and then waits for IN, which its parent may write
-after starting it. Several workers may share OUTDIR: each takes the next leg k that nobody has claimed
-(OUTDIR/claim{k}, created exclusively), plans it with planner.survey.plan_leg and writes
-OUTDIR/leg{k}.pkl, the pickled LegPlan, whole (temporary file and rename). A leg's plan depends
-on its own seed only, so who plans it does not matter. A fresh interpreter keeps OMPL's native
-objects (and their exit-time reports) out of the caller's process.
-
-A worker ends with its parent: on SIGTERM it exits, and when its parent died without cleaning
-up (killed hard) it removes OUTDIR first (fieldplan.lifetime); between legs it also looks.
+It imports the planner, reads the pickled (field, robot, config, legs) IN and runs
+planner.survey.plan_legs_in_worker on them.
 """
 
-import os
 import pickle
-import signal
 import sys
-import time
 
-from fieldplan.lifetime import guard, parent_alive
+from fieldplan.lifetime import guard
 
 
 def main(argv) -> int:
-    src, outdir = argv[0], argv[1]
-    parent = int(argv[2]) if len(argv) > 2 else os.getppid()
+    src, outdir, parent, err = argv[0], argv[1], int(argv[2]), argv[3]
     guard(parent, outdir)                            # again, when started without fieldplan.lifetime
-
-    from .survey import plan_leg                     # while the parent prepares the legs
-    while not os.path.exists(src):                   # written whole, then renamed into place
-        if not parent_alive(parent):
-            os.kill(os.getpid(), signal.SIGTERM)
-        time.sleep(0.005)
+    from .survey import plan_legs_in_worker
     with open(src, "rb") as fh:
         field_, robot, config, legs = pickle.load(fh)
-    for k, (index, from_id, to_id, start, goal) in enumerate(legs):
-        if not parent_alive(parent):
-            os.kill(os.getpid(), signal.SIGTERM)     # the guard's handler cleans up and exits
-        try:
-            os.close(os.open(os.path.join(outdir, f"claim{k}"), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-        except FileExistsError:
-            continue                                 # another worker has it
-        leg = plan_leg(field_, robot, start, goal, config, index=index, from_id=from_id, to_id=to_id)
-        tmp = os.path.join(outdir, f".leg{k}.tmp")
-        with open(tmp, "wb") as fh:
-            pickle.dump(leg, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, os.path.join(outdir, f"leg{k}.pkl"))
+    plan_legs_in_worker(field_, robot, config, legs, outdir, parent, err)
     return 0
 
 
