@@ -1,5 +1,5 @@
 """A survey's worker in a fresh interpreter: ``python -m fieldplan.lifetime PARENT_PID OUTDIR
-planner._worker IN OUTDIR PARENT_PID ERR`` (guarded from its first moment by
+planner._worker IN OUTDIR PARENT_PID`` (guarded from its first moment by
 fieldplan.lifetime), for a caller that cannot fork its workers (planner.survey.stream_legs).
 
 It imports the planner, reads the pickled (field, robot, config, legs) IN and runs
@@ -13,12 +13,12 @@ from fieldplan.lifetime import guard
 
 
 def main(argv) -> int:
-    src, outdir, parent, err = argv[0], argv[1], int(argv[2]), argv[3]
+    src, outdir, parent = argv[0], argv[1], int(argv[2])
     guard(parent, outdir)                            # again, when started without fieldplan.lifetime
     from .survey import plan_legs_in_worker
     with open(src, "rb") as fh:
         field_, robot, config, legs = pickle.load(fh)
-    plan_legs_in_worker(field_, robot, config, legs, outdir, parent, err)
+    plan_legs_in_worker(field_, robot, config, legs, outdir, parent)
     return 0
 
 

@@ -1,12 +1,12 @@
 """Legs and the survey: candidates -> smoothing -> scoring -> timing -> the best accepted.
 
-OMPL's random numbers are process-global, so candidate sampling runs in a fresh worker process
-per plan call, its seed generator re-seeded from the plan's seed for every leg: the same seed
-and configuration give the same plan, bit for bit, for every leg whose sampling the wall clock
-did not cut short (searches stop on a count of validity checks first; the time budget is the
-safety net). A leg where it did says so (LegPlan.sampling_cut_by_clock, report.json), and it
-does not change the legs after it. The worker also keeps OMPL's native objects out of the
-caller's process.
+OMPL's random numbers are process-global, so a survey's legs are planned in worker processes
+of their own (forked from the caller, :func:`stream_legs`), OMPL's seed generator re-seeded from
+the plan's seed for every leg: the same seed and configuration give the same plan, bit for bit,
+for every leg whose sampling the wall clock did not cut short (searches stop on a count of
+validity checks first; the time budget is the safety net). A leg where it did says so
+(LegPlan.sampling_cut_by_clock, report.json), and it does not change the legs after it. The
+workers also keep OMPL's native objects out of the caller's process.
 """
 
 from __future__ import annotations
@@ -15,21 +15,25 @@ import dataclasses
 import math
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from fieldplan import FieldplanError
+from fieldplan.lifetime import guard, parent_alive
 from .candidates import RawCandidate, leg_candidates
 from .rails import rail_length_m, rails
 from .config import PlanConfig
-from .path import PiecewisePath, SmoothPath, as_pieces, fine_grid, rotation_length, smooth
+from .path import PiecewisePath, SmoothPath, fine_grid, smooth
 from .scoring import Score, score_path
-from .timing import Trajectory, time_path
+from .timing import Trajectory, min_duration_s, time_path
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
 #: Smoothing penalties tried in turn (a smaller one follows the sampled path more closely).
@@ -254,55 +258,148 @@ def leg_seed(seed: int, index: int) -> int:
 
 
 def stream_legs(field_, robot, config, legs, workers: int = 1):
-    """Plan legs (index, from_id, to_id, start, goal) in ``workers`` fresh processes and yield
+    """Plan legs (index, from_id, to_id, start, goal) in ``workers`` worker processes and yield
     each LegPlan in order as soon as it and those before it are done. Each worker takes the
     next leg nobody has taken yet; a leg's result depends on its own seed only, so the plan is
     the same for any number of workers. The workers and their folder end with this generator
     (closed, interrupted or failed).
 
-    ``legs`` may also be a callable returning them: the workers are started first and import
-    the planner while the caller's callable prepares the legs (checks the waypoints, orders
-    them), and get the legs when it returns; ``workers`` is then the number to start."""
+    A process with no other thread forks its workers: they start at once with everything it
+    has imported and computed (the field's indexes and distance raster among them). Elsewhere
+    (another thread might hold a lock the fork would copy held, or no fork on this system)
+    they are fresh interpreters (planner._worker), which import the planner and read their
+    inputs from a pickle."""
+    legs = list(legs)
     with tempfile.TemporaryDirectory(prefix="fieldplan-", ignore_cleanup_errors=True) as tmp:
-        src = os.path.join(tmp, "in.pkl")
-        procs, errs = [], []
+        procs = []
         try:
-            n_start = int(workers) if callable(legs) else min(int(workers), len(legs))
-            for w in range(max(1, n_start)):
-                err_path = os.path.join(tmp, f"stderr{w}.txt")
-                with open(err_path, "wb") as err:
-                    procs.append(subprocess.Popen([sys.executable, "-m", "fieldplan.lifetime", str(os.getpid()),
-                                                   tmp, "planner._worker", src, tmp, str(os.getpid())],
-                                                  stdout=subprocess.DEVNULL, stderr=err))
-                errs.append(err_path)
-            legs = list(legs() if callable(legs) else legs)
-            part = src + ".part"
-            with open(part, "wb") as fh:
-                pickle.dump((field_, robot, config, legs), fh, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(part, src)                    # the workers wait for the whole file
+            n = max(1, min(int(workers), len(legs)))
+            errs = [os.path.join(tmp, f"stderr{w}.txt") for w in range(n)]
+            if hasattr(os, "fork") and threading.active_count() == 1:
+                procs = [_ForkedWorker((field_, robot, config, legs, tmp, os.getpid(), e)) for e in errs]
+            else:
+                src = os.path.join(tmp, "in.pkl")
+                with open(src + ".part", "wb") as fh:
+                    pickle.dump((field_, robot, config, legs), fh, protocol=pickle.HIGHEST_PROTOCOL)
+                os.replace(src + ".part", src)
+                procs = [_FreshWorker(src, tmp, e) for e in errs]
             for i in range(len(legs)):
                 path = os.path.join(tmp, f"leg{i}.pkl")
                 deadline = time.monotonic() + WORKER_SLACK * config.time_budget_s + 120.0
                 while not os.path.exists(path):
-                    if all(p.poll() is not None for p in procs) and not os.path.exists(path):
+                    if all(p.exitcode() is not None for p in procs) and not os.path.exists(path):
                         lines = []
                         for e in errs:
-                            with open(e, "rb") as fh:
-                                lines += fh.read().decode(errors="replace").strip().splitlines()
+                            if os.path.exists(e):
+                                with open(e, "rb") as fh:
+                                    lines += fh.read().decode(errors="replace").strip().splitlines()
                         raise PlannerWorkerError("planning failed: " + (lines[-1] if lines else
-                                                 f"exit {procs[0].returncode}"))
+                                                 f"exit {procs[0].exitcode()}"))
                     if time.monotonic() > deadline:
                         raise PlannerWorkerError(f"planning of leg {legs[i][0]} exceeded its budget")
                     time.sleep(0.01)
                 with open(path, "rb") as fh:
                     yield pickle.load(fh)
-            for p in procs:
-                p.wait(timeout=60)
+            end = time.monotonic() + 60.0
+            while any(p.exitcode() is None for p in procs) and time.monotonic() < end:
+                time.sleep(0.01)
         finally:
             for p in procs:
-                if p.poll() is None:
-                    p.kill()
-                    p.wait()
+                p.kill()
+
+
+#: What ends a worker: a forked one has its handlers for these in place before any arrives.
+_WORKER_SIGNALS = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)
+
+
+class _ForkedWorker:
+    """A worker forked from this process, running :func:`plan_legs_in_worker` (``args``)."""
+
+    def __init__(self, args):
+        # until the child has installed its own handlers the signals that end it wait (a fork
+        # inherits the mask)
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, _WORKER_SIGNALS)
+        try:
+            self.pid = os.fork()
+            if self.pid == 0:
+                code = 1
+                try:
+                    plan_legs_in_worker(*args)
+                    code = 0
+                except BaseException:
+                    traceback.print_exc()
+                finally:
+                    os._exit(code)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        self._code = None
+
+    def exitcode(self):
+        """None while it runs, else its exit code (128 + N when signal N ended it)."""
+        if self._code is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self._code = os.waitstatus_to_exitcode(status)
+                if self._code < 0:
+                    self._code = 128 - self._code
+        return self._code
+
+    def kill(self):
+        """End it now (if it runs) and reap it."""
+        if self.exitcode() is None:
+            os.kill(self.pid, signal.SIGKILL)
+            os.waitpid(self.pid, 0)
+            self._code = 128 + signal.SIGKILL
+
+
+class _FreshWorker:
+    """A worker in a fresh interpreter (planner._worker), its error output in ``err_path``."""
+
+    def __init__(self, src, folder, err_path):
+        with open(err_path, "wb") as err:
+            self.proc = subprocess.Popen([sys.executable, "-m", "fieldplan.lifetime", str(os.getpid()), folder,
+                                          "planner._worker", src, folder, str(os.getpid())],
+                                         stdout=subprocess.DEVNULL, stderr=err)
+
+    def exitcode(self):
+        """None while it runs, else its exit code."""
+        return self.proc.poll()
+
+    def kill(self):
+        """End it now (if it runs) and reap it."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def plan_legs_in_worker(field_, robot, config, legs, outdir, parent, err_path=None):
+    """The body of a worker process of :func:`stream_legs`: takes the next leg k nobody has
+    claimed (``outdir/claim{k}``, created exclusively), plans it with :func:`plan_leg` and writes
+    ``outdir/leg{k}.pkl``, the pickled LegPlan, whole (temporary file and rename); its error
+    output goes to ``err_path`` when given.
+
+    It ends with its parent: SIGTERM and SIGHUP end it (fieldplan.lifetime.guard: a parent gone
+    without cleaning up, killed hard, leaves it the folder to remove), Ctrl-C is the parent's to
+    handle (ignored here), and between legs it also looks whether the parent is still there."""
+    if err_path is not None:
+        fd = os.open(err_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.dup2(fd, 2)
+        os.close(fd)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    guard(parent, outdir)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _WORKER_SIGNALS)
+    for k, (index, from_id, to_id, start, goal) in enumerate(legs):
+        if not parent_alive(parent):
+            os.kill(os.getpid(), signal.SIGTERM)     # the guard's handler cleans up and exits
+        try:
+            os.close(os.open(os.path.join(outdir, f"claim{k}"), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            continue                                 # another worker has it
+        leg = plan_leg(field_, robot, start, goal, config, index=index, from_id=from_id, to_id=to_id)
+        tmp = os.path.join(outdir, f".leg{k}.tmp")
+        with open(tmp, "wb") as fh:
+            pickle.dump(leg, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, os.path.join(outdir, f"leg{k}.pkl"))
 
 
 #: The workers are given up on when a leg takes this many times its budget (plus 2 minutes).
@@ -387,12 +484,13 @@ def _time_accepted(cands, robot, config, timings):
     is left untimed (its verdict stays accepted, the reason says so). The choice is the same
     as timing them all."""
     out = list(cands)
-    order = sorted((i for i, c in enumerate(cands) if c.verdict is Verdict.ACCEPTED),
-                   key=lambda i: min_duration_s(cands[i].path, robot, config))
+    t0 = time.perf_counter()
+    bounds = {i: min_duration_s(c.path, robot, config) for i, c in enumerate(cands)
+              if c.verdict is Verdict.ACCEPTED}
+    timings["timing_s"] += time.perf_counter() - t0
     best = math.inf
-    for i in order:
-        c = cands[i]
-        bound = min_duration_s(c.path, robot, config)
+    for i in sorted(bounds, key=lambda i: (bounds[i], i)):
+        c, bound = cands[i], bounds[i]
         if bound > best:
             out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.ACCEPTED,
                                (Reason(ReasonKind.NOT_TIMED, f"not timed: at least {bound:.1f} s, slower "
@@ -415,21 +513,6 @@ def _time_accepted(cands, robot, config, timings):
         out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.ACCEPTED, (), res.trajectory)
         best = min(best, res.trajectory.duration)
     return out
-
-
-def min_duration_s(path, robot, config) -> float:
-    """A lower bound (s) on the duration of any timing of ``path``: the body speed and the
-    turning rate limits alone, int max(|p'|, rho |theta'|) ds / v_max (times 0.99 for the
-    quadrature on a 5 cm grid)."""
-    v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
-    rho = rotation_length(robot)
-    total = 0.0
-    for piece in as_pieces(path):
-        sp = fine_grid(piece.length, 0.05)
-        dq = piece(sp, 1)
-        gen = np.maximum(np.hypot(dq[:, 0], dq[:, 1]), rho * np.abs(dq[:, 2]))
-        total += float(np.sum(0.5 * (gen[1:] + gen[:-1]) * np.diff(sp)))
-    return 0.99 * total / v_max
 
 
 def kappa_on_trajectory(traj: Trajectory, config) -> str:
@@ -644,36 +727,32 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int |
         raise PlanError(f"field {field_.name!r}: a survey needs at least 2 waypoints, got {len(wps)}")
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise PlanError(f"workers: expected a positive whole number, got {workers!r}")
-    n_legs = len(wps) - 1 + (1 if config.return_to_start else 0)
-    ready = {}
-
-    def prepare():
-        # in this process while the workers start: the waypoints checked and ordered
-        order = wps
-        for w in order:
-            why = pose_problem(field_, robot, waypoint_pose(w))
-            if why:
-                raise PlanError(f"waypoint {w.id!r}: the robot cannot stand there with heading "
-                                f"{_bearing(field_, w)}: {why}")
-        if config.optimize_order:
-            order = order_waypoints(field_, robot, order, closed=config.return_to_start)
-        if config.return_to_start:
-            order = list(order) + [start]
-        ready["order"], ready["t0"] = order, time.perf_counter()
-        return [(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b))
-                for i, (a, b) in enumerate(zip(order[:-1], order[1:]))]
-
+    t0 = time.perf_counter()
+    # the waypoints checked and ordered here (the field's indexes are built on the way, and the
+    # workers start with them)
+    order = wps
+    for w in order:
+        why = pose_problem(field_, robot, waypoint_pose(w))
+        if why:
+            raise PlanError(f"waypoint {w.id!r}: the robot cannot stand there with heading "
+                            f"{_bearing(field_, w)}: {why}")
+    if config.optimize_order:
+        order = order_waypoints(field_, robot, order, closed=config.return_to_start)
+    if config.return_to_start:
+        order = list(order) + [start]
+    legs = [(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b))
+            for i, (a, b) in enumerate(zip(order[:-1], order[1:]))]
     out = []
-    stream = stream_legs(field_, robot, config, prepare, min(workers or os.cpu_count() or 1, n_legs))
+    stream = stream_legs(field_, robot, config, legs, workers or os.cpu_count() or 1)
     try:
         for leg in stream:
             out.append(leg)
             if progress is not None:
-                progress(len(out), n_legs, leg)
+                progress(len(out), len(legs), leg)
     finally:
         stream.close()
-    return SurveyPlan(field=field_, robot=robot, config=config, order=tuple(w.id for w in ready["order"]),
-                      legs=tuple(out), planning_time_s=time.perf_counter() - ready["t0"])
+    return SurveyPlan(field=field_, robot=robot, config=config, order=tuple(w.id for w in order),
+                      legs=tuple(out), planning_time_s=time.perf_counter() - t0)
 
 
 def rail_distance(field_, robot, a, b, rails_a=None, rails_b=None) -> float:

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 import toppra
 import toppra.algorithm as ta
@@ -29,7 +30,7 @@ import toppra.constraint
 import controller
 from controller.dynamics import drive_terms
 
-from .path import PiecewisePath, rotation_length
+from .path import PiecewisePath, as_pieces, rotation_length
 from .scoring import controller_kappa
 
 #: Solver grid step (m of s) and the largest number of solver grid points.
@@ -115,6 +116,24 @@ def speed_bound_sq(k: PathKinematics, robot, v_max: float) -> np.ndarray:
     return np.minimum(b, 1e6) ** 2
 
 
+def limit_rows(k: PathKinematics, a_max: float, scale: float = 1.0):
+    """The second-order limits at each sample as rows |a u + b s_dot^2| <= 1 in the path
+    acceleration u and s_dot^2: x_ddot and y_ddot within a_max / sqrt 2, the drive torque within
+    its cap times ``scale``.
+
+    Returns
+    -------
+    a, b : numpy.ndarray, shape (N, 3)
+        Per sample: the x row, the y row, the torque row (zero where the torque is not limited).
+    """
+    lim = a_max / math.sqrt(2.0)
+    live = np.isfinite(k.torque_cap)
+    cap = np.where(live, k.torque_cap * scale, 1.0)
+    a = np.column_stack([k.dq[:, 0] / lim, k.dq[:, 1] / lim, np.where(live, k.torque_a / cap, 0.0)])
+    b = np.column_stack([k.ddq[:, 0] / lim, k.ddq[:, 1] / lim, np.where(live, k.torque_b / cap, 0.0)])
+    return a, b
+
+
 class _Constraint(toppra.constraint.LinearConstraint):
     """The leg's limits as one toppra canonical linear constraint.
 
@@ -134,11 +153,7 @@ class _Constraint(toppra.constraint.LinearConstraint):
     def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
         k, sub = self.k, self.sub
         n = len(gridpoints)
-        lim = self.a_max / math.sqrt(2.0)
-        live = np.isfinite(k.torque_cap)
-        cap = np.where(live, k.torque_cap * self.scale, 1.0)
-        a_f = np.column_stack([k.dq[:, 0] / lim, k.dq[:, 1] / lim, np.where(live, k.torque_a / cap, 0.0)])
-        b_f = np.column_stack([k.ddq[:, 0] / lim, k.ddq[:, 1] / lim, np.where(live, k.torque_b / cap, 0.0)])
+        a_f, b_f = limit_rows(k, self.a_max, self.scale)
         # fine sample index j = sub * i + r, r = 0..sub: both ends of the interval, so a row
         # holds on both sides of every grid point, the left limit with this interval's u_i
         # and the right one with the next's (the last grid point repeats itself)
@@ -207,6 +222,91 @@ def time_path(path, robot, config, field_=None) -> TimingResult:
     return _time_piece(path, robot, config)
 
 
+def min_duration_s(path, robot, config) -> float:
+    """A lower bound (s) on the duration :func:`time_path` gives ``path``, at a small share of
+    its cost: the least time to choose which paths are worth timing.
+
+    It solves TOPPRA's problem on TOPPRA's grid with the limits relaxed: the velocity-type
+    limits at the grid points only (the solver takes their least over the neighbouring
+    intervals), the rows of :func:`limit_rows` at the grid points only (the solver has them at
+    both ends of every interval and between), and a row left out at a grid point where it would
+    make the reachable speed at the next grid point fall as the speed here rises. Every step of
+    the relaxed problem is then monotone, so the greedy pass (backward from rest at the end to
+    the largest speeds that can still stop, forward from rest to the largest reachable) bounds
+    every profile feasible for it from above at every grid point, TOPPRA's among them (at any
+    tightening margin): its duration, with the stops at the joins (:func:`dwell_time_s`) as
+    :class:`ChainTrajectory` counts them, is at most the timed one. 1e-6 of it is given away
+    for the solver's rounding.
+
+    Parameters
+    ----------
+    path : SmoothPath or PiecewisePath
+        The path.
+    robot : RobotParams
+        Its limits.
+    config : PlanConfig
+        The cruise speed.
+
+    Returns
+    -------
+    float
+        Seconds; 0.0 where no bound is found (a velocity limit of zero on the grid).
+    """
+    v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
+    total, ends = 0.0, []
+    for piece in as_pieces(path):
+        grid = solver_grid(piece.length)
+        k = path_kinematics(piece, grid, robot)
+        cap = speed_bound_sq(k, robot, v_max)
+        if not np.all(cap[1:-1] > 0.0):
+            return 0.0
+        a, b = limit_rows(k, robot.max_accel_m_s2)
+        ds = float(grid[1] - grid[0])
+        alpha = np.abs(a)
+        moving = alpha > 0.0
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            r = np.where(moving, np.sign(a) * b / np.where(moving, alpha, 1.0), 0.0)
+            # a row without u is a velocity limit |b| s_dot^2 <= 1
+            cap = np.minimum(cap, np.where(moving | (b == 0.0), np.inf, 1.0 / np.abs(b)).min(axis=1))
+        slope = 1.0 - 2.0 * ds * r                   # d s_dot^2(next) / d s_dot^2(here) of a row
+        kept = moving & (slope >= 0.0)
+        m = np.where(kept, slope, 1.0)
+        d = np.where(kept, 2.0 * ds / np.where(moving, alpha, 1.0), np.inf)
+        total += _relaxed_duration(np.ascontiguousarray(cap), np.ascontiguousarray(m),
+                                   np.ascontiguousarray(d), ds)
+        ends.append((k.beta[0], k.beta[-1]))
+    for (_, b_end), (b_start, _) in zip(ends[:-1], ends[1:]):
+        total += dwell_time_s(b_end, b_start, robot)
+    return total * (1.0 - 1e-6)
+
+
+@njit(cache=True, error_model="numpy")
+def _relaxed_duration(cap, m, d, ds):
+    """The greedy pass of :func:`min_duration_s` over one piece: s_dot^2 <= cap (G,) at each
+    grid point, and for each row k at grid point i the next s_dot^2 within
+    [x m[i, k] - d[i, k], x m[i, k] + d[i, k]] of this one x (m >= 0; d = inf: no row); at rest
+    at both ends. Returns the duration (s) as :class:`Trajectory` counts it."""
+    n = cap.shape[0]
+    top = np.empty(n)
+    top[n - 1] = 0.0
+    for i in range(n - 2, -1, -1):
+        x = cap[i]
+        for k in range(m.shape[1]):
+            if m[i, k] > 0.0:
+                x = min(x, (top[i + 1] + d[i, k]) / m[i, k])
+        top[i] = max(x, 0.0)
+    x, v, t = 0.0, 0.0, 0.0
+    for i in range(n - 1):
+        nxt = top[i + 1]
+        for k in range(m.shape[1]):
+            nxt = min(nxt, x * m[i, k] + d[i, k])
+        w = math.sqrt(max(nxt, 0.0))
+        if v + w > 0.0:
+            t += 2.0 * ds / (v + w)
+        x, v = nxt, w
+    return t
+
+
 #: Samples per solver interval of the constraint rows, and of the re-verification (finer, so
 #: that what varies between the rows' samples is caught: a limit that held on the rows'
 #: samples was measured up to 1.7 % over in between; the timing is then tightened).
@@ -218,10 +318,17 @@ def _subsample(k: PathKinematics, step: int) -> PathKinematics:
     return PathKinematics(*(getattr(k, f.name)[::step] for f in dataclasses.fields(k)))
 
 
+def solver_grid(length: float) -> np.ndarray:
+    """TOPPRA's grid points (G,) over a piece of ``length`` m: every GRID_STEP_M, at least 21,
+    at most MAX_GRID + 1, evenly spaced."""
+    n_grid = int(min(MAX_GRID, max(20, math.ceil(length / GRID_STEP_M)))) + 1
+    return np.linspace(0.0, length, n_grid)
+
+
 def _time_piece(path, robot, config) -> TimingResult:
     v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
-    n_grid = int(min(MAX_GRID, max(20, math.ceil(path.length / GRID_STEP_M)))) + 1
-    grid = np.linspace(0.0, path.length, n_grid)
+    grid = solver_grid(path.length)
+    n_grid = len(grid)
     dense = np.linspace(0.0, path.length, VERIFY_SUB * (n_grid - 1) + 1)
     kin_dense = path_kinematics(path, dense, robot)
     kin_fine = _subsample(kin_dense, VERIFY_SUB // CONSTRAINT_SUB)
@@ -421,6 +528,12 @@ def _at_one(reference, t):
 STEER_SETTLE_S = 1.0
 
 
+def dwell_time_s(beta_from, beta_to, robot) -> float:
+    """The stop at a join (s): the wheels turned from ``beta_from`` to ``beta_to`` (4,) rad at
+    the steering-rate limit (controller.resteer_time), plus STEER_SETTLE_S."""
+    return controller.resteer_time(beta_from[:2], beta_to[:2], robot) + STEER_SETTLE_S
+
+
 def end_wheel_angles(path, robot, s) -> np.ndarray:
     """Wheel angles (4,) that move the robot along ``path`` at position s (m): its unit tangent
     as a body twist."""
@@ -486,7 +599,7 @@ class ChainTrajectory:
             prev, nxt = path.pieces[k - 1], path.pieces[k]
             b0 = end_wheel_angles(prev, robot, prev.length)
             b1 = end_wheel_angles(nxt, robot, 0.0)
-            dwell_s = controller.resteer_time(b0[:2], b1[:2], robot) + STEER_SETTLE_S
+            dwell_s = dwell_time_s(b0, b1, robot)
             pose = self.trajs[k - 1].xi_at(np.array([self.trajs[k - 1].duration]))[0][0]
             parts += [Dwell(pose, b0, b1, dwell_s, robot), self.trajs[k]]
             offsets += [path.offsets[k], path.offsets[k]]

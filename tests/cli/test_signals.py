@@ -61,8 +61,8 @@ def test_a_signal_ends_the_plan_its_worker_and_its_folder(foulum, tmp_path, sign
     tmp.mkdir()
     out = tmp_path / "out"
     p = start(["plan", foulum, "-o", out, "--time-budget", "60"], tmp)
-    # the sampling worker is running once its input is in its folder
-    assert wait_for(lambda: any(tmp.glob("fieldplan-*/in.pkl")), 60), "the worker never started"
+    # a planning worker is running once it has claimed a leg in its folder
+    assert wait_for(lambda: any(tmp.glob("fieldplan-*/claim*")), 60), "no worker ever started"
     time.sleep(1.0)
     os.killpg(p.pid, 0)
     p.send_signal(signum)

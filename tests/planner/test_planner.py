@@ -14,7 +14,7 @@ import planner
 from planner import PlanConfig, PlanConfigError
 from planner.path import smooth
 from planner.scoring import score_path
-from planner.timing import time_path
+from planner.timing import min_duration_s, time_path
 
 R0 = controller.RobotParams.default()
 
@@ -67,9 +67,14 @@ def test_leg_is_planned_with_distinct_candidates(leg):
     with_path = [c for c in leg.candidates if c.path is not None]
     assert len(with_path) >= 4
     assert leg.chosen.verdict == "accepted"
-    # the chosen one is the fastest accepted
+    # the chosen one is the fastest accepted: those left untimed are slower when timed
     acc = [c for c in leg.candidates if c.verdict == "accepted"]
-    assert leg.trajectory.duration == min(c.trajectory.duration for c in acc)
+    durations = [c.trajectory.duration if c.trajectory is not None else
+                 time_path(c.path, R0, PlanConfig()).trajectory.duration for c in acc]
+    assert leg.trajectory.duration == min(durations)
+    for c, d in zip(acc, durations):
+        if c.trajectory is None:
+            assert [r.kind for r in c.reasons] == ["not_timed"] and d > leg.trajectory.duration
 
 
 def test_emitted_trajectory_keeps_wheels_off_rows_and_body_on_the_field(small, leg):
@@ -357,6 +362,35 @@ def timed_candidates(small, leg):
                 out.append(res.trajectory)
     assert len(out) >= 10
     return out
+
+
+def test_the_least_duration_bounds_every_timing_from_below_and_closely(timed_candidates):
+    """min_duration_s never exceeds what TOPPRA gives (the planner leaves a path untimed on it),
+    for the candidates of two legs, a straight run (the bang-coast-bang closed form) and a
+    chain with two stops (their re-steering holds counted as the chain counts them)."""
+    from planner.path import PiecewisePath
+    cfg = PlanConfig()
+    ratios = []
+    for tr in timed_candidates:
+        bound = min_duration_s(tr.path, R0, cfg)
+        assert 0.0 < bound <= tr.duration
+        ratios.append(bound / tr.duration)
+    assert np.median(ratios) > 0.95 and min(ratios) > 0.8          # close: it prunes
+    L, v = 12.0, 0.8
+    line = smooth(np.column_stack([np.linspace(0, L, 200), np.zeros(200), np.zeros(200)]), R0, 1e-4)
+    a = R0.max_accel_m_s2 / math.sqrt(2)
+    fast = PlanConfig(cruise_speed_m_s=v)
+    assert min_duration_s(line, R0, fast) == pytest.approx(L / v + v / a, rel=0.01)
+    assert min_duration_s(line, R0, fast) <= time_path(line, R0, fast).trajectory.duration
+    n = 120
+    pieces = [np.column_stack([np.linspace(0, 3, n), np.zeros(n), np.zeros(n)]),
+              np.column_stack([np.full(n, 3.0), np.zeros(n), np.linspace(0, np.pi / 2, n)]),
+              np.column_stack([np.full(n, 3.0), np.linspace(0, 3, n), np.full(n, np.pi / 2)])]
+    chain = PiecewisePath([smooth(p, R0, 1e-6) for p in pieces])
+    timed = time_path(chain, R0, fast).trajectory
+    holds = sum(p.duration for p in timed.parts[1::2])
+    bound = min_duration_s(chain, R0, fast)
+    assert holds > 2.0 and timed.duration - 0.05 * (timed.duration - holds) <= bound <= timed.duration
 
 
 def test_body_acceleration_holds_between_grid_points_sampled_every_2_ms(timed_candidates):
