@@ -486,7 +486,7 @@ class Field:
         callable
             ``check(x, y, theta) -> bool`` (floats, local metres and rad).
         """
-        return self._bound(footprint.pose_clear, robot)
+        return self.bind(footprint.pose_clear, robot)
 
     def motion_checker(self, robot):
         """A fast :meth:`motion_clear` for ``robot``: the compiled query with its inputs bound.
@@ -501,11 +501,27 @@ class Field:
         callable
             ``check(start, end, n) -> bool`` with start, end float arrays (3,) and n an int.
         """
-        return self._bound(footprint.motion_clear, robot)
+        return self.bind(footprint.motion_clear, robot)
 
-    def _bound(self, query, robot):
-        """``query(a, b, c, *packed)`` of fields.footprint with the packed inputs for ``robot``
-        bound once: a callable of (a, b, c)."""
+    def bind(self, query, robot):
+        """A compiled query of fields.footprint's form, ``query(a, b, c, *inputs)`` with the
+        field's footprint inputs for ``robot`` (wheel positions, body discs, row index, raster,
+        packed scalars, margins) after its own three arguments, bound to them once (the form
+        of :func:`fields.footprint.pose_clear` and ``motion_clear``; a compiled query elsewhere
+        that calls them, too).
+
+        Parameters
+        ----------
+        query : callable
+            The compiled query.
+        robot : RobotParams
+            The footprint.
+
+        Returns
+        -------
+        callable
+            ``check(a, b, c)``: ``query(a, b, c, *inputs)``.
+        """
         w, o, t, sg, sdf, prm, wm, bm = self._packed(robot)
 
         def check(a, b, c):

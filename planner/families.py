@@ -32,6 +32,7 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
+from .dubins import motion_clear as dubins_motion_clear
 from .lanes import corner_joins, spin_joins
 from .rails import RailEnds
 from .search import shortest_dubins, solve, spin_poses
@@ -105,8 +106,12 @@ class Dubins(Family):
             poses = shortest_dubins(self.radius, start, goal, all_valid, res)
             status = "Exact solution" if poses is not None else ""
         if poses is None:
+            bound = ctx.field.bind(dubins_motion_clear, ctx.robot)
+
+            def edge(p0, p1, step):
+                return bound(p0, p1, (self.radius, step, offset))
             poses, status = solve(ob.DubinsStateSpace(self.radius), valid, start, goal, "RRTConnect",
-                                  budget_s, checks, res, ctx.field, spent=spent)
+                                  budget_s, checks, res, ctx.field, spent=spent, dubins_edge=edge)
         if poses is not None:
             poses[:, 2] = np.unwrap(poses[:, 2]) + offset
         return poses, status

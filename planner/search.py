@@ -53,15 +53,34 @@ def _motion_validator(si, ob, motion_check, resolution_m, se2):
 
     return Motion(si)
 
+def _dubins_motion_validator(si, ob, space, edge_check, counter):
+    """A MotionValidator for a Dubins space: OMPL's discrete check of an edge (the same
+    states, order and count) in one compiled call, ``edge_check(p0, p1, (longest valid
+    segment,))`` -> states checked (negative when one is blocked); each state counts one."""
+
+    class Motion(ob.MotionValidator):
+        step = None
+
+        def checkMotion(self, a, b):
+            if self.step is None:                     # known once the space is set up
+                self.step = space.getLongestValidSegmentLength()
+            n = edge_check((a.getX(), a.getY(), a.getYaw()), (b.getX(), b.getY(), b.getYaw()), self.step)
+            counter[0] += abs(n)
+            return n > 0
+
+    return Motion(si)
+
 def solve(space, validity, start, goal, planner_name, budget_s, max_checks, resolution_m, field,
-           motion=None, range_m=8.0, spent=None):
+           motion=None, range_m=8.0, spent=None, dubins_edge=None):
     """Run one OMPL query; returns (poses (K, 3) or None, status string). The query stops at
     ``max_checks`` validity checks or, as a safety net, after ``budget_s``; ``spent`` (a list)
     receives (checks used, whether the clock stopped it).
 
     validity(x, y, theta) checks one state; motion = (check(p0, p1, n) -> bool, k) an edge of
     n poses checked at k headings each, used as the motion validator where the space
-    interpolates linearly (SE2, R^2); it counts as 1 + k n / 50 checks.
+    interpolates linearly (SE2, R^2); it counts as 1 + k n / 50 checks. dubins_edge(p0, p1,
+    step) -> int checks an edge of a Dubins space as OMPL would, state by state
+    (planner.dubins.motion_clear bound to the field), each state counting one check.
     """
     from ompl import base as ob
     from ompl import geometric as og
@@ -91,6 +110,8 @@ def solve(space, validity, start, goal, planner_name, budget_s, max_checks, reso
             return edge_check(p0, p1, n)
 
         si.setMotionValidator(_motion_validator(si, ob, counted, resolution_m, se2))
+    if dubins_edge is not None:
+        si.setMotionValidator(_dubins_motion_validator(si, ob, space, dubins_edge, counter))
     a, b = space.allocState(), space.allocState()
     for st, p in ((a, start), (b, goal)):
         if hasattr(st, "setXY"):

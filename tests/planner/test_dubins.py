@@ -63,3 +63,58 @@ def test_no_motion_when_the_goal_is_the_start():
     p = dubins_poses(1.0, (2.0, 3.0, 0.5), (2.0, 3.0, 0.5), 0.05)
     assert dubins_length(1.0, (2.0, 3.0, 0.5), (2.0, 3.0, 0.5)) == 0.0
     np.testing.assert_allclose(p, [[2.0, 3.0, 0.5]] * len(p))
+
+
+def test_an_edge_is_checked_as_ompl_checks_it_state_by_state():
+    """planner.dubins.motion_clear against OMPL's own motion check on a Dubins space (its
+    validity callback called per state): the same verdict and the same number of states
+    checked, on random edges from clear poses across the small example field (most blocked, some 90
+    clear)."""
+    import warnings
+    from ompl import base as ob
+    import controller
+    import fields
+    from planner.dubins import motion_clear
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        f = fields.load_field(fields.example_path("small"))
+    robot = controller.RobotParams.default()
+    pose_ok = f.pose_checker(robot)
+    edge = f.bind(motion_clear, robot)
+    minx, miny, maxx, maxy = f.boundary.bounds
+    rng = np.random.default_rng(4)
+    verdicts = []
+    for radius, offset in ((1.0, 0.0), (2.5, math.pi)):
+        space = ob.DubinsStateSpace(radius)
+        b = ob.RealVectorBounds(2)
+        b.setLow(0, minx)
+        b.setHigh(0, maxx)
+        b.setLow(1, miny)
+        b.setHigh(1, maxy)
+        space.setBounds(b)
+        si = ob.SpaceInformation(space)
+        calls = [0]
+
+        def valid(s, offset=offset):
+            calls[0] += 1
+            return pose_ok(s.getX(), s.getY(), s.getYaw() + offset)
+        si.setStateValidityChecker(valid)
+        si.setStateValidityCheckingResolution(0.05 / space.getMaximumExtent())
+        si.setup()
+        step = space.getLongestValidSegmentLength()
+        for _ in range(300):
+            p0 = np.zeros(3)
+            while not pose_ok(p0[0], p0[1], p0[2] + offset):        # OMPL's edges start clear
+                p0 = np.array([rng.uniform(minx, maxx), rng.uniform(miny, maxy), rng.uniform(-math.pi, math.pi)])
+            p1 = np.array([*(p0[:2] + rng.normal(0.0, 1.5, 2)), rng.uniform(-math.pi, math.pi)])
+            a, z = space.allocState(), space.allocState()
+            a.setXY(*p0[:2])
+            a.setYaw(p0[2])
+            z.setXY(*p1[:2])
+            z.setYaw(p1[2])
+            calls[0] = 0
+            ok = si.checkMotion(a, z)
+            n = edge((a.getX(), a.getY(), a.getYaw()), (z.getX(), z.getY(), z.getYaw()), (radius, step, offset))
+            assert (n > 0) == ok and abs(n) == calls[0]
+            verdicts.append(ok)
+    assert 0.05 < np.mean(verdicts) < 0.95                     # both kinds, many of each
