@@ -6,8 +6,10 @@ radius (ICR just outside the wheel track), split at its cusps, timed by TOPPRA, 
 ICR scoring. Prints a table of max kappa, min ICR distance, duration, length and planning time,
 and the share of planning time spent on kappa/ICR scoring and re-verification.
 Also: planner.plan_leg on every leg alone (median, max), the distinct raw candidates per leg.
-Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S] [--profile]
-(--profile: cProfile of every leg planned in one process instead, written to planner.prof)
+Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S] [--repeat=N] [--profile]
+(--repeat=N: N runs of both planners in turn, each run's ratio and their median, the tables of
+the last; --profile: cProfile of every leg planned in one process instead, written to
+planner.prof)
 """
 
 import math
@@ -93,7 +95,7 @@ def profile_legs(f, robot, config, out="planner.prof", top=25):
     print(f"profile written to {out} (python -m pstats {out})")
 
 
-def main(name="foulum", budget=60.0, profile=False):
+def main(name="foulum", budget=60.0, profile=False, repeat=1):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path(name))
@@ -103,13 +105,17 @@ def main(name="foulum", budget=60.0, profile=False):
     if profile:
         profile_legs(f, robot, config)
         return
-    t0 = time.perf_counter()
-    plan = planner.plan_survey(f, robot, config)
-    t_plan = time.perf_counter() - t0
     from ompl import util
-    util.setLogLevel(util.LOG_ERROR)
-    car = [car_like_leg(f, robot, planner.waypoint_pose(a), planner.waypoint_pose(b), config, radius)
-           for a, b in zip(f.waypoints[:-1], f.waypoints[1:])]
+    pairs = []
+    for _ in range(max(1, repeat)):
+        # fieldplan and the car-like planner in turn, so that each pair sees the machine alike
+        t0 = time.perf_counter()
+        plan = planner.plan_survey(f, robot, config)
+        t_plan = time.perf_counter() - t0
+        util.setLogLevel(util.LOG_ERROR)
+        car = [car_like_leg(f, robot, planner.waypoint_pose(a), planner.waypoint_pose(b), config, radius)
+               for a, b in zip(f.waypoints[:-1], f.waypoints[1:])]
+        pairs.append((t_plan, sum(c["time"] for c in car if c)))
     legs = [(leg, c) for leg, c in zip(plan.legs, car) if leg.success and c is not None]
     fp = dict(kappa=max(l.max_kappa for l, _ in legs), icr=min(l.min_icr_distance_m for l, _ in legs),
               duration=sum(l.duration_s for l, _ in legs), length=sum(l.length_m for l, _ in legs),
@@ -136,6 +142,12 @@ def main(name="foulum", budget=60.0, profile=False):
         print(f"| {label} | {r['kappa']:.3g} | {r['icr']:.2f} | {r['duration']:.0f} | {r['length']:.0f} | {r['time']:.1f} |")
     print()
     print(f"planning time fieldplan / car-like: {fp['time'] / cl['time']:.2f} (target <= 2; and <= 15 s)")
+    if len(pairs) > 1:
+        ratios = [a / b for a, b in pairs]
+        print(f"{len(pairs)} runs in turn: fieldplan {min(a for a, _ in pairs):.1f}-{max(a for a, _ in pairs):.1f} s "
+              f"(median {np.median([a for a, _ in pairs]):.1f}), car-like {min(b for _, b in pairs):.1f}-"
+              f"{max(b for _, b in pairs):.1f} s (median {np.median([b for _, b in pairs]):.1f}); ratio per run "
+              + ", ".join(f"{r:.2f}" for r in ratios) + f"; median {np.median(ratios):.2f}")
     print(f"car-like pieces TOPPRA could not time (their duration is missing from the sum): "
           f"{sum(c['untimed'] for _, c in legs)}")
     print(f"distinct raw candidates per leg: min {min(raw)}, median {int(np.median(raw))} (K = "
@@ -163,4 +175,6 @@ def main(name="foulum", budget=60.0, profile=False):
 
 if __name__ == "__main__":
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    main(args[0] if args else "foulum", float(args[1]) if len(args) > 1 else 60.0, profile="--profile" in sys.argv)
+    rep = [int(a.split("=", 1)[1]) for a in sys.argv[1:] if a.startswith("--repeat=")]
+    main(args[0] if args else "foulum", float(args[1]) if len(args) > 1 else 60.0, profile="--profile" in sys.argv,
+         repeat=rep[0] if rep else 1)

@@ -499,7 +499,8 @@ class Field:
         Returns
         -------
         callable
-            ``check(start, end, n) -> bool`` with start, end float arrays (3,) and n an int.
+            ``check(start, end, n) -> bool`` with start, end poses (3,) (float arrays or tuples)
+            and n an int.
         """
         return self.bind(footprint.motion_clear, robot)
 

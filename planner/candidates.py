@@ -99,7 +99,10 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
         # a position path has no heading yet: it must be clear at the start and goal headings
         # (the heading policy's result is checked again after smoothing)
         def valid(x, y, _):
-            return all(pose_valid(x, y, h) for h in headings)
+            for h in headings:
+                if not pose_valid(x, y, h):
+                    return False
+            return True
         return valid
 
     ctx = SearchContext(field, robot, config, pose_valid, position_valid)

@@ -209,8 +209,8 @@ class Positions(Family):
 
         def edge(p0, p1, n):
             # the positions clear at the start heading and at the goal heading
-            return all(motion_clear(np.array([p0[0], p0[1], h]), np.array([p1[0], p1[1], h]), n)
-                       for h in (h0, h1))
+            return motion_clear((p0[0], p0[1], h0), (p1[0], p1[1], h0), n) and \
+                motion_clear((p0[0], p0[1], h1), (p1[0], p1[1], h1), n)
         poses, status = solve(ob.RealVectorStateSpace(2), ctx.position_valid((h0, h1)), e.pa, e.pb,
                               "RRTConnect", budget_s, checks, ctx.config.planner_resolution_m, field,
                               motion=(edge, 2), spent=spent)

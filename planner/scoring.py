@@ -58,8 +58,12 @@ class Score:
 
 def body_twists(path, s, speed: float, robot) -> np.ndarray:
     """Vehicle-frame twists (N, 3) at s when the path is driven at ``speed``."""
-    q = path(s, 0)
-    dq = path(s, 1)
+    return twists_of(path(s, 0), path(s, 1), speed, robot)
+
+
+def twists_of(q, dq, speed: float, robot) -> np.ndarray:
+    """Vehicle-frame twists (N, 3) of poses q (N, 3) and their derivatives dq (N, 3) along the
+    path parameter, driven at ``speed`` (m/s of the length that counts rotation)."""
     rho = rotation_length(robot)
     gen = np.maximum(np.hypot(dq[:, 0], dq[:, 1]), rho * np.abs(dq[:, 2]))
     sd = speed / np.where(gen > 1e-12, gen, 1.0)
@@ -116,10 +120,11 @@ def score_path(path, field_, robot, config) -> Score:
     off = 0.0
     for piece in as_pieces(path):
         sp = fine_grid(piece.length, config.score_step_m)
-        k_, d_ = kappa_and_icr(body_twists(piece, sp, config.cruise_speed_m_s, robot), robot,
+        q_ = piece(sp, 0)
+        k_, d_ = kappa_and_icr(twists_of(q_, piece(sp, 1), config.cruise_speed_m_s, robot), robot,
                                config.steering_pair, config.engagement_speed_m_s)
         ss.append(sp + off)
-        qs.append(piece(sp, 0))
+        qs.append(q_)
         ks.append(k_)
         ds.append(d_)
         off += piece.length

@@ -41,15 +41,14 @@ def _motion_validator(si, ob, motion_check, resolution_m, se2):
 
     class Motion(ob.MotionValidator):
         def checkMotion(self, a, b):
+            # the poses as tuples: the compiled query takes them as they are
             if se2:
-                p0 = np.array([a.getX(), a.getY(), a.getYaw()])
-                p1 = np.array([b.getX(), b.getY(), b.getYaw()])
-                p1[2] = p0[2] + wrap_mpi_pi(p1[2] - p0[2])             # OMPL's SE2 interpolation
+                x0, y0, t0, x1, y1 = a.getX(), a.getY(), a.getYaw(), b.getX(), b.getY()
+                t1 = t0 + float(wrap_mpi_pi(b.getYaw() - t0))          # OMPL's SE2 interpolation
             else:
-                p0 = np.array([a[0], a[1], 0.0])
-                p1 = np.array([b[0], b[1], 0.0])
-            n = max(2, int(math.ceil(math.hypot(p1[0] - p0[0], p1[1] - p0[1]) / resolution_m)) + 1)
-            return bool(motion_check(p0, p1, n))
+                x0, y0, t0, x1, y1, t1 = a[0], a[1], 0.0, b[0], b[1], 0.0
+            n = max(2, int(math.ceil(math.hypot(x1 - x0, y1 - y0) / resolution_m)) + 1)
+            return bool(motion_check((x0, y0, t0), (x1, y1, t1), n))
 
     return Motion(si)
 
