@@ -103,7 +103,7 @@ def guided_dubins(poses, radius, ends, field, robot, config):
                               None, config.planner_resolution_m)
         if seg is None:
             return None
-        seg[:, 2] = np.unwrap(seg[:, 2]) + offset
+        seg[:, 2] += offset                          # continuous within a segment already
         pieces.append(seg if k == 0 else seg[1:])
     out = np.concatenate(pieces)
     out[:, 2] = np.unwrap(out[:, 2])
