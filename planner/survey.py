@@ -329,6 +329,7 @@ class _ForkedWorker:
                 except BaseException:
                     traceback.print_exc()
                 finally:
+                    sys.stderr.flush()
                     os._exit(code)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
@@ -385,6 +386,7 @@ def plan_legs_in_worker(field_, robot, config, legs, outdir, parent, err_path=No
         fd = os.open(err_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
         os.dup2(fd, 2)
         os.close(fd)
+        sys.stderr = open(2, "w", buffering=1, closefd=False)   # whatever the caller had made of it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     guard(parent, outdir)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _WORKER_SIGNALS)

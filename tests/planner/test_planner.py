@@ -430,6 +430,31 @@ def test_the_plan_is_the_same_for_one_and_two_workers_and_for_a_leg_planned_alon
     np.testing.assert_array_equal(alone.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
 
 
+def test_a_failing_worker_ends_the_survey_with_its_error_and_leaves_nothing(small, monkeypatch, tmp_path):
+    """A leg that raises in a (forked) worker: plan_survey raises PlannerWorkerError naming the
+    worker's error, and neither a worker process nor its folder is left."""
+    import os
+    import planner.survey as survey
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the leg broke here")
+    monkeypatch.setattr(survey, "plan_leg", broken)
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    def children():
+        out = set()
+        for task in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{task}/children") as fh:
+                out |= set(fh.read().split())
+        return out
+    before = children()
+    with pytest.raises(survey.PlannerWorkerError, match="the leg broke here"):
+        planner.plan_survey(small, R0, PlanConfig(time_budget_s=18.0), workers=2)
+    assert not list(tmp_path.iterdir())
+    assert children() <= before                              # every worker ended and reaped
+
+
 def test_spin_joins_are_the_ends_of_the_turns_on_the_spot():
     from planner.lanes import spin_joins
     straight = np.column_stack([np.linspace(0, 2, 21), np.zeros(21), np.zeros(21)])
