@@ -44,12 +44,16 @@ def headland_routes(field, pa, pb) -> list[tuple[float, str, np.ndarray]]:
             continue
         total = lane.length
         sa, sb = lane.project(shapely.Point(pa[:2])), lane.project(shapely.Point(pb[:2]))
+        # the lane's vertices by their distance along it: points at given distances by
+        # interpolation between them (what shapely.line_interpolate_point does, for many at once)
+        vx = shapely.get_coordinates(lane)
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(vx, axis=0).T))])
         for way, tag in ((1.0, "ccw"), (-1.0, "cw")):
             run = ((sb - sa) * way) % total - 2.0 * LANE_JOIN_M
             if run <= 0:
                 continue
-            s = sa + way * (LANE_JOIN_M + np.linspace(0.0, run, max(2, int(run / LANE_STEP_M) + 1)))
-            pts = shapely.get_coordinates(shapely.line_interpolate_point(lane, np.mod(s, total)))
+            s = np.mod(sa + way * (LANE_JOIN_M + np.linspace(0.0, run, max(2, int(run / LANE_STEP_M) + 1))), total)
+            pts = np.column_stack([np.interp(s, along, vx[:, 0]), np.interp(s, along, vx[:, 1])])
             xy = np.vstack([pa[:2], pts, pb[:2]])
             length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
             routes.append((length, abs(off), f"headland-{tag}-{d:g}m", xy))
