@@ -747,16 +747,72 @@ class Field:
         nx, ny = int(np.ceil((maxx + 2 - x0) / res)) + 1, int(np.ceil((maxy + 2 - y0) / res)) + 1
         xs = x0 + np.arange(nx) * res
         ys = y0 + np.arange(ny) * res
-        gx, gy = np.meshgrid(xs, ys)
-        free = self.free
-        shapely.prepare(free)
-        inside = shapely.contains_xy(free, gx.ravel(), gy.ravel()).reshape(ny, nx)
+        inside = grid_contains(self.free, xs, ys)
         d_in = _cell_distance(inside) * res
         d_out = _cell_distance(~inside) * res
         values = np.where(inside, d_in - 0.5 * res, -(d_out - 0.5 * res)).astype(np.float32)
         sdf = _Sdf(values=values, x0=x0, y0=y0, res=res)
         self._cache["sdf"] = sdf
         return sdf
+
+
+#: A grid point this close (m) to a polygon's edge along its row, or a row this close to a
+#: vertex's height, is decided by shapely itself in :func:`grid_contains`.
+GRID_EDGE_TOLERANCE_M = 1e-6
+
+
+def grid_contains(geometry, xs, ys) -> np.ndarray:
+    """``shapely.contains_xy(geometry, x, y)`` at every point of the grid xs x ys, by rows.
+
+    Each row counts the polygon edges it crosses left of each point (even-odd: a point inside
+    has crossed an odd number of rings' edges, holes included); a point within
+    GRID_EDGE_TOLERANCE_M of a crossing, or on a row that close to a vertex's height, gets
+    shapely's answer instead, so the result is shapely's (a point on the boundary is not
+    contained) at a small share of the cost of asking shapely for every point.
+
+    Parameters
+    ----------
+    geometry : shapely.Polygon or shapely.MultiPolygon
+        The area.
+    xs : numpy.ndarray, shape (W,)
+        Increasing x of the grid's columns.
+    ys : numpy.ndarray, shape (H,)
+        y of its rows.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (H, W)
+        True where the point is inside.
+    """
+    xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+    rings = [shapely.get_coordinates(r) for p in shapely.get_parts(geometry) if not p.is_empty
+             for r in (p.exterior, *p.interiors)]
+    out = np.zeros((len(ys), len(xs)), dtype=bool)
+    if not rings:
+        return out
+    a = np.concatenate([r[:-1] for r in rings])
+    b = np.concatenate([r[1:] for r in rings])
+    lo, hi = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    heights = np.sort(a[:, 1])
+    tol = GRID_EDGE_TOLERANCE_M
+    unsure = np.zeros_like(out)
+    for j, y in enumerate(ys):
+        near = np.searchsorted(heights, [y - tol, y + tol])
+        if near[1] > near[0]:                          # a vertex at this height
+            unsure[j] = True
+            continue
+        cross = (lo < y) & (y < hi)
+        e0, e1 = a[cross], b[cross]
+        xc = np.sort(e0[:, 0] + (y - e0[:, 1]) * (e1[:, 0] - e0[:, 0]) / (e1[:, 1] - e0[:, 1]))
+        k = np.searchsorted(xc, xs)
+        out[j] = k % 2 == 1
+        if len(xc):
+            gap = np.minimum(np.abs(xs - xc[np.maximum(k - 1, 0)]), np.abs(xc[np.minimum(k, len(xc) - 1)] - xs))
+            unsure[j] = gap < tol
+    if unsure.any():
+        jj, ii = np.nonzero(unsure)
+        out[jj, ii] = shapely.contains_xy(geometry, xs[ii], ys[jj])
+    return out
 
 
 def _cell_distance(mask) -> np.ndarray:

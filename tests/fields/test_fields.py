@@ -475,3 +475,34 @@ def test_motion_clear_gives_the_verdict_of_checking_every_pose():
         assert f.motion_clear(p0, p1, n, R0) == want, trial
         verdicts.append(want)
     assert 60 < sum(verdicts) < 540
+
+
+def test_grid_contains_is_shapely_s_answer_at_every_grid_point():
+    """fields.field.grid_contains against shapely.contains_xy point by point: the example
+    fields' free ground, and polygons with holes whose vertices and edges lie on the grid's
+    rows and columns (where a row meets a vertex, or a point is on the boundary: not inside)."""
+    from fields.field import grid_contains
+    for name in ("foulum", "small"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            f = fields.load_field(fields.example_path(name))
+        minx, miny, maxx, maxy = f.free.bounds
+        xs, ys = np.linspace(minx - 2, maxx + 2, 401), np.linspace(miny - 2, maxy + 2, 301)
+        gx, gy = np.meshgrid(xs, ys)
+        want = shapely.contains_xy(f.free, gx.ravel(), gy.ravel()).reshape(gy.shape)
+        assert np.array_equal(grid_contains(f.free, xs, ys), want) and want.any() and not want.all()
+    xs = ys = np.arange(0.0, 10.01, 0.5)
+    gx, gy = np.meshgrid(xs, ys)
+    rng = np.random.default_rng(3)
+    shapes = [shapely.Polygon([(1, 1), (9, 1), (9, 9), (1, 9)], [[(3, 3), (3, 6), (6, 6), (6, 3)]]),
+              shapely.MultiPolygon([shapely.box(0.5, 0.5, 3, 3), shapely.box(5, 5, 9.5, 8)]),
+              shapely.Polygon([(0, 0), (10, 5), (0, 10), (5, 5)])]
+    for _ in range(20):                                 # random stars, vertices on the grid
+        ang = np.sort(rng.uniform(0, 2 * np.pi, 9))
+        r = rng.integers(2, 10, 9) * 0.5
+        pts = np.round((5 + r[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])) * 2) / 2
+        shapes.append(shapely.Polygon(pts).buffer(0))
+    for g in shapes:
+        want = shapely.contains_xy(g, gx.ravel(), gy.ravel()).reshape(gy.shape)
+        assert np.array_equal(grid_contains(g, xs, ys), want)
+    assert not grid_contains(shapely.Polygon(), xs, ys).any()
