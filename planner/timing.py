@@ -228,9 +228,9 @@ def min_duration_s(path, robot, config) -> float:
 
     It solves TOPPRA's problem on TOPPRA's grid with the limits relaxed: the velocity-type
     limits at the grid points only (the solver takes their least over the neighbouring
-    intervals), the rows of :func:`limit_rows` at the grid points only (the solver has them at
-    both ends of every interval and between), and a row left out at a grid point where it would
-    make the reachable speed at the next grid point fall as the speed here rises. Every step of
+    intervals, of which these are three samples), the rows of :func:`limit_rows` at both ends
+    of each interval only (the solver has them between too), and a row left out at a grid point
+    where it would make the reachable speed at the next grid point fall as the speed here rises. Every step of
     the relaxed problem is then monotone, so the greedy pass (backward from rest at the end to
     the largest speeds that can still stop, forward from rest to the largest reachable) bounds
     every profile feasible for it from above at every grid point, TOPPRA's among them (at any
@@ -257,11 +257,19 @@ def min_duration_s(path, robot, config) -> float:
     for piece in as_pieces(path):
         grid = solver_grid(piece.length)
         k = path_kinematics(piece, grid, robot)
-        cap = speed_bound_sq(k, robot, v_max)
-        if not np.all(cap[1:-1] > 0.0):
+        xf = speed_bound_sq(k, robot, v_max)
+        if not np.all(xf[1:-1] > 0.0):
             return 0.0
-        a, b = limit_rows(k, robot.max_accel_m_s2)
+        # the solver's velocity bound at a grid point is the least over its neighbours' intervals,
+        # the neighbouring grid points among them
+        cap = np.minimum(xf, np.minimum(np.r_[xf[:1], xf[:-1]], np.r_[xf[1:], xf[-1:]]))
         ds = float(grid[1] - grid[0])
+        a0, b0 = limit_rows(k, robot.max_accel_m_s2)
+        # the rows at both ends of each interval, in the interval's u and this point's s_dot^2
+        # (the next point's s_dot^2 is x + 2 u ds), as the solver has them
+        a1 = np.vstack([a0[1:] + 2.0 * ds * b0[1:], a0[-1:]])
+        b1 = np.vstack([b0[1:], b0[-1:]])
+        a, b = np.hstack([a0, a1]), np.hstack([b0, b1])
         alpha = np.abs(a)
         moving = alpha > 0.0
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
