@@ -40,6 +40,14 @@ class SmoothPath:
         self._d = (spline, spline.derivative(1), spline.derivative(2))
         self.length = float(length)
 
+    def __getstate__(self):
+        # the derivatives are the spline's, made again on loading (a plan holds thousands of
+        # pieces: pickled, they were more than half of a worker's result)
+        return {"spline": self._spline, "length": self.length}
+
+    def __setstate__(self, state):
+        self.__init__(state["spline"], state["length"])
+
     @property
     def dof(self) -> int:
         return 3

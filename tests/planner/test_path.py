@@ -39,3 +39,24 @@ def test_smoothing_spline_is_natural_and_c2():
     assert np.abs(smoothing_spline(x, y, np.ones(40), 1e-12)(x) - y).max() < 1e-6
     line = np.polyfit(x, y, 1)
     assert np.abs(smoothing_spline(x, y, np.ones(40), 1e9)(x) - np.polyval(line, x)).max() < 1e-5
+
+
+def test_a_pickled_path_evaluates_as_the_original():
+    """A SmoothPath travels between processes without its derivatives (made again on loading):
+    values and both derivatives after a round trip are the original's, bit for bit, and the
+    pickle holds one spline, not three."""
+    import pickle
+    import controller
+    from planner.path import smooth
+    robot = controller.RobotParams.default()
+    u = np.linspace(0.0, 3.0, 300)
+    path = smooth(np.column_stack([10 * u, np.sin(u), 0.3 * u]), robot, 1e-4)
+    back = pickle.loads(pickle.dumps(path))
+    s = np.linspace(0.0, path.length, 1001)
+    for order in range(3):
+        np.testing.assert_array_equal(back(s, order), path(s, order))
+    assert back.length == path.length
+    from planner.path import FIT_STEP_M
+    knots = max(8, int(np.ceil(path.length / FIT_STEP_M)) + 1)
+    one_spline = (knots - 1) * 4 * 3 * 8 + knots * 8           # cubic coefficients of x, y, theta; knots
+    assert len(pickle.dumps(path)) < 1.1 * one_spline
