@@ -1,8 +1,10 @@
 """The planner's promises, each checked independently of the planner's own derivatives."""
 
 import math
+import os
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -430,29 +432,55 @@ def test_the_plan_is_the_same_for_one_and_two_workers_and_for_a_leg_planned_alon
     np.testing.assert_array_equal(alone.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
 
 
-def test_a_failing_worker_ends_the_survey_with_its_error_and_leaves_nothing(small, monkeypatch, tmp_path):
-    """A leg that raises in a (forked) worker: plan_survey raises PlannerWorkerError naming the
-    worker's error, and neither a worker process nor its folder is left."""
-    import os
-    import planner.survey as survey
+_FORKED_WORKERS = """
+import os, sys, tempfile, warnings
+import controller, fields, planner
+import planner.survey as survey
 
-    def broken(*args, **kwargs):
-        raise RuntimeError("the leg broke here")
-    monkeypatch.setattr(survey, "plan_leg", broken)
-    monkeypatch.setenv("TMPDIR", str(tmp_path))
-    import tempfile
-    monkeypatch.setattr(tempfile, "tempdir", None)
-    def children():
-        out = set()
-        for task in os.listdir("/proc/self/task"):
-            with open(f"/proc/self/task/{task}/children") as fh:
-                out |= set(fh.read().split())
-        return out
-    before = children()
-    with pytest.raises(survey.PlannerWorkerError, match="the leg broke here"):
-        planner.plan_survey(small, R0, PlanConfig(time_budget_s=18.0), workers=2)
-    assert not list(tmp_path.iterdir())
-    assert children() <= before                              # every worker ended and reaped
+def broken(*args, **kwargs):
+    raise RuntimeError("the leg broke here")
+
+def children():
+    out = set()
+    for task in os.listdir("/proc/self/task"):
+        with open(f"/proc/self/task/{task}/children") as fh:
+            out |= set(fh.read().split())
+    return out
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    small = fields.load_field(fields.example_path("small"))
+robot, config = controller.RobotParams.default(), planner.PlanConfig(time_budget_s=18.0)
+good = planner.plan_survey(small, robot, config, workers=2)
+w = small.waypoints
+alone = planner.plan_leg(small, robot, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]), config, index=1)
+t = [0.0, 1.0, alone.trajectory.duration / 2, alone.trajectory.duration]
+print("same:", (good.legs[1].trajectory.sample(t)["pose"] == alone.trajectory.sample(t)["pose"]).all()
+      and good.legs[1].trajectory.duration == alone.trajectory.duration)
+survey.plan_leg = broken              # the forked workers run this one
+try:
+    planner.plan_survey(small, controller.RobotParams.default(), planner.PlanConfig(time_budget_s=18.0),
+                        workers=2)
+except survey.PlannerWorkerError as exc:
+    print("error:", exc)
+print("children:", len(children()), "left:", len(os.listdir(tempfile.gettempdir())))
+"""
+
+
+def test_forked_workers_plan_as_plan_leg_and_a_failing_one_ends_the_survey(tmp_path):
+    """In a process of its own with no other thread (so that its workers are forked): a survey's
+    leg is plan_leg's of its poses, and a leg that raises in a worker ends plan_survey with
+    PlannerWorkerError naming the worker's error, neither a worker process nor its folder left."""
+    import subprocess
+    import sys
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", _FORKED_WORKERS], capture_output=True, text=True, env=env,
+                         timeout=300, cwd=str(Path(planner.__file__).resolve().parents[1]))
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert lines[0] == "same: True"                          # forked workers plan as plan_leg does
+    assert lines[1].startswith("error: planning failed:") and "the leg broke here" in lines[1]
+    assert lines[-1] == "children: 0 left: 0"
 
 
 def test_spin_joins_are_the_ends_of_the_turns_on_the_spot():
