@@ -3,8 +3,10 @@
 fieldplan: the whole survey as `fieldplan plan` does it. Car-like: the same legs along the same
 rails, the headland part one OMPL Reeds-Shepp shortest path at the robot's smallest car-like
 radius (ICR just outside the wheel track), split at its cusps, timed by TOPPRA, with no kappa or
-ICR scoring. Prints a table of max kappa, min ICR distance, duration, length and planning time,
-and the share of planning time spent on kappa/ICR scoring and re-verification.
+ICR scoring. Each planner starts from the loaded field and builds the indexes its clearance
+queries use (row cells, free-ground raster) in its own time (printed). Prints a table of max
+kappa, min ICR distance, duration, length and planning time, and the share of planning time
+spent on kappa/ICR scoring and re-verification.
 Also: planner.plan_leg on every leg alone (median, max), the distinct raw candidates per leg.
 Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S] [--repeat=N] [--profile]
 (--repeat=N: N runs of both planners in turn, each run's ratio and their median, the tables of
@@ -106,14 +108,24 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
         profile_legs(f, robot, config)
         return
     from ompl import util
+
+    def fresh():
+        # the loaded field without the indexes a planner builds on it (row cells, free-ground
+        # raster): each planner builds its own, in its own time
+        return fields.Field(**{k: getattr(f, k) for k in f.__dataclass_fields__ if k != "_cache"})
+    g = fresh()
+    t0 = time.perf_counter()
+    planner.pose_problem(g, robot, planner.waypoint_pose(f.waypoints[0]))
+    t_index = time.perf_counter() - t0
     pairs = []
     for _ in range(max(1, repeat)):
         # fieldplan and the car-like planner in turn, so that each pair sees the machine alike
+        f_plan, f_car = fresh(), fresh()
         t0 = time.perf_counter()
-        plan = planner.plan_survey(f, robot, config)
+        plan = planner.plan_survey(f_plan, robot, config)
         t_plan = time.perf_counter() - t0
         util.setLogLevel(util.LOG_ERROR)
-        car = [car_like_leg(f, robot, planner.waypoint_pose(a), planner.waypoint_pose(b), config, radius)
+        car = [car_like_leg(f_car, robot, planner.waypoint_pose(a), planner.waypoint_pose(b), config, radius)
                for a, b in zip(f.waypoints[:-1], f.waypoints[1:])]
         pairs.append((t_plan, sum(c["time"] for c in car if c)))
     legs = [(leg, c) for leg, c in zip(plan.legs, car) if leg.success and c is not None]
@@ -141,7 +153,8 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
     for label, r in (("fieldplan", fp), ("car-like Reeds-Shepp", cl)):
         print(f"| {label} | {r['kappa']:.3g} | {r['icr']:.2f} | {r['duration']:.0f} | {r['length']:.0f} | {r['time']:.1f} |")
     print()
-    print(f"planning time fieldplan / car-like: {fp['time'] / cl['time']:.2f} (target <= 2; and <= 15 s)")
+    print(f"planning time fieldplan / car-like: {fp['time'] / cl['time']:.2f} (target <= 2; and <= 15 s); "
+          f"each includes building the field's indexes, {t_index:.2f} s")
     if len(pairs) > 1:
         ratios = [a / b for a, b in pairs]
         print(f"{len(pairs)} runs in turn: fieldplan {min(a for a, _ in pairs):.1f}-{max(a for a, _ in pairs):.1f} s "
