@@ -264,18 +264,18 @@ def stream_legs(field_, robot, config, legs, workers: int = 1):
     the same for any number of workers. The workers and their folder end with this generator
     (closed, interrupted or failed).
 
-    A process with no other thread forks its workers: they start at once with everything it
-    has imported and computed (the field's indexes and distance raster among them). Elsewhere
-    (another thread might hold a lock the fork would copy held, or no fork on this system)
-    they are fresh interpreters (planner._worker), which import the planner and read their
-    inputs from a pickle."""
+    On Linux a process with no other thread forks its workers: they start at once with
+    everything it has imported and computed (the field's indexes and distance raster among
+    them). Elsewhere (another thread might hold a lock the fork would copy held; other systems
+    fork less safely or not at all) they are fresh interpreters (planner._worker), which import
+    the planner and read their inputs from a pickle."""
     legs = list(legs)
     with tempfile.TemporaryDirectory(prefix="fieldplan-", ignore_cleanup_errors=True) as tmp:
         procs = []
         try:
             n = max(1, min(int(workers), len(legs)))
             errs = [os.path.join(tmp, f"stderr{w}.txt") for w in range(n)]
-            if hasattr(os, "fork") and threading.active_count() == 1:
+            if sys.platform.startswith("linux") and threading.active_count() == 1:
                 procs = [_ForkedWorker((field_, robot, config, legs, tmp, os.getpid(), e)) for e in errs]
             else:
                 src = os.path.join(tmp, "in.pkl")
