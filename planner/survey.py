@@ -1,12 +1,12 @@
 """Legs and the survey: candidates -> smoothing -> scoring -> timing -> the best accepted.
 
 OMPL's random numbers are process-global, so a survey's legs are planned in worker processes
-of their own (forked from the caller, :func:`stream_legs`), OMPL's seed generator re-seeded from
-the plan's seed for every leg: the same seed and configuration give the same plan, bit for bit,
-for every leg whose sampling the wall clock did not cut short (searches stop on a count of
-validity checks first; the time budget is the safety net). A leg where it did says so
-(LegPlan.sampling_cut_by_clock, report.json), and it does not change the legs after it. The
-workers also keep OMPL's native objects out of the caller's process.
+of their own (forked from the caller where that is safe, :func:`stream_legs`), OMPL's seed
+generator re-seeded from the plan's seed for every leg: the same seed and configuration give
+the same plan, bit for bit, for every leg whose sampling the wall clock did not cut short
+(searches stop on a count of validity checks first; the time budget is the safety net). A leg
+where it did says so (LegPlan.sampling_cut_by_clock, report.json), and it does not change the
+legs after it. The workers also keep OMPL's native objects out of the caller's process.
 """
 
 from __future__ import annotations
@@ -275,14 +275,15 @@ def stream_legs(field_, robot, config, legs, workers: int = 1):
         try:
             n = max(1, min(int(workers), len(legs)))
             errs = [os.path.join(tmp, f"stderr{w}.txt") for w in range(n)]
-            if sys.platform.startswith("linux") and threading.active_count() == 1:
-                procs = [_ForkedWorker((field_, robot, config, legs, tmp, os.getpid(), e)) for e in errs]
-            else:
+            fork = sys.platform.startswith("linux") and threading.active_count() == 1
+            if not fork:
                 src = os.path.join(tmp, "in.pkl")
                 with open(src + ".part", "wb") as fh:
                     pickle.dump((field_, robot, config, legs), fh, protocol=pickle.HIGHEST_PROTOCOL)
                 os.replace(src + ".part", src)
-                procs = [_FreshWorker(src, tmp, e) for e in errs]
+            for e in errs:                           # one at a time: those started end with us
+                procs.append(_ForkedWorker((field_, robot, config, legs, tmp, os.getpid(), e)) if fork
+                             else _FreshWorker(src, tmp, e))
             for i in range(len(legs)):
                 path = os.path.join(tmp, f"leg{i}.pkl")
                 deadline = time.monotonic() + WORKER_SLACK * config.time_budget_s + 120.0

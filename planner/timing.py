@@ -12,6 +12,8 @@ The first three are velocity bounds, the last two a second-order constraint; bot
 toppra LinearConstraint. Velocity bounds at a grid point take the minimum over the fine grid
 between its neighbours, so they hold between grid points too. The result is re-verified on a
 grid twenty times finer than the solver's (four times the rows'); start and end are at rest.
+:func:`min_duration_s` bounds the duration from below at a small share of the cost (the same
+problem relaxed until one backward and one forward pass solve it), for choosing what to time.
 """
 
 from __future__ import annotations
