@@ -363,7 +363,7 @@ def _table(plan) -> str:
                      "another run may plan it differently (raise --time-budget for a reproducible plan)")
     lines.append(f"total: {sum(l.success for l in plan.legs)}/{len(plan.legs)} legs, "
                  f"{plan.total_length_m:.0f} m, {plan.total_duration_s / 60:.1f} min driving, "
-                 f"kappa limit {plan.config.kappa_limit:.1f}, planned in {plan.planning_time_s:.0f} s")
+                 f"kappa limit {plan.config.kappa_limit:.1f}, planned in {plan.planning_time_s:.1f} s")
     return "\n".join(lines)
 
 
