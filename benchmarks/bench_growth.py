@@ -13,6 +13,7 @@ Run: python benchmarks/bench_growth.py [N ...]
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import resource
 import sys
@@ -102,8 +103,7 @@ def main(counts=(10, 25, 50, 100)):
     per_leg = {}
     total = {}
     for n in counts:
-        sub = fields.Field(**{**{k: getattr(f, k) for k in f.__dataclass_fields__ if k != "_cache"},
-                              "waypoints": f.waypoints[:n]})
+        sub = dataclasses.replace(f, waypoints=f.waypoints[:n], _cache={})   # its indexes built anew
         t0 = time.perf_counter()
         plan = planner.plan_survey(sub, robot, config)
         dt = time.perf_counter() - t0

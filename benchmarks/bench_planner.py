@@ -14,6 +14,7 @@ the last; --profile: cProfile of every leg planned in one process instead, writt
 planner.prof)
 """
 
+import dataclasses
 import math
 import os
 import sys
@@ -112,7 +113,7 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
     def fresh():
         # the loaded field without the indexes a planner builds on it (row cells, free-ground
         # raster): each planner builds its own, in its own time
-        return fields.Field(**{k: getattr(f, k) for k in f.__dataclass_fields__ if k != "_cache"})
+        return dataclasses.replace(f, _cache={})
     g = fresh()
     t0 = time.perf_counter()
     planner.pose_problem(g, robot, planner.waypoint_pose(f.waypoints[0]))

@@ -9,13 +9,10 @@ planner.survey.plan_legs_in_worker on them.
 import pickle
 import sys
 
-from fieldplan.lifetime import guard
-
 
 def main(argv) -> int:
     src, outdir, parent = argv[0], argv[1], int(argv[2])
-    guard(parent, outdir)                            # again, when started without fieldplan.lifetime
-    from .survey import plan_legs_in_worker
+    from .survey import plan_legs_in_worker          # which guards the process itself too
     with open(src, "rb") as fh:
         field_, robot, config, legs = pickle.load(fh)
     plan_legs_in_worker(field_, robot, config, legs, outdir, parent)
