@@ -275,13 +275,13 @@ def build_parser() -> argparse.ArgumentParser:
 # -- helpers ----------------------------------------------------------------------------------
 
 def _robot(path):
-    import controller
+    from fieldplan import controller
     return controller.RobotParams.from_toml(path) if path else controller.RobotParams.default()
 
 
 def _load_field(path, quiet=True):
     """The only field of a file (evaluate), with the notes of reading it."""
-    import fields
+    from fieldplan import fields
     if not os.path.exists(path):
         raise UsageError(f"field file {path!r} does not exist")
     with warnings.catch_warnings(record=True) as caught:
@@ -293,14 +293,14 @@ def _load_field(path, quiet=True):
 def _sources(path):
     if not os.path.exists(path):                  # before the heavy imports: a quick answer
         raise UsageError(f"field file {path!r} does not exist")
-    import fields
+    from fieldplan import fields
     return fields.read_fields(path)
 
 
 def _prepared(args, src, robot):
     """(Completion, notes) of one field of a file: loaded, then completed with the row,
     waypoint and start options."""
-    import fields
+    from fieldplan import fields
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         f = src.load()
@@ -316,7 +316,7 @@ def _prepared(args, src, robot):
 
 
 def _config(args, comp):
-    import planner
+    from fieldplan import planner
     order = args.optimize_order if args.optimize_order is not None else comp.waypoints_generated > 0
     return planner.PlanConfig(candidates_per_leg=args.candidates, seed=args.seed,
                               kappa_max=args.kappa_max, uncertainty=args.uncertainty,
@@ -326,7 +326,7 @@ def _config(args, comp):
 
 
 def _folder_name(name) -> str:
-    import fields
+    from fieldplan import fields
     return fields.layer_name(name)
 
 
@@ -369,7 +369,7 @@ def _table(plan) -> str:
 
 def _write_outputs(outdir, files: dict):
     """All outputs are rendered before any is written; each is written atomically."""
-    import fields
+    from fieldplan import fields
     os.makedirs(outdir, exist_ok=True)
     for name, data in files.items():
         fields.atomic_write(os.path.join(outdir, name), data)
@@ -379,8 +379,8 @@ def _write_outputs(outdir, files: dict):
 
 def _plan_files(plan) -> dict:
     """Every output of a plan, rendered (nothing written yet)."""
-    import fields
-    from planner import plots, report
+    from fieldplan import fields
+    from fieldplan.planner import plots, report
     rep = report.survey_report(plan)
     files = {
         "plan.geojson": json.dumps(fields.plan_features(plan), allow_nan=False),
@@ -407,12 +407,12 @@ def _write_plan(outdir, plan, ros: bool) -> list[str]:
 def cmd_plan(args, field_path) -> int:
     sources = _sources(field_path)
     robot = _robot(args.robot)
-    import planner
+    from fieldplan import planner
     if getattr(args, "all_fields", False):
         return _plan_all(args, field_path, sources, robot)
     if getattr(args, "scheduler", None):
         raise UsageError("--scheduler plans several fields: give it with --all-fields")
-    import fields
+    from fieldplan import fields
     src = fields.pick_field(sources, getattr(args, "field_choice", None))
     comp, notes = _prepared(args, src, robot)
     field_ = comp.field
@@ -442,7 +442,7 @@ def cmd_plan(args, field_path) -> int:
 def _plan_all(args, field_path, sources, robot) -> int:
     """Plan every field of a file into its own subfolder of -o DIR; a summary table at the end
     (and summary.json). Fields that cannot be planned are listed with why."""
-    import planner
+    from fieldplan import planner
     if not args.outdir:
         raise UsageError("--all-fields needs -o DIR (each field is planned into a subfolder of it)")
     if getattr(args, "field_choice", None) is not None:
@@ -493,7 +493,7 @@ def _plan_all(args, field_path, sources, robot) -> int:
 
 
 def cmd_example(args) -> int:
-    import fields
+    from fieldplan import fields
     outdir = args.outdir or os.path.abspath(f"{args.field}-example")
     os.makedirs(outdir, exist_ok=True)
     src = fields.example_path(args.field)
@@ -506,8 +506,8 @@ def cmd_example(args) -> int:
 
 
 def cmd_check(args) -> int:
-    import fields
-    import planner
+    from fieldplan import fields
+    from fieldplan import planner
     sources = _sources(args.field)
     if len(sources) > 1 and args.field_choice is None:
         return _check_listing(sources)
@@ -590,8 +590,8 @@ def _plan_folder(outdir):
 def _export_ros(outdir, output, replace=False) -> dict:
     import numpy as np
 
-    import planner
-    from planner.references import read_table
+    from fieldplan import planner
+    from fieldplan.planner.references import read_table
     rep, rep_path, csv_path = _plan_folder(outdir)
     try:
         epsg, origin = int(rep["epsg"]), rep["origin_utm"]
@@ -623,7 +623,7 @@ def cmd_export_ros(args) -> int:
 
 
 def cmd_robot(args) -> int:
-    import controller
+    from fieldplan import controller
     controller.RobotParams.default().to_toml(args.output)
     if not args.quiet:
         print(f"wrote the default robot parameters to {args.output}")
@@ -633,10 +633,10 @@ def cmd_robot(args) -> int:
 def cmd_simulate(args) -> int:
     import numpy as np
 
-    import controller
-    from planner import plots
-    from planner.references import legs_from_table, read_table
-    from planner.uncertainty import UncertaintySpec
+    from fieldplan import controller
+    from fieldplan.planner import plots
+    from fieldplan.planner.references import legs_from_table, read_table
+    from fieldplan.planner.uncertainty import UncertaintySpec
     spec = UncertaintySpec.parse(args.uncertainty)
     rep, rep_path, csv_path = _plan_folder(args.outdir)
     try:
@@ -678,10 +678,10 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    import planner
-    from planner import plots
-    from planner.montecarlo import evaluate, runs_csv
-    from planner.uncertainty import UncertaintySpec
+    from fieldplan import planner
+    from fieldplan.planner import plots
+    from fieldplan.planner.montecarlo import evaluate, runs_csv
+    from fieldplan.planner.uncertainty import UncertaintySpec
     spec = UncertaintySpec.parse(args.uncertainty)
     src = args.source
     if os.path.isdir(src):
@@ -741,8 +741,8 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from planner import plots
-    from planner.calibration import calibrate
+    from fieldplan.planner import plots
+    from fieldplan.planner.calibration import calibrate
     robot = _robot(args.robot)
     kp, kd = args.gains
     t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Closed-loop runs per second of planner.evaluate on an example field, 1 and 2 workers.
+"""Closed-loop runs per second of fieldplan.planner.evaluate on an example field, 1 and 2 workers.
 
 Plans the field once, then evaluates every candidate with M trials using 1 and then 2 local
 worker processes, and prints runs per second, the ratio, and whether both gave the same runs.
@@ -11,10 +11,10 @@ import warnings
 
 import numpy as np
 
-import controller
-import fields
-import planner
-from planner.montecarlo import evaluate
+from fieldplan import controller
+from fieldplan import fields
+from fieldplan import planner
+from fieldplan.planner.montecarlo import evaluate
 
 
 def main(name="small", trials=50):

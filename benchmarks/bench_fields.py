@@ -12,8 +12,8 @@ import warnings
 import numpy as np
 import shapely
 
-import fields
-from controller import RobotParams
+from fieldplan import fields
+from fieldplan.controller import RobotParams
 
 
 def main(n: int = 250_000, naive_points: int = 20_000) -> None:

@@ -86,9 +86,9 @@ def peak_mb():
 
 def main(counts=(10, 25, 50, 100)):
     warnings.simplefilter("ignore")
-    import controller
-    import fields
-    import planner
+    from fieldplan import controller
+    from fieldplan import fields
+    from fieldplan import planner
     data, area, nrows = make_field(max(counts))
     t0 = time.perf_counter()
     f = fields.load_field(data)

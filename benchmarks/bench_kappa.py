@@ -13,9 +13,7 @@ import time
 
 import numpy as np
 
-import controller
-
-
+from fieldplan import controller
 def main(n: int = 1_000_000, repeats: int = 5, profile: bool = False) -> float:
     robot = controller.RobotParams.default()
     rng = np.random.default_rng(1)
@@ -48,7 +46,7 @@ def main(n: int = 1_000_000, repeats: int = 5, profile: bool = False) -> float:
     ok = ref <= 1e6
     rel = np.abs(ours[ok] - ref[ok]) / ref[ok]
     print(f"samples                     {n}")
-    print(f"controller.kappa            {n / a / 1e6:8.2f} M/s  ({a * 1e3:.1f} ms)")
+    print(f"fieldplan.controller.kappa            {n / a / 1e6:8.2f} M/s  ({a * 1e3:.1f} ms)")
     print(f"numpy.linalg.cond           {n / b / 1e6:8.2f} M/s  ({b * 1e3:.1f} ms)")
     print(f"ratio                       {b / a:8.1f} x   (target >= 50, one core)")
     print(f"max relative error (<=1e6)  {rel.max():.2e}   (target <= 1e-9)")

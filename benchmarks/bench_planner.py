@@ -7,11 +7,11 @@ ICR scoring. Each planner starts from the loaded field and builds the indexes it
 queries use (row cells, free-ground raster) in its own time (printed). Prints a table of max
 kappa, min ICR distance, duration, length and planning time, and the share of planning time
 spent on kappa/ICR scoring and re-verification.
-Also: planner.plan_leg on every leg alone (median, max), the distinct raw candidates per leg.
+Also: fieldplan.planner.plan_leg on every leg alone (median, max), the distinct raw candidates per leg.
 Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S] [--repeat=N] [--profile]
 (--repeat=N: N runs of both planners in turn, each run's ratio and their median, the tables of
 the last; --profile: cProfile of every leg planned in one process instead, written to
-planner.prof)
+fieldplan.planner.prof)
 """
 
 import dataclasses
@@ -23,14 +23,14 @@ import warnings
 
 import numpy as np
 
-import controller
-import fields
-import planner
-from planner.rails import rails
-from planner.search import shortest_dubins
-from planner.path import smooth
-from planner.scoring import score_path
-from planner.timing import time_path
+from fieldplan import controller
+from fieldplan import fields
+from fieldplan import planner
+from fieldplan.planner.rails import rails
+from fieldplan.planner.search import shortest_dubins
+from fieldplan.planner.path import smooth
+from fieldplan.planner.scoring import score_path
+from fieldplan.planner.timing import time_path
 
 
 def split_at_cusps(poses):
@@ -82,7 +82,7 @@ def car_like_leg(field_, robot, a, b, config, radius):
     return out
 
 
-def profile_legs(f, robot, config, out="planner.prof", top=25):
+def profile_legs(f, robot, config, out="fieldplan.planner.prof", top=25):
     """cProfile of every leg planned in this process (plan_leg, one after another): the top
     functions by cumulative time, and the profile written to ``out`` for pstats."""
     import cProfile
@@ -183,7 +183,7 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
             leg.trajectory.duration == plan.legs[i].trajectory.duration
         if not same:
             print(f"  leg {i}: plan_leg alone differs from the survey's leg")
-    print(f"planner.plan_leg on each leg: median {np.median(times):.2f} s, max {max(times):.2f} s "
+    print(f"fieldplan.planner.plan_leg on each leg: median {np.median(times):.2f} s, max {max(times):.2f} s "
           f"(targets 0.5 and 2 s)")
 
 

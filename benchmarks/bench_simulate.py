@@ -1,6 +1,6 @@
 """simulate_batch against a loop of simulate: M runs of a 30 s trajectory at 100 Hz.
 
-Both run the one compiled closed loop (controller.kernels.run_chunk); the loop of single runs
+Both run the one compiled closed loop (fieldplan.controller.kernels.run_chunk); the loop of single runs
 keeps every run's time series, the batch only the summaries. Prints both times, their ratio
 and the largest difference of the per-run results (target <= 1e-9: the batch is the loop, run
 by run). The one-off compilation (cached on disk after the first run) is timed apart.
@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-import controller
-from controller.references import CurveReference
+from fieldplan import controller
+from fieldplan.controller.references import CurveReference
 
 
 def main(m: int = 1000, profile: bool = False) -> None:

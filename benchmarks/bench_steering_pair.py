@@ -17,11 +17,11 @@ import time
 
 import numpy as np
 
-import controller as C
-from controller.references import ShiftReference
-from planner.calibration import Manoeuvre, ManoeuvreKind, Spiral, calibrate
-from planner.montecarlo import wilson
-from planner.uncertainty import UncertaintySpec
+from fieldplan import controller as C
+from fieldplan.controller.references import ShiftReference
+from fieldplan.planner.calibration import Manoeuvre, ManoeuvreKind, Spiral, calibrate
+from fieldplan.planner.montecarlo import wilson
+from fieldplan.planner.uncertainty import UncertaintySpec
 
 
 def demonstrations(robot):

@@ -6,7 +6,7 @@ Each field is drawn from its own seed: a concave boundary of 0.5-2 ha somewhere 
 in crop gaps heading along the rows, written as GeoJSON in WGS84 with true bearings. fieldplan
 plans it (library, seed 0). The check uses none of fields/: the GeoJSON as written, projected
 with pyproj into the plan's UTM zone, shapely for the geometry, and the trajectory sampled every
-2 ms (the legs planned with planner.plan_leg, which plans each leg as plan_survey does):
+2 ms (the legs planned with fieldplan.planner.plan_leg, which plans each leg as plan_survey does):
 
 - wheels: no wheel contact patch (a disc of the wheel width) on a crop band, wheel centres and
   the body rectangle inside the boundary, the body off the obstacles;
@@ -211,9 +211,9 @@ def verify(data, plan, robot):
 
 
 def plan_in_process(f, robot, cfg):
-    """planner.plan_survey's plan, its legs planned by planner.plan_leg in this process (the
+    """fieldplan.planner.plan_survey's plan, its legs planned by fieldplan.planner.plan_leg in this process (the
     same legs bit for bit, tested; the soak runs fields side by side, so no worker processes)."""
-    import planner
+    from fieldplan import planner
     wps = list(f.waypoints)
     for w in wps:
         why = planner.pose_problem(f, robot, planner.waypoint_pose(w))
@@ -228,9 +228,9 @@ def plan_in_process(f, robot, cfg):
 
 def soak_one(seed, budget, replan, steering_pair="paper"):
     warnings.simplefilter("ignore")
-    import controller
-    import fields
-    import planner
+    from fieldplan import controller
+    from fieldplan import fields
+    from fieldplan import planner
     data, facts = draw_field(seed)
     if data is None:
         return {"seed": seed, "skipped": "no room for waypoints"}

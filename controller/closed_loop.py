@@ -3,7 +3,7 @@
 The controller samples the state every ``dt_control`` seconds and its command is held (zero
 order) while the plant is integrated over the period with classical fourth-order Runge-Kutta
 (``substeps`` steps per period). The loop runs compiled, one run after the other
-(controller.kernels.run_chunk), with the same law, plants and integrator that
+(fieldplan.controller.kernels.run_chunk), with the same law, plants and integrator that
 :meth:`FeedbackLinearizingController.step` and the plants' ``derivative`` and ``step`` give
 over arrays; :func:`simulate` is :func:`simulate_batch` with one run, so both give the same
 numbers.
@@ -63,7 +63,7 @@ class SimResult:
     speed : numpy.ndarray, shape (K,)
         The robot's speed (root mean square of its wheel centres'), m/s.
     pair : numpy.ndarray of int, shape (K,)
-        The steering pair the law used (index into controller.STEERING_PAIRS).
+        The steering pair the law used (index into fieldplan.controller.STEERING_PAIRS).
     eta, kappa, nu : numpy.ndarray, shape (K,)
         Mobility input, kappa(delta) and the commanded eta acceleration, in that pair's chart.
     zeta : numpy.ndarray, shape (K, 2)
@@ -270,7 +270,7 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
                    substeps: int = 1, record: bool = False, groups=None) -> BatchResult:
     """M closed loops at once, one per set of plant parameters (plant arrays of length M).
 
-    Each run is the compiled loop (controller.kernels.run_chunk): the law's command held over the
+    Each run is the compiled loop (fieldplan.controller.kernels.run_chunk): the law's command held over the
     control period while the plant is integrated by RK4. A run that diverges is frozen at its last
     finite state.
 
@@ -347,7 +347,7 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         norm = twist_norm(state[:, 4:7], robot)
         if np.any(norm == 0):
             raise SimulationError("x0: its twist direction (columns 5-7) is zero; "
-                                  "controller.state_from_twist makes a state")
+                                  "fieldplan.controller.state_from_twist makes a state")
         state[:, 3] *= norm
         state[:, 4:7] /= norm[:, None]
     steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
@@ -383,7 +383,7 @@ def _tables(refs, durs, k, dt_control, chunk=None):
 
 def _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control, substeps,
           threshold, record):
-    """The compiled closed loop (controller.kernels.run_chunk), one chunk of reference samples
+    """The compiled closed loop (fieldplan.controller.kernels.run_chunk), one chunk of reference samples
     at a time; with ``record`` also every run's time series."""
     from . import kernels
     m = len(g)

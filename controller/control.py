@@ -6,7 +6,7 @@ The law is a pure function of (t, state, reference sample); it keeps no state.
 
 The law is written in the chart of a steering pair: the paper's (wheels 1, 2), a fixed other
 pair, or the best-conditioned pair at each state, switching with hysteresis (docs/model.md,
-section 9). The state it reads is chart-free (controller.layouts.State, the first 7 columns):
+section 9). The state it reads is chart-free (fieldplan.controller.layouts.State, the first 7 columns):
 x, y (m), theta (rad) in the field frame, speed (m/s) and the twist direction.
 """
 
@@ -39,7 +39,7 @@ class ControllerError(FieldplanError):
 
 @dataclass(frozen=True)
 class Command:
-    """What the eight motors get, for M states at once (written by the law, controller.kernels).
+    """What the eight motors get, for M states at once (written by the law, fieldplan.controller.kernels).
 
     Parameters
     ----------
@@ -56,7 +56,7 @@ class Command:
     kappa : numpy.ndarray, shape (M,)
         kappa(delta) at the state.
     status : numpy.ndarray of int, shape (M,)
-        TRACKING, SINGULAR or LOW_SPEED (controller.layouts).
+        TRACKING, SINGULAR or LOW_SPEED (fieldplan.controller.layouts).
     steering_rate_clipped, torque_clipped, wheel_speed_clipped : numpy.ndarray of bool, shape (M,)
         Where the command exceeds a RobotParams limit.
     eta, h1 : numpy.ndarray, shape (M,)
@@ -66,9 +66,9 @@ class Command:
     drive_gain : numpy.ndarray, shape (M, 4)
         Sigma^T E at the state.
     pair : numpy.ndarray of int, shape (M,)
-        Index into controller.STEERING_PAIRS of the chart the law was written in.
+        Index into fieldplan.controller.STEERING_PAIRS of the chart the law was written in.
     packed : numpy.ndarray, shape (M, Cmd.SIZE)
-        All of it as the law wrote it (controller.layouts.Cmd), what the plants read.
+        All of it as the law wrote it (fieldplan.controller.layouts.Cmd), what the plants read.
     """
 
     nu: np.ndarray
@@ -87,7 +87,7 @@ class Command:
     phi1: np.ndarray
     drive_gain: np.ndarray
     pair: np.ndarray
-    #: (M, Cmd.SIZE) all of it as the law wrote it (controller.layouts.Cmd), what the plants read
+    #: (M, Cmd.SIZE) all of it as the law wrote it (fieldplan.controller.layouts.Cmd), what the plants read
     packed: np.ndarray
 
 
@@ -143,7 +143,7 @@ class FeedbackLinearizingController:
     angles and nu is the law's desired acceleration projected on Sigma, so the robot still closes
     the along-track error; status LOW_SPEED (docs/model.md, section 6). Where kappa exceeds
     ``kappa_singular`` the command is zero and the status SINGULAR: the caller decides what to
-    do. The law is one compiled kernel (controller.kernels._command), the same the closed loop
+    do. The law is one compiled kernel (fieldplan.controller.kernels._command), the same the closed loop
     runs.
 
     Parameters
@@ -164,7 +164,7 @@ class FeedbackLinearizingController:
         kappa above which delta counts as singular (default 1e8).
     steering_pair : {"paper", "best"} or tuple of 2 ints, optional
         The chart of the law: "paper" (wheels 1, 2, the paper's, default), a fixed pair of
-        wheel numbers from controller.STEERING_PAIRS such as (1, 4), or "best": at each state
+        wheel numbers from fieldplan.controller.STEERING_PAIRS such as (1, 4), or "best": at each state
         the pair whose delta is best conditioned, kept until another is ``pair_hysteresis``
         times better (docs/model.md, section 9).
     pair_hysteresis : float, optional
@@ -207,8 +207,8 @@ class FeedbackLinearizingController:
         t : float
             Time in s (the law does not depend on it; kept for a uniform controller interface).
         state : array_like, shape (M, 7) or (7,)
-            The chart-free state (controller.layouts.State): x, y (m), theta (rad), speed (m/s),
-            twist direction (controller.state_from_twist makes one); more columns are ignored.
+            The chart-free state (fieldplan.controller.layouts.State): x, y (m), theta (rad), speed (m/s),
+            twist direction (fieldplan.controller.state_from_twist makes one); more columns are ignored.
         reference : tuple of array_like
             (xi, xi_dot, xi_ddot), each (3,) (shared) or (M, 3) (one per state), and optionally the
             four wheel angles (4,) or (M, 4) in rad to steer to while the reference is at rest (a
@@ -235,7 +235,7 @@ class FeedbackLinearizingController:
         st = np.atleast_2d(st)
         if np.any(np.all(st[:, 4:7] == 0.0, axis=1)):
             raise ControllerError("state: its twist direction (columns 5-7) is zero; "
-                                  "controller.state_from_twist makes a state")
+                                  "fieldplan.controller.state_from_twist makes a state")
         refs = [np.asarray(a, dtype=float) for a in reference]
         m = st.shape[0]
         if len(refs) not in (3, 4) or not all(a.shape in ((3,), (m, 3)) and np.all(np.isfinite(a))
@@ -264,7 +264,7 @@ class FeedbackLinearizingController:
 
 def pack_controller(ctl: FeedbackLinearizingController) -> np.ndarray:
     """The controller's gains and thresholds, float64 (ControllerPack.SIZE,) laid out as
-    :class:`controller.layouts.ControllerPack`."""
+    :class:`fieldplan.controller.layouts.ControllerPack`."""
     out = np.empty(CP.SIZE)
     out[CP.KP:CP.KP + 3], out[CP.KD:CP.KD + 3] = ctl.kp, ctl.kd
     out[CP.ENGAGEMENT], out[CP.STEER_GAIN] = ctl.engagement_speed_m_s, ctl.steer_gain

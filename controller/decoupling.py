@@ -86,7 +86,7 @@ def kappa(beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
     """2-norm condition number of delta(chi) of (16); inf where delta is singular.
 
     kappa does not depend on theta (R_theta is orthogonal). Computed in closed form, not by an
-    SVD, by the compiled kernel the closed loop uses too (controller.kernels._kappa, the one
+    SVD, by the compiled kernel the closed loop uses too (fieldplan.controller.kernels._kappa, the one
     implementation of the formula; its derivation is in docs/model.md, section 5): relative error
     about machine epsilon times kappa, as for an SVD. delta is singular exactly at eta = 0 and
     where wheel 1 or 2 is at 90 degrees (det delta = eta^2 L^2 cos(beta1) cos(beta2)).
@@ -123,7 +123,7 @@ def pair_kappa(twist, robot: RobotParams, steering_pair="best",
     """kappa of delta along a sampled motion in the chart the controller would write its law in.
 
     For ``steering_pair="best"`` the pair is chosen sample after sample as
-    :class:`controller.FeedbackLinearizingController` chooses it (the best-conditioned pair,
+    :class:`fieldplan.controller.FeedbackLinearizingController` chooses it (the best-conditioned pair,
     kept within the hysteresis ratio), so the largest value is what the law meets along the
     motion; "paper" gives :func:`kappa` of the same twists (docs/model.md, section 9).
 
@@ -137,7 +137,7 @@ def pair_kappa(twist, robot: RobotParams, steering_pair="best",
     steering_pair : {"paper", "best"} or tuple of 2 ints, optional
         As the controller takes it (default "best").
     pair_hysteresis : float, optional
-        As the controller takes it (default controller.control.PAIR_HYSTERESIS).
+        As the controller takes it (default fieldplan.controller.control.PAIR_HYSTERESIS).
     engagement_speed_m_s : float, optional
         The controller's engagement speed: pairs are compared at least at this speed (default
         0.2 m/s).
@@ -147,13 +147,13 @@ def pair_kappa(twist, robot: RobotParams, steering_pair="best",
     kappa : numpy.ndarray, shape (N,)
         kappa >= 1, inf where delta is singular (at rest among them).
     pair : numpy.ndarray of int, shape (N,)
-        The pair used, an index into controller.STEERING_PAIRS.
+        The pair used, an index into fieldplan.controller.STEERING_PAIRS.
 
     Raises
     ------
     ModelInputError
         If the twists have the wrong shape or are not finite.
-    controller.ControllerError
+    fieldplan.controller.ControllerError
         If the steering pair or the hysteresis ratio is not valid.
     """
     from . import kernels

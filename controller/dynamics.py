@@ -45,7 +45,7 @@ def inertia_matrix(robot: RobotParams) -> np.ndarray:
 @functools.lru_cache(maxsize=32)
 def pack_robot(robot: RobotParams) -> np.ndarray:
     """The robot as the kernels read it, float64 (RobotPack.SIZE,) laid out as
-    :class:`controller.layouts.RobotPack` (read-only; one array per robot, cached)."""
+    :class:`fieldplan.controller.layouts.RobotPack` (read-only; one array per robot, cached)."""
     out = np.empty(RP.SIZE)
     out[RP.H], out[RP.G] = 0.5 * robot.wheelbase_m, 0.5 * robot.track_m
     out[RP.R], out[RP.IW] = robot.wheel_radius_m, robot.wheel_inertia_kgm2

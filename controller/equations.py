@@ -1,8 +1,8 @@
 """The model's formulas, each written once, for arrays and for the compiled closed loop alike.
 
 Every function here is plain arithmetic in the part of numpy that numba compiles. Called with
-arrays it broadcasts: :mod:`controller.kinematics`, :mod:`controller.dynamics` and
-:mod:`controller.decoupling` build the public array API on it. :mod:`controller.kernels`
+arrays it broadcasts: :mod:`fieldplan.controller.kinematics`, :mod:`fieldplan.controller.dynamics` and
+:mod:`fieldplan.controller.decoupling` build the public array API on it. :mod:`fieldplan.controller.kernels`
 compiles the same functions with numba for scalars and inlines them into the control law, the
 plants and the closed loop. So a formula changed here changes both, and there is no second copy
 to keep in step (docs/model.md, section 8).
@@ -11,8 +11,8 @@ Arguments and results are tuples of components, not stacked arrays, so that one 
 arrays and scalars; a branch is a :func:`where` with safe operands (no division by zero is
 evaluated). Each function is registered with numba (``register_jitable``): called from Python it
 is the plain function, referenced from compiled code it is compiled and inlined there. Angles in
-rad, lengths in m; ``rp`` is a robot packed as :class:`controller.layouts.RobotPack`
-(:func:`controller.dynamics.pack_robot`).
+rad, lengths in m; ``rp`` is a robot packed as :class:`fieldplan.controller.layouts.RobotPack`
+(:func:`fieldplan.controller.dynamics.pack_robot`).
 """
 
 from __future__ import annotations

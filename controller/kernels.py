@@ -1,7 +1,7 @@
 """The control law, the plants and the integrator as scalar kernels compiled with numba: the one
 implementation of each (docs/model.md, section 8).
 
-The model's formulas come from :mod:`controller.equations`, compiled here for scalars and inlined;
+The model's formulas come from :mod:`fieldplan.controller.equations`, compiled here for scalars and inlined;
 what is written here is what only the closed loop needs: the law of Section 2 with its low-speed
 branch, in the chart of a steering pair it chooses (:func:`_command`, :func:`_choose_pair`), the
 plants in the chart of the command (:func:`_inputs`, :func:`_derivative`, :func:`_to_chart`,
@@ -9,14 +9,14 @@ plants in the chart of the command (:func:`_inputs`, :func:`_derivative`, :func:
 for the paper's pair, :func:`_kappa_columns` for any 3x3 matrix). Each is exposed over arrays by
 a compiled loop (``commands``, ``plant_inputs``, ``plant_charts``, ``plant_derivatives``,
 ``plant_steps``, ``kappa_samples``, ``pair_kappa_samples``), which the public API calls
-(:class:`controller.FeedbackLinearizingController`, :class:`controller.UncertainPlant`,
-:class:`controller.FullDynamicsPlant`, :func:`controller.kappa`, :func:`controller.pair_kappa`),
-and :func:`run_chunk` runs the whole closed loop of :func:`controller.simulate_batch` per run
+(:class:`fieldplan.controller.FeedbackLinearizingController`, :class:`fieldplan.controller.UncertainPlant`,
+:class:`fieldplan.controller.FullDynamicsPlant`, :func:`fieldplan.controller.kappa`, :func:`fieldplan.controller.pair_kappa`),
+and :func:`run_chunk` runs the whole closed loop of :func:`fieldplan.controller.simulate_batch` per run
 without temporaries.
 
 Packed parameters, states, commands and records are float64 arrays laid out as
-controller.layouts names them (RobotPack, ControllerPack, PlantPack, State, Chart, Cmd, Rec);
-status codes, plant kinds and steering pairs are controller.layouts'. Compiled on first use and
+fieldplan.controller.layouts names them (RobotPack, ControllerPack, PlantPack, State, Chart, Cmd, Rec);
+status codes, plant kinds and steering pairs are fieldplan.controller.layouts'. Compiled on first use and
 cached (docs/model.md, section 8).
 """
 
@@ -62,7 +62,7 @@ _twist_dot = _jit(eq.twist_dot)
 _wheel_direction = _jit(eq.wheel_direction)
 _wheel_axis = _jit(eq.wheel_axis)
 
-#: The wheels (0-based) of each steering pair of controller.layouts.STEERING_PAIRS.
+#: The wheels (0-based) of each steering pair of fieldplan.controller.layouts.STEERING_PAIRS.
 _PAIR_WHEELS = np.array(STEERING_PAIRS, dtype=np.int64) - 1
 N_PAIRS = len(STEERING_PAIRS)
 #: Speed (m/s) at which the steering pairs are compared when the robot is slower (at rest every
@@ -200,7 +200,7 @@ def _kappa_columns(a, b, c):
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def kappa_samples(b1, b2, eta, rp, out):
-    """kappa (:func:`_kappa`) of samples b1, b2, eta (N,) into out (N,): what controller.kappa
+    """kappa (:func:`_kappa`) of samples b1, b2, eta (N,) into out (N,): what fieldplan.controller.kappa
     computes. The loop compiles to SIMD instructions, with fused multiply-adds allowed (the
     closed loop's kappa may differ from it in the last bits)."""
     for i in range(b1.shape[0]):
@@ -241,7 +241,7 @@ def _chart(u0, u1, u2, pair, rp):
 
     Each of the pair's wheels rolls along its velocity (folded, no angle formed). Returns
     (ci, si, cj, sj, sig, ni, nj, sigma): cos, sin of the two wheels' angles, Sigma_p, N_i, N_j
-    of :func:`controller.equations.pair_sigma_terms`, and sigma with Sigma_p = sigma * u (the
+    of :func:`fieldplan.controller.equations.pair_sigma_terms`, and sigma with Sigma_p = sigma * u (the
     chart's eta is speed / sigma; sigma = 0 where the chart is singular: the ICR on the line
     through its two wheels).
     """
@@ -351,9 +351,9 @@ def _command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
     the heading error in (-pi, pi]; below the engagement speed the low-speed branch (the pair's
     wheels steered towards the reference's, nu the law projected on Sigma_p); where kappa
     exceeds the controller's limit no inverse (status SINGULAR). st (>= 7,) the chart-free
-    state (controller.layouts.State); xr, xdr, xddr (3,) reference; steer (4,) wheel angles at
+    state (fieldplan.controller.layouts.State); xr, xdr, xddr (3,) reference; steer (4,) wheel angles at
     rest (nan: none); previous: the pair of the last command (-1: none); mat (3, 3), vec (10,)
-    scratch. Writes cmd (Cmd.SIZE,), laid out as controller.layouts.Cmd.
+    scratch. Writes cmd (Cmd.SIZE,), laid out as fieldplan.controller.layouts.Cmd.
     """
     th, spd, u0, u1, u2 = st[2], st[3], st[4], st[5], st[6]
     c, s = _cos_sin(th)
@@ -548,7 +548,7 @@ def _derivative(kind, y, u, pp, rp, out):
     > 0 (the actual rates y[6:8] follow the commanded). Full dynamics: eta_dot of (10) with the
     torques, on the true robot rp, all masses scaled and rolling resistance against each
     wheel's rolling (smoothed sign, 1 cm/s). pp (PlantPack.SIZE,) laid out as
-    controller.layouts.PlantPack.
+    fieldplan.controller.layouts.PlantPack.
     """
     pair = int(u[7])
     th, eta = y[2], y[3]
@@ -801,7 +801,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
 
 @_jit
 def _record(rec, k, x, xr, cmd):
-    """Step k of a run's time series: rec[k] laid out as controller.layouts.Rec."""
+    """Step k of a run's time series: rec[k] laid out as fieldplan.controller.layouts.Rec."""
     for j in range(7):
         rec[k, Rec.STATE + j] = x[j]
     for j in range(3):
@@ -822,7 +822,7 @@ def _key_cache_by_sources():
     """Key every cached kernel by the sources it compiles in, not only by its own code.
 
     numba finds a cached kernel by the kernel's own bytecode; a change to a formula of
-    controller.equations, a layout or an angle wrap would not be seen and a stale kernel would
+    fieldplan.controller.equations, a layout or an angle wrap would not be seen and a stale kernel would
     be loaded. Each kernel's cache key therefore also holds a digest of those files.
     """
     import hashlib

@@ -47,7 +47,7 @@ def wheel_turn(beta_from, beta_to) -> np.ndarray:
 
 def sigma_raw(b1: np.ndarray, b2: np.ndarray, robot: RobotParams):
     """Sigma and its Jacobian columns N1, N2 as three 3-tuples of arrays (no checking), the
-    formula of :func:`controller.equations.sigma_terms` over arrays."""
+    formula of :func:`fieldplan.controller.equations.sigma_terms` over arrays."""
     c1, s1 = cos_sin(np.asarray(b1, dtype=float))
     c2, s2 = cos_sin(np.asarray(b2, dtype=float))
     return eq.sigma_terms(c1, s1, c2, s2, 0.5 * robot.wheelbase_m, 0.5 * robot.track_m)

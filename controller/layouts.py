@@ -1,5 +1,5 @@
-"""The packed layouts of the compiled kernels (controller.kernels), named once: the packers,
-the kernels, the time-series reader (controller.closed_loop) and the tests index them by these
+"""The packed layouts of the compiled kernels (fieldplan.controller.kernels), named once: the packers,
+the kernels, the time-series reader (fieldplan.controller.closed_loop) and the tests index them by these
 names. Each is an IntEnum of offsets; a block of several slots is named by its first
 offset, and ``SIZE`` is the length of the pack.
 """
@@ -20,10 +20,10 @@ BEST_PAIR = -1
 
 
 class State(enum.IntEnum):
-    """float64 (11,) chart-free state of a plant and the closed loop (controller.plants).
+    """float64 (11,) chart-free state of a plant and the closed loop (fieldplan.controller.plants).
 
     The body moves with the twist speed * direction (vehicle frame); direction has unit length
-    in the metric of controller.equations.twist_dot, so speed is the root mean square speed of
+    in the metric of fieldplan.controller.equations.twist_dot, so speed is the root mean square speed of
     the four wheel centres (m/s, signed). Every wheel rolls along its velocity, so the
     direction also fixes the four steering angles; it is defined at rest and for any motion,
     a sideways crab included.
@@ -40,7 +40,7 @@ class State(enum.IntEnum):
 
 class Chart(enum.IntEnum):
     """float64 (8,) coordinates of a state in the chart of a steering pair (i, j): what a plant
-    integrates over a control period (controller.kernels)."""
+    integrates over a control period (fieldplan.controller.kernels)."""
 
     X = 0
     Y = 1
@@ -52,7 +52,7 @@ class Chart(enum.IntEnum):
 
 
 class RobotPack(enum.IntEnum):
-    """float64 (24,) of controller.dynamics.pack_robot."""
+    """float64 (24,) of fieldplan.controller.dynamics.pack_robot."""
 
     H = 0                  # half wheelbase, m
     G = 1                  # half track, m
@@ -67,7 +67,7 @@ class RobotPack(enum.IntEnum):
 
 
 class ControllerPack(enum.IntEnum):
-    """float64 (10,) of controller.control.pack_controller."""
+    """float64 (10,) of fieldplan.controller.control.pack_controller."""
 
     KP = 0                 # 3 slots: x, y, theta
     KD = 3                 # 3 slots
@@ -83,8 +83,8 @@ class ControllerPack(enum.IntEnum):
 class PlantKind(enum.IntEnum):
     """Which plant a kernel integrates."""
 
-    UNCERTAIN = 0          # the uncertain model (18): controller.UncertainPlant
-    FULL_DYNAMICS = 1      # the dynamics (10) driven by torques: controller.FullDynamicsPlant
+    UNCERTAIN = 0          # the uncertain model (18): fieldplan.controller.UncertainPlant
+    FULL_DYNAMICS = 1      # the dynamics (10) driven by torques: fieldplan.controller.FullDynamicsPlant
 
 
 class PlantPack(enum.IntEnum):
@@ -108,7 +108,7 @@ class Cmd(enum.IntEnum):
     NU = 0                 # eta acceleration in the pair's chart
     ZETA = 1               # 2 slots: steering rates of the pair's two wheels
     KAPPA = 3
-    STATUS = 4             # controller.control TRACKING, SINGULAR, LOW_SPEED
+    STATUS = 4             # fieldplan.controller.control TRACKING, SINGULAR, LOW_SPEED
     CLIPPED = 5            # 3 slots (0 or 1): steering rate, torque, wheel speed over the limit
     PEAK_RATE = 8          # the largest |steering rate|, rad/s
     H1 = 9

@@ -1,16 +1,16 @@
 """Plant models for closed-loop simulation, vectorized over M runs.
 
-State (M, 11): the chart-free state of controller.layouts.State (x, y, theta, speed, the twist
+State (M, 11): the chart-free state of fieldplan.controller.layouts.State (x, y, theta, speed, the twist
 direction and the four wheels' actual steering rates, which a plant with a steering-servo lag
-integrates; controller.state_from_twist makes one). The inputs are in the chart of the steering
-pair the law used (controller.layouts.STEERING_PAIRS, the command's ``pair``): over a control
-period the plant integrates in that chart (controller.layouts.Chart: the pose, the chart's eta,
+integrates; fieldplan.controller.state_from_twist makes one). The inputs are in the chart of the steering
+pair the law used (fieldplan.controller.layouts.STEERING_PAIRS, the command's ``pair``): over a control
+period the plant integrates in that chart (fieldplan.controller.layouts.Chart: the pose, the chart's eta,
 the pair's wheel angles and rates), which for the paper's pair is the paper's plant itself, and
 the state leaves the period chart-free again (docs/model.md, section 9). Each plant turns a
 :class:`Command` into the inputs it holds over one control period (``inputs``, (M, 8); actuator
 limits applied here), gives the state derivative (``derivative``) and advances the state by
 classical RK4 with the inputs held (``step``). All three run the compiled kernels of
-:mod:`controller.kernels`, the same code as the closed loop of :func:`controller.simulate_batch`;
+:mod:`fieldplan.controller.kernels`, the same code as the closed loop of :func:`fieldplan.controller.simulate_batch`;
 a plant object only validates and packs its parameters (``packed``).
 
 Actuator limits (on by default, ``saturate=False`` reproduces the paper's unlimited case):
@@ -65,7 +65,7 @@ def _rows(state, inputs):
 
 
 class _CompiledPlant:
-    """What both plants share: their kernels (controller.kernels) over M states."""
+    """What both plants share: their kernels (fieldplan.controller.kernels) over M states."""
 
     kind: PlantKind
 
@@ -92,7 +92,7 @@ class _CompiledPlant:
         numpy.ndarray, shape (M, 8)
             (nu, zeta_i, zeta_j, tau1..tau4, pair): nu for the uncertain plant, the torques (N m)
             for the full dynamics; the rates (rad/s) of the pair's wheels; the pair's index into
-            controller.STEERING_PAIRS (0, the paper's, when an input row is made by hand).
+            fieldplan.controller.STEERING_PAIRS (0, the paper's, when an input row is made by hand).
         """
         from . import kernels
         pack = np.ascontiguousarray(np.atleast_2d(cmd.packed))
@@ -107,7 +107,7 @@ class _CompiledPlant:
         Parameters
         ----------
         state : array_like, shape (M, 11) or (11,)
-            Chart-free states (controller.layouts.State).
+            Chart-free states (fieldplan.controller.layouts.State).
         inputs : array_like, shape (M, 8) or (8,)
             As :meth:`inputs` gives them (their last column is the pair).
 
@@ -115,7 +115,7 @@ class _CompiledPlant:
         -------
         numpy.ndarray, shape (M, 8)
             x, y, theta, eta, the pair's wheel angles (rad) and actual rates (rad/s), laid out
-            as controller.layouts.Chart; eta is 0 where the chart is singular.
+            as fieldplan.controller.layouts.Chart; eta is 0 where the chart is singular.
 
         Raises
         ------
@@ -134,14 +134,14 @@ class _CompiledPlant:
         Parameters
         ----------
         state : array_like, shape (M, 11) or (11,)
-            Chart-free states (controller.layouts.State).
+            Chart-free states (fieldplan.controller.layouts.State).
         inputs : array_like, shape (M, 8) or (8,)
             As :meth:`inputs` gives them.
 
         Returns
         -------
         numpy.ndarray, shape (M, 8)
-            The derivative, laid out as controller.layouts.Chart.
+            The derivative, laid out as fieldplan.controller.layouts.Chart.
 
         Raises
         ------
@@ -157,7 +157,7 @@ class _CompiledPlant:
     def step(self, state, inputs, dt: float, substeps: int = 1) -> np.ndarray:
         """The states after ``dt`` seconds with the inputs held, by classical RK4.
 
-        The integrator of the closed loop (controller.kernels._rk4), in the chart of the
+        The integrator of the closed loop (fieldplan.controller.kernels._rk4), in the chart of the
         inputs' steering pair.
 
         Parameters
@@ -287,7 +287,7 @@ class UncertainPlant(_CompiledPlant):
         Returns
         -------
         numpy.ndarray, shape (m, PlantPack.SIZE)
-            Laid out as controller.layouts.PlantPack.
+            Laid out as fieldplan.controller.layouts.PlantPack.
         """
         pp = np.zeros((m, PP.SIZE))
         pp[:, PP.G1:PP.G3 + 1] = np.broadcast_to(self.delta_g, (m, 3))
@@ -384,7 +384,7 @@ class FullDynamicsPlant(_CompiledPlant):
         Returns
         -------
         numpy.ndarray, shape (m, PlantPack.SIZE)
-            Laid out as controller.layouts.PlantPack.
+            Laid out as fieldplan.controller.layouts.PlantPack.
         """
         pp = np.zeros((m, PP.SIZE))
         pp[:, PP.MASS_SCALE] = np.broadcast_to(self.mass_scale, (m,))

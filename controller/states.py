@@ -1,7 +1,7 @@
-"""The chart-free state of the robot (controller.layouts.State) and its paper chart.
+"""The chart-free state of the robot (fieldplan.controller.layouts.State) and its paper chart.
 
 The state is the pose, a signed speed and the direction of the body twist (unit length in the
-metric of :func:`controller.equations.twist_dot`): the twist is speed * direction and every
+metric of :func:`fieldplan.controller.equations.twist_dot`): the twist is speed * direction and every
 wheel rolls along its velocity, so the direction also fixes the four steering angles, at rest
 as in motion, for a sideways crab as for a turn about a wheel. The paper's coordinates
 (eta, beta_1, beta_2) are one chart of it, singular where the ICR lies on the line through
@@ -27,7 +27,7 @@ def _rho2(robot: RobotParams) -> float:
 
 
 def twist_norm(twist, robot: RobotParams) -> np.ndarray:
-    """|v| of body twists in the metric of :func:`controller.equations.twist_dot`: the root mean
+    """|v| of body twists in the metric of :func:`fieldplan.controller.equations.twist_dot`: the root mean
     square speed of the four wheel centres, m/s.
 
     Parameters
@@ -147,7 +147,7 @@ def paper_chart(state, robot: RobotParams):
     Parameters
     ----------
     state : array_like, shape (M, >= 7) or (>= 7,)
-        Chart-free states (controller.layouts.State).
+        Chart-free states (fieldplan.controller.layouts.State).
     robot : RobotParams
         The robot.
 

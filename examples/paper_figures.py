@@ -12,8 +12,8 @@ import sys
 
 import numpy as np
 
-import controller
-from controller.references import CurveReference
+from fieldplan import controller
+from fieldplan.controller.references import CurveReference
 
 
 def cases():

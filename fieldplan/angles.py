@@ -10,7 +10,7 @@ function                   range               used for
 
 Each takes a float or an array, in radians, and is one numpy expression: numpy broadcasts it over
 arrays, and the compiled closed loop compiles the same function for scalars
-(controller.equations registers the last two with numba), so each wrap is written once.
+(fieldplan.controller.equations registers the last two with numba), so each wrap is written once.
 """
 
 from __future__ import annotations

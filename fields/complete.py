@@ -2,7 +2,7 @@
 
 :func:`complete_field` is what ``fieldplan plan`` and ``check`` do to a file before planning:
 what is in the file wins over the options (and the result says so), what is missing is
-generated (fields.generate), and every decision is in the result as data.
+generated (fieldplan.fields.generate), and every decision is in the result as data.
 """
 
 from __future__ import annotations

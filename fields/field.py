@@ -4,7 +4,7 @@ origin, with boundary, keep-out zones, crop bands and waypoints, and the footpri
 Coordinates: local East-North metres (x East, y North) from ``origin_utm``; headings in rad
 counter-clockwise from East. The footprint queries take poses (N, 3) = (x, y, theta) and a
 robot with ``wheel_xy`` (4, 2), ``wheel_width_m``, ``wheel_radius_m``, ``body_length_m``,
-``body_width_m`` (controller.RobotParams fits; fields/ itself knows no robot model).
+``body_width_m`` (fieldplan.controller.RobotParams fits; fields/ itself knows no robot model).
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ class _RowIndex:
     list of segment ids (-1 empty), sorted by id: every cell of the grid when that fits in
     DENSE_ROW_INDEX_BYTES (row = id), else only the cells that some segment reaches, so the
     index grows with the rows, not with the field's bounding box. Packed for the compiled
-    queries (fields.footprint)."""
+    queries (fieldplan.fields.footprint)."""
 
     table: np.ndarray              # (U, 1 + K) int64: cell id, then segment ids
     segs: np.ndarray               # (S, 6) float64: start, vector, squared length, half width
@@ -104,7 +104,7 @@ class _Sdf:
 
 @dataclass(frozen=True)
 class Field:
-    """A field in local metres with its CRS transform. Build with :func:`fields.load_field`.
+    """A field in local metres with its CRS transform. Build with :func:`fieldplan.fields.load_field`.
 
     Parameters
     ----------
@@ -505,10 +505,10 @@ class Field:
         return self.bind(footprint.motion_clear, robot)
 
     def bind(self, query, robot):
-        """A compiled query of fields.footprint's form, ``query(a, b, c, *inputs)`` with the
+        """A compiled query of fieldplan.fields.footprint's form, ``query(a, b, c, *inputs)`` with the
         field's footprint inputs for ``robot`` (wheel positions, body discs, row index, raster,
         packed scalars, margins) after its own three arguments, bound to them once (the form
-        of :func:`fields.footprint.pose_clear` and ``motion_clear``; a compiled query elsewhere
+        of :func:`fieldplan.fields.footprint.pose_clear` and ``motion_clear``; a compiled query elsewhere
         that calls them, too).
 
         Parameters
@@ -568,7 +568,7 @@ class Field:
         return packed
 
     def _kernel_params(self, disc_radius):
-        """The packed scalars of fields.footprint's kernels for this field (and a disc radius)."""
+        """The packed scalars of fieldplan.fields.footprint's kernels for this field (and a disc radius)."""
         idx = self._row_index()
         sdf = self._sdf() if disc_radius is not None else None
         prm = np.zeros(footprint.P_SIZE)

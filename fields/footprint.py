@@ -1,7 +1,7 @@
 """Compiled footprint queries (numba): distance to crop bands, the free-ground distance
 raster, and the wheel and body clearance of poses, one loop per point or pose.
 
-These kernels are what :class:`fields.Field`'s queries run; Field builds their inputs (the
+These kernels are what :class:`fieldplan.fields.Field`'s queries run; Field builds their inputs (the
 row-segment cell index and the signed-distance raster) and checks arguments. A planner's
 validity check calls them for one pose at a time (OMPL asks state by state), so they avoid
 numpy's per-call temporaries. Compiled on first use and cached on disk.

@@ -80,7 +80,7 @@ def plan_records(plan, include_rejected: bool = True) -> dict:
 
     Parameters
     ----------
-    plan : planner.SurveyPlan
+    plan : fieldplan.planner.SurveyPlan
         The plan.
     include_rejected : bool, optional
         Also the rejected candidates' paths (default True).
@@ -132,7 +132,7 @@ def plan_features(plan, include_rejected: bool = True) -> dict:
 
     Parameters
     ----------
-    plan : planner.SurveyPlan
+    plan : fieldplan.planner.SurveyPlan
         The plan.
     include_rejected : bool, optional
         Also the rejected candidates' paths (default True).
@@ -155,7 +155,7 @@ def plan_gpkg(plan, include_rejected: bool = True) -> bytes:
 
     Parameters
     ----------
-    plan : planner.SurveyPlan
+    plan : fieldplan.planner.SurveyPlan
         The plan.
     include_rejected : bool, optional
         Also the rejected candidates' paths (default True).
@@ -228,7 +228,7 @@ def plan_kml(plan, kappa_limit: float | None = None) -> str:
 
     Parameters
     ----------
-    plan : planner.SurveyPlan
+    plan : fieldplan.planner.SurveyPlan
         The plan.
     kappa_limit : float, optional
         The limit that colours red (default: the plan's).
@@ -354,7 +354,7 @@ def save_plan(plan, path, include_rejected: bool = True) -> None:
 
     Parameters
     ----------
-    plan : planner.SurveyPlan
+    plan : fieldplan.planner.SurveyPlan
         The plan.
     path : str or os.PathLike
         The file.

@@ -2,9 +2,9 @@
 one field to plan.
 
 ==========================  ============================================================
-GeoJSON (.geojson, .json)   FeatureCollection, bare Feature or (Multi)Polygon (fields.geojson)
-ISOXML                      TASKDATA.XML, its folder or a zip, versions 3 and 4 (fields.isoxml)
-KML/KMZ, Shapefile (.shp    through GDAL (pyogrio; fields.ogr)
+GeoJSON (.geojson, .json)   FeatureCollection, bare Feature or (Multi)Polygon (fieldplan.fields.geojson)
+ISOXML                      TASKDATA.XML, its folder or a zip, versions 3 and 4 (fieldplan.fields.isoxml)
+KML/KMZ, Shapefile (.shp    through GDAL (pyogrio; fieldplan.fields.ogr)
 or a .zip), GeoPackage, GPX
 ==========================  ============================================================
 
@@ -52,7 +52,7 @@ class FieldSource:
     problem: str | None = None
 
     def load(self) -> Field:
-        """The field in local metres (:func:`fields.geojson.build_field`).
+        """The field in local metres (:func:`fieldplan.fields.geojson.build_field`).
 
         Returns
         -------
@@ -230,7 +230,7 @@ def load_field(source, field=None) -> Field:
     """Read a field file or a GeoJSON dict into a :class:`Field` in local metres.
 
     Projects to the field's UTM zone around a local origin (see
-    :func:`fields.geojson.build_field`); repairs and guesses are FieldWarnings.
+    :func:`fieldplan.fields.geojson.build_field`); repairs and guesses are FieldWarnings.
 
     Parameters
     ----------

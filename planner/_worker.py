@@ -1,9 +1,9 @@
 """A survey's worker in a fresh interpreter: ``python -m fieldplan.lifetime PARENT_PID OUTDIR
-planner._worker IN OUTDIR PARENT_PID`` (guarded from its first moment by
-fieldplan.lifetime), for a caller that cannot fork its workers (planner.survey.stream_legs).
+fieldplan.planner._worker IN OUTDIR PARENT_PID`` (guarded from its first moment by
+fieldplan.lifetime), for a caller that cannot fork its workers (fieldplan.planner.survey.stream_legs).
 
 It imports the planner, reads the pickled (field, robot, config, legs) IN and runs
-planner.survey.plan_legs_in_worker on them.
+fieldplan.planner.survey.plan_legs_in_worker on them.
 """
 
 import pickle

@@ -28,9 +28,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import controller
-from controller.equations import field_to_body
-from controller.references import CurveReference, positions_along
+from fieldplan import controller
+from fieldplan.controller.equations import field_to_body
+from fieldplan.controller.references import CurveReference, positions_along
 from fieldplan import FieldplanError
 
 from .montecarlo import wilson
@@ -154,7 +154,7 @@ class Manoeuvre:
         return xi[0], xid[0], xidd[0]
 
     def xi_at(self, t):
-        """The reference of controller.simulate for many times at once.
+        """The reference of fieldplan.controller.simulate for many times at once.
 
         Parameters
         ----------
@@ -448,7 +448,7 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     per_kind : int, optional
         Manoeuvres of each kind (default 24).
     steering_pair : {"paper", "best"}, optional
-        The controller calibrated (controller.FeedbackLinearizingController's steering pair;
+        The controller calibrated (fieldplan.controller.FeedbackLinearizingController's steering pair;
         default "paper"); the manoeuvres' kappa is that controller's.
 
     Returns

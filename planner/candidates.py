@@ -1,9 +1,9 @@
 """Candidate paths for one leg: the search that schedules the families.
 
-A leg from a waypoint between rows runs along its gap to the headland (planner.rails), across
+A leg from a waypoint between rows runs along its gap to the headland (fieldplan.planner.rails), across
 the headland and along the goal's gap. The headland part comes from the headland lanes, built
-first without a search (planner.lanes), and from rounds over the search families
-(planner.families, OMPL queries in planner.search) until K distinct candidates are found, the
+first without a search (fieldplan.planner.lanes), and from rounds over the search families
+(fieldplan.planner.families, OMPL queries in fieldplan.planner.search) until K distinct candidates are found, the
 round limit or the budget is reached. The budget is a count of validity checks, so the result
 does not depend on the machine's speed; the clock bounds the leg. Every route a free search
 finds is also driven car-like (Dubins arcs through its corners) and with the other heading

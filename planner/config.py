@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-import controller
+from fieldplan import controller
 from fieldplan import FieldplanError
 
 from .uncertainty import UncertaintyError, UncertaintySpec
@@ -32,15 +32,15 @@ class PlanConfig:
     time_budget_s : float, optional
         Upper bound on a leg's candidate search (rails, lanes and sampling; the wall clock
         stops it there), spent as a count of validity checks
-        (planner.candidates.CHECKS_PER_BUDGET_S per second, about a third of what a 2-core
+        (fieldplan.planner.candidates.CHECKS_PER_BUDGET_S per second, about a third of what a 2-core
         machine checks, so that a slower or busy machine still gives the same plan); a leg that
         finds its K candidates early stops early. Default 60 s.
     seed : int, optional
         Fixes every random choice (default 0).
     kappa_max : float, str or None, optional
         Accept a path when max kappa(delta) along it is at most this; ``"calibrated:FILE"`` takes
-        the smaller limit of a calibration file (planner.calibration, ``fieldplan calibrate``);
-        None takes controller.certified_kappa_limit(kp, kd, the SPEC's non-scalar bound).
+        the smaller limit of a calibration file (fieldplan.planner.calibration, ``fieldplan calibrate``);
+        None takes fieldplan.controller.certified_kappa_limit(kp, kd, the SPEC's non-scalar bound).
     uncertainty : UncertaintySpec or str, optional
         The plant uncertainty the plan must withstand, or its SPEC text (default the paper's
         case eta=0.1,steer=0.02, whose non-scalar part of Delta_g - I is at most 0.06).
@@ -110,7 +110,7 @@ class PlanConfig:
         if not isinstance(spec, UncertaintySpec):
             if not isinstance(spec, str):
                 raise PlanConfigError(f"plan setting 'uncertainty' = {spec!r}: expected a SPEC such as "
-                                      "'eta=0.1,steer=0.02' (planner.uncertainty)")
+                                      "'eta=0.1,steer=0.02' (fieldplan.planner.uncertainty)")
             try:
                 spec = UncertaintySpec.parse(spec)
             except UncertaintyError as exc:

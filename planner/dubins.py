@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from fields.footprint import pose_clear
+from fieldplan.fields.footprint import pose_clear
 
 _jit = njit(cache=True, error_model="numpy")
 
@@ -191,7 +191,7 @@ def motion_clear(p0, p1, prm, wheel_xy, disc_offsets, table, segs, sdf, fprm, wh
     space, in one call: the end state first, then the states at j / n of the shortest path,
     n = ceil(length / longest valid segment), midpoints first (the ranges' middles, breadth
     first), each heading wrapped to [-pi, pi) as OMPL's SO(2) bounds do; a state is clear by
-    fields.footprint.pose_clear at its heading plus ``offset``.
+    fieldplan.fields.footprint.pose_clear at its heading plus ``offset``.
 
     ``prm`` = (radius m, longest valid segment m, heading offset rad); the rest are the
     field's footprint inputs (``Field.bind``).

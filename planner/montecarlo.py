@@ -3,7 +3,7 @@
 Every candidate of every leg that has a path, accepted and rejected alike, is timed with TOPPRA
 (so both groups are driven alike) and tracked M times by the feedback-linearizing controller on
 plants drawn from an :class:`UncertaintySpec`, vectorized per candidate with
-controller.simulate_batch. Candidates of one leg share their rails (the straight runs along the
+fieldplan.controller.simulate_batch. Candidates of one leg share their rails (the straight runs along the
 crop gaps), so each run covers the part where they differ: from 2 m before the robot leaves
 the start's gap to 2 m after it enters the goal's, starting on the reference at speed.
 
@@ -21,8 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import controller
-
+from fieldplan import controller
 from fieldplan import FieldplanError
 from fieldplan.lifetime import die_with_parent
 

@@ -1,4 +1,4 @@
-"""Planned legs read back from trajectory.csv as references for controller.simulate."""
+"""Planned legs read back from trajectory.csv as references for fieldplan.controller.simulate."""
 
 from __future__ import annotations
 

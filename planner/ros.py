@@ -75,7 +75,7 @@ def write_bag(table: np.ndarray, epsg: int, origin_utm, path) -> dict:
     Parameters
     ----------
     table : numpy.ndarray, shape (K, len(COLUMNS))
-        Rows as planner.report.trajectory_table gives them.
+        Rows as fieldplan.planner.report.trajectory_table gives them.
     epsg : int
         The field's UTM EPSG code.
     origin_utm : tuple of 2 floats

@@ -2,9 +2,9 @@
 
 Along s at most ``score_step_m`` apart the body twist is the path tangent scaled to the cruise
 speed (translation at cruise speed; a turn on the spot at cruise speed / rho in yaw), turned
-into wheel set-points by controller.steering_from_twist, and scored with the kappa of the
-controller the plan is for (controller.kappa for the paper's steering pair, controller.pair_kappa
-for the controller that chooses its pair) and controller.icr_wheel_distance.
+into wheel set-points by fieldplan.controller.steering_from_twist, and scored with the kappa of the
+controller the plan is for (fieldplan.controller.kappa for the paper's steering pair, fieldplan.controller.pair_kappa
+for the controller that chooses its pair) and fieldplan.controller.icr_wheel_distance.
 """
 
 from __future__ import annotations
@@ -13,8 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import controller
-
+from fieldplan import controller
 from .path import as_pieces, fine_grid, rotation_length
 from .verdicts import Reason, ReasonKind, Verdict
 
@@ -76,9 +75,9 @@ def twists_of(q, dq, speed: float, robot) -> np.ndarray:
 def controller_kappa(twists, steering, robot, steering_pair: str = "paper",
                      engagement_speed_m_s: float = 0.2) -> np.ndarray:
     """kappa (N,) of the controller whose chart is ``steering_pair`` along vehicle-frame twists
-    (N, 3) driven in that order, ``steering`` their controller.steering_from_twist: the paper's
-    from the closed form (controller.kappa, inf where its chart cannot describe the motion),
-    the best pair's as the controller chooses it (controller.pair_kappa)."""
+    (N, 3) driven in that order, ``steering`` their fieldplan.controller.steering_from_twist: the paper's
+    from the closed form (fieldplan.controller.kappa, inf where its chart cannot describe the motion),
+    the best pair's as the controller chooses it (fieldplan.controller.pair_kappa)."""
     if steering_pair == "paper":
         k = controller.kappa(steering.beta[:, 0], steering.beta[:, 1], steering.eta, robot)
         return np.where(steering.parametrizable, k, np.inf)

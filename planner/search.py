@@ -6,7 +6,7 @@ Validity is the field's wheel and body footprint query (compiled; an edge is one
 coarse to fine). Only EXACT solutions count. The OMPL objects live in function scope and the
 callbacks capture plain data only (a module-level OMPL object or a closure over one leaks at
 exit). OMPL's random numbers are process-global: the caller seeds its seed generator for every
-leg (planner.survey.plan_leg), so the same seed gives the same paths.
+leg (fieldplan.planner.survey.plan_leg), so the same seed gives the same paths.
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def solve(space, validity, start, goal, planner_name, budget_s, max_checks, reso
     n poses checked at k headings each, used as the motion validator where the space
     interpolates linearly (SE2, R^2); it counts as 1 + k n / 50 checks. dubins_edge(p0, p1,
     step) -> int checks an edge of a Dubins space as OMPL would, state by state
-    (planner.dubins.motion_clear bound to the field), each state counting one check.
+    (fieldplan.planner.dubins.motion_clear bound to the field), each state counting one check.
     """
     from ompl import base as ob
     from ompl import geometric as og
@@ -205,7 +205,7 @@ def spin_poses(pose, d_heading, step_rad=0.02):
 def shortest_dubins(radius, start, goal, valid, resolution_m, reeds_shepp=False):
     """The shortest Dubins (or Reeds-Shepp) path between two poses as poses (K, 3) every
     ``resolution_m``, or None when ``valid(poses)`` says they are not all clear (valid=None:
-    no check). Dubins paths in closed form (planner.dubins, OMPL's construction); Reeds-Shepp
+    no check). Dubins paths in closed form (fieldplan.planner.dubins, OMPL's construction); Reeds-Shepp
     paths from OMPL's ReedsSheppStateSpace."""
     if not reeds_shepp:
         a = (float(start[0]), float(start[1]), wrap_mpi_pi(float(start[2])))

@@ -267,7 +267,7 @@ def stream_legs(field_, robot, config, legs, workers: int = 1):
     On Linux a process with no other thread forks its workers: they start at once with
     everything it has imported and computed (the field's indexes and distance raster among
     them). Elsewhere (another thread might hold a lock the fork would copy held; other systems
-    fork less safely or not at all) they are fresh interpreters (planner._worker), which import
+    fork less safely or not at all) they are fresh interpreters (fieldplan.planner._worker), which import
     the planner and read their inputs from a pickle."""
     legs = list(legs)
     with tempfile.TemporaryDirectory(prefix="fieldplan-", ignore_cleanup_errors=True) as tmp:
@@ -355,12 +355,12 @@ class _ForkedWorker:
 
 
 class _FreshWorker:
-    """A worker in a fresh interpreter (planner._worker), its error output in ``err_path``."""
+    """A worker in a fresh interpreter (fieldplan.planner._worker), its error output in ``err_path``."""
 
     def __init__(self, src, folder, err_path):
         with open(err_path, "wb") as err:
             self.proc = subprocess.Popen([sys.executable, "-m", "fieldplan.lifetime", str(os.getpid()), folder,
-                                          "planner._worker", src, folder, str(os.getpid())],
+                                          "fieldplan.planner._worker", src, folder, str(os.getpid())],
                                          stdout=subprocess.DEVNULL, stderr=err)
 
     def exitcode(self):
@@ -760,7 +760,7 @@ def plan_survey(field_, robot, config: PlanConfig, progress=None, workers: int |
 
 def rail_distance(field_, robot, a, b, rails_a=None, rails_b=None) -> float:
     """Cheap leg cost: along A's gap to the headland, across, along B's gap (m); the rails of
-    A and B may be given (as planner.rails.rails finds them) when they are known."""
+    A and B may be given (as fieldplan.planner.rails.rails finds them) when they are known."""
     pa, pb = waypoint_pose(a), waypoint_pose(b)
     ra = rails(field_, robot, pa) if rails_a is None else rails_a
     rb = rails(field_, robot, pb) if rails_b is None else rails_b

@@ -29,8 +29,8 @@ import toppra
 import toppra.algorithm as ta
 import toppra.constraint
 
-import controller
-from controller.dynamics import drive_terms
+from fieldplan import controller
+from fieldplan.controller.dynamics import drive_terms
 
 from .path import PiecewisePath, as_pieces, rotation_length
 from .scoring import controller_kappa
@@ -396,7 +396,7 @@ class Trajectory:
     """A timed path: piecewise constant path acceleration between grid points (as TOPPRA's
     solution), sampled at any t.
 
-    Called with t it returns (xi, xi_dot, xi_ddot), each (3,), so controller.simulate accepts it
+    Called with t it returns (xi, xi_dot, xi_ddot), each (3,), so fieldplan.controller.simulate accepts it
     as a reference.
 
     Parameters
@@ -482,7 +482,7 @@ class Trajectory:
         return _at_one(self, t)
 
     def xi_at(self, t):
-        """The reference of controller.simulate for many times at once.
+        """The reference of fieldplan.controller.simulate for many times at once.
 
         Parameters
         ----------
@@ -540,7 +540,7 @@ STEER_SETTLE_S = 1.0
 
 def dwell_time_s(beta_from, beta_to, robot) -> float:
     """The stop at a join (s): the wheels turned from ``beta_from`` to ``beta_to`` (4,) rad at
-    the steering-rate limit (controller.resteer_time), plus STEER_SETTLE_S."""
+    the steering-rate limit (fieldplan.controller.resteer_time), plus STEER_SETTLE_S."""
     return controller.resteer_time(beta_from[:2], beta_to[:2], robot) + STEER_SETTLE_S
 
 
@@ -598,7 +598,7 @@ class ChainTrajectory:
     and its wheels must turn from the angles that end one piece to those that start the next
     (a spin on the spot needs them tangent to a circle about the centre): a :class:`Dwell`
     of the re-steering time at the steering-rate limit plus STEER_SETTLE_S holds the pose
-    meanwhile (controller.resteer_time), and ``steer_at`` tells the controller where to steer."""
+    meanwhile (fieldplan.controller.resteer_time), and ``steer_at`` tells the controller where to steer."""
 
     def __init__(self, path, trajs):
         self.path = path

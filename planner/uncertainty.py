@@ -10,8 +10,8 @@ is ``eta=0.1,steer=0.02``; ``nominal`` means all zero.
 :meth:`UncertaintySpec.plant` is the one way from a SPEC to a plant, used by ``plan`` (whose
 certified kappa limit guards against the SPEC's non-scalar bound), ``simulate`` and
 ``evaluate`` alike: the actuator errors (eta, steer, f, lag) make the kinematic plant with
-actuator errors (controller.UncertainPlant), the physical ones (mass, friction) the
-full-dynamics plant (controller.FullDynamicsPlant); a SPEC naming both kinds is refused, since
+actuator errors (fieldplan.controller.UncertainPlant), the physical ones (mass, friction) the
+full-dynamics plant (fieldplan.controller.FullDynamicsPlant); a SPEC naming both kinds is refused, since
 no plant has both.
 """
 
@@ -152,7 +152,7 @@ class UncertaintySpec:
             whose masses and inertias are all scaled per run and whose rolling resistance is drawn
             per run.
         """
-        import controller
+        from fieldplan import controller
         if self.full_dynamics:
             return controller.FullDynamicsPlant(robot, robot, rolling_resistance=draws["rolling_resistance"],
                                                 mass_scale=draws["mass_scale"])

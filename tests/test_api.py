@@ -5,11 +5,10 @@ import inspect
 
 import pytest
 
-import controller
+from fieldplan import controller
 import fieldplan
-import fields
-import planner
-
+from fieldplan import fields
+from fieldplan import planner
 PACKAGES = (controller, fields, planner)
 
 

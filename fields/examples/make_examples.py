@@ -2,7 +2,7 @@
 
 foulum.geojson: an irregular field of about 7 ha near Foulum, Denmark (56.49 N, 9.57 E) drawn
 by hand as a polygon in local metres, a 6 m headland, crop rows every 0.5 m running North-South
-(0.15 m crop bands) generated with fields.generate_rows, a pond as a Polygon obstacle and a
+(0.15 m crop bands) generated with fieldplan.fields.generate_rows, a pond as a Polygon obstacle and a
 pylon as a Point obstacle with a radius, and 20 measurement waypoints between rows, heading
 along the rows (true bearings in the file). small.geojson: a 40 x 30 m plot with the same row pattern and 3 waypoints,
 for fast tests. Both are written in WGS84 lon/lat through the UTM 32N projection.
@@ -27,7 +27,7 @@ def ll(origin, xy):
 
 
 def make(name, origin_ll, shell, obstacles, waypoints, spacing=0.5, width=0.15, headland=6.0):
-    import fields
+    from fieldplan import fields
     e0, n0 = TO_UTM.transform(*origin_ll)
     origin = (round(e0), round(n0))
     ring = ll(origin, list(shell) + [shell[0]])

@@ -103,7 +103,7 @@ def test_simulate_and_check_and_robot(example, tmp_path):
     assert proc.returncode == 0 and "EPSG:32632" in proc.stdout and "waypoints: 3" in proc.stdout
     proc = run("robot", "-o", tmp_path / "r.toml")
     assert proc.returncode == 0
-    import controller
+    from fieldplan import controller
     assert controller.RobotParams.from_toml(tmp_path / "r.toml") == controller.RobotParams.default()
 
 
@@ -173,7 +173,7 @@ def test_a_field_in_web_mercator_plans_in_ground_metres(tmp_path):
     """EPSG:3857 stretches distances by 1/cos(latitude) (1.81 at Foulum): the plan's lengths
     must still be ground lengths, checked against the geodesic length of its WGS84 output."""
     from pyproj import Geod, Transformer
-    data = json.loads(Path(str(__import__("fields").example_path("small"))).read_text())
+    data = json.loads(Path(str(__import__("fieldplan.fields").fields.example_path("small"))).read_text())
     tr = Transformer.from_crs(4326, 3857, always_xy=True)
 
     def conv(c):

@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 import shapely
 
-import fields
-
+from fieldplan import fields
 ROOT = Path(__file__).resolve().parents[2]
 ISOXML = ROOT / "tests" / "data" / "isoxml"
 

@@ -12,8 +12,7 @@ from pathlib import Path
 
 import pytest
 
-import fields
-
+from fieldplan import fields
 ROOT = Path(__file__).resolve().parents[2]
 
 

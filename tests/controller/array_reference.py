@@ -3,10 +3,10 @@
 They are written in the paper's chart (eta, beta_1, beta_2) on the public array API
 (decoupling_matrix, drift, steering_from_twist, all_steering_rates, computed_torque, h1, phi1,
 drive_gain, wheel_speeds, sigma) and numpy.linalg.solve, not on the compiled kernels, and
-integrate with an RK4 written out here. A chart-free state (controller.layouts.State) enters
+integrate with an RK4 written out here. A chart-free state (fieldplan.controller.layouts.State) enters
 and leaves through conversions written here (:func:`paper_coordinates`, :func:`state_of`):
-the compiled law, plants and loop of controller.kernels, which keep the state chart-free
-between control periods, and controller.paper_chart and state_from_steering, which run the
+the compiled law, plants and loop of fieldplan.controller.kernels, which keep the state chart-free
+between control periods, and fieldplan.controller.paper_chart and state_from_steering, which run the
 kernels' conversions, are held against them. The model's formulas
 themselves (Sigma, N, the drive terms, kappa) have oracles of their own in test_kinematics,
 test_dynamics and test_decoupling.
@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import numpy as np
 
-import controller as C
-from controller.layouts import LOW_SPEED, SINGULAR, TRACKING
+from fieldplan import controller as C
+from fieldplan.controller.layouts import LOW_SPEED, SINGULAR, TRACKING
 from fieldplan.angles import wrap_mpi2_pi2_upper, wrap_mpi_pi_upper
 
 
 def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
     """The law of Section 2 in the paper's chart for chart-free states (M, >= 7) and reference
-    samples (M, 3): a dict of arrays named as :class:`controller.Command`'s fields."""
+    samples (M, 3): a dict of arrays named as :class:`fieldplan.controller.Command`'s fields."""
     robot = ctl.robot
     kp, kd = np.array(ctl.kp), np.array(ctl.kd)
     eta, beta = paper_coordinates(st, robot)
@@ -211,7 +211,7 @@ def _sample(refs, durs, groups, t):
 def simulate_batch(refs, robot, ctl, plant, groups, dt_control=0.01, substeps=1,
                    divergence_threshold_m=1.0, x0=None):
     """The closed loop across runs in array operations: per-run summaries and series (M, K, ...)
-    named as controller.BatchResult's and SimResult's (every run is recorded until the last run
+    named as fieldplan.controller.BatchResult's and SimResult's (every run is recorded until the last run
     ends; a diverged run's state is frozen)."""
     durs = np.array([r.duration for r in refs])
     g = np.asarray(groups)

@@ -3,7 +3,7 @@
 import numpy as np
 from hypothesis import strategies as st
 
-from controller import RobotParams
+from fieldplan.controller import RobotParams
 
 
 @st.composite

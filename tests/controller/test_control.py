@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-import controller as C
-import controller.closed_loop as closed_loop_module
-from controller import RobotParams
-from controller.control import LOW_SPEED, SINGULAR, TRACKING
-from controller.closed_loop import initial_state
-from controller.references import CurveReference
+from fieldplan import controller as C
+import fieldplan.controller.closed_loop as closed_loop_module
+from fieldplan.controller import RobotParams
+from fieldplan.controller.control import LOW_SPEED, SINGULAR, TRACKING
+from fieldplan.controller.closed_loop import initial_state
+from fieldplan.controller.references import CurveReference
 
 R0 = RobotParams.default()
 CTL = C.FeedbackLinearizingController(R0)

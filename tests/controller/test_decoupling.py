@@ -7,8 +7,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-import controller as C
-from controller import RobotParams
+from fieldplan import controller as C
+from fieldplan.controller import RobotParams
 
 from .strategies import angle_arrays, robots
 

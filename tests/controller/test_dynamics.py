@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import linprog
 
-import controller as C
-from controller import RobotParams
+from fieldplan import controller as C
+from fieldplan.controller import RobotParams
 
 from .strategies import robots
 

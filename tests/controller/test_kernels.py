@@ -1,4 +1,4 @@
-"""The compiled law, plants and closed loop (controller.kernels) against array oracles that
+"""The compiled law, plants and closed loop (fieldplan.controller.kernels) against array oracles that
 assemble the same equations another way (tests/controller/array_reference.py), against the
 law's defining property, and against exact solutions."""
 
@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-import controller as C
-import controller.closed_loop as closed_loop_module
-from controller import RobotParams
-from controller import kernels as K
-from controller.control import pack_controller
-from controller.dynamics import pack_robot
-from controller.layouts import TRACKING, RobotPack
-from controller.references import CurveReference
+from fieldplan import controller as C
+import fieldplan.controller.closed_loop as closed_loop_module
+from fieldplan.controller import RobotParams
+from fieldplan.controller import kernels as K
+from fieldplan.controller.control import pack_controller
+from fieldplan.controller.dynamics import pack_robot
+from fieldplan.controller.layouts import TRACKING, RobotPack
+from fieldplan.controller.references import CurveReference
 from fieldplan import angles
 
 from . import array_reference as A
@@ -309,7 +309,7 @@ def test_cos_sin_mod_pi_is_cos_sin_up_to_a_common_sign():
 
 
 def test_kappa_of_the_loop_and_of_the_api_agree():
-    """controller.kappa (the sample loop, with fused multiply-adds) and the law's kappa (the
+    """fieldplan.controller.kappa (the sample loop, with fused multiply-adds) and the law's kappa (the
     closed loop's) are the one kernel: equal to rounding."""
     st, sample = random_states(np.random.default_rng(12), 300)
     law = CTL.step(0.0, st, sample).kappa
@@ -323,7 +323,7 @@ def test_kappa_of_the_loop_and_of_the_api_agree():
 
 
 def test_the_paper_chart_conversions_equal_the_arrays():
-    """controller.paper_chart and state_from_steering (the kernels' conversions) against the
+    """fieldplan.controller.paper_chart and state_from_steering (the kernels' conversions) against the
     oracle's, written in numpy: also at a crab, whose Sigma(pi/2, pi/2) is zero."""
     st, _ = random_states(np.random.default_rng(21), 200)
     eta, beta = C.paper_chart(st, R0)

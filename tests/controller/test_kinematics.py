@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-import controller as C
-from controller import ModelInputError, RobotParams
+from fieldplan import controller as C
+from fieldplan.controller import ModelInputError, RobotParams
 
 from .strategies import angle_arrays, robots
 

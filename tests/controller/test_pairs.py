@@ -11,13 +11,13 @@ import math
 import numpy as np
 import pytest
 
-import controller as C
-from controller import RobotParams
-from controller import equations as eq
-from controller.layouts import LOW_SPEED, TRACKING
-from controller.references import ShiftReference
-from planner.calibration import Manoeuvre, ManoeuvreKind, Spiral
-from planner.uncertainty import UncertaintySpec
+from fieldplan import controller as C
+from fieldplan.controller import RobotParams
+from fieldplan.controller import equations as eq
+from fieldplan.controller.layouts import LOW_SPEED, TRACKING
+from fieldplan.controller.references import ShiftReference
+from fieldplan.planner.calibration import Manoeuvre, ManoeuvreKind, Spiral
+from fieldplan.planner.uncertainty import UncertaintySpec
 
 R0 = RobotParams.default()
 PAIRS = C.STEERING_PAIRS

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from controller import RobotParams, RobotParamsError
+from fieldplan.controller import RobotParams, RobotParamsError
 
 
 def test_default_robot_is_the_brief_layout():

@@ -11,9 +11,9 @@ import shapely
 from hypothesis import given
 from hypothesis import strategies as st
 
-import fields
-from controller import RobotParams
-from fields import FieldError, FieldWarning
+from fieldplan import fields
+from fieldplan.controller import RobotParams
+from fieldplan.fields import FieldError, FieldWarning
 
 CORPUS = Path(__file__).parent / "corpus"
 R0 = RobotParams.default()
@@ -478,10 +478,10 @@ def test_motion_clear_gives_the_verdict_of_checking_every_pose():
 
 
 def test_grid_contains_is_shapely_s_answer_at_every_grid_point():
-    """fields.field.grid_contains against shapely.contains_xy point by point: the example
+    """fieldplan.fields.field.grid_contains against shapely.contains_xy point by point: the example
     fields' free ground, and polygons with holes whose vertices and edges lie on the grid's
     rows and columns (where a row meets a vertex, or a point is on the boundary: not inside)."""
-    from fields.field import grid_contains
+    from fieldplan.fields.field import grid_contains
     for name in ("foulum", "small"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

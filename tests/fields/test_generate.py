@@ -9,9 +9,9 @@ import pytest
 import shapely
 from pyproj import Geod
 
-import fields
-from controller import RobotParams
-from fields import FieldError, WaypointKind, WaypointSpec
+from fieldplan import fields
+from fieldplan.controller import RobotParams
+from fieldplan.fields import FieldError, WaypointKind, WaypointSpec
 
 R0 = RobotParams.default()
 GEOD = Geod(ellps="WGS84")

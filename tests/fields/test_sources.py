@@ -14,8 +14,8 @@ import pytest
 import shapely
 from pyproj import Geod, Transformer
 
-import fields
-from fields import FieldError
+from fieldplan import fields
+from fieldplan.fields import FieldError
 
 DATA = Path(__file__).parents[1] / "data"
 ISOXML = DATA / "isoxml"

@@ -8,13 +8,13 @@ import warnings
 import numpy as np
 import pytest
 
-import fields
-import planner
-from controller import RobotParams
-from planner import PlanConfig, PlanConfigError
-from planner.calibration import (BINS_PER_DECADE, ManoeuvreKind, calibrate, default_spec, error_budget_m,
+from fieldplan import fields
+from fieldplan import planner
+from fieldplan.controller import RobotParams
+from fieldplan.planner import PlanConfig, PlanConfigError
+from fieldplan.planner.calibration import (BINS_PER_DECADE, ManoeuvreKind, calibrate, default_spec, error_budget_m,
                                  manoeuvres, summarize)
-from planner.verdicts import ReasonKind
+from fieldplan.planner.verdicts import ReasonKind
 
 R0 = RobotParams.default()
 

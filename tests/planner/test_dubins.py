@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from planner.dubins import WORDS, dubins_length, dubins_poses, dubins_word
+from fieldplan.planner.dubins import WORDS, dubins_length, dubins_poses, dubins_word
 
 
 def _ompl_length(radius, a, b):
@@ -66,15 +66,15 @@ def test_no_motion_when_the_goal_is_the_start():
 
 
 def test_an_edge_is_checked_as_ompl_checks_it_state_by_state():
-    """planner.dubins.motion_clear against OMPL's own motion check on a Dubins space (its
+    """fieldplan.planner.dubins.motion_clear against OMPL's own motion check on a Dubins space (its
     validity callback called per state): the same verdict and the same number of states
     checked, on random edges from clear poses across the small example field (most blocked, some 90
     clear)."""
     import warnings
     from ompl import base as ob
-    import controller
-    import fields
-    from planner.dubins import motion_clear
+    from fieldplan import controller
+    from fieldplan import fields
+    from fieldplan.planner.dubins import motion_clear
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path("small"))

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from scipy.stats import binomtest
 
-import controller
-import fields
-import planner
-from planner.montecarlo import build_tasks, evaluate, wilson
-from planner.uncertainty import UncertaintyError, UncertaintySpec
+from fieldplan import controller
+from fieldplan import fields
+from fieldplan import planner
+from fieldplan.planner.montecarlo import build_tasks, evaluate, wilson
+from fieldplan.planner.uncertainty import UncertaintyError, UncertaintySpec
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -129,7 +129,7 @@ def test_one_factory_from_a_spec_to_a_plant():
 def test_a_per_run_rolling_resistance_is_each_run_alone():
     """A batch with one rolling resistance per run gives each run what it gives alone."""
     robot = controller.RobotParams.default()
-    from controller.references import CurveReference
+    from fieldplan.controller.references import CurveReference
     ref = CurveReference(speed_m_s=0.6, straight_m=2.0)
     ctl = controller.FeedbackLinearizingController(robot)
     rr = np.array([0.0, 0.05, 0.1])

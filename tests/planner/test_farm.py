@@ -5,9 +5,9 @@ import warnings
 import numpy as np
 import pytest
 
-import fields
-import planner
-from controller import RobotParams
+from fieldplan import fields
+from fieldplan import planner
+from fieldplan.controller import RobotParams
 
 
 def test_fields_planned_on_a_dask_cluster_match_the_local_plans():

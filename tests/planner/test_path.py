@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import make_smoothing_spline
 
-from planner.path import smoothing_spline
+from fieldplan.planner.path import smoothing_spline
 
 
 @pytest.mark.parametrize("n,lam", [(8, 1e-2), (57, 1e-5), (800, 1e-2), (800, 1e-4)])
@@ -46,8 +46,8 @@ def test_a_pickled_path_evaluates_as_the_original():
     values and both derivatives after a round trip are the original's, bit for bit, and the
     pickle holds one spline, not three."""
     import pickle
-    import controller
-    from planner.path import smooth
+    from fieldplan import controller
+    from fieldplan.planner.path import smooth
     robot = controller.RobotParams.default()
     u = np.linspace(0.0, 3.0, 300)
     path = smooth(np.column_stack([10 * u, np.sin(u), 0.3 * u]), robot, 1e-4)
@@ -56,7 +56,7 @@ def test_a_pickled_path_evaluates_as_the_original():
     for order in range(3):
         np.testing.assert_array_equal(back(s, order), path(s, order))
     assert back.length == path.length
-    from planner.path import FIT_STEP_M
+    from fieldplan.planner.path import FIT_STEP_M
     knots = max(8, int(np.ceil(path.length / FIT_STEP_M)) + 1)
     one_spline = (knots - 1) * 4 * 3 * 8 + knots * 8           # cubic coefficients of x, y, theta; knots
     assert len(pickle.dumps(path)) < 1.1 * one_spline

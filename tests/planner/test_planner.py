@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import shapely
 
-import controller
-import fields
-import planner
-from planner import PlanConfig, PlanConfigError
-from planner.path import smooth
-from planner.scoring import score_path
-from planner.timing import min_duration_s, time_path
+from fieldplan import controller
+from fieldplan import fields
+from fieldplan import planner
+from fieldplan.planner import PlanConfig, PlanConfigError
+from fieldplan.planner.path import smooth
+from fieldplan.planner.scoring import score_path
+from fieldplan.planner.timing import min_duration_s, time_path
 
 R0 = controller.RobotParams.default()
 
@@ -214,7 +214,7 @@ def test_score_of_a_circle_matches_the_published_kappa():
     assert sc.max_kappa == pytest.approx(3.93, abs=0.05)
     assert sc.accepted
     # away from the spline's ends the twist is the circle's: ICR 1 m to the left of the centre
-    from planner.scoring import body_twists, kappa_and_icr
+    from fieldplan.planner.scoring import body_twists, kappa_and_icr
     mid = np.linspace(0.3, 0.7, 50) * path.length
     k, d = kappa_and_icr(body_twists(path, mid, 1.0, R0), R0)
     s = controller.steering_from_twist([1.0, 0.0, 1.0], R0)
@@ -226,7 +226,7 @@ def test_optimised_order_is_a_shorter_tour_from_the_first_waypoint():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path("foulum"))
-    from planner.survey import order_waypoints, rail_distance
+    from fieldplan.planner.survey import order_waypoints, rail_distance
     wps = list(f.waypoints)[:6]
     order = order_waypoints(f, R0, wps)
     assert order[0] is wps[0] and sorted(w.id for w in order) == sorted(w.id for w in wps)
@@ -243,7 +243,7 @@ def test_stops_between_pieces_leave_time_to_resteer_and_the_controller_tracks_th
     """Drive 3 m, turn 90 deg on the spot, drive 3 m: at each stop the pose is held for at
     least the re-steering time at the rate limit (wheel angles from geometry), and the
     closed loop tracks the chain through both stops, nominally and under the paper's 10 %."""
-    from planner.path import PiecewisePath
+    from fieldplan.planner.path import PiecewisePath
     n = 120
     a = np.column_stack([np.linspace(0, 3, n), np.zeros(n), np.zeros(n)])
     b = np.column_stack([np.full(n, 3.0), np.zeros(n), np.linspace(0, np.pi / 2, n)])
@@ -283,8 +283,8 @@ def test_stops_between_pieces_leave_time_to_resteer_and_the_controller_tracks_th
 
 
 def test_heading_policies_on_a_found_route_follow_their_geometry():
-    from planner.families import policy_on_route
-    from planner.rails import RailEnds
+    from fieldplan.planner.families import policy_on_route
+    from fieldplan.planner.rails import RailEnds
 
     class Open:
         def all_clear(self, q, robot):
@@ -311,7 +311,7 @@ def test_heading_policies_on_a_found_route_follow_their_geometry():
 
 
 def test_headland_routes_go_both_ways_round_on_their_lanes():
-    from planner.lanes import LANE_JOIN_M, headland_routes
+    from fieldplan.planner.lanes import LANE_JOIN_M, headland_routes
     f = fields.load_field(fields.example_path("foulum"))
     pa, pb = np.array([25.0, -118.0, 0.0]), np.array([-80.0, 130.0, 0.0])
     routes = headland_routes(f, pa, pb)
@@ -370,7 +370,7 @@ def test_the_least_duration_bounds_every_timing_from_below_and_closely(timed_can
     """min_duration_s never exceeds what TOPPRA gives (the planner leaves a path untimed on it),
     for the candidates of two legs, a straight run (the bang-coast-bang closed form) and a
     chain with two stops (their re-steering holds counted as the chain counts them)."""
-    from planner.path import PiecewisePath
+    from fieldplan.planner.path import PiecewisePath
     cfg = PlanConfig()
     ratios = []
     for tr in timed_candidates:
@@ -434,8 +434,8 @@ def test_the_plan_is_the_same_for_one_and_two_workers_and_for_a_leg_planned_alon
 
 _FORKED_WORKERS = """
 import os, sys, tempfile, warnings
-import controller, fields, planner
-import planner.survey as survey
+from fieldplan import controller, fields, planner
+import fieldplan.planner.survey as survey
 
 def broken(*args, **kwargs):
     raise RuntimeError("the leg broke here")
@@ -484,7 +484,7 @@ def test_forked_workers_plan_as_plan_leg_and_a_failing_one_ends_the_survey(tmp_p
 
 
 def test_spin_joins_are_the_ends_of_the_turns_on_the_spot():
-    from planner.lanes import spin_joins
+    from fieldplan.planner.lanes import spin_joins
     straight = np.column_stack([np.linspace(0, 2, 21), np.zeros(21), np.zeros(21)])
     spin = np.column_stack([np.full(16, 2.0), np.zeros(16), np.linspace(0, 1.5, 16)])
     small = np.column_stack([np.full(6, 2.0), np.zeros(6), np.linspace(0.0, 0.4, 6)])
@@ -505,9 +505,9 @@ def test_a_plan_for_the_best_pair_controller_is_scored_with_its_kappa():
     best-pair controller's kappa is within its hysteresis of the best of the six pairs' SVD
     condition numbers, which is at most the paper pair's; and the evaluation runs that
     controller."""
-    import controller as C
-    from planner.path import as_pieces, fine_grid
-    from planner.scoring import body_twists
+    from fieldplan import controller as C
+    from fieldplan.planner.path import as_pieces, fine_grid
+    from fieldplan.planner.scoring import body_twists
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         small = fields.load_field(fields.example_path("small"))
@@ -540,7 +540,7 @@ def test_a_plan_for_the_best_pair_controller_is_scored_with_its_kappa():
 
 
 def test_corner_joins_are_where_the_direction_of_travel_turns():
-    from planner.lanes import corner_joins
+    from fieldplan.planner.lanes import corner_joins
     # north 3 steps, then east 2 steps (heading held), then a turn on the spot
     poses = np.array([[0, 0, 1.0], [0, 1, 1.0], [0, 2, 1.0], [1, 2, 1.0], [2, 2, 1.0], [2, 2, 2.0], [2, 2, 3.0]])
     assert corner_joins(poses) == (2,)
@@ -554,7 +554,7 @@ def test_a_crab_shift_is_offered_only_for_the_best_pair_controller():
     the rows), with the robot at rest at both corners (and for the turn on the spot when the
     other gap is entered the other way round), clear of the crop, scored with the controller's
     kappa; the paper's controller gets no such candidate (a crab is singular in its chart)."""
-    from planner.path import as_pieces
+    from fieldplan.planner.path import as_pieces
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         small = fields.load_field(fields.example_path("small"))

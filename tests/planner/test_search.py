@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from planner.search import interpolated_poses
+from fieldplan.planner.search import interpolated_poses
 
 
 def test_vertices_interpolated_as_ompl_does_to_the_bit():
