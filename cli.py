@@ -318,11 +318,12 @@ def _prepared(args, src, robot):
 def _config(args, comp):
     from fieldplan import planner
     order = args.optimize_order if args.optimize_order is not None else comp.waypoints_generated > 0
+    from fieldplan import controller
     return planner.PlanConfig(candidates_per_leg=args.candidates, seed=args.seed,
                               kappa_max=args.kappa_max, uncertainty=args.uncertainty,
                               time_budget_s=args.time_budget, cruise_speed_m_s=args.cruise_speed,
                               optimize_order=order, return_to_start=args.return_to_start,
-                              steering_pair=args.steering_pair)
+                              controller=controller.ControllerSpec(steering_pair=args.steering_pair))
 
 
 def _folder_name(name) -> str:
@@ -415,23 +416,23 @@ def cmd_plan(args, field_path) -> int:
     from fieldplan import fields
     src = fields.pick_field(sources, getattr(args, "field_choice", None))
     comp, notes = _prepared(args, src, robot)
-    field_ = comp.field
+    field = comp.field
     config = _config(args, comp)
-    if len(field_.waypoints) + (field_.start is not None) < 2:
-        raise UsageError(f"field {field_.name!r} has {len(field_.waypoints)} waypoint(s), nothing to plan: "
+    if len(field.waypoints) + (field.start is not None) < 2:
+        raise UsageError(f"field {field.name!r} has {len(field.waypoints)} waypoint(s), nothing to plan: "
                          "generate sampling points with --waypoints grid:1ha, count:N, zones:FILE or w:N")
-    if config.return_to_start and field_.start is None:
+    if config.return_to_start and field.start is None:
         raise UsageError("--return needs a start: --start LON,LAT[,HEADING_DEG] or a point with role 'start'")
     if not args.quiet:
         for n in notes:
             print(f"note: {n}")
     outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(field_path)),
-                                         f"{_folder_name(field_.name)}-plan")
+                                         f"{_folder_name(field.name)}-plan")
     if not args.quiet:
-        n_legs = len(field_.waypoints) - 1 + (field_.start is not None) + config.return_to_start
-        print(f"planning {n_legs} legs of {field_.name} ({field_.area_ha:.1f} ha), "
+        n_legs = len(field.waypoints) - 1 + (field.start is not None) + config.return_to_start
+        print(f"planning {n_legs} legs of {field.name} ({field.area_ha:.1f} ha), "
               f"kappa limit {config.kappa_limit:.1f} ({config.kappa_source}), up to {config.time_budget_s:g} s per leg")
-    plan = planner.plan_survey(field_, robot, config, progress=_progress(args.quiet))
+    plan = planner.plan_survey(field, robot, config, progress=_progress(args.quiet))
     names = _write_plan(outdir, plan, args.ros)
     print(_table(plan))
     if not args.quiet:
@@ -641,7 +642,7 @@ def cmd_simulate(args) -> int:
     rep, rep_path, csv_path = _plan_folder(args.outdir)
     try:
         robot = controller.RobotParams.from_dict(rep["robot"], source=rep_path)
-        config = rep["config"]
+        spec_c = controller.ControllerSpec.from_dict(rep["config"]["controller"], f"{rep_path}, controller")
     except (KeyError, TypeError) as exc:
         raise UsageError(f"{rep_path!r} is not a fieldplan report ({exc})") from None
     legs = legs_from_table(read_table(csv_path))
@@ -649,9 +650,7 @@ def cmd_simulate(args) -> int:
         raise UsageError(f"{csv_path!r} holds no planned leg")
     rng = np.random.default_rng(args.seed)
     draw = spec.draw(rng, 1)
-    ctl = controller.FeedbackLinearizingController(robot, kp=config.get("kp", 4.0), kd=config.get("kd", 4.0),
-                                                   engagement_speed_m_s=config.get("engagement_speed_m_s", 0.2),
-                                                   steering_pair=config.get("steering_pair", "paper"))
+    ctl = spec_c.controller(robot)
     plant = spec.plant(robot, draw)
     rows, lines = [], ["leg,t_s,x_m,y_m,theta_rad,x_ref_m,y_ref_m,theta_ref_rad,error_m,kappa,status"]
     worst = 0.0
@@ -692,12 +691,12 @@ def cmd_evaluate(args) -> int:
             plan = pickle.load(fh)
         outdir = args.outdir or src
     else:
-        field_, _ = _load_field(src)
+        field, _ = _load_field(src)
         outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(src)),
-                                             f"{_folder_name(field_.name)}-plan")
+                                             f"{_folder_name(field.name)}-plan")
         if not args.quiet:
-            print(f"planning {field_.name} first ...")
-        plan = planner.plan_survey(field_, _robot(None), planner.PlanConfig(time_budget_s=args.time_budget, seed=args.seed))
+            print(f"planning {field.name} first ...")
+        plan = planner.plan_survey(field, _robot(None), planner.PlanConfig(time_budget_s=args.time_budget, seed=args.seed))
     n_cand = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
     if not args.quiet:
         print(f"evaluating {n_cand} candidates x {args.trials} runs under {spec}")
@@ -746,8 +745,10 @@ def cmd_calibrate(args) -> int:
     robot = _robot(args.robot)
     kp, kd = args.gains
     t0 = time.perf_counter()
-    cal = calibrate(robot, uncertainty=args.uncertainty, trials=args.trials, kp=kp, kd=kd,
-                    error_budget=args.error_budget, seed=args.seed, steering_pair=args.steering_pair)
+    from fieldplan.controller import ControllerSpec
+    cal = calibrate(robot, uncertainty=args.uncertainty, trials=args.trials,
+                    controller=ControllerSpec(kp=kp, kd=kd, steering_pair=args.steering_pair),
+                    error_budget=args.error_budget, seed=args.seed)
     data = cal.as_dict()
     data["wall_time_s"] = round(time.perf_counter() - t0, 1)
     _write_outputs(args.outdir, {"calibration.json": json.dumps(data, indent=1, allow_nan=False),

@@ -1,6 +1,6 @@
 """Footprint checks per second on the example field, against a naive per-point shapely loop.
 
-Prints wheel-point checks per second of Field.wheels_clear (target >= 1e6), of a loop of
+Prints wheel-point checks per second of Clearance.wheel_clearance (target >= 1e6), of a loop of
 prepared shapely ``contains`` calls on the same points, their ratio, and body checks per second.
 Run: python benchmarks/bench_fields.py [N_POSES]
 """
@@ -23,15 +23,15 @@ def main(n: int = 250_000, naive_points: int = 20_000) -> None:
     robot = RobotParams.default()
     rng = np.random.default_rng(0)
     poses = np.column_stack([rng.uniform(-120, 120, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
-    f.wheels_clear(poses[:10], robot)
-    f.body_clear(poses[:10], robot)                      # build the indexes first
+    f.clearance(robot).wheel_clearance(poses[:10])
+    f.clearance(robot).body_clearance(poses[:10])                      # build the indexes first
     t0 = time.perf_counter()
-    f.wheels_clear(poses, robot)
+    f.clearance(robot).wheel_clearance(poses)
     t_fast = time.perf_counter() - t0
     rate_fast = 4 * n / t_fast
     keep_out = shapely.union_all([r.line.buffer(r.width_m / 2 + robot.wheel_width_m / 2) for r in f.rows])
     shapely.prepare(keep_out)
-    pts = f.wheel_points(poses[: naive_points // 4], robot).reshape(-1, 2)
+    pts = f.clearance(robot).wheel_points(poses[: naive_points // 4]).reshape(-1, 2)
     geoms = [shapely.Point(p) for p in pts]
     t0 = time.perf_counter()
     for g in geoms:
@@ -39,10 +39,10 @@ def main(n: int = 250_000, naive_points: int = 20_000) -> None:
     t_naive = time.perf_counter() - t0
     rate_naive = len(geoms) / t_naive
     t0 = time.perf_counter()
-    f.body_clear(poses, robot)
+    f.clearance(robot).body_clearance(poses)
     t_body = time.perf_counter() - t0
     print(f"field                        {f.name}: {f.area_ha:.1f} ha, {len(f.rows)} rows")
-    print(f"Field.wheels_clear           {rate_fast / 1e6:8.2f} M wheel points/s  (target >= 1)")
+    print(f"Clearance.wheel_clearance           {rate_fast / 1e6:8.2f} M wheel points/s  (target >= 1)")
     print(f"naive shapely contains loop  {rate_naive / 1e6:8.3f} M points/s")
     print(f"ratio                        {rate_fast / rate_naive:8.1f} x")
     print(f"Field.body_clear             {n / t_body / 1e6:8.2f} M poses/s")

@@ -43,9 +43,9 @@ def split_at_cusps(poses):
     return [p for p in np.split(poses, cuts) if len(p) > 2]
 
 
-def car_like_leg(field_, robot, a, b, config, radius):
+def car_like_leg(field, robot, a, b, config, radius):
     t0 = time.perf_counter()
-    ra, rb = rails(field_, robot, a), rails(field_, robot, b)
+    ra, rb = rails(field, robot, a), rails(field, robot, b)
     if not ra or not rb:
         return None
     best = None
@@ -55,7 +55,7 @@ def car_like_leg(field_, robot, a, b, config, radius):
             if best is None or d < best[0]:
                 best = (d, x, y)
     _, x, y = best
-    valid = lambda q: bool(field_.pose_clear(q, robot).all())
+    valid = lambda q: bool(field.clearance(robot).pose_clear(q).all())
     mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], valid, 0.05, reeds_shepp=True)
     if mid is None:                                  # the shortest path leaves the field
         mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], None, 0.05, reeds_shepp=True)
@@ -68,13 +68,13 @@ def car_like_leg(field_, robot, a, b, config, radius):
         path = smooth(piece, robot, 1e-5)
         if path is None:
             continue
-        sc = score_path(path, field_, robot, config)
-        out["length"] += path.length
+        sc = score_path(path, field, robot, config)
+        out["length"] += path.length_m
         out["kappa"] = max(out["kappa"], sc.max_kappa)
         out["icr"] = min(out["icr"], sc.min_icr_distance_m)
         tr = time_path(path, robot, config)
         if tr.success:
-            out["duration"] += tr.trajectory.duration
+            out["duration"] += tr.trajectory.duration_s
         else:
             out["timed"] = False
             out["untimed"] += 1
@@ -180,7 +180,7 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
         leg = planner.plan_leg(f, robot, planner.waypoint_pose(w[i]), planner.waypoint_pose(w[i + 1]), config, index=i)
         times.append(time.perf_counter() - t0)
         same = leg.trajectory is not None and plan.legs[i].trajectory is not None and \
-            leg.trajectory.duration == plan.legs[i].trajectory.duration
+            leg.trajectory.duration_s == plan.legs[i].trajectory.duration_s
         if not same:
             print(f"  leg {i}: plan_leg alone differs from the survey's leg")
     print(f"fieldplan.planner.plan_leg on each leg: median {np.median(times):.2f} s, max {max(times):.2f} s "

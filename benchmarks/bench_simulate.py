@@ -1,6 +1,6 @@
 """simulate_batch against a loop of simulate: M runs of a 30 s trajectory at 100 Hz.
 
-Both run the one compiled closed loop (fieldplan.controller.kernels.run_chunk); the loop of single runs
+Both run the one compiled closed loop (fieldplan.controller.loop_kernels.run_chunk); the loop of single runs
 keeps every run's time series, the batch only the summaries. Prints both times, their ratio
 and the largest difference of the per-run results (target <= 1e-9: the batch is the loop, run
 by run). The one-off compilation (cached on disk after the first run) is timed apart.
@@ -44,7 +44,7 @@ def main(m: int = 1000, profile: bool = False) -> None:
                    abs(s.rms_position_error - batch.rms_position_error[i])) for i, s in enumerate(single))
     same_status = all(s.status == batch.status[i] for i, s in enumerate(single))
     tracked = int(np.sum(batch.status == "tracked"))
-    print(f"runs M                      {m}  (30 s at 100 Hz each, {ref.duration:.0f} s)")
+    print(f"runs M                      {m}  (30 s at 100 Hz each, {ref.duration_s:.0f} s)")
     print(f"simulate_batch              {t_batch:8.2f} s  (+ {t_compile:.1f} s compilation, once)")
     print(f"loop of simulate            {t_loop:8.2f} s  (time series of every run kept)")
     print(f"ratio loop / batch          {t_loop / t_batch:8.1f} x")

@@ -19,7 +19,8 @@ import numpy as np
 
 from fieldplan import controller as C
 from fieldplan.controller.references import ShiftReference
-from fieldplan.planner.calibration import Manoeuvre, ManoeuvreKind, Spiral, calibrate
+from fieldplan.controller.references import SpiralReference as Spiral
+from fieldplan.planner.calibration import Manoeuvre, ManoeuvreKind, calibrate
 from fieldplan.planner.montecarlo import wilson
 from fieldplan.planner.uncertainty import UncertaintySpec
 
@@ -36,9 +37,9 @@ def run(trials):
     spec = UncertaintySpec.parse("eta=0.1,steer=0.02")
     plant = spec.plant(robot, spec.draw(np.random.default_rng(0), trials))
     for name, ref in demonstrations(robot).items():
-        print(f"{name} ({ref.duration:.1f} s), {trials} runs under {spec}:")
+        print(f"{name} ({ref.duration_s:.1f} s), {trials} runs under {spec}:")
         for pair in ("paper", "best"):
-            ctl = C.FeedbackLinearizingController(robot, steering_pair=pair)
+            ctl = C.FeedbackLinearizingController(robot, C.ControllerSpec(steering_pair=pair))
             t0 = time.perf_counter()
             res = C.simulate_batch(ref, robot, ctl, plant, record=True)
             dt = time.perf_counter() - t0

@@ -159,7 +159,7 @@ def verify(data, plan, robot):
         if leg.trajectory is None:
             continue
         tr = leg.trajectory
-        t = np.arange(0.0, tr.duration + SAMPLE_DT / 2, SAMPLE_DT)
+        t = np.arange(0.0, tr.duration_s + SAMPLE_DT / 2, SAMPLE_DT)
         smp = tr.sample(t)
         samples += len(t)
         q = smp["pose"].copy()
@@ -235,7 +235,7 @@ def soak_one(seed, budget, replan, steering_pair="paper"):
     if data is None:
         return {"seed": seed, "skipped": "no room for waypoints"}
     robot = controller.RobotParams.default()
-    cfg = planner.PlanConfig(time_budget_s=budget, steering_pair=steering_pair)
+    cfg = planner.PlanConfig(time_budget_s=budget, controller=controller.ControllerSpec(steering_pair=steering_pair))
     t0 = time.perf_counter()
     try:
         f = fields.load_field(data)
@@ -249,8 +249,8 @@ def soak_one(seed, budget, replan, steering_pair="paper"):
         for a, b in zip(plan.legs, again.legs):
             same = (a.status == b.status and (a.trajectory is None) == (b.trajectory is None) and
                     (a.trajectory is None or np.array_equal(
-                        a.trajectory.sample(np.linspace(0, a.trajectory.duration, 200))["pose"],
-                        b.trajectory.sample(np.linspace(0, b.trajectory.duration, 200))["pose"])))
+                        a.trajectory.sample(np.linspace(0, a.trajectory.duration_s, 200))["pose"],
+                        b.trajectory.sample(np.linspace(0, b.trajectory.duration_s, 200))["pose"])))
             if not same:
                 viol.append(f"leg {a.index}: the same seed planned it differently")
     reasons = [leg.reason for leg in plan.legs if not leg.success]

@@ -1,18 +1,17 @@
 """Closed-loop simulation: the controller at a fixed rate, the plant integrated in between.
 
-The controller samples the state every ``dt_control`` seconds and its command is held (zero
+The controller samples the state every ``dt_control_s`` seconds and its command is held (zero
 order) while the plant is integrated over the period with classical fourth-order Runge-Kutta
 (``substeps`` steps per period). The loop runs compiled, one run after the other
-(fieldplan.controller.kernels.run_chunk), with the same law, plants and integrator that
+(fieldplan.controller.loop_kernels.run_chunk), with the same law, plants and integrator that
 :meth:`FeedbackLinearizingController.step` and the plants' ``derivative`` and ``step`` give
 over arrays; :func:`simulate` is :func:`simulate_batch` with one run, so both give the same
 numbers.
 
-A reference is any object with ``duration`` (s) and ``__call__(t) -> (xi, xi_dot, xi_ddot)``,
-each (3,). It may also have ``xi_at(t)`` giving the same for times t (N,) as (N, 3) arrays (used
-instead of one call per control step) and ``steer_at(t)`` -> (N, 4), the four wheel angles to
-steer to while it is at rest (nan where it has none), which the controller needs at a stop
-between two motions.
+A reference is a :class:`fieldplan.controller.references.Reference`: its ``xi_at(t)`` gives the
+pose and its derivatives for all the control steps of a chunk at once, and ``steer_at(t)`` the
+four wheel angles to steer to while it is at rest, which the controller needs at a stop between
+two motions.
 """
 
 from __future__ import annotations
@@ -25,12 +24,13 @@ import numpy as np
 from fieldplan import FieldplanError
 from fieldplan.angles import wrap_mpi_pi_upper
 from .control import FeedbackLinearizingController, pack_controller
-from .decoupling import rotation_transpose
+from .motion import path_motion
 from .dynamics import pack_robot
 from .kinematics import steering_from_twist
 from .layouts import Rec
 from .params import RobotParams
 from .plants import FullDynamicsPlant, UncertainPlant
+from .references import Reference
 from .states import STATE_SIZE, state_from_twist, twist_norm
 
 class RunStatus(enum.StrEnum):
@@ -139,46 +139,28 @@ class BatchResult:
     series: dict = field(default_factory=dict)
 
 
-def _check_reference(reference, duration):
-    if not callable(reference) or not hasattr(reference, "duration"):
-        raise SimulationError("reference: expected a callable with a 'duration' attribute, "
-                              f"got {type(reference).__name__}")
-    d = float(reference.duration if duration is None else duration)
+def _check_reference(reference, duration_s):
+    if not isinstance(reference, Reference):
+        raise SimulationError("reference: expected a fieldplan.controller.references.Reference "
+                              f"(duration_s and xi_at), got {type(reference).__name__}")
+    d = float(reference.duration_s if duration_s is None else duration_s)
     if not (np.isfinite(d) and d > 0):
-        raise SimulationError(f"duration: expected a positive number of seconds, got {d!r}")
+        raise SimulationError(f"duration_s: expected a positive number of seconds, got {d!r}")
     return d
-
-
-def _sample(reference, t):
-    try:
-        out = reference(t)
-        xi, xid, xidd = (np.asarray(a, dtype=float) for a in out)
-    except (TypeError, ValueError) as exc:
-        raise SimulationError(f"reference({t:g}): expected (xi, xi_dot, xi_ddot), {exc}") from None
-    for name, a in (("xi", xi), ("xi_dot", xid), ("xi_ddot", xidd)):
-        if a.shape != (3,):
-            raise SimulationError(f"reference({t:g}) {name}: expected shape (3,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise SimulationError(f"reference({t:g}) {name}: expected finite values, got {a}")
-    return xi, xid, xidd
 
 
 def _samples(reference, t):
     """(xi, xi_dot, xi_ddot) at times t (N,), each (N, 3), checked, and the four wheel angles
-    to steer to at rest (N, 4) (the reference's ``steer_at``; nan where it has none): the
-    reference's ``xi_at`` when it has one (all times at once), else one call per time."""
-    steer_at = getattr(reference, "steer_at", None)
-    steer = np.full((len(t), 4), np.nan) if steer_at is None else np.asarray(steer_at(t), dtype=float)
+    to steer to at rest (N, 4) (the reference's ``steer_at``; nan where it has none)."""
+    steer = np.asarray(reference.steer_at(t), dtype=float)
     if steer.shape != (len(t), 4):
         raise SimulationError(f"reference.steer_at: expected shape ({len(t)}, 4), got {steer.shape}")
-    many = getattr(reference, "xi_at", None)
-    if many is None:
-        rows = [_sample(reference, float(ti)) for ti in t]
-        return tuple(np.stack([r[j] for r in rows]) for j in range(3)) + (steer,)
     try:
-        out = tuple(np.asarray(a, dtype=float) for a in many(t))
+        out = tuple(np.asarray(a, dtype=float) for a in reference.xi_at(t))
     except (TypeError, ValueError) as exc:
         raise SimulationError(f"reference.xi_at: expected (xi, xi_dot, xi_ddot), {exc}") from None
+    if len(out) != 3:
+        raise SimulationError(f"reference.xi_at: expected (xi, xi_dot, xi_ddot), got {len(out)} arrays")
     for name, a in zip(("xi", "xi_dot", "xi_ddot"), out):
         if a.shape != (len(t), 3):
             raise SimulationError(f"reference.xi_at {name}: expected shape ({len(t)}, 3), got {a.shape}")
@@ -200,31 +182,30 @@ RUN_STEPS_PER_CALL = 2_000_000
 def initial_state(reference, robot: RobotParams) -> np.ndarray:
     """The state (State.SIZE,) on the reference at t = 0, moving with it; at rest, with the
     wheels set for the way the reference starts to move (its acceleration)."""
-    xi, xid, xidd = _sample(reference, 0.0)
-    rot = rotation_transpose(np.array([xi[2]]))[0].T
-    tw, start = rot @ xid, rot @ xidd
+    xi, xid, xidd, _ = _samples(reference, np.zeros(1))
+    m = path_motion(xi, xid, xidd, robot)
+    xi, tw, start = xi[0], m.twist[0], m.twist_rate[0]
     return state_from_twist(xi, tw, robot, at_rest=start if np.any(start != 0) else None)
 
 
 def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingController, plant,
-             dt_control: float = 0.01, duration: float | None = None, x0=None,
+             dt_control_s: float = 0.01, duration_s: float | None = None, x0=None,
              divergence_threshold_m: float = 1.0, substeps: int = 1) -> SimResult:
     """Run one closed loop and keep its time series.
 
     Parameters
     ----------
-    reference : object
-        Has ``duration`` (s) and ``__call__(t) -> (xi, xi_dot, xi_ddot)``; optionally ``xi_at``
-        and ``steer_at`` (module docstring).
+    reference : Reference
+        What to track (:class:`fieldplan.controller.references.Reference`).
     robot : RobotParams
         The robot (initial state).
     controller : FeedbackLinearizingController
         The law.
     plant : UncertainPlant or FullDynamicsPlant
         The plant of one run.
-    dt_control : float, optional
+    dt_control_s : float, optional
         Control period, s (default 0.01).
-    duration : float, optional
+    duration_s : float, optional
         Time to simulate, s (default the reference's).
     x0 : array_like, shape (10,) or (7,), optional
         Initial chart-free state (default on the reference, moving with it).
@@ -243,8 +224,8 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
     SimulationError
         If an argument or the reference is bad.
     """
-    res = simulate_batch(reference, robot, controller, plant, runs=1, dt_control=dt_control,
-                         duration=duration, x0=x0, divergence_threshold_m=divergence_threshold_m,
+    res = simulate_batch(reference, robot, controller, plant, runs=1, dt_control_s=dt_control_s,
+                         duration_s=duration_s, x0=x0, divergence_threshold_m=divergence_threshold_m,
                          substeps=substeps, record=True)
     s = {k: v[0] for k, v in res.series.items()}
     status = str(res.status[0])
@@ -265,18 +246,18 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
 
 
 def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizingController,
-                   plant, runs: int | None = None, dt_control: float = 0.01,
-                   duration: float | None = None, x0=None, divergence_threshold_m: float = 1.0,
+                   plant, runs: int | None = None, dt_control_s: float = 0.01,
+                   duration_s: float | None = None, x0=None, divergence_threshold_m: float = 1.0,
                    substeps: int = 1, record: bool = False, groups=None) -> BatchResult:
     """M closed loops at once, one per set of plant parameters (plant arrays of length M).
 
-    Each run is the compiled loop (fieldplan.controller.kernels.run_chunk): the law's command held over the
+    Each run is the compiled loop (fieldplan.controller.loop_kernels.run_chunk): the law's command held over the
     control period while the plant is integrated by RK4. A run that diverges is frozen at its last
     finite state.
 
     Parameters
     ----------
-    reference : object or sequence of objects
+    reference : Reference or sequence of Reference
         One reference for all runs, or G references with ``groups`` (then each run ends at its
         own reference's duration; the numbers are the same as running the groups apart).
     robot : RobotParams
@@ -287,9 +268,9 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         Parameters for 1 or M runs.
     runs : int, optional
         M (default the plant's number of runs).
-    dt_control : float, optional
+    dt_control_s : float, optional
         Control period, s (default 0.01).
-    duration : float, optional
+    duration_s : float, optional
         Time to simulate, s (one reference; default its duration).
     x0 : array_like, shape (10,) or (M, 10), optional
         Initial chart-free states, or their first 7 columns (default on the reference, moving
@@ -326,10 +307,10 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
             raise SimulationError(f"groups: expected {m} reference indices in [0, {len(refs) - 1}]")
     else:
         refs = [reference]
-        durs = np.array([_check_reference(reference, duration)])
+        durs = np.array([_check_reference(reference, duration_s)])
         g = np.zeros(m, dtype=int)
-    if not (isinstance(dt_control, (int, float)) and np.isfinite(dt_control) and dt_control > 0):
-        raise SimulationError(f"dt_control: expected a positive number of seconds, got {dt_control!r}")
+    if not (isinstance(dt_control_s, (int, float)) and np.isfinite(dt_control_s) and dt_control_s > 0):
+        raise SimulationError(f"dt_control_s: expected a positive number of seconds, got {dt_control_s!r}")
     if not (isinstance(substeps, int) and substeps >= 1):
         raise SimulationError(f"substeps: expected a positive integer, got {substeps!r}")
     if x0 is None:
@@ -350,11 +331,11 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
                                   "fieldplan.controller.state_from_twist makes a state")
         state[:, 3] *= norm
         state[:, 4:7] /= norm[:, None]
-    steps_run = np.round(durs / dt_control).astype(int)[g]       # last control step of each run
+    steps_run = np.round(durs / dt_control_s).astype(int)[g]       # last control step of each run
     if not isinstance(plant, (UncertainPlant, FullDynamicsPlant)):
         raise SimulationError(f"plant: expected an UncertainPlant or a FullDynamicsPlant, got "
                               f"{type(plant).__name__}")
-    full, series = _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
+    full, series = _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s,
                          substeps, divergence_threshold_m, record)
     max_err, sq_err, max_kap, n_live = full["max_err"], full["sq_err"], full["max_kap"], full["n_live"]
     diverged_at, singular, clip_count = full["diverged_at"], full["singular"], full["clip_count"]
@@ -374,18 +355,18 @@ def _accumulators(m):
             "diverged_at": np.full(m, np.nan), "clip_count": np.zeros((m, 3))}
 
 
-def _tables(refs, durs, k, dt_control, chunk=None):
+def _tables(refs, durs, k, dt_control_s, chunk=None):
     """Reference samples of control steps k .. k + chunk - 1 (default _CHUNK), each (G, chunk, .)."""
-    times = np.arange(k, k + (_CHUNK if chunk is None else chunk)) * dt_control
+    times = np.arange(k, k + (_CHUNK if chunk is None else chunk)) * dt_control_s
     tables = [_samples(r, np.minimum(times, d)) for r, d in zip(refs, durs)]
     return tuple(np.stack([tb[j] for tb in tables]) for j in range(4))
 
 
-def _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control, substeps,
+def _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s, substeps,
           threshold, record):
-    """The compiled closed loop (fieldplan.controller.kernels.run_chunk), one chunk of reference samples
+    """The compiled closed loop (fieldplan.controller.loop_kernels.run_chunk), one chunk of reference samples
     at a time; with ``record`` also every run's time series."""
-    from . import kernels
+    from . import loop_kernels
     m = len(g)
     acc = _accumulators(m)
     state = np.ascontiguousarray(state, dtype=float)
@@ -398,20 +379,20 @@ def _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control,
     pairs = np.full(m, -1, dtype=np.int64)
     chunk = int(max(1, min(_CHUNK, RUN_STEPS_PER_CALL // max(m, 1))))
     for k in range(0, k_end, chunk):
-        table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control, chunk))
-        moving = kernels.run_chunk(k, min(k + chunk, k_end), float(dt_control), substeps,
+        table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control_s, chunk))
+        moving = loop_kernels.run_chunk(k, min(k + chunk, k_end), float(dt_control_s), substeps,
                                    float(threshold), *table, groups, last, state, pairs, int(plant.kind),
                                    plant.packed(m), bool(plant.saturate), *packs, acc["alive"],
                                    acc["max_err"], acc["sq_err"], acc["max_kap"], acc["n_live"],
                                    acc["singular"], acc["diverged_at"], acc["clip_count"], rec, pending)
         if moving == 0:
             break
-    return acc, (_series(rec, dt_control, robot) if record else {})
+    return acc, (_series(rec, dt_control_s, robot) if record else {})
 
 
-def _series(rec, dt_control, robot):
+def _series(rec, dt_control_s, robot):
     """The time series (M, K, ...) of the runs from the compiled loop's rows (M, K', Rec.SIZE)
-    (as kernels._record keeps them): K is the longest run's number of rows; the rows after a
+    (as loop_kernels._record keeps them): K is the longest run's number of rows; the rows after a
     shorter run's end are nan, its command_status there -1."""
     kept = ~np.isnan(rec[:, :, Rec.STATUS])
     rec = rec[:, :int(kept.sum(axis=1).max())]
@@ -423,7 +404,7 @@ def _series(rec, dt_control, robot):
     beta = np.full(rec.shape[:2] + (4,), np.nan)
     beta[rows] = steering_from_twist(rec[..., Rec.STATE + 4:Rec.STATE + 7][rows], robot).beta
     pair = np.where(rows, rec[..., Rec.PAIR], -1).astype(int)
-    return {"t": np.broadcast_to(np.arange(rec.shape[1]) * dt_control, rec.shape[:2]).copy(),
+    return {"t": np.broadcast_to(np.arange(rec.shape[1]) * dt_control_s, rec.shape[:2]).copy(),
             "pose": pose, "reference": ref, "error": err, "beta": beta,
             "speed": rec[..., Rec.STATE + 3], "pair": pair,
             "eta": rec[..., Rec.ETA], "kappa": rec[..., Rec.KAPPA], "nu": rec[..., Rec.NU],

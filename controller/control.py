@@ -16,30 +16,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan import FieldplanError
 from . import equations as eq
 from .dynamics import pack_robot
 from .kinematics import sigma_raw
-from .layouts import (BEST_PAIR, LOW_SPEED, SINGULAR, STEERING_PAIRS, TRACKING, Cmd,
-                      ControllerPack as CP)
+from .layouts import LOW_SPEED, SINGULAR, STEERING_PAIRS, TRACKING, Cmd, ControllerPack as CP
 from .params import RobotParams
+from .spec import ControllerError, ControllerSpec
 
 STATUS_NAMES = {TRACKING: "tracking", SINGULAR: "singular", LOW_SPEED: "low_speed"}
-
-#: kappa above which delta is treated as singular and no inverse is applied.
-KAPPA_SINGULAR = 1e8
-#: A controller choosing its steering pair leaves its pair for a better one when that pair's
-#: kappa is this many times lower (no chattering between two pairs of similar kappa).
-PAIR_HYSTERESIS = 2.0
-
-
-class ControllerError(FieldplanError):
-    """Bad gains, state or reference sample for the controller."""
 
 
 @dataclass(frozen=True)
 class Command:
-    """What the eight motors get, for M states at once (written by the law, fieldplan.controller.kernels).
+    """What the eight motors get, for M states at once (written by the law, fieldplan.controller.law_kernels).
 
     Parameters
     ----------
@@ -91,15 +80,6 @@ class Command:
     packed: np.ndarray
 
 
-def _gain(name, value):
-    g = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy() if np.ndim(value) == 0 \
-        else np.asarray(value, dtype=float)
-    if g.shape != (3,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
-        raise ControllerError(f"{name}: expected a positive number or three positive numbers "
-                              f"(x, y, theta axes), got {value!r}")
-    return g
-
-
 def all_steering_rates(b1, b2, zeta, robot: RobotParams) -> np.ndarray:
     """d beta_i / dt of the four wheels from zeta = (beta1_dot, beta2_dot).
 
@@ -135,69 +115,43 @@ def all_steering_rates(b1, b2, zeta, robot: RobotParams) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FeedbackLinearizingController:
-    """The law of Section 2 with feed-forward; gains per axis (x, y, theta).
+    """The law of Section 2 with feed-forward, for a robot: a :class:`ControllerSpec` (gains,
+    engagement speed, steering pair, thresholds) bound to the robot's nominal parameters.
 
-    [nu, zeta]^T = delta^{-1} (xi_ref_ddot + Kd e_dot + Kp e + alpha). Below
-    ``engagement_speed_m_s`` of reference and robot speed the inverse of delta (whose condition
-    number grows like 1/speed) is not used: the wheels are steered towards the reference's wheel
-    angles and nu is the law's desired acceleration projected on Sigma, so the robot still closes
-    the along-track error; status LOW_SPEED (docs/model.md, section 6). Where kappa exceeds
-    ``kappa_singular`` the command is zero and the status SINGULAR: the caller decides what to
-    do. The law is one compiled kernel (fieldplan.controller.kernels._command), the same the closed loop
-    runs.
+    [nu, zeta]^T = delta^{-1} (xi_ref_ddot + Kd e_dot + Kp e + alpha). Below the spec's
+    engagement speed of reference and robot the inverse of delta (whose condition number grows
+    like 1/speed) is not used: the wheels are steered towards the reference's wheel angles and
+    nu is the law's desired acceleration projected on Sigma, so the robot still closes the
+    along-track error; status LOW_SPEED (docs/model.md, section 6). Where kappa exceeds the
+    spec's ``kappa_singular`` the command is zero and the status SINGULAR: the caller decides
+    what to do. The law is one compiled kernel (fieldplan.controller.law_kernels.command), the
+    same the closed loop runs.
 
     Parameters
     ----------
     robot : RobotParams
         The robot the law is written for (nominal parameters).
-    kp : float or tuple of 3 floats, optional
-        Position gains in 1/s^2 (default 4).
-    kd : float or tuple of 3 floats, optional
-        Velocity gains in 1/s (default 4).
-    engagement_speed_m_s : float, optional
-        Speed below which delta is not inverted (default 0.2 m/s).
-    steer_gain : float, optional
-        Gain steering the wheels to the reference's at low speed, 1/s (default 5).
-    eta_gain : float, optional
-        Gain driving eta to the reference's where Sigma vanishes, 1/s (default 2).
-    kappa_singular : float, optional
-        kappa above which delta counts as singular (default 1e8).
-    steering_pair : {"paper", "best"} or tuple of 2 ints, optional
-        The chart of the law: "paper" (wheels 1, 2, the paper's, default), a fixed pair of
-        wheel numbers from fieldplan.controller.STEERING_PAIRS such as (1, 4), or "best": at each state
-        the pair whose delta is best conditioned, kept until another is ``pair_hysteresis``
-        times better (docs/model.md, section 9).
-    pair_hysteresis : float, optional
-        That ratio, >= 1 (default PAIR_HYSTERESIS = 2).
+    spec : ControllerSpec, optional
+        The law's settings (default ``ControllerSpec()``: the paper's pair, gains 4).
 
-    Raises
-    ------
-    ControllerError
-        If a gain is not positive, a threshold is negative or not finite, or the steering pair
-        is not one of the choices.
+    Examples
+    --------
+    >>> from fieldplan.controller import ControllerSpec, FeedbackLinearizingController, RobotParams
+    >>> from fieldplan.controller import state_from_twist
+    >>> ctl = FeedbackLinearizingController(RobotParams.default(), ControllerSpec(steering_pair="best"))
+    >>> x = state_from_twist([0.0, 0.0, 0.0], [0.8, 0.0, 0.0], ctl.robot)
+    >>> ref = ([0.0, 0.0, 0.0], [0.8, 0.0, 0.0], [0.0, 0.0, 0.0])      # on the reference, straight
+    >>> cmd = ctl.step(0.0, x, ref)
+    >>> float(abs(cmd.nu)) < 1e-12 and bool((abs(cmd.steering_rates) < 1e-12).all())
+    True
     """
 
     robot: RobotParams
-    kp: tuple | float = 4.0
-    kd: tuple | float = 4.0
-    engagement_speed_m_s: float = 0.2
-    steer_gain: float = 5.0
-    eta_gain: float = 2.0
-    kappa_singular: float = KAPPA_SINGULAR
-    steering_pair: str | tuple = "paper"
-    pair_hysteresis: float = PAIR_HYSTERESIS
+    spec: ControllerSpec = ControllerSpec()
 
     def __post_init__(self):
-        object.__setattr__(self, "kp", tuple(_gain("kp", self.kp)))
-        object.__setattr__(self, "kd", tuple(_gain("kd", self.kd)))
-        for name in ("engagement_speed_m_s", "steer_gain", "eta_gain", "kappa_singular"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
-                raise ControllerError(f"{name}: expected a non-negative number, got {v!r}")
-        pair_mode(self.steering_pair)
-        h = self.pair_hysteresis
-        if not (isinstance(h, (int, float)) and np.isfinite(h) and h >= 1):
-            raise ControllerError(f"pair_hysteresis: expected a ratio >= 1, got {h!r}")
+        if not isinstance(self.spec, ControllerSpec):
+            raise ControllerError(f"spec: expected a ControllerSpec, got {type(self.spec).__name__}")
 
     def step(self, t: float, state, reference, previous_pair=None) -> Command:
         """The command for M states and a reference sample.
@@ -251,10 +205,10 @@ class FeedbackLinearizingController:
         if prev.shape not in ((), (m,)) or not np.issubdtype(prev.dtype, np.integer) \
                 or np.any((prev < -1) | (prev >= len(STEERING_PAIRS))):
             raise ControllerError(f"previous_pair: expected {m} indices into STEERING_PAIRS (or -1)")
-        from . import kernels
+        from . import law_kernels
         rows = [np.ascontiguousarray(a, dtype=float) for a in (st, xi_r, xid_r, xidd_r, steer)]
         out = np.empty((m, Cmd.SIZE))
-        kernels.commands(*rows, np.ascontiguousarray(np.broadcast_to(prev, (m,)), dtype=np.int64),
+        law_kernels.commands(*rows, np.ascontiguousarray(np.broadcast_to(prev, (m,)), dtype=np.int64),
                          pack_robot(self.robot), pack_controller(self), out)
         cmd = command_from_pack(out)
         if single:
@@ -265,47 +219,13 @@ class FeedbackLinearizingController:
 def pack_controller(ctl: FeedbackLinearizingController) -> np.ndarray:
     """The controller's gains and thresholds, float64 (ControllerPack.SIZE,) laid out as
     :class:`fieldplan.controller.layouts.ControllerPack`."""
+    sp = ctl.spec
     out = np.empty(CP.SIZE)
-    out[CP.KP:CP.KP + 3], out[CP.KD:CP.KD + 3] = ctl.kp, ctl.kd
-    out[CP.ENGAGEMENT], out[CP.STEER_GAIN] = ctl.engagement_speed_m_s, ctl.steer_gain
-    out[CP.ETA_GAIN], out[CP.KAPPA_SINGULAR] = ctl.eta_gain, ctl.kappa_singular
-    out[CP.PAIR_MODE], out[CP.HYSTERESIS] = pair_mode(ctl.steering_pair), ctl.pair_hysteresis
+    out[CP.KP:CP.KP + 3], out[CP.KD:CP.KD + 3] = sp.kp, sp.kd
+    out[CP.ENGAGEMENT], out[CP.STEER_GAIN] = sp.engagement_speed_m_s, sp.steer_gain
+    out[CP.ETA_GAIN], out[CP.KAPPA_SINGULAR] = sp.eta_gain, sp.kappa_singular
+    out[CP.PAIR_MODE], out[CP.HYSTERESIS] = sp.pair_mode, sp.pair_hysteresis
     return out
-
-
-def pair_mode(steering_pair) -> int:
-    """ControllerPack.PAIR_MODE of a ``steering_pair`` choice: BEST_PAIR for "best", else the
-    pair's index into STEERING_PAIRS ("paper" is (1, 2), index 0).
-
-    Parameters
-    ----------
-    steering_pair : {"paper", "best"} or tuple of 2 ints
-        As :class:`FeedbackLinearizingController` takes it.
-
-    Returns
-    -------
-    int
-        BEST_PAIR (-1) or an index into STEERING_PAIRS.
-
-    Raises
-    ------
-    ControllerError
-        If it is none of these.
-    """
-    if isinstance(steering_pair, str):
-        if steering_pair == "best":
-            return BEST_PAIR
-        if steering_pair == "paper":
-            return 0
-    else:
-        try:
-            key = tuple(sorted(int(w) for w in steering_pair))
-        except (TypeError, ValueError):
-            key = None
-        if key in STEERING_PAIRS:
-            return STEERING_PAIRS.index(key)
-    raise ControllerError(f"steering_pair: expected 'paper', 'best' or two wheel numbers of "
-                          f"{', '.join(map(str, STEERING_PAIRS))}, got {steering_pair!r}")
 
 
 def command_from_pack(pack: np.ndarray) -> Command:

@@ -86,7 +86,7 @@ def kappa(beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
     """2-norm condition number of delta(chi) of (16); inf where delta is singular.
 
     kappa does not depend on theta (R_theta is orthogonal). Computed in closed form, not by an
-    SVD, by the compiled kernel the closed loop uses too (fieldplan.controller.kernels._kappa, the one
+    SVD, by the compiled kernel the closed loop uses too (fieldplan.controller.kappa_kernels, the one
     implementation of the formula; its derivation is in docs/model.md, section 5): relative error
     about machine epsilon times kappa, as for an SVD. delta is singular exactly at eta = 0 and
     where wheel 1 or 2 is at 90 degrees (det delta = eta^2 L^2 cos(beta1) cos(beta2)).
@@ -108,24 +108,25 @@ def kappa(beta1, beta2, eta, robot: RobotParams) -> np.ndarray:
     ModelInputError
         If an input is not finite or the shapes do not broadcast to (N,).
     """
-    from . import kernels
+    from . import kappa_kernels
     b1, b2, et = broadcast_samples(beta1=beta1, beta2=beta2, eta=eta)
     shape = b1.shape
     b1, b2, et = (np.ascontiguousarray(np.ravel(a), dtype=float) for a in (b1, b2, et))
     out = np.empty(b1.shape)
-    kernels.kappa_samples(b1, b2, et, pack_robot(robot), out)
+    kappa_kernels.kappa_samples(b1, b2, et, pack_robot(robot), out)
     return out.reshape(shape)
 
 
 
-def pair_kappa(twist, robot: RobotParams, steering_pair="best",
-               pair_hysteresis: float | None = None, engagement_speed_m_s: float = 0.2):
-    """kappa of delta along a sampled motion in the chart the controller would write its law in.
+def pair_kappa(twist, robot: RobotParams, spec=None):
+    """kappa of delta along a sampled motion in the chart the controller of ``spec`` would
+    write its law in.
 
     For ``steering_pair="best"`` the pair is chosen sample after sample as
-    :class:`fieldplan.controller.FeedbackLinearizingController` chooses it (the best-conditioned pair,
-    kept within the hysteresis ratio), so the largest value is what the law meets along the
-    motion; "paper" gives :func:`kappa` of the same twists (docs/model.md, section 9).
+    :class:`fieldplan.controller.FeedbackLinearizingController` chooses it (the best-conditioned
+    pair, kept within the hysteresis ratio, compared at least at the engagement speed), so the
+    largest value is what the law meets along the motion; a fixed pair gives kappa in its chart
+    (the paper's: :func:`kappa` of the same twists) (docs/model.md, section 9).
 
     Parameters
     ----------
@@ -134,13 +135,8 @@ def pair_kappa(twist, robot: RobotParams, steering_pair="best",
         them.
     robot : RobotParams
         The robot.
-    steering_pair : {"paper", "best"} or tuple of 2 ints, optional
-        As the controller takes it (default "best").
-    pair_hysteresis : float, optional
-        As the controller takes it (default fieldplan.controller.control.PAIR_HYSTERESIS).
-    engagement_speed_m_s : float, optional
-        The controller's engagement speed: pairs are compared at least at this speed (default
-        0.2 m/s).
+    spec : ControllerSpec, optional
+        The controller (default ``ControllerSpec(steering_pair="best")``).
 
     Returns
     -------
@@ -153,19 +149,23 @@ def pair_kappa(twist, robot: RobotParams, steering_pair="best",
     ------
     ModelInputError
         If the twists have the wrong shape or are not finite.
-    fieldplan.controller.ControllerError
-        If the steering pair or the hysteresis ratio is not valid.
+
+    Examples
+    --------
+    >>> from fieldplan.controller import RobotParams, pair_kappa
+    >>> k, pair = pair_kappa([[0.0, 0.8, 0.0]], RobotParams.default())      # a sideways crab
+    >>> bool(k[0] < 3), int(pair[0]) != 0
+    (True, True)
     """
-    from . import kernels
-    from .control import PAIR_HYSTERESIS, FeedbackLinearizingController, pack_controller
+    from . import kappa_kernels
+    from .control import FeedbackLinearizingController, pack_controller
+    from .spec import ControllerSpec
     from .states import twist_norm
     tw = np.atleast_2d(as_rows("twist", twist, 3))
-    ctl = FeedbackLinearizingController(
-        robot, steering_pair=steering_pair, engagement_speed_m_s=engagement_speed_m_s,
-        pair_hysteresis=PAIR_HYSTERESIS if pair_hysteresis is None else pair_hysteresis)
+    ctl = FeedbackLinearizingController(robot, ControllerSpec(steering_pair="best") if spec is None else spec)
     speed = twist_norm(tw, robot)
     u = np.where(speed[:, None] > 0, tw / np.where(speed > 0, speed, 1.0)[:, None], [1.0, 0.0, 0.0])
     kap, pair = np.empty(len(tw)), np.empty(len(tw), dtype=np.int64)
-    kernels.pair_kappa_samples(np.ascontiguousarray(u), np.ascontiguousarray(speed),
-                               pack_robot(robot), pack_controller(ctl), kap, pair)
+    kappa_kernels.pair_kappa_samples(np.ascontiguousarray(u), np.ascontiguousarray(speed),
+                                     pack_robot(robot), pack_controller(ctl), kap, pair)
     return kap, pair

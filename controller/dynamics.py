@@ -53,6 +53,7 @@ def pack_robot(robot: RobotParams) -> np.ndarray:
     out[RP.SPIN] = robot.max_wheel_speed_rad_s
     out[RP.M:RP.M + 9] = inertia_matrix(robot).ravel()
     out[RP.XY:RP.XY + 8] = np.asarray(robot.wheel_xy, dtype=float).ravel()
+    out[RP.RHO2] = robot.rho_m ** 2
     out.flags.writeable = False
     return out
 

@@ -2,7 +2,7 @@
 
 Every function here is plain arithmetic in the part of numpy that numba compiles. Called with
 arrays it broadcasts: :mod:`fieldplan.controller.kinematics`, :mod:`fieldplan.controller.dynamics` and
-:mod:`fieldplan.controller.decoupling` build the public array API on it. :mod:`fieldplan.controller.kernels`
+:mod:`fieldplan.controller.decoupling` build the public array API on it. the kernel modules (:mod:`fieldplan.controller.kernel_base`)
 compiles the same functions with numba for scalars and inlines them into the control law, the
 plants and the closed loop. So a formula changed here changes both, and there is no second copy
 to keep in step (docs/model.md, section 8).
@@ -40,8 +40,10 @@ def where(cond, a, b):
 def _where_compiled(cond, a, b):
     return lambda cond, a, b: a if cond else b
 
-#: |Sigma|^2 below this (m^2) is the crab singularity beta_1 = beta_2 = +-pi/2, where
-#: (beta_1, beta_2) no longer determine a motion (docs/model.md, section 5).
+#: |Sigma|^2 below this (m^2) is the crab singularity of a steering pair's chart (for the
+#: paper's, beta_1 = beta_2 = +-pi/2), where the pair's angles no longer determine a motion
+#: (docs/model.md, sections 5 and 9): the one tolerance of that singularity, in every chart,
+#: metric and module.
 SIGMA_SINGULAR_TOL2 = 1e-24
 
 

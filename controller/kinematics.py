@@ -22,11 +22,6 @@ from ._arrays import as_rows, broadcast_samples
 from .equations import cos_sin
 from .params import RobotParams
 
-#: |Sigma| below this (m) is the crab singularity beta_1 = beta_2 = +-pi/2, where (beta_1, beta_2)
-#: no longer determine a motion.
-SIGMA_SINGULAR_TOL = eq.SIGMA_SINGULAR_TOL2 ** 0.5
-
-
 def wheel_turn(beta_from, beta_to) -> np.ndarray:
     """Smallest signed turn that takes a wheel from ``beta_from`` to ``beta_to``.
 

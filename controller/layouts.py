@@ -1,4 +1,4 @@
-"""The packed layouts of the compiled kernels (fieldplan.controller.kernels), named once: the packers,
+"""The packed layouts of the compiled kernels (fieldplan.controller.kernel_base and the kernel modules), named once: the packers,
 the kernels, the time-series reader (fieldplan.controller.closed_loop) and the tests index them by these
 names. Each is an IntEnum of offsets; a block of several slots is named by its first
 offset, and ``SIZE`` is the length of the pack.
@@ -40,7 +40,7 @@ class State(enum.IntEnum):
 
 class Chart(enum.IntEnum):
     """float64 (8,) coordinates of a state in the chart of a steering pair (i, j): what a plant
-    integrates over a control period (fieldplan.controller.kernels)."""
+    integrates over a control period (fieldplan.controller.plant_kernels)."""
 
     X = 0
     Y = 1
@@ -52,7 +52,7 @@ class Chart(enum.IntEnum):
 
 
 class RobotPack(enum.IntEnum):
-    """float64 (24,) of fieldplan.controller.dynamics.pack_robot."""
+    """float64 (25,) of fieldplan.controller.dynamics.pack_robot."""
 
     H = 0                  # half wheelbase, m
     G = 1                  # half track, m
@@ -63,7 +63,8 @@ class RobotPack(enum.IntEnum):
     SPIN = 6               # wheel-speed limit, rad/s
     M = 7                  # M of (7), 9 slots, row-major
     XY = 16                # wheel positions (4, 2), 8 slots
-    SIZE = 24
+    RHO2 = 24              # rho^2, the wheel centres' squared distance from the reference point, m^2
+    SIZE = 25
 
 
 class ControllerPack(enum.IntEnum):

@@ -155,6 +155,14 @@ class RobotParams:
         return np.hypot(self.wheel_xy[:, 0], self.wheel_xy[:, 1])
 
     @property
+    def rho_m(self) -> float:
+        """rho, the wheel centres' distance from the reference point (the half wheel diagonal),
+        m: the length that turns a yaw rate into the wheels' speed (a turn on the spot at yaw
+        rate w moves every wheel at rho w), so it weighs rotation against translation in the
+        path length and in the twist's norm."""
+        return 0.5 * math.hypot(self.wheelbase_m, self.track_m)
+
+    @property
     def total_mass_kg(self) -> float:
         """m = m_f + 4 m_w of (7)."""
         return self.frame_mass_kg + 4.0 * self.wheel_mass_kg

@@ -10,7 +10,7 @@ the state leaves the period chart-free again (docs/model.md, section 9). Each pl
 :class:`Command` into the inputs it holds over one control period (``inputs``, (M, 8); actuator
 limits applied here), gives the state derivative (``derivative``) and advances the state by
 classical RK4 with the inputs held (``step``). All three run the compiled kernels of
-:mod:`fieldplan.controller.kernels`, the same code as the closed loop of :func:`fieldplan.controller.simulate_batch`;
+:mod:`fieldplan.controller.plant_kernels`, the same code as the closed loop of :func:`fieldplan.controller.simulate_batch`;
 a plant object only validates and packs its parameters (``packed``).
 
 Actuator limits (on by default, ``saturate=False`` reproduces the paper's unlimited case):
@@ -65,7 +65,7 @@ def _rows(state, inputs):
 
 
 class _CompiledPlant:
-    """What both plants share: their kernels (fieldplan.controller.kernels) over M states."""
+    """What both plants share: their kernels (fieldplan.controller.plant_kernels) over M states."""
 
     kind: PlantKind
 
@@ -94,10 +94,10 @@ class _CompiledPlant:
             for the full dynamics; the rates (rad/s) of the pair's wheels; the pair's index into
             fieldplan.controller.STEERING_PAIRS (0, the paper's, when an input row is made by hand).
         """
-        from . import kernels
+        from . import plant_kernels
         pack = np.ascontiguousarray(np.atleast_2d(cmd.packed))
         out = np.empty((pack.shape[0], 8))
-        kernels.plant_inputs(int(self.kind), pack, pack_robot(self.robot), bool(self.saturate), out)
+        plant_kernels.plant_inputs(int(self.kind), pack, pack_robot(self.robot), bool(self.saturate), out)
         return out
 
     def chart(self, state, inputs) -> np.ndarray:
@@ -122,10 +122,10 @@ class _CompiledPlant:
         PlantError
             If the state does not have 11 columns.
         """
-        from . import kernels
+        from . import plant_kernels
         x, u = _rows(state, inputs)
         out = np.empty((len(x), CHART_SIZE))
-        kernels.plant_charts(x, u, pack_robot(self.integrated_robot), out)
+        plant_kernels.plant_charts(x, u, pack_robot(self.integrated_robot), out)
         return out
 
     def derivative(self, state, inputs) -> np.ndarray:
@@ -148,16 +148,16 @@ class _CompiledPlant:
         PlantError
             If the state does not have 11 columns.
         """
-        from . import kernels
+        from . import plant_kernels
         x, u = _rows(state, inputs)
         out = np.empty((len(x), CHART_SIZE))
-        kernels.plant_derivatives(int(self.kind), x, u, *self._packs(len(x)), out)
+        plant_kernels.plant_derivatives(int(self.kind), x, u, *self._packs(len(x)), out)
         return out
 
     def step(self, state, inputs, dt: float, substeps: int = 1) -> np.ndarray:
         """The states after ``dt`` seconds with the inputs held, by classical RK4.
 
-        The integrator of the closed loop (fieldplan.controller.kernels._rk4), in the chart of the
+        The integrator of the closed loop (fieldplan.controller.plant_kernels.rk4), in the chart of the
         inputs' steering pair.
 
         Parameters
@@ -181,10 +181,10 @@ class _CompiledPlant:
         PlantError
             If the state does not have 11 columns.
         """
-        from . import kernels
+        from . import plant_kernels
         x, u = _rows(state, inputs)
         out = np.empty_like(x)
-        kernels.plant_steps(int(self.kind), x, u, *self._packs(len(x)), float(dt) / substeps,
+        plant_kernels.plant_steps(int(self.kind), x, u, *self._packs(len(x)), float(dt) / substeps,
                             int(substeps), out)
         return out
 

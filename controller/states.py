@@ -22,10 +22,6 @@ from .params import RobotParams
 STATE_SIZE = int(State.SIZE)
 
 
-def _rho2(robot: RobotParams) -> float:
-    return (0.5 * robot.wheelbase_m) ** 2 + (0.5 * robot.track_m) ** 2
-
-
 def twist_norm(twist, robot: RobotParams) -> np.ndarray:
     """|v| of body twists in the metric of :func:`fieldplan.controller.equations.twist_dot`: the root mean
     square speed of the four wheel centres, m/s.
@@ -49,7 +45,7 @@ def twist_norm(twist, robot: RobotParams) -> np.ndarray:
     """
     tw = as_rows("twist", twist, 3)
     t = (tw[..., 0], tw[..., 1], tw[..., 2])
-    return np.sqrt(eq.twist_dot(t, t, _rho2(robot)))
+    return np.sqrt(eq.twist_dot(t, t, robot.rho_m ** 2))
 
 
 def state_from_twist(pose, twist, robot: RobotParams, at_rest=None) -> np.ndarray:
@@ -128,7 +124,7 @@ def state_from_steering(pose, eta, beta1, beta2, robot: RobotParams) -> np.ndarr
     et, b1, b2 = (np.asarray(a, dtype=float) for a in (eta, beta1, beta2))
     if not all(np.all(np.isfinite(a)) for a in (et, b1, b2)):
         raise ModelInputError("eta, beta1, beta2: expected finite values")
-    from . import kernels
+    from . import plant_kernels
     p, et, b1, b2 = np.broadcast_arrays(p, *(a[..., None] for a in (et, b1, b2)))
     shape = p.shape[:-1]
     y = np.zeros(shape + (int(Chart.SIZE),))
@@ -136,7 +132,7 @@ def state_from_steering(pose, eta, beta1, beta2, robot: RobotParams) -> np.ndarr
     y[..., Chart.ETA], y[..., Chart.BETA], y[..., Chart.BETA + 1] = et[..., 0], b1[..., 0], b2[..., 0]
     y = np.ascontiguousarray(y.reshape(-1, int(Chart.SIZE)))
     out = np.empty((len(y), STATE_SIZE))
-    kernels.chart_states(y, np.zeros(len(y), dtype=np.int64), pack_robot(robot), out)
+    plant_kernels.chart_states(y, np.zeros(len(y), dtype=np.int64), pack_robot(robot), out)
     return out.reshape(shape + (STATE_SIZE,))
 
 
@@ -167,10 +163,10 @@ def paper_chart(state, robot: RobotParams):
     st = np.asarray(state, dtype=float)
     if st.shape[-1:] < (7,) or st.ndim not in (1, 2) or not np.all(np.isfinite(st[..., :7])):
         raise ModelInputError(f"state: expected finite values of shape (M, >= 7), got {st.shape}")
-    from . import kernels
+    from . import plant_kernels
     rows = np.zeros((int(np.prod(st.shape[:-1], dtype=int)), STATE_SIZE))
     rows[:, :7] = st[..., :7].reshape(-1, 7)
     y = np.empty((len(rows), int(Chart.SIZE)))
-    kernels.plant_charts(rows, np.zeros((len(rows), 8)), pack_robot(robot), y)    # the paper's pair
+    plant_kernels.plant_charts(rows, np.zeros((len(rows), 8)), pack_robot(robot), y)    # the paper's pair
     beta = steering_from_twist(st[..., State.DIRECTION:State.DIRECTION + 3], robot).beta
     return y[:, Chart.ETA].reshape(st.shape[:-1]), beta

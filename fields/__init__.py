@@ -5,10 +5,9 @@ from fieldplan import FieldplanError
 
 from importlib import resources
 
-from .field import Field, FieldError, Row, Waypoint
+from .field import Field, FieldError, FieldWarning, Row, Waypoint
 from .generate import (GeneratedWaypoints, RejectedPoint, RejectReason, WaypointKind, WaypointSpec,
                        generate_rows, generate_waypoints, row_angle_deg, worked_area)
-from .geojson import FieldWarning
 from .complete import Completion, StartSpec, complete_field
 from .sources import FieldSource, file_format, load_field, pick_field, read_fields, read_zones
 from .plan_io import (LAYERS, atomic_write, kappa_colour, layer_name, plan_features, plan_gpkg, plan_kml,

@@ -2,9 +2,9 @@
 origin, with boundary, keep-out zones, crop bands and waypoints, and the footprint queries.
 
 Coordinates: local East-North metres (x East, y North) from ``origin_utm``; headings in rad
-counter-clockwise from East. The footprint queries take poses (N, 3) = (x, y, theta) and a
-robot with ``wheel_xy`` (4, 2), ``wheel_width_m``, ``wheel_radius_m``, ``body_length_m``,
-``body_width_m`` (fieldplan.controller.RobotParams fits; fields/ itself knows no robot model).
+counter-clockwise from East. The footprint queries of a robot are its :class:`Clearance`
+(:meth:`Field.clearance`); the indexes they read are built on first use
+(:mod:`fieldplan.fields.indexes`).
 """
 
 from __future__ import annotations
@@ -15,15 +15,18 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 from pyproj import Proj, Transformer
-from scipy import ndimage
 
 from fieldplan import FieldplanError
 from fieldplan.angles import wrap_mpi_pi
-from . import footprint
+from . import footprint, indexes
 
 
 class FieldError(FieldplanError):
     """A field file, a field feature or a field query is wrong; the message names it."""
+
+
+class FieldWarning(UserWarning):
+    """Something in a field file was accepted with a repair or a guess."""
 
 
 @dataclass(frozen=True)
@@ -67,39 +70,6 @@ class Row:
     width_m: float                 # crop band width
     feature_index: int
 
-
-#: A row index up to this size (bytes) lists every cell of its grid, so that a query finds its
-#: cell by the cell's id; a larger one (a large, sparsely planted bounding box) lists only the
-#: cells some row reaches and finds them by binary search.
-DENSE_ROW_INDEX_BYTES = 64 * 2 ** 20
-
-
-@dataclass
-class _RowIndex:
-    """Row segments binned into square cells, each cell with its id iy * nx + ix and its padded
-    list of segment ids (-1 empty), sorted by id: every cell of the grid when that fits in
-    DENSE_ROW_INDEX_BYTES (row = id), else only the cells that some segment reaches, so the
-    index grows with the rows, not with the field's bounding box. Packed for the compiled
-    queries (fieldplan.fields.footprint)."""
-
-    table: np.ndarray              # (U, 1 + K) int64: cell id, then segment ids
-    segs: np.ndarray               # (S, 6) float64: start, vector, squared length, half width
-    nx: int
-    ny: int
-    x0: float
-    y0: float
-    cell: float
-    reach: float                   # distance beyond which a cell's list may be incomplete
-
-
-@dataclass
-class _Sdf:
-    """Signed distance to the edge of free ground (inside boundary, off keep-out), m."""
-
-    values: np.ndarray             # (ny, nx) float32
-    x0: float
-    y0: float
-    res: float
 
 
 @dataclass(frozen=True)
@@ -374,455 +344,50 @@ class Field:
             Distance in m.
         """
         p = np.ascontiguousarray(_points(xy))
-        idx = self._row_index()
+        idx = self.row_index
         if idx is None:
             return np.full(p.shape[0], np.inf)
         out = np.empty(p.shape[0])
-        footprint.band_clearance(p, idx.table, idx.segs, self._kernel_params(None), out)
+        footprint.band_clearance(p, idx.table, idx.segs, indexes.kernel_params(idx, None), out)
         return out
 
-    def wheel_points(self, poses, robot) -> np.ndarray:
-        """Wheel centres of poses.
 
-        Parameters
-        ----------
-        poses : array_like, shape (N, 3)
-            x, y (m), theta (rad).
-        robot : RobotParams
-            The wheel layout.
-
-        Returns
-        -------
-        numpy.ndarray, shape (N, 4, 2)
-            Local metres.
-        """
-        q = _poses(poses)
-        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        wx, wy = robot.wheel_xy[:, 0], robot.wheel_xy[:, 1]
-        return np.stack([q[:, 0:1] + c[:, None] * wx - s[:, None] * wy,
-                         q[:, 1:2] + s[:, None] * wx + c[:, None] * wy], -1)
-
-    def footprint_clearance(self, poses, robot, wheels: bool = True, body: bool = True):
-        """Wheel and body clearances of poses, in one compiled pass.
-
-        The wheel clearance is the least distance between a wheel's contact patch (a disc of the
-        wheel width around its centre, since wheels steer) and a crop band (negative on a band; inf
-        without rows); the body clearance the distance from the body to the edge of free ground
-        (boundary, holes, obstacles; negative when it sticks out), conservative: the body is covered
-        by discs and the signed-distance raster is lowered by its cell diagonal.
-
-        Parameters
-        ----------
-        poses : array_like, shape (N, 3)
-            x, y (m), theta (rad).
-        robot : RobotParams
-            The footprint.
-        wheels, body : bool, optional
-            Which parts to compute (a part not asked for is inf).
-
-        Returns
-        -------
-        wheel, body : numpy.ndarray, shape (N,)
-            Clearances in m.
-        """
-        q = np.ascontiguousarray(_poses(poses))
-        wheel_xy, offsets, table, segs, sdf, prm, _, _ = self._packed(robot)
-        out = np.empty((q.shape[0], 2))
-        footprint.pose_clearance(q, wheel_xy if wheels else _NO_WHEELS, offsets if body else _NO_DISCS,
-                                 table, segs, sdf, prm, out)
-        return out[:, 0] - robot.wheel_width_m / 2.0, out[:, 1]
-
-    def all_clear(self, poses, robot) -> bool:
-        """Whether :meth:`pose_clear` holds for every pose; stops at the first that is not.
-
-        Parameters
-        ----------
-        poses : array_like, shape (N, 3)
-            x, y (m), theta (rad).
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        bool
-            True when all are clear.
-        """
-        q = np.ascontiguousarray(_poses(poses))
-        return footprint.all_clear(q, *self._packed(robot))
-
-    def clear_at(self, x: float, y: float, theta: float, robot) -> bool:
-        """:meth:`pose_clear` of one pose given as three numbers, without the array checks.
-
-        The state-by-state validity check of a sampling planner.
-
-        Parameters
-        ----------
-        x, y : float
-            Local metres.
-        theta : float
-            Heading, rad.
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        bool
-            True when the pose is clear.
-        """
-        return footprint.pose_clear(float(x), float(y), float(theta), *self._packed(robot))
-
-    def pose_checker(self, robot):
-        """A fast :meth:`clear_at` for ``robot``: the compiled query with its inputs bound once.
-
-        For a sampling planner's validity callback, called hundreds of thousands of times.
+    def clearance(self, robot):
+        """The footprint queries of ``robot`` on this field (made once per footprint).
 
         Parameters
         ----------
         robot : RobotParams
-            The footprint.
+            The footprint (wheel positions and width, body).
 
         Returns
         -------
-        callable
-            ``check(x, y, theta) -> bool`` (floats, local metres and rad).
+        Clearance
+            :class:`fieldplan.fields.clearance.Clearance`.
         """
-        return self.bind(footprint.pose_clear, robot)
-
-    def motion_checker(self, robot):
-        """A fast :meth:`motion_clear` for ``robot``: the compiled query with its inputs bound.
-
-        Parameters
-        ----------
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        callable
-            ``check(start, end, n) -> bool`` with start, end poses (3,) (float arrays or tuples)
-            and n an int.
-        """
-        return self.bind(footprint.motion_clear, robot)
-
-    def bind(self, query, robot):
-        """A compiled query of fieldplan.fields.footprint's form, ``query(a, b, c, *inputs)`` with the
-        field's footprint inputs for ``robot`` (wheel positions, body discs, row index, raster,
-        packed scalars, margins) after its own three arguments, bound to them once (the form
-        of :func:`fieldplan.fields.footprint.pose_clear` and ``motion_clear``; a compiled query elsewhere
-        that calls them, too).
-
-        Parameters
-        ----------
-        query : callable
-            The compiled query.
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        callable
-            ``check(a, b, c)``: ``query(a, b, c, *inputs)``.
-        """
-        w, o, t, sg, sdf, prm, wm, bm = self._packed(robot)
-
-        def check(a, b, c):
-            return query(a, b, c, w, o, t, sg, sdf, prm, wm, bm)
-        return check
-
-    def motion_clear(self, start, end, n: int, robot) -> bool:
-        """Whether the n poses start + f (end - start), f = 0 .. 1 evenly, are all clear.
-
-        Stops at the first pose that is not, checking coarse to fine.
-
-        Parameters
-        ----------
-        start, end : numpy.ndarray, shape (3,)
-            Poses x, y (m), theta (rad).
-        n : int
-            Number of poses.
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        bool
-            True when all are clear (:meth:`pose_clear`).
-        """
-        return footprint.motion_clear(np.asarray(start, dtype=float), np.asarray(end, dtype=float),
-                                      int(n), *self._packed(robot))
-
-    def _packed(self, robot):
-        """The compiled queries' inputs for ``robot``: wheel positions, body disc offsets, the
-        row index (table, segments), the raster, packed scalars, and the wheel-centre and body
-        margins of :meth:`pose_clear`."""
-        key = ("packed", robot.body_length_m, robot.body_width_m, robot.wheel_width_m,
-               robot.wheel_xy.tobytes())
-        packed = self._cache.get(key)
-        if packed is None:
-            offsets, radius = _body_disc_offsets(robot)
-            idx = self._row_index()
-            table, segs = (idx.table, idx.segs) if idx is not None else (_NO_TABLE, _NO_SEGS)
-            packed = self._cache[key] = (np.ascontiguousarray(robot.wheel_xy, dtype=float), offsets,
-                                         table, segs, self._sdf().values, self._kernel_params(radius),
-                                         self.clearance_m + robot.wheel_width_m / 2.0, self.clearance_m)
-        return packed
-
-    def _kernel_params(self, disc_radius):
-        """The packed scalars of fieldplan.fields.footprint's kernels for this field (and a disc radius)."""
-        idx = self._row_index()
-        sdf = self._sdf() if disc_radius is not None else None
-        prm = np.zeros(footprint.P_SIZE)
-        if idx is not None:
-            prm[[footprint.P_NX, footprint.P_NY, footprint.P_X0, footprint.P_Y0, footprint.P_CELL,
-                 footprint.P_REACH]] = idx.nx, idx.ny, idx.x0, idx.y0, idx.cell, idx.reach
-        if sdf is not None:
-            prm[[footprint.P_SX0, footprint.P_SY0, footprint.P_SRES, footprint.P_RADIUS]] = \
-                sdf.x0, sdf.y0, sdf.res, disc_radius
-        return prm
-
-    def wheel_clearance(self, poses, robot) -> np.ndarray:
-        """Least distance between a wheel's contact patch and a crop band, negative on a band
-        (see :meth:`footprint_clearance`).
-
-        Parameters
-        ----------
-        poses : array_like, shape (N, 3)
-            x, y (m), theta (rad).
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        numpy.ndarray, shape (N,)
-            Distance in m.
-        """
-        return self.footprint_clearance(poses, robot, body=False)[0]
-
-    def wheels_clear(self, poses, robot) -> np.ndarray:
-        """Whether no wheel's contact patch is on a crop band, with the field's clearance margin.
-
-        Parameters
-        ----------
-        poses : array_like, shape (N, 3)
-            x, y (m), theta (rad).
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        numpy.ndarray of bool, shape (N,)
-        """
-        return self.wheel_clearance(poses, robot) >= self.clearance_m
-
-    def body_clearance(self, poses, robot) -> np.ndarray:
-        """Distance from the body to the edge of free ground, negative when it sticks out
-        (see :meth:`footprint_clearance`).
-
-        Parameters
-        ----------
-        poses : array_like, shape (N, 3)
-            x, y (m), theta (rad).
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        numpy.ndarray, shape (N,)
-            Distance in m.
-        """
-        return self.footprint_clearance(poses, robot, wheels=False)[1]
-
-    def body_clear(self, poses, robot) -> np.ndarray:
-        """Whether the body rectangle lies on free ground with the clearance margin.
-
-        Parameters
-        ----------
-        poses : array_like, shape (N, 3)
-            x, y (m), theta (rad).
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        numpy.ndarray of bool, shape (N,)
-        """
-        return self.body_clearance(poses, robot) >= self.clearance_m
-
-    def pose_clear(self, poses, robot) -> np.ndarray:
-        """Whether the robot can stand at the poses: :meth:`wheels_clear` and :meth:`body_clear`.
-
-        Parameters
-        ----------
-        poses : array_like, shape (N, 3)
-            x, y (m), theta (rad).
-        robot : RobotParams
-            The footprint.
-
-        Returns
-        -------
-        numpy.ndarray of bool, shape (N,)
-        """
-        wheel, body = self.footprint_clearance(poses, robot)
-        return (wheel >= self.clearance_m) & (body >= self.clearance_m)
+        from .clearance import Clearance, footprint_key
+        key = ("clearance", footprint_key(robot))
+        cl = self._cache.get(key)
+        if cl is None:
+            cl = self._cache[key] = Clearance(self, robot)
+        return cl
 
     # -- indexes --------------------------------------------------------------------------------
-    def _row_index(self) -> _RowIndex | None:
-        if "rows" in self._cache:
-            return self._cache["rows"]
-        if not self.rows:
-            self._cache["rows"] = None
-            return None
-        segs, half = [], []
-        for r in self.rows:
-            c = np.asarray(r.line.coords)[:, :2]
-            segs.append(np.stack([c[:-1], c[1:]], 1))
-            half.append(np.full(len(c) - 1, r.width_m / 2.0))
-        segs = np.concatenate(segs)
-        half = np.concatenate(half)
-        keep = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1) > 1e-9
-        segs, half = segs[keep], half[keep]
-        cell = 1.0                      # m: a cell lists the few rows within reach of it
-        reach = 0.5                     # distances beyond this are reported as this lower bound
-        minx, miny, maxx, maxy = self.boundary.bounds
-        minx, miny = min(minx, segs[..., 0].min()) - 1, min(miny, segs[..., 1].min()) - 1
-        maxx, maxy = max(maxx, segs[..., 0].max()) + 1, max(maxy, segs[..., 1].max()) + 1
-        nx, ny = int(np.ceil((maxx - minx) / cell)), int(np.ceil((maxy - miny) / cell))
-        # each segment goes into every cell its capsule of radius (reach + half width) touches:
-        # per strip of cells in y, the x-range of the segment clipped to the strip's y-range
-        # widened by the radius (a superset, exact enough to keep the lists short)
-        rad = reach + half
-        ay, by = segs[:, 0, 1], segs[:, 1, 1]
-        iy_lo = np.floor((np.minimum(ay, by) - rad - miny) / cell).astype(np.int64).clip(0, ny - 1)
-        iy_hi = np.floor((np.maximum(ay, by) + rad - miny) / cell).astype(np.int64).clip(0, ny - 1)
-        nstrip = iy_hi - iy_lo + 1
-        sid = np.repeat(np.arange(len(segs)), nstrip)
-        iy = iy_lo[sid] + (np.arange(nstrip.sum()) - np.repeat(np.cumsum(nstrip) - nstrip, nstrip))
-        y_lo = miny + iy * cell - rad[sid]
-        y_hi = miny + (iy + 1) * cell + rad[sid]
-        a, b = segs[sid, 0], segs[sid, 1]
-        dy = b[:, 1] - a[:, 1]
-        flat = np.abs(dy) < 1e-12
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t0 = np.where(flat, 0.0, (y_lo - a[:, 1]) / dy)
-            t1 = np.where(flat, 1.0, (y_hi - a[:, 1]) / dy)
-        tmin = np.clip(np.minimum(t0, t1), 0.0, 1.0)
-        tmax = np.clip(np.maximum(t0, t1), 0.0, 1.0)
-        xa = a[:, 0] + tmin * (b[:, 0] - a[:, 0])
-        xb = a[:, 0] + tmax * (b[:, 0] - a[:, 0])
-        ix_lo = np.floor((np.minimum(xa, xb) - rad[sid] - minx) / cell).astype(np.int64).clip(0, nx - 1)
-        ix_hi = np.floor((np.maximum(xa, xb) + rad[sid] - minx) / cell).astype(np.int64).clip(0, nx - 1)
-        ncell = ix_hi - ix_lo + 1
-        sid2 = np.repeat(sid, ncell)
-        ix = np.repeat(ix_lo, ncell) + (np.arange(ncell.sum()) - np.repeat(np.cumsum(ncell) - ncell, ncell))
-        cell_id = np.repeat(iy, ncell) * nx + ix
-        order = np.lexsort((sid2, cell_id))
-        cell_id, seg_id = cell_id[order], sid2[order]
-        starts = np.searchsorted(cell_id, cell_id, side="left")
-        slot = np.arange(len(cell_id)) - starts
-        k = int(slot.max()) + 1 if len(slot) else 1
-        ids, row = np.unique(cell_id, return_inverse=True)
-        table = np.full((len(ids), 1 + k), -1, dtype=np.int64)
-        table[:, 0] = ids
-        table[row, 1 + slot] = seg_id
-        if nx * ny * (1 + k) * 8 <= DENSE_ROW_INDEX_BYTES:
-            # every cell of the grid a row of its own, found by its id without a search
-            dense = np.full((nx * ny, 1 + k), -1, dtype=np.int64)
-            dense[:, 0] = np.arange(nx * ny)
-            dense[ids] = table
-            table = dense
-        d = segs[:, 1] - segs[:, 0]
-        packed = np.column_stack([segs[:, 0], d, np.einsum("ij,ij->i", d, d), half])
-        idx = _RowIndex(table=table, segs=np.ascontiguousarray(packed), nx=nx, ny=ny, x0=float(minx),
-                        y0=float(miny), cell=cell, reach=reach)
-        self._cache["rows"] = idx
-        return idx
+    @property
+    def row_index(self):
+        """The crop rows' cell index (:class:`fieldplan.fields.indexes.RowIndex`, built on
+        first use), or None without rows."""
+        if "rows" not in self._cache:
+            self._cache["rows"] = indexes.row_index(self.rows, self.boundary.bounds)
+        return self._cache["rows"]
 
-    def _sdf(self) -> _Sdf:
-        if "sdf" in self._cache:
-            return self._cache["sdf"]
-        minx, miny, maxx, maxy = self.boundary.bounds
-        area = (maxx - minx + 4) * (maxy - miny + 4)
-        res = max(0.05, float(np.sqrt(area / 2.5e6)))
-        x0, y0 = minx - 2.0, miny - 2.0
-        nx, ny = int(np.ceil((maxx + 2 - x0) / res)) + 1, int(np.ceil((maxy + 2 - y0) / res)) + 1
-        xs = x0 + np.arange(nx) * res
-        ys = y0 + np.arange(ny) * res
-        inside = grid_contains(self.free, xs, ys)
-        d_in = _cell_distance(inside) * res
-        d_out = _cell_distance(~inside) * res
-        values = np.where(inside, d_in - 0.5 * res, -(d_out - 0.5 * res)).astype(np.float32)
-        sdf = _Sdf(values=values, x0=x0, y0=y0, res=res)
-        self._cache["sdf"] = sdf
-        return sdf
-
-
-#: A grid point this close (m) to a polygon's edge along its row, or a row this close to a
-#: vertex's height, is decided by shapely itself in :func:`grid_contains`.
-GRID_EDGE_TOLERANCE_M = 1e-6
-
-
-def grid_contains(geometry, xs, ys) -> np.ndarray:
-    """``shapely.contains_xy(geometry, x, y)`` at every point of the grid xs x ys, by rows.
-
-    Each row counts the polygon edges it crosses left of each point (even-odd: a point inside
-    has crossed an odd number of rings' edges, holes included); a point within
-    GRID_EDGE_TOLERANCE_M of a crossing, or on a row that close to a vertex's height, gets
-    shapely's answer instead, so the result is shapely's (a point on the boundary is not
-    contained) at a small share of the cost of asking shapely for every point.
-
-    Parameters
-    ----------
-    geometry : shapely.Polygon or shapely.MultiPolygon
-        The area.
-    xs : numpy.ndarray, shape (W,)
-        Increasing x of the grid's columns.
-    ys : numpy.ndarray, shape (H,)
-        y of its rows.
-
-    Returns
-    -------
-    numpy.ndarray of bool, shape (H, W)
-        True where the point is inside.
-    """
-    xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
-    rings = [shapely.get_coordinates(r) for p in shapely.get_parts(geometry) if not p.is_empty
-             for r in (p.exterior, *p.interiors)]
-    out = np.zeros((len(ys), len(xs)), dtype=bool)
-    if not rings:
-        return out
-    a = np.concatenate([r[:-1] for r in rings])
-    b = np.concatenate([r[1:] for r in rings])
-    lo, hi = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
-    heights = np.sort(a[:, 1])
-    tol = GRID_EDGE_TOLERANCE_M
-    unsure = np.zeros_like(out)
-    for j, y in enumerate(ys):
-        near = np.searchsorted(heights, [y - tol, y + tol])
-        if near[1] > near[0]:                          # a vertex at this height
-            unsure[j] = True
-            continue
-        cross = (lo < y) & (y < hi)
-        e0, e1 = a[cross], b[cross]
-        xc = np.sort(e0[:, 0] + (y - e0[:, 1]) * (e1[:, 0] - e0[:, 0]) / (e1[:, 1] - e0[:, 1]))
-        k = np.searchsorted(xc, xs)
-        out[j] = k % 2 == 1
-        if len(xc):
-            gap = np.minimum(np.abs(xs - xc[np.maximum(k - 1, 0)]), np.abs(xc[np.minimum(k, len(xc) - 1)] - xs))
-            unsure[j] = gap < tol
-    if unsure.any():
-        jj, ii = np.nonzero(unsure)
-        out[jj, ii] = shapely.contains_xy(geometry, xs[ii], ys[jj])
-    return out
-
-
-def _cell_distance(mask) -> np.ndarray:
-    """For each cell of ``mask`` (H, W) the distance (in cells) to the nearest cell where it is
-    False: scipy.ndimage.distance_transform_edt's values, from its feature transform with the
-    squared distances summed in integers (the same numbers, at less than half the cost)."""
-    ft = ndimage.distance_transform_edt(mask, return_distances=False, return_indices=True)
-    dy = ft[0] - np.arange(mask.shape[0], dtype=ft.dtype)[:, None]
-    dx = ft[1] - np.arange(mask.shape[1], dtype=ft.dtype)[None, :]
-    return np.sqrt((dy * dy + dx * dx).astype(np.float64))
+    @property
+    def free_ground_raster(self):
+        """The signed distance to the edge of free ground on a grid
+        (:class:`fieldplan.fields.indexes.FreeGroundRaster`, built on first use)."""
+        if "sdf" not in self._cache:
+            self._cache["sdf"] = indexes.free_ground_raster(self.free, self.boundary.bounds)
+        return self._cache["sdf"]
 
 
 def _rows(name, value, width, what):
@@ -833,21 +398,6 @@ def _rows(name, value, width, what):
         raise FieldError(f"{name}: expected finite shape (N, {width}){what}, got {np.shape(value)}")
     return a
 
-
-def _body_disc_offsets(robot):
-    """Offsets (D,) m along the body axis of discs covering the body rectangle, and their
-    radius: D = ceil(length / width) discs of equal length."""
-    n = max(1, int(np.ceil(robot.body_length_m / robot.body_width_m)))
-    seg = robot.body_length_m / n
-    offs = (np.arange(n) + 0.5) * seg - robot.body_length_m / 2.0
-    return offs, float(np.hypot(seg / 2.0, robot.body_width_m / 2.0))
-
-
-#: Empty inputs of the compiled queries: no rows, no wheels or no body discs to check.
-_NO_TABLE = np.zeros((0, 2), np.int64)
-_NO_SEGS = np.zeros((0, 6))
-_NO_WHEELS = np.zeros((0, 2))
-_NO_DISCS = np.zeros(0)
 
 
 def _pairs(name, a, b):
@@ -869,6 +419,3 @@ def _pairs(name, a, b):
 def _points(xy) -> np.ndarray:
     return _rows("points", xy, 2, "")
 
-
-def _poses(poses) -> np.ndarray:
-    return _rows("poses", poses, 3, " (x, y, theta)")

@@ -440,7 +440,7 @@ def _place(field, robot, work, tree, rows, xy):
         for d in ALONG_SHIFTS_M:
             for h in (0.0, math.pi / 2):
                 q = xy + d * np.array([math.cos(h), math.sin(h)])
-                if work.contains(shapely.Point(q)) and field.pose_clear(np.array([[q[0], q[1], 0.0]]), robot)[0]:
+                if work.contains(shapely.Point(q)) and field.clearance(robot).pose_clear(np.array([[q[0], q[1], 0.0]]))[0]:
                     return (q[0], q[1], None), ""
         return None, "the robot does not fit within 8 m of it (field edge or obstacle)"
     j = int(tree.nearest(shapely.Point(xy)))
@@ -471,7 +471,7 @@ def _place(field, robot, work, tree, rows, xy):
             q = xy + along * u + lat * n
             if not work.contains(shapely.Point(q)):
                 continue
-            if field.pose_clear(np.array([[q[0], q[1], h]]), robot)[0]:
+            if field.clearance(robot).pose_clear(np.array([[q[0], q[1], h]]))[0]:
                 return (q[0], q[1], h), ""
     return None, (f"the robot fits in no crop gap within {SNAP_REACH_M:g} m across and "
                   f"{max(ALONG_SHIFTS_M):g} m along the rows of it")

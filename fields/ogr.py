@@ -28,7 +28,8 @@ from pyproj import CRS
 from pyproj.exceptions import CRSError
 
 from .field import FieldError
-from .geojson import ROLES, lonlat_converter
+from .features import lonlat_converter
+from .geojson import ROLES
 
 #: File name endings read through GDAL.
 SUFFIXES = (".kml", ".kmz", ".shp", ".zip", ".gpkg", ".gpx", ".gml", ".fgb", ".sqlite")

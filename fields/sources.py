@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from . import geojson, isoxml, ogr
+from . import build, geojson, isoxml, ogr
 from .field import Field, FieldError
 
 
@@ -52,7 +52,7 @@ class FieldSource:
     problem: str | None = None
 
     def load(self) -> Field:
-        """The field in local metres (:func:`fieldplan.fields.geojson.build_field`).
+        """The field in local metres (:func:`fieldplan.fields.build.build_field`).
 
         Returns
         -------
@@ -66,7 +66,7 @@ class FieldSource:
         """
         if self.problem:
             raise FieldError(self.problem)
-        return geojson.build_field(self.collection, self.name)
+        return build.build_field(self.collection, self.name)
 
 
 def file_format(path) -> str:
@@ -230,7 +230,7 @@ def load_field(source, field=None) -> Field:
     """Read a field file or a GeoJSON dict into a :class:`Field` in local metres.
 
     Projects to the field's UTM zone around a local origin (see
-    :func:`fieldplan.fields.geojson.build_field`); repairs and guesses are FieldWarnings.
+    :func:`fieldplan.fields.build.build_field`); repairs and guesses are FieldWarnings.
 
     Parameters
     ----------

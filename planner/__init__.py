@@ -1,24 +1,39 @@
 """The planner: OMPL candidates around crop rows, C2 smoothing, kappa and ICR scoring, TOPPRA
-timing, the survey (the paper's second mitigation)."""
+timing, the survey (the paper's second mitigation), and the closed-loop evaluation and
+calibration of plans.
 
-from fieldplan import FieldplanError
+>>> from fieldplan import fields, planner
+>>> from fieldplan.controller import RobotParams
+>>> field = fields.load_field(fields.example_path("small"))
+>>> w = field.waypoints
+>>> leg = planner.plan_leg(field, RobotParams.default(), planner.waypoint_pose(w[0]),
+...                        planner.waypoint_pose(w[1]), planner.PlanConfig(time_budget_s=10))
+>>> leg.status, leg.max_kappa < leg.trajectory.duration_s
+('planned', True)
+"""
+
+from fieldplan.errors import FieldplanError
 
 from .calibration import Calibration, CalibrationError, Manoeuvre, ManoeuvreKind, calibrate
 from .config import PLANNERS, PlanConfig, PlanConfigError
-from .montecarlo import Evaluation, EvaluationError, evaluate
 from .farm import FarmError, plan_fields
+from .leg import plan_leg, pose_problem
+from .montecarlo import Evaluation, EvaluationError, evaluate
 from .path import SmoothPath
-from .scoring import Score, score_path
-from .survey import (Candidate, LegPlan, PlanError, SurveyPlan, order_waypoints, plan_leg,
-                     plan_survey, pose_problem, waypoint_pose)
+from .results import Candidate, LegPlan, PlanError, SurveyPlan
 from .ros import RosExportError, frame_ids, write_bag
-from .timing import Trajectory, TimingResult, time_path
+from .scoring import Score, score_path
+from .survey import plan_survey
+from .timing import TimingResult, time_path
+from .tour import order_waypoints, waypoint_pose
+from .trajectory import ChainTrajectory, Dwell, Trajectory
 from .uncertainty import UncertaintyError, UncertaintySpec
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
-__all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "calibrate", "Candidate", "evaluate", "Evaluation", "EvaluationError", "FarmError", "FieldplanError",
-           "frame_ids", "LegPlan", "LegStatus", "order_waypoints", "plan_fields", "plan_leg",
-           "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS", "pose_problem",
-           "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
+__all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "calibrate", "Candidate",
+           "ChainTrajectory", "Dwell", "evaluate", "Evaluation", "EvaluationError", "FarmError",
+           "FieldplanError", "frame_ids", "LegPlan", "LegStatus", "order_waypoints", "plan_fields",
+           "plan_leg", "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS",
+           "pose_problem", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
            "SurveyPlan", "time_path", "TimingResult", "Trajectory", "UncertaintyError",
            "UncertaintySpec", "Verdict", "waypoint_pose", "write_bag"]

@@ -24,13 +24,12 @@ from __future__ import annotations
 import enum
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan import controller
-from fieldplan.controller.equations import field_to_body
-from fieldplan.controller.references import CurveReference, positions_along
+from fieldplan.controller import ControllerSpec, path_motion, simulate_batch
+from fieldplan.controller.references import CurveReference, Reference, SpiralReference
 from fieldplan import FieldplanError
 
 from .montecarlo import wilson
@@ -60,47 +59,6 @@ class ManoeuvreKind(enum.StrEnum):
     DECELERATION = "deceleration"           # a straight run slowing towards the engagement speed
 
 
-@dataclass(frozen=True)
-class Spiral:
-    """A path whose curvature changes smoothly from k0 to k1 over its length, driven at constant
-    speed, heading along the path: k(s) = k0 + (k1 - k0) (3 u^2 - 2 u^3), u = s / length.
-
-    Parameters
-    ----------
-    speed_m_s : float
-        Speed, m/s.
-    k0, k1 : float
-        Curvature at the start and the end, 1/m (positive: left).
-    length_m : float
-        Path length, m.
-    """
-
-    speed_m_s: float
-    k0: float
-    k1: float
-    length_m: float
-    _spline: object = field(init=False, repr=False, compare=False, default=None)
-
-    def __post_init__(self):
-        object.__setattr__(self, "_spline", positions_along(self._theta, self.length_m, 0.001))
-
-    def _theta(self, s):
-        u = s / self.length_m
-        return self.k0 * s + (self.k1 - self.k0) * self.length_m * (u ** 3 - 0.5 * u ** 4)
-
-    def xi_at(self, t):
-        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3), at the constant speed."""
-        v = self.speed_m_s
-        s = np.clip(np.asarray(t, dtype=float) * v, 0.0, self.length_m)
-        u = s / self.length_m
-        th = self._theta(s)
-        k = self.k0 + (self.k1 - self.k0) * (3 * u ** 2 - 2 * u ** 3)
-        dk = (self.k1 - self.k0) * (6 * u - 6 * u ** 2) / self.length_m
-        c, sn = np.cos(th), np.sin(th)
-        xi = np.column_stack([self._spline(s), th])
-        return xi, np.column_stack([v * c, v * sn, v * k]), np.column_stack([-v * v * k * sn, v * v * k * c, v * v * dk])
-
-
 def _plateau_radius(radius, turn, ramp):
     """The min_radius_m of a CurveReference whose tightest curvature is exactly 1 / radius: its
     plateau of length turn r is smoothed by erf over ``ramp``, which lowers the peak to
@@ -113,7 +71,7 @@ def _plateau_radius(radius, turn, ramp):
 
 
 @dataclass(frozen=True)
-class Manoeuvre:
+class Manoeuvre(Reference):
     """A short reference for the closed loop: a straight-curve-straight path driven with the body
     at a constant crab angle to the path, at a speed that may fall linearly in s.
 
@@ -124,7 +82,7 @@ class Manoeuvre:
     value : float
         Its parameter (distance of the ICR to the singular place in m, crab margin to 90 degrees
         in rad, or end speed in m/s).
-    curve : CurveReference or Spiral
+    curve : CurveReference or SpiralReference
         The path and its speed at the start (``speed_m_s``).
     crab_rad : float, optional
         The body's heading to the path, rad.
@@ -134,7 +92,7 @@ class Manoeuvre:
 
     kind: ManoeuvreKind
     value: float
-    curve: CurveReference | Spiral
+    curve: CurveReference | SpiralReference
     crab_rad: float = 0.0
     end_speed_m_s: float | None = None
 
@@ -144,14 +102,10 @@ class Manoeuvre:
         return 0.0 if v1 is None else (v1 * v1 - v0 * v0) / (2.0 * self.curve.length_m)
 
     @property
-    def duration(self) -> float:
+    def duration_s(self) -> float:
         """Time to drive the path, s."""
         a, v0 = self._accel, self.curve.speed_m_s
         return self.curve.length_m / v0 if a == 0.0 else (self.end_speed_m_s - v0) / a
-
-    def __call__(self, t):
-        xi, xid, xidd = self.xi_at(np.array([float(t)]))
-        return xi[0], xid[0], xidd[0]
 
     def xi_at(self, t):
         """The reference of fieldplan.controller.simulate for many times at once.
@@ -167,7 +121,7 @@ class Manoeuvre:
             Pose and its derivatives, field frame.
         """
         v0, a = self.curve.speed_m_s, self._accel
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration_s)
         s = np.minimum(v0 * t + 0.5 * a * t * t, self.curve.length_m)
         sd = v0 + a * t
         base, bd, bdd = self.curve.xi_at(s / v0)          # at constant speed v0: p' v0, p'' v0^2
@@ -177,20 +131,19 @@ class Manoeuvre:
         xidd = bdd / (v0 * v0) * (sd * sd)[:, None] + bd / v0 * a
         return xi, xid, xidd
 
-    def max_kappa(self, robot, engagement_speed_m_s: float, dt: float = 0.01, steering_pair: str = "paper"):
-        """Nominal max kappa(delta) and min ICR-to-wheel distance along the manoeuvre, where the
-        reference moves at least at the engagement speed (the controller inverts delta there only).
+    def max_kappa(self, robot, controller: ControllerSpec, dt_s: float = 0.01):
+        """Nominal max kappa(delta) of ``controller`` and min ICR-to-wheel distance along the
+        manoeuvre, where the reference moves at least at the controller's engagement speed (it
+        inverts delta there only).
 
         Parameters
         ----------
         robot : RobotParams
             The robot.
-        engagement_speed_m_s : float
-            The controller's engagement speed, m/s.
-        dt : float, optional
+        controller : ControllerSpec
+            The controller whose kappa is meant.
+        dt_s : float, optional
             Sampling step, s (default 0.01, the control period).
-        steering_pair : {"paper", "best"}, optional
-            The controller whose kappa is meant (default "paper").
 
         Returns
         -------
@@ -199,12 +152,11 @@ class Manoeuvre:
         min_icr_m : float
             m; inf for a pure translation.
         """
-        t = np.arange(0.0, self.duration + 0.5 * dt, dt)
+        t = np.arange(0.0, self.duration_s + 0.5 * dt_s, dt_s)
         xi, xid, _ = self.xi_at(t)
-        vx, vy = field_to_body(np.cos(xi[:, 2]), np.sin(xi[:, 2]), xid[:, 0], xid[:, 1])
-        tw = np.column_stack([vx, vy, xid[:, 2]])
-        engaged = np.hypot(tw[:, 0], tw[:, 1]) >= engagement_speed_m_s
-        k, d = kappa_and_icr(tw[engaged], robot, steering_pair, engagement_speed_m_s)
+        tw = path_motion(xi, xid, None, robot).twist
+        engaged = np.hypot(tw[:, 0], tw[:, 1]) >= controller.engagement_speed_m_s
+        k, d = kappa_and_icr(tw[engaged], robot, controller)
         return float(k.max()) if len(k) else 1.0, float(d.min()) if len(d) else math.inf
 
 
@@ -236,7 +188,7 @@ def manoeuvres(robot, speed_m_s: float = 0.8, per_kind: int = 24) -> list[Manoeu
         # a left turn widening from radius 0.6 W/2 until the ICR is v inside that line
         inner = max(half_w - v, 0.6 * half_w)
         out.append(Manoeuvre(ManoeuvreKind.LINE12_INSIDE, float(v),
-                             Spiral(speed_m_s, 1.0 / (0.6 * half_w), 1.0 / inner, 2.0)))
+                             SpiralReference(speed_m_s, 1.0 / (0.6 * half_w), 1.0 / inner, 2.0)))
     for e in np.geomspace(1.0, 1e-3, per_kind):    # straight, crab 90 degrees minus e
         out.append(Manoeuvre(ManoeuvreKind.CRAB, float(e), CurveReference(speed_m_s, 0.0, 1.0, 3.0),
                              crab_rad=math.pi / 2 - e))
@@ -421,9 +373,8 @@ def default_spec(robot) -> UncertaintySpec:
 
 
 def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: int = 200,
-              kp: float = 4.0, kd: float = 4.0, error_budget: float | None = None, seed: int = 0,
-              speed_m_s: float = 0.8, engagement_speed_m_s: float = 0.2, per_kind: int = 24,
-              steering_pair: str = "paper") -> Calibration:
+              controller: ControllerSpec | None = None, error_budget: float | None = None, seed: int = 0,
+              speed_m_s: float = 0.8, per_kind: int = 24) -> Calibration:
     """Run the manoeuvre library in closed loop and calibrate the kappa limits.
 
     Parameters
@@ -435,21 +386,16 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
         the robot's steering lag).
     trials : int, optional
         Runs per manoeuvre (default 200).
-    kp, kd : float, optional
-        The controller's gains (default 4, 4).
+    controller : ControllerSpec, optional
+        The controller calibrated (default ``ControllerSpec()``); the manoeuvres' kappa is its.
     error_budget : float, optional
         Error budget of kappa_precise, m (default :func:`error_budget_m` of the robot).
     seed : int, optional
         Seeds the plant draws (default 0).
     speed_m_s : float, optional
         Cruise speed of the manoeuvres, m/s (default 0.8).
-    engagement_speed_m_s : float, optional
-        The controller's engagement speed, m/s (default 0.2).
     per_kind : int, optional
         Manoeuvres of each kind (default 24).
-    steering_pair : {"paper", "best"}, optional
-        The controller calibrated (fieldplan.controller.FeedbackLinearizingController's steering pair;
-        default "paper"); the manoeuvres' kappa is that controller's.
 
     Returns
     -------
@@ -468,21 +414,20 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     if not (math.isfinite(budget) and budget > 0):
         raise CalibrationError(f"error budget: expected a positive number of metres, got {error_budget!r}")
     lib = manoeuvres(robot, speed_m_s, per_kind)
-    nominal = [m.max_kappa(robot, engagement_speed_m_s, steering_pair=steering_pair) for m in lib]
-    ctl = controller.FeedbackLinearizingController(robot, kp=kp, kd=kd, engagement_speed_m_s=engagement_speed_m_s,
-                                                   steering_pair=steering_pair)
+    spec_c = ControllerSpec() if controller is None else controller
+    nominal = [m.max_kappa(robot, spec_c) for m in lib]
+    ctl = spec_c.controller(robot)
     rng = np.random.default_rng(seed)
     groups = np.repeat(np.arange(len(lib)), trials)
     plant = spec.plant(robot, spec.draw(rng, len(groups)))
-    res = controller.simulate_batch(lib, robot, ctl, plant, groups=groups)
+    res = simulate_batch(lib, robot, ctl, plant, groups=groups)
     tracked = res.status == "tracked"
     kap = np.array([nominal[g][0] for g in groups])
     fin = lambda v: v if math.isfinite(v) else None            # JSON: no infinities
     per = [{"kind": str(m.kind), "value": m.value, "max_kappa": fin(nominal[i][0]), "min_icr_m": fin(nominal[i][1]),
             "runs": trials, "tracked": int(tracked[groups == i].sum())} for i, m in enumerate(lib)]
-    prov = {"robot": robot.as_dict(), "uncertainty": str(spec), "kp": kp, "kd": kd, "trials": trials,
-            "seed": seed, "speed_m_s": speed_m_s, "engagement_speed_m_s": engagement_speed_m_s,
-            "steering_pair": steering_pair,
+    prov = {"robot": robot.as_dict(), "uncertainty": str(spec), "controller": spec_c.as_dict(),
+            "trials": trials, "seed": seed, "speed_m_s": speed_m_s, "steering_pair": spec_c.steering_pair,
             "manoeuvres": per}
     return summarize(kap, tracked, res.max_position_error, budget, prov)
 

@@ -93,7 +93,7 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     goal = np.asarray(goal, dtype=float)
     routes = rail_ends(field, robot, start, goal)
 
-    pose_valid = field.pose_checker(robot)
+    pose_valid = field.clearance(robot).pose_checker()
 
     def position_valid(headings):
         # a position path has no heading yet: it must be clear at the start and goal headings
@@ -217,6 +217,6 @@ def _direct(field, robot, start, goal):
     n = max(2, int(length / 0.05) + 1)
     f = np.linspace(0.0, 1.0, n)
     poses = np.column_stack([start[0] + f * d[0], start[1] + f * d[1], np.full(n, start[2])])
-    if not field.all_clear(poses, robot):
+    if not field.clearance(robot).all_clear(poses):
         return None
     return poses

@@ -99,14 +99,14 @@ class Dubins(Family):
             return ctx.pose_valid(x, y, th + offset)
 
         def all_valid(q):
-            return ctx.field.all_clear(q + np.array([0.0, 0.0, offset]), ctx.robot)
+            return ctx.field.clearance(ctx.robot).all_clear(q + np.array([0.0, 0.0, offset]))
 
         poses, status = None, ""
         if shortest:
             poses = shortest_dubins(self.radius, start, goal, all_valid, res)
             status = "Exact solution" if poses is not None else ""
         if poses is None:
-            bound = ctx.field.bind(dubins_motion_clear, ctx.robot)
+            bound = ctx.field.clearance(ctx.robot).bind(dubins_motion_clear)
 
             def edge(p0, p1, step):
                 return bound(p0, p1, (self.radius, step, offset))
@@ -182,7 +182,7 @@ class FreeSE2(Family):
         e, field, robot = self.ends, ctx.field, ctx.robot
         return solve(ob.SE2StateSpace(), ctx.pose_valid, e.pa, e.pb, self.planner, budget_s,
                      checks if self.lead else checks // 4, ctx.config.planner_resolution_m, field,
-                     motion=(field.motion_checker(robot), 1), spent=spent)
+                     motion=(field.clearance(robot).motion_checker(), 1), spent=spent)
 
 
 @dataclass(frozen=True)
@@ -205,7 +205,7 @@ class Positions(Family):
         if self.policy == "fixed" and abs(wrap_mpi_pi(h0 - h1)) > 1e-6:
             return None, "fixed heading needs equal start and goal headings"
 
-        motion_clear = field.motion_checker(robot)
+        motion_clear = field.clearance(robot).motion_checker()
 
         def edge(p0, p1, n):
             # the positions clear at the start heading and at the goal heading
@@ -245,13 +245,13 @@ class Crab(Family):
                 return None, "a crab joins rail ends whose headings are equal or opposite"
             for d in (turn, -turn):
                 spun = spin_poses(poses[-1], d)
-                if ctx.field.all_clear(spun, ctx.robot):
+                if ctx.field.clearance(ctx.robot).all_clear(spun):
                     break
             else:
                 return None, "no room to turn on the spot"
             poses = np.concatenate([poses, spun[1:]])
         spent.append((len(poses), False))
-        if not ctx.field.all_clear(poses, ctx.robot):
+        if not ctx.field.clearance(ctx.robot).all_clear(poses):
             return None, "no room to shift sideways"
         return poses, "Exact solution (crab)"
 
@@ -270,7 +270,7 @@ def families(ends: RailEnds, config) -> list[Family]:
         # car-like; or drive car-like and turn where it reaches the goal's rail
         for r in config.turning_radii_m:
             out += [SpinDubins(ends, r, True), SpinDubins(ends, r, False)]
-    if config.steering_pair == "best" and ends.rail_a is not None and ends.rail_b is not None:
+    if config.controller.steering_pair == "best" and ends.rail_a is not None and ends.rail_b is not None:
         # the controller that chooses its steering pair can shift sideways between the gaps
         # (the paper's pair cannot: a crab is singular in its chart)
         out.append(Crab(ends))
@@ -307,6 +307,6 @@ def policy_on_route(poses, policy, ends: RailEnds, field, robot):
     out = poses.copy()
     out[:, 2] = headings(poses[:, :2], policy, h0, h1, ends.off_a, ends.off_b)
     out[:, 2] += pa[2] - out[0, 2]
-    if abs(wrap_mpi_pi(out[-1, 2] - h1)) > 1e-6 or not field.all_clear(out, robot):
+    if abs(wrap_mpi_pi(out[-1, 2] - h1)) > 1e-6 or not field.clearance(robot).all_clear(out):
         return None
     return out

@@ -20,8 +20,8 @@ class FarmError(FieldplanError):
 
 
 def _plan_task(task):
-    name, field_, robot, config = task
-    return name, plan_survey(field_, robot, config, workers=1)
+    name, field, robot, config = task
+    return name, plan_survey(field, robot, config, workers=1)
 
 
 def plan_fields(tasks, robot, workers: int | None = None, scheduler: str | None = None, progress=None):
@@ -49,8 +49,8 @@ def plan_fields(tasks, robot, workers: int | None = None, scheduler: str | None 
     """
     tasks = list(tasks)
     if not scheduler:
-        for k, (name, field_, config) in enumerate(tasks):
-            plan = plan_survey(field_, robot, config, workers=workers or os.cpu_count() or 1)
+        for k, (name, field, config) in enumerate(tasks):
+            plan = plan_survey(field, robot, config, workers=workers or os.cpu_count() or 1)
             if progress:
                 progress(k + 1, len(tasks), name)
             yield name, plan

@@ -111,7 +111,7 @@ def guided_dubins(poses, radius, ends, field, robot, config):
         pieces.append(seg if k == 0 else seg[1:])
     out = np.concatenate(pieces)
     out[:, 2] = np.unwrap(out[:, 2])
-    if not field.all_clear(out, robot):
+    if not field.clearance(robot).all_clear(out):
         return None
     return out
 

@@ -14,14 +14,16 @@ on how the work is spread over processes or a Dask cluster.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan import controller
+from fieldplan.controller import ControllerSpec, simulate_batch
+from fieldplan.controller.references import Reference
 from fieldplan import FieldplanError
 from fieldplan.lifetime import die_with_parent
 
@@ -58,32 +60,39 @@ class Task:
     trajectory: object
     window: tuple           # (t0, t1) s
     robot: object
-    kp: float
-    kd: float
-    engagement_speed_m_s: float
+    controller: ControllerSpec
     spec: UncertaintySpec
     trials: int
     seed: tuple
-    steering_pair: str = "paper"
 
 
-class WindowReference:
-    """A part [t0, t1] of a trajectory as a reference starting at t = 0."""
+class WindowReference(Reference):
+    """A part [t0, t1] of a trajectory as a reference starting at t = 0.
+
+    Parameters
+    ----------
+    traj : Reference
+        The trajectory.
+    t0, t1 : float
+        The part, s.
+    """
 
     def __init__(self, traj, t0, t1):
         self.traj, self.t0 = traj, float(t0)
-        self.duration = float(t1 - t0)
+        self._duration_s = float(t1 - t0)
 
-    def __call__(self, t):
-        return self.traj(self.t0 + t)
+    @property
+    def duration_s(self) -> float:
+        """t1 - t0, s."""
+        return self._duration_s
 
     def xi_at(self, t):
+        """The trajectory's pose and derivatives at t0 + t (see Reference.xi_at)."""
         return self.traj.xi_at(self.t0 + np.asarray(t, dtype=float))
 
     def steer_at(self, t):
-        t = self.t0 + np.asarray(t, dtype=float)
-        at = getattr(self.traj, "steer_at", None)
-        return np.full((len(t), 4), np.nan) if at is None else at(t)
+        """The trajectory's wheel angles at rest at t0 + t (see Reference.steer_at)."""
+        return self.traj.steer_at(self.t0 + np.asarray(t, dtype=float))
 
 
 def run_tasks(tasks) -> list[dict]:
@@ -93,14 +102,12 @@ def run_tasks(tasks) -> list[dict]:
     draws = [t.spec.draw(np.random.default_rng(np.random.SeedSequence(list(t.seed))), t.trials) for t in tasks]
     t0 = tasks[0]
     robot = t0.robot
-    ctl = controller.FeedbackLinearizingController(robot, kp=t0.kp, kd=t0.kd,
-                                                   engagement_speed_m_s=t0.engagement_speed_m_s,
-                                                   steering_pair=t0.steering_pair)
+    ctl = t0.controller.controller(robot)
     cat = {k: np.concatenate([d[k] for d in draws]) for k in draws[0]}
     groups = np.concatenate([np.full(t.trials, i) for i, t in enumerate(tasks)])
     plant = t0.spec.plant(robot, cat)
     refs = [WindowReference(t.trajectory, *t.window) for t in tasks]
-    res = controller.simulate_batch(refs, robot, ctl, plant, runs=len(groups), groups=groups)
+    res = simulate_batch(refs, robot, ctl, plant, runs=len(groups), groups=groups)
     out = []
     for i, (t, d) in enumerate(zip(tasks, draws)):
         sel = groups == i
@@ -136,17 +143,17 @@ def wilson(k: int, n: int, z: float = 1.959964) -> tuple:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def _window(field_, robot, leg, traj):
+def _window(field, robot, leg, traj):
     """Times (t0, t1) of the part of a candidate off the shared rails."""
-    la = rails(field_, robot, np.asarray(leg.start))
-    lb = rails(field_, robot, np.asarray(leg.goal))
+    la = rails(field, robot, np.asarray(leg.start))
+    lb = rails(field, robot, np.asarray(leg.goal))
     if not la or not lb:
-        return (0.0, traj.duration)
+        return (0.0, traj.duration_s)
     s_a = min(rail_length_m(r) for r in la) - RAIL_KEEP_M
-    s_b = traj.path.length - (min(rail_length_m(r) for r in lb) - RAIL_KEEP_M)
+    s_b = traj.path.length_m - (min(rail_length_m(r) for r in lb) - RAIL_KEEP_M)
     if s_b <= s_a:
-        return (0.0, traj.duration)
-    grid_t = np.linspace(0.0, traj.duration, 4001)
+        return (0.0, traj.duration_s)
+    grid_t = np.linspace(0.0, traj.duration_s, 4001)
     s, _, _ = traj.s_at(grid_t)
     t0 = float(grid_t[np.searchsorted(s, max(s_a, 0.0))]) if s_a > 0 else 0.0
     i1 = min(np.searchsorted(s, s_b), len(grid_t) - 1)
@@ -174,9 +181,8 @@ def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int) -> tuple[li
             tasks.append(Task(leg=leg.index, candidate=j, family=c.family, verdict=c.verdict,
                               max_kappa=c.score.max_kappa, min_icr_distance_m=c.score.min_icr_distance_m,
                               trajectory=traj, window=_window(plan.field, robot, leg, traj), robot=robot,
-                              kp=cfg.kp, kd=cfg.kd, engagement_speed_m_s=cfg.engagement_speed_m_s,
-                              spec=spec, trials=trials, seed=(int(seed), leg.index, j),
-                              steering_pair=cfg.steering_pair))
+                              controller=cfg.controller, spec=spec, trials=trials,
+                              seed=(int(seed), leg.index, j)))
     return tasks, skipped
 
 
@@ -204,8 +210,8 @@ class Evaluation:
     interrupted : bool, optional
         True when the evaluation was stopped before all candidates ran.
     """
-    runs: list = field(default_factory=list)        # per task result dicts (see run_task)
-    skipped: list = field(default_factory=list)
+    runs: list = dataclasses.field(default_factory=list)        # per task result dicts (see run_task)
+    skipped: list = dataclasses.field(default_factory=list)
     kappa_limit: float = math.nan
     kappa_source: str = ""
     steering_pair: str = "paper"
@@ -300,8 +306,8 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
         raise EvaluationError(f"workers: expected a positive whole number, got {workers!r}")
     tasks, skipped = build_tasks(plan, trials, spec, seed)
     ev = Evaluation(skipped=skipped, kappa_limit=plan.config.kappa_limit,
-                    kappa_source=getattr(plan.config, "kappa_source", ""),
-                    steering_pair=getattr(plan.config, "steering_pair", "paper"), spec=spec, trials=trials)
+                    kappa_source=plan.config.kappa_source,
+                    steering_pair=plan.config.controller.steering_pair, spec=spec, trials=trials)
     if scheduler:
         results = _run_dask(tasks, scheduler, progress)
     else:

@@ -16,11 +16,6 @@ from scipy.linalg import solveh_banded
 FIT_STEP_M = 0.05
 
 
-def rotation_length(robot) -> float:
-    """rho (m): the half diagonal of the wheel rectangle."""
-    return 0.5 * math.hypot(robot.wheelbase_m, robot.track_m)
-
-
 class SmoothPath:
     """A C2 path over s in [0, length]: ``path(s, order)`` gives (N, 3) values or derivatives.
 
@@ -38,12 +33,12 @@ class SmoothPath:
     def __init__(self, spline, length):
         self._spline = spline
         self._d = (spline, spline.derivative(1), spline.derivative(2))
-        self.length = float(length)
+        self.length_m = float(length)
 
     def __getstate__(self):
         # the derivatives are the spline's, made again on loading (a plan holds thousands of
         # pieces: pickled, they were more than half of a worker's result)
-        return {"spline": self._spline, "length": self.length}
+        return {"spline": self._spline, "length": self.length_m}
 
     def __setstate__(self, state):
         self.__init__(state["spline"], state["length"])
@@ -54,7 +49,7 @@ class SmoothPath:
 
     @property
     def path_interval(self):
-        return np.array([0.0, self.length])
+        return np.array([0.0, self.length_m])
 
     @property
     def waypoints(self):
@@ -94,7 +89,7 @@ class SmoothPath:
         """
         c = self._spline.c.copy()
         c[-1] += np.asarray(offset, dtype=float)
-        return SmoothPath(PPoly(c, self._spline.x), self.length)
+        return SmoothPath(PPoly(c, self._spline.x), self.length_m)
 
 
 def smoothing_spline(x, y, w, lam) -> PPoly:
@@ -150,7 +145,7 @@ def smooth(poses: np.ndarray, robot, lam: float) -> SmoothPath | None:
     poses = np.asarray(poses, dtype=float)
     if len(poses) < 2:
         return None
-    rho = rotation_length(robot)
+    rho = robot.rho_m
     s = parameter(poses, rho)
     if s[-1] < 1e-6:
         return None
@@ -175,8 +170,8 @@ class PiecewisePath:
 
     def __init__(self, pieces):
         self.pieces = list(pieces)
-        self.offsets = np.concatenate([[0.0], np.cumsum([p.length for p in self.pieces])])
-        self.length = float(self.offsets[-1])
+        self.offsets = np.concatenate([[0.0], np.cumsum([p.length_m for p in self.pieces])])
+        self.length_m = float(self.offsets[-1])
 
     @property
     def dof(self) -> int:
@@ -193,7 +188,7 @@ class PiecewisePath:
         for k, p in enumerate(self.pieces):
             m = idx == k
             if m.any():
-                out[m] = p(np.clip(s[m] - self.offsets[k], 0.0, p.length), order)
+                out[m] = p(np.clip(s[m] - self.offsets[k], 0.0, p.length_m), order)
         return out
 
 

@@ -58,9 +58,9 @@ def map_png(plan) -> bytes:
                     ax.plot(*w, marker="x", color="#b22222", ms=5, alpha=0.7, zorder=5)
         if leg.trajectory is None:
             continue
-        smp = leg.trajectory.sample(np.linspace(0, leg.trajectory.duration, 600))
+        smp = leg.trajectory.sample(np.linspace(0, leg.trajectory.duration_s, 600))
         pts = smp["pose"][:, :2]
-        k = np.where(smp["v"] > plan.config.engagement_speed_m_s, smp["kappa"], 1.0)
+        k = np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], 1.0)
         segs = np.stack([pts[:-1], pts[1:]], 1)
         lc = LineCollection(segs, cmap="viridis", norm=norm, linewidths=2.2, zorder=6)
         lc.set_array(np.clip(k[:-1], 1.0, norm.vmax))
@@ -91,13 +91,13 @@ def kappa_png(plan) -> bytes:
         if leg.trajectory is None:
             continue
         tr = leg.trajectory
-        smp = tr.sample(np.linspace(0, tr.duration, 800))
+        smp = tr.sample(np.linspace(0, tr.duration_s, 800))
         s = s0 + smp["s"]
-        k = np.where(smp["v"] > plan.config.engagement_speed_m_s, smp["kappa"], np.nan)
+        k = np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan)
         a1.semilogy(s, k, lw=1)
         a2.semilogy(s, np.minimum(smp["icr_distance"], 100.0), lw=1)
         a1.axvline(s0, color="0.85", lw=0.5)
-        s0 += tr.path.length
+        s0 += tr.path.length_m
     a1.axhline(plan.config.kappa_limit, color="red", ls="--", label="kappa limit")
     a2.axhline(plan.config.d_min_m, color="red", ls="--", label="least ICR distance")
     a1.set_ylabel("kappa(delta)")

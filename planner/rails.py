@@ -44,7 +44,7 @@ def rail_length_m(rail: Rail) -> float:
 
 def in_crop(field, robot, pose) -> bool:
     """Whether a wheel of the robot at ``pose`` is among the rows."""
-    pts = field.wheel_points(np.asarray([pose]), robot)[0]
+    pts = field.clearance(robot).wheel_points(np.asarray([pose]))[0]
     return bool(field.rows) and bool(np.min(field.band_clearance(pts)) < IN_ROWS_M)
 
 
@@ -71,8 +71,8 @@ def rails(field, robot, pose) -> list[Rail]:
         for k0 in range(0, n_max, RAIL_CHUNK):
             s = np.arange(k0, min(k0 + RAIL_CHUNK, n_max)) * RAIL_STEP_M
             poses = np.column_stack([pose[0] + s * u[0], pose[1] + s * u[1], np.full(len(s), pose[2])])
-            ok = field.pose_clear(poses, robot)
-            pts = field.wheel_points(poses, robot)
+            ok = field.clearance(robot).pose_clear(poses)
+            pts = field.clearance(robot).wheel_points(poses)
             out_of_rows = field.band_clearance(pts.reshape(-1, 2)).reshape(-1, 4).min(1) >= IN_ROWS_M
             # the headland: out of the rows and near the field's edge (a clearing around an
             # obstacle inside the crop is out of the rows too, but leads nowhere)

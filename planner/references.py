@@ -6,6 +6,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from fieldplan import FieldplanError
+from fieldplan.controller.references import Reference
 from .report import COLUMNS
 
 
@@ -25,24 +26,33 @@ def read_table(path) -> np.ndarray:
     return np.atleast_2d(data) if data.size else np.empty((0, len(COLUMNS)))
 
 
-class TableReference:
-    """x, y, theta of one leg against time as C2 splines; called with t gives (xi, xi_dot,
-    xi_ddot). Begins and ends at rest (clamped first derivative)."""
+class TableReference(Reference):
+    """x, y, theta of one leg against time as C2 splines, beginning and ending at rest
+    (clamped first derivative).
+
+    Parameters
+    ----------
+    t : array_like, shape (K,)
+        Times, s (increasing).
+    pose : array_like, shape (K, 3)
+        x, y (m), theta (rad) at those times.
+    """
 
     def __init__(self, t, pose):
         t = np.asarray(t, dtype=float) - t[0]
-        self.duration = float(t[-1])
+        self._duration_s = float(t[-1])
         self._sp = CubicSpline(t, pose, axis=0, bc_type="clamped")
         self._d1 = self._sp.derivative(1)
         self._d2 = self._sp.derivative(2)
 
-    def __call__(self, t):
-        t = min(max(float(t), 0.0), self.duration)
-        return self._sp(t), self._d1(t), self._d2(t)
+    @property
+    def duration_s(self) -> float:
+        """The leg's time, s."""
+        return self._duration_s
 
     def xi_at(self, t):
         """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3)."""
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration_s)
         return self._sp(t), self._d1(t), self._d2(t)
 
 

@@ -40,7 +40,7 @@ def leg_report(leg) -> dict:
                                "max_kappa": _num(x.score.max_kappa) if x.score else None,
                                "min_icr_distance_m": _num(x.score.min_icr_distance_m) if x.score else None,
                                "length_m": _num(x.score.length_m) if x.score else None,
-                               "duration_s": _num(x.trajectory.duration) if x.trajectory else None}
+                               "duration_s": _num(x.trajectory.duration_s) if x.trajectory else None}
                               for x in leg.candidates],
         "planning_time_s": round(leg.planning_time_s, 3),
         "planning_time_breakdown_s": {k: round(v, 3) for k, v in leg.timings_s.items()},
@@ -58,7 +58,7 @@ def survey_report(plan) -> dict:
         "origin_utm": [float(plan.field.origin_utm[0]), float(plan.field.origin_utm[1])],
         "order": list(plan.order),
         "status": plan.status, "kappa_limit": plan.config.kappa_limit,
-        "kappa_limit_source": plan.config.kappa_source, "steering_pair": plan.config.steering_pair,
+        "kappa_limit_source": plan.config.kappa_source, "steering_pair": plan.config.controller.steering_pair,
         "d_min_m": plan.config.d_min_m, "config": {k: (list(v) if isinstance(v, tuple) else v)
                                                    for k, v in plan.config.as_dict().items()},
         "robot": plan.robot.as_dict(),
@@ -83,17 +83,17 @@ def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
         if leg.trajectory is None:
             continue
         traj = leg.trajectory
-        t = np.arange(0.0, traj.duration, dt_s)
-        t = np.append(t, traj.duration)
+        t = np.arange(0.0, traj.duration_s, dt_s)
+        t = np.append(t, traj.duration_s)
         smp = traj.sample(t)
         ll = plan.field.to_lonlat(smp["pose"][:, :2])
         bearing = plan.field.bearing_from_heading(smp["pose"][:, 2], smp["pose"][:, :2])
         rows.append(np.column_stack([
             t0 + t, np.full(len(t), leg.index), smp["pose"][:, 0], smp["pose"][:, 1], ll[:, 0], ll[:, 1],
             smp["pose"][:, 2], bearing, smp["v"], smp["omega"], smp["beta"], smp["wheel_speed"],
-            np.where(smp["v"] > plan.config.engagement_speed_m_s, smp["kappa"], np.nan),
+            np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan),
             np.minimum(smp["icr_distance"], 1e6)]))
-        t0 += traj.duration + dwell.get(leg.to_id, 0.0)
+        t0 += traj.duration_s + dwell.get(leg.to_id, 0.0)
     return np.concatenate(rows) if rows else np.empty((0, len(COLUMNS)))
 
 

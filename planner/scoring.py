@@ -2,19 +2,21 @@
 
 Along s at most ``score_step_m`` apart the body twist is the path tangent scaled to the cruise
 speed (translation at cruise speed; a turn on the spot at cruise speed / rho in yaw), turned
-into wheel set-points by fieldplan.controller.steering_from_twist, and scored with the kappa of the
-controller the plan is for (fieldplan.controller.kappa for the paper's steering pair, fieldplan.controller.pair_kappa
-for the controller that chooses its pair) and fieldplan.controller.icr_wheel_distance.
+into wheel set-points (fieldplan.controller.motion), and scored with the kappa of the controller
+the plan is for (:meth:`fieldplan.controller.ControllerSpec.kappa`) and the ICR-to-wheel
+distance (fieldplan.controller.icr_wheel_distance).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan import controller
-from .path import as_pieces, fine_grid, rotation_length
+from fieldplan.controller import icr_wheel_distance, steering_from_twist
+from fieldplan.controller.motion import path_motion
+from .path import as_pieces, fine_grid
 from .verdicts import Reason, ReasonKind, Verdict
 
 
@@ -48,7 +50,7 @@ class Score:
     min_wheel_clearance_m: float
     min_body_clearance_m: float
     verdict: Verdict                  # accepted or rejected
-    reasons: tuple = field(default=())   # Reason records
+    reasons: tuple = dataclasses.field(default=())   # Reason records
 
     @property
     def accepted(self) -> bool:
@@ -56,44 +58,70 @@ class Score:
 
 
 def body_twists(path, s, speed: float, robot) -> np.ndarray:
-    """Vehicle-frame twists (N, 3) at s when the path is driven at ``speed``."""
+    """Vehicle-frame twists (N, 3) at path positions s (N,) when the path is driven at ``speed``.
+
+    Parameters
+    ----------
+    path : SmoothPath
+        The path.
+    s : numpy.ndarray, shape (N,)
+        Positions, m.
+    speed : float
+        m/s of the path length (which counts rotation).
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+    """
     return twists_of(path(s, 0), path(s, 1), speed, robot)
 
 
 def twists_of(q, dq, speed: float, robot) -> np.ndarray:
     """Vehicle-frame twists (N, 3) of poses q (N, 3) and their derivatives dq (N, 3) along the
-    path parameter, driven at ``speed`` (m/s of the length that counts rotation)."""
-    rho = rotation_length(robot)
-    gen = np.maximum(np.hypot(dq[:, 0], dq[:, 1]), rho * np.abs(dq[:, 2]))
+    path parameter, driven at ``speed`` (m/s of the length that counts rotation).
+
+    Parameters
+    ----------
+    q, dq : numpy.ndarray, shape (N, 3)
+        Poses and their derivatives along the path length.
+    speed : float
+        m/s.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+    """
+    gen = np.maximum(np.hypot(dq[:, 0], dq[:, 1]), robot.rho_m * np.abs(dq[:, 2]))
     sd = speed / np.where(gen > 1e-12, gen, 1.0)
-    c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
-    vx = c * dq[:, 0] + sn * dq[:, 1]
-    vy = -sn * dq[:, 0] + c * dq[:, 1]
-    return np.column_stack([vx, vy, dq[:, 2]]) * sd[:, None]
+    return path_motion(q, dq, None, robot).twist * sd[:, None]
 
 
-def controller_kappa(twists, steering, robot, steering_pair: str = "paper",
-                     engagement_speed_m_s: float = 0.2) -> np.ndarray:
-    """kappa (N,) of the controller whose chart is ``steering_pair`` along vehicle-frame twists
-    (N, 3) driven in that order, ``steering`` their fieldplan.controller.steering_from_twist: the paper's
-    from the closed form (fieldplan.controller.kappa, inf where its chart cannot describe the motion),
-    the best pair's as the controller chooses it (fieldplan.controller.pair_kappa)."""
-    if steering_pair == "paper":
-        k = controller.kappa(steering.beta[:, 0], steering.beta[:, 1], steering.eta, robot)
-        return np.where(steering.parametrizable, k, np.inf)
-    return controller.pair_kappa(twists, robot, steering_pair, engagement_speed_m_s=engagement_speed_m_s)[0]
+def kappa_and_icr(twists, robot, spec):
+    """kappa (N,) of the controller ``spec`` and ICR-to-wheel distance (N,) along vehicle-frame
+    twists (N, 3) driven in that order.
+
+    Parameters
+    ----------
+    twists : array_like, shape (N, 3)
+        (vx, vy, omega), m/s, m/s, rad/s.
+    robot : RobotParams
+        The robot.
+    spec : ControllerSpec
+        The controller.
+
+    Returns
+    -------
+    kappa, icr_distance_m : numpy.ndarray, shape (N,)
+    """
+    st = steering_from_twist(twists, robot)
+    return spec.kappa(twists, robot, steering=st), icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], robot)
 
 
-def kappa_and_icr(twists, robot, steering_pair: str = "paper", engagement_speed_m_s: float = 0.2):
-    """kappa (N,) and ICR-to-wheel distance (N,) for vehicle-frame twists (N, 3), driven in
-    that order, with the kappa of the controller whose chart is ``steering_pair``."""
-    st = controller.steering_from_twist(twists, robot)
-    k = controller_kappa(twists, st, robot, steering_pair, engagement_speed_m_s)
-    d = controller.icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], robot)
-    return k, d
-
-
-def score_path(path, field_, robot, config) -> Score:
+def score_path(path, field, robot, config) -> Score:
     """Score and judge a path: accepted when max kappa <= kappa_max and min ICR distance >= d_min.
 
     A PiecewisePath is scored piece by piece (each driven at the cruise speed) with s counted
@@ -103,7 +131,7 @@ def score_path(path, field_, robot, config) -> Score:
     ----------
     path : SmoothPath or PiecewisePath
         The path.
-    field_ : Field
+    field : Field
         The field (clearances).
     robot : RobotParams
         The robot.
@@ -118,17 +146,17 @@ def score_path(path, field_, robot, config) -> Score:
     ss, qs, ks, ds = [], [], [], []
     off = 0.0
     for piece in as_pieces(path):
-        sp = fine_grid(piece.length, config.score_step_m)
+        sp = fine_grid(piece.length_m, config.score_step_m)
         q_ = piece(sp, 0)
         k_, d_ = kappa_and_icr(twists_of(q_, piece(sp, 1), config.cruise_speed_m_s, robot), robot,
-                               config.steering_pair, config.engagement_speed_m_s)
+                               config.controller)
         ss.append(sp + off)
         qs.append(q_)
         ks.append(k_)
         ds.append(d_)
-        off += piece.length
+        off += piece.length_m
     s, q, k, d = np.concatenate(ss), np.concatenate(qs), np.concatenate(ks), np.concatenate(ds)
-    wc, bc = field_.footprint_clearance(q, robot)
+    wc, bc = field.clearance(robot).footprint(q)
     ik = int(np.argmax(k))
     idd = int(np.argmin(d))
     kmax = config.kappa_limit
@@ -141,7 +169,7 @@ def score_path(path, field_, robot, config) -> Score:
         reasons.append(Reason(ReasonKind.ICR, f"ICR {d[idd]:.2f} m from a wheel < {config.d_min_m:g} m at "
                               f"s = {s[idd]:.1f} m (x {q[idd, 0]:.1f}, y {q[idd, 1]:.1f})", float(s[idd]),
                               (float(q[idd, 0]), float(q[idd, 1]))))
-    return Score(length_m=float(path.length), max_kappa=float(k[ik]), max_kappa_at_m=float(s[ik]),
+    return Score(length_m=float(path.length_m), max_kappa=float(k[ik]), max_kappa_at_m=float(s[ik]),
                  max_kappa_xy=(float(q[ik, 0]), float(q[ik, 1])),
                  min_icr_distance_m=float(d[idd]), min_icr_at_m=float(s[idd]),
                  min_icr_xy=(float(q[idd, 0]), float(q[idd, 1])),

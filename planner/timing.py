@@ -1,5 +1,5 @@
-"""Time-optimal timing of a smooth path with TOPPRA under the robot's limits, and the timed
-:class:`Trajectory`.
+"""Time-optimal timing of a smooth path with TOPPRA under the robot's limits, into the timed
+trajectories of fieldplan.planner.trajectory.
 
 With s_dot the path speed, everything the robot does is linear in s_dot or in (s_ddot, s_dot^2):
 - body speed |p'| s_dot <= v_max (the lower of the robot's top speed and the cruise speed),
@@ -29,11 +29,11 @@ import toppra
 import toppra.algorithm as ta
 import toppra.constraint
 
-from fieldplan import controller
 from fieldplan.controller.dynamics import drive_terms
+from fieldplan.controller.motion import path_motion
 
-from .path import PiecewisePath, as_pieces, rotation_length
-from .scoring import controller_kappa
+from .path import PiecewisePath, as_pieces
+from .trajectory import ChainTrajectory, Trajectory, dwell_time_s
 
 #: Solver grid step (m of s) and the largest number of solver grid points.
 GRID_STEP_M = 0.2
@@ -60,39 +60,32 @@ class PathKinematics:
 
 
 def path_kinematics(path, s, robot) -> PathKinematics:
+    """The per-unit-s_dot quantities of the module docstring at path positions s (N,): the
+    robot's motion along the path (fieldplan.controller.motion.path_motion) and the terms of
+    (13) there.
+
+    Parameters
+    ----------
+    path : SmoothPath
+        The path.
+    s : numpy.ndarray, shape (N,)
+        Positions along it, m.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    PathKinematics
+    """
     q, dq, ddq = path(s, 0), path(s, 1), path(s, 2)
-    c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
-    vx = c * dq[:, 0] + sn * dq[:, 1]
-    vy = -sn * dq[:, 0] + c * dq[:, 1]
-    w = dq[:, 2]
-    dvx = c * ddq[:, 0] + sn * ddq[:, 1] + w * vy
-    dvy = -sn * ddq[:, 0] + c * ddq[:, 1] - w * vx
-    dw = ddq[:, 2]
-    tw = np.column_stack([vx, vy, w])
-    dtw = np.column_stack([dvx, dvy, dw])
-    xy = robot.wheel_xy
-    wx = vx[:, None] - w[:, None] * xy[:, 1]
-    wy = vy[:, None] + w[:, None] * xy[:, 0]
-    dwx = dvx[:, None] - dw[:, None] * xy[:, 1]
-    dwy = dvy[:, None] + dw[:, None] * xy[:, 0]
-    num = wx * dwy - wy * dwx
-    den = wx * wx + wy * wy
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dbeta = np.where(den > 1e-18, num / np.where(den > 1e-18, den, 1.0),
-                         np.where(np.abs(num) > 1e-18, np.inf, 0.0))
-    st = controller.steering_from_twist(tw, robot)
-    b1, b2 = st.beta[:, 0], st.beta[:, 1]
-    d = drive_terms(b1, b2, robot)               # Sigma, N, h1, Phi1 and the gains at once
-    sig, nmat = d.sig, d.nmat
-    n2 = np.einsum("ni,ni->n", sig, sig)
-    ok = st.parametrizable & (n2 > 1e-18)
-    resid = dtw - np.einsum("nij,nj->ni", nmat, dbeta[:, :2]) * st.eta[:, None]
-    deta = np.where(ok, np.einsum("ni,ni->n", sig, resid) / np.where(ok, n2, 1.0), 0.0)
-    h, phi = d.h1, d.phi1
+    m = path_motion(q, dq, ddq, robot)
+    st, dbeta = m.steering, m.beta_rate
+    d = drive_terms(st.beta[:, 0], st.beta[:, 1], robot)          # h1, Phi1 and the gains at once
+    ok = m.regular
     a_sum = np.abs(d.gain).sum(-1)
     db12 = np.where(np.isfinite(dbeta[:, :2]), dbeta[:, :2], 0.0)
-    ta = np.where(ok, h * st.eta, 0.0)
-    tb = np.where(ok, h * deta + np.einsum("ni,ni->n", phi, db12) * st.eta, 0.0)
+    ta = np.where(ok, d.h1 * st.eta, 0.0)
+    tb = np.where(ok, d.h1 * m.eta_rate + np.einsum("ni,ni->n", d.phi1, db12) * st.eta, 0.0)
     cap = np.where(ok & (a_sum > 0), robot.max_drive_torque_nm * a_sum, np.inf)
     return PathKinematics(s=s, q=q, dq=dq, ddq=ddq, beta=st.beta, eta=st.eta,
                           spin=np.abs(st.wheel_speed), dbeta=dbeta, torque_a=ta, torque_b=tb,
@@ -107,7 +100,7 @@ STEER_RATE_MARGIN = 0.98
 
 def speed_bound_sq(k: PathKinematics, robot, v_max: float) -> np.ndarray:
     """Upper bound (N,) on s_dot^2 from the velocity-type limits."""
-    rho = rotation_length(robot)
+    rho = robot.rho_m
     with np.errstate(divide="ignore", over="ignore"):
         b = np.minimum.reduce([
             v_max / np.hypot(k.dq[:, 0], k.dq[:, 1]),
@@ -191,7 +184,7 @@ class TimingResult:
         return self.trajectory is not None
 
 
-def time_path(path, robot, config, field_=None) -> TimingResult:
+def time_path(path, robot, config, field=None) -> TimingResult:
     """Time a path rest to rest with TOPPRA and re-verify it on a 5x finer grid.
 
     A PiecewisePath is timed piece by piece (at rest between pieces) into a ChainTrajectory.
@@ -204,7 +197,7 @@ def time_path(path, robot, config, field_=None) -> TimingResult:
         Its limits.
     config : PlanConfig
         Cruise speed and engagement speed.
-    field_ : Field, optional
+    field : Field, optional
         For the footprint re-check of the timed path.
 
     Returns
@@ -220,7 +213,7 @@ def time_path(path, robot, config, field_=None) -> TimingResult:
                 return TimingResult(None, "failed", f"piece {k + 1} of {len(path.pieces)}: {res.message}")
             trajs.append(res.trajectory)
         chain = ChainTrajectory(path, trajs)
-        return TimingResult(chain, "timed", f"timed, {chain.duration:.1f} s in {len(trajs)} pieces")
+        return TimingResult(chain, "timed", f"timed, {chain.duration_s:.1f} s in {len(trajs)} pieces")
     return _time_piece(path, robot, config)
 
 
@@ -257,7 +250,7 @@ def min_duration_s(path, robot, config) -> float:
     v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
     total, ends = 0.0, []
     for piece in as_pieces(path):
-        grid = solver_grid(piece.length)
+        grid = solver_grid(piece.length_m)
         k = path_kinematics(piece, grid, robot)
         xf = speed_bound_sq(k, robot, v_max)
         if not np.all(xf[1:-1] > 0.0):
@@ -337,9 +330,9 @@ def solver_grid(length: float) -> np.ndarray:
 
 def _time_piece(path, robot, config) -> TimingResult:
     v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
-    grid = solver_grid(path.length)
+    grid = solver_grid(path.length_m)
     n_grid = len(grid)
-    dense = np.linspace(0.0, path.length, VERIFY_SUB * (n_grid - 1) + 1)
+    dense = np.linspace(0.0, path.length_m, VERIFY_SUB * (n_grid - 1) + 1)
     kin_dense = path_kinematics(path, dense, robot)
     kin_fine = _subsample(kin_dense, VERIFY_SUB // CONSTRAINT_SUB)
     xf = speed_bound_sq(kin_dense, robot, v_max)
@@ -357,10 +350,10 @@ def _time_piece(path, robot, config) -> TimingResult:
         if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok or out[1] is None:
             return TimingResult(None, "failed", f"TOPPRA could not time the path ({inst.problem_data.return_code.name})")
         sd = np.maximum(np.asarray(out[1], dtype=float), 0.0)
-        traj = Trajectory(path, grid, sd, robot, config.steering_pair, config.engagement_speed_m_s)
+        traj = Trajectory(path, grid, sd, robot, config.controller)
         worst = verify_limits(traj, robot, v_max, kin_dense)
         if worst <= VERIFY_RTOL:
-            return TimingResult(traj, "timed", f"timed, {traj.duration:.1f} s")
+            return TimingResult(traj, "timed", f"timed, {traj.duration_s:.1f} s")
     return TimingResult(None, "failed", f"limits exceeded by {worst:.1%} after timing (re-verification)")
 
 
@@ -368,11 +361,11 @@ def verify_limits(traj, robot, v_max, kin_fine=None) -> float:
     """Largest relative excess (0 if none) of any limit on the dense grid (VERIFY_SUB samples
     per solver interval), the accelerations and torques on both sides of each grid point."""
     s_f = kin_fine.s if kin_fine is not None else \
-        np.linspace(0, traj.path.length, VERIFY_SUB * (len(traj.grid) - 1) + 1)
+        np.linspace(0, traj.path.length_m, VERIFY_SUB * (len(traj.grid) - 1) + 1)
     k = kin_fine if kin_fine is not None else path_kinematics(traj.path, s_f, robot)
     sd, sdd = traj.speed_at_s(s_f)
     _, sdd_left = traj.speed_at_s(s_f, left=True)
-    rho = rotation_length(robot)
+    rho = robot.rho_m
     lim = robot.max_accel_m_s2 / math.sqrt(2)
     excess = [
         np.hypot(k.dq[:, 0], k.dq[:, 1]) * sd / v_max,
@@ -392,283 +385,3 @@ def verify_limits(traj, robot, v_max, kin_fine=None) -> float:
     return max(worst, 0.0)
 
 
-class Trajectory:
-    """A timed path: piecewise constant path acceleration between grid points (as TOPPRA's
-    solution), sampled at any t.
-
-    Called with t it returns (xi, xi_dot, xi_ddot), each (3,), so fieldplan.controller.simulate accepts it
-    as a reference.
-
-    Parameters
-    ----------
-    path : SmoothPath
-        The path.
-    grid : numpy.ndarray, shape (G,)
-        Path positions of the TOPPRA grid, m.
-    sd : numpy.ndarray, shape (G,)
-        Path speeds at the grid points, m/s.
-    robot : RobotParams
-        The robot (wheel angles and speeds of :meth:`sample`).
-    steering_pair : {"paper", "best"}, optional
-        The controller whose kappa :meth:`sample` gives (default "paper").
-    engagement_speed_m_s : float, optional
-        That controller's engagement speed, m/s (default 0.2).
-    """
-
-    def __init__(self, path, grid, sd, robot, steering_pair: str = "paper",
-                 engagement_speed_m_s: float = 0.2):
-        self.path = path
-        self.grid = np.asarray(grid, dtype=float)
-        self.sd = np.asarray(sd, dtype=float)
-        self.robot = robot
-        self.steering_pair, self.engagement_speed_m_s = steering_pair, engagement_speed_m_s
-        ds = np.diff(self.grid)
-        vsum = self.sd[:-1] + self.sd[1:]
-        dt = np.where(vsum > 0, 2.0 * ds / np.where(vsum > 0, vsum, 1.0), 0.0)
-        self.t_grid = np.concatenate([[0.0], np.cumsum(dt)])
-        self.u = np.where(ds > 0, (self.sd[1:] ** 2 - self.sd[:-1] ** 2) / (2.0 * ds), 0.0)
-
-    @property
-    def duration(self) -> float:
-        return float(self.t_grid[-1])
-
-    def speed_at_s(self, s, left: bool = False):
-        """Path speed and acceleration at path positions.
-
-        At a grid point s_ddot is the next interval's (its right limit), or the previous one's with
-        ``left``.
-
-        Parameters
-        ----------
-        s : array_like, shape (N,)
-            Positions, m.
-        left : bool, optional
-            Take the left limit at grid points.
-
-        Returns
-        -------
-        s_dot, s_ddot : numpy.ndarray, shape (N,)
-            m/s, m/s^2.
-        """
-        s = np.asarray(s, dtype=float)
-        i = np.clip(np.searchsorted(self.grid, s, side="left" if left else "right") - 1, 0, len(self.u) - 1)
-        x = self.sd[i] ** 2 + 2.0 * self.u[i] * (s - self.grid[i])
-        return np.sqrt(np.maximum(x, 0.0)), self.u[i]
-
-    def s_at(self, t):
-        """Path position, speed and acceleration at times (clamped to [0, duration]).
-
-        Parameters
-        ----------
-        t : array_like, shape (N,)
-            Times, s.
-
-        Returns
-        -------
-        s, s_dot, s_ddot : numpy.ndarray, shape (N,)
-            m, m/s, m/s^2.
-        """
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
-        i = np.clip(np.searchsorted(self.t_grid, t, side="right") - 1, 0, len(self.u) - 1)
-        tau = t - self.t_grid[i]
-        sd = self.sd[i] + self.u[i] * tau
-        s = self.grid[i] + self.sd[i] * tau + 0.5 * self.u[i] * tau * tau
-        at_end = t >= self.duration
-        s = np.where(at_end, self.grid[-1], np.minimum(s, self.grid[-1]))
-        sd = np.where(at_end, 0.0, np.maximum(sd, 0.0))
-        return s, sd, np.where(at_end, 0.0, self.u[i])
-
-    def __call__(self, t):
-        return _at_one(self, t)
-
-    def xi_at(self, t):
-        """The reference of fieldplan.controller.simulate for many times at once.
-
-        Parameters
-        ----------
-        t : array_like, shape (N,)
-            Times, s.
-
-        Returns
-        -------
-        xi, xi_dot, xi_ddot : numpy.ndarray, shape (N, 3)
-            Pose and its derivatives, field frame.
-        """
-        return self._xi(*self.s_at(t))
-
-    def _xi(self, s, sd, sdd):
-        q, dq, ddq = self.path(s, 0), self.path(s, 1), self.path(s, 2)
-        return q, dq * sd[:, None], ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
-
-    def sample(self, t) -> dict:
-        """Everything at times t.
-
-        Parameters
-        ----------
-        t : array_like, shape (N,)
-            Times, s.
-
-        Returns
-        -------
-        dict
-            pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame), v (m/s), omega, beta (N, 4), eta,
-            wheel_speed (N, 4), kappa, icr_distance (m).
-        """
-        s, sd, sdd = self.s_at(t)
-        q, xid, xidd = self._xi(s, sd, sdd)
-        c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
-        tw = np.column_stack([c * xid[:, 0] + sn * xid[:, 1], -sn * xid[:, 0] + c * xid[:, 1], xid[:, 2]])
-        st = controller.steering_from_twist(tw, self.robot)
-        kap = controller_kappa(tw, st, self.robot, self.steering_pair, self.engagement_speed_m_s)
-        icr = controller.icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], self.robot)
-        return {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
-                "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
-                "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,
-                "icr_distance": icr}
-
-
-def _at_one(reference, t):
-    """(xi, xi_dot, xi_ddot) (3,) each at one time t: ``reference.xi_at`` for a single time."""
-    xi, xid, xidd = reference.xi_at(np.array([float(t)]))
-    return xi[0], xid[0], xidd[0]
-
-
-#: Time (s) kept at each stop beyond the re-steering itself, for the steering loop to settle
-#: (the controller's steering gain of 5 1/s takes a residual turn of 0.2 rad to 1 mrad in 1 s).
-STEER_SETTLE_S = 1.0
-
-
-def dwell_time_s(beta_from, beta_to, robot) -> float:
-    """The stop at a join (s): the wheels turned from ``beta_from`` to ``beta_to`` (4,) rad at
-    the steering-rate limit (fieldplan.controller.resteer_time), plus STEER_SETTLE_S."""
-    return controller.resteer_time(beta_from[:2], beta_to[:2], robot) + STEER_SETTLE_S
-
-
-def end_wheel_angles(path, robot, s) -> np.ndarray:
-    """Wheel angles (4,) that move the robot along ``path`` at position s (m): its unit tangent
-    as a body twist."""
-    k = path_kinematics(path, np.array([float(s)]), robot)
-    return k.beta[0]
-
-
-class Dwell:
-    """At rest at ``pose`` for ``duration`` s while the wheels turn from ``beta_from`` to
-    ``beta_to`` (4,) at the steering-rate limit, then hold; the interface of
-    :class:`Trajectory`, plus ``steer_at``, the four wheel angles the controller should steer to."""
-
-    def __init__(self, pose, beta_from, beta_to, duration, robot):
-        self.pose = np.asarray(pose, dtype=float)
-        self.beta_from, self.beta_to = np.asarray(beta_from, float), np.asarray(beta_to, float)
-        self._duration, self.robot = float(duration), robot
-
-    @property
-    def duration(self) -> float:
-        return self._duration
-
-    def s_at(self, t):
-        n = np.size(t)
-        return np.zeros(n), np.zeros(n), np.zeros(n)
-
-    def xi_at(self, t):
-        n = np.size(t)
-        return np.tile(self.pose, (n, 1)), np.zeros((n, 3)), np.zeros((n, 3))
-
-    def __call__(self, t):
-        return _at_one(self, t)
-
-    def steer_at(self, t):
-        return np.tile(self.beta_to, (np.size(t), 1))
-
-    def sample(self, t) -> dict:
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        n = len(t)
-        turn = controller.wheel_turn(self.beta_from, self.beta_to)
-        frac = np.clip(t[:, None] * self.robot.max_steering_rate_rad_s / np.maximum(np.abs(turn), 1e-12), 0, 1)
-        beta = controller.wheel_turn(0.0, self.beta_from + frac * turn)
-        return {"t": t, "s": np.zeros(n), "pose": np.tile(self.pose, (n, 1)),
-                "xi_dot": np.zeros((n, 3)), "xi_ddot": np.zeros((n, 3)), "twist": np.zeros((n, 3)),
-                "v": np.zeros(n), "omega": np.zeros(n), "beta": beta, "eta": np.zeros(n),
-                "wheel_speed": np.zeros((n, 4)), "kappa": np.full(n, np.inf),
-                "icr_distance": controller.icr_wheel_distance(beta[:, 0], beta[:, 1], self.robot)}
-
-
-class ChainTrajectory:
-    """Timed pieces of a PiecewisePath one after another, the same interface as
-    :class:`Trajectory` (s counted along the whole path). At each join the robot is at rest
-    and its wheels must turn from the angles that end one piece to those that start the next
-    (a spin on the spot needs them tangent to a circle about the centre): a :class:`Dwell`
-    of the re-steering time at the steering-rate limit plus STEER_SETTLE_S holds the pose
-    meanwhile (fieldplan.controller.resteer_time), and ``steer_at`` tells the controller where to steer."""
-
-    def __init__(self, path, trajs):
-        self.path = path
-        self.trajs = list(trajs)
-        self.robot = robot = self.trajs[0].robot
-        parts, offsets = [self.trajs[0]], [0.0]
-        for k in range(1, len(self.trajs)):
-            prev, nxt = path.pieces[k - 1], path.pieces[k]
-            b0 = end_wheel_angles(prev, robot, prev.length)
-            b1 = end_wheel_angles(nxt, robot, 0.0)
-            dwell_s = dwell_time_s(b0, b1, robot)
-            pose = self.trajs[k - 1].xi_at(np.array([self.trajs[k - 1].duration]))[0][0]
-            parts += [Dwell(pose, b0, b1, dwell_s, robot), self.trajs[k]]
-            offsets += [path.offsets[k], path.offsets[k]]
-        self.parts, self.part_offsets = parts, np.array(offsets)
-        self.starts = np.concatenate([[0.0], np.cumsum([p.duration for p in parts])])
-
-    @property
-    def duration(self) -> float:
-        return float(self.starts[-1])
-
-    def _piece(self, t):
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        return t, np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.parts) - 1)
-
-    def _gather(self, t, fn, widths):
-        t, idx = self._piece(t)
-        out = tuple(np.full((len(t),) + w, np.nan) for w in widths)
-        for k, part in enumerate(self.parts):
-            m = idx == k
-            if m.any():
-                for o, a in zip(out, fn(k, part, t[m] - self.starts[k])):
-                    o[m] = a
-        return out
-
-    def s_at(self, t):
-        """(s, s_dot, s_ddot) at times t (N,)."""
-        def one(k, part, tl):
-            a, b, c = part.s_at(tl)
-            return a + self.part_offsets[k], b, c
-        return self._gather(t, one, [(), (), ()])
-
-    def __call__(self, t):
-        return _at_one(self, t)
-
-    def xi_at(self, t):
-        """(xi, xi_dot, xi_ddot) at times t (N,) s, each (N, 3)."""
-        return self._gather(t, lambda k, part, tl: part.xi_at(tl), [(3,), (3,), (3,)])
-
-    def steer_at(self, t):
-        """The four wheel angles (N, 4) to steer to while at rest at a join; nan while moving."""
-        def one(k, part, tl):
-            return (part.steer_at(tl),) if isinstance(part, Dwell) else (np.full((len(tl), 4), np.nan),)
-        return self._gather(t, one, [(4,)])[0]
-
-    def sample(self, t) -> dict:
-        t, idx = self._piece(t)
-        parts = []
-        for k, part in enumerate(self.parts):
-            m = idx == k
-            if m.any():
-                d = part.sample(t[m] - self.starts[k])
-                d["t"] = t[m]
-                d["s"] = d["s"] + self.part_offsets[k]
-                parts.append((m, d))
-        out = {}
-        for key in parts[0][1]:
-            shape = (len(t),) + np.shape(parts[0][1][key])[1:]
-            arr = np.empty(shape)
-            for m, d in parts:
-                arr[m] = d[key]
-            out[key] = arr
-        return out

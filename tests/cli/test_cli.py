@@ -230,7 +230,7 @@ def test_plan_for_the_controller_that_chooses_its_steering_pair(tmp_path):
     r = run("plan", src, "-o", tmp_path / "best", "--steering-pair", "best", "--time-budget", "10")
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / "best" / "report.json").read_text())
-    assert rep["steering_pair"] == "best" and rep["config"]["steering_pair"] == "best"
+    assert rep["steering_pair"] == "best" and rep["config"]["controller"]["steering_pair"] == "best"
     families = {c["family"] for leg in rep["legs"] for c in leg["candidate_details"]}
     assert "crab" in families                                  # the family only this controller has
     # a calibration of the paper's controller is refused for it, in one line, nothing written

@@ -5,7 +5,7 @@ They are written in the paper's chart (eta, beta_1, beta_2) on the public array 
 drive_gain, wheel_speeds, sigma) and numpy.linalg.solve, not on the compiled kernels, and
 integrate with an RK4 written out here. A chart-free state (fieldplan.controller.layouts.State) enters
 and leaves through conversions written here (:func:`paper_coordinates`, :func:`state_of`):
-the compiled law, plants and loop of fieldplan.controller.kernels, which keep the state chart-free
+the compiled law, plants and loop of fieldplan.controller (its kernel modules), which keep the state chart-free
 between control periods, and fieldplan.controller.paper_chart and state_from_steering, which run the
 kernels' conversions, are held against them. The model's formulas
 themselves (Sigma, N, the drive terms, kappa) have oracles of their own in test_kinematics,
@@ -25,7 +25,7 @@ def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
     """The law of Section 2 in the paper's chart for chart-free states (M, >= 7) and reference
     samples (M, 3): a dict of arrays named as :class:`fieldplan.controller.Command`'s fields."""
     robot = ctl.robot
-    kp, kd = np.array(ctl.kp), np.array(ctl.kd)
+    kp, kd = np.array(ctl.spec.kp), np.array(ctl.spec.kd)
     eta, beta = paper_coordinates(st, robot)
     th, b1, b2 = st[:, 2], beta[:, 0], beta[:, 1]
     steer = None if steer is None else steer[:, :2]
@@ -39,8 +39,8 @@ def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
     sig = C.sigma(b1, b2, robot)
     speed = np.abs(eta) * np.linalg.norm(sig[:, :2], axis=-1)
     ref_speed = np.hypot(xid_r[:, 0], xid_r[:, 1])
-    low = (speed < ctl.engagement_speed_m_s) | (ref_speed < ctl.engagement_speed_m_s)
-    sing = ~low & ~(kap <= ctl.kappa_singular)
+    low = (speed < ctl.spec.engagement_speed_m_s) | (ref_speed < ctl.spec.engagement_speed_m_s)
+    sing = ~low & ~(kap <= ctl.spec.kappa_singular)
     ok = ~low & ~sing
     u = np.zeros((st.shape[0], 3))
     if ok.any():
@@ -60,9 +60,9 @@ def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
         sl = sig[low]
         n2 = np.einsum("mi,mi->m", sl, sl)
         u[low, 0] = np.where(n2 > 1e-12, np.einsum("mi,mi->m", sl, v_loc) / np.where(n2 > 1e-12, n2, 1.0),
-                             ctl.eta_gain * (sref.eta - eta[low]))
-        u[low, 1] = ctl.steer_gain * wrap_mpi2_pi2_upper(target[:, 0] - b1[low])
-        u[low, 2] = ctl.steer_gain * wrap_mpi2_pi2_upper(target[:, 1] - b2[low])
+                             ctl.spec.eta_gain * (sref.eta - eta[low]))
+        u[low, 1] = ctl.spec.steer_gain * wrap_mpi2_pi2_upper(target[:, 0] - b1[low])
+        u[low, 2] = ctl.spec.steer_gain * wrap_mpi2_pi2_upper(target[:, 1] - b2[low])
     nu, zeta = u[:, 0], u[:, 1:]
     rates = C.all_steering_rates(b1, b2, zeta, robot)
     torques = C.computed_torque(b1, b2, eta, nu, zeta, robot)
@@ -208,25 +208,25 @@ def _sample(refs, durs, groups, t):
     return tuple(np.stack([rows[k][j] for k in groups]) for j in range(4))
 
 
-def simulate_batch(refs, robot, ctl, plant, groups, dt_control=0.01, substeps=1,
+def simulate_batch(refs, robot, ctl, plant, groups, dt_control_s=0.01, substeps=1,
                    divergence_threshold_m=1.0, x0=None):
     """The closed loop across runs in array operations: per-run summaries and series (M, K, ...)
     named as fieldplan.controller.BatchResult's and SimResult's (every run is recorded until the last run
     ends; a diverged run's state is frozen)."""
-    durs = np.array([r.duration for r in refs])
+    durs = np.array([r.duration_s for r in refs])
     g = np.asarray(groups)
     m = len(g)
     state = np.stack([C.closed_loop.initial_state(refs[k], robot) for k in g]) if x0 is None \
         else np.tile(np.asarray(x0, dtype=float), (m, 1))
-    last = np.round(durs / dt_control).astype(int)[g]
+    last = np.round(durs / dt_control_s).astype(int)[g]
     alive, diverged_at = np.ones(m, bool), np.full(m, np.nan)
     max_err, sq_err, n_live, max_kap = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
     singular, clip = np.zeros(m, bool), np.zeros((m, 3))
     series = {k: [] for k in ("pose", "error", "eta", "kappa", "nu", "zeta", "steering_rates",
                               "wheel_torques", "clipped", "command_status")}
-    h = dt_control / substeps
+    h = dt_control_s / substeps
     for k in range(int(last.max()) + 1):
-        t = k * dt_control
+        t = k * dt_control_s
         xi, xid, xidd, steer = _sample(refs, durs, g, t)
         active = k <= last
         cmd = law(ctl, state, xi.copy(), xid, xidd, steer)
@@ -258,7 +258,7 @@ def simulate_batch(refs, robot, ctl, plant, groups, dt_control=0.01, substeps=1,
             for _ in range(substeps):
                 new = rk4(plant, new, held, h)
         blown = moving & ~np.all(np.isfinite(new), axis=-1)
-        diverged_at[blown] = t + dt_control
+        diverged_at[blown] = t + dt_control_s
         alive &= ~blown
         state = np.where((moving & ~blown)[:, None], new, state)
     n = np.maximum(n_live, 1)

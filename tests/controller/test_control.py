@@ -27,7 +27,7 @@ def test_law_linearizes_the_nominal_model():
     state = np.column_stack([rng.uniform(-1, 1, (20, 3)), rng.uniform(-1.5, -0.5, 20),
                              rng.uniform(-0.8, 0.8, (20, 2))])
     ref = (np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.2, 0.1]), np.array([0.05, -0.1, 0.2]))
-    cmd = C.FeedbackLinearizingController(R0, engagement_speed_m_s=0.0).step(0.0, paper(state), ref)
+    cmd = C.FeedbackLinearizingController(R0, C.ControllerSpec(engagement_speed_m_s=0.0)).step(0.0, paper(state), ref)
     assert np.all(cmd.status == TRACKING)
     th, eta, b1, b2 = state[:, 2], state[:, 3], state[:, 4], state[:, 5]
     delta = C.decoupling_matrix(th, b1, b2, eta, R0)
@@ -139,8 +139,8 @@ def test_inequality_20_holds():
 
 
 @pytest.mark.parametrize("kwargs,match", [
-    (dict(dt_control=0.0), "dt_control"), (dict(dt_control=-1.0), "dt_control"),
-    (dict(duration=float("nan")), "duration"), (dict(x0=np.zeros(5)), "x0"),
+    (dict(dt_control_s=0.0), "dt_control_s"), (dict(dt_control_s=-1.0), "dt_control_s"),
+    (dict(duration_s=float("nan")), "duration_s"), (dict(x0=np.zeros(5)), "x0"),
     (dict(x0=np.zeros(11)), "twist direction"),
 ])
 def test_bad_simulation_arguments(kwargs, match):
@@ -150,11 +150,12 @@ def test_bad_simulation_arguments(kwargs, match):
 
 
 def test_nan_in_reference_is_named():
-    class Bad:
-        duration = 1.0
+    class Bad(C.Reference):
+        duration_s = 1.0
 
-        def __call__(self, t):
-            return np.zeros(3), np.array([1.0, np.nan, 0.0]), np.zeros(3)
+        def xi_at(self, t):
+            n = np.size(t)
+            return np.zeros((n, 3)), np.tile([1.0, np.nan, 0.0], (n, 1)), np.zeros((n, 3))
 
     with pytest.raises(C.SimulationError, match="xi_dot: expected finite"):
         C.simulate(Bad(), R0, CTL, C.UncertainPlant(R0))
@@ -162,9 +163,9 @@ def test_nan_in_reference_is_named():
 
 def test_bad_gains_and_plant():
     with pytest.raises(C.ControllerError, match="kp"):
-        C.FeedbackLinearizingController(R0, kp=(1, 2))
+        C.FeedbackLinearizingController(R0, C.ControllerSpec(kp=(1, 2)))
     with pytest.raises(C.ControllerError, match="kd"):
-        C.FeedbackLinearizingController(R0, kd=-1.0)
+        C.FeedbackLinearizingController(R0, C.ControllerSpec(kd=-1.0))
     with pytest.raises(C.PlantError, match="delta_g"):
         C.UncertainPlant(R0, delta_g=(1, 1))
 
@@ -211,25 +212,30 @@ def test_at_rest_the_wheels_turn_to_a_spinning_reference_or_the_given_angles():
     spin = (np.array([0.0, 0.0, 0.3]), np.array([0.0, 0.0, 0.8]), np.zeros(3))
     cmd = CTL.step(0.0, straight, spin)
     assert cmd.status[0] == LOW_SPEED
-    np.testing.assert_allclose(cmd.zeta[0], CTL.steer_gain * target, rtol=1e-9)
+    np.testing.assert_allclose(cmd.zeta[0], CTL.spec.steer_gain * target, rtol=1e-9)
     # at rest the sample's wheel angles say where to steer; nan means none given
     rest = (np.array([0.0, 0.0, 0.3]), np.zeros(3), np.zeros(3))
     hint = np.array([0.4, -0.2, np.nan, np.nan])
     cmd = CTL.step(0.0, straight, rest + (hint,))
-    np.testing.assert_allclose(cmd.zeta[0], CTL.steer_gain * hint[:2], rtol=1e-9)
+    np.testing.assert_allclose(cmd.zeta[0], CTL.spec.steer_gain * hint[:2], rtol=1e-9)
     assert np.array_equal(CTL.step(0.0, straight, rest + (np.full(4, np.nan),)).zeta, CTL.step(0.0, straight, rest).zeta)
     with pytest.raises(C.ControllerError, match="wheel angles"):
         CTL.step(0.0, straight, rest + (np.zeros(3),))
 
 
-class CallOnly:
-    """A reference with only ``duration`` and ``__call__`` (no vectorized sampling)."""
+class CallOnly(C.Reference):
+    """The same reference sampled one time after another (its ``__call__``), not all at once."""
 
     def __init__(self, ref):
-        self.ref, self.duration = ref, ref.duration
+        self.ref = ref
 
-    def __call__(self, t):
-        return self.ref(t)
+    @property
+    def duration_s(self):
+        return self.ref.duration_s
+
+    def xi_at(self, t):
+        rows = [self.ref(ti) for ti in np.atleast_1d(t)]
+        return tuple(np.stack([r[j] for r in rows]) for j in range(3))
 
 
 def test_vectorized_reference_sampling_and_chunks_change_nothing(monkeypatch):
@@ -238,7 +244,7 @@ def test_vectorized_reference_sampling_and_chunks_change_nothing(monkeypatch):
     S = closed_loop_module
     refs = [CurveReference(min_radius_m=0.8, straight_m=2.0), CurveReference(min_radius_m=0.52, straight_m=4.0)]
     # xi_at's derivatives are the central differences of its values
-    t, h = np.linspace(0.5, refs[1].duration - 0.5, 57), 1e-5
+    t, h = np.linspace(0.5, refs[1].duration_s - 0.5, 57), 1e-5
     xi, xid, xidd = refs[1].xi_at(t)
     np.testing.assert_allclose((refs[1].xi_at(t + h)[0] - refs[1].xi_at(t - h)[0]) / (2 * h), xid, atol=1e-5)
     np.testing.assert_allclose((refs[1].xi_at(t + h)[1] - refs[1].xi_at(t - h)[1]) / (2 * h), xidd, atol=1e-4)

@@ -10,7 +10,7 @@ import pytest
 from fieldplan import controller as C
 import fieldplan.controller.closed_loop as closed_loop_module
 from fieldplan.controller import RobotParams
-from fieldplan.controller import kernels as K
+from fieldplan.controller import kappa_kernels as K
 from fieldplan.controller.control import pack_controller
 from fieldplan.controller.dynamics import pack_robot
 from fieldplan.controller.layouts import TRACKING, RobotPack
@@ -83,7 +83,7 @@ def test_law_gives_the_linear_error_dynamics():
     vel = delta[:, :, 0] * eta[:, None]
     e = xi[ok] - st[ok, :3]
     e[:, 2] = (e[:, 2] + np.pi) % (2 * np.pi) - np.pi
-    want = xidd[ok] + np.array(CTL.kd) * (xid[ok] - vel) + np.array(CTL.kp) * e
+    want = xidd[ok] + np.array(CTL.spec.kd) * (xid[ok] - vel) + np.array(CTL.spec.kp) * e
     kap = cmd.kappa[ok][:, None]
     np.testing.assert_array_less(np.abs(xi_ddot - want), 1e-11 * kap * (1 + np.abs(want)))
 
@@ -94,7 +94,7 @@ def test_packs_follow_their_named_layouts():
     assert rp[RobotPack.G] == 0.5 * R0.track_m and rp[RobotPack.RATE] == R0.max_steering_rate_rad_s
     np.testing.assert_array_equal(rp[RobotPack.XY:RobotPack.XY + 8].reshape(4, 2), R0.wheel_xy)
     np.testing.assert_array_equal(rp[RobotPack.M:RobotPack.M + 9].reshape(3, 3), C.inertia_matrix(R0))
-    np.testing.assert_array_equal(cp[:6], list(CTL.kp) + list(CTL.kd))
+    np.testing.assert_array_equal(cp[:6], list(CTL.spec.kp) + list(CTL.spec.kd))
 
 
 def test_compiled_kappa_matches_an_svd():
@@ -218,7 +218,7 @@ def test_time_series_of_several_runs_and_references():
     a = A.simulate_batch(refs, R0, CTL, plant, groups, divergence_threshold_m=0.3)
     b = C.simulate_batch(refs, R0, CTL, plant, groups=groups, divergence_threshold_m=0.3, record=True)
     assert_same_runs(a, b)
-    ends = np.round(np.array([r.duration for r in refs]) / 0.01).astype(int)[groups] + 1
+    ends = np.round(np.array([r.duration_s for r in refs]) / 0.01).astype(int)[groups] + 1
     for r in range(3):
         n = ends[r] if b.status[r] == "tracked" else int(round(b.diverged_at[r] / 0.01)) + 1
         rows = b.series["command_status"][r]

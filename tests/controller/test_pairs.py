@@ -16,7 +16,8 @@ from fieldplan.controller import RobotParams
 from fieldplan.controller import equations as eq
 from fieldplan.controller.layouts import LOW_SPEED, TRACKING
 from fieldplan.controller.references import ShiftReference
-from fieldplan.planner.calibration import Manoeuvre, ManoeuvreKind, Spiral
+from fieldplan.controller.references import SpiralReference
+from fieldplan.planner.calibration import Manoeuvre, ManoeuvreKind
 from fieldplan.planner.uncertainty import UncertaintySpec
 
 R0 = RobotParams.default()
@@ -82,7 +83,7 @@ def chart_kappa(twist, pair):
 def test_kappa_of_every_pair_is_its_svd_condition_number(pair):
     rng = np.random.default_rng(7 + sum(pair))
     tw = rng.normal(0, 1, (60, 3)) * [0.8, 0.8, 0.6]
-    got, used = C.pair_kappa(tw, R0, pair)
+    got, used = C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair=pair))
     assert np.all(used == PAIRS.index(pair))
     want = np.array([chart_kappa(t, pair) for t in tw])
     ok = want < 1e8
@@ -106,13 +107,13 @@ def test_each_pair_is_singular_where_the_icr_is_on_its_line():
                     "about wheel 4": {(1, 4), (2, 4), (3, 4)}}
     for name, tw in cases.items():
         for pair in PAIRS:
-            k = C.pair_kappa([tw], R0, pair)[0][0]
+            k = C.pair_kappa([tw], R0, C.ControllerSpec(steering_pair=pair))[0][0]
             if pair in singular_for[name]:
                 assert k > 1e12, (name, pair, k)
             else:
                 assert k < 1e3, (name, pair, k)
-        assert C.pair_kappa([tw], R0, "best")[0][0] < 1e3
-    assert np.isinf(C.pair_kappa([[0.0, 0.0, 0.0]], R0, "best")[0][0])
+        assert C.pair_kappa([tw], R0, C.ControllerSpec(steering_pair="best"))[0][0] < 1e3
+    assert np.isinf(C.pair_kappa([[0.0, 0.0, 0.0]], R0)[0][0])
 
 
 def test_the_best_pair_is_within_the_hysteresis_of_the_best_and_switches_only_beyond_it():
@@ -121,10 +122,10 @@ def test_the_best_pair_is_within_the_hysteresis_of_the_best_and_switches_only_be
     held so far has become that much worse than the best one."""
     a = np.concatenate([np.linspace(0, np.pi / 2, 200), np.linspace(np.pi / 2, 0, 200)])
     tw = np.column_stack([0.8 * np.cos(a), 0.8 * np.sin(a), 0.05 * np.sin(3 * a)])
-    k, pair = C.pair_kappa(tw, R0, "best")
-    each = np.column_stack([C.pair_kappa(tw, R0, p)[0] for p in PAIRS])
+    k, pair = C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair="best"))
+    each = np.column_stack([C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair=p))[0] for p in PAIRS])
     best = each.min(axis=1)
-    ratio = C.control.PAIR_HYSTERESIS
+    ratio = C.ControllerSpec().pair_hysteresis
     assert np.all(k <= ratio * best * (1 + 1e-9))
     np.testing.assert_allclose(k, each[np.arange(len(tw)), pair], rtol=1e-12)
     switches = np.flatnonzero(np.diff(pair) != 0) + 1
@@ -133,14 +134,14 @@ def test_the_best_pair_is_within_the_hysteresis_of_the_best_and_switches_only_be
     for s in switches:
         assert each[s, pair[s - 1]] > ratio * best[s] * (1 - 1e-9)
     assert np.all(np.isfinite(k)) and k.max() < 50
-    assert C.pair_kappa(tw, R0, "paper")[0].max() > 100 * k.max()
+    assert C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair="paper"))[0].max() > 100 * k.max()
 
 
 def regular_states(rng, n):
     """Chart-free states moving at 0.4-1 m/s in directions where every pair is regular, and
     reference samples near them."""
     tw = rng.normal(0, 1, (4 * n, 3)) * [0.7, 0.7, 0.5]
-    each = np.column_stack([C.pair_kappa(tw, R0, p)[0] for p in PAIRS])
+    each = np.column_stack([C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair=p))[0] for p in PAIRS])
     tw = tw[(each < 1e3).all(axis=1)][:n]
     pose = rng.normal(0, 1, (len(tw), 3))
     st = C.state_from_twist(pose, tw, R0)
@@ -173,7 +174,7 @@ def pose_acceleration(plant, st, u):
 def test_the_law_linearizes_the_nominal_plant_in_every_chart(pair):
     rng = np.random.default_rng(2)
     st, (xi, xid, xidd) = regular_states(rng, 60)
-    ctl = C.FeedbackLinearizingController(R0, steering_pair=pair)
+    ctl = C.FeedbackLinearizingController(R0, C.ControllerSpec(steering_pair=pair))
     cmd = ctl.step(0.0, st, (xi, xid, xidd))
     ok = cmd.status == TRACKING
     assert ok.sum() > 40
@@ -199,7 +200,7 @@ def test_the_command_is_one_motion_whatever_pair_it_is_written_in():
     motors get."""
     rng = np.random.default_rng(5)
     st, ref = regular_states(rng, 40)
-    cmds = {p: C.FeedbackLinearizingController(R0, steering_pair=p).step(0.0, st, ref) for p in PAIRS}
+    cmds = {p: C.FeedbackLinearizingController(R0, C.ControllerSpec(steering_pair=p)).step(0.0, st, ref) for p in PAIRS}
     ok = np.all([c.status == TRACKING for c in cmds.values()], axis=0)
     assert ok.sum() > 25
     base = cmds[(1, 2)]
@@ -224,7 +225,7 @@ def test_the_paper_pair_cannot_start_a_crab_and_the_best_pair_can():
     st = C.state_from_twist([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], R0, at_rest=[0.0, 1.0, 0.0])
     ref = (np.array([0.0, 0.05, 0.0]), np.array([0.0, 0.5, 0.0]), np.zeros(3))
     paper = C.FeedbackLinearizingController(R0).step(0.0, st, ref)
-    best = C.FeedbackLinearizingController(R0, steering_pair="best").step(0.0, st, ref)
+    best = C.FeedbackLinearizingController(R0, C.ControllerSpec(steering_pair="best")).step(0.0, st, ref)
     assert paper.status == LOW_SPEED and paper.eta == 0.0 and paper.pair == 0
     assert best.status == LOW_SPEED and PAIRS[best.pair] in ((1, 4), (2, 3)) and best.nu != 0
     plant = C.UncertainPlant(R0)
@@ -241,12 +242,12 @@ def sideways_shift():
 def onto_line12():
     """A left turn tightening until the ICR lies on the line through wheels 1 and 2."""
     g = 0.5 * R0.track_m
-    return Manoeuvre(ManoeuvreKind.LINE12_INSIDE, 0.0, Spiral(0.8, 1.0 / (0.6 * g), 1.0 / g, 2.0))
+    return Manoeuvre(ManoeuvreKind.LINE12_INSIDE, 0.0, SpiralReference(0.8, 1.0 / (0.6 * g), 1.0 / g, 2.0))
 
 
 def test_a_shift_reference_is_its_quintic():
     ref = ShiftReference(1.5, math.pi / 2, 0.5, heading_rad=0.3)
-    t = np.linspace(0, ref.duration, 2001)
+    t = np.linspace(0, ref.duration_s, 2001)
     xi, xid, xidd = ref.xi_at(t)
     np.testing.assert_allclose(xi[[0, -1], :2], [[0, 0], [1.5 * math.cos(0.3 + math.pi / 2), 1.5 * math.sin(0.3 + math.pi / 2)]], atol=1e-12)
     assert np.hypot(xid[:, 0], xid[:, 1]).max() == pytest.approx(0.5, rel=1e-6)
@@ -265,7 +266,7 @@ def test_a_sideways_crab_is_tracked_by_the_best_pair_and_not_by_the_paper_pair()
     reference leaves it; the best pair drives the shift within millimetres."""
     ref, plant = sideways_shift(), uncertain_runs()
     paper = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0), plant)
-    best = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0, steering_pair="best"), plant)
+    best = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0, C.ControllerSpec(steering_pair="best")), plant)
     assert np.all(best.status == "tracked") and best.max_position_error.max() < 0.02
     assert best.max_kappa.max() < 10
     assert np.all(paper.status != "tracked") and paper.max_position_error.min() > 0.5
@@ -276,21 +277,22 @@ def test_a_curve_onto_the_wheel_1_2_line_is_tracked_by_the_best_pair():
     run and most runs meet a singular delta; the best pair keeps kappa near 3 and tracks all."""
     ref, plant = onto_line12(), uncertain_runs()
     paper = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0), plant)
-    best = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0, steering_pair="best"), plant)
+    best = C.simulate_batch(ref, R0, C.FeedbackLinearizingController(R0, C.ControllerSpec(steering_pair="best")), plant)
     assert np.all(best.status == "tracked") and best.max_position_error.max() < 0.01
     assert best.max_kappa.max() < 10
     assert paper.max_kappa.min() > 1e5 and np.mean(paper.status != "tracked") >= 0.5
     assert paper.max_position_error.max() > 3 * best.max_position_error.max()
 
 
-class Hold:
-    """At rest at the origin for ``duration`` s, the wheels to be steered to ``beta`` (4,)."""
+class Hold(C.Reference):
+    """At rest at the origin for ``duration_s`` s, the wheels to be steered to ``beta`` (4,)."""
 
-    def __init__(self, beta, duration=4.0):
-        self.beta, self.duration = np.asarray(beta, dtype=float), duration
+    def __init__(self, beta, duration_s=4.0):
+        self.beta, self._duration_s = np.asarray(beta, dtype=float), duration_s
 
-    def __call__(self, t):
-        return np.zeros(3), np.zeros(3), np.zeros(3)
+    @property
+    def duration_s(self):
+        return self._duration_s
 
     def xi_at(self, t):
         n = np.size(t)
@@ -315,7 +317,7 @@ def test_at_rest_the_best_pair_steers_the_wheels_where_they_are_to_go(start, goa
     beta = {k: C.steering_from_twist(v, R0).beta for k, v in twist.items()}
     np.testing.assert_allclose(np.abs(beta["spin"]), np.abs(spin_angles()), atol=1e-12)
     x0 = C.state_from_twist([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], R0, at_rest=twist[start])
-    ctl = C.FeedbackLinearizingController(R0, steering_pair="best")
+    ctl = C.FeedbackLinearizingController(R0, C.ControllerSpec(steering_pair="best"))
     res = C.simulate(Hold(beta[goal]), R0, ctl, C.UncertainPlant(R0), x0=x0)
     assert res.status == "tracked" and res.max_position_error < 1e-9
     turn = C.wheel_turn(res.beta[-1], beta[goal])
@@ -335,7 +337,7 @@ def test_with_six_pairs_kappa_is_bounded_for_every_motion():
     u[:4] = direction_of([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [y4, -x4, 1.0]])
     for speed, bound in ((0.8, 2.8), (0.2, 8.6)):
         tw = u * speed
-        each = np.column_stack([C.pair_kappa(tw, R0, p)[0] for p in PAIRS])
+        each = np.column_stack([C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair=p))[0] for p in PAIRS])
         assert each.min(axis=1).max() < bound
-        assert C.pair_kappa(tw, R0, "best")[0].max() < C.control.PAIR_HYSTERESIS * bound
+        assert C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair="best"))[0].max() < C.ControllerSpec().pair_hysteresis * bound
         assert each[:, 0].max() > 1e12

@@ -79,7 +79,7 @@ def test_example_field_content():
     # waypoints sit between rows with the robot's wheels off the bands, heading along them
     poses = np.array([[w.xy[0], w.xy[1], w.heading_rad] for w in f.waypoints])
     assert np.all(np.isclose(np.abs(np.sin(poses[:, 2])), 1.0))
-    assert np.all(f.pose_clear(poses, R0))
+    assert np.all(f.clearance(R0).pose_clear(poses))
 
 
 def _grid_angle_of_true_north(lon, lat, epsg):
@@ -142,7 +142,7 @@ def wrap(a):
 def exact_wheel_clear(f, poses, robot):
     bands = shapely.union_all([r.line.buffer(r.width_m / 2 + robot.wheel_width_m / 2 + f.clearance_m)
                                for r in f.rows])
-    pts = f.wheel_points(poses, robot).reshape(-1, 2)
+    pts = f.clearance(robot).wheel_points(poses).reshape(-1, 2)
     return ~shapely.intersects_xy(bands, pts[:, 0], pts[:, 1]).reshape(-1, 4).any(1)
 
 
@@ -161,10 +161,11 @@ def test_footprint_queries_against_shapely():
     f = load_quiet(fields.example_path("foulum"))
     rng = np.random.default_rng(1)
     poses = np.column_stack([rng.uniform(-150, 150, (4000, 2)), rng.uniform(-np.pi, np.pi, 4000)])
-    fast = f.wheels_clear(poses, R0)
+    cl = f.clearance(R0)
+    fast = cl.wheel_clearance(poses) >= f.clearance_m
     exact = exact_wheel_clear(f, poses, R0)
     assert np.array_equal(fast, exact)
-    fast_b = f.body_clear(poses, R0)
+    fast_b = cl.body_clearance(poses) >= f.clearance_m
     exact_b = exact_body_clear(f, poses, R0)
     assert not np.any(fast_b & ~exact_b)                  # never clear when it is not
     assert (fast_b == exact_b).mean() > 0.97              # and rarely too cautious
@@ -243,10 +244,10 @@ def test_legacy_projected_crs_is_honoured_with_a_warning():
 def test_query_shape_errors():
     f = load_quiet(CORPUS / "good.geojson")
     with pytest.raises(FieldError, match=r"poses: expected finite shape \(N, 3\)"):
-        f.wheels_clear(np.zeros((3, 2)), R0)
+        f.clearance(R0).wheel_clearance(np.zeros((3, 2)))
     with pytest.raises(FieldError, match="poses"):
-        f.body_clear([[0, 0, np.nan]], R0)
-    assert f.wheels_clear(np.zeros((0, 3)), R0).shape == (0,)
+        f.clearance(R0).body_clearance([[0, 0, np.nan]])
+    assert f.clearance(R0).pose_clear(np.zeros((0, 3))).shape == (0,)
 
 
 class _Leg:
@@ -443,8 +444,8 @@ def test_all_clear_gives_the_verdict_of_checking_every_pose():
             nudge = rng.uniform(0.0, 0.3)
             poses[k, 0] += -math.sin(ang[k]) * nudge
             poses[k, 1] += math.cos(ang[k]) * nudge
-        want = bool(f.pose_clear(poses, R0).all())
-        assert f.all_clear(poses, R0) == want, trial
+        want = bool(f.clearance(R0).pose_clear(poses).all())
+        assert f.clearance(R0).all_clear(poses) == want, trial
         verdicts.append(want)
     assert 30 < sum(verdicts) < 270                 # both verdicts are met often
 
@@ -471,17 +472,17 @@ def test_motion_clear_gives_the_verdict_of_checking_every_pose():
             p1 = p0 + np.array([0.0, 0.0, rng.uniform(-3.0, 3.0)])
         n = int(rng.integers(1, 200))
         poses = p0 + np.linspace(0.0, 1.0, n)[:, None] * (p1 - p0) if n > 1 else p0[None]
-        want = bool(f.pose_clear(poses, R0).all())
-        assert f.motion_clear(p0, p1, n, R0) == want, trial
+        want = bool(f.clearance(R0).pose_clear(poses).all())
+        assert f.clearance(R0).motion_clear(p0, p1, n) == want, trial
         verdicts.append(want)
     assert 60 < sum(verdicts) < 540
 
 
 def test_grid_contains_is_shapely_s_answer_at_every_grid_point():
-    """fieldplan.fields.field.grid_contains against shapely.contains_xy point by point: the example
+    """fieldplan.fields.indexes.grid_contains against shapely.contains_xy point by point: the example
     fields' free ground, and polygons with holes whose vertices and edges lie on the grid's
     rows and columns (where a row meets a vertex, or a point is on the boundary: not inside)."""
-    from fieldplan.fields.field import grid_contains
+    from fieldplan.fields.indexes import grid_contains
     for name in ("foulum", "small"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -10,7 +10,7 @@ import pytest
 
 from fieldplan import fields
 from fieldplan import planner
-from fieldplan.controller import RobotParams
+from fieldplan.controller import ControllerError, ControllerSpec, RobotParams
 from fieldplan.planner import PlanConfig, PlanConfigError
 from fieldplan.planner.calibration import (BINS_PER_DECADE, ManoeuvreKind, calibrate, default_spec, error_budget_m,
                                  manoeuvres, summarize)
@@ -57,7 +57,7 @@ def test_the_manoeuvres_span_kappa_and_bring_the_icr_to_wheel_4():
     k = {kind: [] for kind in ManoeuvreKind}
     icr = []
     for m in lib:
-        kap, d = m.max_kappa(R0, 0.2)
+        kap, d = m.max_kappa(R0, ControllerSpec())
         k[m.kind].append(kap)
         if m.kind is ManoeuvreKind.WHEEL4:
             icr.append(d)
@@ -107,7 +107,7 @@ def test_a_calibration_is_for_one_controller(tmp_path):
     """The best-pair controller's calibration: its library's kappa stays low (the manoeuvres
     that drive the paper's kappa to 1e9 are regular in another pair's chart), and a file is
     only taken for the controller it calibrates."""
-    best = calibrate(R0, uncertainty="nominal", trials=1, per_kind=4, steering_pair="best")
+    best = calibrate(R0, uncertainty="nominal", trials=1, per_kind=4, controller=ControllerSpec(steering_pair="best"))
     paper = calibrate(R0, uncertainty="nominal", trials=1, per_kind=4)
     assert best.provenance["steering_pair"] == "best" and paper.provenance["steering_pair"] == "paper"
     kap = lambda cal: max(m["max_kappa"] or math.inf for m in cal.provenance["manoeuvres"])
@@ -115,8 +115,8 @@ def test_a_calibration_is_for_one_controller(tmp_path):
     data = dict(best.as_dict(), limit=10.0, limit_from="kappa_stable")   # one run each: no limit yet
     path = tmp_path / "calibration.json"
     path.write_text(json.dumps(data))
-    assert PlanConfig(kappa_max=f"calibrated:{path}", steering_pair="best").kappa_limit == 10.0
+    assert PlanConfig(kappa_max=f"calibrated:{path}", controller=ControllerSpec(steering_pair="best")).kappa_limit == 10.0
     with pytest.raises(PlanConfigError, match="steering pair 'best', not 'paper'"):
         PlanConfig(kappa_max=f"calibrated:{path}")
-    with pytest.raises(PlanConfigError, match="steering_pair"):
-        PlanConfig(steering_pair="wheels 1 and 4")
+    with pytest.raises(ControllerError, match="steering_pair"):
+        PlanConfig(controller=ControllerSpec(steering_pair="wheels 1 and 4"))

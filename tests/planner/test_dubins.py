@@ -79,8 +79,8 @@ def test_an_edge_is_checked_as_ompl_checks_it_state_by_state():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path("small"))
     robot = controller.RobotParams.default()
-    pose_ok = f.pose_checker(robot)
-    edge = f.bind(motion_clear, robot)
+    pose_ok = f.clearance(robot).pose_checker()
+    edge = f.clearance(robot).bind(motion_clear)
     minx, miny, maxx, maxy = f.boundary.bounds
     rng = np.random.default_rng(4)
     verdicts = []

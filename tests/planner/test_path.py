@@ -52,11 +52,11 @@ def test_a_pickled_path_evaluates_as_the_original():
     u = np.linspace(0.0, 3.0, 300)
     path = smooth(np.column_stack([10 * u, np.sin(u), 0.3 * u]), robot, 1e-4)
     back = pickle.loads(pickle.dumps(path))
-    s = np.linspace(0.0, path.length, 1001)
+    s = np.linspace(0.0, path.length_m, 1001)
     for order in range(3):
         np.testing.assert_array_equal(back(s, order), path(s, order))
-    assert back.length == path.length
+    assert back.length_m == path.length_m
     from fieldplan.planner.path import FIT_STEP_M
-    knots = max(8, int(np.ceil(path.length / FIT_STEP_M)) + 1)
+    knots = max(8, int(np.ceil(path.length_m / FIT_STEP_M)) + 1)
     one_spline = (knots - 1) * 4 * 3 * 8 + knots * 8           # cubic coefficients of x, y, theta; knots
     assert len(pickle.dumps(path)) < 1.1 * one_spline

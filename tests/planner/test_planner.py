@@ -13,6 +13,7 @@ import shapely
 from fieldplan import controller
 from fieldplan import fields
 from fieldplan import planner
+from fieldplan.controller import ControllerSpec
 from fieldplan.planner import PlanConfig, PlanConfigError
 from fieldplan.planner.path import smooth
 from fieldplan.planner.scoring import score_path
@@ -71,23 +72,23 @@ def test_leg_is_planned_with_distinct_candidates(leg):
     assert leg.chosen.verdict == "accepted"
     # the chosen one is the fastest accepted: those left untimed are slower when timed
     acc = [c for c in leg.candidates if c.verdict == "accepted"]
-    durations = [c.trajectory.duration if c.trajectory is not None else
-                 time_path(c.path, R0, PlanConfig()).trajectory.duration for c in acc]
-    assert leg.trajectory.duration == min(durations)
+    durations = [c.trajectory.duration_s if c.trajectory is not None else
+                 time_path(c.path, R0, PlanConfig()).trajectory.duration_s for c in acc]
+    assert leg.trajectory.duration_s == min(durations)
     for c, d in zip(acc, durations):
         if c.trajectory is None:
-            assert [r.kind for r in c.reasons] == ["not_timed"] and d > leg.trajectory.duration
+            assert [r.kind for r in c.reasons] == ["not_timed"] and d > leg.trajectory.duration_s
 
 
 def test_emitted_trajectory_keeps_wheels_off_rows_and_body_on_the_field(small, leg):
     tr = leg.trajectory
-    s = np.arange(0.0, tr.path.length, 0.01)                         # 1 cm
+    s = np.arange(0.0, tr.path.length_m, 0.01)                         # 1 cm
     poses = tr.path(s, 0)
     assert exact_clear(small, poses, R0).all()
     # and every candidate that kept a path is clear too (smoothing never breaks clearance)
     for c in leg.candidates:
         if c.path is not None:
-            q = c.path(np.arange(0.0, c.path.length, 0.02), 0)
+            q = c.path(np.arange(0.0, c.path.length_m, 0.02), 0)
             assert exact_clear(small, q, R0).all(), c.family
 
 
@@ -95,7 +96,7 @@ def test_emitted_trajectory_keeps_every_limit(leg):
     """Finite differences of the sampled trajectory against RobotParams."""
     tr = leg.trajectory
     dt = 0.005
-    t = np.arange(0.0, tr.duration, dt)
+    t = np.arange(0.0, tr.duration_s, dt)
     smp = tr.sample(t)
     xy = smp["pose"][:, :2]
     v = np.hypot(*np.gradient(xy, dt, axis=0).T)
@@ -121,8 +122,8 @@ def test_emitted_trajectory_keeps_every_limit(leg):
 def test_kappa_bounded_where_engaged_and_the_controller_tracks(leg):
     cfg = PlanConfig()
     tr = leg.trajectory
-    smp = tr.sample(np.linspace(0, tr.duration, 3000))
-    engaged = smp["v"] > cfg.engagement_speed_m_s
+    smp = tr.sample(np.linspace(0, tr.duration_s, 3000))
+    engaged = smp["v"] > cfg.controller.engagement_speed_m_s
     assert engaged.mean() > 0.8
     assert smp["kappa"][engaged].max() <= cfg.kappa_limit
     assert smp["icr_distance"].min() >= cfg.d_min_m
@@ -134,8 +135,8 @@ def test_same_seed_same_plan(small, leg):
     w = small.waypoints
     again = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]),
                              PlanConfig(time_budget_s=18.0))
-    t = np.linspace(0, leg.trajectory.duration, 500)
-    assert again.trajectory.duration == leg.trajectory.duration
+    t = np.linspace(0, leg.trajectory.duration_s, 500)
+    assert again.trajectory.duration_s == leg.trajectory.duration_s
     np.testing.assert_array_equal(again.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
     assert [c.family for c in again.candidates] == [c.family for c in leg.candidates]
     # every candidate, not only the chosen one: searches stop on their count of checks
@@ -143,7 +144,7 @@ def test_same_seed_same_plan(small, leg):
     for a, b in zip(again.candidates, leg.candidates):
         assert (a.path is None) == (b.path is None)
         if a.path is not None:
-            assert a.path.length == b.path.length
+            assert a.path.length_m == b.path.length_m
             np.testing.assert_array_equal(a.path_xy, b.path_xy)
 
 
@@ -194,7 +195,7 @@ def test_timing_matches_the_bang_coast_bang_closed_form():
     a = R0.max_accel_m_s2 / math.sqrt(2)       # per-axis box limit along x
     v = 0.8
     expected = L / v + v / a
-    assert res.trajectory.duration == pytest.approx(expected, rel=0.01)
+    assert res.trajectory.duration_s == pytest.approx(expected, rel=0.01)
 
 
 def test_score_of_a_circle_matches_the_published_kappa():
@@ -204,10 +205,14 @@ def test_score_of_a_circle_matches_the_published_kappa():
     path = smooth(poses, R0, 1e-7)
 
     class Open:
+        """Open ground: 10 m of clearance everywhere."""
         rows = ()
         clearance_m = 0.0
 
-        def footprint_clearance(self, q, robot):
+        def clearance(self, robot):
+            return self
+
+        def footprint(self, q):
             return np.full(len(q), 10.0), np.full(len(q), 10.0)
 
     sc = score_path(path, Open(), R0, PlanConfig(cruise_speed_m_s=1.0))
@@ -215,8 +220,8 @@ def test_score_of_a_circle_matches_the_published_kappa():
     assert sc.accepted
     # away from the spline's ends the twist is the circle's: ICR 1 m to the left of the centre
     from fieldplan.planner.scoring import body_twists, kappa_and_icr
-    mid = np.linspace(0.3, 0.7, 50) * path.length
-    k, d = kappa_and_icr(body_twists(path, mid, 1.0, R0), R0)
+    mid = np.linspace(0.3, 0.7, 50) * path.length_m
+    k, d = kappa_and_icr(body_twists(path, mid, 1.0, R0), R0, ControllerSpec())
     s = controller.steering_from_twist([1.0, 0.0, 1.0], R0)
     np.testing.assert_allclose(d, controller.icr_wheel_distance(s.beta[0], s.beta[1], R0), rtol=2e-3)
     np.testing.assert_allclose(k, controller.kappa(s.beta[0], s.beta[1], s.eta, R0), rtol=2e-3)
@@ -226,7 +231,7 @@ def test_optimised_order_is_a_shorter_tour_from_the_first_waypoint():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path("foulum"))
-    from fieldplan.planner.survey import order_waypoints, rail_distance
+    from fieldplan.planner.tour import order_waypoints, rail_distance
     wps = list(f.waypoints)[:6]
     order = order_waypoints(f, R0, wps)
     assert order[0] is wps[0] and sorted(w.id for w in order) == sorted(w.id for w in wps)
@@ -252,7 +257,7 @@ def test_stops_between_pieces_leave_time_to_resteer_and_the_controller_tracks_th
     res = time_path(path, R0, PlanConfig(cruise_speed_m_s=0.8))
     assert res.success, res.message
     traj = res.trajectory
-    t = np.linspace(0, traj.duration, 40001)
+    t = np.linspace(0, traj.duration_s, 40001)
     smp = traj.sample(t)
     still = (smp["v"] < 1e-9) & (np.abs(smp["omega"]) < 1e-9)
     # the held stretches inside the run (runs of 'still' away from the two ends)
@@ -287,7 +292,11 @@ def test_heading_policies_on_a_found_route_follow_their_geometry():
     from fieldplan.planner.rails import RailEnds
 
     class Open:
-        def all_clear(self, q, robot):
+        """Open ground: every pose clear."""
+        def clearance(self, robot):
+            return self
+
+        def all_clear(self, q):
             return True
 
     def ends(pa, pb):
@@ -345,8 +354,8 @@ def test_a_leg_across_hundreds_of_metres_of_headland_gets_k_routes_and_is_planne
     paths = [c for c in leg.candidates if c.path is not None]
     assert len(paths) >= cfg.candidates_per_leg
     traj = leg.trajectory
-    assert traj.path.length > 580
-    poses = traj.sample(np.linspace(0, traj.duration, 20001))["pose"]
+    assert traj.path.length_m > 580
+    poses = traj.sample(np.linspace(0, traj.duration_s, 20001))["pose"]
     assert exact_clear(f, poses, R0).all()
 
 
@@ -375,24 +384,24 @@ def test_the_least_duration_bounds_every_timing_from_below_and_closely(timed_can
     ratios = []
     for tr in timed_candidates:
         bound = min_duration_s(tr.path, R0, cfg)
-        assert 0.0 < bound <= tr.duration
-        ratios.append(bound / tr.duration)
+        assert 0.0 < bound <= tr.duration_s
+        ratios.append(bound / tr.duration_s)
     assert np.median(ratios) > 0.95 and min(ratios) > 0.8          # close: it prunes
     L, v = 12.0, 0.8
     line = smooth(np.column_stack([np.linspace(0, L, 200), np.zeros(200), np.zeros(200)]), R0, 1e-4)
     a = R0.max_accel_m_s2 / math.sqrt(2)
     fast = PlanConfig(cruise_speed_m_s=v)
     assert min_duration_s(line, R0, fast) == pytest.approx(L / v + v / a, rel=0.01)
-    assert min_duration_s(line, R0, fast) <= time_path(line, R0, fast).trajectory.duration
+    assert min_duration_s(line, R0, fast) <= time_path(line, R0, fast).trajectory.duration_s
     n = 120
     pieces = [np.column_stack([np.linspace(0, 3, n), np.zeros(n), np.zeros(n)]),
               np.column_stack([np.full(n, 3.0), np.zeros(n), np.linspace(0, np.pi / 2, n)]),
               np.column_stack([np.full(n, 3.0), np.linspace(0, 3, n), np.full(n, np.pi / 2)])]
     chain = PiecewisePath([smooth(p, R0, 1e-6) for p in pieces])
     timed = time_path(chain, R0, fast).trajectory
-    holds = sum(p.duration for p in timed.parts[1::2])
+    holds = sum(p.duration_s for p in timed.parts[1::2])
     bound = min_duration_s(chain, R0, fast)
-    assert holds > 2.0 and timed.duration - 0.05 * (timed.duration - holds) <= bound <= timed.duration
+    assert holds > 2.0 and timed.duration_s - 0.05 * (timed.duration_s - holds) <= bound <= timed.duration_s
 
 
 def test_body_acceleration_holds_between_grid_points_sampled_every_2_ms(timed_candidates):
@@ -402,7 +411,7 @@ def test_body_acceleration_holds_between_grid_points_sampled_every_2_ms(timed_ca
     lim = R0.max_accel_m_s2 / math.sqrt(2)
     worst = 0.0
     for tr in timed_candidates:
-        t = np.arange(h, tr.duration - h, h)
+        t = np.arange(h, tr.duration_s - h, h)
         xm, xc, xp = (tr.xi_at(t + d)[0][:, :2] for d in (-h, 0.0, h))
         acc = (xp - 2 * xc + xm) / h ** 2
         worst = max(worst, float(np.abs(acc).max()) / lim)
@@ -423,12 +432,12 @@ def test_the_plan_is_the_same_for_one_and_two_workers_and_for_a_leg_planned_alon
     alone = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]), cfg, index=1)
     for a, b in zip(one.legs, two.legs):
         assert [c.family for c in a.candidates] == [c.family for c in b.candidates]
-        t = np.linspace(0.0, a.trajectory.duration, 500)
-        assert a.trajectory.duration == b.trajectory.duration
+        t = np.linspace(0.0, a.trajectory.duration_s, 500)
+        assert a.trajectory.duration_s == b.trajectory.duration_s
         np.testing.assert_array_equal(a.trajectory.sample(t)["pose"], b.trajectory.sample(t)["pose"])
     leg = one.legs[1]
     assert [c.family for c in alone.candidates] == [c.family for c in leg.candidates]
-    t = np.linspace(0.0, leg.trajectory.duration, 500)
+    t = np.linspace(0.0, leg.trajectory.duration_s, 500)
     np.testing.assert_array_equal(alone.trajectory.sample(t)["pose"], leg.trajectory.sample(t)["pose"])
 
 
@@ -454,9 +463,9 @@ robot, config = controller.RobotParams.default(), planner.PlanConfig(time_budget
 good = planner.plan_survey(small, robot, config, workers=2)
 w = small.waypoints
 alone = planner.plan_leg(small, robot, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]), config, index=1)
-t = [0.0, 1.0, alone.trajectory.duration / 2, alone.trajectory.duration]
+t = [0.0, 1.0, alone.trajectory.duration_s / 2, alone.trajectory.duration_s]
 print("same:", (good.legs[1].trajectory.sample(t)["pose"] == alone.trajectory.sample(t)["pose"]).all()
-      and good.legs[1].trajectory.duration == alone.trajectory.duration)
+      and good.legs[1].trajectory.duration_s == alone.trajectory.duration_s)
 survey.plan_leg = broken              # the forked workers run this one
 try:
     planner.plan_survey(small, controller.RobotParams.default(), planner.PlanConfig(time_budget_s=18.0),
@@ -512,12 +521,12 @@ def test_a_plan_for_the_best_pair_controller_is_scored_with_its_kappa():
         warnings.simplefilter("ignore")
         small = fields.load_field(fields.example_path("small"))
     w = small.waypoints
-    cfg = planner.PlanConfig(time_budget_s=10.0, steering_pair="best")
+    cfg = planner.PlanConfig(time_budget_s=10.0, controller=ControllerSpec(steering_pair="best"))
     leg = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), cfg)
     assert leg.chosen is not None and leg.chosen.score.max_kappa <= cfg.kappa_limit
     worst_best, worst_paper = 0.0, 0.0
     for piece in as_pieces(leg.chosen.path):
-        tw = body_twists(piece, fine_grid(piece.length, cfg.score_step_m), cfg.cruise_speed_m_s, R0)
+        tw = body_twists(piece, fine_grid(piece.length_m, cfg.score_step_m), cfg.cruise_speed_m_s, R0)
         beta = C.steering_from_twist(tw, R0).beta
         svd = []
         for i, j in C.STEERING_PAIRS:
@@ -531,12 +540,12 @@ def test_a_plan_for_the_best_pair_controller_is_scored_with_its_kappa():
             with np.errstate(divide="ignore", invalid="ignore"):
                 svd.append(np.where(n2 > 1e-24, s[:, 0] / s[:, 2], np.inf))
         svd = np.array(svd)
-        k = C.pair_kappa(tw, R0, "best")[0]
-        assert np.all(k <= C.control.PAIR_HYSTERESIS * svd.min(axis=0) * (1 + 1e-6))
+        k = C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair="best"))[0]
+        assert np.all(k <= C.ControllerSpec().pair_hysteresis * svd.min(axis=0) * (1 + 1e-6))
         worst_best = max(worst_best, k.max())
         worst_paper = max(worst_paper, svd[0].max())
     assert leg.chosen.score.max_kappa == pytest.approx(worst_best, rel=1e-9)
-    assert worst_best <= C.control.PAIR_HYSTERESIS * worst_paper
+    assert worst_best <= C.ControllerSpec().pair_hysteresis * worst_paper
 
 
 def test_corner_joins_are_where_the_direction_of_travel_turns():
@@ -562,7 +571,7 @@ def test_a_crab_shift_is_offered_only_for_the_best_pair_controller():
     a, b = planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1])
     paper = planner.plan_leg(small, R0, a, b, PlanConfig(time_budget_s=10.0))
     assert not any(c.family == "crab" for c in paper.candidates)
-    cfg = PlanConfig(time_budget_s=10.0, steering_pair="best")
+    cfg = PlanConfig(time_budget_s=10.0, controller=ControllerSpec(steering_pair="best"))
     leg = planner.plan_leg(small, R0, a, b, cfg)
     crabs = [c for c in leg.candidates if c.family == "crab" and c.score is not None and c.score.accepted]
     assert crabs
@@ -571,7 +580,7 @@ def test_a_crab_shift_is_offered_only_for_the_best_pair_controller():
         assert len(pieces) >= 3                              # rail A | shift (| spin) | rail B
         shifted = []
         for p in pieces:
-            s = np.linspace(0.0, p.length, 200)
+            s = np.linspace(0.0, p.length_m, 200)
             q, dq = p(s, 0), p(s, 1)
             moving = np.hypot(dq[:, 0], dq[:, 1]) > 0.5
             if not moving.any():
@@ -581,5 +590,5 @@ def test_a_crab_shift_is_offered_only_for_the_best_pair_controller():
             shifted.append(np.median(np.minimum(crab, np.pi - crab)))
         assert max(shifted) > np.radians(80)                 # one piece moves sideways
         assert c.score.max_kappa <= cfg.kappa_limit and np.isfinite(c.score.max_kappa)
-        q = c.path(np.linspace(0.0, c.path.length, 4000), 0)
-        assert small.all_clear(q, R0)
+        q = c.path(np.linspace(0.0, c.path.length_m, 4000), 0)
+        assert small.clearance(R0).all_clear(q)

@@ -1,0 +1,64 @@
+"""Compiled kernels cached on disk, keyed by every source they compile in.
+
+numba finds a cached kernel by the kernel's own bytecode and its own file's stamp; a change to
+a function of another module that the kernel calls or inlines (a formula of
+:mod:`fieldplan.controller.equations`, a layout, an angle wrap, a footprint query) would not be
+seen, and a stale kernel would be loaded. :func:`key_by_sources` adds a digest of those
+modules' files to the cache key of every cached kernel of a module; each module with cached
+kernels calls it once, at its end, naming what its kernels compile in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pathlib
+
+
+def sources_digest(modules) -> str:
+    """SHA-256 of the source files of ``modules``, in order.
+
+    Parameters
+    ----------
+    modules : iterable of module
+        Python modules with a ``__file__``.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
+    digest = hashlib.sha256()
+    for module in modules:
+        digest.update(pathlib.Path(module.__file__).read_bytes())
+    return digest.hexdigest()
+
+
+def key_by_sources(namespace: dict, modules) -> int:
+    """Key every cached kernel in ``namespace`` (a module's globals) also by the sources of
+    ``modules``.
+
+    Parameters
+    ----------
+    namespace : dict
+        The module's ``globals()``: its numba dispatchers with ``cache=True`` are keyed.
+    modules : iterable of module
+        The modules whose functions its kernels compile in (their own module need not be
+        named: numba keys a kernel by its own file).
+
+    Returns
+    -------
+    int
+        How many kernels were keyed.
+    """
+    stamp = sources_digest(modules)
+    keyed = 0
+    for obj in list(namespace.values()):
+        cache = getattr(obj, "_cache", None)
+        key = getattr(cache, "_index_key", None)
+        if key is not None and not getattr(key, "_fieldplan_keyed", False):
+            def keyed_index(sig, codegen, _key=key):
+                return _key(sig, codegen) + (stamp,)
+            keyed_index._fieldplan_keyed = True
+            cache._index_key = keyed_index
+            keyed += 1
+    return keyed

@@ -1,0 +1,168 @@
+"""Files out, written once: whole or not at all (:func:`atomic_write`), JSON whose numbers are
+finite or null (:func:`finite_or_none`, :func:`dumps_json`), and CSV tables with a format per
+column (:class:`Column`, :func:`csv_text`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+
+from .errors import FieldplanError
+
+
+class OutputError(FieldplanError):
+    """A file cannot be written where it was asked for; the message says why."""
+
+
+def atomic_write(path, data) -> None:
+    """Write text or bytes to a file through a temporary file in the same folder and a rename.
+
+    An interrupted write leaves the old file or none, never half a file; the file gets the
+    permissions the umask gives a new file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    data : str or bytes
+        What to write (text as UTF-8).
+
+    Raises
+    ------
+    OutputError
+        If the folder does not exist or cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> folder = tempfile.mkdtemp()
+    >>> atomic_write(pathlib.Path(folder, "a.txt"), "one line\\n")
+    >>> pathlib.Path(folder, "a.txt").read_text()
+    'one line\\n'
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def finite_or_none(v):
+    """A number for JSON: ``float(v)`` when finite, else None (JSON has no inf or nan).
+
+    Parameters
+    ----------
+    v : float, int or None
+        The value.
+
+    Returns
+    -------
+    float or None
+
+    Examples
+    --------
+    >>> finite_or_none(2), finite_or_none(float("inf")), finite_or_none(None)
+    (2.0, None, None)
+    """
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def dumps_json(obj, indent: int | None = None) -> str:
+    """JSON text of plain values; a non-finite number is an error (use :func:`finite_or_none`).
+
+    Parameters
+    ----------
+    obj : object
+        Plain values (dict, list, str, numbers, bool, None).
+    indent : int, optional
+        Indentation (default: one line).
+
+    Returns
+    -------
+    str
+    """
+    return json.dumps(obj, indent=indent, allow_nan=False)
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a CSV table: its header and how its values are written.
+
+    Parameters
+    ----------
+    name : str
+        The header, with its unit (``t_s``, ``x_m``).
+    fmt : str, optional
+        A format spec for finite numbers (default ``.6g``); ``d`` writes whole numbers, ``s``
+        text as it is. A non-finite number is written as an empty cell.
+    """
+
+    name: str
+    fmt: str = ".6g"
+
+    def cell(self, v) -> str:
+        """The text of one value.
+
+        Parameters
+        ----------
+        v : float, int or str
+            The value.
+
+        Returns
+        -------
+        str
+        """
+        if self.fmt == "s":
+            return str(v)
+        v = float(v)
+        if not math.isfinite(v):
+            return ""
+        return str(int(v)) if self.fmt == "d" else format(v, self.fmt)
+
+
+def csv_text(columns, rows) -> str:
+    """A CSV table: a header of the columns' names, then one line per row.
+
+    Parameters
+    ----------
+    columns : sequence of Column
+        The columns.
+    rows : iterable of sequences
+        The rows, each one value per column (a 2-D array works).
+
+    Returns
+    -------
+    str
+        The text, ending with a newline.
+
+    Examples
+    --------
+    >>> print(csv_text([Column("t_s", ".3f"), Column("leg", "d"), Column("kappa")],
+    ...                [[0.1, 0, 2.5], [0.2, 0, float("nan")]]), end="")
+    t_s,leg,kappa
+    0.100,0,2.5
+    0.200,0,
+    """
+    lines = [",".join(c.name for c in columns)]
+    for r in rows:
+        lines.append(",".join(c.cell(v) for c, v in zip(columns, r)))
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,297 @@
+"""One leg: candidates -> smoothing -> scoring -> timing -> the best accepted
+(:func:`plan_leg`), in the caller's process.
+
+OMPL's random numbers are process-global: :func:`plan_leg` re-seeds OMPL's seed generator
+from the plan's seed and the leg's index (:func:`leg_seed`), so a leg is planned alike alone
+or in a survey, by any worker, bit for bit, when the wall clock did not cut its sampling short
+(searches stop on a count of validity checks first; the time budget is the safety net). A leg
+where it did says so (LegPlan.sampling_cut_by_clock, report.json).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from .candidates import RawCandidate, leg_candidates
+from .config import PlanConfig
+from .path import PiecewisePath, SmoothPath, fine_grid, smooth
+from .results import Candidate, LegPlan, PlanError, count_candidates
+from .scoring import score_path
+from .timing import min_duration_s, time_path
+from .trajectory import Trajectory
+from .verdicts import LegStatus, Reason, ReasonKind, Verdict
+
+#: Smoothing penalties tried in turn (a smaller one follows the sampled path more closely).
+SMOOTHING_LAMBDAS = (1e-2, 1e-3, 1e-4, 1e-5)
+#: Step of the clearance re-check of a smoothed path: 5x finer than the planner's.
+RECHECK_FACTOR = 5
+#: Largest pointwise distance (m) under which two candidate paths are the same route.
+DUPLICATE_DISTANCE_M = 0.5
+
+
+def leg_seed(seed: int, index: int) -> int:
+    """OMPL's seed for leg ``index`` of a plan with ``seed``: a leg is sampled alike whether it
+    is planned alone (:func:`plan_leg` with its index) or in a survey, by any worker."""
+    return int(seed) * 1009 + int(index) + 1
+
+
+
+def _pose(name, p):
+    a = np.asarray(p, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise PlanError(f"{name}: expected a finite pose (x, y, theta) in m, m, rad, got {p!r}")
+    return a
+
+
+def _smooth_checked(raw: RawCandidate, field, robot, config):
+    """A smoothed path (pieces between the stops) that keeps every clearance on a fine grid,
+    or None and why."""
+    bounds = [0, *raw.stops, len(raw.poses) - 1]
+    pieces = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        piece, why = _smooth_piece(raw.poses[a:b + 1], field, robot, config)
+        if piece is None:
+            return None, why
+        if pieces:
+            # the robot stands still at a join: start exactly where the last piece ended
+            # (each fit keeps its ends only to within its error), and check it again there
+            piece = piece.shifted(pieces[-1](np.array([pieces[-1].length_m]), 0)[0] - piece(np.array([0.0]), 0)[0])
+            q = piece(fine_grid(piece.length_m, config.planner_resolution_m / RECHECK_FACTOR), 0)
+            if not field.clearance(robot).all_clear(q):
+                return None, "a piece moved onto its join broke clearance"
+        pieces.append(piece)
+    return (pieces[0] if len(pieces) == 1 else PiecewisePath(pieces)), ""
+
+
+def _smooth_piece(poses, field, robot, config):
+    step = config.planner_resolution_m / RECHECK_FACTOR
+    for lam in SMOOTHING_LAMBDAS:
+        path = smooth(poses, robot, lam)
+        if path is None:
+            return None, "degenerate path"
+        q = path(fine_grid(path.length_m, step), 0)
+        ends_ok = np.allclose(q[0], poses[0], atol=0.02) and np.allclose(q[-1], poses[-1], atol=0.02)
+        if ends_ok and field.clearance(robot).all_clear(q):
+            return path, ""
+    return None, "smoothing broke clearance at every smoothing level"
+
+
+def _distance(p1: SmoothPath, p2: SmoothPath, rho: float = 0.8) -> float:
+    """Largest pose distance (heading weighted by rho) at 64 equal fractions of s."""
+    f = np.linspace(0.0, 1.0, 64)
+    d = p1(f * p1.length_m, 0) - p2(f * p2.length_m, 0)
+    return float(np.max(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (rho * d[:, 2]) ** 2)))
+
+
+def _evaluate_raws(raws, field, robot, config, timings):
+    cands = []
+    kept_paths = []
+    for raw in raws:
+        if raw.poses.shape[0] == 0:
+            continue
+        t0 = time.perf_counter()
+        path, why = _smooth_checked(raw, field, robot, config)
+        timings["smoothing_s"] += time.perf_counter() - t0
+        if path is None:
+            cands.append(Candidate(raw.family, raw.route, None, None, Verdict.DROPPED,
+                                   (Reason(ReasonKind.SMOOTHING, why),)))
+            continue
+        if any(_distance(path, p) < DUPLICATE_DISTANCE_M for p in kept_paths):
+            continue
+        kept_paths.append(path)
+        t0 = time.perf_counter()
+        score = score_path(path, field, robot, config)
+        timings["scoring_s"] += time.perf_counter() - t0
+        cands.append(Candidate(raw.family, raw.route, path, score, score.verdict, score.reasons))
+    return cands
+
+
+def _time_accepted(cands, robot, config, timings):
+    """Time the accepted candidates with TOPPRA, fastest-looking first: one whose least
+    possible duration (:func:`min_duration_s`) exceeds the best timed one cannot be chosen and
+    is left untimed (its verdict stays accepted, the reason says so). The choice is the same
+    as timing them all."""
+    out = list(cands)
+    t0 = time.perf_counter()
+    bounds = {i: min_duration_s(c.path, robot, config) for i, c in enumerate(cands)
+              if c.verdict is Verdict.ACCEPTED}
+    timings["timing_s"] += time.perf_counter() - t0
+    best = math.inf
+    for i in sorted(bounds, key=lambda i: (bounds[i], i)):
+        c, bound = cands[i], bounds[i]
+        if bound > best:
+            out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.ACCEPTED,
+                               (Reason(ReasonKind.NOT_TIMED, f"not timed: at least {bound:.1f} s, slower "
+                                       f"than the chosen {best:.1f} s"),))
+            continue
+        t0 = time.perf_counter()
+        res = time_path(c.path, robot, config)
+        timings["timing_s"] += time.perf_counter() - t0
+        if not res.success:
+            out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.REJECTED,
+                               (Reason(ReasonKind.TIMING, f"timing: {res.message}"),))
+            continue
+        t0 = time.perf_counter()
+        bad = kappa_on_trajectory(res.trajectory, config)
+        timings["scoring_s"] += time.perf_counter() - t0
+        if bad:
+            out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.REJECTED,
+                               (Reason(ReasonKind.TIMING, f"timing: {bad}"),))
+            continue
+        out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.ACCEPTED, (), res.trajectory)
+        best = min(best, res.trajectory.duration_s)
+    return out
+
+
+def kappa_on_trajectory(traj: Trajectory, config) -> str:
+    """'' when kappa stays below kappa_max wherever the speed exceeds the engagement speed."""
+    n = max(50, int(traj.duration_s / 0.02))
+    smp = traj.sample(np.linspace(0.0, traj.duration_s, n))
+    engaged = smp["v"] > config.controller.engagement_speed_m_s
+    k = np.where(engaged, smp["kappa"], 0.0)
+    i = int(np.argmax(k))
+    if k[i] > config.kappa_limit:
+        return (f"kappa {k[i]:.3g} > {config.kappa_limit:.3g} on the timed trajectory at "
+                f"t = {smp['t'][i]:.1f} s (speed {smp['v'][i]:.2f} m/s)")
+    return ""
+
+
+def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut):
+    accepted = [c for c in cands if c.verdict is Verdict.ACCEPTED]
+    timed = [c for c in accepted if c.trajectory is not None]
+    head = (index, from_id, to_id, tuple(start), tuple(goal))
+    if timed:
+        best = min(timed, key=lambda c: (c.trajectory.duration_s, c.score.max_kappa))
+        return LegPlan(*head, LegStatus.PLANNED, f"{len(accepted)} of {len(cands)} candidates accepted",
+                       best.trajectory, best, tuple(cands), time.perf_counter() - t_start,
+                       dict(timings), bool(cut))
+    if not cands:
+        reason = "no candidate path found (unreachable within the time budget?)"
+    else:
+        counts = count_candidates(cands)
+        kinds = [f"{counts[k]} {label}" for k, label in
+                 (("rejected_kappa", "by kappa"), ("rejected_icr", "by ICR distance"),
+                  ("rejected_timing", "by timing"), ("dropped", "dropped in smoothing")) if counts[k]]
+        reason = f"all {len(cands)} candidates rejected: " + ", ".join(kinds)
+        found = sum(c.path is not None for c in cands)
+        if found < config.candidates_per_leg:
+            # the search ended on its budget short of K: more budget is the first thing to try
+            reason += (f" (only {found} of {config.candidates_per_leg} candidates found within the "
+                       f"{config.time_budget_s:g} s budget: a larger time_budget_s searches further)")
+    return LegPlan(*head, LegStatus.FAILED, reason, None, None, tuple(cands), time.perf_counter() - t_start,
+                   dict(timings), bool(cut))
+
+
+def _new_timings():
+    return {"candidates_s": 0.0, "smoothing_s": 0.0, "scoring_s": 0.0, "timing_s": 0.0}
+
+
+def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: int = 0,
+             from_id: str = "start", to_id: str = "goal") -> LegPlan:
+    """Plan one leg between two poses, in this process.
+
+    A start or goal where the robot cannot stand, or start and goal at one pose, give a leg
+    without a search (failed with the reason, or planned with nothing to drive).
+
+    Parameters
+    ----------
+    field : Field
+        The field.
+    robot : RobotParams
+        The robot.
+    start_pose, goal_pose : array_like, shape (3,)
+        x, y (m), theta (rad), local metres.
+    config : PlanConfig
+        The settings.
+    index : int, optional
+        The leg's place in a survey; it seeds the search (OMPL's seed generator is reset for
+        every leg), so leg k of :func:`plan_survey` is the same as ``plan_leg`` of its poses with
+        ``index=k``.
+    from_id, to_id : str, optional
+        Names of the ends, for the report.
+
+    Returns
+    -------
+    LegPlan
+        The leg.
+    """
+    start = _pose("start_pose", start_pose)
+    goal = _pose("goal_pose", goal_pose)
+    t0 = time.perf_counter()
+    early = _leg_without_search(index, from_id, to_id, start, goal, field, robot, t0)
+    if early is not None:
+        return early
+    from ompl import util
+    # OMPL logs an error when the seed changes after the first draw, and re-seeds anyway
+    util.setLogLevel(util.LOG_NONE)
+    util.RNG.setSeed(leg_seed(config.seed, index))
+    util.setLogLevel(util.LOG_ERROR)
+    raws, cut = leg_candidates(field, robot, start, goal, config)
+    return _finish_leg(index, from_id, to_id, start, goal, raws, field, robot, config,
+                       time.perf_counter() - t0, cut)
+
+
+#: Start and goal closer than this (m, and rad of heading) are one pose: nothing to drive.
+SAME_POSE_M = 1e-3
+SAME_POSE_RAD = 1e-4
+
+
+def pose_problem(field, robot, pose) -> str:
+    """What keeps the robot from standing at a pose.
+
+    Parameters
+    ----------
+    field : Field
+        The field.
+    robot : RobotParams
+        The footprint.
+    pose : array_like, shape (3,)
+        x, y (m), theta (rad).
+
+    Returns
+    -------
+    str
+        '' when the robot can stand there; else which wheel on which band, or the body past
+        free ground.
+    """
+    q = np.asarray(pose, dtype=float)[None]
+    wheels = field.band_clearance(field.clearance(robot).wheel_points(q)[0]) - robot.wheel_width_m / 2.0
+    bad = [f"wheel {i + 1} on a crop band ({-c:.2f} m in)" if c < 0 else
+           f"wheel {i + 1} {c:.2f} m from a crop band (less than the {field.clearance_m:g} m margin)"
+           for i, c in enumerate(wheels) if c < field.clearance_m]
+    body = float(field.clearance(robot).body_clearance(q)[0])
+    if body < field.clearance_m:
+        bad.append(f"the body reaches {field.clearance_m - body:.2f} m past free ground (edge or obstacle)")
+    return ", ".join(bad)
+
+
+def _leg_without_search(index, from_id, to_id, start, goal, field, robot, t0):
+    """The leg when it needs no search: a pose the robot cannot stand at (failed, saying
+    why), or start and goal at the same pose (planned, nothing to drive); else None."""
+    head = (index, from_id, to_id, tuple(start), tuple(goal))
+    for name, p in (("start", start), ("goal", goal)):
+        why = pose_problem(field, robot, p)
+        if why:
+            return LegPlan(*head, LegStatus.FAILED, f"the robot cannot stand at the {name} pose "
+                           f"(x {p[0]:.2f}, y {p[1]:.2f}, heading {math.degrees(p[2]):.1f} deg): {why}",
+                           None, None, (), time.perf_counter() - t0, _new_timings())
+    d_heading = abs(math.remainder(goal[2] - start[2], 2.0 * math.pi))
+    if np.hypot(*(goal[:2] - start[:2])) < SAME_POSE_M and d_heading < SAME_POSE_RAD:
+        return LegPlan(*head, LegStatus.PLANNED, "start and goal are the same pose: nothing to drive", None,
+                       None, (), time.perf_counter() - t0, _new_timings())
+    return None
+
+
+def _finish_leg(index, from_id, to_id, start, goal, raws, field, robot, config, t_cand, cut):
+    timings = _new_timings()
+    timings["candidates_s"] = t_cand
+    t_start = time.perf_counter() - t_cand
+    cands = _evaluate_raws(raws, field, robot, config, timings)
+    cands = _time_accepted(cands, robot, config, timings)
+    leg = _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut)
+    return dataclasses.replace(leg, raw_candidates=sum(1 for r in raws if r.poses.shape[0]))
+

@@ -1,0 +1,218 @@
+"""What a plan is, as data: each leg's candidates with their scores and verdicts
+(:class:`Candidate`), the leg (:class:`LegPlan`) and the survey (:class:`SurveyPlan`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from fieldplan.errors import FieldplanError
+
+from .config import PlanConfig
+from .path import SmoothPath, fine_grid
+from .scoring import Score
+from .trajectory import Trajectory
+from .verdicts import LegStatus, ReasonKind, Verdict
+
+
+class PlanError(FieldplanError):
+    """Bad planning input (poses, waypoints): the message names it."""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate of a leg, with its scores and why it was kept or not.
+
+    Parameters
+    ----------
+    family : str
+        The family that proposed it (rail, lane, Dubins, OMPL...).
+    route : int
+        Which route of the family.
+    path : SmoothPath or None
+        The smoothed path (None when smoothing failed).
+    score : Score or None
+        Its scores.
+    verdict : Verdict
+        Accepted, rejected or chosen.
+    reasons : tuple of Reason
+        Why it was not chosen.
+    trajectory : Trajectory or None, optional
+        The timed path, for the candidates that were timed.
+    """
+
+    family: str
+    route: int
+    path: SmoothPath | None
+    score: Score | None
+    verdict: Verdict
+    reasons: tuple               # Reason records
+    trajectory: Trajectory | None = None
+
+    @property
+    def path_xy(self):
+        if self.path is None:
+            return None
+        return self.path(fine_grid(self.path.length_m, 0.25), 0)[:, :2]
+
+    @property
+    def worst_xy(self):
+        if self.score is None:
+            return None
+        kinds = {r.kind for r in self.reasons}
+        if ReasonKind.ICR in kinds and ReasonKind.KAPPA not in kinds:
+            return self.score.min_icr_xy
+        return self.score.max_kappa_xy
+
+
+@dataclass(frozen=True)
+class LegPlan:
+    """The plan of one leg: the chosen trajectory (or none) and all candidates.
+
+    Parameters
+    ----------
+    index : int
+        Its place in the survey.
+    from_id, to_id : str
+        The waypoints it joins.
+    start, goal : tuple of 3 floats
+        Poses x, y (m), theta (rad), local metres.
+    status : LegStatus
+        Planned or failed.
+    reason : str
+        Why it failed, in words ('' when planned).
+    trajectory : Trajectory or None
+        The chosen timed path.
+    chosen : Candidate or None
+        The chosen candidate.
+    candidates : tuple of Candidate
+        All candidates, accepted and rejected.
+    planning_time_s : float
+        Wall time, s.
+    timings_s : dict, optional
+        Wall time by stage, s.
+    sampling_cut_by_clock : bool, optional
+        The wall-clock budget, not the count of validity checks, ended some candidate search:
+        the one case where the same seed and configuration may give another plan of this leg.
+    raw_candidates : int, optional
+        Distinct candidate paths the search found, before smoothing.
+    """
+
+    index: int
+    from_id: str
+    to_id: str
+    start: tuple
+    goal: tuple
+    status: LegStatus
+    reason: str
+    trajectory: Trajectory | None
+    chosen: Candidate | None
+    candidates: tuple
+    planning_time_s: float
+    timings_s: dict = dataclasses.field(default_factory=dict)
+    #: the wall-clock budget, not the count of validity checks, ended some candidate search:
+    #: the one case where the same seed and configuration may give another plan of this leg
+    sampling_cut_by_clock: bool = False
+    #: distinct candidate paths the search found (before smoothing)
+    raw_candidates: int = 0
+
+    @property
+    def success(self) -> bool:
+        return self.status is LegStatus.PLANNED
+
+    @property
+    def path_xy(self):
+        return self.chosen.path_xy if self.chosen is not None else None
+
+    @property
+    def length_m(self):
+        return self.chosen.score.length_m if self.chosen is not None else None
+
+    @property
+    def duration_s(self):
+        return self.trajectory.duration_s if self.trajectory is not None else None
+
+    @property
+    def max_kappa(self):
+        return self.chosen.score.max_kappa if self.chosen is not None else None
+
+    @property
+    def min_icr_distance_m(self):
+        return self.chosen.score.min_icr_distance_m if self.chosen is not None else None
+
+    @property
+    def rejected(self):
+        """(path_xy, reasons) of the candidates not kept, for the plan file."""
+        return [(c.path_xy, c.reasons) for c in self.candidates
+                if c.verdict is Verdict.REJECTED and c.path is not None]
+
+    def counts(self) -> dict:
+        """Candidates by verdict and rejection reason kind.
+
+        Returns
+        -------
+        dict
+            ``{name: count}``.
+        """
+        return count_candidates(self.candidates)
+
+
+def count_candidates(cands) -> dict:
+    """Candidates by verdict and rejection reason kind (a candidate may have several)."""
+    out = {"accepted": 0, "rejected_kappa": 0, "rejected_icr": 0, "rejected_timing": 0, "dropped": 0}
+    for c in cands:
+        if c.verdict in (Verdict.ACCEPTED, Verdict.DROPPED):
+            out[c.verdict.value] += 1
+            continue
+        kinds = {r.kind for r in c.reasons}
+        for key, kind in (("rejected_kappa", ReasonKind.KAPPA), ("rejected_icr", ReasonKind.ICR),
+                          ("rejected_timing", ReasonKind.TIMING)):
+            if kind in kinds:
+                out[key] += 1
+    return out
+
+
+@dataclass(frozen=True)
+class SurveyPlan:
+    """All legs of a survey in order, with totals.
+
+    Parameters
+    ----------
+    field : Field
+        The field planned.
+    robot : RobotParams
+        The robot.
+    config : PlanConfig
+        The settings.
+    order : tuple of str
+        Waypoint ids in driving order.
+    legs : tuple of LegPlan
+        The legs.
+    planning_time_s : float
+        Wall time, s.
+    """
+
+    field: object
+    robot: object
+    config: PlanConfig
+    order: tuple                 # waypoint ids in driving order
+    legs: tuple
+    planning_time_s: float
+
+    @property
+    def success(self) -> bool:
+        return all(leg.success for leg in self.legs)
+
+    @property
+    def status(self) -> str:
+        return "planned" if self.success else "partial"
+
+    @property
+    def total_length_m(self) -> float:
+        return float(sum(leg.length_m or 0.0 for leg in self.legs))
+
+    @property
+    def total_duration_s(self) -> float:
+        return float(sum(leg.duration_s or 0.0 for leg in self.legs))
+

@@ -1,0 +1,297 @@
+"""Timed paths, what the robot follows: a smooth path at TOPPRA's speeds (:class:`Trajectory`),
+a stop at rest while the wheels re-steer (:class:`Dwell`), and pieces timed one after another
+with stops between them (:class:`ChainTrajectory`). Each is a
+:class:`fieldplan.controller.references.Reference` (fieldplan.controller.simulate tracks it)
+and gives everything along it at any time (``sample``: pose, twist, wheel angles and speeds,
+the kappa of the controller it is for, the ICR distance).
+"""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from fieldplan.controller import ControllerSpec, icr_wheel_distance, resteer_time, wheel_turn
+from fieldplan.controller.motion import path_motion
+from fieldplan.controller.references import Reference
+
+
+class TimedPath(Reference):
+    """A reference timed along a path s -> (x, y, theta) (s counts rotation): besides the pose
+    and its derivatives (:meth:`xi_at`), where along the path it is (:meth:`s_at`) and
+    everything the robot does there (:meth:`sample`). What a subclass must provide is named
+    here; :class:`Trajectory`, :class:`Dwell` and :class:`ChainTrajectory` are the three.
+    """
+
+    @abc.abstractmethod
+    def s_at(self, t):
+        """Path position, speed and acceleration at times (clamped to [0, duration_s]).
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Times, s.
+
+        Returns
+        -------
+        s, s_dot, s_ddot : numpy.ndarray, shape (N,)
+            m, m/s, m/s^2.
+        """
+
+    @abc.abstractmethod
+    def sample(self, t) -> dict:
+        """Everything at times t.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Times, s.
+
+        Returns
+        -------
+        dict
+            t, s, pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame), v (m/s), omega, beta
+            (N, 4), eta, wheel_speed (N, 4), kappa (of the controller the path is for; inf at
+            rest), icr_distance (m).
+        """
+
+
+class Trajectory(TimedPath):
+    """A timed path: piecewise constant path acceleration between grid points (as TOPPRA's
+    solution), sampled at any t.
+
+    A :class:`fieldplan.controller.references.Reference`: fieldplan.controller.simulate tracks it.
+
+    Parameters
+    ----------
+    path : SmoothPath
+        The path.
+    grid : numpy.ndarray, shape (G,)
+        Path positions of the TOPPRA grid, m.
+    sd : numpy.ndarray, shape (G,)
+        Path speeds at the grid points, m/s.
+    robot : RobotParams
+        The robot (wheel angles and speeds of :meth:`sample`).
+    controller : ControllerSpec
+        The controller the trajectory is for: the kappa :meth:`sample` gives is its.
+    """
+
+    def __init__(self, path, grid, sd, robot, controller: ControllerSpec):
+        self.path = path
+        self.grid = np.asarray(grid, dtype=float)
+        self.sd = np.asarray(sd, dtype=float)
+        self.robot = robot
+        self.controller = controller
+        ds = np.diff(self.grid)
+        vsum = self.sd[:-1] + self.sd[1:]
+        dt = np.where(vsum > 0, 2.0 * ds / np.where(vsum > 0, vsum, 1.0), 0.0)
+        self.t_grid = np.concatenate([[0.0], np.cumsum(dt)])
+        self.u = np.where(ds > 0, (self.sd[1:] ** 2 - self.sd[:-1] ** 2) / (2.0 * ds), 0.0)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_grid[-1])
+
+    def speed_at_s(self, s, left: bool = False):
+        """Path speed and acceleration at path positions.
+
+        At a grid point s_ddot is the next interval's (its right limit), or the previous one's with
+        ``left``.
+
+        Parameters
+        ----------
+        s : array_like, shape (N,)
+            Positions, m.
+        left : bool, optional
+            Take the left limit at grid points.
+
+        Returns
+        -------
+        s_dot, s_ddot : numpy.ndarray, shape (N,)
+            m/s, m/s^2.
+        """
+        s = np.asarray(s, dtype=float)
+        i = np.clip(np.searchsorted(self.grid, s, side="left" if left else "right") - 1, 0, len(self.u) - 1)
+        x = self.sd[i] ** 2 + 2.0 * self.u[i] * (s - self.grid[i])
+        return np.sqrt(np.maximum(x, 0.0)), self.u[i]
+
+    def s_at(self, t):
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration_s)
+        i = np.clip(np.searchsorted(self.t_grid, t, side="right") - 1, 0, len(self.u) - 1)
+        tau = t - self.t_grid[i]
+        sd = self.sd[i] + self.u[i] * tau
+        s = self.grid[i] + self.sd[i] * tau + 0.5 * self.u[i] * tau * tau
+        at_end = t >= self.duration_s
+        s = np.where(at_end, self.grid[-1], np.minimum(s, self.grid[-1]))
+        sd = np.where(at_end, 0.0, np.maximum(sd, 0.0))
+        return s, sd, np.where(at_end, 0.0, self.u[i])
+
+    def xi_at(self, t):
+        return self._xi(*self.s_at(t))
+
+    def _xi(self, s, sd, sdd):
+        q, dq, ddq = self.path(s, 0), self.path(s, 1), self.path(s, 2)
+        return q, dq * sd[:, None], ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
+
+    def sample(self, t) -> dict:
+        s, sd, sdd = self.s_at(t)
+        q, xid, xidd = self._xi(s, sd, sdd)
+        m = path_motion(q, xid, None, self.robot)
+        tw, st = m.twist, m.steering
+        kap = self.controller.kappa(tw, self.robot, steering=st)
+        icr = icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], self.robot)
+        return {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
+                "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
+                "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,
+                "icr_distance": icr}
+
+
+#: Time (s) kept at each stop beyond the re-steering itself, for the steering loop to settle
+#: (the controller's steering gain of 5 1/s takes a residual turn of 0.2 rad to 1 mrad in 1 s).
+STEER_SETTLE_S = 1.0
+
+
+def dwell_time_s(beta_from, beta_to, robot) -> float:
+    """The stop at a join (s): the wheels turned from ``beta_from`` to ``beta_to`` (4,) rad at
+    the steering-rate limit (fieldplan.controller.resteer_time), plus STEER_SETTLE_S."""
+    return resteer_time(beta_from[:2], beta_to[:2], robot) + STEER_SETTLE_S
+
+
+def end_wheel_angles(path, robot, s) -> np.ndarray:
+    """Wheel angles (4,) that move the robot along ``path`` at position s (m): its unit tangent
+    as a body twist."""
+    s = np.array([float(s)])
+    return path_motion(path(s, 0), path(s, 1), None, robot).beta[0]
+
+
+class Dwell(TimedPath):
+    """At rest at ``pose`` for ``duration_s`` while the wheels turn from ``beta_from`` to
+    ``beta_to`` at the steering-rate limit, then hold; ``steer_at`` gives the controller the
+    four wheel angles to steer to.
+
+    Parameters
+    ----------
+    pose : array_like, shape (3,)
+        x, y (m), theta (rad).
+    beta_from, beta_to : array_like, shape (4,)
+        The wheel angles before and after, rad.
+    duration_s : float
+        The stop's length, s.
+    robot : RobotParams
+        The robot (its steering-rate limit).
+    """
+
+    def __init__(self, pose, beta_from, beta_to, duration_s, robot):
+        self.pose = np.asarray(pose, dtype=float)
+        self.beta_from, self.beta_to = np.asarray(beta_from, float), np.asarray(beta_to, float)
+        self._duration_s, self.robot = float(duration_s), robot
+
+    @property
+    def duration_s(self) -> float:
+        return self._duration_s
+
+    def s_at(self, t):
+        n = np.size(t)
+        return np.zeros(n), np.zeros(n), np.zeros(n)
+
+    def xi_at(self, t):
+        n = np.size(t)
+        return np.tile(self.pose, (n, 1)), np.zeros((n, 3)), np.zeros((n, 3))
+
+    def steer_at(self, t):
+        return np.tile(self.beta_to, (np.size(t), 1))
+
+    def sample(self, t) -> dict:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        n = len(t)
+        turn = wheel_turn(self.beta_from, self.beta_to)
+        frac = np.clip(t[:, None] * self.robot.max_steering_rate_rad_s / np.maximum(np.abs(turn), 1e-12), 0, 1)
+        beta = wheel_turn(0.0, self.beta_from + frac * turn)
+        return {"t": t, "s": np.zeros(n), "pose": np.tile(self.pose, (n, 1)),
+                "xi_dot": np.zeros((n, 3)), "xi_ddot": np.zeros((n, 3)), "twist": np.zeros((n, 3)),
+                "v": np.zeros(n), "omega": np.zeros(n), "beta": beta, "eta": np.zeros(n),
+                "wheel_speed": np.zeros((n, 4)), "kappa": np.full(n, np.inf),
+                "icr_distance": icr_wheel_distance(beta[:, 0], beta[:, 1], self.robot)}
+
+
+class ChainTrajectory(TimedPath):
+    """Timed pieces of a PiecewisePath one after another (s counted along the whole path). At
+    each join the robot is at rest and its wheels must turn from the angles that end one piece
+    to those that start the next (a spin on the spot needs them tangent to a circle about the
+    centre): a :class:`Dwell` of the re-steering time at the steering-rate limit plus
+    STEER_SETTLE_S holds the pose meanwhile (fieldplan.controller.resteer_time), and
+    ``steer_at`` tells the controller where to steer.
+
+    Parameters
+    ----------
+    path : PiecewisePath
+        The pieces' path.
+    trajs : sequence of Trajectory
+        Each piece timed, rest to rest.
+    """
+
+    def __init__(self, path, trajs):
+        self.path = path
+        self.trajs = list(trajs)
+        self.robot = robot = self.trajs[0].robot
+        parts, offsets = [self.trajs[0]], [0.0]
+        for k in range(1, len(self.trajs)):
+            prev, nxt = path.pieces[k - 1], path.pieces[k]
+            b0 = end_wheel_angles(prev, robot, prev.length_m)
+            b1 = end_wheel_angles(nxt, robot, 0.0)
+            dwell_s = dwell_time_s(b0, b1, robot)
+            pose = self.trajs[k - 1].xi_at(np.array([self.trajs[k - 1].duration_s]))[0][0]
+            parts += [Dwell(pose, b0, b1, dwell_s, robot), self.trajs[k]]
+            offsets += [path.offsets[k], path.offsets[k]]
+        self.parts, self.part_offsets = parts, np.array(offsets)
+        self.starts = np.concatenate([[0.0], np.cumsum([p.duration_s for p in parts])])
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.starts[-1])
+
+    def _piece(self, t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return t, np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.parts) - 1)
+
+    def _gather(self, t, fn, widths):
+        t, idx = self._piece(t)
+        out = tuple(np.full((len(t),) + w, np.nan) for w in widths)
+        for k, part in enumerate(self.parts):
+            m = idx == k
+            if m.any():
+                for o, a in zip(out, fn(k, part, t[m] - self.starts[k])):
+                    o[m] = a
+        return out
+
+    def s_at(self, t):
+        def one(k, part, tl):
+            a, b, c = part.s_at(tl)
+            return a + self.part_offsets[k], b, c
+        return self._gather(t, one, [(), (), ()])
+
+    def xi_at(self, t):
+        return self._gather(t, lambda k, part, tl: part.xi_at(tl), [(3,), (3,), (3,)])
+
+    def steer_at(self, t):
+        return self._gather(t, lambda k, part, tl: (part.steer_at(tl),), [(4,)])[0]
+
+    def sample(self, t) -> dict:
+        t, idx = self._piece(t)
+        parts = []
+        for k, part in enumerate(self.parts):
+            m = idx == k
+            if m.any():
+                d = part.sample(t[m] - self.starts[k])
+                d["t"] = t[m]
+                d["s"] = d["s"] + self.part_offsets[k]
+                parts.append((m, d))
+        out = {}
+        for key in parts[0][1]:
+            shape = (len(t),) + np.shape(parts[0][1][key])[1:]
+            arr = np.empty(shape)
+            for m, d in parts:
+                arr[m] = d[key]
+            out[key] = arr
+        return out
