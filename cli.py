@@ -1,5 +1,5 @@
 """fieldplan: plan a survey over a field file, check fields, simulate and evaluate plans,
-export plans to ROS 2.
+calibrate the kappa limit, export plans to ROS 2.
 
 Field files: GeoJSON, ISOXML task data (TASKDATA.XML, a folder or a zip), KML/KMZ, Shapefile
 (.shp or a .zip of one), GeoPackage. A bare boundary is enough: --row-spacing generates rows
@@ -9,14 +9,18 @@ Exit codes: 0 all legs planned, 1 some legs failed (the plan is still written), 
 usage, 3 an internal error of fieldplan, 128 + N stopped by signal N (130 Ctrl-C, 143 SIGTERM,
 129 SIGHUP; nothing half-written, every worker process ended). Errors are one line on stderr;
 -v adds the traceback and debug logging.
+
+The options of the plan settings and of the controller are made from their declarations
+(fieldplan.planner.PlanConfig, fieldplan.controller.ControllerSpec): defaults, ranges and help
+are stated there once.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
-import math
 import os
 import pickle
 import signal
@@ -24,7 +28,9 @@ import sys
 import time
 import warnings
 
-from fieldplan import FieldplanError
+from fieldplan import __version__
+from fieldplan.checks import Range, converter
+from fieldplan.errors import FieldplanError
 
 log = logging.getLogger("fieldplan")
 
@@ -50,22 +56,10 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive(kind, name):
-    def conv(text):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a {'whole ' if kind is int else ''}number, got {text!r}")
-        if not (math.isfinite(v) and v > 0) if kind is float else v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
-        return v
-    return conv
-
-
 def _kappa_max(text):
     if text.strip().startswith("calibrated:"):
         return text.strip()
-    return _positive(float, "kappa-max")(text)
+    return converter("kappa-max", Range(1.0, 1e12))(text)
 
 
 def _gains(text):
@@ -74,7 +68,8 @@ def _gains(text):
         kp, kd = (float(v) for v in parts)
     except ValueError:
         raise argparse.ArgumentTypeError(f"gains must be KP,KD (two numbers, 1/s^2 and 1/s), got {text!r}")
-    if not all(math.isfinite(v) and v > 0 for v in (kp, kd)):
+    rng = Range(0.0, lo_open=True)
+    if not (rng.holds(kp) and rng.holds(kd)):
         raise argparse.ArgumentTypeError(f"gains must be positive, got {text!r}")
     return kp, kd
 
@@ -82,193 +77,214 @@ def _gains(text):
 def _row_angle(text):
     if text.strip().lower() == "auto":
         return "auto"
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"row-angle must be 'auto' or a bearing in degrees, got {text!r}")
-    if not (math.isfinite(v) and -360 <= v <= 360):
-        raise argparse.ArgumentTypeError(f"row-angle must be in [-360, 360] degrees, got {text!r}")
-    return v
+    return converter("row-angle", Range(-360.0, 360.0, unit="deg"))(text)
 
 
-def _nonneg_int(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed must be a whole number, got {text!r}")
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {text!r}")
-    return v
+#: Options shared by several commands, each defined once: (flags, keyword arguments).
+_POSITIVE_M = Range(0.0, lo_open=True, unit="m")
+
+
+def _setting(sp, cls, name, **over):
+    """An option made from the declaration of setting ``name`` of the table ``cls``
+    (fieldplan.checks.setting): its flag, range, default and help."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    meta, default = f.metadata, over.pop("default", f.default)
+    rng, flag = meta.get("range"), meta["flag"]
+    unit = f"{rng.unit}, " if rng is not None and rng.unit else ""
+    kw = dict(dest=name, default=default, help=f"{meta['help']} ({unit}default {default:g})" if rng is not None
+              else f"{meta['help']} (default {default})")
+    if rng is not None:
+        kw.update(type=converter(flag.lstrip("-"), rng), metavar=name.split("_")[-1].upper() if not rng.unit else
+                  rng.unit.upper().replace("/", "_"))
+    kw.update(over)
+    sp.add_argument(flag, **kw)
+
+
+def _steering_pair(sp, what="the tracking controller the plan is for"):
+    from fieldplan.controller import ControllerSpec
+    from fieldplan.controller.spec import PAIR_CHOICES
+    _setting(sp, ControllerSpec, "steering_pair", choices=PAIR_CHOICES,
+             help=f"{what}: 'paper' writes its law in the angles of wheels 1 and 2 (default), 'best' in "
+                  "those of the pair whose decoupling matrix is best conditioned at each moment, which also "
+                  "tracks a sideways crab; paths are scored with its kappa")
+
+
+def _uncertainty(sp, how, default="eta=0.1,steer=0.02", group=None):
+    (group or sp).add_argument(
+        "--uncertainty", default=default, metavar="SPEC",
+        help=f"plant uncertainty, {how}: name=value bounds among eta (relative, speed multiplier), steer "
+             "(relative, steering rates), f (1/s), lag (steering servo lag, s), mass (relative, full-dynamics "
+             "plant), friction (rolling coefficient); 'nominal' for none; default "
+             f"{default or 'the paper s case with the robot file s steering lag'}")
+
+
+def _seed(sp, what="random seed: same seed, same result"):
+    from fieldplan.planner import PlanConfig
+    _setting(sp, PlanConfig, "seed", help=what)
+
+
+def _trials(sp, what):
+    sp.add_argument("--trials", type=converter("trials", Range(1, 10 ** 7, integer=True)), default=200,
+                    metavar="M", help=f"closed-loop runs per {what} (default 200)")
+
+
+def _workers(sp):
+    sp.add_argument("--workers", type=converter("workers", Range(1, 1024, integer=True)), default=None,
+                    metavar="N", help="local worker processes (default: one per core); the result does not "
+                                      "depend on it")
+
+
+def _field_options(sp, choose=True):
+    if choose:
+        sp.add_argument("--field", metavar="NAME|INDEX", dest="field_choice",
+                        help="which field of a file that holds several (see 'fieldplan check FILE')")
+    sp.add_argument("--row-spacing", type=converter("row-spacing", _POSITIVE_M), metavar="M",
+                    help="generate crop rows this far apart (m) when the file has none")
+    sp.add_argument("--row-width", type=converter("row-width", _POSITIVE_M), metavar="M",
+                    help="width of the generated crop bands, m (default: the field's, 0.15)")
+    sp.add_argument("--row-angle", type=_row_angle, default="auto", metavar="auto|DEG",
+                    help="direction of generated rows: a true bearing in degrees, or auto (the file's "
+                         "guidance (AB) line, else the boundary's long axis; default)")
+    sp.add_argument("--waypoints", metavar="SPEC",
+                    help="generate sampling points when the file has fewer than 2: grid:1ha, grid:2.5ac (a "
+                         "cell area in ha, ac or m2), count:N (spread evenly), zones:ZONES.geojson (one per "
+                         "zone polygon) or w:N (a W-shaped walk)")
+    sp.add_argument("--start", metavar="LON,LAT[,HEADING_DEG]",
+                    help="the robot's start pose (gate or depot; heading a true bearing): the first leg "
+                         "starts there (default: a point with role 'start', if any)")
+    sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
+
+
+def _plan_settings(sp, own_uncertainty=True):
+    """The plan settings of PlanConfig and the controller's steering pair."""
+    from fieldplan.planner import PlanConfig
+    sp.add_argument("--return", dest="return_to_start", action="store_true", help="add a last leg back to the start")
+    _seed(sp)
+    _setting(sp, PlanConfig, "candidates_per_leg", metavar="K")
+    g = sp.add_mutually_exclusive_group()
+    g.add_argument("--kappa-max", type=_kappa_max, metavar="X|calibrated:FILE",
+                   help="largest accepted condition number kappa(delta): a number, or "
+                        "calibrated:DIR/calibration.json (the smaller limit of 'fieldplan calibrate'); default: "
+                        "the certified limit")
+    if own_uncertainty:
+        _uncertainty(sp, "the certified kappa limit guards against (its non-scalar part: at most 0.06 for the "
+                         "paper's case), as for simulate and evaluate", group=g)
+    _setting(sp, PlanConfig, "time_budget_s", metavar="S")
+    _setting(sp, PlanConfig, "cruise_speed_m_s", metavar="V")
+    _steering_pair(sp)
+    sp.add_argument("--optimize-order", action="store_true", default=None,
+                    help="reorder waypoints to shorten the survey (default: the file's order; generated "
+                         "waypoints are always ordered)")
+    _workers(sp)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser: a subcommand each, -v/-q before or after it.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    def verbosity(sp, default):
+        g = sp.add_mutually_exclusive_group()
+        g.add_argument("-q", "--quiet", action="store_true", default=default,
+                       help="print only the final table or summary")
+        g.add_argument("-v", "--verbose", action="store_true", default=default,
+                       help="debug logging and tracebacks")
+
     p = _Parser(prog="fieldplan", description="Plan trajectories for a 4WD4WS field robot that keep its "
                 "feedback-linearization controller well-conditioned (kappa(delta) bounded).")
+    p.add_argument("--version", action="version", version=f"fieldplan {__version__}")
+    verbosity(p, False)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
-    def common(sp):
-        g = sp.add_mutually_exclusive_group()
-        g.add_argument("-q", "--quiet", action="store_true", help="print only the final table")
-        g.add_argument("-v", "--verbose", action="store_true", help="debug logging and tracebacks")
+    def command(name, **kw):
+        sp = sub.add_parser(name, **kw)
+        verbosity(sp, argparse.SUPPRESS)          # after the command too; before it wins otherwise
+        return sp
 
-    def spec_option(sp, how):
-        sp.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
-                        help=f"plant uncertainty, {how}: name=value bounds among eta (relative, speed "
-                             "multiplier), steer (relative, steering rates), f (1/s), lag (servo time "
-                             "constant, s), mass (relative, full-dynamics plant), friction (rolling "
-                             "coefficient); 'nominal' for none; default eta=0.1,steer=0.02 (the paper's case)")
-
-    def field_options(sp, choose=True):
-        if choose:
-            sp.add_argument("--field", metavar="NAME|INDEX", dest="field_choice",
-                            help="which field of a file that holds several (see 'fieldplan check FILE')")
-        sp.add_argument("--row-spacing", type=_positive(float, "row-spacing"), metavar="M",
-                        help="generate crop rows this far apart (m) when the file has none")
-        sp.add_argument("--row-width", type=_positive(float, "row-width"), metavar="M",
-                        help="width of the generated crop bands, m (default: the field's, 0.15)")
-        sp.add_argument("--row-angle", type=_row_angle, default="auto", metavar="auto|DEG",
-                        help="direction of generated rows: a true bearing in degrees, or auto (the "
-                             "file's guidance (AB) line, else the boundary's long axis; default)")
-        sp.add_argument("--waypoints", metavar="SPEC",
-                        help="generate sampling points when the file has fewer than 2: grid:1ha, "
-                             "grid:2.5ac (a cell area in ha, ac or m2), count:N (spread evenly), "
-                             "zones:ZONES.geojson (one per zone polygon) or w:N (a W-shaped walk)")
-        sp.add_argument("--start", metavar="LON,LAT[,HEADING_DEG]",
-                        help="the robot's start pose (gate or depot; heading a true bearing): the "
-                             "first leg starts there (default: a point with role 'start', if any)")
-
-    def plan_options(sp, choose=True):
+    def plan_command(sp, choose=True):
         sp.add_argument("-o", "--outdir", help="output folder (default: <field name>-plan beside the field)")
-        field_options(sp, choose)
-        sp.add_argument("--return", dest="return_to_start", action="store_true",
-                        help="add a last leg back to the start")
+        _field_options(sp, choose)
         sp.add_argument("--ros", action="store_true",
                         help="also write the legs as a ROS 2 bag (nav_msgs/Path, MCAP) into OUTDIR/ros2_bag")
-        sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
-        sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0): same seed, same plan")
-        sp.add_argument("--candidates", type=_positive(int, "candidates"), default=8, metavar="K",
-                        help="distinct candidate paths sought per leg (default 8)")
-        g = sp.add_mutually_exclusive_group()
-        g.add_argument("--kappa-max", type=_kappa_max, metavar="X|calibrated:FILE",
-                       help="largest accepted condition number kappa(delta): a number, or "
-                            "calibrated:DIR/calibration.json (the smaller limit of 'fieldplan "
-                            "calibrate'); default: the certified limit")
-        g.add_argument("--uncertainty", default="eta=0.1,steer=0.02", metavar="SPEC",
-                       help="plant uncertainty the certified kappa limit guards against, as for simulate "
-                            "and evaluate (default eta=0.1,steer=0.02, the paper's case: its non-scalar "
-                            "part is at most 0.06)")
-        sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=60.0, metavar="S",
-                        help="upper bound on the candidate search of one leg in seconds (default 60; "
-                             "spent as a count of validity checks, so the plan is the same on any "
-                             "machine; most legs stop early, when they have their K candidates)")
-        sp.add_argument("--cruise-speed", type=_positive(float, "cruise-speed"), default=0.8, metavar="V",
-                        help="speed at which legs are scored and driven, m/s (default 0.8)")
-        sp.add_argument("--steering-pair", choices=("paper", "best"), default="paper",
-                        help="the tracking controller the plan is for: 'paper' writes its law in "
-                             "the angles of wheels 1 and 2 (default), 'best' in those of the pair "
-                             "whose decoupling matrix is best conditioned at each moment, which "
-                             "also tracks a sideways crab; paths are scored with its kappa")
-        sp.add_argument("--optimize-order", action="store_true", default=None,
-                        help="reorder waypoints to shorten the survey (default: the file's order; "
-                             "generated waypoints are always ordered)")
-        common(sp)
+        _plan_settings(sp)
 
-    sp = sub.add_parser("plan", help="plan a survey over a field file",
-                        description="Plan every leg between consecutive waypoints and write plan.geojson, "
-                                    "plan.gpkg, plan.kml, trajectory.csv, report.json, map.png and kappa.png.")
-    sp.add_argument("field", metavar="FIELD", help="a field file: GeoJSON, ISOXML (TASKDATA.XML, its "
-                    "folder or a zip), KML/KMZ, Shapefile (.shp or .zip) or GeoPackage")
-    plan_options(sp)
+    sp = command("plan", help="plan a survey over a field file",
+                 description="Plan every leg between consecutive waypoints and write plan.geojson, plan.gpkg, "
+                             "plan.kml, trajectory.csv, report.json, map.png and kappa.png.")
+    sp.add_argument("field", metavar="FIELD", help="a field file: GeoJSON, ISOXML (TASKDATA.XML, its folder or "
+                    "a zip), KML/KMZ, Shapefile (.shp or .zip) or GeoPackage")
+    plan_command(sp)
     sp.add_argument("--all-fields", action="store_true",
-                    help="plan every field of the file, each into its own subfolder of -o DIR, with a "
-                         "summary table at the end")
+                    help="plan every field of the file, each into its own subfolder of -o DIR, with a summary "
+                         "table at the end")
     sp.add_argument("--scheduler", metavar="ADDRESS",
                     help="with --all-fields: plan the fields on a Dask cluster, e.g. tcp://host:8786")
 
-    sp = sub.add_parser("example", help="write the shipped example field and plan it")
+    sp = command("example", help="write the shipped example field and plan it")
     sp.add_argument("--field", choices=("small", "foulum"), default="small",
-                    help="which example: small, a 40 x 30 m plot planned in a few seconds (default), or "
-                         "foulum, 7.6 ha and 19 legs (about 20 s)")
-    plan_options(sp, choose=False)
+                    help="which example: small, a 40 x 30 m plot planned in a few seconds (default), or foulum, "
+                         "7.6 ha and 19 legs (about 20 s)")
+    plan_command(sp, choose=False)
 
-    sp = sub.add_parser("check", help="validate a field file and print what was understood",
-                        description="Print the fields of a file, what was read by which rule, and what "
-                                    "would be generated with the options given; exit 0 when the field "
-                                    "can be planned so.")
+    sp = command("check", help="validate a field file and print what was understood",
+                 description="Print the fields of a file, what was read by which rule, and what would be "
+                             "generated with the options given; exit 0 when the field can be planned so.")
     sp.add_argument("field", metavar="FIELD", help="a field file (any format 'plan' reads)")
-    sp.add_argument("--robot", metavar="ROBOT.toml", help="robot whose footprint must fit at every waypoint "
-                    "(default: the default robot)")
-    field_options(sp)
-    common(sp)
+    _field_options(sp)
 
-    sp = sub.add_parser("export-ros", help="write a planned survey as a ROS 2 bag",
-                        description="Write each planned leg of OUTDIR as a nav_msgs/msg/Path (poses every "
-                                    "0.1 s, REP-103 local ENU frame) into a ROS 2 bag (MCAP) in "
-                                    "OUTDIR/ros2_bag, with the frame's UTM origin on /tf_static and "
-                                    "/fieldplan/map_frame. No ROS installation is needed.")
+    sp = command("export-ros", help="write a planned survey as a ROS 2 bag",
+                 description="Write each planned leg of OUTDIR as a nav_msgs/msg/Path (poses every 0.1 s, "
+                             "REP-103 local ENU frame) into a ROS 2 bag (MCAP) in OUTDIR/ros2_bag, with the "
+                             "frame's UTM origin on /tf_static and /fieldplan/map_frame. No ROS installation "
+                             "is needed.")
     sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
     sp.add_argument("-o", "--output", metavar="BAG", help="bag folder to write (default OUTDIR/ros2_bag)")
-    common(sp)
 
-    sp = sub.add_parser("simulate", help="run a planned survey in closed loop",
-                        description="Track each planned leg with the feedback-linearizing controller "
-                                    "on an uncertain plant; writes tracking.png and tracking.csv.")
+    sp = command("simulate", help="run a planned survey in closed loop",
+                 description="Track each planned leg with the feedback-linearizing controller the plan is for "
+                             "on an uncertain plant; writes tracking.png and tracking.csv.")
     sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
-    spec_option(sp, "the plant is drawn once from these bounds")
-    sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed of the drawn plant (default 0)")
-    common(sp)
+    _uncertainty(sp, "the plant is drawn once from these bounds")
+    _seed(sp, "random seed of the drawn plant")
 
-    sp = sub.add_parser("evaluate", help="Monte Carlo closed loop: planned against rejected candidates",
-                        description="Time every candidate of every leg (accepted and rejected) and track "
-                                    "each M times on plants drawn from SPEC; writes evaluation.csv, "
-                                    "evaluation.json and evaluation.png.")
-    sp.add_argument("source", metavar="FIELD.geojson|OUTDIR", help="a field to plan first, or a folder "
-                    "written by 'fieldplan plan'")
-    sp.add_argument("--trials", type=_positive(int, "trials"), default=200, metavar="M",
-                    help="closed-loop runs per candidate (default 200)")
-    spec_option(sp, "each run's plant is drawn from these bounds")
-    sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0)")
-    sp.add_argument("--workers", type=_positive(int, "workers"), default=None, metavar="N",
-                    help="local worker processes (default: all cores)")
+    sp = command("evaluate", help="Monte Carlo closed loop: planned against rejected candidates",
+                 description="Time every candidate of every leg (accepted and rejected) and track each M times "
+                             "on plants drawn from SPEC; writes evaluation.csv, evaluation.json and "
+                             "evaluation.png. A field file is planned first, as 'plan' plans it.")
+    sp.add_argument("source", metavar="FIELD|OUTDIR", help="a field file to plan first, or a folder written by "
+                    "'fieldplan plan'")
+    _trials(sp, "candidate")
+    _uncertainty(sp, "each run's plant is drawn from these bounds (and a field planned first guards against them)")
     sp.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
     sp.add_argument("-o", "--outdir", help="output folder (default: the plan's folder)")
-    sp.add_argument("--time-budget", type=_positive(float, "time-budget"), default=60.0, metavar="S",
-                    help="upper bound on the candidate search of one leg in seconds when planning a "
-                         "field first (default 60)")
-    common(sp)
+    _field_options(sp)
+    _plan_settings(sp, own_uncertainty=False)
 
-    sp = sub.add_parser("calibrate", help="calibrate the kappa limit from closed-loop runs",
-                        description="Run a library of short manoeuvres spanning max kappa from about 2 to "
-                                    "1e9 (turns onto the line through wheels 1 and 2, crab towards 90 "
-                                    "degrees, the ICR onto wheel 4, decelerations) M times each on plants "
-                                    "drawn from SPEC, and find kappa_stable and kappa_precise; writes "
-                                    "calibration.json and calibration.png. Plan with it by "
-                                    "--kappa-max calibrated:DIR/calibration.json.")
+    sp = command("calibrate", help="calibrate the kappa limit from closed-loop runs",
+                 description="Run a library of short manoeuvres spanning max kappa from about 2 to 1e9 (turns "
+                             "onto the line through wheels 1 and 2, crab towards 90 degrees, the ICR onto wheel "
+                             "4, decelerations) M times each on plants drawn from SPEC, and find kappa_stable and "
+                             "kappa_precise; writes calibration.json and calibration.png. Plan with it by "
+                             "--kappa-max calibrated:DIR/calibration.json.")
     sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
-    sp.add_argument("--uncertainty", default=None, metavar="SPEC",
-                    help="plant uncertainty each run's plant is drawn from, as for evaluate (default: "
-                         "the paper's case eta=0.1,steer=0.02 with steering lags up to the robot's "
-                         "steering_lag_s)")
-    sp.add_argument("--trials", type=_positive(int, "trials"), default=200, metavar="M",
-                    help="closed-loop runs per manoeuvre (default 200)")
+    _uncertainty(sp, "each run's plant is drawn from these bounds", default=None)
+    _trials(sp, "manoeuvre")
     sp.add_argument("--gains", type=_gains, default=(4.0, 4.0), metavar="KP,KD",
                     help="the controller's gains, 1/s^2 and 1/s (default 4,4)")
-    sp.add_argument("--error-budget", type=_positive(float, "error-budget"), default=None, metavar="M",
-                    help="largest 95th-percentile tracking error for kappa_precise, m (default: half "
-                         "the crop gap of 0.5 m rows with 0.15 m bands minus half the wheel width, "
-                         "0.115 for the default robot)")
-    sp.add_argument("--seed", type=_nonneg_int, default=0, help="random seed of the plant draws (default 0)")
-    sp.add_argument("--steering-pair", choices=("paper", "best"), default="paper",
-                    help="the controller calibrated: 'paper' (the law in the angles of wheels 1 "
-                         "and 2, default) or 'best' (the best-conditioned steering pair)")
+    sp.add_argument("--error-budget", type=converter("error-budget", _POSITIVE_M), default=None, metavar="M",
+                    help="largest 95th-percentile tracking error for kappa_precise, m (default: half the crop "
+                         "gap of 0.5 m rows with 0.15 m bands minus half the wheel width, 0.115 for the "
+                         "default robot)")
+    _seed(sp, "random seed of the plant draws")
+    _steering_pair(sp, "the controller calibrated")
     sp.add_argument("-o", "--outdir", default="calibration", help="output folder (default ./calibration)")
-    common(sp)
 
-    sp = sub.add_parser("robot", help="write the default robot parameters to edit")
+    sp = command("robot", help="write the default robot parameters to edit")
     sp.add_argument("-o", "--output", default="robot.toml", metavar="ROBOT.toml",
                     help="file to write (default robot.toml)")
-    common(sp)
     return p
 
 
@@ -277,17 +293,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _robot(path):
     from fieldplan import controller
     return controller.RobotParams.from_toml(path) if path else controller.RobotParams.default()
-
-
-def _load_field(path, quiet=True):
-    """The only field of a file (evaluate), with the notes of reading it."""
-    from fieldplan import fields
-    if not os.path.exists(path):
-        raise UsageError(f"field file {path!r} does not exist")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        f = fields.load_field(path)
-    return f, [str(w.message) for w in caught]
 
 
 def _sources(path):
@@ -316,12 +321,11 @@ def _prepared(args, src, robot):
 
 
 def _config(args, comp):
-    from fieldplan import planner
+    from fieldplan import controller, planner
     order = args.optimize_order if args.optimize_order is not None else comp.waypoints_generated > 0
-    from fieldplan import controller
-    return planner.PlanConfig(candidates_per_leg=args.candidates, seed=args.seed,
+    return planner.PlanConfig(candidates_per_leg=args.candidates_per_leg, seed=args.seed,
                               kappa_max=args.kappa_max, uncertainty=args.uncertainty,
-                              time_budget_s=args.time_budget, cruise_speed_m_s=args.cruise_speed,
+                              time_budget_s=args.time_budget_s, cruise_speed_m_s=args.cruise_speed_m_s,
                               optimize_order=order, return_to_start=args.return_to_start,
                               controller=controller.ControllerSpec(steering_pair=args.steering_pair))
 
@@ -344,56 +348,40 @@ def _progress(quiet):
     return show
 
 
-def _table(plan) -> str:
-    lines = [f"{'leg':>3s}  {'from':>6s} {'to':>6s}  {'status':8s} {'length m':>9s} {'time s':>7s} "
-             f"{'max kappa':>9s} {'ICR m':>6s}  {'cands':>5s}"]
-    for leg in plan.legs:
-        c = leg.counts()
-        n = sum(c.values())
-        ln = f"{leg.length_m:9.1f}" if leg.length_m else f"{'-':>9s}"
-        du = f"{leg.duration_s:7.1f}" if leg.duration_s else f"{'-':>7s}"
-        mk = f"{leg.max_kappa:9.2f}" if leg.max_kappa else f"{'-':>9s}"
-        ic = f"{min(leg.min_icr_distance_m, 999):6.2f}" if leg.min_icr_distance_m else f"{'-':>6s}"
-        lines.append(f"{leg.index:3d}  {leg.from_id:>6s} {leg.to_id:>6s}  {leg.status:8s} {ln} {du} {mk} {ic}  "
-                     f"{c['accepted']:>2d}/{n:<2d}")
-        if not leg.success:
-            lines.append(f"     {leg.reason}")
-    cut = [str(leg.index) for leg in plan.legs if leg.sampling_cut_by_clock]
-    if cut:
-        lines.append(f"sampling of leg {', '.join(cut)} was cut by the {plan.config.time_budget_s:g} s budget: "
-                     "another run may plan it differently (raise --time-budget for a reproducible plan)")
-    lines.append(f"total: {sum(l.success for l in plan.legs)}/{len(plan.legs)} legs, "
-                 f"{plan.total_length_m:.0f} m, {plan.total_duration_s / 60:.1f} min driving, "
-                 f"kappa limit {plan.config.kappa_limit:.1f}, planned in {plan.planning_time_s:.1f} s")
-    return "\n".join(lines)
+def _candidates_progress(quiet):
+    if quiet or not sys.stderr.isatty():
+        return None
+
+    def show(done, total):
+        sys.stderr.write(f"\r{done}/{total} candidates")
+        if done == total:
+            sys.stderr.write("\n")
+    return show
 
 
 def _write_outputs(outdir, files: dict):
     """All outputs are rendered before any is written; each is written atomically."""
-    from fieldplan import fields
+    from fieldplan.outputs import atomic_write
     os.makedirs(outdir, exist_ok=True)
     for name, data in files.items():
-        fields.atomic_write(os.path.join(outdir, name), data)
+        atomic_write(os.path.join(outdir, name), data)
 
-
-# -- commands ---------------------------------------------------------------------------------
 
 def _plan_files(plan) -> dict:
     """Every output of a plan, rendered (nothing written yet)."""
     from fieldplan import fields
+    from fieldplan.outputs import dumps_json
     from fieldplan.planner import plots, report
-    rep = report.survey_report(plan)
-    files = {
-        "plan.geojson": json.dumps(fields.plan_features(plan), allow_nan=False),
+    return {
+        "plan.geojson": dumps_json(fields.plan_features(plan)),
         "plan.gpkg": fields.plan_gpkg(plan),
         "plan.kml": fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit),
         "trajectory.csv": report.table_csv(report.trajectory_table(plan)),
-        "report.json": json.dumps(rep, indent=1, allow_nan=False),
+        "report.json": dumps_json(report.survey_report(plan), indent=1),
         "map.png": plots.map_png(plan),
         "kappa.png": plots.kappa_png(plan),
         "plan.pickle": pickle.dumps(plan, protocol=pickle.HIGHEST_PROTOCOL),
     }
-    return files
 
 
 def _write_plan(outdir, plan, ros: bool) -> list[str]:
@@ -405,45 +393,46 @@ def _write_plan(outdir, plan, ros: bool) -> list[str]:
     return names
 
 
+def _planned(args, field_path, sources, robot, say):
+    """The plan of the field chosen of a file, made as 'plan' makes it (completed, checked),
+    with its default output folder."""
+    from fieldplan import fields, planner
+    src = fields.pick_field(sources, getattr(args, "field_choice", None))
+    comp, notes = _prepared(args, src, robot)
+    field, config = comp.field, _config(args, comp)
+    legs = len(planner.survey_waypoints(field, config)) - 1 + config.return_to_start
+    for n in notes:
+        say(f"note: {n}")
+    say(f"planning {legs} legs of {field.name} ({field.area_ha:.1f} ha), kappa limit {config.kappa_limit:.1f} "
+        f"({config.kappa_source}), up to {config.time_budget_s:g} s per leg")
+    plan = planner.plan_survey(field, robot, config, progress=_progress(args.quiet), workers=args.workers)
+    return plan, os.path.join(os.path.dirname(os.path.abspath(field_path)), f"{_folder_name(field.name)}-plan")
+
+
+# -- commands ---------------------------------------------------------------------------------
+
 def cmd_plan(args, field_path) -> int:
     sources = _sources(field_path)
     robot = _robot(args.robot)
-    from fieldplan import planner
     if getattr(args, "all_fields", False):
-        return _plan_all(args, field_path, sources, robot)
+        return _plan_all(args, sources, robot)
     if getattr(args, "scheduler", None):
         raise UsageError("--scheduler plans several fields: give it with --all-fields")
-    from fieldplan import fields
-    src = fields.pick_field(sources, getattr(args, "field_choice", None))
-    comp, notes = _prepared(args, src, robot)
-    field = comp.field
-    config = _config(args, comp)
-    if len(field.waypoints) + (field.start is not None) < 2:
-        raise UsageError(f"field {field.name!r} has {len(field.waypoints)} waypoint(s), nothing to plan: "
-                         "generate sampling points with --waypoints grid:1ha, count:N, zones:FILE or w:N")
-    if config.return_to_start and field.start is None:
-        raise UsageError("--return needs a start: --start LON,LAT[,HEADING_DEG] or a point with role 'start'")
-    if not args.quiet:
-        for n in notes:
-            print(f"note: {n}")
-    outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(field_path)),
-                                         f"{_folder_name(field.name)}-plan")
-    if not args.quiet:
-        n_legs = len(field.waypoints) - 1 + (field.start is not None) + config.return_to_start
-        print(f"planning {n_legs} legs of {field.name} ({field.area_ha:.1f} ha), "
-              f"kappa limit {config.kappa_limit:.1f} ({config.kappa_source}), up to {config.time_budget_s:g} s per leg")
-    plan = planner.plan_survey(field, robot, config, progress=_progress(args.quiet))
+    say = (lambda text: None) if args.quiet else print
+    plan, default_outdir = _planned(args, field_path, sources, robot, say)
+    from fieldplan.planner import report
+    outdir = args.outdir or default_outdir
     names = _write_plan(outdir, plan, args.ros)
-    print(_table(plan))
-    if not args.quiet:
-        print(f"wrote {', '.join(os.path.basename(n) for n in names)} to {outdir}")
+    print(report.plan_table(plan))
+    say(f"wrote {', '.join(os.path.basename(n) for n in names)} to {outdir}")
     return 0 if plan.success else 1
 
 
-def _plan_all(args, field_path, sources, robot) -> int:
+def _plan_all(args, sources, robot) -> int:
     """Plan every field of a file into its own subfolder of -o DIR; a summary table at the end
     (and summary.json). Fields that cannot be planned are listed with why."""
     from fieldplan import planner
+    from fieldplan.outputs import dumps_json
     if not args.outdir:
         raise UsageError("--all-fields needs -o DIR (each field is planned into a subfolder of it)")
     if getattr(args, "field_choice", None) is not None:
@@ -452,10 +441,10 @@ def _plan_all(args, field_path, sources, robot) -> int:
     for src in sources:
         try:
             comp, _ = _prepared(args, src, robot)
-            if len(comp.field.waypoints) + (comp.field.start is not None) < 2:
-                raise UsageError("fewer than 2 waypoints (give --waypoints to generate them)")
+            config = _config(args, comp)
+            planner.survey_waypoints(comp.field, config)
             name = f"{src.index}:{src.name}"
-            tasks.append((name, comp.field, _config(args, comp)))
+            tasks.append((name, comp.field, config))
             folders[name] = os.path.join(args.outdir, f"{src.index:03d}_{_folder_name(src.name)}")
         except FieldplanError as exc:
             skipped.append((src.index, src.name, " ".join(str(exc).split())))
@@ -466,7 +455,8 @@ def _plan_all(args, field_path, sources, robot) -> int:
         if not args.quiet:
             print(f"  {done}/{total} {name} planned", file=sys.stderr)
     rows = {}
-    for name, plan in planner.plan_fields(tasks, robot, scheduler=args.scheduler, progress=progress):
+    for name, plan in planner.plan_fields(tasks, robot, workers=args.workers, scheduler=args.scheduler,
+                                          progress=progress):
         _write_plan(folders[name], plan, args.ros)
         rows[name] = plan
     lines = [f"{'field':>5s}  {'name':24s} {'ha':>7s} {'legs':>7s} {'length m':>9s} {'time min':>8s} "
@@ -475,8 +465,8 @@ def _plan_all(args, field_path, sources, robot) -> int:
     for name, f, _ in tasks:
         plan = rows[name]
         idx, nm = name.split(":", 1)
-        ok = sum(l.success for l in plan.legs)
-        mk = [l.max_kappa for l in plan.legs if l.max_kappa]
+        ok = sum(leg.success for leg in plan.legs)
+        mk = [leg.max_kappa for leg in plan.legs if leg.max_kappa]
         lines.append(f"{idx:>5s}  {nm[:24]:24s} {f.area_ha:7.2f} {ok:>3d}/{len(plan.legs):<3d} "
                      f"{plan.total_length_m:9.0f} {plan.total_duration_s / 60:8.1f} "
                      f"{max(mk) if mk else float('nan'):9.2f}  {os.path.basename(folders[name])}")
@@ -487,19 +477,18 @@ def _plan_all(args, field_path, sources, robot) -> int:
     for idx, nm, why in skipped:
         lines.append(f"{idx:>5d}  {nm[:24]:24s} not planned: {why}")
         summary.append({"index": idx, "name": nm, "status": "skipped", "reason": why})
-    _write_outputs(args.outdir, {"summary.json": json.dumps(sorted(summary, key=lambda r: r["index"]),
-                                                            indent=1, allow_nan=False)})
+    _write_outputs(args.outdir, {"summary.json": dumps_json(sorted(summary, key=lambda r: r["index"]), indent=1)})
     print("\n".join(lines))
     return 0 if not skipped and all(p.success for p in rows.values()) else 1
 
 
 def cmd_example(args) -> int:
     from fieldplan import fields
+    from fieldplan.outputs import atomic_write
     outdir = args.outdir or os.path.abspath(f"{args.field}-example")
     os.makedirs(outdir, exist_ok=True)
-    src = fields.example_path(args.field)
     dst = os.path.join(outdir, f"{args.field}.geojson")
-    fields.atomic_write(dst, src.read_bytes())
+    atomic_write(dst, fields.example_path(args.field).read_bytes())
     if not args.quiet:
         print(f"wrote the example field {dst}")
     args.outdir = outdir
@@ -507,8 +496,7 @@ def cmd_example(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from fieldplan import fields
-    from fieldplan import planner
+    from fieldplan import fields, planner
     sources = _sources(args.field)
     if len(sources) > 1 and args.field_choice is None:
         return _check_listing(sources)
@@ -530,8 +518,7 @@ def cmd_check(args) -> int:
               f"x {f.start.xy[0]:.1f}, y {f.start.xy[1]:.1f} m")
     gen = f" generated by {comp.waypoint_spec}" if comp.waypoints_generated else ""
     print(f"waypoints: {len(f.waypoints)}{gen}: " + ", ".join(
-        w.id + ("" if w.heading_rad is None else
-                f" ({float(f.bearing_from_heading(w.heading_rad, [w.xy])[0]):.1f} deg)")
+        w.id + ("" if w.heading_rad is None else f" ({float(f.bearing_from_heading(w.heading_rad, [w.xy])[0]):.1f} deg)")
         for w in f.waypoints))
     for r in comp.rejected:
         print(f"rejected point: {r.message} ({r.reason.value})")
@@ -543,10 +530,10 @@ def cmd_check(args) -> int:
         why = planner.pose_problem(f, robot, planner.waypoint_pose(w))
         if why:
             problems.append(f"waypoint {wid!r}: the robot cannot stand there: {why}")
-    if len(poses) < 2:
-        problems.append("fewer than 2 waypoints, nothing to plan" +
-                        ("" if args.waypoints else " (generate them with --waypoints grid:1ha, count:N, "
-                         "zones:FILE or w:N)"))
+    try:
+        planner.survey_waypoints(f, planner.PlanConfig())
+    except planner.PlanError as exc:
+        problems.append(str(exc))
     for p in problems:
         print(f"problem: {p}")
     return 1 if problems else 0
@@ -600,19 +587,8 @@ def _export_ros(outdir, output, replace=False) -> dict:
         raise UsageError(f"{rep_path!r} is not a fieldplan report with a UTM origin ({exc})") from None
     table = read_table(csv_path)
     bag = output or os.path.join(outdir, "ros2_bag")
-    if replace and os.path.isdir(bag) and os.path.exists(os.path.join(bag, "metadata.yaml")):
-        import shutil
-        old = bag + ".old"
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(bag, old)
-        try:
-            out = planner.write_bag(np.asarray(table), epsg, origin, bag)
-        except BaseException:
-            os.replace(old, bag)
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-        return out
-    return planner.write_bag(np.asarray(table), epsg, origin, bag)
+    replace = replace and os.path.isdir(bag) and os.path.exists(os.path.join(bag, "metadata.yaml"))
+    return planner.write_bag(np.asarray(table), epsg, origin, bag, replace=replace)
 
 
 def cmd_export_ros(args) -> int:
@@ -635,53 +611,38 @@ def cmd_simulate(args) -> int:
     import numpy as np
 
     from fieldplan import controller
-    from fieldplan.planner import plots
+    from fieldplan.planner import UncertaintySpec, plots, report
     from fieldplan.planner.references import legs_from_table, read_table
-    from fieldplan.planner.uncertainty import UncertaintySpec
     spec = UncertaintySpec.parse(args.uncertainty)
     rep, rep_path, csv_path = _plan_folder(args.outdir)
     try:
         robot = controller.RobotParams.from_dict(rep["robot"], source=rep_path)
-        spec_c = controller.ControllerSpec.from_dict(rep["config"]["controller"], f"{rep_path}, controller")
+        ctl = controller.ControllerSpec.from_dict(rep["config"]["controller"], f"{rep_path}, controller")
     except (KeyError, TypeError) as exc:
         raise UsageError(f"{rep_path!r} is not a fieldplan report ({exc})") from None
     legs = legs_from_table(read_table(csv_path))
     if not legs:
         raise UsageError(f"{csv_path!r} holds no planned leg")
-    rng = np.random.default_rng(args.seed)
-    draw = spec.draw(rng, 1)
-    ctl = spec_c.controller(robot)
-    plant = spec.plant(robot, draw)
-    rows, lines = [], ["leg,t_s,x_m,y_m,theta_rad,x_ref_m,y_ref_m,theta_ref_rad,error_m,kappa,status"]
-    worst = 0.0
-    statuses = []
+    plant = spec.plant(robot, spec.draw(np.random.default_rng(args.seed), 1))
+    runs = []
     for i, ref in legs:
-        res = controller.simulate(ref, robot, ctl, plant)
-        rows.append((i, res))
-        statuses.append(res.status)
-        worst = max(worst, res.max_position_error)
-        e = np.hypot(res.error[:, 0], res.error[:, 1])
-        for k in range(0, len(res.t), 10):
-            kap = res.kappa[k]
-            lines.append(f"{i},{res.t[k]:.2f},{res.pose[k, 0]:.4f},{res.pose[k, 1]:.4f},{res.pose[k, 2]:.5f},"
-                         f"{res.reference[k, 0]:.4f},{res.reference[k, 1]:.4f},{res.reference[k, 2]:.5f},"
-                         f"{e[k]:.4f},{'' if not np.isfinite(kap) else f'{kap:.4g}'},{res.status}")
+        res = controller.simulate(ref, robot, ctl.controller(robot), plant)
+        runs.append((i, res))
         if not args.quiet:
             print(f"leg {i}: {res.status}, max error {res.max_position_error:.3f} m, max kappa {res.max_kappa:.1f}")
-    files = {"tracking.csv": "\n".join(lines) + "\n", "tracking.png": plots.tracking_png(rows)}
-    _write_outputs(args.outdir, files)
-    ok = all(s == "tracked" for s in statuses)
-    print(f"{sum(s == 'tracked' for s in statuses)}/{len(statuses)} legs tracked under {spec}, "
-          f"max position error {worst:.3f} m")
-    return 0 if ok else 1
+    _write_outputs(args.outdir, {"tracking.csv": report.tracking_csv(runs), "tracking.png": plots.tracking_png(runs)})
+    tracked = sum(res.status == "tracked" for _, res in runs)
+    print(f"{tracked}/{len(runs)} legs tracked under {spec}, max position error "
+          f"{max(res.max_position_error for _, res in runs):.3f} m")
+    return 0 if tracked == len(runs) else 1
 
 
 def cmd_evaluate(args) -> int:
-    from fieldplan import planner
-    from fieldplan.planner import plots
+    from fieldplan.outputs import dumps_json
+    from fieldplan.planner import UncertaintySpec, plots
     from fieldplan.planner.montecarlo import evaluate, runs_csv
-    from fieldplan.planner.uncertainty import UncertaintySpec
     spec = UncertaintySpec.parse(args.uncertainty)
+    say = (lambda text: None) if args.quiet else print
     src = args.source
     if os.path.isdir(src):
         pk = os.path.join(src, "plan.pickle")
@@ -691,25 +652,14 @@ def cmd_evaluate(args) -> int:
             plan = pickle.load(fh)
         outdir = args.outdir or src
     else:
-        field, _ = _load_field(src)
-        outdir = args.outdir or os.path.join(os.path.dirname(os.path.abspath(src)),
-                                             f"{_folder_name(field.name)}-plan")
-        if not args.quiet:
-            print(f"planning {field.name} first ...")
-        plan = planner.plan_survey(field, _robot(None), planner.PlanConfig(time_budget_s=args.time_budget, seed=args.seed))
+        plan, default_outdir = _planned(args, src, _sources(src), _robot(args.robot), say)
+        outdir = args.outdir or default_outdir
     n_cand = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
-    if not args.quiet:
-        print(f"evaluating {n_cand} candidates x {args.trials} runs under {spec}")
-    progress = None
-    if not args.quiet and sys.stderr.isatty():
-        def progress(done, total):
-            sys.stderr.write(f"\r{done}/{total} candidates")
-            if done == total:
-                sys.stderr.write("\n")
+    say(f"evaluating {n_cand} candidates x {args.trials} runs under {spec}")
     t0 = time.perf_counter()
     try:
         ev = evaluate(plan, trials=args.trials, uncertainty=spec, seed=args.seed, workers=args.workers,
-                      scheduler=args.scheduler, progress=progress)
+                      scheduler=args.scheduler, progress=_candidates_progress(args.quiet))
     except KeyboardInterrupt as exc:
         done = f" after {exc.finished} of {exc.total} candidates" if hasattr(exc, "finished") else ""
         signum = getattr(exc, "signum", signal.SIGINT)
@@ -718,9 +668,8 @@ def cmd_evaluate(args) -> int:
         return 128 + signum
     summary = ev.summary()
     summary["wall_time_s"] = round(time.perf_counter() - t0, 1)
-    files = {"evaluation.csv": runs_csv(ev), "evaluation.json": json.dumps(summary, indent=1, allow_nan=False),
-             "evaluation.png": plots.evaluation_png(ev)}
-    _write_outputs(outdir, files)
+    _write_outputs(outdir, {"evaluation.csv": runs_csv(ev), "evaluation.json": dumps_json(summary, indent=1),
+                            "evaluation.png": plots.evaluation_png(ev)})
     acc, rej = summary["overall"]["accepted"], summary["overall"]["rejected"]
 
     def rate(g):
@@ -734,24 +683,23 @@ def cmd_evaluate(args) -> int:
     limit = (f"the plan's kappa limit {summary['kappa_limit']:.3g} ({summary['kappa_limit_source']}), "
              f"steering pair {summary['steering_pair']}")
     print(f"failures appear from max kappa {emp:.3g}; {limit}" if emp is not None else f"no failures; {limit}")
-    if not args.quiet:
-        print(f"wrote evaluation.csv, evaluation.json, evaluation.png to {outdir} ({summary['wall_time_s']} s)")
+    say(f"wrote evaluation.csv, evaluation.json, evaluation.png to {outdir} ({summary['wall_time_s']} s)")
     return 0
 
 
 def cmd_calibrate(args) -> int:
-    from fieldplan.planner import plots
-    from fieldplan.planner.calibration import calibrate
+    from fieldplan.controller import ControllerSpec
+    from fieldplan.outputs import dumps_json
+    from fieldplan.planner import calibrate, plots
     robot = _robot(args.robot)
     kp, kd = args.gains
     t0 = time.perf_counter()
-    from fieldplan.controller import ControllerSpec
     cal = calibrate(robot, uncertainty=args.uncertainty, trials=args.trials,
                     controller=ControllerSpec(kp=kp, kd=kd, steering_pair=args.steering_pair),
                     error_budget=args.error_budget, seed=args.seed)
     data = cal.as_dict()
     data["wall_time_s"] = round(time.perf_counter() - t0, 1)
-    _write_outputs(args.outdir, {"calibration.json": json.dumps(data, indent=1, allow_nan=False),
+    _write_outputs(args.outdir, {"calibration.json": dumps_json(data, indent=1),
                                  "calibration.png": plots.calibration_png(cal)})
     runs = sum(b["runs"] for b in cal.bins)
     fmt = lambda v: "none (not even the first bin is shown within it: fails, or too few --trials)" \
@@ -770,10 +718,26 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+COMMANDS = {"plan": lambda a: cmd_plan(a, a.field), "example": cmd_example, "check": cmd_check,
+            "simulate": cmd_simulate, "robot": cmd_robot, "evaluate": cmd_evaluate,
+            "export-ros": cmd_export_ros, "calibrate": cmd_calibrate}
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    verbose = getattr(args, "verbose", False)
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: the process's).
+
+    Returns
+    -------
+    int
+        The exit code (module docstring).
+    """
+    args = build_parser().parse_args(argv)
+    verbose = args.verbose
     logging.basicConfig(level=logging.DEBUG if verbose else (logging.WARNING if args.quiet else logging.INFO),
                         format="%(message)s")
     logging.getLogger("pyogrio").setLevel(logging.DEBUG if verbose else logging.WARNING)
@@ -782,22 +746,7 @@ def main(argv=None) -> int:
     for signum in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _stop)
     try:
-        if args.command == "plan":
-            return cmd_plan(args, args.field)
-        if args.command == "example":
-            return cmd_example(args)
-        if args.command == "check":
-            return cmd_check(args)
-        if args.command == "simulate":
-            return cmd_simulate(args)
-        if args.command == "robot":
-            return cmd_robot(args)
-        if args.command == "evaluate":
-            return cmd_evaluate(args)
-        if args.command == "export-ros":
-            return cmd_export_ros(args)
-        if args.command == "calibrate":
-            return cmd_calibrate(args)
+        return COMMANDS[args.command](args)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", signal.SIGINT)
         print(f"fieldplan: interrupted ({signal.Signals(signum).name}); nothing half-written was left",
@@ -806,16 +755,17 @@ def main(argv=None) -> int:
     except (FieldplanError, OSError) as exc:             # bad input: one line, exit 2
         if verbose:
             raise
-        msg = " ".join(str(exc).split())
-        print(f"fieldplan: error: {msg}", file=sys.stderr)
+        print(f"fieldplan: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except Exception as exc:                           # a failure of fieldplan itself
         if verbose:
+            details = getattr(exc, "details", "")
+            if details:
+                print(details, file=sys.stderr, end="" if details.endswith("\n") else "\n")
             raise
         print(f"fieldplan: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
               "(run with -v for the traceback)", file=sys.stderr)
         return 3
-    return 2
 
 
 if __name__ == "__main__":

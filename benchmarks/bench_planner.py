@@ -56,9 +56,9 @@ def car_like_leg(field, robot, a, b, config, radius):
                 best = (d, x, y)
     _, x, y = best
     valid = lambda q: bool(field.clearance(robot).pose_clear(q).all())
-    mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], valid, 0.05, reeds_shepp=True)
+    mid = shortest_dubins(radius, x.end, y.end, valid, 0.05, reeds_shepp=True)
     if mid is None:                                  # the shortest path leaves the field
-        mid = shortest_dubins(radius, x.poses[-1], y.poses[-1], None, 0.05, reeds_shepp=True)
+        mid = shortest_dubins(radius, x.end, y.end, None, 0.05, reeds_shepp=True)
     mid[:, 2] = np.unwrap(mid[:, 2])
     mid[:, 2] += x.poses[-1, 2] - mid[0, 2]
     full = np.concatenate([x.poses, mid, y.poses[::-1]])

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from fieldplan import FieldplanError
+from fieldplan.outputs import atomic_write
 
 
 class RobotParamsError(FieldplanError):
@@ -307,16 +308,4 @@ class RobotParams:
             else:
                 lines.append(f"{name} = {value!r}")
         text = "\n".join(lines) + "\n"
-        _atomic_write_text(os.fspath(path), text)
-
-
-def _atomic_write_text(path: str, text: str) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(directory, f".{os.path.basename(path)}.tmp{os.getpid()}")
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        atomic_write(path, text)

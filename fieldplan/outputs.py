@@ -1,13 +1,16 @@
-"""Files out, written once: whole or not at all (:func:`atomic_write`), JSON whose numbers are
-finite or null (:func:`finite_or_none`, :func:`dumps_json`), and CSV tables with a format per
-column (:class:`Column`, :func:`csv_text`).
+"""Files out, written once: whole or not at all (:func:`atomic_write` a file,
+:func:`new_folder` a folder), JSON whose numbers are finite or null (:func:`finite_or_none`,
+:func:`dumps_json`), and CSV tables with a format per column (:class:`Column`,
+:func:`csv_text`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass
 
@@ -61,6 +64,50 @@ def atomic_write(path, data) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def new_folder(path, replace: bool = False):
+    """A folder written whole or not at all: the caller makes and fills a folder at the path
+    yielded (in a temporary folder beside ``path``), which becomes ``path`` when the block ends
+    without an error; otherwise it is removed and ``path`` is as it was.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The folder to make.
+    replace : bool, optional
+        Replace a folder already there (kept until the new one is in place); without it an
+        existing ``path`` is an error.
+
+    Yields
+    ------
+    str
+        Where to make the folder (it does not exist yet).
+
+    Raises
+    ------
+    OutputError
+        If ``path`` exists (without ``replace``) or its parent folder cannot be written.
+    """
+    path = os.fspath(path)
+    if os.path.exists(path) and not replace:
+        raise OutputError(f"{path!r} exists; it is written into a new folder")
+    parent = os.path.dirname(os.path.abspath(path))
+    try:
+        tmp = tempfile.mkdtemp(prefix=".tmp-", dir=parent)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
+    try:
+        inner = os.path.join(tmp, "new")
+        yield inner
+        if not os.path.isdir(inner):
+            raise OutputError(f"{path!r}: nothing was written")
+        if os.path.exists(path):
+            os.replace(path, os.path.join(tmp, "old"))
+        os.replace(inner, path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def finite_or_none(v):

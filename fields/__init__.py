@@ -10,7 +10,7 @@ from .generate import (GeneratedWaypoints, RejectedPoint, RejectReason, Waypoint
                        generate_rows, generate_waypoints, row_angle_deg, worked_area)
 from .complete import Completion, StartSpec, complete_field
 from .sources import FieldSource, file_format, load_field, pick_field, read_fields, read_zones
-from .plan_io import (LAYERS, atomic_write, kappa_colour, layer_name, plan_features, plan_gpkg, plan_kml,
+from .plan_io import (LAYERS, kappa_colour, layer_name, plan_features, plan_gpkg, plan_kml,
                       plan_records, save_plan)
 
 EXAMPLES = ("foulum", "small")
@@ -39,7 +39,7 @@ def example_path(name: str = "foulum"):
     return resources.files(__package__) / "examples" / f"{name}.geojson"
 
 
-__all__ = ["FieldplanError", "atomic_write", "complete_field", "Completion", "example_path", "EXAMPLES", "Field",
+__all__ = ["FieldplanError", "complete_field", "Completion", "example_path", "EXAMPLES", "Field",
            "FieldError", "FieldSource", "FieldWarning", "file_format", "generate_rows",
            "generate_waypoints", "GeneratedWaypoints", "kappa_colour", "layer_name", "LAYERS",
            "load_field", "pick_field", "plan_features", "plan_gpkg", "plan_kml", "plan_records",

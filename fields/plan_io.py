@@ -24,7 +24,6 @@ field      name, kind (boundary or obstacle), area_ha, headland_m
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
@@ -34,19 +33,14 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import shapely
 
+from fieldplan.outputs import atomic_write, dumps_json, finite_or_none
+
 from .field import FieldError
 
 #: Decimal places of written degrees (1e-9 degrees is about 0.1 mm).
 DEGREE_DECIMALS = 9
 #: GeoPackage layers, in order: one per kind of feature.
 LAYERS = ("legs", "rejected", "waypoints", "field")
-
-
-def _num(v):
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None       # JSON has no inf/nan: null
 
 
 def layer_name(name: str) -> str:
@@ -97,8 +91,8 @@ def plan_records(plan, include_rejected: bool = True) -> dict:
             out["legs"].append((shapely.LineString(_lonlat(field, leg.path_xy)), {
                 "name": f"leg {int(leg.index)}: {leg.from_id} to {leg.to_id}", "kind": "leg",
                 "leg": int(leg.index), "from_id": str(leg.from_id), "to_id": str(leg.to_id),
-                "length_m": _num(leg.length_m), "duration_s": _num(leg.duration_s),
-                "max_kappa": _num(leg.max_kappa), "min_icr_m": _num(leg.min_icr_distance_m),
+                "length_m": finite_or_none(leg.length_m), "duration_s": finite_or_none(leg.duration_s),
+                "max_kappa": finite_or_none(leg.max_kappa), "min_icr_m": finite_or_none(leg.min_icr_distance_m),
                 "status": str(leg.status)}))
         if include_rejected:
             for j, (xy, reasons) in enumerate(getattr(leg, "rejected", ()) or ()):
@@ -313,42 +307,6 @@ def _kml_geometry(parent, g):
         raise FieldError(f"KML: cannot write a {kind}")
 
 
-def atomic_write(path, data) -> None:
-    """Write text or bytes to a file through a temporary file in the same folder and a rename.
-
-    An interrupted write leaves the old file or none, never half a file.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The file.
-    data : str or bytes
-        What to write (text as UTF-8).
-
-    Raises
-    ------
-    FieldError
-        If the folder does not exist.
-    """
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
-    except OSError as exc:
-        raise FieldError(f"cannot write {path!r}: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save_plan(plan, path, include_rejected: bool = True) -> None:
     """Write the plan as GeoJSON (WGS84), atomically.
 
@@ -361,4 +319,4 @@ def save_plan(plan, path, include_rejected: bool = True) -> None:
     include_rejected : bool, optional
         Also the rejected candidates' paths (default True).
     """
-    atomic_write(path, json.dumps(plan_features(plan, include_rejected), allow_nan=False))
+    atomic_write(path, dumps_json(plan_features(plan, include_rejected)))

@@ -23,7 +23,7 @@ from .path import SmoothPath
 from .results import Candidate, LegPlan, PlanError, SurveyPlan
 from .ros import RosExportError, frame_ids, write_bag
 from .scoring import Score, score_path
-from .survey import plan_survey
+from .survey import plan_survey, survey_waypoints
 from .timing import TimingResult, time_path
 from .tour import order_waypoints, waypoint_pose
 from .trajectory import ChainTrajectory, Dwell, Trajectory
@@ -35,5 +35,5 @@ __all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "cal
            "FieldplanError", "frame_ids", "LegPlan", "LegStatus", "order_waypoints", "plan_fields",
            "plan_leg", "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS",
            "pose_problem", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
-           "SurveyPlan", "time_path", "TimingResult", "Trajectory", "UncertaintyError",
+           "SurveyPlan", "survey_waypoints", "time_path", "TimingResult", "Trajectory", "UncertaintyError",
            "UncertaintySpec", "Verdict", "waypoint_pose", "write_bag"]

@@ -31,6 +31,7 @@ import numpy as np
 from fieldplan.controller import ControllerSpec, path_motion, simulate_batch
 from fieldplan.controller.references import CurveReference, Reference, SpiralReference
 from fieldplan import FieldplanError
+from fieldplan.outputs import finite_or_none
 
 from .montecarlo import wilson
 from .scoring import kappa_and_icr
@@ -423,8 +424,7 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     res = simulate_batch(lib, robot, ctl, plant, groups=groups)
     tracked = res.status == "tracked"
     kap = np.array([nominal[g][0] for g in groups])
-    fin = lambda v: v if math.isfinite(v) else None            # JSON: no infinities
-    per = [{"kind": str(m.kind), "value": m.value, "max_kappa": fin(nominal[i][0]), "min_icr_m": fin(nominal[i][1]),
+    per = [{"kind": str(m.kind), "value": m.value, "max_kappa": finite_or_none(nominal[i][0]), "min_icr_m": finite_or_none(nominal[i][1]),
             "runs": trials, "tracked": int(tracked[groups == i].sum())} for i, m in enumerate(lib)]
     prov = {"robot": robot.as_dict(), "uncertainty": str(spec), "controller": spec_c.as_dict(),
             "trials": trials, "seed": seed, "speed_m_s": speed_m_s, "steering_pair": spec_c.steering_pair,

@@ -80,8 +80,9 @@ def _signature_distance(a, b, rho: float = 0.8) -> float:
     return float(np.max(np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + (rho * diff[:, 2]) ** 2)))
 
 
-def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate], bool]:
-    """Sample candidate paths for one leg from pose ``start`` to pose ``goal`` (x, y, theta).
+def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[RawCandidate], bool]:
+    """Sample candidate paths for one leg from pose ``start`` to pose ``goal`` (x, y, theta),
+    whose rails (fieldplan.planner.rails.rails of each) are ``leg_rails`` = (start's, goal's).
 
     Returns the raw (unsmoothed) candidates (an empty list when nothing was found) and whether
     the wall clock cut the sampling short (the leg's time budget ran out, or a search stopped on
@@ -91,7 +92,7 @@ def leg_candidates(field, robot, start, goal, config) -> tuple[list[RawCandidate
     t_end = time.monotonic() + config.time_budget_s
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    routes = rail_ends(field, robot, start, goal)
+    routes = rail_ends(*leg_rails, start, goal)
 
     pose_valid = field.clearance(robot).pose_checker()
 

@@ -89,7 +89,7 @@ class PlanConfig:
                                       help="distinct candidate paths sought per leg")
     planners: tuple = ("RRTConnect", "RRTstar")
     time_budget_s: float = setting(60.0, rng=Range(0, 3600, lo_open=True, unit="s"), flag="--time-budget",
-                                   help="upper bound on the candidate search of one leg, spent as a count "
+                                   help="upper bound on the candidate search of one leg in seconds, spent as a count "
                                         "of validity checks (so the plan is the same on any machine); most "
                                         "legs stop early, when they have their K candidates")
     seed: int = setting(0, rng=Range(0, 2 ** 31 - 1, integer=True), flag="--seed",

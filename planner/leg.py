@@ -19,6 +19,7 @@ import numpy as np
 from .candidates import RawCandidate, leg_candidates
 from .config import PlanConfig
 from .path import PiecewisePath, SmoothPath, fine_grid, smooth
+from .rails import rails
 from .results import Candidate, LegPlan, PlanError, count_candidates
 from .scoring import score_path
 from .timing import min_duration_s, time_path
@@ -230,9 +231,11 @@ def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: 
     util.setLogLevel(util.LOG_NONE)
     util.RNG.setSeed(leg_seed(config.seed, index))
     util.setLogLevel(util.LOG_ERROR)
-    raws, cut = leg_candidates(field, robot, start, goal, config)
-    return _finish_leg(index, from_id, to_id, start, goal, raws, field, robot, config,
-                       time.perf_counter() - t0, cut)
+    leg_rails = (tuple(rails(field, robot, start)), tuple(rails(field, robot, goal)))
+    raws, cut = leg_candidates(field, robot, start, goal, config, leg_rails)
+    leg = _finish_leg(index, from_id, to_id, start, goal, raws, field, robot, config,
+                      time.perf_counter() - t0, cut)
+    return dataclasses.replace(leg, rails=leg_rails)
 
 
 #: Start and goal closer than this (m, and rad of heading) are one pose: nothing to drive.

@@ -25,10 +25,11 @@ import numpy as np
 from fieldplan.controller import ControllerSpec, simulate_batch
 from fieldplan.controller.references import Reference
 from fieldplan import FieldplanError
-from fieldplan.lifetime import die_with_parent
+from fieldplan import pool
+from fieldplan.outputs import Column, csv_text, finite_or_none
 
 from .cluster import dask_map
-from .rails import rail_length_m, rails
+from .rails import rail_length_m
 from .timing import time_path
 from .uncertainty import UncertaintySpec
 
@@ -143,10 +144,9 @@ def wilson(k: int, n: int, z: float = 1.959964) -> tuple:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def _window(field, robot, leg, traj):
-    """Times (t0, t1) of the part of a candidate off the shared rails."""
-    la = rails(field, robot, np.asarray(leg.start))
-    lb = rails(field, robot, np.asarray(leg.goal))
+def _window(leg, traj):
+    """Times (t0, t1) of the part of a candidate off the rails its leg's candidates share."""
+    la, lb = leg.rails
     if not la or not lb:
         return (0.0, traj.duration_s)
     s_a = min(rail_length_m(r) for r in la) - RAIL_KEEP_M
@@ -180,7 +180,7 @@ def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int) -> tuple[li
                 traj = res.trajectory
             tasks.append(Task(leg=leg.index, candidate=j, family=c.family, verdict=c.verdict,
                               max_kappa=c.score.max_kappa, min_icr_distance_m=c.score.min_icr_distance_m,
-                              trajectory=traj, window=_window(plan.field, robot, leg, traj), robot=robot,
+                              trajectory=traj, window=_window(leg, traj), robot=robot,
                               controller=cfg.controller, spec=spec, trials=trials,
                               seed=(int(seed), leg.index, j)))
     return tasks, skipped
@@ -239,8 +239,8 @@ class Evaluation:
             n = len(r["status"])
             lo, hi = wilson(ok, n)
             per_cand.append({"leg": r["leg"], "candidate": r["candidate"], "family": r["family"],
-                             "verdict": r["verdict"], "max_kappa": _f(r["max_kappa"]),
-                             "min_icr_distance_m": _f(r["min_icr_distance_m"]), "runs": n,
+                             "verdict": r["verdict"], "max_kappa": finite_or_none(r["max_kappa"]),
+                             "min_icr_distance_m": finite_or_none(r["min_icr_distance_m"]), "runs": n,
                              "stable": ok, "stability_rate": ok / n, "wilson95": [lo, hi],
                              "median_max_error_m": float(np.median(r["max_error"]))})
             g = "accepted" if r["verdict"] == "accepted" else "rejected"
@@ -258,16 +258,9 @@ class Evaluation:
                 "candidates": per_cand, "skipped": self.skipped, "overall": overall,
                 "kappa_limit": self.kappa_limit, "kappa_limit_source": self.kappa_source,
                 "steering_pair": self.steering_pair, "certified_kappa_limit": self.kappa_limit,
-                "empirical_failure_kappa": _f(emp),
-                "empirical_over_certified": _f(emp / self.kappa_limit) if emp is not None else None,
+                "empirical_failure_kappa": finite_or_none(emp),
+                "empirical_over_certified": finite_or_none(emp / self.kappa_limit) if emp is not None else None,
                 "interrupted": self.interrupted}
-
-
-def _f(v):
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None = None, seed: int = 0,
@@ -316,45 +309,27 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
     return ev
 
 
-def _pool_worker_init():
-    """A pool worker dies with the evaluation: killed with its parent, and Ctrl-C (sent to
-    the whole terminal process group) is the parent's to handle."""
-    die_with_parent(signal.SIGKILL)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _run_unit(shared, unit):
+    """A worker's job: the candidates of one leg (:func:`run_tasks`)."""
+    return run_tasks(unit)
 
 
 def _run_local(tasks, workers, progress, ev):
     out = []
     units = _by_leg(tasks)
-    if workers == 1:
-        try:
-            for unit in units:
-                out.extend(run_tasks(unit))
-                if progress:
-                    progress(len(out), len(tasks))
-        except KeyboardInterrupt as exc:
-            raise EvaluationInterrupted(len(out), len(tasks), getattr(exc, "signum", signal.SIGINT)) from None
-        return out
-    import multiprocessing
-    ctx = multiprocessing.get_context("fork") if hasattr(os, "fork") else multiprocessing.get_context()
-    # longest legs first, so that the two workers finish together
+    # longest legs first, so that the workers finish together
     units.sort(key=lambda u: -sum(t.trials * (t.window[1] - t.window[0]) for t in u))
-    pool = ctx.Pool(processes=workers, initializer=_pool_worker_init)
     try:
-        for res in pool.imap_unordered(run_tasks, units):
+        if workers == 1:
+            results = (run_tasks(unit) for unit in units)
+        else:
+            results = (res for _, res in pool.run(_run_unit, None, units, workers, ordered=False))
+        for res in results:
             out.extend(res)
             if progress:
                 progress(len(out), len(tasks))
     except KeyboardInterrupt as exc:
-        pool.terminate()
-        pool.join()
         raise EvaluationInterrupted(len(out), len(tasks), getattr(exc, "signum", signal.SIGINT)) from None
-    except BaseException:
-        pool.terminate()
-        pool.join()
-        raise
-    pool.close()
-    pool.join()
     return out
 
 
@@ -367,24 +342,32 @@ def _run_dask(tasks, address, progress):
     return out
 
 
+#: The columns of evaluation.csv.
+RUN_COLUMNS = tuple(Column(c, "s" if c in ("leg", "candidate", "family", "verdict", "status") else ".6g") for c in (
+    "leg", "candidate", "family", "verdict", "max_kappa", "min_icr_distance_m", "g1", "g2", "g3", "delta_f_1_s",
+    "servo_lag_s", "mass_scale", "rolling_resistance", "status", "max_error_m", "rms_error_m"))
+
+
 def runs_csv(ev: Evaluation) -> str:
-    """One row per run: leg, candidate, family, verdict, max kappa, min ICR distance, the drawn
-    parameters, status, max and RMS position error."""
-    lines = ["leg,candidate,family,verdict,max_kappa,min_icr_distance_m,g1,g2,g3,delta_f_1_s,"
-             "servo_lag_s,mass_scale,rolling_resistance,status,max_error_m,rms_error_m"]
+    """evaluation.csv, one row per run: leg, candidate, family, verdict, max kappa, min ICR
+    distance, the drawn parameters, status, max and RMS position error.
+
+    Parameters
+    ----------
+    ev : Evaluation
+        The runs.
+
+    Returns
+    -------
+    str
+    """
+    rows = []
     for r in ev.runs:
         d = r["draw"]
         for i in range(len(r["status"])):
             g = d["delta_g"][i]
-            lines.append(",".join([str(r["leg"]), str(r["candidate"]), r["family"], r["verdict"],
-                                   _fmt(r["max_kappa"]), _fmt(r["min_icr_distance_m"]),
-                                   _fmt(g[0]), _fmt(g[1]), _fmt(g[2]), _fmt(d["delta_f"][i]),
-                                   _fmt(d["servo_time_constant_s"][i]), _fmt(d["mass_scale"][i]),
-                                   _fmt(d["rolling_resistance"][i]), str(r["status"][i]),
-                                   _fmt(r["max_error"][i]), _fmt(r["rms_error"][i])]))
-    return "\n".join(lines) + "\n"
-
-
-def _fmt(v):
-    v = float(v)
-    return f"{v:.6g}" if math.isfinite(v) else ""
+            rows.append((r["leg"], r["candidate"], r["family"], r["verdict"], r["max_kappa"],
+                         r["min_icr_distance_m"], g[0], g[1], g[2], d["delta_f"][i],
+                         d["servo_time_constant_s"][i], d["mass_scale"][i], d["rolling_resistance"][i],
+                         r["status"][i], r["max_error"][i], r["rms_error"][i]))
+    return csv_text(RUN_COLUMNS, rows)

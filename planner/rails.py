@@ -26,15 +26,42 @@ IN_ROWS_M = 0.45
 
 @dataclass(frozen=True)
 class Rail:
-    """A straight run from a waypoint along its gap to clear ground: poses (K, 3)."""
+    """A straight run from a waypoint along its gap to clear ground, the robot keeping its
+    heading: ``steps`` steps of RAIL_STEP_M from ``pose`` in the motion direction ``direction``.
 
-    poses: np.ndarray
-    direction: float        # motion direction (rad) from the waypoint outwards
+    Parameters
+    ----------
+    pose : tuple of 3 floats
+        The waypoint's pose x, y (m), theta (rad).
+    direction : float
+        The motion direction from the waypoint outwards, rad (the heading or against it).
+    steps : int
+        Its length in steps of RAIL_STEP_M.
+    """
+
+    pose: tuple
+    direction: float
+    steps: int
 
     @property
     def length_m(self) -> float:
         """Length (m): its steps of RAIL_STEP_M."""
-        return (len(self.poses) - 1) * RAIL_STEP_M
+        return self.steps * RAIL_STEP_M
+
+    @property
+    def end(self) -> np.ndarray:
+        """Its last pose (3,): where the robot leaves the gap (the last row of :attr:`poses`)."""
+        x, y, th = self.pose
+        s = self.steps * RAIL_STEP_M
+        return np.array([x + s * math.cos(self.direction), y + s * math.sin(self.direction), th])
+
+    @property
+    def poses(self) -> np.ndarray:
+        """Its poses (steps + 1, 3), every RAIL_STEP_M."""
+        x, y, th = self.pose
+        s = np.arange(self.steps + 1) * RAIL_STEP_M
+        return np.column_stack([x + s * math.cos(self.direction), y + s * math.sin(self.direction),
+                                np.full(self.steps + 1, th)])
 
 
 def rail_length_m(rail: Rail) -> float:
@@ -89,9 +116,7 @@ def rails(field, robot, pose) -> list[Rail]:
                 break
         if end is None or end >= first_bad:
             continue
-        s = np.arange(end + 1) * RAIL_STEP_M
-        out.append(Rail(poses=np.column_stack([pose[0] + s * u[0], pose[1] + s * u[1],
-                                               np.full(end + 1, pose[2])]), direction=d))
+        out.append(Rail(pose=(float(pose[0]), float(pose[1]), float(pose[2])), direction=d, steps=int(end)))
     return out
 
 
@@ -118,8 +143,8 @@ class RailEnds:
 
     @classmethod
     def between(cls, route, rail_a, rail_b, start, goal) -> "RailEnds":
-        pa = rail_a.poses[-1] if rail_a is not None else np.asarray(start, dtype=float)
-        pb = rail_b.poses[-1] if rail_b is not None else np.asarray(goal, dtype=float)
+        pa = rail_a.end if rail_a is not None else np.asarray(start, dtype=float)
+        pb = rail_b.end if rail_b is not None else np.asarray(goal, dtype=float)
         ma = rail_a.direction if rail_a is not None else pa[2]
         mb = wrap_mpi_pi(rail_b.direction + math.pi) if rail_b is not None else pb[2]
         return cls(route, rail_a, rail_b, pa, pb, ma, mb, wrap_mpi_pi(pa[2] - ma), wrap_mpi_pi(pb[2] - mb))
@@ -151,10 +176,22 @@ class RailEnds:
         return p
 
 
-def rail_ends(field, robot, start, goal, routes: int = 2) -> list[RailEnds]:
-    """The ``routes`` pairs of rails of a leg whose ends are closest to each other."""
-    rails_a = rails(field, robot, start) or [None]
-    rails_b = rails(field, robot, goal) or [None]
-    pairs = [RailEnds.between(0, ra, rb, start, goal) for ra in rails_a for rb in rails_b]
+def rail_ends(rails_a, rails_b, start, goal, routes: int = 2) -> list[RailEnds]:
+    """The ``routes`` pairs of rails of a leg whose ends are closest to each other.
+
+    Parameters
+    ----------
+    rails_a, rails_b : sequence of Rail
+        The rails of the start and of the goal (:func:`rails`; empty: not between rows).
+    start, goal : array_like, shape (3,)
+        The leg's poses.
+    routes : int, optional
+        How many pairs (default 2).
+
+    Returns
+    -------
+    list of RailEnds
+    """
+    pairs = [RailEnds.between(0, ra, rb, start, goal) for ra in (rails_a or [None]) for rb in (rails_b or [None])]
     pairs.sort(key=lambda e: e.gap_m)
     return [RailEnds.between(k, e.rail_a, e.rail_b, start, goal) for k, e in enumerate(pairs[:routes])]

@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
+
+from fieldplan.outputs import Column, csv_text, finite_or_none
 
 #: Columns of the trajectory table with their units (name_unit).
 COLUMNS = ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "heading_deg", "v_m_s", "omega_rad_s",
            "beta1_rad", "beta2_rad", "beta3_rad", "beta4_rad",
            "phi1_rad_s", "phi2_rad_s", "phi3_rad_s", "phi4_rad_s", "kappa", "icr_distance_m")
-
-
-def _num(v):
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def leg_report(leg) -> dict:
@@ -25,22 +19,22 @@ def leg_report(leg) -> dict:
     return {
         "leg": leg.index, "from": leg.from_id, "to": leg.to_id, "status": leg.status,
         "reason": leg.reason,
-        "length_m": _num(leg.length_m), "duration_s": _num(leg.duration_s),
-        "max_kappa": _num(sc.max_kappa) if sc else None,
-        "max_kappa_at_m": _num(sc.max_kappa_at_m) if sc else None,
+        "length_m": finite_or_none(leg.length_m), "duration_s": finite_or_none(leg.duration_s),
+        "max_kappa": finite_or_none(sc.max_kappa) if sc else None,
+        "max_kappa_at_m": finite_or_none(sc.max_kappa_at_m) if sc else None,
         "max_kappa_xy_m": list(sc.max_kappa_xy) if sc else None,
-        "min_icr_distance_m": _num(sc.min_icr_distance_m) if sc else None,
-        "min_icr_at_m": _num(sc.min_icr_at_m) if sc else None,
-        "min_wheel_clearance_m": _num(sc.min_wheel_clearance_m) if sc else None,
-        "min_body_clearance_m": _num(sc.min_body_clearance_m) if sc else None,
+        "min_icr_distance_m": finite_or_none(sc.min_icr_distance_m) if sc else None,
+        "min_icr_at_m": finite_or_none(sc.min_icr_at_m) if sc else None,
+        "min_wheel_clearance_m": finite_or_none(sc.min_wheel_clearance_m) if sc else None,
+        "min_body_clearance_m": finite_or_none(sc.min_body_clearance_m) if sc else None,
         "family": c.family if c is not None else None,
         "candidates": leg.counts(),
         "candidate_details": [{"family": x.family, "route": x.route, "verdict": x.verdict,
                                "reasons": [r.as_dict() for r in x.reasons],
-                               "max_kappa": _num(x.score.max_kappa) if x.score else None,
-                               "min_icr_distance_m": _num(x.score.min_icr_distance_m) if x.score else None,
-                               "length_m": _num(x.score.length_m) if x.score else None,
-                               "duration_s": _num(x.trajectory.duration_s) if x.trajectory else None}
+                               "max_kappa": finite_or_none(x.score.max_kappa) if x.score else None,
+                               "min_icr_distance_m": finite_or_none(x.score.min_icr_distance_m) if x.score else None,
+                               "length_m": finite_or_none(x.score.length_m) if x.score else None,
+                               "duration_s": finite_or_none(x.trajectory.duration_s) if x.trajectory else None}
                               for x in leg.candidates],
         "planning_time_s": round(leg.planning_time_s, 3),
         "planning_time_breakdown_s": {k: round(v, 3) for k, v in leg.timings_s.items()},
@@ -97,19 +91,89 @@ def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
     return np.concatenate(rows) if rows else np.empty((0, len(COLUMNS)))
 
 
+#: How trajectory.csv writes each column.
+CSV_COLUMNS = tuple(Column(c, "d" if c == "leg" else ".9f" if c in ("lon_deg", "lat_deg") else ".6g")
+                    for c in COLUMNS)
+
+
 def table_csv(table: np.ndarray) -> str:
-    """CSV text: a header of COLUMNS, then rows (kappa empty below the engagement speed)."""
-    lines = [",".join(COLUMNS)]
-    for r in table:
-        cells = []
-        for j, v in enumerate(r):
-            if j == 1:
-                cells.append(str(int(v)))
-            elif not np.isfinite(v):
-                cells.append("")
-            elif COLUMNS[j] in ("lon_deg", "lat_deg"):
-                cells.append(f"{v:.9f}")
-            else:
-                cells.append(f"{v:.6g}")
-        lines.append(",".join(cells))
-    return "\n".join(lines) + "\n"
+    """trajectory.csv: a header of COLUMNS, then the rows of :func:`trajectory_table` (kappa
+    empty below the engagement speed).
+
+    Parameters
+    ----------
+    table : numpy.ndarray, shape (K, len(COLUMNS))
+        The rows.
+
+    Returns
+    -------
+    str
+    """
+    return csv_text(CSV_COLUMNS, table)
+
+
+def plan_table(plan) -> str:
+    """The plan for a person at a terminal: a line per leg (status, length, time, max kappa,
+    least ICR distance, candidates accepted of all), the reason of a failed leg under it, and
+    the totals.
+
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan.
+
+    Returns
+    -------
+    str
+        The lines, without a final newline.
+    """
+    lines = [f"{'leg':>3s}  {'from':>6s} {'to':>6s}  {'status':8s} {'length m':>9s} {'time s':>7s} "
+             f"{'max kappa':>9s} {'ICR m':>6s}  {'cands':>5s}"]
+    for leg in plan.legs:
+        c = leg.counts()
+        n = sum(c.values())
+        ln = f"{leg.length_m:9.1f}" if leg.length_m else f"{'-':>9s}"
+        du = f"{leg.duration_s:7.1f}" if leg.duration_s else f"{'-':>7s}"
+        mk = f"{leg.max_kappa:9.2f}" if leg.max_kappa else f"{'-':>9s}"
+        ic = f"{min(leg.min_icr_distance_m, 999):6.2f}" if leg.min_icr_distance_m else f"{'-':>6s}"
+        lines.append(f"{leg.index:3d}  {leg.from_id:>6s} {leg.to_id:>6s}  {leg.status:8s} {ln} {du} {mk} {ic}  "
+                     f"{c['accepted']:>2d}/{n:<2d}")
+        if not leg.success:
+            lines.append(f"     {leg.reason}")
+    cut = [str(leg.index) for leg in plan.legs if leg.sampling_cut_by_clock]
+    if cut:
+        lines.append(f"sampling of leg {', '.join(cut)} was cut by the {plan.config.time_budget_s:g} s budget: "
+                     "another run may plan it differently (raise --time-budget for a reproducible plan)")
+    lines.append(f"total: {sum(leg.success for leg in plan.legs)}/{len(plan.legs)} legs, "
+                 f"{plan.total_length_m:.0f} m, {plan.total_duration_s / 60:.1f} min driving, "
+                 f"kappa limit {plan.config.kappa_limit:.1f}, planned in {plan.planning_time_s:.1f} s")
+    return "\n".join(lines)
+
+
+#: The columns of tracking.csv (fieldplan simulate): every tenth control step of each leg.
+TRACKING_COLUMNS = (Column("leg", "d"), Column("t_s", ".2f"), Column("x_m", ".4f"), Column("y_m", ".4f"),
+                    Column("theta_rad", ".5f"), Column("x_ref_m", ".4f"), Column("y_ref_m", ".4f"),
+                    Column("theta_ref_rad", ".5f"), Column("error_m", ".4f"), Column("kappa", ".4g"),
+                    Column("status", "s"))
+
+
+def tracking_csv(runs, every: int = 10) -> str:
+    """tracking.csv of closed-loop runs, a row every ``every`` control steps.
+
+    Parameters
+    ----------
+    runs : sequence of (int, SimResult)
+        Each leg's index and run.
+    every : int, optional
+        Control steps between rows (default 10).
+
+    Returns
+    -------
+    str
+    """
+    rows = []
+    for i, res in runs:
+        e = np.hypot(res.error[:, 0], res.error[:, 1])
+        for k in range(0, len(res.t), every):
+            rows.append((i, res.t[k], *res.pose[k], *res.reference[k], e[k], res.kappa[k], res.status))
+    return csv_text(TRACKING_COLUMNS, rows)

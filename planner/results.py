@@ -97,6 +97,9 @@ class LegPlan:
         the one case where the same seed and configuration may give another plan of this leg.
     raw_candidates : int, optional
         Distinct candidate paths the search found, before smoothing.
+    rails : tuple of 2 tuples of Rail, optional
+        The rails of the start and of the goal: the straight runs along their crop gaps that
+        every candidate shares (fieldplan.planner.rails; empty where a pose is not between rows).
     """
 
     index: int
@@ -116,6 +119,7 @@ class LegPlan:
     sampling_cut_by_clock: bool = False
     #: distinct candidate paths the search found (before smoothing)
     raw_candidates: int = 0
+    rails: tuple = ((), ())
 
     @property
     def success(self) -> bool:

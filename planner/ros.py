@@ -19,12 +19,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
-import tempfile
 
 import numpy as np
 
 from fieldplan import FieldplanError
+from fieldplan.outputs import new_folder
 from .report import COLUMNS
 
 LEGS_TOPIC = "/fieldplan/legs"
@@ -65,7 +64,7 @@ def _stamp(ts, t_s):
     return ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
 
 
-def write_bag(table: np.ndarray, epsg: int, origin_utm, path) -> dict:
+def write_bag(table: np.ndarray, epsg: int, origin_utm, path, replace: bool = False) -> dict:
     """Write the legs of a trajectory table as a ROS 2 bag folder (MCAP).
 
     One nav_msgs/Path per leg every 0.1 s, /tf_static from the zone frame to the local frame
@@ -81,7 +80,9 @@ def write_bag(table: np.ndarray, epsg: int, origin_utm, path) -> dict:
     origin_utm : tuple of 2 floats
         The local origin, UTM m.
     path : str or os.PathLike
-        The bag folder, which must not exist.
+        The bag folder, which must not exist unless ``replace``.
+    replace : bool, optional
+        Replace a bag there (it stays until the new one is written whole).
 
     Returns
     -------
@@ -97,7 +98,7 @@ def write_bag(table: np.ndarray, epsg: int, origin_utm, path) -> dict:
     from rosbags.typesys import Stores, get_typestore
 
     path = os.fspath(path)
-    if os.path.exists(path):
+    if os.path.exists(path) and not replace:
         raise RosExportError(f"{path!r} exists; a bag is written into a new folder")
     table = np.asarray(table, dtype=float)
     if table.ndim != 2 or table.shape[1] != len(COLUMNS) or not len(table):
@@ -106,11 +107,8 @@ def write_bag(table: np.ndarray, epsg: int, origin_utm, path) -> dict:
     T = ts.types
     zone_frame, local_frame = frame_ids(int(epsg))
     ti, li, xi, yi, thi = (COLUMNS.index(c) for c in ("t_s", "leg", "x_m", "y_m", "theta_rad"))
-    parent = os.path.dirname(os.path.abspath(path))
-    tmp = tempfile.mkdtemp(prefix=".tmp-bag-", dir=parent)
     counts = {LEGS_TOPIC: 0, FRAME_TOPIC: 0, TF_TOPIC: 0}
-    try:
-        bag = os.path.join(tmp, "bag")
+    with new_folder(path, replace=replace) as bag:
         with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
             c_tf = w.add_connection(TF_TOPIC, "tf2_msgs/msg/TFMessage", typestore=ts)
             c_frame = w.add_connection(FRAME_TOPIC, "std_msgs/msg/String", typestore=ts)
@@ -143,7 +141,4 @@ def write_bag(table: np.ndarray, epsg: int, origin_utm, path) -> dict:
                     poses=poses)
                 w.write(c_legs, int(round(float(rows[0, ti]) * 1e9)), ts.serialize_cdr(msg, "nav_msgs/msg/Path"))
                 counts[LEGS_TOPIC] += 1
-        os.replace(bag, path)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return {"path": path, "counts": counts, "local_frame": local_frame, "utm_frame": zone_frame}

@@ -86,6 +86,45 @@ def _bearing(field, w) -> str:
 
 
 
+def survey_waypoints(field, config: PlanConfig) -> list:
+    """The points a survey of ``field`` visits, before any ordering: its start (the robot's gate
+    or depot) when it has one, then its waypoints in the file's order.
+
+    Parameters
+    ----------
+    field : Field
+        The field.
+    config : PlanConfig
+        The settings (``return_to_start`` needs a start).
+
+    Returns
+    -------
+    list of Waypoint
+
+    Raises
+    ------
+    PlanError
+        If there are fewer than 2 (a start counts), or ``return_to_start`` without a start.
+
+    Examples
+    --------
+    >>> from fieldplan import fields, planner
+    >>> field = fields.load_field(fields.example_path("small"))
+    >>> [w.id for w in survey_waypoints(field, planner.PlanConfig())]
+    ['P01', 'P02', 'P03']
+    """
+    start = field.start
+    wps = ([start] if start is not None else []) + list(field.waypoints)
+    if config.return_to_start and start is None:
+        raise PlanError(f"field {field.name!r}: returning to the start needs a start (a point with "
+                        "role 'start', or --start LON,LAT[,HEADING_DEG])")
+    if len(wps) < 2:
+        raise PlanError(f"field {field.name!r} has {len(wps)} waypoint(s) (a start counts), nothing to "
+                        "plan: generate sampling points (fieldplan.fields.complete_field; on the command "
+                        "line --waypoints grid:1ha, count:N, zones:FILE or w:N)")
+    return wps
+
+
 def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | None = None) -> SurveyPlan:
     """Plan every leg between consecutive waypoints (the file's order, or an optimised one).
 
@@ -118,13 +157,8 @@ def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | 
         If there are too few waypoints, a waypoint where the robot cannot stand, or no start for
         ``return_to_start``.
     """
-    start = getattr(field, "start", None)
-    wps = ([start] if start is not None else []) + list(field.waypoints)
-    if config.return_to_start and start is None:
-        raise PlanError(f"field {field.name!r}: returning to the start needs a start (a point with "
-                        "role 'start', or --start)")
-    if len(wps) < 2:
-        raise PlanError(f"field {field.name!r}: a survey needs at least 2 waypoints, got {len(wps)}")
+    wps = survey_waypoints(field, config)
+    start = field.start
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise PlanError(f"workers: expected a positive whole number, got {workers!r}")
     t0 = time.perf_counter()

@@ -40,7 +40,7 @@ def rail_distance(field, robot, a, b, rails_a=None, rails_b=None) -> float:
     for x in ra:
         for y in rb:
             best = min(best, rail_length_m(x) + rail_length_m(y) +
-                       float(np.hypot(*(x.poses[-1, :2] - y.poses[-1, :2]))))
+                       float(np.hypot(*(x.end[:2] - y.end[:2]))))
     if abs(pa[0] - pb[0]) < 0.05 and abs(pa[1] - pb[1]) > 0:       # same gap, straight run
         best = min(best, float(np.hypot(*(pa[:2] - pb[:2]))))
     return best
