@@ -223,6 +223,18 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
     ------
     SimulationError
         If an argument or the reference is bad.
+
+    Examples
+    --------
+    The paper's case, Delta_g = diag(1.1, 0.98, 0.98), on a 2 m curve at 0.8 m/s:
+
+    >>> from fieldplan import controller as C
+    >>> robot = C.RobotParams.default()
+    >>> ref = C.CurveReference(speed_m_s=0.8, min_radius_m=2.0, straight_m=4.0)
+    >>> res = C.simulate(ref, robot, C.FeedbackLinearizingController(robot),
+    ...                  C.UncertainPlant(robot, delta_g=(1.1, 0.98, 0.98)))
+    >>> res.status, bool(res.max_position_error < 0.01), float(res.t[-1])
+    ('tracked', True, 10.0)
     """
     res = simulate_batch(reference, robot, controller, plant, runs=1, dt_control_s=dt_control_s,
                          duration_s=duration_s, x0=x0, divergence_threshold_m=divergence_threshold_m,
@@ -293,6 +305,16 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     ------
     SimulationError
         If an argument, a reference or the plant is bad.
+
+    Examples
+    --------
+    >>> from fieldplan import controller as C
+    >>> robot = C.RobotParams.default()
+    >>> ref = C.CurveReference(speed_m_s=0.8, min_radius_m=2.0, straight_m=4.0)
+    >>> plant = C.UncertainPlant(robot, delta_g=[(1.1, 0.98, 0.98), (0.9, 1.02, 1.02)])
+    >>> res = C.simulate_batch(ref, robot, C.FeedbackLinearizingController(robot), plant)
+    >>> list(res.status), bool((res.max_position_error < 0.01).all())
+    (['tracked', 'tracked'], True)
     """
     m = int(runs if runs is not None else getattr(plant, "runs", 1))
     if getattr(plant, "runs", 1) not in (1, m):

@@ -17,35 +17,12 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from fieldplan import FieldplanError
+from fieldplan.checks import Range, from_table, setting, validate
 from fieldplan.outputs import atomic_write
 
 
 class RobotParamsError(FieldplanError):
     """A robot parameter is missing, of the wrong type or outside its allowed range."""
-
-
-# name -> (lower bound, upper bound, lower inclusive, unit, description)
-_RANGES: dict[str, tuple[float, float, bool, str, str]] = {
-    "wheelbase_m": (0.0, 20.0, False, "m", "distance between front and rear axles (d12 = L)"),
-    "track_m": (0.0, 20.0, False, "m", "distance between left and right wheels (d14 = W)"),
-    "wheel_radius_m": (0.0, 5.0, False, "m", "wheel radius r"),
-    "wheel_width_m": (0.0, 2.0, False, "m", "width of a wheel's contact patch"),
-    "body_length_m": (0.0, 30.0, False, "m", "length of the body rectangle (footprint)"),
-    "body_width_m": (0.0, 30.0, False, "m", "width of the body rectangle (footprint)"),
-    "frame_mass_kg": (0.0, 1e5, False, "kg", "mass of the frame m_f"),
-    "wheel_mass_kg": (0.0, 1e4, False, "kg", "mass of one wheel m_w"),
-    "frame_inertia_kgm2": (0.0, 1e6, False, "kg m^2", "frame yaw inertia I_f about the reference point"),
-    "wheel_inertia_kgm2": (0.0, 1e4, False, "kg m^2", "wheel spin inertia I_w"),
-    "mu_s": (-1e5, 1e5, True, "kg m", "mass-centre offset term mu_s of (7)"),
-    "mu_c": (-1e5, 1e5, True, "kg m", "mass-centre offset term mu_c of (7)"),
-    "max_wheel_speed_rad_s": (0.0, 1e4, False, "rad/s", "largest wheel spin rate"),
-    "max_steering_angle_rad": (0.0, math.pi, False, "rad", "largest |beta_i| (omit for unlimited)"),
-    "max_steering_rate_rad_s": (0.0, 1e3, False, "rad/s", "largest |d beta_i / dt|"),
-    "max_drive_torque_nm": (0.0, 1e5, False, "N m", "largest drive torque of one wheel"),
-    "max_speed_m_s": (0.0, 100.0, False, "m/s", "largest body speed"),
-    "max_accel_m_s2": (0.0, 100.0, False, "m/s^2", "largest body acceleration along the path"),
-    "steering_lag_s": (0.0, 2.0, True, "s", "time constant of the steering servos, first order (0: none)"),
-}
 
 
 @dataclass(frozen=True)
@@ -90,49 +67,57 @@ class RobotParams:
     ------
     RobotParamsError
         If a value is missing, not a number or out of its range.
+
+    Examples
+    --------
+    >>> from fieldplan.controller import RobotParams
+    >>> robot = RobotParams.default()
+    >>> robot.wheel_xy.tolist()                     # 1 rear-left, 2 front-left, 3 front-right, 4 rear-right
+    [[-0.6, 0.5], [0.6, 0.5], [0.6, -0.5], [-0.6, -0.5]]
+    >>> robot.replace(track_m=-1.0)
+    Traceback (most recent call last):
+    ...
+    fieldplan.controller.params.RobotParamsError: robot parameter 'track_m' = -1.0: expected a number in (0, 20] m
     """
 
-    wheelbase_m: float
-    track_m: float
-    wheel_radius_m: float
-    wheel_width_m: float
-    body_length_m: float
-    body_width_m: float
-    frame_mass_kg: float
-    wheel_mass_kg: float
-    frame_inertia_kgm2: float
-    wheel_inertia_kgm2: float
-    mu_s: float
-    mu_c: float
-    max_wheel_speed_rad_s: float
-    max_steering_angle_rad: float | None
-    max_steering_rate_rad_s: float
-    max_drive_torque_nm: float
-    max_speed_m_s: float
-    max_accel_m_s2: float
-    steering_lag_s: float = 0.0
+    wheelbase_m: float = setting(rng=Range(0.0, 20.0, lo_open=True, unit="m"),
+                                 help="distance between front and rear axles (d12 = L)")
+    track_m: float = setting(rng=Range(0.0, 20.0, lo_open=True, unit="m"),
+                             help="distance between left and right wheels (d14 = W)")
+    wheel_radius_m: float = setting(rng=Range(0.0, 5.0, lo_open=True, unit="m"), help="wheel radius r")
+    wheel_width_m: float = setting(rng=Range(0.0, 2.0, lo_open=True, unit="m"),
+                                   help="width of a wheel's contact patch")
+    body_length_m: float = setting(rng=Range(0.0, 30.0, lo_open=True, unit="m"),
+                                   help="length of the body rectangle (footprint)")
+    body_width_m: float = setting(rng=Range(0.0, 30.0, lo_open=True, unit="m"),
+                                  help="width of the body rectangle (footprint)")
+    frame_mass_kg: float = setting(rng=Range(0.0, 1e5, lo_open=True, unit="kg"), help="mass of the frame m_f")
+    wheel_mass_kg: float = setting(rng=Range(0.0, 1e4, lo_open=True, unit="kg"), help="mass of one wheel m_w")
+    frame_inertia_kgm2: float = setting(rng=Range(0.0, 1e6, lo_open=True, unit="kg m^2"),
+                                        help="frame yaw inertia I_f about the reference point")
+    wheel_inertia_kgm2: float = setting(rng=Range(0.0, 1e4, lo_open=True, unit="kg m^2"),
+                                        help="wheel spin inertia I_w")
+    mu_s: float = setting(rng=Range(-1e5, 1e5, unit="kg m"), help="mass-centre offset term mu_s of (7)")
+    mu_c: float = setting(rng=Range(-1e5, 1e5, unit="kg m"), help="mass-centre offset term mu_c of (7)")
+    max_wheel_speed_rad_s: float = setting(rng=Range(0.0, 1e4, lo_open=True, unit="rad/s"),
+                                           help="largest wheel spin rate")
+    max_steering_angle_rad: float | None = setting(rng=Range(0.0, math.pi, lo_open=True, unit="rad"),
+                                                   help="largest |beta_i| (omit for unlimited)")
+    max_steering_rate_rad_s: float = setting(rng=Range(0.0, 1e3, lo_open=True, unit="rad/s"),
+                                             help="largest |d beta_i / dt|")
+    max_drive_torque_nm: float = setting(rng=Range(0.0, 1e5, lo_open=True, unit="N m"),
+                                         help="largest drive torque of one wheel")
+    max_speed_m_s: float = setting(rng=Range(0.0, 100.0, lo_open=True, unit="m/s"), help="largest body speed")
+    max_accel_m_s2: float = setting(rng=Range(0.0, 100.0, lo_open=True, unit="m/s^2"),
+                                    help="largest body acceleration along the path")
+    steering_lag_s: float = setting(0.0, rng=Range(0.0, 2.0, unit="s"),
+                                    help="time constant of the steering servos, first order (0: none)")
     # derived, not part of the parameter set
     wheel_xy: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            if f.name == "wheel_xy":
-                continue
-            value = getattr(self, f.name)
-            if value is None and f.name == "max_steering_angle_rad":
-                continue
-            lo, hi, lo_incl, unit, _ = _RANGES[f.name]
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise RobotParamsError(
-                    f"robot parameter {f.name!r}: expected a number in {unit}, got {value!r}")
-            v = float(value)
-            ok = math.isfinite(v) and (v >= lo if lo_incl else v > lo) and v <= hi
-            if not ok:
-                lo_s = "[" if lo_incl else "("
-                raise RobotParamsError(
-                    f"robot parameter {f.name!r} = {value!r} is outside the allowed range "
-                    f"{lo_s}{lo:g}, {hi:g}] {unit}")
-            object.__setattr__(self, f.name, v)
+        skip = ("max_steering_angle_rad",) if self.max_steering_angle_rad is None else ()
+        validate(self, what="robot parameter ", error=RobotParamsError, skip=skip)
         if self.body_length_m < self.wheelbase_m or self.body_width_m < self.track_m:
             raise RobotParamsError(
                 "robot parameters 'body_length_m' and 'body_width_m' must be at least "
@@ -245,20 +230,8 @@ class RobotParams:
         RobotParamsError
             If ``data`` is not a mapping, names an unknown parameter or a value is out of range.
         """
-        if not isinstance(data, dict):
-            raise RobotParamsError(f"{source}: expected a table of parameters, got {type(data).__name__}")
-        known = set(_RANGES)
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise RobotParamsError(
-                f"{source}: unknown parameter(s) {', '.join(map(repr, unknown))}; "
-                f"known: {', '.join(sorted(known))}")
-        values = cls.default().as_dict()
-        values.update(data)
-        try:
-            return cls(**values)
-        except RobotParamsError as exc:
-            raise RobotParamsError(f"{source}: {exc}") from None
+        return from_table(cls, data, source=source, what="parameter(s)", error=RobotParamsError,
+                          base=cls.default().as_dict())
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike) -> "RobotParams":
@@ -301,11 +274,16 @@ class RobotParams:
         lines = ["# fieldplan robot parameters (SI units). Edit and pass with --robot.",
                  "# Wheel layout: 1 rear-left, 2 front-left, 3 front-right, 4 rear-right.", ""]
         for name, value in self.as_dict().items():
-            lo, hi, lo_incl, unit, desc = _RANGES[name]
-            lines.append(f"# {desc} [{unit}]")
+            meta = PARAMETERS[name].metadata
+            lines.append(f"# {meta['help']} [{meta['range'].unit}]")
             if value is None:
                 lines.append(f"# {name} = {math.pi / 2!r}   (absent: no steering stop)")
             else:
                 lines.append(f"{name} = {value!r}")
         text = "\n".join(lines) + "\n"
         atomic_write(path, text)
+
+
+#: The parameters of a robot file, by name (the fields of RobotParams with their ranges, units
+#: and descriptions).
+PARAMETERS = {f.name: f for f in fields(RobotParams) if f.init}

@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fieldplan import FieldplanError
+from fieldplan.checks import Range, number, numbers
 from .control import Command
 from .dynamics import pack_robot
 from .layouts import Chart, PlantKind, PlantPack as PP
@@ -40,15 +41,7 @@ class PlantError(FieldplanError):
     """Bad plant parameters."""
 
 
-def _per_run(name, value, width=None):
-    a = np.asarray(value, dtype=float)
-    if width is not None and a.shape[-1:] != (width,):
-        raise PlantError(f"{name}: expected shape ({width},) or (M, {width}), got {a.shape}")
-    if width is None and a.ndim > 1:
-        raise PlantError(f"{name}: expected a number or shape (M,), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise PlantError(f"{name}: expected finite values")
-    return a
+_POSITIVE, _NONNEG = Range(0.0, lo_open=True), Range(0.0)
 
 
 def _states(state):
@@ -205,7 +198,7 @@ class UncertainPlant(_CompiledPlant):
         Multipliers (g1, g2, g3) > 0 (default 1, 1, 1).
     delta_f : float or array_like, shape (M,), optional
         Delta_f in 1/s (default 0).
-    servo_time_constant_s : float or array_like, shape (M,), optional
+    steering_lag_s : float or array_like, shape (M,), optional
         A first-order lag between the commanded and actual steering rates, s (default 0: none).
     eta_loop_gain : float, optional
         k >= 0, the paper's first mitigation, a local acceleration (torque) feedback loop on eta:
@@ -222,28 +215,22 @@ class UncertainPlant(_CompiledPlant):
     robot: RobotParams
     delta_g: tuple | np.ndarray = (1.0, 1.0, 1.0)
     delta_f: float | np.ndarray = 0.0
-    servo_time_constant_s: float | np.ndarray = 0.0
+    steering_lag_s: float | np.ndarray = 0.0
     eta_loop_gain: float = 0.0
     saturate: bool = True
 
     def __post_init__(self):
-        g = _per_run("delta_g", self.delta_g, 3)
-        if np.any(g <= 0):
-            raise PlantError(f"delta_g: expected positive multipliers, got {self.delta_g!r}")
-        object.__setattr__(self, "delta_g", g)
-        object.__setattr__(self, "delta_f", _per_run("delta_f", self.delta_f))
-        tau = _per_run("servo_time_constant_s", self.servo_time_constant_s)
-        if np.any(tau < 0):
-            raise PlantError("servo_time_constant_s: expected a non-negative time constant in s")
-        object.__setattr__(self, "servo_time_constant_s", tau)
-        if not (np.isfinite(self.eta_loop_gain) and self.eta_loop_gain >= 0):
-            raise PlantError(f"eta_loop_gain: expected a non-negative gain, got {self.eta_loop_gain!r}")
+        object.__setattr__(self, "delta_g", numbers("delta_g", self.delta_g, _POSITIVE, width=3, error=PlantError))
+        object.__setattr__(self, "delta_f", numbers("delta_f", self.delta_f, Range(), error=PlantError))
+        object.__setattr__(self, "steering_lag_s", numbers("steering_lag_s", self.steering_lag_s,
+                                                           Range(0.0, unit="s"), error=PlantError))
+        number("eta_loop_gain", self.eta_loop_gain, _NONNEG, error=PlantError)
 
     @property
     def runs(self) -> int:
         """Number of runs the parameters describe (1 if all are scalars)."""
         sizes = [self.delta_g.shape[0] if self.delta_g.ndim == 2 else 1,
-                 np.size(self.delta_f), np.size(self.servo_time_constant_s)]
+                 np.size(self.delta_f), np.size(self.steering_lag_s)]
         return max(sizes)
 
     def select(self, rows) -> "UncertainPlant":
@@ -259,9 +246,9 @@ class UncertainPlant(_CompiledPlant):
         UncertainPlant
             The plant of those runs.
         """
-        g, f, tau = self.delta_g, self.delta_f, self.servo_time_constant_s
+        g, f, tau = self.delta_g, self.delta_f, self.steering_lag_s
         return replace(self, delta_g=g[rows] if g.ndim == 2 else g, delta_f=f[rows] if f.ndim else f,
-                       servo_time_constant_s=tau[rows] if tau.ndim else tau)
+                       steering_lag_s=tau[rows] if tau.ndim else tau)
 
     @property
     def effective_g1(self) -> np.ndarray:
@@ -292,7 +279,7 @@ class UncertainPlant(_CompiledPlant):
         pp = np.zeros((m, PP.SIZE))
         pp[:, PP.G1:PP.G3 + 1] = np.broadcast_to(self.delta_g, (m, 3))
         pp[:, PP.DELTA_F] = np.broadcast_to(self.delta_f, (m,))
-        pp[:, PP.SERVO_TAU] = np.broadcast_to(self.servo_time_constant_s, (m,))
+        pp[:, PP.SERVO_TAU] = np.broadcast_to(self.steering_lag_s, (m,))
         pp[:, PP.G1_EFFECTIVE] = np.broadcast_to(self.effective_g1, (m,))
         return pp
 
@@ -331,13 +318,8 @@ class FullDynamicsPlant(_CompiledPlant):
     mass_scale: float | np.ndarray = 1.0
 
     def __post_init__(self):
-        rr = _per_run("rolling_resistance", self.rolling_resistance)
-        if not np.all((rr >= 0) & (rr < 1)):
-            raise PlantError(f"rolling_resistance: expected coefficients in [0, 1), got "
-                             f"{self.rolling_resistance!r}")
-        ms = _per_run("mass_scale", self.mass_scale)
-        if np.any(ms <= 0):
-            raise PlantError("mass_scale: expected positive factors")
+        rr = numbers("rolling_resistance", self.rolling_resistance, Range(0.0, 1.0, hi_open=True), error=PlantError)
+        ms = numbers("mass_scale", self.mass_scale, _POSITIVE, error=PlantError)
         if ms.ndim and rr.ndim and ms.shape != rr.shape:
             raise PlantError(f"mass_scale {ms.shape} and rolling_resistance {rr.shape}: expected one "
                              "value per run for both")

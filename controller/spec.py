@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan.checks import Range, setting, validate
+from fieldplan.checks import Range, from_table, setting, validate
 from fieldplan.errors import FieldplanError
 
 from .layouts import BEST_PAIR, STEERING_PAIRS
@@ -244,19 +244,9 @@ class ControllerSpec:
         ControllerError
             If ``data`` is not a mapping, names an unknown setting or holds a bad value.
         """
-        if not isinstance(data, dict):
-            raise ControllerError(f"{source}: expected a table of controller settings")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ControllerError(f"{source}: unknown controller setting(s) {', '.join(map(repr, unknown))}")
-        values = dict(data)
-        for k in ("kp", "kd"):
-            if isinstance(values.get(k), list):
-                values[k] = tuple(values[k])
-        if isinstance(values.get("steering_pair"), list):
-            values["steering_pair"] = tuple(values["steering_pair"])
-        try:
-            return cls(**values)
-        except ControllerError as exc:
-            raise ControllerError(f"{source}: {exc}") from None
+        values = dict(data) if isinstance(data, dict) else data
+        if isinstance(values, dict):
+            for k in ("kp", "kd", "steering_pair"):
+                if isinstance(values.get(k), list):
+                    values[k] = tuple(values[k])
+        return from_table(cls, values, source=source, what="controller setting(s)", error=ControllerError)

@@ -32,7 +32,7 @@ _API = {
     "plan_survey": "planner", "plan_leg": "planner", "PlanConfig": "planner",
     "SurveyPlan": "planner", "LegPlan": "planner", "evaluate": "planner", "calibrate": "planner",
     "UncertaintySpec": "planner",
-    "RobotParams": "controller",
+    "RobotParams": "controller", "ControllerSpec": "controller",
     "FeedbackLinearizingController": "controller", "simulate": "controller",
     "simulate_batch": "controller",
 }

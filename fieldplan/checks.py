@@ -42,7 +42,9 @@ class Range:
     unit: str = ""
 
     def __str__(self) -> str:
-        text = f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        lo_open, hi_open = self.lo_open or self.lo == -math.inf, self.hi_open or self.hi == math.inf
+        fmt = lambda v: f"{int(v):d}" if self.integer and math.isfinite(v) else f"{v:g}"
+        text = f"{'(' if lo_open else '['}{fmt(self.lo)}, {fmt(self.hi)}{')' if hi_open else ']'}"
         return text + (f" {self.unit}" if self.unit else "")
 
     def holds(self, v: float) -> bool:
@@ -147,7 +149,7 @@ def numbers(name: str, value, rng: Range, *, width: int | None = None, what: str
     if width is None and a.ndim > 1:
         raise error(f"{what}{name!r}: expected a number or shape (M,), got {a.shape}")
     flat = a.reshape(-1)
-    bad = [v for v in flat if not rng.holds(float(v))]
+    bad = [float(v) for v in flat if not rng.holds(float(v))]
     if bad:
         raise error(f"{what}{name!r} = {bad[0]!r}: expected numbers in {rng}")
     return a
@@ -206,11 +208,57 @@ def validate(obj, *, what: str = "", error=FieldplanError, skip=()) -> None:
         if f.name in skip:
             continue
         rng, choices = f.metadata.get("range"), f.metadata.get("choices")
+        if rng is None and choices is None:
+            continue
         value = getattr(obj, f.name)
         if rng is not None:
             object.__setattr__(obj, f.name, number(f.name, value, rng, what=what, error=error))
         elif choices is not None and value not in choices:
             raise error(f"{what}{f.name!r} = {value!r}: expected one of {', '.join(map(str, choices))}")
+
+
+def from_table(cls, data, *, source: str, what: str, error=FieldplanError, base=None):
+    """A parameter table (a dataclass) from a mapping of its fields' names to values: unknown
+    names refused, missing ones from ``base`` (else the dataclass's defaults), every error
+    prefixed with where the mapping came from.
+
+    Parameters
+    ----------
+    cls : type
+        The dataclass.
+    data : dict
+        ``{name: value}``.
+    source : str
+        What the mapping came from (a file, a report's section), for the messages.
+    what : str
+        What its entries are ('parameters', 'plan settings'), for the messages.
+    error : type, optional
+        The FieldplanError subclass raised (the dataclass's own errors are re-raised as it).
+    base : dict, optional
+        Values for the names ``data`` does not give.
+
+    Returns
+    -------
+    object
+        ``cls(**values)``.
+
+    Raises
+    ------
+    FieldplanError
+        (``error``) if ``data`` is not a mapping, names an unknown entry or holds a bad value.
+    """
+    if not isinstance(data, dict):
+        raise error(f"{source}: expected a table of {what}, got {type(data).__name__}")
+    known = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise error(f"{source}: unknown {what} {', '.join(map(repr, unknown))}; known: {', '.join(sorted(known))}")
+    values = dict(base or {})
+    values.update(data)
+    try:
+        return cls(**values)
+    except error as exc:
+        raise error(f"{source}: {exc}") from None
 
 
 def converter(name: str, rng: Range):

@@ -33,6 +33,12 @@ def example_path(name: str = "foulum"):
     ------
     FieldError
         If there is no such example.
+
+    Examples
+    --------
+    >>> from fieldplan.fields import example_path
+    >>> example_path("small").name
+    'small.geojson'
     """
     if name not in EXAMPLES:
         raise FieldError(f"unknown example field {name!r}; expected one of {', '.join(EXAMPLES)}")

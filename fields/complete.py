@@ -136,6 +136,18 @@ def complete_field(field: Field, robot, *, row_spacing_m: float | None = None,
     ------
     FieldError
         If the field cannot be completed (no rows and no spacing given, a bad spec...).
+
+    Examples
+    --------
+    A bare boundary of about 100 x 100 m made plannable: rows 0.5 m apart, three points.
+
+    >>> from fieldplan import fields
+    >>> from fieldplan.controller import RobotParams
+    >>> bare = fields.load_field({"type": "Polygon", "coordinates": [[[9.57, 56.49], [9.5716, 56.49],
+    ...                           [9.5716, 56.4909], [9.57, 56.4909], [9.57, 56.49]]]})
+    >>> done = fields.complete_field(bare, RobotParams.default(), row_spacing_m=0.5, waypoints="count:3")
+    >>> done.rows_generated, len(done.field.waypoints)
+    (174, 3)
     """
     notes = []
     out = {}

@@ -104,6 +104,14 @@ class Field:
         Guidance (AB) lines, local metres.
     start : Waypoint or None, optional
         The robot's gate or depot.
+
+    Examples
+    --------
+    >>> from fieldplan.fields import example_path, load_field
+    >>> field = load_field(example_path("small"))
+    >>> lonlat = field.to_lonlat([[0.0, 0.0], [10.0, 0.0]])
+    >>> bool(abs(field.from_lonlat(lonlat) - [[0.0, 0.0], [10.0, 0.0]]).max() < 1e-6)
+    True
     """
 
     name: str

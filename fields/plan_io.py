@@ -318,5 +318,17 @@ def save_plan(plan, path, include_rejected: bool = True) -> None:
         The file.
     include_rejected : bool, optional
         Also the rejected candidates' paths (default True).
+
+    Examples
+    --------
+    >>> import json, tempfile, pathlib
+    >>> from fieldplan import fields, planner
+    >>> from fieldplan.controller import RobotParams
+    >>> field = fields.load_field(fields.example_path("small"))
+    >>> plan = planner.plan_survey(field, RobotParams.default(), planner.PlanConfig(time_budget_s=10), workers=1)
+    >>> out = pathlib.Path(tempfile.mkdtemp(), "plan.geojson")
+    >>> fields.save_plan(plan, out)
+    >>> sorted({f["properties"]["kind"] for f in json.loads(out.read_text())["features"]})
+    ['boundary', 'leg', 'rejected', 'waypoint']
     """
     atomic_write(path, dumps_json(plan_features(plan, include_rejected)))

@@ -131,6 +131,12 @@ def read_fields(source) -> list[FieldSource]:
     ------
     FieldError
         Naming the file, element or feature and what is wrong, when the file cannot be read at all.
+
+    Examples
+    --------
+    >>> from fieldplan.fields import example_path, read_fields
+    >>> [(s.index, s.name, s.format) for s in read_fields(example_path("foulum"))]
+    [(0, 'foulum', 'GeoJSON')]
     """
     if isinstance(source, dict):
         data, stem, fmt = geojson.as_collection(source), "field", "GeoJSON"
@@ -248,6 +254,15 @@ def load_field(source, field=None) -> Field:
     ------
     FieldError
         Naming the file, the feature or the element and what is wrong.
+
+    Examples
+    --------
+    >>> from fieldplan.fields import example_path, load_field
+    >>> field = load_field(example_path("small"))
+    >>> field.name, field.epsg, len(field.rows), [w.id for w in field.waypoints]
+    ('small', 32632, 60, ['P01', 'P02', 'P03'])
+    >>> round(field.area_ha, 2)
+    0.12
     """
     return pick_field(read_fields(source), field).load()
 

@@ -6,10 +6,11 @@ calibration of plans.
 >>> from fieldplan.controller import RobotParams
 >>> field = fields.load_field(fields.example_path("small"))
 >>> w = field.waypoints
+>>> cfg = planner.PlanConfig(time_budget_s=10)
 >>> leg = planner.plan_leg(field, RobotParams.default(), planner.waypoint_pose(w[0]),
-...                        planner.waypoint_pose(w[1]), planner.PlanConfig(time_budget_s=10))
->>> leg.status, leg.max_kappa < leg.trajectory.duration_s
-('planned', True)
+...                        planner.waypoint_pose(w[1]), cfg)
+>>> str(leg.status), leg.max_kappa <= cfg.kappa_limit, round(leg.trajectory.duration_s) > 0
+('planned', True, True)
 """
 
 from fieldplan.errors import FieldplanError

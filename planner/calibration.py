@@ -287,6 +287,33 @@ class Calibration:
             return None, None
         return min(cands)
 
+    def summary_lines(self, path: str = "calibration.json") -> list:
+        """The calibration for a person: the runs, both limits with their point estimates, the
+        one to plan with.
+
+        Parameters
+        ----------
+        path : str, optional
+            Where the calibration file is written (for the --kappa-max hint).
+
+        Returns
+        -------
+        list of str
+        """
+        fmt = lambda v: "none (not even the first bin is shown within it: fails, or too few --trials)" \
+            if v is None else f"{v:.3g}"
+        p = self.provenance
+        c = p.get("controller", {})
+        gains = ",".join(f"{v[0]:g}" for v in (c.get("kp", [4.0]), c.get("kd", [4.0])))
+        value, name = self.limit
+        return [f"{sum(b['runs'] for b in self.bins)} runs under {p.get('uncertainty')}, gains {gains}, "
+                f"steering pair {p.get('steering_pair', 'paper')}",
+                f"kappa_stable  {fmt(self.kappa_stable)} (point estimate {fmt(self.kappa_stable_point)}): "
+                f"failure share below {100 * FAILURE_SHARE:g} % (Wilson upper bound)",
+                f"kappa_precise {fmt(self.kappa_precise)} (point estimate {fmt(self.kappa_precise_point)}): "
+                f"95th-percentile error within {100 * self.error_budget_m:.1f} cm",
+                f"limit for planning: {fmt(value)} ({name}); plan with --kappa-max calibrated:{path}"]
+
     def as_dict(self) -> dict:
         """The calibration as plain values (calibration.json).
 
@@ -333,7 +360,7 @@ def summarize(kappas, tracked, errors, budget_m, provenance=None) -> Calibration
         n, t = int(m.sum()), int(ok[m].sum())
         lo, hi = wilson(t, n)
         e = err[m]
-        bins.append({"lo": 10.0 ** (b / BINS_PER_DECADE), "hi": 10.0 ** ((b + 1) / BINS_PER_DECADE),
+        bins.append({"lo": float(10.0 ** (b / BINS_PER_DECADE)), "hi": float(10.0 ** ((b + 1) / BINS_PER_DECADE)),
                      "runs": n, "tracked": t, "wilson95": [lo, hi],
                      "error_p95_m": float(np.percentile(e, ERROR_PERCENTILE, method="higher")),
                      "error_p95_upper_m": _quantile_upper(e)})
@@ -406,6 +433,17 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     ------
     CalibrationError
         If ``trials`` is not a positive integer or the budget not a positive number.
+
+    Examples
+    --------
+    A small library (3 manoeuvres of each kind, 2 runs each): too few runs to show a limit, but
+    the bins of kappa are there.
+
+    >>> from fieldplan import planner
+    >>> from fieldplan.controller import RobotParams
+    >>> cal = planner.calibrate(RobotParams.default(), trials=2, per_kind=3)
+    >>> len(cal.bins) > 3, cal.bins[0]["lo"]
+    (True, 1.0)
     """
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise CalibrationError(f"trials: expected a positive whole number, got {trials!r}")

@@ -7,7 +7,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from fieldplan.checks import Range, setting, validate
+from fieldplan.checks import Range, from_table, setting, validate
 from fieldplan.controller import ControllerSpec, certified_kappa_limit
 from fieldplan.errors import FieldplanError
 
@@ -235,22 +235,14 @@ class PlanConfig:
         PlanConfigError
             If ``data`` is not a mapping, names an unknown setting or holds a bad value.
         """
-        if not isinstance(data, dict):
-            raise PlanConfigError(f"{source}: expected a table of plan settings")
-        known = {f.name for f in dataclasses.fields(cls) if f.init}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise PlanConfigError(f"{source}: unknown plan setting(s) {', '.join(map(repr, unknown))}")
-        values = dict(data)
-        for k in ("planners", "turning_radii_m"):
-            if isinstance(values.get(k), list):
-                values[k] = tuple(values[k])
-        if "controller" in values:
-            values["controller"] = ControllerSpec.from_dict(values["controller"], f"{source}, controller")
-        try:
-            return cls(**values)
-        except PlanConfigError as exc:
-            raise PlanConfigError(f"{source}: {exc}") from None
+        values = dict(data) if isinstance(data, dict) else data
+        if isinstance(values, dict):
+            for k in ("planners", "turning_radii_m"):
+                if isinstance(values.get(k), list):
+                    values[k] = tuple(values[k])
+            if "controller" in values:
+                values["controller"] = ControllerSpec.from_dict(values["controller"], f"{source}, controller")
+        return from_table(cls, values, source=source, what="plan setting(s)", error=PlanConfigError)
 
 
 def _gains(g) -> str:

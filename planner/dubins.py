@@ -15,7 +15,9 @@ import math
 import numpy as np
 from numba import njit
 
+from fieldplan.fields import footprint
 from fieldplan.fields.footprint import pose_clear
+from fieldplan.jit import key_by_sources
 
 _jit = njit(cache=True, error_model="numpy")
 
@@ -236,3 +238,6 @@ def motion_clear(p0, p1, prm, wheel_xy, disc_offsets, table, segs, sdf, fprm, wh
             lo[tail], hi[tail] = mid + 1, b
             tail += 1
     return checks
+
+
+key_by_sources(globals(), (footprint,))

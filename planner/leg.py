@@ -219,6 +219,19 @@ def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: 
     -------
     LegPlan
         The leg.
+
+    Examples
+    --------
+    >>> from fieldplan import fields, planner
+    >>> from fieldplan.controller import RobotParams
+    >>> field = fields.load_field(fields.example_path("small"))
+    >>> w, cfg = field.waypoints, planner.PlanConfig(time_budget_s=10)
+    >>> leg = planner.plan_leg(field, RobotParams.default(), planner.waypoint_pose(w[0]),
+    ...                        planner.waypoint_pose(w[1]), cfg)
+    >>> str(leg.status), leg.max_kappa <= cfg.kappa_limit, leg.min_icr_distance_m >= cfg.d_min_m
+    ('planned', True, True)
+    >>> leg.counts()["accepted"] >= 1
+    True
     """
     start = _pose("start_pose", start_pose)
     goal = _pose("goal_pose", goal_pose)

@@ -293,6 +293,17 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
     ------
     EvaluationError
         If ``trials`` or ``workers`` is not a positive integer.
+
+    Examples
+    --------
+    >>> from fieldplan import fields, planner
+    >>> from fieldplan.controller import RobotParams
+    >>> field = fields.load_field(fields.example_path("small"))
+    >>> plan = planner.plan_survey(field, RobotParams.default(), planner.PlanConfig(time_budget_s=10))
+    >>> ev = planner.evaluate(plan, trials=3, workers=1)
+    >>> acc = ev.summary()["overall"]["accepted"]
+    >>> acc["stable"] == acc["runs"] > 0
+    True
     """
     spec = uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty or "")
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
@@ -342,6 +353,32 @@ def _run_dask(tasks, address, progress):
     return out
 
 
+def summary_lines(summary: dict) -> list:
+    """The evaluation for a person: the stability of accepted and of rejected candidates with
+    their Wilson intervals, and where failures appear against the plan's kappa limit.
+
+    Parameters
+    ----------
+    summary : dict
+        :meth:`Evaluation.summary`.
+
+    Returns
+    -------
+    list of str
+    """
+    def rate(g):
+        if not g["runs"]:
+            return "no runs"
+        lo, hi = g["wilson95"]
+        return f"{100 * g['stability_rate']:.1f}% stable (95% CI {100 * lo:.1f}-{100 * hi:.1f}%, {g['runs']} runs)"
+    emp = summary["empirical_failure_kappa"]
+    limit = (f"the plan's kappa limit {summary['kappa_limit']:.3g} ({summary['kappa_limit_source']}), "
+             f"steering pair {summary['steering_pair']}")
+    return [f"accepted candidates: {rate(summary['overall']['accepted'])}",
+            f"rejected candidates: {rate(summary['overall']['rejected'])}",
+            f"failures appear from max kappa {emp:.3g}; {limit}" if emp is not None else f"no failures; {limit}"]
+
+
 #: The columns of evaluation.csv.
 RUN_COLUMNS = tuple(Column(c, "s" if c in ("leg", "candidate", "family", "verdict", "status") else ".6g") for c in (
     "leg", "candidate", "family", "verdict", "max_kappa", "min_icr_distance_m", "g1", "g2", "g3", "delta_f_1_s",
@@ -368,6 +405,6 @@ def runs_csv(ev: Evaluation) -> str:
             g = d["delta_g"][i]
             rows.append((r["leg"], r["candidate"], r["family"], r["verdict"], r["max_kappa"],
                          r["min_icr_distance_m"], g[0], g[1], g[2], d["delta_f"][i],
-                         d["servo_time_constant_s"][i], d["mass_scale"][i], d["rolling_resistance"][i],
+                         d["steering_lag_s"][i], d["mass_scale"][i], d["rolling_resistance"][i],
                          r["status"][i], r["max_error"][i], r["rms_error"][i]))
     return csv_text(RUN_COLUMNS, rows)

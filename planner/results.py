@@ -100,6 +100,16 @@ class LegPlan:
     rails : tuple of 2 tuples of Rail, optional
         The rails of the start and of the goal: the straight runs along their crop gaps that
         every candidate shares (fieldplan.planner.rails; empty where a pose is not between rows).
+
+    Examples
+    --------
+    >>> from fieldplan import fields, planner
+    >>> from fieldplan.controller import RobotParams
+    >>> field = fields.load_field(fields.example_path("small"))
+    >>> leg = planner.plan_survey(field, RobotParams.default(), planner.PlanConfig(time_budget_s=10)).legs[0]
+    >>> smp = leg.trajectory.sample([0.0, leg.duration_s / 2])
+    >>> sorted(smp)[:6], smp["pose"].shape
+    (['beta', 'eta', 'icr_distance', 'kappa', 'omega', 'pose'], (2, 3))
     """
 
     index: int
@@ -195,6 +205,15 @@ class SurveyPlan:
         The legs.
     planning_time_s : float
         Wall time, s.
+
+    Examples
+    --------
+    >>> from fieldplan import fields, planner
+    >>> from fieldplan.controller import RobotParams
+    >>> field = fields.load_field(fields.example_path("small"))
+    >>> plan = planner.plan_survey(field, RobotParams.default(), planner.PlanConfig(time_budget_s=10))
+    >>> plan.order, plan.success
+    (('P01', 'P02', 'P03'), True)
     """
 
     field: object

@@ -156,6 +156,15 @@ def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | 
     PlanError
         If there are too few waypoints, a waypoint where the robot cannot stand, or no start for
         ``return_to_start``.
+
+    Examples
+    --------
+    >>> from fieldplan import fields, planner
+    >>> from fieldplan.controller import RobotParams
+    >>> field = fields.load_field(fields.example_path("small"))
+    >>> plan = planner.plan_survey(field, RobotParams.default(), planner.PlanConfig(time_budget_s=10))
+    >>> plan.status, [(leg.from_id, leg.to_id) for leg in plan.legs], round(plan.total_length_m)
+    ('planned', [('P01', 'P02'), ('P02', 'P03')], 58)
     """
     wps = survey_waypoints(field, config)
     start = field.start

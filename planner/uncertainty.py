@@ -17,12 +17,12 @@ no plant has both.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from fieldplan import FieldplanError
+from fieldplan.checks import Range, setting, validate
 
 
 class UncertaintyError(FieldplanError):
@@ -56,16 +56,23 @@ class UncertaintySpec:
     ------
     UncertaintyError
         If a bound is out of range, or actuator and physical errors are mixed.
+
+    Examples
+    --------
+    >>> from fieldplan.planner import UncertaintySpec
+    >>> spec = UncertaintySpec.parse("eta=0.1,steer=0.02")
+    >>> round(spec.nonscalar_bound, 6), spec.full_dynamics
+    (0.06, False)
     """
-    eta: float = 0.10
-    steer: float = 0.02
-    f: float = 0.0
-    lag: float = 0.0
-    mass: float = 0.0
-    friction: float = 0.0
+    eta: float = setting(0.10, rng=Range(0.0, 0.9), help="relative error of the speed input eta (g1 of (18))")
+    steer: float = setting(0.02, rng=Range(0.0, 0.9), help="relative error of the steering rates (g2, g3)")
+    f: float = setting(0.0, rng=Range(0.0, 10.0, unit="1/s"), help="bound of Delta_f")
+    lag: float = setting(0.0, rng=Range(0.0, 2.0, unit="s"), help="largest steering servo lag")
+    mass: float = setting(0.0, rng=Range(0.0, 0.9), help="relative error of all masses and inertias")
+    friction: float = setting(0.0, rng=Range(0.0, 0.5), help="largest rolling-resistance coefficient")
 
     def __post_init__(self):
-        limits = {"eta": 0.9, "steer": 0.9, "f": 10.0, "lag": 2.0, "mass": 0.9, "friction": 0.5}
+        validate(self, what="uncertainty ", error=UncertaintyError)
         actuator = [n for n in ("eta", "steer", "f", "lag") if getattr(self, n)]
         physical = [n for n in ("mass", "friction") if getattr(self, n)]
         if actuator and physical:
@@ -73,12 +80,6 @@ class UncertaintySpec:
                                    f"run(s) the full-dynamics plant, which has no {', '.join(actuator)} "
                                    "error; give the actuator errors (eta, steer, f, lag) and the physical "
                                    "ones (mass, friction) in separate runs")
-        for fl in fields(self):
-            v = getattr(self, fl.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not 0 <= v <= limits[fl.name]:
-                raise UncertaintyError(f"uncertainty {fl.name!r} = {v!r}: expected a number in "
-                                       f"[0, {limits[fl.name]:g}]")
 
     @classmethod
     def parse(cls, text: str) -> "UncertaintySpec":
@@ -157,7 +158,7 @@ class UncertaintySpec:
             return controller.FullDynamicsPlant(robot, robot, rolling_resistance=draws["rolling_resistance"],
                                                 mass_scale=draws["mass_scale"])
         return controller.UncertainPlant(robot, delta_g=draws["delta_g"], delta_f=draws["delta_f"],
-                                         servo_time_constant_s=draws["servo_time_constant_s"])
+                                         steering_lag_s=draws["steering_lag_s"])
 
     def draw(self, rng: np.random.Generator, m: int) -> dict:
         """Parameters of m plants, uniform in the box.
@@ -172,13 +173,13 @@ class UncertaintySpec:
         Returns
         -------
         dict
-            Arrays keyed delta_g (m, 3), delta_f, servo_time_constant_s, mass_scale,
+            Arrays keyed delta_g (m, 3), delta_f, steering_lag_s, mass_scale,
             rolling_resistance (m,).
         """
         g1 = 1.0 + rng.uniform(-self.eta, self.eta, m)
         g23 = 1.0 + rng.uniform(-self.steer, self.steer, (m, 2))
         return {"delta_g": np.column_stack([g1, g23]),
                 "delta_f": rng.uniform(-self.f, self.f, m),
-                "servo_time_constant_s": rng.uniform(0.0, self.lag, m),
+                "steering_lag_s": rng.uniform(0.0, self.lag, m),
                 "mass_scale": 1.0 + rng.uniform(-self.mass, self.mass, m),
                 "rolling_resistance": rng.uniform(0.0, self.friction, m)}

@@ -151,7 +151,7 @@ def derivative(plant, y, held):
         nu, zeta = held
         g = np.broadcast_to(plant.delta_g, (len(y), 3))
         zeta_cmd = zeta * g[:, 1:]
-        tau = np.broadcast_to(plant.servo_time_constant_s, (len(y),))
+        tau = np.broadcast_to(plant.steering_lag_s, (len(y),))
         lag = tau > 0
         beta_dot = np.where(lag[:, None], y[:, 6:8], zeta_cmd)
         servo = np.where(lag[:, None], (zeta_cmd - y[:, 6:8]) / np.where(lag, tau, 1.0)[:, None], 0.0)
@@ -183,7 +183,7 @@ def rk4(plant, x, held, h):
     k4 = derivative(plant, y + h * k3, held)
     y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     if isinstance(plant, C.UncertainPlant):
-        lag = np.broadcast_to(plant.servo_time_constant_s, (len(y),)) > 0
+        lag = np.broadcast_to(plant.steering_lag_s, (len(y),)) > 0
         applied = held[1] * np.broadcast_to(plant.delta_g, (len(y), 3))[:, 1:]
     else:
         lag, applied = np.zeros(len(y), bool), held[1]

@@ -81,9 +81,9 @@ def test_nominal_tracking_and_determinism():
 def test_batch_equals_loop():
     ref = CurveReference(min_radius_m=0.8, straight_m=2.0)
     g = np.array([[1.0, 1.0, 1.0], [1.1, 0.98, 0.98], [0.9, 1.02, 0.99]])
-    batch = C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0, delta_g=g, servo_time_constant_s=0.05))
+    batch = C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0, delta_g=g, steering_lag_s=0.05))
     for i in range(3):
-        one = C.simulate(ref, R0, CTL, C.UncertainPlant(R0, delta_g=g[i], servo_time_constant_s=0.05))
+        one = C.simulate(ref, R0, CTL, C.UncertainPlant(R0, delta_g=g[i], steering_lag_s=0.05))
         assert one.max_position_error == pytest.approx(batch.max_position_error[i], abs=1e-9)
         assert one.rms_position_error == pytest.approx(batch.rms_position_error[i], abs=1e-9)
         assert one.status == batch.status[i]

@@ -113,7 +113,7 @@ PLANTS = {
     "unlimited": lambda m, rng: C.UncertainPlant(R0, delta_g=draw_g(m, rng), saturate=False),
     "lag, drift, inner loop": lambda m, rng: C.UncertainPlant(
         R0, delta_g=draw_g(m, rng), delta_f=rng.uniform(-0.3, 0.3, m),
-        servo_time_constant_s=rng.uniform(0.02, 0.08, m), eta_loop_gain=2.0),
+        steering_lag_s=rng.uniform(0.02, 0.08, m), eta_loop_gain=2.0),
     "full dynamics": lambda m, rng: C.FullDynamicsPlant(
         R0, R0.replace(frame_mass_kg=1.2 * R0.frame_mass_kg), rolling_resistance=0.05,
         mass_scale=rng.uniform(0.9, 1.1, m)),
@@ -183,7 +183,7 @@ def test_compiled_time_series_equal_the_array_loop(case, monkeypatch):
     if case == "diverged":
         plant, kw = C.UncertainPlant(R0, delta_g=(0.6, 1.2, 0.8), saturate=False), dict(divergence_threshold_m=0.05)
     elif case == "lag blow-up":                    # a servo 100x faster than the control period
-        plant = C.UncertainPlant(R0, servo_time_constant_s=1e-4, saturate=False)
+        plant = C.UncertainPlant(R0, steering_lag_s=1e-4, saturate=False)
     elif case == "full dynamics":
         plant = C.FullDynamicsPlant(R0, R0.replace(frame_mass_kg=180.0), rolling_resistance=0.03)
     a = A.simulate_batch([ref], R0, CTL, plant, np.zeros(1, int), **kw)

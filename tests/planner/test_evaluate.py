@@ -103,7 +103,7 @@ def test_one_factory_from_a_spec_to_a_plant():
     assert isinstance(p, controller.UncertainPlant) and p.runs == 7
     np.testing.assert_array_equal(p.delta_g, d["delta_g"])
     np.testing.assert_array_equal(p.delta_f, d["delta_f"])
-    np.testing.assert_array_equal(p.servo_time_constant_s, d["servo_time_constant_s"])
+    np.testing.assert_array_equal(p.steering_lag_s, d["steering_lag_s"])
     s = UncertaintySpec.parse("mass=0.3,friction=0.1")
     d = s.draw(np.random.default_rng(1), 7)
     p = s.plant(robot, d)

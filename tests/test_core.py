@@ -1,0 +1,150 @@
+"""The package's shared base (fieldplan.checks, .outputs, .pool, .jit): each against what it
+promises, checked from outside."""
+
+import math
+import os
+import pickle
+import threading
+
+import numpy as np
+import pytest
+
+from fieldplan import checks, outputs, pool
+from fieldplan.errors import FieldplanError
+
+
+# -- checks -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("value,rng,ok", [
+    (0.5, checks.Range(0.0, 1.0), True), (0.0, checks.Range(0.0, 1.0, lo_open=True), False),
+    (1.0, checks.Range(0.0, 1.0, hi_open=True), False), (True, checks.Range(), False),
+    (math.nan, checks.Range(), False), (math.inf, checks.Range(), False), (3, checks.Range(integer=True), True),
+    (3.0, checks.Range(integer=True), False), (np.float64(2.5), checks.Range(0, 3), True), ("1", checks.Range(), False),
+])
+def test_a_number_is_in_its_range_or_named(value, rng, ok):
+    if ok:
+        assert checks.number("x_m", value, rng) == value
+    else:
+        with pytest.raises(FieldplanError, match=r"^'x_m' = .*: expected (a number|an integer) in "):
+            checks.number("x_m", value, rng)
+
+
+def test_numbers_per_run_and_their_shapes():
+    rng = checks.Range(0.0, lo_open=True)
+    assert checks.numbers("g", [[1, 2, 3], [4, 5, 6]], rng, width=3).shape == (2, 3)
+    with pytest.raises(FieldplanError, match="shape"):
+        checks.numbers("g", [1, 2], rng, width=3)
+    with pytest.raises(FieldplanError, match=r"'g' = -1.0"):
+        checks.numbers("g", [1.0, -1.0], rng)
+
+
+# -- outputs ----------------------------------------------------------------------------------
+
+def test_atomic_write_replaces_whole_or_not_at_all(tmp_path):
+    p = tmp_path / "a.txt"
+    outputs.atomic_write(p, "first")
+
+    with pytest.raises(TypeError):
+        outputs.atomic_write(p, 12345)                 # neither text nor bytes: nothing written
+    assert p.read_text() == "first" and sorted(os.listdir(tmp_path)) == ["a.txt"]
+    with pytest.raises(outputs.OutputError, match="cannot write"):
+        outputs.atomic_write(tmp_path / "missing" / "b.txt", "x")
+
+
+def test_new_folder_appears_whole_or_not_at_all(tmp_path):
+    target = tmp_path / "bag"
+    with pytest.raises(RuntimeError):
+        with outputs.new_folder(target) as d:
+            os.mkdir(d)
+            open(os.path.join(d, "part"), "w").close()
+            raise RuntimeError("interrupted")
+    assert os.listdir(tmp_path) == []
+    with outputs.new_folder(target) as d:
+        os.mkdir(d)
+        open(os.path.join(d, "one"), "w").close()
+    assert os.listdir(target) == ["one"]
+    with pytest.raises(outputs.OutputError, match="exists"):
+        with outputs.new_folder(target):
+            pass
+    with outputs.new_folder(target, replace=True) as d:
+        os.mkdir(d)
+        open(os.path.join(d, "two"), "w").close()
+    assert os.listdir(target) == ["two"] and os.listdir(tmp_path) == ["bag"]
+
+
+def test_csv_cells_and_json_numbers():
+    cols = [outputs.Column("t_s", ".3f"), outputs.Column("leg", "d"), outputs.Column("k"), outputs.Column("s", "s")]
+    text = outputs.csv_text(cols, [[1.23456, 2.0, math.inf, "ok"], [0.0, 3.0, 1e-7, "x"]])
+    assert text == "t_s,leg,k,s\n1.235,2,,ok\n0.000,3,1e-07,x\n"
+    assert [outputs.finite_or_none(v) for v in (1, math.nan, -math.inf, None)] == [1.0, None, None, None]
+    with pytest.raises(ValueError):
+        outputs.dumps_json({"a": math.nan})
+
+
+# -- pool -------------------------------------------------------------------------------------
+
+def _square_plus(shared, item):
+    if item == "boom":
+        raise RuntimeError("the item broke here")
+    return item * item + shared
+
+
+def _children():
+    out = set()
+    for task in os.listdir("/proc/self/task"):
+        with open(f"/proc/self/task/{task}/children") as fh:
+            out |= set(fh.read().split())
+    return out
+
+
+@pytest.mark.parametrize("fresh", [False, True], ids=["forked", "fresh"])
+def test_pool_results_in_order_and_failures_named(fresh):
+    """The results are fn(shared, item) in the items' order (or all of them, as they come),
+    forked or in fresh interpreters (forced by a thread running beside); a failing item ends the
+    run with its error, its traceback in the details, and no worker is left."""
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait) if fresh else None
+    if helper:
+        helper.start()
+    try:
+        before = _children()
+        assert [r for _, r in pool.run(_square_plus, 1, [1, 2, 3, 4, 5], workers=2)] == [2, 5, 10, 17, 26]
+        got = dict(pool.run(_square_plus, 0, [3, 4, 5], workers=3, ordered=False))
+        assert got == {0: 9, 1: 16, 2: 25}
+        with pytest.raises(pool.PoolError, match="RuntimeError: the item broke here") as err:
+            list(pool.run(_square_plus, 0, [1, "boom", 2], workers=2))
+        assert "Traceback" in err.value.details and "_square_plus" in err.value.details
+        assert _children() == before
+    finally:
+        stop.set()
+        if helper:
+            helper.join()
+
+
+# -- jit --------------------------------------------------------------------------------------
+
+def test_every_cached_kernel_is_keyed_by_what_it_compiles_in():
+    """A cached kernel that calls or inlines a compiled function of another module has that
+    module's source in its cache key (else a change there would load a stale kernel)."""
+    import importlib
+    import pkgutil
+    from numba.core.registry import CPUDispatcher
+
+    import fieldplan
+    names = []
+    for room in ("fieldplan.controller", "fieldplan.fields", "fieldplan.planner"):
+        pkg = importlib.import_module(room)
+        names += [f"{room}.{m.name}" for m in pkgutil.iter_modules(pkg.__path__)]
+    checked = 0
+    for name in names:
+        mod = importlib.import_module(name)
+        for obj in vars(mod).values():
+            if not isinstance(obj, CPUDispatcher) or obj.py_func.__module__ != name or obj._cache is None:
+                continue
+            glb = obj.py_func.__globals__
+            foreign = [g for g in obj.py_func.__code__.co_names
+                       if isinstance(glb.get(g), CPUDispatcher) and glb[g].py_func.__module__ != name]
+            if foreign and type(obj._cache).__name__ != "NullCache":
+                assert getattr(obj._cache._index_key, "_fieldplan_keyed", False), (name, obj.__name__, foreign)
+                checked += 1
+    assert checked >= 10
