@@ -22,7 +22,6 @@ import dataclasses
 import json
 import logging
 import os
-import pickle
 import signal
 import sys
 import time
@@ -31,6 +30,7 @@ import warnings
 from fieldplan import __version__
 from fieldplan.checks import Range, converter
 from fieldplan.errors import FieldplanError
+from fieldplan.outputs import sha256_of
 
 log = logging.getLogger("fieldplan")
 
@@ -124,7 +124,8 @@ def _seed(sp, what="random seed: same seed, same result"):
 
 
 def _trials(sp, what):
-    sp.add_argument("--trials", type=converter("trials", Range(1, 10 ** 7, integer=True)), default=200,
+    from fieldplan.planner.montecarlo import TRIALS
+    sp.add_argument("--trials", type=converter("trials", TRIALS), default=200,
                     metavar="M", help=f"closed-loop runs per {what} (default 200)")
 
 
@@ -152,6 +153,9 @@ def _field_options(sp, choose=True):
     sp.add_argument("--start", metavar="LON,LAT[,HEADING_DEG]",
                     help="the robot's start pose (gate or depot; heading a true bearing): the first leg "
                          "starts there (default: a point with role 'start', if any)")
+    from fieldplan.fields import ReadSettings
+    for name in ("heading_tolerance_deg", "obstacle_radius_m", "obstacle_width_m"):
+        _setting(sp, ReadSettings, name)
     sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
 
 
@@ -308,14 +312,16 @@ def _prepared(args, src, robot):
     from fieldplan import fields
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        f = src.load()
+        f = src.load(fields.ReadSettings(obstacle_radius_m=args.obstacle_radius_m,
+                                         obstacle_width_m=args.obstacle_width_m,
+                                         heading_tolerance_deg=args.heading_tolerance_deg))
         zones = None
         spec = fields.WaypointSpec.parse(args.waypoints) if args.waypoints else None
         if spec is not None and spec.kind is fields.WaypointKind.ZONES and len(f.waypoints) < 2:
             zones = fields.read_zones(spec.path, f)
         comp = fields.complete_field(f, robot, row_spacing_m=args.row_spacing, row_width_m=args.row_width,
                                      row_angle_deg=args.row_angle, waypoints=spec, zones=zones,
-                                     start=args.start)
+                                     start=args.start, heading_tolerance_deg=args.heading_tolerance_deg)
     notes = list(src.read) + [str(w.message) for w in caught] + list(comp.notes)
     return comp, notes
 
@@ -328,6 +334,12 @@ def _config(args, comp):
                               time_budget_s=args.time_budget_s, cruise_speed_m_s=args.cruise_speed_m_s,
                               optimize_order=order, return_to_start=args.return_to_start,
                               controller=controller.ControllerSpec(steering_pair=args.steering_pair))
+
+
+def _now() -> str:
+    """The time now, ISO 8601 with the UTC offset."""
+    import datetime
+    return datetime.datetime.now(datetime.timezone.utc).astimezone().isoformat(timespec="seconds")
 
 
 def _folder_name(name) -> str:
@@ -372,6 +384,7 @@ def _plan_files(plan) -> dict:
     from fieldplan import fields
     from fieldplan.outputs import dumps_json
     from fieldplan.planner import plots, report
+    from fieldplan.planner.plan_file import plan_bytes
     return {
         "plan.geojson": dumps_json(fields.plan_features(plan)),
         "plan.gpkg": fields.plan_gpkg(plan),
@@ -380,7 +393,7 @@ def _plan_files(plan) -> dict:
         "report.json": dumps_json(report.survey_report(plan), indent=1),
         "map.png": plots.map_png(plan),
         "kappa.png": plots.kappa_png(plan),
-        "plan.pickle": pickle.dumps(plan, protocol=pickle.HIGHEST_PROTOCOL),
+        "plan.npz": plan_bytes(plan),
     }
 
 
@@ -405,7 +418,13 @@ def _planned(args, field_path, sources, robot, say):
         say(f"note: {n}")
     say(f"planning {legs} legs of {field.name} ({field.area_ha:.1f} ha), kappa limit {config.kappa_limit:.1f} "
         f"({config.kappa_source}), up to {config.time_budget_s:g} s per leg")
+    started = _now()
     plan = planner.plan_survey(field, robot, config, progress=_progress(args.quiet), workers=args.workers)
+    provenance = {"fieldplan": __version__, "command": ["fieldplan", *sys.argv[1:]],
+                  "input": {"path": os.path.abspath(field_path), "sha256": sha256_of(field_path),
+                            "format": src.format, "field": src.name, "index": src.index, "read": list(notes)},
+                  "started": started, "finished": _now()}
+    plan = dataclasses.replace(plan, provenance=provenance)
     return plan, os.path.join(os.path.dirname(os.path.abspath(field_path)), f"{_folder_name(field.name)}-plan")
 
 
@@ -565,25 +584,22 @@ def cmd_simulate(args) -> int:
     import numpy as np
 
     from fieldplan import controller
-    from fieldplan.planner import UncertaintySpec, plots, report
-    from fieldplan.planner.references import legs_from_table, read_table
+    from fieldplan.planner import UncertaintySpec, plots, read_plan, report
     spec = UncertaintySpec.parse(args.uncertainty)
-    rep, rep_path, csv_path = _plan_folder(args.outdir)
-    try:
-        robot = controller.RobotParams.from_dict(rep["robot"], source=rep_path)
-        ctl = controller.ControllerSpec.from_dict(rep["config"]["controller"], f"{rep_path}, controller")
-    except (KeyError, TypeError) as exc:
-        raise UsageError(f"{rep_path!r} is not a fieldplan report ({exc})") from None
-    legs = legs_from_table(read_table(csv_path))
+    plan = read_plan(args.outdir)
+    legs = [leg for leg in plan.legs if leg.trajectory is not None]
     if not legs:
-        raise UsageError(f"{csv_path!r} holds no planned leg")
+        raise UsageError(f"{args.outdir!r} holds no planned leg")
+    robot = plan.robot
     plant = spec.plant(robot, spec.draw(np.random.default_rng(args.seed), 1))
+    ctl = plan.config.controller.controller(robot)
     runs = []
-    for i, ref in legs:
-        res = controller.simulate(ref, robot, ctl.controller(robot), plant)
-        runs.append((i, res))
+    for leg in legs:
+        res = controller.simulate(leg.trajectory, robot, ctl, plant)
+        runs.append((leg.index, res))
         if not args.quiet:
-            print(f"leg {i}: {res.status}, max error {res.max_position_error:.3f} m, max kappa {res.max_kappa:.1f}")
+            print(f"leg {leg.index}: {res.status}, max error {res.max_position_error:.3f} m, "
+                  f"max kappa {res.max_kappa:.1f}")
     _write_outputs(args.outdir, {"tracking.csv": report.tracking_csv(runs), "tracking.png": plots.tracking_png(runs)})
     tracked = sum(res.status == "tracked" for _, res in runs)
     print(f"{tracked}/{len(runs)} legs tracked under {spec}, max position error "
@@ -598,13 +614,10 @@ def cmd_evaluate(args) -> int:
     spec = UncertaintySpec.parse(args.uncertainty)
     say = (lambda text: None) if args.quiet else print
     src = args.source
-    if os.path.isdir(src):
-        pk = os.path.join(src, "plan.pickle")
-        if not os.path.exists(pk):
-            raise UsageError(f"{src!r} holds no plan.pickle: pass a folder written by 'fieldplan plan' or a field file")
-        with open(pk, "rb") as fh:
-            plan = pickle.load(fh)
-        outdir = args.outdir or src
+    if os.path.isdir(src) or src.endswith(".npz"):
+        from fieldplan.planner import read_plan
+        plan = read_plan(src)
+        outdir = args.outdir or (src if os.path.isdir(src) else os.path.dirname(os.path.abspath(src)))
     else:
         plan, default_outdir = _planned(args, src, _sources(src), _robot(args.robot), say)
         outdir = args.outdir or default_outdir

@@ -28,10 +28,10 @@ __version__ = "0.1.0"
 #: What ``import fieldplan`` exposes, and the subpackage each name comes from.
 _API = {
     "load_field": "fields", "read_fields": "fields", "complete_field": "fields",
-    "example_path": "fields", "Field": "fields", "save_plan": "fields",
+    "example_path": "fields", "Field": "fields", "save_plan": "fields", "ReadSettings": "fields",
     "plan_survey": "planner", "plan_leg": "planner", "PlanConfig": "planner",
     "SurveyPlan": "planner", "LegPlan": "planner", "evaluate": "planner", "calibrate": "planner",
-    "UncertaintySpec": "planner",
+    "UncertaintySpec": "planner", "read_plan": "planner",
     "RobotParams": "controller", "ControllerSpec": "controller",
     "FeedbackLinearizingController": "controller", "simulate": "controller",
     "simulate_batch": "controller",

@@ -110,6 +110,38 @@ def new_folder(path, replace: bool = False):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def sha256_of(path) -> str:
+    """The SHA-256 of a file, or of a folder's files (their paths relative to it and contents,
+    in sorted order): what identifies an input in a plan's provenance.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file or a folder.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
+    import hashlib
+    path = os.fspath(path)
+    digest = hashlib.sha256()
+    if os.path.isdir(path):
+        for root, dirs, files in os.walk(path):
+            dirs.sort()
+            for name in sorted(files):
+                full = os.path.join(root, name)
+                digest.update(os.path.relpath(full, path).encode() + b"\0")
+                with open(full, "rb") as fh:
+                    digest.update(fh.read())
+    else:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                digest.update(block)
+    return digest.hexdigest()
+
+
 def finite_or_none(v):
     """A number for JSON: ``float(v)`` when finite, else None (JSON has no inf or nan).
 

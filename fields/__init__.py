@@ -9,6 +9,7 @@ from .field import Field, FieldError, FieldWarning, Row, Waypoint
 from .generate import (GeneratedWaypoints, RejectedPoint, RejectReason, WaypointKind, WaypointSpec,
                        generate_rows, generate_waypoints, row_angle_deg, worked_area)
 from .complete import Completion, StartSpec, complete_field
+from .reading import ReadSettings, align_headings
 from .sources import FieldSource, file_format, load_field, pick_field, read_fields, read_zones
 from .plan_io import (LAYERS, kappa_colour, layer_name, plan_features, plan_gpkg, plan_kml,
                       plan_records, save_plan)
@@ -49,5 +50,5 @@ __all__ = ["FieldplanError", "complete_field", "Completion", "example_path", "EX
            "FieldError", "FieldSource", "FieldWarning", "file_format", "generate_rows",
            "generate_waypoints", "GeneratedWaypoints", "kappa_colour", "layer_name", "LAYERS",
            "load_field", "pick_field", "plan_features", "plan_gpkg", "plan_kml", "plan_records",
-           "read_fields", "read_zones", "RejectedPoint", "RejectReason", "Row", "row_angle_deg",
+           "ReadSettings", "align_headings", "read_fields", "read_zones", "RejectedPoint", "RejectReason", "Row", "row_angle_deg",
            "save_plan", "StartSpec", "Waypoint", "WaypointKind", "WaypointSpec", "worked_area"]

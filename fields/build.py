@@ -16,6 +16,7 @@ from .features import (check_lonlat, flatten, geometry, label, legacy_crs, lonla
                        number, polygonal, short)
 from .field import Field, FieldError, FieldWarning, Row, Waypoint
 from .geojson import ROLES
+from .reading import ReadSettings, align_headings
 
 #: Largest bounding box of a field (km^2): no crop field is larger; coordinates that give a
 #: larger one were misread (local metres taken for degrees, say).
@@ -39,7 +40,7 @@ def utm_epsg(lon, lat, where):
 
 
 
-def build_field(data: dict, name: str) -> Field:
+def build_field(data: dict, name: str, settings: ReadSettings | None = None) -> Field:
     """A :class:`Field` in local metres from a GeoJSON FeatureCollection (dict) of one field.
 
     Projects to the field's UTM zone (WGS84 / UTM, EPSG 326xx north or 327xx south, the zone
@@ -47,9 +48,14 @@ def build_field(data: dict, name: str) -> Field:
     metre. Coordinates in a projected CRS named by a legacy ``crs`` member (of the file or of
     a geometry) are reprojected through lon/lat. ``heading_deg`` is a true bearing (clockwise
     from true North, as GNSS and farm software write it), turned into a grid heading with the
-    meridian convergence at the waypoint. Raises FieldError naming the feature (index and id)
-    and what is wrong, also for extents no crop field has.
+    meridian convergence at the waypoint; one between rows within the settings' heading
+    tolerance of its row is turned onto it (:func:`fieldplan.fields.reading.align_headings`,
+    noted). An obstacle point without a ``radius`` keeps the robot the settings'
+    ``obstacle_radius_m`` away, an obstacle line without a ``width_m`` half their
+    ``obstacle_width_m`` on either side (noted). Raises FieldError naming the feature (index and
+    id) and what is wrong, also for extents no crop field has.
     """
+    settings = ReadSettings() if settings is None else settings
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
         raise FieldError("field file: expected a GeoJSON FeatureCollection, got "
                          f"{data.get('type') if isinstance(data, dict) else type(data).__name__}")
@@ -111,15 +117,15 @@ def build_field(data: dict, name: str) -> Field:
         raise FieldError(f"{bwhere}: a boundary must be a Polygon or MultiPolygon, got {bkind}")
     _check_extent(to_xy(bpos), bpos, bwhere, epsg, file_crs is not None)
     boundary = polygonal(bkind, bpos_, bwhere, notes, to_xy, keep_in=True)
-    settings = {k: number(bprops, k, bwhere, v) for k, v in DEFAULTS.items()}
+    given = {k: number(bprops, k, bwhere, v) for k, v in DEFAULTS.items()}
     headlands = [p for p in parsed if p[3] == "headland"]
     if headlands and bprops.get("headland_m") is None:
-        settings["headland_m"] = _headland_width(boundary, headlands, notes, to_xy)
-    if settings["row_width_m"] <= 0:
+        given["headland_m"] = _headland_width(boundary, headlands, notes, to_xy)
+    if given["row_width_m"] <= 0:
         raise FieldError(f"{bwhere}: property 'row_width_m' must be positive")
-    inner = boundary.buffer(-settings["headland_m"])
-    if settings["headland_m"] > 0 and inner.is_empty:
-        raise FieldError(f"{bwhere}: headland_m = {settings['headland_m']:g} m is wider than the field "
+    inner = boundary.buffer(-given["headland_m"])
+    if given["headland_m"] > 0 and inner.is_empty:
+        raise FieldError(f"{bwhere}: headland_m = {given['headland_m']:g} m is wider than the field "
                          f"(nothing is left inside it; the field is at most "
                          f"{2 * _inradius(boundary):.1f} m across)")
 
@@ -130,17 +136,31 @@ def build_field(data: dict, name: str) -> Field:
             if kind == "Point":
                 r = number(props, "radius", where, None, lo=0.0, hi=1e4, allow_zero=False)
                 if r is None:
-                    raise FieldError(f"{where}: a Point obstacle needs a 'radius' in metres")
+                    r = settings.obstacle_radius_m
+                    notes.append(f"{where}: a point obstacle without a 'radius': a keep-out disc of {r:g} m "
+                                 "radius (the default, --obstacle-radius)")
                 obstacles.append(shapely.Point(to_xy(pos)[0]).buffer(r, quad_segs=16))
+            elif kind in ("LineString", "MultiLineString"):
+                w = number(props, "width_m", where, None, lo=0.0, hi=1e3, allow_zero=False)
+                if w is None:
+                    w = settings.obstacle_width_m
+                    notes.append(f"{where}: a line obstacle (a fence, say) without a 'width_m': kept out "
+                                 f"{w / 2:g} m on either side (the default width {w:g} m, --obstacle-width)")
+                for ln in ([pos] if kind == "LineString" else pos):
+                    xy = to_xy(np.asarray(ln))
+                    if len(np.unique(np.round(xy, 6), axis=0)) < 2:
+                        raise FieldError(f"{where}: a line obstacle needs at least 2 distinct positions")
+                    obstacles.append(shapely.LineString(xy).buffer(w / 2.0, quad_segs=16))
             elif kind in ("Polygon", "MultiPolygon"):
                 g = polygonal(kind, pos, where, notes, to_xy)
                 obstacles.extend(list(g.geoms) if g.geom_type == "MultiPolygon" else [g])
             else:
-                raise FieldError(f"{where}: an obstacle must be a Polygon or a Point with a radius, got {kind}")
+                raise FieldError(f"{where}: an obstacle must be a Polygon, a LineString (a fence) or a Point "
+                                 f"(a pole), got {kind}")
         elif role == "row":
             if kind not in ("LineString", "MultiLineString"):
                 raise FieldError(f"{where}: a row must be a LineString, got {kind}")
-            width = number(props, "width", where, settings["row_width_m"], lo=0.0, hi=100.0, allow_zero=False)
+            width = number(props, "width", where, given["row_width_m"], lo=0.0, hi=100.0, allow_zero=False)
             lines = [pos] if kind == "LineString" else pos
             for ln in lines:
                 xy = to_xy(np.asarray(ln))
@@ -149,9 +169,9 @@ def build_field(data: dict, name: str) -> Field:
                 if len(xy) < 2:
                     raise FieldError(f"{where}: a row needs at least 2 distinct positions")
                 out = float(np.max(shapely.distance(boundary, shapely.points(xy))))
-                if out > settings["headland_m"] + ROW_OUTSIDE_SLACK_M:
+                if out > given["headland_m"] + ROW_OUTSIDE_SLACK_M:
                     raise FieldError(f"{where}: the row reaches {out:.1f} m outside the field boundary "
-                                     f"(more than the {settings['headland_m']:g} m headland): "
+                                     f"(more than the {given['headland_m']:g} m headland): "
                                      "is it a row of this field?")
                 rows.append(Row(line=shapely.LineString(xy), width_m=width, feature_index=i))
         elif role == "guidance":
@@ -193,8 +213,8 @@ def build_field(data: dict, name: str) -> Field:
                           heading_rad=None, dwell_s=0.0, feature_index=i), hdg)
     fld = Field(name=name, epsg=epsg, origin_utm=origin, boundary=boundary,
                 obstacles=tuple(obstacles), rows=tuple(rows), waypoints=(),
-                row_width_m=settings["row_width_m"], headland_m=settings["headland_m"],
-                clearance_m=settings["clearance_m"], notes=(), guidance=tuple(guidance),
+                row_width_m=given["row_width_m"], headland_m=given["headland_m"],
+                clearance_m=given["clearance_m"], notes=(), guidance=tuple(guidance),
                 _to_utm=to_utm, _to_lonlat=to_lonlat)
     if any(isinstance(g, tuple) for g in guidance):
         r = math.hypot(*np.ptp(np.asarray(boundary.bounds).reshape(2, 2), axis=0))
@@ -211,6 +231,8 @@ def build_field(data: dict, name: str) -> Field:
     if start is not None:
         fld = dataclasses.replace(fld, start=_with_headings(fld, [start], by_index, notes).waypoints[0],
                                   waypoints=fld.waypoints, notes=fld.notes)
+    fld, aligned = align_headings(fld, settings.heading_tolerance_deg)
+    notes.extend(aligned)
     _check_waypoints(fld, by_index)
     for n in notes:
         warnings.warn(n, FieldWarning, stacklevel=2)
@@ -293,25 +315,15 @@ def _headland_width(boundary, headlands, notes, to_xy):
 def _with_headings(fld, waypoints, feats, notes):
     """The field with its waypoints, headings turned from true bearings into grid headings; a
     waypoint without a heading that stands between rows heads along its row."""
-    lines = [r.line for r in fld.rows]
-    tree = shapely.STRtree(lines) if lines else None
     out = []
     for w, hdg in waypoints:
         heading = None
         if hdg is not None:
             heading = float(fld.heading_from_bearing(hdg, np.array([w.xy]))[0])
-        elif tree is not None:
-            p = shapely.Point(w.xy)
-            j = tree.nearest(p)
-            line = lines[j]
-            if line.distance(p) <= ROW_HEADING_REACH_M:
-                s = line.project(p)
-                a = np.asarray(line.interpolate(max(s - 0.5, 0.0)).coords[0])
-                b = np.asarray(line.interpolate(min(s + 0.5, line.length)).coords[0])
-                d = b - a
-                heading = math.atan2(d[1], d[0])
-                if heading <= -math.pi / 2 or heading > math.pi / 2:     # one of the two ways
-                    heading = math.atan2(-d[1], -d[0])
+        else:
+            row, dist = fld.row_heading(w.xy)
+            if dist <= ROW_HEADING_REACH_M:
+                heading = row
                 bearing = float(fld.bearing_from_heading(heading, np.array([w.xy]))[0])
                 notes.append(f"{label(w.feature_index, feats[w.feature_index])}: waypoint {w.id!r} "
                              f"has no heading_deg; it heads along its row ({bearing:.1f} deg)")

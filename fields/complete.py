@@ -16,6 +16,7 @@ import shapely
 
 from .field import Field, FieldError, Waypoint
 from . import generate
+from .reading import HEADING_TOLERANCE_DEG, align_headings
 from .generate import RejectedPoint, WaypointKind, WaypointSpec, generate_rows, generate_waypoints
 
 
@@ -106,7 +107,8 @@ class Completion:
 def complete_field(field: Field, robot, *, row_spacing_m: float | None = None,
                    row_width_m: float | None = None, row_angle_deg: float | str = "auto",
                    waypoints: WaypointSpec | str | None = None, zones=None,
-                   start: StartSpec | str | None = None) -> Completion:
+                   start: StartSpec | str | None = None,
+                   heading_tolerance_deg: float = HEADING_TOLERANCE_DEG) -> Completion:
     """A field made plannable: rows when it has none, waypoints when it has fewer than two, a start.
 
     Parameters
@@ -126,6 +128,9 @@ def complete_field(field: Field, robot, *, row_spacing_m: float | None = None,
         For ``zones:`` waypoints: names and polygons in local metres.
     start : StartSpec or str, optional
         A start pose, which replaces a start of the file.
+    heading_tolerance_deg : float, optional
+        A given heading of a waypoint between rows this close to its row is driven along the
+        row (:func:`align_headings`).
 
     Returns
     -------
@@ -135,7 +140,8 @@ def complete_field(field: Field, robot, *, row_spacing_m: float | None = None,
     Raises
     ------
     FieldError
-        If the field cannot be completed (no rows and no spacing given, a bad spec...).
+        If the field cannot be completed (no rows and no spacing given, a bad spec, a heading
+        between rows beyond the tolerance...).
 
     Examples
     --------
@@ -191,6 +197,8 @@ def complete_field(field: Field, robot, *, row_spacing_m: float | None = None,
             f = gen.field
             notes.extend(gen.notes)
             out.update(waypoints_generated=len(f.waypoints), waypoint_spec=str(spec), rejected=gen.rejected)
+    f, aligned = align_headings(f, heading_tolerance_deg)
+    notes.extend(aligned)
     if f.start is not None and f.start.heading_rad is None:
         # a start without a heading faces the first waypoint
         target = f.waypoints[0].xy if f.waypoints else f.boundary.centroid.coords[0]

@@ -19,9 +19,18 @@ MAX_VERTICES = 20_000
 
 
 def label(i, feat):
+    """How a message names a feature: its index, and its id or else its name when it has one.
+
+    >>> label(3, {"properties": {"name": "pole"}})
+    "feature 3 ('pole')"
+    """
     props = feat.get("properties")
-    fid = feat.get("id", props.get("id") if isinstance(props, dict) else None)
-    return f"feature {i}" + (f" (id {fid!r})" if fid is not None else "")
+    props = props if isinstance(props, dict) else {}
+    fid = feat.get("id", props.get("id"))
+    if fid is not None:
+        return f"feature {i} (id {short(fid)})"
+    name = props.get("name")
+    return f"feature {i}" + (f" ({short(name)})" if isinstance(name, str) and name.strip() else "")
 
 
 def positions(coords, where, depth, notes):

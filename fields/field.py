@@ -135,7 +135,7 @@ class Field:
         # the compiled queries' indexes travel with the field (a worker process then need not
         # build them again: 0.8 s for the Foulum example); the rest is rebuilt on first use
         state = dict(self.__dict__)
-        state["_cache"] = {k: v for k, v in self._cache.items() if k in ("rows", "sdf")}
+        state["_cache"] = {k: v for k, v in self._cache.items() if k in ("rows", "sdf")}   # not the tree
         return state
 
     def __setstate__(self, state):
@@ -359,6 +359,44 @@ class Field:
         footprint.band_clearance(p, idx.table, idx.segs, indexes.kernel_params(idx, None), out)
         return out
 
+
+    def row_heading(self, xy) -> tuple:
+        """The direction of the crop row nearest a point, and how far it is.
+
+        Parameters
+        ----------
+        xy : array_like, shape (2,)
+            Local metres.
+
+        Returns
+        -------
+        heading_rad : float or None
+            The row's direction there, rad in (-pi/2, pi/2] (a row runs both ways); None without rows.
+        distance_m : float
+            From the point to the row's centreline, m (inf without rows).
+
+        Examples
+        --------
+        >>> from fieldplan.fields import example_path, load_field
+        >>> field = load_field(example_path("small"))
+        >>> h, d = field.row_heading(field.waypoints[0].xy)
+        >>> round(math.degrees(abs(h)), 3), d < 0.5         # the plot's rows run North
+        (90.0, True)
+        """
+        if not self.rows:
+            return None, math.inf
+        if "row_tree" not in self._cache:
+            self._cache["row_tree"] = shapely.STRtree([r.line for r in self.rows])
+        p = shapely.Point(float(xy[0]), float(xy[1]))
+        line = self.rows[int(self._cache["row_tree"].nearest(p))].line
+        s = line.project(p)
+        a = np.asarray(line.interpolate(max(s - 0.5, 0.0)).coords[0])
+        b = np.asarray(line.interpolate(min(s + 0.5, line.length)).coords[0])
+        d = b - a
+        heading = math.atan2(d[1], d[0])
+        if heading <= -math.pi / 2 or heading > math.pi / 2:     # one of the two ways
+            heading = math.atan2(-d[1], -d[0])
+        return heading, float(line.distance(p))
 
     def clearance(self, robot):
         """The footprint queries of ``robot`` on this field (made once per footprint).

@@ -35,6 +35,16 @@ def _reject_constant(name):
     raise FieldError(f"field file is not valid GeoJSON: the literal {name} is not allowed in JSON")
 
 
+#: Digits of a whole number read exactly; a longer one is read as a float (inf when too large),
+#: which the coordinate checks then refuse by name (Python's own limit on converting digits to an
+#: integer is 4300).
+MAX_INT_DIGITS = 400
+
+
+def _parse_int(text):
+    return int(text) if len(text) <= MAX_INT_DIGITS else float(text)
+
+
 def _read(source):
     if isinstance(source, dict):
         return source, "field"
@@ -47,7 +57,7 @@ def _read(source):
     except UnicodeDecodeError:
         raise FieldError(f"field file {path!r} is not UTF-8 text") from None
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        data = json.loads(text, parse_constant=_reject_constant, parse_int=_parse_int)
     except RecursionError:
         raise FieldError(f"field file {path!r} is nested too deeply to be GeoJSON") from None
     except json.JSONDecodeError as exc:
@@ -86,21 +96,53 @@ def as_collection(data) -> dict:
                      f"got {short(kind)}")
 
 
+#: The properties that name a field, in order, matched without case: ``name`` (QGIS and KML
+#: write ``Name``, others ``NAME``), FieldView's ``fieldName``, ``field_name``, ``title``.
+NAME_KEYS = ("name", "fieldname", "field_name", "title")
+
+
 def field_name(props) -> str | None:
-    """The field's name given by a boundary's properties: ``name``, FieldView's ``fieldName``,
-    ``field_name`` or ``title``."""
+    """The field's name given by a boundary's properties (:data:`NAME_KEYS`, any case).
+
+    Parameters
+    ----------
+    props : dict or None
+        The properties.
+
+    Returns
+    -------
+    str or None
+
+    Examples
+    --------
+    >>> field_name({"NAME": "North 40"}), field_name({"fieldName": " Lagerfeld "}), field_name({"id": 3})
+    ('North 40', 'Lagerfeld', None)
+    """
     if not isinstance(props, dict):
         return None
-    for k in ("name", "fieldName", "field_name", "title"):
-        v = props.get(k)
+    lower = {}
+    for k, v in props.items():
+        lower.setdefault(str(k).lower(), v)
+    for k in NAME_KEYS:
+        v = lower.get(k)
         if isinstance(v, (str, int)) and not isinstance(v, bool) and str(v).strip():
             return str(v).strip()
     return None
 
 
-def _role_of(feat):
+def role_of(feat):
     """A feature's role: its ``role`` property, or one read from its geometry type (None when
-    neither says)."""
+    neither says).
+
+    Parameters
+    ----------
+    feat : dict
+        A GeoJSON Feature.
+
+    Returns
+    -------
+    str or None
+    """
     props = feat.get("properties") if isinstance(feat, dict) else None
     role = props.get("role") if isinstance(props, dict) else None
     if role is not None:
@@ -118,7 +160,7 @@ def split_fields(data, name) -> list[tuple[str, dict]]:
     feats = data.get("features")
     if not isinstance(feats, list):
         return [(name, data)]
-    bidx = [i for i, f in enumerate(feats) if _role_of(f) == "boundary"]
+    bidx = [i for i, f in enumerate(feats) if role_of(f) == "boundary"]
     if len(bidx) <= 1:
         b = feats[bidx[0]].get("properties") if bidx else None
         return [(field_name(b) or data.get("name") or name, data)]

@@ -8,8 +8,10 @@ Roles, in this order (the rule applied to each feature is reported):
 2. polygons whose name, description or layer name says obstacle (``KEEP_OUT_WORDS``) are
    keep-out zones; other polygons are boundaries (holes keep-out);
 3. lines whose name or layer says guidance (``GUIDANCE_WORDS``, an AB line) give the row
-   angle; other lines are crop rows;
-4. points are waypoints, their name the id.
+   angle; lines named as a keep-out (a fence, a wall) are keep-out lines; other lines are crop
+   rows;
+4. points named as a keep-out (a pole, a tree) are keep-out discs; other points are
+   waypoints, their name the id.
 
 Every layer's CRS is honoured: coordinates are transformed to WGS84 lon/lat with pyproj; a
 layer without one (a Shapefile without its .prj) is read as lon/lat and said so.
@@ -34,7 +36,8 @@ from .geojson import ROLES
 #: File name endings read through GDAL.
 SUFFIXES = (".kml", ".kmz", ".shp", ".zip", ".gpkg", ".gpx", ".gml", ".fgb", ".sqlite")
 KEEP_OUT_WORDS = ("obstacle", "keep-out", "keepout", "keep out", "exclusion", "exclude", "no-go",
-                  "pond", "water", "building", "tree", "pole", "mast", "rock", "wetland")
+                  "pond", "water", "building", "tree", "pole", "mast", "rock", "wetland", "fence", "wall",
+                  "windbreak", "buffer zone", "ditch", "pylon")
 GUIDANCE_WORDS = ("guidance", "ab line", "ab-line", "a-b", "a+b", "abline", "wayline", "track line")
 #: Most features read from one file.
 MAX_FEATURES = 200_000
@@ -128,10 +131,15 @@ def _feature(g, props, layer, where):
     elif kind == "LineString":
         if _has_word(text, GUIDANCE_WORDS):
             role, rule = "guidance", f"a line named or layered as guidance ({_short(text)}): the row angle"
+        elif _has_word(text, KEEP_OUT_WORDS):
+            role, rule = "obstacle", f"a line named or layered as a keep-out ({_short(text)}): a keep-out line"
         else:
             role, rule = "row", "a line: a crop row"
     elif kind == "Point":
-        role, rule = "waypoint", "a point: a waypoint"
+        if _has_word(text, KEEP_OUT_WORDS):
+            role, rule = "obstacle", f"a point named or layered as a keep-out ({_short(text)}): a keep-out disc"
+        else:
+            role, rule = "waypoint", "a point: a waypoint"
     else:
         raise FieldError(f"{where}: a {kind} geometry has no meaning for a field")
     out = {k: v for k, v in props.items() if str(k).lower() != "role"}

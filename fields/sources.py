@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 from . import build, geojson, isoxml, ogr
 from .field import Field, FieldError
+from .reading import ReadSettings
 
 
 @dataclass(frozen=True)
@@ -51,8 +52,13 @@ class FieldSource:
     stated_area_m2: float | None = None
     problem: str | None = None
 
-    def load(self) -> Field:
+    def load(self, settings: ReadSettings | None = None) -> Field:
         """The field in local metres (:func:`fieldplan.fields.build.build_field`).
+
+        Parameters
+        ----------
+        settings : ReadSettings, optional
+            What the file leaves open (obstacle sizes, the heading tolerance; default ReadSettings()).
 
         Returns
         -------
@@ -66,7 +72,7 @@ class FieldSource:
         """
         if self.problem:
             raise FieldError(self.problem)
-        return build.build_field(self.collection, self.name)
+        return build.build_field(self.collection, self.name, settings)
 
 
 def file_format(path) -> str:
@@ -168,9 +174,58 @@ def read_fields(source) -> list[FieldSource]:
             rule = props.get("fieldplan_rule") if isinstance(props, dict) else None
             if rule:
                 rules[rule] = rules.get(rule, 0) + 1
-        read = tuple(notes) + tuple(f"{n} feature(s): {r}" for r, n in rules.items())
+        read = tuple(notes) + tuple(f"{n} feature(s): {r}" for r, n in rules.items()) + \
+            property_ledger(coll, () if fmt == "GeoJSON" else GDAL_PROPERTIES)
         out.append(FieldSource(index=i, name=name, collection=coll, format=fmt, read=read))
     return out
+
+
+#: The properties a feature's role reads (names are matched without case): every other property
+#: a file gives is listed as ignored.
+USED_PROPERTIES = {"boundary": {"row_width_m", "headland_m", "clearance_m", *geojson.NAME_KEYS},
+                   "row": {"width"}, "obstacle": {"radius", "width_m", "name"},
+                   "waypoint": {"id", "heading_deg", "dwell_s", "direction"}, "start": {"id", "heading_deg"},
+                   "guidance": {"heading_deg", "name"}, "headland": {"name"}}
+COMMON_PROPERTIES = {"role", "field", "fieldplan_rule"}
+#: What the GDAL formats' reader reads of every feature besides (the words of its role, a point's id).
+GDAL_PROPERTIES = ("name", "description", "id")
+
+
+def property_ledger(collection, also_used=()) -> tuple:
+    """Lines naming every property of a field's features that fieldplan does not read, with how
+    many features of which role have it.
+
+    Parameters
+    ----------
+    collection : dict
+        A FeatureCollection with roles (or the geometry's default roles).
+    also_used : sequence of str, optional
+        Properties read of every feature besides (by the reader of the file's format).
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> coll = {"type": "FeatureCollection", "features": [
+    ...     {"type": "Feature", "geometry": {"type": "Point", "coordinates": [9, 56]},
+    ...      "properties": {"role": "waypoint", "id": "P1", "crop": "beet"}}]}
+    >>> property_ledger(coll)
+    ("property 'crop' of 1 waypoint feature(s): ignored, not used by fieldplan",)
+    """
+    counts = {}
+    for f in collection.get("features") or ():
+        props = f.get("properties") if isinstance(f, dict) else None
+        if not isinstance(props, dict):
+            continue
+        role = geojson.role_of(f)
+        used = USED_PROPERTIES.get(role, set()) | COMMON_PROPERTIES | set(also_used)
+        for k in props:
+            if str(k).lower() not in used:
+                counts[(k, role)] = counts.get((k, role), 0) + 1
+    return tuple(f"property {k!r} of {n} {role} feature(s): ignored, not used by fieldplan"
+                 for (k, role), n in counts.items())
 
 
 def _gdal_format(path):
@@ -232,7 +287,7 @@ def _listing(sources, n=6):
     return ", ".join(items)
 
 
-def load_field(source, field=None) -> Field:
+def load_field(source, field=None, *, settings: ReadSettings | None = None) -> Field:
     """Read a field file or a GeoJSON dict into a :class:`Field` in local metres.
 
     Projects to the field's UTM zone around a local origin (see
@@ -244,6 +299,9 @@ def load_field(source, field=None) -> Field:
         A path (any format of :func:`read_fields`) or a GeoJSON dict.
     field : str or int, optional
         A name or an index, to choose one of several fields.
+    settings : ReadSettings, optional
+        What the file leaves open: the keep-out of an obstacle point or line that states no
+        size, how far a heading between rows may be off its row (default ReadSettings()).
 
     Returns
     -------
@@ -264,7 +322,7 @@ def load_field(source, field=None) -> Field:
     >>> round(field.area_ha, 2)
     0.12
     """
-    return pick_field(read_fields(source), field).load()
+    return pick_field(read_fields(source), field).load(settings)
 
 
 def read_zones(path, field: Field) -> list[tuple[str, object]]:

@@ -21,6 +21,7 @@ from .farm import FarmError, plan_fields
 from .leg import plan_leg, pose_problem
 from .montecarlo import Evaluation, EvaluationError, evaluate
 from .path import SmoothPath
+from .plan_file import PlanFileError, read_plan, write_plan
 from .results import Candidate, LegPlan, PlanError, SurveyPlan
 from .ros import RosExportError, frame_ids, write_bag
 from .scoring import Score, score_path
@@ -35,6 +36,6 @@ __all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "cal
            "ChainTrajectory", "Dwell", "evaluate", "Evaluation", "EvaluationError", "FarmError",
            "FieldplanError", "frame_ids", "LegPlan", "LegStatus", "order_waypoints", "plan_fields",
            "plan_leg", "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS",
-           "pose_problem", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
+           "PlanFileError", "pose_problem", "read_plan", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
            "SurveyPlan", "survey_waypoints", "time_path", "TimingResult", "Trajectory", "UncertaintyError",
-           "UncertaintySpec", "Verdict", "waypoint_pose", "write_bag"]
+           "UncertaintySpec", "Verdict", "waypoint_pose", "write_bag", "write_plan"]

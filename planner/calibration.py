@@ -31,9 +31,10 @@ import numpy as np
 from fieldplan.controller import ControllerSpec, path_motion, simulate_batch
 from fieldplan.controller.references import CurveReference, Reference, SpiralReference
 from fieldplan import FieldplanError
+from fieldplan.checks import number
 from fieldplan.outputs import finite_or_none
 
-from .montecarlo import wilson
+from .montecarlo import TRIALS, wilson
 from .scoring import kappa_and_icr
 from .uncertainty import UncertaintySpec
 
@@ -150,7 +151,7 @@ class Manoeuvre(Reference):
         -------
         max_kappa : float
             inf where delta is singular.
-        min_icr_m : float
+        min_icr_distance_m : float
             m; inf for a pure translation.
         """
         t = np.arange(0.0, self.duration_s + 0.5 * dt_s, dt_s)
@@ -445,8 +446,7 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     >>> len(cal.bins) > 3, cal.bins[0]["lo"]
     (True, 1.0)
     """
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise CalibrationError(f"trials: expected a positive whole number, got {trials!r}")
+    number("trials", trials, TRIALS, error=CalibrationError)
     spec = default_spec(robot) if uncertainty is None else \
         uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty)
     budget = error_budget_m(robot) if error_budget is None else float(error_budget)
@@ -462,7 +462,7 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     res = simulate_batch(lib, robot, ctl, plant, groups=groups)
     tracked = res.status == "tracked"
     kap = np.array([nominal[g][0] for g in groups])
-    per = [{"kind": str(m.kind), "value": m.value, "max_kappa": finite_or_none(nominal[i][0]), "min_icr_m": finite_or_none(nominal[i][1]),
+    per = [{"kind": str(m.kind), "value": m.value, "max_kappa": finite_or_none(nominal[i][0]), "min_icr_distance_m": finite_or_none(nominal[i][1]),
             "runs": trials, "tracked": int(tracked[groups == i].sum())} for i, m in enumerate(lib)]
     prov = {"robot": robot.as_dict(), "uncertainty": str(spec), "controller": spec_c.as_dict(),
             "trials": trials, "seed": seed, "speed_m_s": speed_m_s, "steering_pair": spec_c.steering_pair,

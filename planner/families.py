@@ -216,6 +216,9 @@ class Positions(Family):
                               motion=(edge, 2), spent=spent)
         if poses is not None:
             poses[:, 2] = headings(poses[:, :2], self.policy, h0, h1, e.off_a, e.off_b)
+            if abs(wrap_mpi_pi(poses[-1, 2] - h1)) > 1e-6:
+                # a position path too short to turn the heading (start and goal at one place)
+                return None, f"the {self.policy} heading does not reach the goal's along this position path"
         return poses, status
 
 

@@ -26,6 +26,7 @@ from fieldplan.controller import ControllerSpec, simulate_batch
 from fieldplan.controller.references import Reference
 from fieldplan import FieldplanError
 from fieldplan import pool
+from fieldplan.checks import Range, number
 from fieldplan.outputs import Column, csv_text, finite_or_none
 
 from .cluster import dask_map
@@ -33,6 +34,8 @@ from .rails import rail_length_m
 from .timing import time_path
 from .uncertainty import UncertaintySpec
 
+#: Runs of one candidate (or manoeuvre, for the calibration).
+TRIALS = Range(1, 10 ** 7, integer=True)
 #: Margin (m of s) kept of the rails on either side of the part where candidates differ.
 RAIL_KEEP_M = 2.0
 
@@ -162,8 +165,7 @@ def _window(leg, traj):
 
 def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int) -> tuple[list[Task], list[dict]]:
     """Tasks for every candidate with a path; and the candidates that could not be timed."""
-    if not (isinstance(trials, int) and trials >= 1):
-        raise EvaluationError(f"trials: expected a positive whole number, got {trials!r}")
+    number("trials", trials, TRIALS, error=EvaluationError)
     cfg, robot = plan.config, plan.robot
     tasks, skipped = [], []
     for leg in plan.legs:

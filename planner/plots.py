@@ -95,7 +95,7 @@ def kappa_png(plan) -> bytes:
         s = s0 + smp["s"]
         k = np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan)
         a1.semilogy(s, k, lw=1)
-        a2.semilogy(s, np.minimum(smp["icr_distance"], 100.0), lw=1)
+        a2.semilogy(s, np.minimum(smp["icr_distance_m"], 100.0), lw=1)
         a1.axvline(s0, color="0.85", lw=0.5)
         s0 += tr.path.length_m
     a1.axhline(plan.config.kappa_limit, color="red", ls="--", label="kappa limit")

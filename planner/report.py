@@ -50,6 +50,7 @@ def survey_report(plan) -> dict:
     kmax = [leg["max_kappa"] for leg in legs if leg["max_kappa"] is not None]
     icr = [leg["min_icr_distance_m"] for leg in legs if leg["min_icr_distance_m"] is not None]
     return {
+        "provenance": dict(plan.provenance),
         "field": plan.field.name, "epsg": plan.field.epsg,
         "origin_utm": [float(plan.field.origin_utm[0]), float(plan.field.origin_utm[1])],
         "order": list(plan.order),
@@ -88,7 +89,7 @@ def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
             t0 + t, np.full(len(t), leg.index), smp["pose"][:, 0], smp["pose"][:, 1], ll[:, 0], ll[:, 1],
             smp["pose"][:, 2], bearing, smp["v"], smp["omega"], smp["beta"], smp["wheel_speed"],
             np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan),
-            np.minimum(smp["icr_distance"], 1e6)]))
+            np.minimum(smp["icr_distance_m"], 1e6)]))
         t0 += traj.duration_s + dwell.get(leg.to_id, 0.0)
     return np.concatenate(rows) if rows else np.empty((0, len(COLUMNS)))
 

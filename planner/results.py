@@ -109,7 +109,7 @@ class LegPlan:
     >>> leg = planner.plan_survey(field, RobotParams.default(), planner.PlanConfig(time_budget_s=10)).legs[0]
     >>> smp = leg.trajectory.sample([0.0, leg.duration_s / 2])
     >>> sorted(smp)[:6], smp["pose"].shape
-    (['beta', 'eta', 'icr_distance', 'kappa', 'omega', 'pose'], (2, 3))
+    (['beta', 'eta', 'icr_distance_m', 'kappa', 'omega', 'pose'], (2, 3))
     """
 
     index: int
@@ -205,6 +205,9 @@ class SurveyPlan:
         The legs.
     planning_time_s : float
         Wall time, s.
+    provenance : dict, optional
+        Where the plan comes from (the program's version, the command, the input file and its
+        SHA-256, when it was planned), as plain values; the plan files keep it.
 
     Examples
     --------
@@ -222,6 +225,7 @@ class SurveyPlan:
     order: tuple                 # waypoint ids in driving order
     legs: tuple
     planning_time_s: float
+    provenance: dict = dataclasses.field(default_factory=dict)
 
     @property
     def success(self) -> bool:

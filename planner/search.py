@@ -175,7 +175,7 @@ def interpolated_poses(space, path, ob, og):
     v = np.array([[s.getX(), s.getY(), s.getYaw()] if se2 else [s[0], s[1], np.nan] for s in states])
     pieces = []
     for i in range(len(states) - 1):
-        n = int(space.validSegmentCount(states[i], states[i + 1]))
+        n = max(1, int(space.validSegmentCount(states[i], states[i + 1])))   # a zero-length edge: its vertex
         t = np.arange(n) / float(n)                    # j / n; j = 0 is the vertex itself
         p0, p1 = v[i], v[i + 1]
         block = np.empty((n, 3))

@@ -53,7 +53,7 @@ class TimedPath(Reference):
         dict
             t, s, pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame), v (m/s), omega, beta
             (N, 4), eta, wheel_speed (N, 4), kappa (of the controller the path is for; inf at
-            rest), icr_distance (m).
+            rest), icr_distance_m.
         """
 
 
@@ -144,7 +144,7 @@ class Trajectory(TimedPath):
         return {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
                 "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
                 "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,
-                "icr_distance": icr}
+                "icr_distance_m": icr}
 
 
 #: Time (s) kept at each stop beyond the re-steering itself, for the steering loop to settle
@@ -212,7 +212,7 @@ class Dwell(TimedPath):
                 "xi_dot": np.zeros((n, 3)), "xi_ddot": np.zeros((n, 3)), "twist": np.zeros((n, 3)),
                 "v": np.zeros(n), "omega": np.zeros(n), "beta": beta, "eta": np.zeros(n),
                 "wheel_speed": np.zeros((n, 4)), "kappa": np.full(n, np.inf),
-                "icr_distance": icr_wheel_distance(beta[:, 0], beta[:, 1], self.robot)}
+                "icr_distance_m": icr_wheel_distance(beta[:, 0], beta[:, 1], self.robot)}
 
 
 class ChainTrajectory(TimedPath):

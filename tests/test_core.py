@@ -3,7 +3,6 @@ promises, checked from outside."""
 
 import math
 import os
-import pickle
 import threading
 
 import numpy as np
@@ -130,7 +129,6 @@ def test_every_cached_kernel_is_keyed_by_what_it_compiles_in():
     import pkgutil
     from numba.core.registry import CPUDispatcher
 
-    import fieldplan
     names = []
     for room in ("fieldplan.controller", "fieldplan.fields", "fieldplan.planner"):
         pkg = importlib.import_module(room)

@@ -160,9 +160,8 @@ def run(*args, **kw):
 
 @pytest.fixture(scope="module")
 def outdir(tmp_path_factory, plan):
-    import pickle
     out = tmp_path_factory.mktemp("plan")
-    (out / "plan.pickle").write_bytes(pickle.dumps(plan))
+    planner.write_plan(plan, out / "plan.npz")
     return out
 
 

@@ -126,7 +126,7 @@ def test_kappa_bounded_where_engaged_and_the_controller_tracks(leg):
     engaged = smp["v"] > cfg.controller.engagement_speed_m_s
     assert engaged.mean() > 0.8
     assert smp["kappa"][engaged].max() <= cfg.kappa_limit
-    assert smp["icr_distance"].min() >= cfg.d_min_m
+    assert smp["icr_distance_m"].min() >= cfg.d_min_m
     res = controller.simulate(tr, R0, controller.FeedbackLinearizingController(R0), controller.UncertainPlant(R0))
     assert res.status == "tracked" and res.max_position_error < 0.05
 
@@ -472,6 +472,7 @@ try:
                         workers=2)
 except survey.PlannerWorkerError as exc:
     print("error:", exc)
+    print("traceback:", "Traceback" in exc.details and "in broken" in exc.details)
 print("children:", len(children()), "left:", len(os.listdir(tempfile.gettempdir())))
 """
 
@@ -489,6 +490,7 @@ def test_forked_workers_plan_as_plan_leg_and_a_failing_one_ends_the_survey(tmp_p
     lines = out.stdout.strip().splitlines()
     assert lines[0] == "same: True"                          # forked workers plan as plan_leg does
     assert lines[1].startswith("error: planning failed:") and "the leg broke here" in lines[1]
+    assert lines[2] == "traceback: True"                     # the worker's whole traceback, for -v
     assert lines[-1] == "children: 0 left: 0"
 
 
@@ -592,3 +594,25 @@ def test_a_crab_shift_is_offered_only_for_the_best_pair_controller():
         assert c.score.max_kappa <= cfg.kappa_limit and np.isfinite(c.score.max_kappa)
         q = c.path(np.linspace(0.0, c.path.length_m, 4000), 0)
         assert small.clearance(R0).all_clear(q)
+
+
+def test_waypoints_at_one_place_facing_opposite_ways_are_a_turn():
+    """Two waypoints at one place, facing opposite ways, on open ground: every family copes with
+    the zero-length edges (a position path cannot turn the heading, so it gives no candidate), and
+    the leg ends there facing the goal's way."""
+    import copy
+    import json
+    data = json.loads(fields.example_path("small").read_text())
+    wps = [f for f in data["features"] if f["properties"].get("role") == "waypoint"]
+    back = copy.deepcopy(wps[0])
+    back["properties"].update(id="P01b", heading_deg=wps[0]["properties"]["heading_deg"] + 180.0)
+    data["features"] = [f for f in data["features"] if f["properties"].get("role") not in ("waypoint", "row")]
+    data["features"] += [wps[0], back]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        f = fields.load_field(data)
+    a, b = (planner.waypoint_pose(w) for w in f.waypoints)
+    leg = planner.plan_leg(f, R0, a, b, PlanConfig(time_budget_s=5.0))
+    assert leg.success and not any(c.family.startswith("xy-") for c in leg.candidates if c.path is not None)
+    end = leg.trajectory.sample([leg.duration_s])["pose"][0]
+    assert np.hypot(*(end[:2] - b[:2])) < 0.02 and abs(math.remainder(end[2] - b[2], 2 * math.pi)) < 1e-3
