@@ -17,9 +17,7 @@ are stated there once.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import logging
 import os
 import signal
@@ -28,8 +26,9 @@ import time
 import warnings
 
 from fieldplan import __version__
-from fieldplan.checks import Range, converter
 from fieldplan.errors import FieldplanError
+from fieldplan.options import build_parser
+from fieldplan.progress import Meter
 from fieldplan.outputs import sha256_of
 
 log = logging.getLogger("fieldplan")
@@ -49,247 +48,6 @@ class Stopped(KeyboardInterrupt):
 
 def _stop(signum, frame):
     raise Stopped(signum)
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):                       # one line, exit 2
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def _kappa_max(text):
-    if text.strip().startswith("calibrated:"):
-        return text.strip()
-    return converter("kappa-max", Range(1.0, 1e12))(text)
-
-
-def _gains(text):
-    parts = text.split(",")
-    try:
-        kp, kd = (float(v) for v in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"gains must be KP,KD (two numbers, 1/s^2 and 1/s), got {text!r}")
-    rng = Range(0.0, lo_open=True)
-    if not (rng.holds(kp) and rng.holds(kd)):
-        raise argparse.ArgumentTypeError(f"gains must be positive, got {text!r}")
-    return kp, kd
-
-
-def _row_angle(text):
-    if text.strip().lower() == "auto":
-        return "auto"
-    return converter("row-angle", Range(-360.0, 360.0, unit="deg"))(text)
-
-
-#: Options shared by several commands, each defined once: (flags, keyword arguments).
-_POSITIVE_M = Range(0.0, lo_open=True, unit="m")
-
-
-def _setting(sp, cls, name, **over):
-    """An option made from the declaration of setting ``name`` of the table ``cls``
-    (fieldplan.checks.setting): its flag, range, default and help."""
-    f = next(f for f in dataclasses.fields(cls) if f.name == name)
-    meta, default = f.metadata, over.pop("default", f.default)
-    rng, flag = meta.get("range"), meta["flag"]
-    unit = f"{rng.unit}, " if rng is not None and rng.unit else ""
-    kw = dict(dest=name, default=default, help=f"{meta['help']} ({unit}default {default:g})" if rng is not None
-              else f"{meta['help']} (default {default})")
-    if rng is not None:
-        kw.update(type=converter(flag.lstrip("-"), rng), metavar=name.split("_")[-1].upper() if not rng.unit else
-                  rng.unit.upper().replace("/", "_"))
-    kw.update(over)
-    sp.add_argument(flag, **kw)
-
-
-def _steering_pair(sp, what="the tracking controller the plan is for"):
-    from fieldplan.controller import ControllerSpec
-    from fieldplan.controller.spec import PAIR_CHOICES
-    _setting(sp, ControllerSpec, "steering_pair", choices=PAIR_CHOICES,
-             help=f"{what}: 'paper' writes its law in the angles of wheels 1 and 2 (default), 'best' in "
-                  "those of the pair whose decoupling matrix is best conditioned at each moment, which also "
-                  "tracks a sideways crab; paths are scored with its kappa")
-
-
-def _uncertainty(sp, how, default="eta=0.1,steer=0.02", group=None):
-    (group or sp).add_argument(
-        "--uncertainty", default=default, metavar="SPEC",
-        help=f"plant uncertainty, {how}: name=value bounds among eta (relative, speed multiplier), steer "
-             "(relative, steering rates), f (1/s), lag (steering servo lag, s), mass (relative, full-dynamics "
-             "plant), friction (rolling coefficient); 'nominal' for none; default "
-             f"{default or 'the paper s case with the robot file s steering lag'}")
-
-
-def _seed(sp, what="random seed: same seed, same result"):
-    from fieldplan.planner import PlanConfig
-    _setting(sp, PlanConfig, "seed", help=what)
-
-
-def _trials(sp, what):
-    from fieldplan.planner.montecarlo import TRIALS
-    sp.add_argument("--trials", type=converter("trials", TRIALS), default=200,
-                    metavar="M", help=f"closed-loop runs per {what} (default 200)")
-
-
-def _workers(sp):
-    sp.add_argument("--workers", type=converter("workers", Range(1, 1024, integer=True)), default=None,
-                    metavar="N", help="local worker processes (default: one per core); the result does not "
-                                      "depend on it")
-
-
-def _field_options(sp, choose=True):
-    if choose:
-        sp.add_argument("--field", metavar="NAME|INDEX", dest="field_choice",
-                        help="which field of a file that holds several (see 'fieldplan check FILE')")
-    sp.add_argument("--row-spacing", type=converter("row-spacing", _POSITIVE_M), metavar="M",
-                    help="generate crop rows this far apart (m) when the file has none")
-    sp.add_argument("--row-width", type=converter("row-width", _POSITIVE_M), metavar="M",
-                    help="width of the generated crop bands, m (default: the field's, 0.15)")
-    sp.add_argument("--row-angle", type=_row_angle, default="auto", metavar="auto|DEG",
-                    help="direction of generated rows: a true bearing in degrees, or auto (the file's "
-                         "guidance (AB) line, else the boundary's long axis; default)")
-    sp.add_argument("--waypoints", metavar="SPEC",
-                    help="generate sampling points when the file has fewer than 2: grid:1ha, grid:2.5ac (a "
-                         "cell area in ha, ac or m2), count:N (spread evenly), zones:ZONES.geojson (one per "
-                         "zone polygon) or w:N (a W-shaped walk)")
-    sp.add_argument("--start", metavar="LON,LAT[,HEADING_DEG]",
-                    help="the robot's start pose (gate or depot; heading a true bearing): the first leg "
-                         "starts there (default: a point with role 'start', if any)")
-    from fieldplan.fields import ReadSettings
-    for name in ("heading_tolerance_deg", "obstacle_radius_m", "obstacle_width_m"):
-        _setting(sp, ReadSettings, name)
-    sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
-
-
-def _plan_settings(sp, own_uncertainty=True):
-    """The plan settings of PlanConfig and the controller's steering pair."""
-    from fieldplan.planner import PlanConfig
-    sp.add_argument("--return", dest="return_to_start", action="store_true", help="add a last leg back to the start")
-    _seed(sp)
-    _setting(sp, PlanConfig, "candidates_per_leg", metavar="K")
-    g = sp.add_mutually_exclusive_group()
-    g.add_argument("--kappa-max", type=_kappa_max, metavar="X|calibrated:FILE",
-                   help="largest accepted condition number kappa(delta): a number, or "
-                        "calibrated:DIR/calibration.json (the smaller limit of 'fieldplan calibrate'); default: "
-                        "the certified limit")
-    if own_uncertainty:
-        _uncertainty(sp, "the certified kappa limit guards against (its non-scalar part: at most 0.06 for the "
-                         "paper's case), as for simulate and evaluate", group=g)
-    _setting(sp, PlanConfig, "time_budget_s", metavar="S")
-    _setting(sp, PlanConfig, "cruise_speed_m_s", metavar="V")
-    _steering_pair(sp)
-    sp.add_argument("--optimize-order", action="store_true", default=None,
-                    help="reorder waypoints to shorten the survey (default: the file's order; generated "
-                         "waypoints are always ordered)")
-    _workers(sp)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The command line's parser: a subcommand each, -v/-q before or after it.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-    """
-    def verbosity(sp, default):
-        g = sp.add_mutually_exclusive_group()
-        g.add_argument("-q", "--quiet", action="store_true", default=default,
-                       help="print only the final table or summary")
-        g.add_argument("-v", "--verbose", action="store_true", default=default,
-                       help="debug logging and tracebacks")
-
-    p = _Parser(prog="fieldplan", description="Plan trajectories for a 4WD4WS field robot that keep its "
-                "feedback-linearization controller well-conditioned (kappa(delta) bounded).")
-    p.add_argument("--version", action="version", version=f"fieldplan {__version__}")
-    verbosity(p, False)
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
-
-    def command(name, **kw):
-        sp = sub.add_parser(name, **kw)
-        verbosity(sp, argparse.SUPPRESS)          # after the command too; before it wins otherwise
-        return sp
-
-    def plan_command(sp, choose=True):
-        sp.add_argument("-o", "--outdir", help="output folder (default: <field name>-plan beside the field)")
-        _field_options(sp, choose)
-        sp.add_argument("--ros", action="store_true",
-                        help="also write the legs as a ROS 2 bag (nav_msgs/Path, MCAP) into OUTDIR/ros2_bag")
-        _plan_settings(sp)
-
-    sp = command("plan", help="plan a survey over a field file",
-                 description="Plan every leg between consecutive waypoints and write plan.geojson, plan.gpkg, "
-                             "plan.kml, trajectory.csv, report.json, map.png and kappa.png.")
-    sp.add_argument("field", metavar="FIELD", help="a field file: GeoJSON, ISOXML (TASKDATA.XML, its folder or "
-                    "a zip), KML/KMZ, Shapefile (.shp or .zip) or GeoPackage")
-    plan_command(sp)
-    sp.add_argument("--all-fields", action="store_true",
-                    help="plan every field of the file, each into its own subfolder of -o DIR, with a summary "
-                         "table at the end")
-    sp.add_argument("--scheduler", metavar="ADDRESS",
-                    help="with --all-fields: plan the fields on a Dask cluster, e.g. tcp://host:8786")
-
-    sp = command("example", help="write the shipped example field and plan it")
-    sp.add_argument("--field", choices=("small", "foulum"), default="small",
-                    help="which example: small, a 40 x 30 m plot planned in a few seconds (default), or foulum, "
-                         "7.6 ha and 19 legs (about 20 s)")
-    plan_command(sp, choose=False)
-
-    sp = command("check", help="validate a field file and print what was understood",
-                 description="Print the fields of a file, what was read by which rule, and what would be "
-                             "generated with the options given; exit 0 when the field can be planned so.")
-    sp.add_argument("field", metavar="FIELD", help="a field file (any format 'plan' reads)")
-    _field_options(sp)
-
-    sp = command("export-ros", help="write a planned survey as a ROS 2 bag",
-                 description="Write each planned leg of OUTDIR as a nav_msgs/msg/Path (poses every 0.1 s, "
-                             "REP-103 local ENU frame) into a ROS 2 bag (MCAP) in OUTDIR/ros2_bag, with the "
-                             "frame's UTM origin on /tf_static and /fieldplan/map_frame. No ROS installation "
-                             "is needed.")
-    sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
-    sp.add_argument("-o", "--output", metavar="BAG", help="bag folder to write (default OUTDIR/ros2_bag)")
-
-    sp = command("simulate", help="run a planned survey in closed loop",
-                 description="Track each planned leg with the feedback-linearizing controller the plan is for "
-                             "on an uncertain plant; writes tracking.png and tracking.csv.")
-    sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
-    _uncertainty(sp, "the plant is drawn once from these bounds")
-    _seed(sp, "random seed of the drawn plant")
-
-    sp = command("evaluate", help="Monte Carlo closed loop: planned against rejected candidates",
-                 description="Time every candidate of every leg (accepted and rejected) and track each M times "
-                             "on plants drawn from SPEC; writes evaluation.csv, evaluation.json and "
-                             "evaluation.png. A field file is planned first, as 'plan' plans it.")
-    sp.add_argument("source", metavar="FIELD|OUTDIR", help="a field file to plan first, or a folder written by "
-                    "'fieldplan plan'")
-    _trials(sp, "candidate")
-    _uncertainty(sp, "each run's plant is drawn from these bounds (and a field planned first guards against them)")
-    sp.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
-    sp.add_argument("-o", "--outdir", help="output folder (default: the plan's folder)")
-    _field_options(sp)
-    _plan_settings(sp, own_uncertainty=False)
-
-    sp = command("calibrate", help="calibrate the kappa limit from closed-loop runs",
-                 description="Run a library of short manoeuvres spanning max kappa from about 2 to 1e9 (turns "
-                             "onto the line through wheels 1 and 2, crab towards 90 degrees, the ICR onto wheel "
-                             "4, decelerations) M times each on plants drawn from SPEC, and find kappa_stable and "
-                             "kappa_precise; writes calibration.json and calibration.png. Plan with it by "
-                             "--kappa-max calibrated:DIR/calibration.json.")
-    sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
-    _uncertainty(sp, "each run's plant is drawn from these bounds", default=None)
-    _trials(sp, "manoeuvre")
-    sp.add_argument("--gains", type=_gains, default=(4.0, 4.0), metavar="KP,KD",
-                    help="the controller's gains, 1/s^2 and 1/s (default 4,4)")
-    sp.add_argument("--error-budget", type=converter("error-budget", _POSITIVE_M), default=None, metavar="M",
-                    help="largest 95th-percentile tracking error for kappa_precise, m (default: half the crop "
-                         "gap of 0.5 m rows with 0.15 m bands minus half the wheel width, 0.115 for the "
-                         "default robot)")
-    _seed(sp, "random seed of the plant draws")
-    _steering_pair(sp, "the controller calibrated")
-    sp.add_argument("-o", "--outdir", default="calibration", help="output folder (default ./calibration)")
-
-    sp = command("robot", help="write the default robot parameters to edit")
-    sp.add_argument("-o", "--output", default="robot.toml", metavar="ROBOT.toml",
-                    help="file to write (default robot.toml)")
-    return p
 
 
 # -- helpers ----------------------------------------------------------------------------------
@@ -333,6 +91,7 @@ def _config(args, comp):
                               kappa_max=args.kappa_max, uncertainty=args.uncertainty,
                               time_budget_s=args.time_budget_s, cruise_speed_m_s=args.cruise_speed_m_s,
                               optimize_order=order, return_to_start=args.return_to_start,
+                              direction=args.direction, waypoint_direction=args.waypoint_direction,
                               controller=controller.ControllerSpec(steering_pair=args.steering_pair))
 
 
@@ -347,28 +106,13 @@ def _folder_name(name) -> str:
     return fields.layer_name(name)
 
 
-def _progress(quiet):
-    if quiet or not sys.stderr.isatty():
-        return None
+def _leg_meter(quiet):
+    """The bar of a survey's legs (fieldplan.planner.plan_survey's progress)."""
+    meter = Meter("legs", quiet=quiet)
 
     def show(done, total, leg):
-        bar = "#" * int(30 * done / total)
-        sys.stderr.write(f"\r[{bar:<30s}] {done}/{total} legs, last {leg.from_id}->{leg.to_id} {leg.status}  ")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-    return show
-
-
-def _candidates_progress(quiet):
-    if quiet or not sys.stderr.isatty():
-        return None
-
-    def show(done, total):
-        sys.stderr.write(f"\r{done}/{total} candidates")
-        if done == total:
-            sys.stderr.write("\n")
-    return show
+        meter(done, total, "" if leg is None else f"{leg.from_id}->{leg.to_id} {leg.status}")
+    return meter, show
 
 
 def _write_outputs(outdir, files: dict):
@@ -383,7 +127,7 @@ def _plan_files(plan) -> dict:
     """Every output of a plan, rendered (nothing written yet)."""
     from fieldplan import fields
     from fieldplan.outputs import dumps_json
-    from fieldplan.planner import plots, report
+    from fieldplan.planner import page, plots, report
     from fieldplan.planner.plan_file import plan_bytes
     return {
         "plan.geojson": dumps_json(fields.plan_features(plan)),
@@ -393,6 +137,7 @@ def _plan_files(plan) -> dict:
         "report.json": dumps_json(report.survey_report(plan), indent=1),
         "map.png": plots.map_png(plan),
         "kappa.png": plots.kappa_png(plan),
+        "plan.html": page.plan_html(plan),
         "plan.npz": plan_bytes(plan),
     }
 
@@ -402,35 +147,45 @@ def _write_plan(outdir, plan, ros: bool) -> list[str]:
     _write_outputs(outdir, files)
     names = list(files)
     if ros:
-        names.append(_export_ros(outdir, None, replace=True)["path"])
+        names.append(_write_bag(plan, os.path.join(outdir, "ros2_bag"), replace=True)["path"])
     return names
+
+
+def _provenance(field_path, src, notes, started) -> dict:
+    """Where a plan comes from: fieldplan's version, the command line, the input file (path,
+    SHA-256, format, which field) with what was noted reading it, the start and end times."""
+    return {"fieldplan": __version__, "command": ["fieldplan", *sys.argv[1:]],
+            "input": {"path": os.path.abspath(field_path), "sha256": sha256_of(field_path),
+                      "format": src.format, "field": src.name, "index": src.index, "read": list(notes)},
+            "started": started, "finished": _now()}
 
 
 def _planned(args, field_path, sources, robot, say):
     """The plan of the field chosen of a file, made as 'plan' makes it (completed, checked),
-    with its default output folder."""
+    with its default output folder (./<field>-plan in the working directory)."""
     from fieldplan import fields, planner
     src = fields.pick_field(sources, getattr(args, "field_choice", None))
+    meter, show = _leg_meter(args.quiet)
+    meter.step(f"completing {src.name} (rows, waypoints, start) and building its indexes")
     comp, notes = _prepared(args, src, robot)
     field, config = comp.field, _config(args, comp)
-    legs = len(planner.survey_waypoints(field, config)) - 1 + config.return_to_start
+    n_points = len(planner.survey_waypoints(field, config))
+    legs = n_points - 1 + config.return_to_start
     for n in notes:
         say(f"note: {n}")
     say(f"planning {legs} legs of {field.name} ({field.area_ha:.1f} ha), kappa limit {config.kappa_limit:.1f} "
         f"({config.kappa_source}), up to {config.time_budget_s:g} s per leg")
+    meter.step(f"checking {'and ordering ' if config.optimize_order else ''}{n_points} waypoints")
     started = _now()
-    plan = planner.plan_survey(field, robot, config, progress=_progress(args.quiet), workers=args.workers)
-    provenance = {"fieldplan": __version__, "command": ["fieldplan", *sys.argv[1:]],
-                  "input": {"path": os.path.abspath(field_path), "sha256": sha256_of(field_path),
-                            "format": src.format, "field": src.name, "index": src.index, "read": list(notes)},
-                  "started": started, "finished": _now()}
-    plan = dataclasses.replace(plan, provenance=provenance)
-    return plan, os.path.join(os.path.dirname(os.path.abspath(field_path)), f"{_folder_name(field.name)}-plan")
+    plan = planner.plan_survey(field, robot, config, progress=show, workers=args.workers)
+    plan = dataclasses.replace(plan, provenance=_provenance(field_path, src, notes, started))
+    return plan, os.path.abspath(f"{_folder_name(field.name)}-plan")
 
 
 # -- commands ---------------------------------------------------------------------------------
 
 def cmd_plan(args, field_path) -> int:
+    Meter("", quiet=args.quiet).step(f"reading {field_path}")
     sources = _sources(field_path)
     robot = _robot(args.robot)
     if getattr(args, "all_fields", False):
@@ -457,14 +212,15 @@ def _plan_all(args, sources, robot) -> int:
         raise UsageError("--all-fields needs -o DIR (each field is planned into a subfolder of it)")
     if getattr(args, "field_choice", None) is not None:
         raise UsageError("--all-fields and --field exclude each other")
-    tasks, skipped, folders = [], [], {}
+    tasks, skipped, folders, origin = [], [], {}, {}
     for src in sources:
         try:
-            comp, _ = _prepared(args, src, robot)
+            comp, notes = _prepared(args, src, robot)
             config = _config(args, comp)
             planner.survey_waypoints(comp.field, config)
             name = f"{src.index}:{src.name}"
             tasks.append((name, comp.field, config))
+            origin[name] = (src, notes)
             folders[name] = os.path.join(args.outdir, f"{src.index:03d}_{_folder_name(src.name)}")
         except FieldplanError as exc:
             skipped.append((src.index, src.name, " ".join(str(exc).split())))
@@ -474,9 +230,10 @@ def _plan_all(args, sources, robot) -> int:
     def progress(done, total, name):
         if not args.quiet:
             print(f"  {done}/{total} {name} planned", file=sys.stderr)
-    rows = {}
+    rows, started = {}, _now()
     for name, plan in planner.plan_fields(tasks, robot, workers=args.workers, scheduler=args.scheduler,
                                           progress=progress):
+        plan = dataclasses.replace(plan, provenance=_provenance(args.field, *origin[name], started))
         _write_plan(folders[name], plan, args.ros)
         rows[name] = plan
     text, summary = report.farm_table([(name, f, rows[name], folders[name]) for name, f, _ in tasks], skipped)
@@ -531,41 +288,18 @@ def _check_listing(sources) -> int:
     return 1 if bad else 0
 
 
-def _plan_folder(outdir):
-    """(report dict, report.json path, trajectory.csv path) of a folder written by plan."""
-    rep_path = os.path.join(outdir, "report.json")
-    csv_path = os.path.join(outdir, "trajectory.csv")
-    for p in (rep_path, csv_path):
-        if not os.path.exists(p):
-            raise UsageError(f"{p!r} not found: OUTDIR must be a folder written by 'fieldplan plan'")
-    try:
-        with open(rep_path) as fh:
-            rep = json.load(fh)
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"{rep_path!r} is not a fieldplan report ({exc})") from None
-    if not isinstance(rep, dict):
-        raise UsageError(f"{rep_path!r} is not a fieldplan report")
-    return rep, rep_path, csv_path
-
-
-def _export_ros(outdir, output, replace=False) -> dict:
-    import numpy as np
-
+def _write_bag(plan, bag, replace=False) -> dict:
     from fieldplan import planner
-    from fieldplan.planner.references import read_table
-    rep, rep_path, csv_path = _plan_folder(outdir)
-    try:
-        epsg, origin = int(rep["epsg"]), rep["origin_utm"]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise UsageError(f"{rep_path!r} is not a fieldplan report with a UTM origin ({exc})") from None
-    table = read_table(csv_path)
-    bag = output or os.path.join(outdir, "ros2_bag")
+    from fieldplan.planner import report
     replace = replace and os.path.isdir(bag) and os.path.exists(os.path.join(bag, "metadata.yaml"))
-    return planner.write_bag(np.asarray(table), epsg, origin, bag, replace=replace)
+    return planner.write_bag(report.trajectory_table(plan), plan.field.epsg, plan.field.origin_utm, bag,
+                             replace=replace)
 
 
 def cmd_export_ros(args) -> int:
-    out = _export_ros(args.outdir, args.output)
+    from fieldplan import planner
+    folder = args.outdir if os.path.isdir(args.outdir) else os.path.dirname(args.outdir)
+    out = _write_bag(planner.read_plan(args.outdir), args.output or os.path.join(folder, "ros2_bag"))
     if not args.quiet:
         print(f"wrote {out['counts']['/fieldplan/legs']} legs as nav_msgs/msg/Path in frame "
               f"{out['local_frame']} (origin on /tf_static from {out['utm_frame']}) to {out['path']}")
@@ -619,6 +353,7 @@ def cmd_evaluate(args) -> int:
         plan = read_plan(src)
         outdir = args.outdir or (src if os.path.isdir(src) else os.path.dirname(os.path.abspath(src)))
     else:
+        Meter("", quiet=args.quiet).step(f"reading {src}")
         plan, default_outdir = _planned(args, src, _sources(src), _robot(args.robot), say)
         outdir = args.outdir or default_outdir
     n_cand = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
@@ -626,7 +361,7 @@ def cmd_evaluate(args) -> int:
     t0 = time.perf_counter()
     try:
         ev = evaluate(plan, trials=args.trials, uncertainty=spec, seed=args.seed, workers=args.workers,
-                      scheduler=args.scheduler, progress=_candidates_progress(args.quiet))
+                      scheduler=args.scheduler, progress=Meter("candidates", quiet=args.quiet))
     except KeyboardInterrupt as exc:
         done = f" after {exc.finished} of {exc.total} candidates" if hasattr(exc, "finished") else ""
         signum = getattr(exc, "signum", signal.SIGINT)
@@ -651,7 +386,7 @@ def cmd_calibrate(args) -> int:
     t0 = time.perf_counter()
     cal = calibrate(robot, uncertainty=args.uncertainty, trials=args.trials,
                     controller=ControllerSpec(kp=kp, kd=kd, steering_pair=args.steering_pair),
-                    error_budget=args.error_budget, seed=args.seed)
+                    error_budget=args.error_budget, seed=args.seed, progress=Meter("manoeuvres", quiet=args.quiet))
     data = cal.as_dict()
     data["wall_time_s"] = round(time.perf_counter() - t0, 1)
     _write_outputs(args.outdir, {"calibration.json": dumps_json(data, indent=1),

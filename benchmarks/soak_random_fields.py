@@ -13,11 +13,18 @@ with pyproj into the plan's UTM zone, shapely for the geometry, and the trajecto
 - limits: speed, wheel spin, steering rate (differences of the wheel angles), both body
   acceleration components (second differences of the positions);
 - ends: each leg starts and ends at its waypoints' positions and true headings;
+- kappa: on every accepted timed trajectory (the chosen one and the others) the largest kappa
+  above the engagement speed (sampled every 2 ms) is within the limit, and the reported max
+  kappa equals it to 1 %;
 - reproducibility: every REPLAN-th field planned twice gives the same trajectories.
+
+With --heading-scatter DEG each waypoint's heading is written off its row by a normal draw of
+DEG degrees (clipped at 3 DEG), as a person with a GNSS receiver measures it: fieldplan drives
+each along its row (the ends are checked against the row's heading) and notes how far it was off.
 
 Prints the counts and every violation with its field seed; exit 1 if there was one.
 Run: python benchmarks/soak_random_fields.py N [--workers W] [--first SEED] [--budget S]
-[--steering-pair paper|best] (the controller the plans are for; with "best" the crab family is
+[--heading-scatter DEG] [--steering-pair paper|best] (the controller the plans are for; with "best" the crab family is
 searched too, and the legs that use it are counted)
 """
 
@@ -25,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import time
 import warnings
@@ -41,6 +49,8 @@ END_M, END_RAD = 0.02, 0.01
 SPACING, WIDTH, HEADLAND = 0.5, 0.15, 6.0
 SAMPLE_DT = 0.002
 REPLAN = 10
+#: The reported max kappa and the sampled one agree to this (relative).
+KAPPA_TOL = 0.01
 
 
 def utm_of(lon, lat):
@@ -56,9 +66,12 @@ def grid_north(tr, lon, lat):
     return math.atan2(n1 - n0, e1 - e0)
 
 
-def draw_field(seed):
-    """(GeoJSON dict, facts) of one random field."""
+def draw_field(seed, scatter_deg=0.0):
+    """(GeoJSON dict, facts) of one random field; its waypoints' headings scattered off their
+    rows by a normal draw of ``scatter_deg`` degrees (clipped at 3 scatter_deg), drawn apart
+    so that the field is the same whatever the scatter."""
     rng = np.random.default_rng(seed)
+    scatter = np.random.default_rng([seed, 2])
     lon0, lat0 = float(rng.uniform(-180, 180)), float(rng.uniform(-60, 60))
     epsg = utm_of(np.array([lon0]), np.array([lat0]))
     to_utm = Transformer.from_crs(4326, epsg, always_xy=True)
@@ -111,16 +124,22 @@ def draw_field(seed):
               "geometry": {"type": "Point", "coordinates": ll([pylon_c])[0]}}]
     feats += [{"type": "Feature", "properties": {"role": "row", "width": WIDTH},
                "geometry": {"type": "LineString", "coordinates": ll(r)}} for r in rows]
+    along = {}
     for i, (q, bearing) in enumerate(wps):
         lon, lat = ll([q])[0]
         true = bearing % 360.0
-        feats.append({"type": "Feature", "properties": {"role": "waypoint", "id": f"W{i}", "heading_deg": true},
+        along[f"W{i}"] = true
+        off = float(np.clip(scatter.normal(0.0, scatter_deg), -3 * scatter_deg, 3 * scatter_deg)) if scatter_deg else 0.0
+        feats.append({"type": "Feature", "properties": {"role": "waypoint", "id": f"W{i}",
+                                                        "heading_deg": (true + off) % 360.0},
                       "geometry": {"type": "Point", "coordinates": [lon, lat]}})
-    return {"type": "FeatureCollection", "features": feats}, {"seed": seed, "lon": lon0, "lat": lat0}
+    return {"type": "FeatureCollection", "features": feats}, {"seed": seed, "lon": lon0, "lat": lat0,
+                                                              "along_deg": along}
 
 
-def geometry_in(data, epsg):
-    """Boundary, obstacles, crop bands and waypoints of the GeoJSON in EPSG metres."""
+def geometry_in(data, epsg, along_deg=None):
+    """Boundary, obstacles, crop bands and waypoints of the GeoJSON in EPSG metres (a waypoint's
+    heading the one of ``along_deg``, its row's true bearing, when given)."""
     tr = Transformer.from_crs(4326, epsg, always_xy=True)
 
     def xy(coords):
@@ -139,19 +158,21 @@ def geometry_in(data, epsg):
             bands.append(shapely.LineString(xy(g["coordinates"])).buffer(p["width"] / 2, cap_style="flat"))
         elif p["role"] == "waypoint":
             lon, lat = g["coordinates"]
-            head = grid_north(tr, lon, lat) - math.radians(p["heading_deg"])
+            bearing = p["heading_deg"] if along_deg is None else along_deg[p["id"]]
+            head = grid_north(tr, lon, lat) - math.radians(bearing)
             wps[p["id"]] = (xy([g["coordinates"]])[0], head)
     return boundary, shapely.union_all(obstacles), shapely.union_all(bands), wps
 
 
-def verify(data, plan, robot):
-    """Violations (list of str) of the plan's trajectories against the GeoJSON."""
+def verify(data, plan, robot, along_deg=None):
+    """Violations (list of str) of the plan's trajectories against the GeoJSON (the waypoints'
+    headings along their rows, ``along_deg``, when given)."""
     epsg = plan.field.epsg
-    boundary, obst, bands, wps = geometry_in(data, epsg)
+    boundary, obst, bands, wps = geometry_in(data, epsg, along_deg)
     for g in (boundary, obst, bands):
         shapely.prepare(g)
     e0, n0 = plan.field.origin_utm
-    out, samples = [], 0
+    out, samples, kappas = [], 0, []
     v_max = min(robot.max_speed_m_s, plan.config.cruise_speed_m_s)
     lim_a = robot.max_accel_m_s2 / math.sqrt(2)
     for leg in plan.legs:
@@ -201,13 +222,27 @@ def verify(data, plan, robot):
         moving = (smp["v"][1:] > 0.02) | (np.abs(smp["omega"][1:]) > 0.02)
         if moving.any() and dbeta[moving].max() > robot.max_steering_rate_rad_s * LIMIT_TOL:
             out.append(f"{tag}: steering rate {dbeta[moving].max():.3f} rad/s > {robot.max_steering_rate_rad_s:g}")
+        for c in leg.candidates:                         # every accepted timed candidate, the chosen one too
+            if c.trajectory is None:
+                continue
+            cs = smp if c is leg.chosen else c.trajectory.sample(np.arange(0.0, c.trajectory.duration_s, SAMPLE_DT))
+            engaged = cs["v"] > plan.config.controller.engagement_speed_m_s
+            if not engaged.any():
+                continue
+            k_max = float(cs["kappa"][engaged].max())
+            if not k_max <= plan.config.kappa_limit:
+                out.append(f"{tag} {c.family}: kappa {k_max:.3f} above the engagement speed > the limit "
+                           f"{plan.config.kappa_limit:.3f}")
+            if not abs(c.timed.max_kappa / k_max - 1.0) <= KAPPA_TOL:
+                out.append(f"{tag} {c.family}: reported max kappa {c.timed.max_kappa:.4f}, the trajectory's {k_max:.4f}")
+            kappas.append((c.timed.max_kappa, k_max))
         for name, k in ((leg.from_id, 0), (leg.to_id, -1)):
             p, head = wps[name]
             dpos = float(np.hypot(*(q[k, :2] - p)))
             dhead = abs(math.remainder(q[k, 2] - head, 2 * math.pi))
             if dpos > END_M or dhead > END_RAD:
                 out.append(f"{tag}: {'start' if k == 0 else 'end'} {dpos:.3f} m and {dhead:.4f} rad from waypoint {name}")
-    return out, samples
+    return out, samples, kappas
 
 
 def plan_in_process(f, robot, cfg):
@@ -226,24 +261,28 @@ def plan_in_process(f, robot, cfg):
                               legs=tuple(legs), planning_time_s=time.perf_counter() - t0)
 
 
-def soak_one(seed, budget, replan, steering_pair="paper"):
+def soak_one(seed, budget, replan, steering_pair="paper", scatter_deg=0.0):
     warnings.simplefilter("ignore")
     from fieldplan import controller
     from fieldplan import fields
     from fieldplan import planner
-    data, facts = draw_field(seed)
+    data, facts = draw_field(seed, scatter_deg)
     if data is None:
         return {"seed": seed, "skipped": "no room for waypoints"}
     robot = controller.RobotParams.default()
     cfg = planner.PlanConfig(time_budget_s=budget, controller=controller.ControllerSpec(steering_pair=steering_pair))
     t0 = time.perf_counter()
     try:
-        f = fields.load_field(data)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            f = fields.load_field(data)
+        turned = [float(m.group(1)) for m in (re.search(r"is (\d+\.\d) deg off its row", str(w.message))
+                                              for w in caught) if m]
         plan = plan_in_process(f, robot, cfg)
     except ValueError as exc:                                    # refused: say what, as a violation
         return {"seed": seed, "legs": 0, "planned": 0, "violations": [f"refused: {exc}"], "samples": 0,
                 "time_s": time.perf_counter() - t0}
-    viol, samples = verify(data, plan, robot)
+    viol, samples, kappas = verify(data, plan, robot, facts["along_deg"] if scatter_deg else None)
     if replan:
         again = plan_in_process(f, robot, cfg)
         for a, b in zip(plan.legs, again.legs):
@@ -258,6 +297,7 @@ def soak_one(seed, budget, replan, steering_pair="paper"):
             "violations": viol, "samples": samples, "time_s": time.perf_counter() - t0,
             "failed_reasons": reasons, "lat": facts["lat"], "lon": facts["lon"],
             "families": [leg.chosen.family for leg in plan.legs if leg.chosen is not None],
+            "turned_deg": turned, "kappas": kappas, "kappa_limit": cfg.kappa_limit,
             "cut_by_clock": sum(leg.sampling_cut_by_clock for leg in plan.legs)}
 
 
@@ -269,6 +309,8 @@ def main(argv=None) -> int:
     ap.add_argument("--budget", type=float, default=60.0, help="time_budget_s per leg")
     ap.add_argument("--steering-pair", choices=("paper", "best"), default="paper",
                     help="the controller the plans are for (default paper)")
+    ap.add_argument("--heading-scatter", type=float, default=0.0, metavar="DEG",
+                    help="scatter of the waypoints' headings off their rows, degrees (default 0)")
     args = ap.parse_args(argv)
     seeds = range(args.first, args.first + args.n)
     t0 = time.perf_counter()
@@ -276,7 +318,7 @@ def main(argv=None) -> int:
     try:
         with ProcessPoolExecutor(args.workers) as pool:
             for r in pool.map(soak_one, seeds, [args.budget] * args.n, [(s % REPLAN) == 0 for s in seeds],
-                              [args.steering_pair] * args.n):
+                              [args.steering_pair] * args.n, [args.heading_scatter] * args.n):
                 results.append(r)
                 for v in r.get("violations", []):
                     print(f"  seed {r['seed']}: {v}", file=sys.stderr, flush=True)
@@ -300,6 +342,17 @@ def main(argv=None) -> int:
     fams = [f for r in done for f in r.get("families", [])]
     print(f"steering pair {args.steering_pair}: chosen legs by family: " +
           ", ".join(f"{f} {fams.count(f)}" for f in sorted(set(fams))))
+    offs = [d for r in done for d in r.get("turned_deg", [])]
+    if args.heading_scatter:
+        print(f"headings scattered by {args.heading_scatter:g} deg: {len(offs)} turned onto their rows "
+              f"(noted; off by {min(offs, default=0):.1f}-{max(offs, default=0):.1f} deg, median "
+              f"{np.median(offs) if offs else 0:.1f})")
+    pairs = np.array([p for r in done for p in r.get("kappas", [])]).reshape(-1, 2)
+    if len(pairs):
+        ratio = pairs[:, 0] / pairs[:, 1]
+        print(f"max kappa above the engagement speed: {len(pairs)} accepted timed trajectories, largest {pairs[:, 1].max():.2f} "
+              f"(limit {min(r.get('kappa_limit', math.inf) for r in done):.1f}); reported / sampled every {SAMPLE_DT * 1e3:g} ms: "
+              f"{ratio.min():.4f}-{ratio.max():.4f}")
     print(f"violations: {len(viol)}")
     for seed, v in viol:
         print(f"  seed {seed}: {v}")

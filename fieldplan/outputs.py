@@ -192,11 +192,15 @@ class Column:
         The header, with its unit (``t_s``, ``x_m``).
     fmt : str, optional
         A format spec for finite numbers (default ``.6g``); ``d`` writes whole numbers, ``s``
-        text as it is. A non-finite number is written as an empty cell.
+        text as it is. A non-finite number is written as an empty cell, and a negative number
+        that rounds to zero as zero.
+    labels : dict, optional
+        Words for whole numbers ({1: "forward", -1: "reverse"}): the cell is the word.
     """
 
     name: str
     fmt: str = ".6g"
+    labels: dict | None = None
 
     def cell(self, v) -> str:
         """The text of one value.
@@ -215,7 +219,12 @@ class Column:
         v = float(v)
         if not math.isfinite(v):
             return ""
-        return str(int(v)) if self.fmt == "d" else format(v, self.fmt)
+        if self.labels is not None:
+            return self.labels[int(v)]
+        if self.fmt == "d":
+            return str(int(v))
+        text = format(v, self.fmt)
+        return text[1:] if text.startswith("-") and not text.strip("-0.") else text   # no "-0.000"
 
 
 def csv_text(columns, rows) -> str:

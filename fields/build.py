@@ -40,6 +40,10 @@ def utm_epsg(lon, lat, where):
 
 
 
+#: Values of a waypoint's ``direction`` property.
+WAYPOINT_DIRECTIONS = ("given", "either")
+
+
 def build_field(data: dict, name: str, settings: ReadSettings | None = None) -> Field:
     """A :class:`Field` in local metres from a GeoJSON FeatureCollection (dict) of one field.
 
@@ -192,9 +196,14 @@ def build_field(data: dict, name: str, settings: ReadSettings | None = None) -> 
             if hdg is not None:
                 hdg = number(props, "heading_deg", where, None, lo=-360.0, hi=360.0)
             dwell = number(props, "dwell_s", where, 0.0, lo=0.0, hi=86400.0)
+            way = props.get("direction", "given")
+            if way not in WAYPOINT_DIRECTIONS:
+                raise FieldError(f"{where}: property 'direction' = {short(way)}: expected one of "
+                                 f"{', '.join(map(repr, WAYPOINT_DIRECTIONS))} (either: the heading may be "
+                                 "taken either way)")
             xy = to_xy(pos)[0]
             waypoints.append((Waypoint(id=wid, xy=(float(xy[0]), float(xy[1])), heading_rad=None,
-                                       dwell_s=dwell, feature_index=i), hdg))
+                                       dwell_s=dwell, feature_index=i, either_way=way == "either"), hdg))
 
     ids = [w.id for w, _ in waypoints]
     dup = sorted({x for x in ids if ids.count(x) > 1})

@@ -45,12 +45,16 @@ class Waypoint:
         Time to stand there, s.
     feature_index : int
         The feature of the file it came from (-1 when generated).
+    either_way : bool, optional
+        Its heading may be taken either way (turned half a turn): the planner chooses the
+        faster (the file's ``direction`` property "either"; default False).
     """
     id: str
     xy: tuple[float, float]
     heading_rad: float | None      # CCW from East, None: free
     dwell_s: float
     feature_index: int
+    either_way: bool = False
 
 
 @dataclass(frozen=True)

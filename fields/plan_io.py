@@ -4,9 +4,13 @@ open all three.
 
 The writers take any object with ``field`` (a :class:`Field`) and ``legs``, each leg with
 ``index``, ``from_id``, ``to_id``, ``path_xy`` ((K, 2) local metres, or None for a failed
-leg), ``length_m``, ``duration_s``, ``max_kappa``, ``min_icr_distance_m``, ``status`` and
-optionally ``rejected``: a sequence of (path_xy, reasons) pairs. The planner's SurveyPlan is
-such an object; fields/ needs nothing else of it.
+leg), ``length_m``, ``duration_s``, ``max_kappa`` (the largest kappa the controller meets on
+the timed trajectory), ``min_icr_distance_m``, ``status`` and optionally ``cruise_kappa`` (the
+path's score at the cruise speed), ``reverse_share`` (0 to 1) and ``rejected``: a sequence of
+(path_xy, reasons) or (path_xy, reasons, worst_xy) tuples, a reason any object with ``str``
+and optionally ``kind``; and optionally ``provenance`` (a dict: version, input and its SHA-256,
+command line, times), written into every format. The planner's SurveyPlan is such an object;
+fields/ needs nothing else of it.
 
 Attribute names are plain identifiers of at most 10 characters that are not SQL keywords
 (``from_id``, ``to_id``; a Shapefile keeps them unchanged), every feature has a ``name`` (KML
@@ -14,9 +18,13 @@ and GPX show it), coordinates are rounded alike (1e-9 degrees, about 0.1 mm), an
 itself (boundary, keep-out zones) is written too.
 
 =========  ==========================================================================
-legs       name, kind, leg, from_id, to_id, length_m, duration_s, max_kappa, min_icr_m
-           (least ICR-to-wheel distance, m), status
+legs       name, kind, leg, from_id, to_id, length_m, duration_s, max_kappa (on the timed
+           trajectory above the engagement speed), cruise_k (the path's at the cruise
+           speed), min_icr_m (least ICR-to-wheel distance, m), rev_pct (share of the leg
+           driven in reverse, %), status
 rejected   name, kind, leg, candidate, reasons
+worst_pts  (layer ``worst_points``) name, kind, leg, candidate, kinds (the reasons' kinds),
+           reasons, x_m, y_m (local metres): where each rejected candidate is worst
 waypoints  name, kind (start or waypoint), id, hdg_deg (true bearing), dwell_s
 field      name, kind (boundary or obstacle), area_ha, headland_m
 =========  ==========================================================================
@@ -40,7 +48,10 @@ from .field import FieldError
 #: Decimal places of written degrees (1e-9 degrees is about 0.1 mm).
 DEGREE_DECIMALS = 9
 #: GeoPackage layers, in order: one per kind of feature.
-LAYERS = ("legs", "rejected", "waypoints", "field")
+LAYERS = ("legs", "rejected", "worst_points", "waypoints", "field")
+#: The GeoJSON ``kind`` of each layer's features.
+LAYER_KINDS = {"legs": ("leg",), "rejected": ("rejected",), "worst_points": ("worst_point",),
+               "waypoints": ("start", "waypoint"), "field": ("boundary", "obstacle")}
 
 
 def layer_name(name: str) -> str:
@@ -92,15 +103,25 @@ def plan_records(plan, include_rejected: bool = True) -> dict:
                 "name": f"leg {int(leg.index)}: {leg.from_id} to {leg.to_id}", "kind": "leg",
                 "leg": int(leg.index), "from_id": str(leg.from_id), "to_id": str(leg.to_id),
                 "length_m": finite_or_none(leg.length_m), "duration_s": finite_or_none(leg.duration_s),
-                "max_kappa": finite_or_none(leg.max_kappa), "min_icr_m": finite_or_none(leg.min_icr_distance_m),
-                "status": str(leg.status)}))
+                "max_kappa": finite_or_none(leg.max_kappa),
+                "cruise_k": finite_or_none(getattr(leg, "cruise_kappa", None)),
+                "min_icr_m": finite_or_none(leg.min_icr_distance_m),
+                "rev_pct": _percent(getattr(leg, "reverse_share", None)), "status": str(leg.status)}))
         if include_rejected:
-            for j, (xy, reasons) in enumerate(getattr(leg, "rejected", ()) or ()):
+            for j, (xy, reasons, *worst) in enumerate(getattr(leg, "rejected", ()) or ()):
                 if xy is None or len(xy) < 2:
                     continue
+                text = "; ".join(map(str, reasons))
                 out["rejected"].append((shapely.LineString(_lonlat(field, xy)), {
                     "name": f"leg {int(leg.index)} rejected {j}", "kind": "rejected",
-                    "leg": int(leg.index), "candidate": j, "reasons": "; ".join(map(str, reasons))}))
+                    "leg": int(leg.index), "candidate": j, "reasons": text}))
+                if worst and worst[0] is not None:
+                    w = np.asarray(worst[0], dtype=float)
+                    kinds = ", ".join(dict.fromkeys(str(getattr(r, "kind", "reason")) for r in reasons))
+                    out["worst_points"].append((shapely.Point(_lonlat(field, [w])[0]), {
+                        "name": f"leg {int(leg.index)} rejected {j}: worst", "kind": "worst_point",
+                        "leg": int(leg.index), "candidate": j, "kinds": kinds, "reasons": text,
+                        "x_m": round(float(w[0]), 3), "y_m": round(float(w[1]), 3)}))
     points = list(field.waypoints)
     if getattr(field, "start", None) is not None:
         points.insert(0, field.start)
@@ -121,6 +142,11 @@ def plan_records(plan, include_rejected: bool = True) -> dict:
     return out
 
 
+def _percent(share):
+    v = finite_or_none(share)
+    return None if v is None else round(100.0 * v, 1)
+
+
 def plan_features(plan, include_rejected: bool = True) -> dict:
     """The plan as a GeoJSON FeatureCollection: legs, rejected candidates, waypoints, then the field.
 
@@ -139,13 +165,54 @@ def plan_features(plan, include_rejected: bool = True) -> dict:
     recs = plan_records(plan, include_rejected)
     feats = [{"type": "Feature", "geometry": shapely.geometry.mapping(g), "properties": p}
              for k in LAYERS for g, p in recs[k]]
-    return {"type": "FeatureCollection", "name": f"{layer_name(plan.field.name)}_plan", "features": feats}
+    return {"type": "FeatureCollection", "name": f"{layer_name(plan.field.name)}_plan",
+            "provenance": _provenance(plan), "features": feats}
+
+
+def _provenance(plan) -> dict:
+    """The plan's provenance with its configuration (``config.as_dict()``, if it has one)."""
+    out = dict(getattr(plan, "provenance", None) or {})
+    config = getattr(plan, "config", None)
+    if hasattr(config, "as_dict"):
+        out["config"] = config.as_dict()
+    return out
+
+
+def provenance_of(plan) -> dict:
+    """The plan's provenance and configuration as flat text values (``input.path``,
+    ``config.kappa_limit`` for nested keys), for the metadata of every format.
+
+    Parameters
+    ----------
+    plan : object
+        The plan (its ``provenance`` dict, if any).
+
+    Returns
+    -------
+    dict
+        ``{key: str}``.
+    """
+    out = {}
+
+    def flat(prefix, v):
+        if isinstance(v, dict):
+            for k, x in v.items():
+                flat(f"{prefix}.{k}" if prefix else str(k), x)
+        elif isinstance(v, (list, tuple)):
+            out[prefix] = " ".join(map(str, v))
+        elif v is not None:
+            out[prefix] = str(v)
+    flat("", _provenance(plan))
+    return out
 
 
 def plan_gpkg(plan, include_rejected: bool = True) -> bytes:
-    """The plan as a GeoPackage, one layer per kind (``LAYERS``; empty kinds left out).
+    """The plan as a GeoPackage, one layer per kind (``LAYERS``; empty kinds left out), the
+    provenance in the dataset's metadata (``gdalinfo``/``ogrinfo`` show it).
 
-    WGS84 (EPSG:4326): ``ogr2ogr`` turns each layer into a Shapefile or GPX unchanged.
+    WGS84 (EPSG:4326): ``ogr2ogr`` turns each layer into a Shapefile unchanged, and into GPX
+    with its attributes given ``-dsco GPX_USE_EXTENSIONS=YES`` (GPX has no fields of its own
+    beyond the name: GDAL writes the others as extensions, read back as ``ogr_<name>``).
 
     Parameters
     ----------
@@ -176,9 +243,11 @@ def plan_gpkg(plan, include_rejected: bool = True) -> bytes:
                 geoms = [g if g.geom_type == "MultiPolygon" else shapely.MultiPolygon([g]) for g, _ in rows]
             else:
                 geoms = [g for g, _ in rows]
+            first = not os.path.exists(path)
             pyogrio.raw.write(path, np.array(shapely.to_wkb(geoms), dtype=object), field_data=data,
                               fields=names, layer=layer, driver="GPKG", crs="EPSG:4326",
-                              geometry_type=gtype, append=os.path.exists(path))
+                              geometry_type=gtype, append=not first,
+                              dataset_metadata=(provenance_of(plan) or None) if first else None)
         with open(path, "rb") as fh:
             return fh.read()
 
@@ -214,11 +283,18 @@ def kappa_colour(kappa, limit) -> str:
     return f"ff00{g:02x}{r:02x}"
 
 
+#: KML types of the attribute columns (Schema SimpleField), by the Python type of the values.
+_KML_TYPES = {int: "int", float: "double", str: "string"}
+
+
 def plan_kml(plan, kappa_limit: float | None = None) -> str:
     """The plan as KML 2.2 for Google Earth.
 
-    Legs coloured by max kappa (green to red at ``kappa_limit``), waypoints, the boundary and
-    obstacles; each feature's attributes in ExtendedData.
+    Legs coloured by max kappa (green to red at ``kappa_limit``), waypoints with their heading
+    (the icon turned to it), the boundary and obstacles, and the rejected candidates with their
+    worst points in a folder hidden by default; each feature's attributes typed (a Schema per
+    layer, SchemaData in each placemark: GDAL reads numbers back as numbers) and the plan's
+    provenance in the document's ExtendedData.
 
     Parameters
     ----------
@@ -232,22 +308,46 @@ def plan_kml(plan, kappa_limit: float | None = None) -> str:
     str
         The KML document.
     """
-    recs = plan_records(plan, include_rejected=False)
+    recs = plan_records(plan, include_rejected=True)
     ns = "http://www.opengis.net/kml/2.2"
     kml = ET.Element("kml", xmlns=ns)
     doc = ET.SubElement(kml, "Document")
     ET.SubElement(doc, "name").text = f"{plan.field.name} plan"
     if kappa_limit:
         ET.SubElement(doc, "description").text = (
-            f"Legs coloured by their max kappa(delta): green 1, yellow sqrt(limit), red the limit "
+            f"Legs coloured by the largest kappa(delta) the controller meets on their timed trajectory: green 1, "
+            f"yellow sqrt(limit), red the limit "
             f"{kappa_limit:.1f}")
+    prov = provenance_of(plan)
+    if prov:
+        ext = ET.SubElement(doc, "ExtendedData")
+        for k, v in prov.items():
+            ET.SubElement(ET.SubElement(ext, "Data", name=k), "value").text = v
+    schemas = {}
+    for layer in LAYERS:
+        cols = {}
+        for _, p in recs[layer]:
+            for k, v in p.items():
+                if k != "name" and v is not None:
+                    t = _KML_TYPES.get(type(v), "string")
+                    cols[k] = t if cols.get(k, t) == t else ("double" if {t, cols[k]} == {"int", "double"} else "string")
+        if recs[layer]:
+            sc = ET.SubElement(doc, "Schema", name=layer, id=f"schema_{layer}")
+            for k, t in cols.items():
+                ET.SubElement(sc, "SimpleField", name=k, type=t)
+            schemas[layer] = cols
     styles = {}
 
-    def style(colour, width, fill=None):
-        key = (colour, width, fill)
+    def style(colour, width, fill=None, heading=None):
+        key = (colour, width, fill, heading)
         if key not in styles:
             sid = f"s{len(styles)}"
             st = ET.SubElement(doc, "Style", id=sid)
+            if heading is not None:
+                ic = ET.SubElement(st, "IconStyle")
+                ET.SubElement(ic, "heading").text = f"{heading:.1f}"
+                icon = ET.SubElement(ic, "Icon")
+                ET.SubElement(icon, "href").text = "http://maps.google.com/mapfiles/kml/shapes/arrow.png"
             ls = ET.SubElement(st, "LineStyle")
             ET.SubElement(ls, "color").text = colour
             ET.SubElement(ls, "width").text = f"{width:g}"
@@ -258,24 +358,36 @@ def plan_kml(plan, kappa_limit: float | None = None) -> str:
             styles[key] = sid
         return "#" + styles[key]
 
-    for layer in ("field", "legs", "waypoints"):
+    for folder_name, layers, visible in (("field", ("field",), True), ("legs", ("legs",), True),
+                                         ("waypoints", ("waypoints",), True),
+                                         ("rejected", ("rejected", "worst_points"), False)):
+        if not any(recs[layer] for layer in layers):
+            continue
         folder = ET.SubElement(doc, "Folder")
-        ET.SubElement(folder, "name").text = layer
-        for g, p in recs[layer]:
-            pm = ET.SubElement(folder, "Placemark")
-            ET.SubElement(pm, "name").text = p["name"]
-            if layer == "legs":
-                ET.SubElement(pm, "styleUrl").text = style(kappa_colour(p["max_kappa"], kappa_limit), 3)
-            elif layer == "field":
-                ET.SubElement(pm, "styleUrl").text = style("ff00ffff" if p["kind"] == "boundary" else "ff0000ff",
-                                                           2, None if p["kind"] == "boundary" else "440000ff")
-            ext = ET.SubElement(pm, "ExtendedData")
-            for k, v in p.items():
-                if k == "name" or v is None:
-                    continue
-                d = ET.SubElement(ext, "Data", name=k)
-                ET.SubElement(d, "value").text = str(v)
-            _kml_geometry(pm, g)
+        ET.SubElement(folder, "name").text = folder_name
+        if not visible:
+            ET.SubElement(folder, "visibility").text = "0"
+        for layer in layers:
+            for g, p in recs[layer]:
+                pm = ET.SubElement(folder, "Placemark")
+                ET.SubElement(pm, "name").text = p["name"]
+                if not visible:
+                    ET.SubElement(pm, "visibility").text = "0"
+                if layer == "legs":
+                    ET.SubElement(pm, "styleUrl").text = style(kappa_colour(p["max_kappa"], kappa_limit), 3)
+                elif layer == "field":
+                    ET.SubElement(pm, "styleUrl").text = style("ff00ffff" if p["kind"] == "boundary" else "ff0000ff",
+                                                               2, None if p["kind"] == "boundary" else "440000ff")
+                elif layer == "waypoints" and p.get("hdg_deg") is not None:
+                    ET.SubElement(pm, "styleUrl").text = style("ff1e69d2", 1, heading=p["hdg_deg"])
+                elif layer == "rejected":
+                    ET.SubElement(pm, "styleUrl").text = style("99888888", 1)
+                data = ET.SubElement(ET.SubElement(pm, "ExtendedData"), "SchemaData", schemaUrl=f"#schema_{layer}")
+                for k, v in p.items():
+                    if k == "name" or v is None:
+                        continue
+                    ET.SubElement(data, "SimpleData", name=k).text = str(v)
+                _kml_geometry(pm, g)
     ET.indent(kml)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(kml, encoding="unicode") + "\n"
 
@@ -329,6 +441,6 @@ def save_plan(plan, path, include_rejected: bool = True) -> None:
     >>> out = pathlib.Path(tempfile.mkdtemp(), "plan.geojson")
     >>> fields.save_plan(plan, out)
     >>> sorted({f["properties"]["kind"] for f in json.loads(out.read_text())["features"]})
-    ['boundary', 'leg', 'rejected', 'waypoint']
+    ['boundary', 'leg', 'rejected', 'waypoint', 'worst_point']
     """
     atomic_write(path, dumps_json(plan_features(plan, include_rejected)))

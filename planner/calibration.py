@@ -401,9 +401,13 @@ def default_spec(robot) -> UncertaintySpec:
     return UncertaintySpec(eta=0.1, steer=0.02, lag=float(robot.steering_lag_s))
 
 
+#: How many parts the manoeuvre library is run in (for progress).
+PROGRESS_PARTS = 20
+
+
 def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: int = 200,
               controller: ControllerSpec | None = None, error_budget: float | None = None, seed: int = 0,
-              speed_m_s: float = 0.8, per_kind: int = 24) -> Calibration:
+              speed_m_s: float = 0.8, per_kind: int = 24, progress=None) -> Calibration:
     """Run the manoeuvre library in closed loop and calibrate the kappa limits.
 
     Parameters
@@ -425,6 +429,9 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
         Cruise speed of the manoeuvres, m/s (default 0.8).
     per_kind : int, optional
         Manoeuvres of each kind (default 24).
+    progress : callable, optional
+        progress(done, total) as the manoeuvres are run (PROGRESS_PARTS times; the runs are the
+        same as in one batch).
 
     Returns
     -------
@@ -458,16 +465,27 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     ctl = spec_c.controller(robot)
     rng = np.random.default_rng(seed)
     groups = np.repeat(np.arange(len(lib)), trials)
-    plant = spec.plant(robot, spec.draw(rng, len(groups)))
-    res = simulate_batch(lib, robot, ctl, plant, groups=groups)
-    tracked = res.status == "tracked"
+    draws = spec.draw(rng, len(groups))
+    parts = np.array_split(np.arange(len(lib)), min(PROGRESS_PARTS, len(lib)))
+    status, max_err = [], []
+    if progress is not None:
+        progress(0, len(lib))
+    for part in parts:                  # groups run apart give the numbers of one batch
+        runs = np.isin(groups, part)
+        res = simulate_batch([lib[i] for i in part], robot, ctl,
+                             spec.plant(robot, {k: v[runs] for k, v in draws.items()}), groups=groups[runs] - part[0])
+        status.append(res.status)
+        max_err.append(res.max_position_error)
+        if progress is not None:
+            progress(int(part[-1]) + 1, len(lib))
+    tracked = np.concatenate(status) == "tracked"
     kap = np.array([nominal[g][0] for g in groups])
     per = [{"kind": str(m.kind), "value": m.value, "max_kappa": finite_or_none(nominal[i][0]), "min_icr_distance_m": finite_or_none(nominal[i][1]),
             "runs": trials, "tracked": int(tracked[groups == i].sum())} for i, m in enumerate(lib)]
     prov = {"robot": robot.as_dict(), "uncertainty": str(spec), "controller": spec_c.as_dict(),
             "trials": trials, "seed": seed, "speed_m_s": speed_m_s, "steering_pair": spec_c.steering_pair,
             "manoeuvres": per}
-    return summarize(kap, tracked, res.max_position_error, budget, prov)
+    return summarize(kap, tracked, np.concatenate(max_err), budget, prov)
 
 
 def load_limit(path, steering_pair: str = "paper") -> tuple:

@@ -92,7 +92,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
     t_end = time.monotonic() + config.time_budget_s
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    routes = rail_ends(*leg_rails, start, goal)
+    routes = rail_ends(*leg_rails, start, goal, forward=config.direction == "forward")
 
     pose_valid = field.clearance(robot).pose_checker()
 

@@ -61,6 +61,15 @@ class PlanConfig:
         Arc-length step of the scoring samples, m (default 0.05).
     planner_resolution_m : float, optional
         OMPL's motion-check resolution, m (default 0.05).
+    direction : {"either", "forward"}, optional
+        Which way the robot may drive: "either" (default; a symmetric robot), or "forward": its
+        front leads wherever it moves faster than the controller's engagement speed (the
+        velocity's component along the body x axis is not negative), for a robot whose sensors
+        face one way; a candidate that reverses is rejected, saying where.
+    waypoint_direction : {"given", "either"}, optional
+        Whether a waypoint's heading is as given (default) or may be taken either way (turned
+        half a turn), the planner choosing the faster at each waypoint; a waypoint's
+        ``direction`` property in the field file says the same for one waypoint.
     controller : ControllerSpec, optional
         The tracking controller the plan is for (default ``ControllerSpec()``: the paper's
         steering pair, gains 4): paths are scored with its kappa, the certified limit is for its
@@ -105,6 +114,14 @@ class PlanConfig:
     turning_radii_m: tuple = (1.2, 2.0, 3.0)
     score_step_m: float = setting(0.05, rng=Range(0, 0.05, lo_open=True, unit="m"))
     planner_resolution_m: float = setting(0.05, rng=Range(0, 1.0, lo_open=True, unit="m"))
+    direction: str = setting("either", choices=("either", "forward"), flag="--direction",
+                             help="forward: the robot's front leads wherever it drives faster than the "
+                                  "engagement speed (candidates that reverse are rejected); either: it may "
+                                  "drive either way")
+    waypoint_direction: str = setting("given", choices=("given", "either"), flag="--waypoint-direction",
+                                      help="either: every waypoint's heading may be taken either way (the "
+                                           "planner chooses the faster); given: as the file says (a "
+                                           "waypoint's 'direction' property may say either)")
     controller: ControllerSpec = ControllerSpec()
     _kappa_limit: float = dataclasses.field(init=False, repr=False, compare=False, default=math.nan)
     _kappa_source: str = dataclasses.field(init=False, repr=False, compare=False, default="")

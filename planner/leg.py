@@ -22,8 +22,8 @@ from .path import PiecewisePath, SmoothPath, fine_grid, smooth
 from .rails import rails
 from .results import Candidate, LegPlan, PlanError, count_candidates
 from .scoring import score_path
+from .timed_score import timed_score
 from .timing import min_duration_s, time_path
-from .trajectory import Trajectory
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
 #: Smoothing penalties tried in turn (a smaller one follows the sampled path more closely).
@@ -137,28 +137,44 @@ def _time_accepted(cands, robot, config, timings):
                                (Reason(ReasonKind.TIMING, f"timing: {res.message}"),))
             continue
         t0 = time.perf_counter()
-        bad = kappa_on_trajectory(res.trajectory, config)
+        ts = timed_score(res.trajectory, config.controller, config.score_step_m / config.cruise_speed_m_s)
         timings["scoring_s"] += time.perf_counter() - t0
-        if bad:
-            out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.REJECTED,
-                               (Reason(ReasonKind.TIMING, f"timing: {bad}"),))
+        why = timed_reasons(ts, config)
+        if why:
+            out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.REJECTED, why, None, ts)
             continue
-        out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.ACCEPTED, (), res.trajectory)
+        out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.ACCEPTED, (), res.trajectory, ts)
         best = min(best, res.trajectory.duration_s)
     return out
 
 
-def kappa_on_trajectory(traj: Trajectory, config) -> str:
-    """'' when kappa stays below kappa_max wherever the speed exceeds the engagement speed."""
-    n = max(50, int(traj.duration_s / 0.02))
-    smp = traj.sample(np.linspace(0.0, traj.duration_s, n))
-    engaged = smp["v"] > config.controller.engagement_speed_m_s
-    k = np.where(engaged, smp["kappa"], 0.0)
-    i = int(np.argmax(k))
-    if k[i] > config.kappa_limit:
-        return (f"kappa {k[i]:.3g} > {config.kappa_limit:.3g} on the timed trajectory at "
-                f"t = {smp['t'][i]:.1f} s (speed {smp['v'][i]:.2f} m/s)")
-    return ""
+def timed_reasons(ts, config) -> tuple:
+    """Why a timed trajectory cannot be driven as planned (empty when it can): kappa above the
+    limit above the engagement speed, or driving in reverse where the plan is for forward.
+
+    Parameters
+    ----------
+    ts : TimedScore
+        A timed trajectory's score (:func:`fieldplan.planner.timed_score.timed_score`).
+    config : PlanConfig
+        The limit and the direction of travel.
+
+    Returns
+    -------
+    tuple of Reason
+    """
+    out = []
+    if not ts.within(config.kappa_limit):
+        out.append(Reason(ReasonKind.TIMED_KAPPA, (
+            f"kappa {ts.max_kappa:.3g} > {config.kappa_limit:.3g} on the timed trajectory at t = {ts.t_s:.2f} s, "
+            f"s = {ts.s_m:.1f} m (x {ts.xy[0]:.1f}, y {ts.xy[1]:.1f}), speed {ts.speed_m_s:.2f} m/s (the "
+            "time-optimal speed there: no timing within the robot's limits is faster)"), ts.s_m, ts.xy))
+    if config.direction == "forward" and ts.reverse_from is not None:
+        t, s, xy = ts.reverse_from
+        out.append(Reason(ReasonKind.DIRECTION, (
+            f"drives {ts.reverse_m:.1f} m in reverse ({100 * ts.reverse_share:.0f} %), from t = {t:.1f} s, "
+            f"s = {s:.1f} m (x {xy[0]:.1f}, y {xy[1]:.1f}); the plan is for forward only"), s, xy))
+    return tuple(out)
 
 
 def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut):
@@ -176,7 +192,8 @@ def _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, c
         counts = count_candidates(cands)
         kinds = [f"{counts[k]} {label}" for k, label in
                  (("rejected_kappa", "by kappa"), ("rejected_icr", "by ICR distance"),
-                  ("rejected_timing", "by timing"), ("dropped", "dropped in smoothing")) if counts[k]]
+                  ("rejected_timing", "by timing"), ("rejected_timed_kappa", "by kappa on the timed trajectory"),
+                  ("rejected_direction", "for driving in reverse"), ("dropped", "dropped in smoothing")) if counts[k]]
         reason = f"all {len(cands)} candidates rejected: " + ", ".join(kinds)
         found = sum(c.path is not None for c in cands)
         if found < config.candidates_per_leg:
@@ -245,6 +262,11 @@ def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: 
     util.RNG.setSeed(leg_seed(config.seed, index))
     util.setLogLevel(util.LOG_ERROR)
     leg_rails = (tuple(rails(field, robot, start)), tuple(rails(field, robot, goal)))
+    if config.direction == "forward":
+        why = forward_problem(leg_rails, start, goal, from_id, to_id)
+        if why:
+            return LegPlan(index, from_id, to_id, tuple(start), tuple(goal), LegStatus.FAILED, why, None, None, (),
+                           time.perf_counter() - t0, _new_timings(), rails=leg_rails)
     raws, cut = leg_candidates(field, robot, start, goal, config, leg_rails)
     leg = _finish_leg(index, from_id, to_id, start, goal, raws, field, robot, config,
                       time.perf_counter() - t0, cut)
@@ -283,6 +305,38 @@ def pose_problem(field, robot, pose) -> str:
     if body < field.clearance_m:
         bad.append(f"the body reaches {field.clearance_m - body:.2f} m past free ground (edge or obstacle)")
     return ", ".join(bad)
+
+
+def forward_problem(leg_rails, start, goal, from_id="start", to_id="goal") -> str:
+    """Why a leg cannot be driven forwards from its start to its goal ('' when it may be).
+
+    Between rows the robot can only drive along its crop gap, so it leaves the start forwards
+    only if the gap opens ahead of it, and reaches the goal forwards only if the goal's gap
+    opens behind the goal's heading.
+
+    Parameters
+    ----------
+    leg_rails : tuple of 2 sequences of Rail
+        The rails of the start and of the goal (empty: not between rows).
+    start, goal : array_like, shape (3,)
+        The poses.
+    from_id, to_id : str, optional
+        Their names, for the words.
+
+    Returns
+    -------
+    str
+    """
+    rails_a, rails_b = leg_rails
+    hint = ("; direction 'either' drives it backwards, and a waypoint taken either way (--waypoint-direction "
+            "either, or its 'direction' property) turns it round")
+    if rails_a and not any(abs(math.remainder(r.direction - start[2], 2 * math.pi)) < 1e-6 for r in rails_a):
+        return f"driving forwards the robot cannot leave {from_id}: its crop gap opens only behind it" + hint
+    if rails_b and not any(abs(math.remainder(r.direction - goal[2] - math.pi, 2 * math.pi)) < 1e-6
+                           for r in rails_b):
+        return (f"driving forwards the robot cannot reach {to_id}: its crop gap opens only ahead of the "
+                "heading it must arrive with (it would arrive backwards)" + hint)
+    return ""
 
 
 def _leg_without_search(index, from_id, to_id, start, goal, field, robot, t0):

@@ -32,6 +32,7 @@ from .path import PiecewisePath, SmoothPath
 from .rails import Rail
 from .results import Candidate, LegPlan, SurveyPlan
 from .scoring import Score
+from .timed_score import TimedScore
 from .trajectory import ChainTrajectory, Trajectory
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
@@ -90,13 +91,14 @@ def _geometry_in(npz, ref) -> list:
 def _waypoint_out(w):
     return None if w is None else {"id": w.id, "xy": [_num(w.xy[0]), _num(w.xy[1])],
                                    "heading_rad": _opt(w.heading_rad), "dwell_s": _num(w.dwell_s),
-                                   "feature_index": int(w.feature_index)}
+                                   "feature_index": int(w.feature_index), "either_way": bool(w.either_way)}
 
 
 def _waypoint_in(d):
     return None if d is None else Waypoint(id=str(d["id"]), xy=(float(d["xy"][0]), float(d["xy"][1])),
                                            heading_rad=_opt(d["heading_rad"], _float),
-                                           dwell_s=float(d["dwell_s"]), feature_index=int(d["feature_index"]))
+                                           dwell_s=float(d["dwell_s"]), feature_index=int(d["feature_index"]),
+                                           either_way=bool(d.get("either_way", False)))
 
 
 def _field_out(arrays, f: Field) -> dict:
@@ -187,6 +189,28 @@ def _score_in(d):
                  reasons=tuple(_reason_in(r) for r in d["reasons"]))
 
 
+def _timed_out(ts: TimedScore):
+    if ts is None:
+        return None
+    r = ts.reverse_from
+    return {"max_kappa": _num(ts.max_kappa), "t_s": _num(ts.t_s), "s_m": _num(ts.s_m),
+            "xy": None if ts.xy is None else [_num(v) for v in ts.xy], "speed_m_s": _num(ts.speed_m_s),
+            "distance_m": _num(ts.distance_m), "reverse_m": _num(ts.reverse_m),
+            "reverse_from": None if r is None else [_num(r[0]), _num(r[1]), [_num(v) for v in r[2]]]}
+
+
+def _timed_in(d):
+    if d is None:
+        return None
+    r = d["reverse_from"]
+    return TimedScore(max_kappa=_opt(d["max_kappa"], _float), t_s=_opt(d["t_s"], _float),
+                      s_m=_opt(d["s_m"], _float),
+                      xy=None if d["xy"] is None else (float(d["xy"][0]), float(d["xy"][1])),
+                      speed_m_s=_opt(d["speed_m_s"], _float), distance_m=float(d["distance_m"]),
+                      reverse_m=float(d["reverse_m"]),
+                      reverse_from=None if r is None else (float(r[0]), float(r[1]), (float(r[2][0]), float(r[2][1]))))
+
+
 def _rails_out(rails):
     return [[{"pose": [_num(v) for v in r.pose], "direction": _num(r.direction), "steps": int(r.steps)}
              for r in side] for side in rails]
@@ -208,7 +232,8 @@ def _leg_out(arrays, leg: LegPlan) -> dict:
             "rails": _rails_out(leg.rails),
             "candidates": [{"family": c.family, "route": int(c.route), "verdict": c.verdict.value,
                             "reasons": [_reason_out(r) for r in c.reasons], "score": _score_out(c.score),
-                            "path": _path_out(arrays, c.path), "trajectory": _trajectory_out(arrays, c.trajectory)}
+                            "path": _path_out(arrays, c.path), "trajectory": _trajectory_out(arrays, c.trajectory),
+                            "timed": _timed_out(c.timed)}
                            for c in leg.candidates]}
 
 
@@ -219,7 +244,8 @@ def _leg_in(npz, d, robot, config) -> LegPlan:
         cands.append(Candidate(family=str(c["family"]), route=int(c["route"]), path=path,
                                score=_score_in(c["score"]), verdict=Verdict(c["verdict"]),
                                reasons=tuple(_reason_in(r) for r in c["reasons"]),
-                               trajectory=_trajectory_in(npz, c["trajectory"], path, robot, config.controller)))
+                               trajectory=_trajectory_in(npz, c["trajectory"], path, robot, config.controller),
+                               timed=_timed_in(c.get("timed"))))
     chosen = None if d["chosen"] is None else cands[int(d["chosen"])]
     return LegPlan(index=int(d["index"]), from_id=str(d["from_id"]), to_id=str(d["to_id"]),
                    start=tuple(float(v) for v in d["start"]), goal=tuple(float(v) for v in d["goal"]),
@@ -248,7 +274,8 @@ def plan_bytes(plan: SurveyPlan) -> bytes:
     doc = {"schema": SCHEMA, "version": VERSION, "fieldplan": __version__,
            "provenance": dict(plan.provenance), "field": _field_out(arrays, plan.field),
            "robot": plan.robot.as_dict(), "config": plan.config.as_dict(), "order": list(plan.order),
-           "planning_time_s": _num(plan.planning_time_s), "legs": [_leg_out(arrays, leg) for leg in plan.legs]}
+           "planning_time_s": _num(plan.planning_time_s), "turned": list(plan.turned),
+           "legs": [_leg_out(arrays, leg) for leg in plan.legs]}
     text = json.dumps(doc, allow_nan=False).encode("utf-8")
     buf = io.BytesIO()
     np.savez_compressed(buf, **{DOCUMENT: np.frombuffer(text, dtype=np.uint8)}, **arrays.items)
@@ -338,7 +365,8 @@ def read_plan(path) -> SurveyPlan:
             legs = tuple(_leg_in(npz, d, robot, config) for d in doc["legs"])
             return SurveyPlan(field=_field_in(npz, doc["field"]), robot=robot, config=config,
                               order=tuple(doc["order"]), legs=legs, planning_time_s=float(doc["planning_time_s"]),
-                              provenance=dict(doc.get("provenance") or {}))
+                              provenance=dict(doc.get("provenance") or {}),
+                              turned=tuple(str(x) for x in doc.get("turned", ())))
         except FieldplanError as exc:
             raise PlanFileError(f"{path!r}: {exc}") from None
         except (KeyError, TypeError, ValueError, IndexError, shapely.errors.GEOSException) as exc:

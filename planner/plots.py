@@ -6,6 +6,7 @@ import io
 
 import numpy as np
 
+from .timed_score import travel_direction
 from .verdicts import Verdict
 
 
@@ -23,9 +24,54 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
+#: Arrows of the direction of travel per leg on the map, and their length (a fraction of the
+#: map's width).
+ARROWS_PER_LEG = 6
+ARROW_FRACTION = 1 / 45
+#: Colour of the arrows and dashes of the stretches driven in reverse.
+REVERSE_COLOUR = "#c71585"
+
+
+def direction_arrows(smp, count: int = ARROWS_PER_LEG):
+    """Where to draw arrows of the direction of travel along a sampled trajectory: ``count``
+    points evenly spread by distance, where the robot moves.
+
+    Parameters
+    ----------
+    smp : dict
+        A trajectory's samples (``Trajectory.sample``: ``pose``, ``v``, ``xi_dot``).
+    count : int, optional
+        Arrows along the leg.
+
+    Returns
+    -------
+    at : numpy.ndarray of int, shape (A,)
+        Sample indices.
+    u : numpy.ndarray, shape (A, 2)
+        Unit vectors of the direction of travel (world frame).
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> smp = {"pose": np.c_[t, 0 * t, 0 * t], "v": np.ones(11), "xi_dot": np.c_[-np.ones(11), 0 * t, 0 * t]}
+    >>> at, u = direction_arrows(smp, 2)
+    >>> at.tolist(), u.tolist()
+    ([3, 8], [[-1.0, 0.0], [-1.0, 0.0]])
+    """
+    pts = np.asarray(smp["pose"])[:, :2]
+    d = np.r_[0.0, np.cumsum(np.hypot(*np.diff(pts, axis=0).T))]
+    if d[-1] <= 0:
+        return np.zeros(0, dtype=int), np.zeros((0, 2))
+    at = np.clip(np.searchsorted(d, (np.arange(count) + 0.5) * d[-1] / count), 0, len(d) - 1)
+    at = at[np.asarray(smp["v"])[at] > 0]
+    xy = np.asarray(smp["xi_dot"])[at, :2]
+    return at, xy / np.linalg.norm(xy, axis=1)[:, None]
+
+
 def map_png(plan) -> bytes:
-    """The field, rows, obstacles, waypoints; legs coloured by kappa on one scale; rejected
-    candidates faint with a marker at their worst point."""
+    """The field, rows, obstacles, waypoints; legs coloured by kappa on one scale, with arrows
+    of the direction of travel (black forward, magenta in reverse, where the leg is also
+    dashed); rejected candidates faint with a marker at their worst point."""
     plt = _plt()
     from matplotlib.collections import LineCollection
     from matplotlib.colors import LogNorm
@@ -65,6 +111,15 @@ def map_png(plan) -> bytes:
         lc = LineCollection(segs, cmap="viridis", norm=norm, linewidths=2.2, zorder=6)
         lc.set_array(np.clip(k[:-1], 1.0, norm.vmax))
         mappable = ax.add_collection(lc)
+        way = travel_direction(smp["twist"], smp["v"])
+        if (way[:-1] < 0).any():
+            ax.add_collection(LineCollection(segs[way[:-1] < 0], colors=REVERSE_COLOUR, linewidths=1.0,
+                                             linestyles=(0, (2, 2)), zorder=6.5))
+        at, u = direction_arrows(smp)
+        if len(at):
+            ax.quiver(pts[at, 0], pts[at, 1], u[:, 0], u[:, 1], angles="xy", pivot="mid", zorder=7,
+                      scale=1 / ARROW_FRACTION, width=0.004, headwidth=4, headlength=5,
+                      color=np.where(way[at][:, None] < 0, REVERSE_COLOUR, "#111111").ravel().tolist())
     for w in f.waypoints:
         ax.plot(*w.xy, "o", color="#d2691e", ms=6, zorder=7)
         ax.annotate(w.id, w.xy, xytext=(4, 4), textcoords="offset points", fontsize=8, zorder=8)
@@ -76,8 +131,12 @@ def map_png(plan) -> bytes:
     ax.set_xlabel("East [m]")
     ax.set_ylabel("North [m]")
     n_ok = sum(leg.success for leg in plan.legs)
-    ax.set_title(f"{f.name}: {n_ok}/{len(plan.legs)} legs planned, kappa limit {kmax:.1f}\n"
-                 "grey: rejected candidates, x: where each is worst", fontsize=10)
+    rev = sum(leg.reverse_m or 0.0 for leg in plan.legs)
+    dist = sum(leg.chosen.timed.distance_m for leg in plan.legs if leg.chosen is not None and leg.chosen.timed)
+    ax.set_title(f"{f.name}: {n_ok}/{len(plan.legs)} legs planned, kappa limit {kmax:.1f}, "
+                 f"{100 * rev / dist if dist > 0 else 0:.0f} % of the way in reverse\n"
+                 "arrows: way of travel (magenta, dashed: reverse); grey: rejected, x: their worst point",
+                 fontsize=10)
     ax.autoscale_view()
     return _png(fig)
 
@@ -94,16 +153,17 @@ def kappa_png(plan) -> bytes:
         smp = tr.sample(np.linspace(0, tr.duration_s, 800))
         s = s0 + smp["s"]
         k = np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan)
-        a1.semilogy(s, k, lw=1)
-        a2.semilogy(s, np.minimum(smp["icr_distance_m"], 100.0), lw=1)
+        a1.semilogy(s, k, lw=1, label=f"leg {leg.index}")
+        icr = smp["icr_distance_m"]
+        a2.semilogy(s, np.where(np.isfinite(icr), icr, np.nan), lw=1)
         a1.axvline(s0, color="0.85", lw=0.5)
         s0 += tr.path.length_m
     a1.axhline(plan.config.kappa_limit, color="red", ls="--", label="kappa limit")
     a2.axhline(plan.config.d_min_m, color="red", ls="--", label="least ICR distance")
     a1.set_ylabel("kappa(delta)")
-    a2.set_ylabel("ICR to nearest wheel [m] (100: straight)")
+    a2.set_ylabel("ICR to nearest wheel [m]\n(gap: straight, no ICR)")
     a2.set_xlabel("distance along the survey (path length incl. rotation) [m]")
-    a1.legend(loc="upper right")
+    a1.legend(loc="upper right", fontsize=7, ncol=1 + len(plan.legs) // 6)     # legs in the colours of both
     a2.legend(loc="upper right")
     fig.tight_layout()
     return _png(fig)

@@ -176,7 +176,7 @@ class RailEnds:
         return p
 
 
-def rail_ends(rails_a, rails_b, start, goal, routes: int = 2) -> list[RailEnds]:
+def rail_ends(rails_a, rails_b, start, goal, routes: int = 2, forward: bool = False) -> list[RailEnds]:
     """The ``routes`` pairs of rails of a leg whose ends are closest to each other.
 
     Parameters
@@ -187,11 +187,17 @@ def rail_ends(rails_a, rails_b, start, goal, routes: int = 2) -> list[RailEnds]:
         The leg's poses.
     routes : int, optional
         How many pairs (default 2).
+    forward : bool, optional
+        Only the pairs driven forwards at both ends (the robot leaves along its heading and
+        arrives along the goal's), when there are any.
 
     Returns
     -------
     list of RailEnds
     """
     pairs = [RailEnds.between(0, ra, rb, start, goal) for ra in (rails_a or [None]) for rb in (rails_b or [None])]
+    if forward:
+        ahead = [e for e in pairs if abs(e.off_a) < 1e-6 and abs(e.off_b) < 1e-6]
+        pairs = ahead or pairs
     pairs.sort(key=lambda e: e.gap_m)
     return [RailEnds.between(k, e.rail_a, e.rail_b, start, goal) for k, e in enumerate(pairs[:routes])]

@@ -3,28 +3,94 @@
 from __future__ import annotations
 
 
+import math
 import os
 
 import numpy as np
 
+from fieldplan.angles import wrap_mpi_pi
 from fieldplan.outputs import Column, csv_text, finite_or_none
 
+from .timed_score import travel_direction
+
+#: How trajectory.csv writes the direction of travel.
+DIRECTIONS = {1: "forward", -1: "reverse", 0: "rest"}
+
 #: Columns of the trajectory table with their units (name_unit).
-COLUMNS = ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "heading_deg", "v_m_s", "omega_rad_s",
+COLUMNS = ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "heading_deg", "v_m_s", "direction",
+           "omega_rad_s",
            "beta1_rad", "beta2_rad", "beta3_rad", "beta4_rad",
            "phi1_rad_s", "phi2_rad_s", "phi3_rad_s", "phi4_rad_s", "kappa", "icr_distance_m")
 
 
-def leg_report(leg) -> dict:
+#: Decimal places of written degrees of lon/lat (1e-9 degrees is about 0.1 mm).
+DEGREE_DECIMALS = 9
+
+
+def lonlat_of(field, xy) -> list | None:
+    """A local point as [lon, lat] in degrees (WGS84, DEGREE_DECIMALS places), None for none.
+
+    Parameters
+    ----------
+    field : Field
+        The field whose local metres ``xy`` is in.
+    xy : sequence of 2 floats or None
+        The point, m.
+
+    Returns
+    -------
+    list of 2 floats or None
+    """
+    if xy is None:
+        return None
+    ll = field.to_lonlat(np.asarray(xy, dtype=float).reshape(1, 2))[0]
+    return [round(float(ll[0]), DEGREE_DECIMALS), round(float(ll[1]), DEGREE_DECIMALS)]
+
+
+def _reason(r, field) -> dict:
+    return {**r.as_dict(), "lonlat_deg": lonlat_of(field, r.xy)}
+
+
+def _timed(ts, field) -> dict:
+    """The timed score's figures for the report (None where there is none)."""
+    d = ts.as_dict() if ts is not None else {}
+    return {"max_kappa": finite_or_none(d.get("max_kappa")), "max_kappa_t_s": finite_or_none(d.get("t_s")),
+            "max_kappa_at_m": finite_or_none(d.get("s_m")), "max_kappa_xy_m": d.get("xy_m"),
+            "max_kappa_lonlat_deg": lonlat_of(field, d.get("xy_m")),
+            "max_kappa_speed_m_s": finite_or_none(d.get("speed_m_s")),
+            "distance_m": finite_or_none(d.get("distance_m")), "reverse_m": finite_or_none(d.get("reverse_m")),
+            "reverse_share": finite_or_none(d.get("reverse_share")), "reverse_from": d.get("reverse_from")}
+
+
+def leg_report(leg, field) -> dict:
+    """One leg of report.json: its status, figures, where its largest kappa is (on the timed
+    trajectory, with the cruise-speed score beside it; local metres and lon/lat), and every
+    candidate with its reasons and worst point (local metres and lon/lat).
+
+    Parameters
+    ----------
+    leg : LegPlan
+        The leg.
+    field : Field
+        The field planned (for lon/lat).
+
+    Returns
+    -------
+    dict
+    """
     c = leg.chosen
     sc = c.score if c is not None else None
+    timed = _timed(c.timed if c is not None else None, field)
     return {
         "leg": leg.index, "from": leg.from_id, "to": leg.to_id, "status": leg.status,
         "reason": leg.reason,
         "length_m": finite_or_none(leg.length_m), "duration_s": finite_or_none(leg.duration_s),
-        "max_kappa": finite_or_none(sc.max_kappa) if sc else None,
-        "max_kappa_at_m": finite_or_none(sc.max_kappa_at_m) if sc else None,
-        "max_kappa_xy_m": list(sc.max_kappa_xy) if sc else None,
+        **timed,
+        "max_kappa": finite_or_none(leg.max_kappa),
+        "cruise_max_kappa": finite_or_none(sc.max_kappa) if sc else None,
+        "cruise_max_kappa_at_m": finite_or_none(sc.max_kappa_at_m) if sc else None,
+        "cruise_max_kappa_xy_m": list(sc.max_kappa_xy) if sc else None,
+        "cruise_max_kappa_lonlat_deg": lonlat_of(field, sc.max_kappa_xy) if sc else None,
         "min_icr_distance_m": finite_or_none(sc.min_icr_distance_m) if sc else None,
         "min_icr_at_m": finite_or_none(sc.min_icr_at_m) if sc else None,
         "min_wheel_clearance_m": finite_or_none(sc.min_wheel_clearance_m) if sc else None,
@@ -32,8 +98,12 @@ def leg_report(leg) -> dict:
         "family": c.family if c is not None else None,
         "candidates": leg.counts(),
         "candidate_details": [{"family": x.family, "route": x.route, "verdict": x.verdict,
-                               "reasons": [r.as_dict() for r in x.reasons],
-                               "max_kappa": finite_or_none(x.score.max_kappa) if x.score else None,
+                               "reasons": [_reason(r, field) for r in x.reasons],
+                               "worst_xy_m": None if x.worst_xy is None else [float(v) for v in x.worst_xy],
+                               "worst_lonlat_deg": lonlat_of(field, x.worst_xy),
+                               "max_kappa": finite_or_none(x.timed.max_kappa) if x.timed else None,
+                               "cruise_max_kappa": finite_or_none(x.score.max_kappa) if x.score else None,
+                               "reverse_share": finite_or_none(x.timed.reverse_share) if x.timed else None,
                                "min_icr_distance_m": finite_or_none(x.score.min_icr_distance_m) if x.score else None,
                                "length_m": finite_or_none(x.score.length_m) if x.score else None,
                                "duration_s": finite_or_none(x.trajectory.duration_s) if x.trajectory else None}
@@ -46,14 +116,29 @@ def leg_report(leg) -> dict:
 
 
 def survey_report(plan) -> dict:
-    legs = [leg_report(leg) for leg in plan.legs]
+    """report.json: the provenance, the field, the settings, the robot, the totals and every leg.
+
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan.
+
+    Returns
+    -------
+    dict
+        Plain values (finite numbers or None).
+    """
+    legs = [leg_report(leg, plan.field) for leg in plan.legs]
     kmax = [leg["max_kappa"] for leg in legs if leg["max_kappa"] is not None]
+    cruise = [leg["cruise_max_kappa"] for leg in legs if leg["cruise_max_kappa"] is not None]
+    dist = sum(leg["distance_m"] or 0.0 for leg in legs)
+    rev = sum(leg["reverse_m"] or 0.0 for leg in legs)
     icr = [leg["min_icr_distance_m"] for leg in legs if leg["min_icr_distance_m"] is not None]
     return {
         "provenance": dict(plan.provenance),
         "field": plan.field.name, "epsg": plan.field.epsg,
         "origin_utm": [float(plan.field.origin_utm[0]), float(plan.field.origin_utm[1])],
-        "order": list(plan.order),
+        "order": list(plan.order), "turned": list(plan.turned),
         "status": plan.status, "kappa_limit": plan.config.kappa_limit,
         "kappa_limit_source": plan.config.kappa_source, "steering_pair": plan.config.controller.steering_pair,
         "d_min_m": plan.config.d_min_m, "config": {k: (list(v) if isinstance(v, tuple) else v)
@@ -64,38 +149,74 @@ def survey_report(plan) -> dict:
                    "length_m": round(plan.total_length_m, 3),
                    "duration_s": round(plan.total_duration_s, 3),
                    "max_kappa": max(kmax) if kmax else None,
+                   "cruise_max_kappa": max(cruise) if cruise else None,
                    "min_icr_distance_m": min(icr) if icr else None,
+                   "distance_m": round(dist, 3), "reverse_m": round(rev, 3),
+                   "reverse_share": round(rev / dist, 4) if dist > 0 else 0.0,
                    "planning_time_s": round(plan.planning_time_s, 3)},
         "legs": legs,
     }
 
 
 def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
-    """The planned legs sampled every dt_s, legs one after another (dwell at waypoints
-    included as time at rest): array (K, len(COLUMNS))."""
-    rows = []
-    t0 = 0.0
+    """The planned legs on one clock: a row every ``dt_s`` from 0 (t = k dt_s, no step longer or
+    shorter, no time written twice), legs one after another; through a waypoint's dwell the
+    leg's last state is held (at rest, direction 0), and the last row is the first step at or
+    after the end of the last leg (its end state). The speed is signed: negative where the
+    robot drives in reverse; ``direction`` is +1 forward, -1 reverse, 0 at rest
+    (:func:`fieldplan.planner.timed_score.travel_direction`); theta is wrapped to [-pi, pi);
+    kappa is NaN below the engagement speed and the ICR distance inf where there is no ICR
+    (straight motion).
+
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan.
+    dt_s : float, optional
+        The step, s.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, len(COLUMNS))
+    """
     dwell = {w.id: w.dwell_s for w in plan.field.waypoints}
-    for leg in plan.legs:
-        if leg.trajectory is None:
+    legs = [leg for leg in plan.legs if leg.trajectory is not None]
+    if not legs:
+        return np.empty((0, len(COLUMNS)))
+    starts, t0 = [], 0.0
+    for leg in legs:
+        starts.append(t0)
+        t0 += leg.trajectory.duration_s + dwell.get(leg.to_id, 0.0)
+    end = starts[-1] + legs[-1].trajectory.duration_s
+    t_all = np.arange(int(np.ceil(end / dt_s - 1e-9)) + 1) * dt_s
+    which = np.searchsorted(np.asarray(starts), t_all + 1e-9 * dt_s, side="right") - 1
+    rows = []
+    for k, leg in enumerate(legs):
+        t = t_all[which == k]
+        if not len(t):
             continue
         traj = leg.trajectory
-        t = np.arange(0.0, traj.duration_s, dt_s)
-        t = np.append(t, traj.duration_s)
-        smp = traj.sample(t)
+        smp = traj.sample(np.clip(t - starts[k], 0.0, traj.duration_s))
         ll = plan.field.to_lonlat(smp["pose"][:, :2])
         bearing = plan.field.bearing_from_heading(smp["pose"][:, 2], smp["pose"][:, :2])
+        way = travel_direction(smp["twist"], smp["v"])
         rows.append(np.column_stack([
-            t0 + t, np.full(len(t), leg.index), smp["pose"][:, 0], smp["pose"][:, 1], ll[:, 0], ll[:, 1],
-            smp["pose"][:, 2], bearing, smp["v"], smp["omega"], smp["beta"], smp["wheel_speed"],
+            t, np.full(len(t), leg.index), smp["pose"][:, 0], smp["pose"][:, 1], ll[:, 0], ll[:, 1],
+            wrap_mpi_pi(smp["pose"][:, 2]), bearing, np.where(way < 0, -smp["v"], smp["v"]), way, smp["omega"],
+            smp["beta"], smp["wheel_speed"],
             np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan),
-            np.minimum(smp["icr_distance_m"], 1e6)]))
-        t0 += traj.duration_s + dwell.get(leg.to_id, 0.0)
-    return np.concatenate(rows) if rows else np.empty((0, len(COLUMNS)))
+            smp["icr_distance_m"]]))
+    return np.concatenate(rows)
 
 
-#: How trajectory.csv writes each column.
-CSV_COLUMNS = tuple(Column(c, "d" if c == "leg" else ".9f" if c in ("lon_deg", "lat_deg") else ".6g")
+#: How trajectory.csv writes each column: fixed decimals fit for the unit (time to the
+#: millisecond, metres to the millimetre, angles to 1e-6 rad, degrees of lon/lat to 1e-9, speeds
+#: to 0.1 mm/s); an empty cell for kappa below the engagement speed and for the ICR distance of
+#: straight motion (no ICR).
+CSV_COLUMNS = tuple(Column(c, {"t_s": ".3f", "leg": "d", "x_m": ".3f", "y_m": ".3f", "lon_deg": ".9f",
+                               "lat_deg": ".9f", "heading_deg": ".6f", "v_m_s": ".4f", "kappa": ".4f",
+                               "icr_distance_m": ".3f", "direction": "d"}.get(c, ".6f"),
+                           DIRECTIONS if c == "direction" else None)
                     for c in COLUMNS)
 
 
@@ -116,8 +237,9 @@ def table_csv(table: np.ndarray) -> str:
 
 
 def plan_table(plan) -> str:
-    """The plan for a person at a terminal: a line per leg (status, length, time, max kappa,
-    least ICR distance, candidates accepted of all), the reason of a failed leg under it, and
+    """The plan for a person at a terminal: a line per leg (status, length, time, the largest
+    kappa on the timed trajectory and the path's at the cruise speed, least ICR distance, share
+    driven in reverse, candidates accepted of all), the reason of a failed leg under it, and
     the totals.
 
     Parameters
@@ -130,25 +252,33 @@ def plan_table(plan) -> str:
     str
         The lines, without a final newline.
     """
-    lines = [f"{'leg':>3s}  {'from':>6s} {'to':>6s}  {'status':8s} {'length m':>9s} {'time s':>7s} "
-             f"{'max kappa':>9s} {'ICR m':>6s}  {'cands':>5s}"]
+    w = max([6] + [len(str(x)) for leg in plan.legs for x in (leg.from_id, leg.to_id)])
+    lines = [f"{'leg':>3s}  {'from':>{w}s} {'to':>{w}s}  {'status':8s} {'length m':>9s} {'time s':>7s} "
+             f"{'max kappa':>9s} {'cruise k':>8s} {'ICR m':>6s} {'rev %':>5s}  {'cands':>5s}"]
     for leg in plan.legs:
         c = leg.counts()
-        n = sum(c.values())
-        ln = f"{leg.length_m:9.1f}" if leg.length_m else f"{'-':>9s}"
-        du = f"{leg.duration_s:7.1f}" if leg.duration_s else f"{'-':>7s}"
-        mk = f"{leg.max_kappa:9.2f}" if leg.max_kappa else f"{'-':>9s}"
-        ic = f"{min(leg.min_icr_distance_m, 999):6.2f}" if leg.min_icr_distance_m else f"{'-':>6s}"
-        lines.append(f"{leg.index:3d}  {leg.from_id:>6s} {leg.to_id:>6s}  {leg.status:8s} {ln} {du} {mk} {ic}  "
-                     f"{c['accepted']:>2d}/{n:<2d}")
+        n = len(leg.candidates)
+        cell = lambda v, width, fmt: (f"{v:{width}{fmt}}" if v is not None and math.isfinite(v) else
+                                      f"{'none' if v == math.inf else '-':>{width}s}")
+        ic = leg.min_icr_distance_m
+        rev = None if leg.reverse_share is None else 100 * leg.reverse_share
+        lines.append(f"{leg.index:3d}  {leg.from_id:>{w}s} {leg.to_id:>{w}s}  {leg.status:8s} "
+                     f"{cell(leg.length_m, 9, '.1f')} {cell(leg.duration_s, 7, '.1f')} "
+                     f"{cell(leg.max_kappa, 9, '.2f')} {cell(leg.cruise_kappa, 8, '.2f')} {cell(ic, 6, '.2f')} "
+                     f"{cell(rev, 5, '.0f')}  {c['accepted']:>2d}/{n:<2d}")
         if not leg.success:
             lines.append(f"     {leg.reason}")
+    if plan.turned:
+        lines.append(f"taken the other way round (faster): {', '.join(plan.turned)}")
     cut = [str(leg.index) for leg in plan.legs if leg.sampling_cut_by_clock]
     if cut:
         lines.append(f"sampling of leg {', '.join(cut)} was cut by the {plan.config.time_budget_s:g} s budget: "
                      "another run may plan it differently (raise --time-budget for a reproducible plan)")
+    dist = sum(leg.chosen.timed.distance_m for leg in plan.legs if leg.chosen is not None and leg.chosen.timed)
+    rev = sum(leg.reverse_m or 0.0 for leg in plan.legs)
     lines.append(f"total: {sum(leg.success for leg in plan.legs)}/{len(plan.legs)} legs, "
-                 f"{plan.total_length_m:.0f} m, {plan.total_duration_s / 60:.1f} min driving, "
+                 f"{plan.total_length_m:.0f} m ({100 * rev / dist if dist > 0 else 0:.0f} % in reverse), "
+                 f"{plan.total_duration_s / 60:.1f} min driving, "
                  f"kappa limit {plan.config.kappa_limit:.1f}, planned in {plan.planning_time_s:.1f} s")
     return "\n".join(lines)
 

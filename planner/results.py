@@ -12,6 +12,7 @@ from fieldplan.errors import FieldplanError
 from .config import PlanConfig
 from .path import SmoothPath, fine_grid
 from .scoring import Score
+from .timed_score import TimedScore
 from .trajectory import Trajectory
 from .verdicts import LegStatus, ReasonKind, Verdict
 
@@ -39,7 +40,10 @@ class Candidate:
     reasons : tuple of Reason
         Why it was not chosen.
     trajectory : Trajectory or None, optional
-        The timed path, for the candidates that were timed.
+        The timed path, for the candidates that were timed and kept.
+    timed : TimedScore or None, optional
+        What the controller meets along the timed path (largest kappa above the engagement
+        speed, the share driven in reverse), for the candidates that were timed.
     """
 
     family: str
@@ -49,6 +53,7 @@ class Candidate:
     verdict: Verdict
     reasons: tuple               # Reason records
     trajectory: Trajectory | None = None
+    timed: TimedScore | None = None
 
     @property
     def path_xy(self):
@@ -61,6 +66,10 @@ class Candidate:
         if self.score is None:
             return None
         kinds = {r.kind for r in self.reasons}
+        placed = [r.xy for r in self.reasons if r.kind in (ReasonKind.TIMED_KAPPA, ReasonKind.DIRECTION)
+                  and r.xy is not None]
+        if placed and ReasonKind.KAPPA not in kinds and ReasonKind.ICR not in kinds:
+            return placed[0]
         if ReasonKind.ICR in kinds and ReasonKind.KAPPA not in kinds:
             return self.score.min_icr_xy
         return self.score.max_kappa_xy
@@ -149,7 +158,30 @@ class LegPlan:
 
     @property
     def max_kappa(self):
+        """The largest kappa the controller meets on the chosen trajectory above its engagement
+        speed (:class:`fieldplan.planner.timed_score.TimedScore`; the cruise-speed score's when
+        the trajectory never exceeds that speed)."""
+        if self.chosen is None:
+            return None
+        if self.chosen.timed is not None and self.chosen.timed.max_kappa is not None:
+            return self.chosen.timed.max_kappa
+        return self.chosen.score.max_kappa
+
+    @property
+    def cruise_kappa(self):
+        """The chosen path's largest kappa at the cruise speed (the score it was chosen by)."""
         return self.chosen.score.max_kappa if self.chosen is not None else None
+
+    @property
+    def reverse_m(self):
+        """Distance of the chosen trajectory driven in reverse (body x axis away from the
+        motion), m."""
+        return self.chosen.timed.reverse_m if self.chosen is not None and self.chosen.timed else None
+
+    @property
+    def reverse_share(self):
+        """reverse_m over the distance driven (0 to 1)."""
+        return self.chosen.timed.reverse_share if self.chosen is not None and self.chosen.timed else None
 
     @property
     def min_icr_distance_m(self):
@@ -157,8 +189,8 @@ class LegPlan:
 
     @property
     def rejected(self):
-        """(path_xy, reasons) of the candidates not kept, for the plan file."""
-        return [(c.path_xy, c.reasons) for c in self.candidates
+        """(path_xy, reasons, worst_xy) of the candidates not kept, for the plan files."""
+        return [(c.path_xy, c.reasons, c.worst_xy) for c in self.candidates
                 if c.verdict is Verdict.REJECTED and c.path is not None]
 
     def counts(self) -> dict:
@@ -174,14 +206,16 @@ class LegPlan:
 
 def count_candidates(cands) -> dict:
     """Candidates by verdict and rejection reason kind (a candidate may have several)."""
-    out = {"accepted": 0, "rejected_kappa": 0, "rejected_icr": 0, "rejected_timing": 0, "dropped": 0}
+    out = {"accepted": 0, "rejected_kappa": 0, "rejected_icr": 0, "rejected_timing": 0,
+           "rejected_timed_kappa": 0, "rejected_direction": 0, "dropped": 0}
     for c in cands:
         if c.verdict in (Verdict.ACCEPTED, Verdict.DROPPED):
             out[c.verdict.value] += 1
             continue
         kinds = {r.kind for r in c.reasons}
         for key, kind in (("rejected_kappa", ReasonKind.KAPPA), ("rejected_icr", ReasonKind.ICR),
-                          ("rejected_timing", ReasonKind.TIMING)):
+                          ("rejected_timing", ReasonKind.TIMING), ("rejected_timed_kappa", ReasonKind.TIMED_KAPPA),
+                          ("rejected_direction", ReasonKind.DIRECTION)):
             if kind in kinds:
                 out[key] += 1
     return out
@@ -208,6 +242,9 @@ class SurveyPlan:
     provenance : dict, optional
         Where the plan comes from (the program's version, the command, the input file and its
         SHA-256, when it was planned), as plain values; the plan files keep it.
+    turned : tuple of str, optional
+        The waypoints whose heading was taken the other way round (a waypoint that may be
+        taken either way, where that is faster); ``field`` holds the headings driven.
 
     Examples
     --------
@@ -226,6 +263,7 @@ class SurveyPlan:
     legs: tuple
     planning_time_s: float
     provenance: dict = dataclasses.field(default_factory=dict)
+    turned: tuple = ()
 
     @property
     def success(self) -> bool:

@@ -12,10 +12,15 @@ start with them.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 import time
 
+import numpy as np
+
 from fieldplan import pool
+from fieldplan.angles import wrap_mpi_pi
 
 from .config import PlanConfig
 from .leg import plan_leg, pose_problem
@@ -141,7 +146,9 @@ def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | 
     config : PlanConfig
         The settings.
     progress : callable, optional
-        progress(done, total, leg) after each leg.
+        progress(0, total, None) once the waypoints are checked and ordered, then
+        progress(done, total, leg) after each leg (``total`` counts every heading variant
+        planned).
     workers : int, optional
         Processes planning legs side by side (default: one per core); the plan does not depend
         on it.
@@ -183,9 +190,13 @@ def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | 
         order = order_waypoints(field, robot, order, closed=config.return_to_start)
     if config.return_to_start:
         order = list(order) + [start]
-    legs = [(i, a.id, b.id, waypoint_pose(a), waypoint_pose(b))
-            for i, (a, b) in enumerate(zip(order[:-1], order[1:]))]
+    ends = [k in (0, len(order) - 1) and w is start for k, w in enumerate(order)]
+    options = [heading_options(w, config, fixed) for w, fixed in zip(order, ends)]
+    legs = [(i, a.id, b.id, pa, pb) for i, (a, b) in enumerate(zip(order[:-1], order[1:]))
+            for pa in options[i] for pb in options[i + 1]]
     out = []
+    if progress is not None:
+        progress(0, len(legs), None)
     stream = stream_legs(field, robot, config, legs, workers or os.cpu_count() or 1)
     try:
         for leg in stream:
@@ -194,5 +205,92 @@ def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | 
                 progress(len(out), len(legs), leg)
     finally:
         stream.close()
+    choice = fastest_headings([len(o) for o in options], out)
+    chosen, k = [], 0
+    for i in range(len(order) - 1):
+        n_b = len(options[i + 1])
+        chosen.append(out[k + choice[i] * n_b + choice[i + 1]])
+        k += len(options[i]) * n_b
+    turned = tuple(dict.fromkeys(w.id for w, c in zip(order, choice) if c == 1))
+    if turned:
+        field = _turned(field, order, options, choice)
     return SurveyPlan(field=field, robot=robot, config=config, order=tuple(w.id for w in order),
-                      legs=tuple(out), planning_time_s=time.perf_counter() - t0)
+                      legs=tuple(chosen), planning_time_s=time.perf_counter() - t0, turned=turned)
+
+
+def heading_options(w, config: PlanConfig, fixed: bool = False) -> list:
+    """The poses a survey may take at a waypoint: its own, and turned half a turn when its
+    heading may be taken either way (``w.either_way`` or ``config.waypoint_direction``).
+
+    Parameters
+    ----------
+    w : Waypoint
+        The waypoint.
+    config : PlanConfig
+        The settings.
+    fixed : bool, optional
+        Keep the heading as given (the survey's start: the robot stands there already).
+
+    Returns
+    -------
+    list of numpy.ndarray, shape (3,)
+        One or two poses, the given one first.
+
+    Examples
+    --------
+    >>> from fieldplan.fields import Waypoint
+    >>> from fieldplan.planner import PlanConfig
+    >>> w = Waypoint("P1", (0.0, 0.0), 0.5, 0.0, -1)
+    >>> [round(float(p[2]), 4) for p in heading_options(w, PlanConfig(waypoint_direction="either"))]
+    [0.5, -2.6416]
+    """
+    pose = waypoint_pose(w)
+    if fixed or w.heading_rad is None or not (w.either_way or config.waypoint_direction == "either"):
+        return [pose]
+    return [pose, np.array([pose[0], pose[1], wrap_mpi_pi(pose[2] + math.pi)])]
+
+
+def fastest_headings(counts, legs) -> list:
+    """Which heading option to take at each waypoint so that the survey plans the most legs in
+    the least time: a shortest path over the options (Viterbi), the given heading first on a tie.
+
+    Parameters
+    ----------
+    counts : sequence of int
+        Options at each waypoint (N,).
+    legs : sequence of LegPlan
+        The legs of every pair of options, in the order waypoint pair, option at its start,
+        option at its goal.
+
+    Returns
+    -------
+    list of int
+        The option taken at each waypoint (N,).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as Leg
+    >>> slow, fast = Leg(success=True, duration_s=50.0), Leg(success=True, duration_s=20.0)
+    >>> fastest_headings([1, 2, 1], [slow, fast, slow, fast])       # the middle one turned: 40 s, not 100
+    [0, 1, 0]
+    """
+    best = [((0, 0.0), [k]) for k in range(counts[0])]
+    at = 0
+    for i in range(len(counts) - 1):
+        nxt = []
+        for b in range(counts[i + 1]):
+            opts = []
+            for a, (cost, path) in enumerate(best):
+                leg = legs[at + a * counts[i + 1] + b]
+                opts.append(((cost[0] + (not leg.success), cost[1] + (leg.duration_s or 0.0)), path + [b]))
+            nxt.append(min(opts, key=lambda o: o[0]))
+        at += counts[i] * counts[i + 1]
+        best = nxt
+    return min(best, key=lambda o: o[0])[1]
+
+
+def _turned(field, order, options, choice):
+    """The field with the headings the survey drives at the waypoints turned round."""
+    heading = {w.id: float(options[k][c][2]) for k, (w, c) in enumerate(zip(order, choice)) if c == 1}
+    return dataclasses.replace(field, waypoints=tuple(
+        dataclasses.replace(w, heading_rad=heading[w.id]) if w.id in heading else w for w in field.waypoints))

@@ -26,7 +26,9 @@ class LegStatus(enum.StrEnum):
 class ReasonKind(enum.StrEnum):
     KAPPA = "kappa"              # max kappa(delta) above the limit
     ICR = "icr"                  # the ICR closer to a wheel than d_min
-    TIMING = "timing"            # TOPPRA found no timing, or the timed trajectory breaks a limit
+    TIMING = "timing"            # TOPPRA found no timing
+    TIMED_KAPPA = "timed_kappa"  # kappa above the limit on the timed trajectory (above the engagement speed)
+    DIRECTION = "direction"      # drives in reverse where the plan is for forward only
     SMOOTHING = "smoothing"      # the smoothed path leaves free ground or touches a crop band
     NOT_TIMED = "not_timed"      # accepted, but slower than the chosen one whatever its timing
 

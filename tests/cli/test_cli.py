@@ -54,7 +54,8 @@ def test_trajectory_csv_columns_units_and_consistency(example):
     with open(out / "trajectory.csv") as fh:
         rows = list(csv.DictReader(fh))
     cols = list(rows[0])
-    for c in ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "heading_deg", "v_m_s", "omega_rad_s",
+    for c in ("t_s", "leg", "x_m", "y_m", "lon_deg", "lat_deg", "theta_rad", "heading_deg", "v_m_s", "direction",
+              "omega_rad_s",
               "beta1_rad", "beta4_rad", "phi1_rad_s", "phi4_rad_s", "kappa", "icr_distance_m"):
         assert c in cols
     t = np.array([float(r["t_s"]) for r in rows])
@@ -66,7 +67,7 @@ def test_trajectory_csv_columns_units_and_consistency(example):
     v = np.array([float(r["v_m_s"]) for r in leg0])
     # the speed column is the derivative of the positions (m/s, not km/h or per step)
     fd = np.hypot(np.diff(x), np.diff(y)) / np.diff(tt)
-    assert np.abs(fd - 0.5 * (v[1:] + v[:-1]))[5:-5].max() < 0.05
+    assert np.abs(fd - 0.5 * np.abs(v[1:] + v[:-1]))[5:-5].max() < 0.05
     # heading_deg is the true bearing: along the rails (straight, no turning) it is the
     # geodesic azimuth of the motion, one way or the other
     from pyproj import Geod
@@ -84,6 +85,33 @@ def test_trajectory_csv_columns_units_and_consistency(example):
     assert np.hypot(np.diff(x), np.diff(y)).sum() == pytest.approx(dist.sum(), rel=1e-3)
 
 
+def test_signed_speed_and_reverse_share_against_the_positions(example):
+    """v_m_s is negative where the body's x axis points away from the motion: the sign of the
+    finite-difference velocity of the positions along the heading (theta_rad); the report's
+    reverse share is the share of the distance so driven."""
+    out, _ = example
+    with open(out / "trajectory.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    rep = json.loads((out / "report.json").read_text())
+    forward = backward = 0.0
+    for leg in sorted({r["leg"] for r in rows}):
+        lr = [r for r in rows if r["leg"] == leg]
+        x, y, th, v = (np.array([float(r[c]) for r in lr]) for c in ("x_m", "y_m", "theta_rad", "v_m_s"))
+        words = [r["direction"] for r in lr]
+        dx, dy = np.diff(x), np.diff(y)
+        mid = 0.5 * (th[1:] + th[:-1])
+        along = dx * np.cos(mid) + dy * np.sin(mid)
+        step = np.hypot(dx, dy)
+        moving = step > 0.02                              # at least 0.2 m/s over the 0.1 s step
+        vm = 0.5 * (v[1:] + v[:-1])
+        assert np.all(np.sign(along[moving]) == np.sign(vm[moving]))
+        assert all((w == "reverse") == (s < 0) and (w == "rest") == (s == 0) for w, s in zip(words, v))
+        backward += step[along < 0].sum()
+        forward += step[along >= 0].sum()
+    assert backward > 1.0                                 # the example's second leg backs into its gap
+    assert rep["totals"]["reverse_share"] == pytest.approx(backward / (forward + backward), abs=0.02)
+
+
 def test_report_json(example):
     out, _ = example
     rep = json.loads((out / "report.json").read_text())
@@ -91,7 +119,10 @@ def test_report_json(example):
     for leg in rep["legs"]:
         assert leg["status"] == "planned"
         assert leg["max_kappa"] <= rep["kappa_limit"]
-        assert set(leg["candidates"]) >= {"accepted", "rejected_kappa", "rejected_icr", "rejected_timing"}
+        assert set(leg["candidates"]) >= {"accepted", "rejected_kappa", "rejected_icr", "rejected_timing",
+                                          "rejected_timed_kappa", "rejected_direction"}
+        assert leg["cruise_max_kappa"] < leg["max_kappa"]          # the timed trajectory's, not the cruise score
+        assert 0.0 <= leg["reverse_share"] <= 1.0
 
 
 def test_simulate_and_check_and_robot(example, tmp_path):
@@ -241,3 +272,54 @@ def test_plan_for_the_controller_that_chooses_its_steering_pair(tmp_path):
     assert not (tmp_path / "mixed").exists()
     r = run("plan", src, "-o", tmp_path / "bad", "--steering-pair", "wheels")
     assert r.returncode == 2 and "steering-pair" in r.stderr
+
+
+def test_on_a_terminal_progress_shows_the_steps_the_elapsed_time_and_an_estimate(tmp_path):
+    import os
+    import pty
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "example", "--field", "small", "-o",
+                             str(tmp_path / "out"), "--time-budget", "15"], stdout=subprocess.DEVNULL, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:                              # the terminal closed with the process
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    assert proc.wait(timeout=600) == 0
+    text = b"".join(chunks).decode()
+    for word in ("reading ", "completing small", "checking 3 waypoints", "legs, ", " elapsed", " left"):
+        assert word in text, (word, text)
+    assert "\r[" + "#" * 28 + "]" in text            # the bar reaches its end
+
+
+def test_the_plan_goes_to_the_working_directory_not_beside_the_field_file(tmp_path):
+    import hashlib
+    import shutil
+    from fieldplan import fields
+    ref, work = tmp_path / "reference", tmp_path / "work"
+    ref.mkdir()
+    work.mkdir()
+    src = ref / "small.geojson"
+    shutil.copy(fields.example_path("small"), src)
+    proc = run("plan", src, "--time-budget", "15", cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in ref.iterdir()) == ["small.geojson"]
+    rep = json.loads((work / "small-plan" / "report.json").read_text())
+    prov = rep["provenance"]
+    assert prov["input"]["path"] == str(src) and prov["input"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
+    assert prov["command"][:2] == ["fieldplan", "plan"] and prov["fieldplan"] and prov["started"] <= prov["finished"]
+
+
+def test_version_and_verbosity_before_or_after_the_command():
+    from importlib.metadata import version
+    proc = run("--version")
+    assert proc.returncode == 0 and proc.stdout.strip() == f"fieldplan {version('fieldplan')}"
+    for args in (["-q", "check", CORPUS / "bad_direction.geojson"], ["check", CORPUS / "bad_direction.geojson", "-q"]):
+        proc = run(*args)
+        assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1

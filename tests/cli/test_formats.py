@@ -101,7 +101,8 @@ def test_ros2_bag_holds_the_trajectory(start_return):
             assert abs(q.x) < 1e-12 and abs(q.y) < 1e-12 and abs(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2 - 1) < 1e-12
             yaw = 2 * math.atan2(q.z, q.w)
             assert abs(math.remainder(yaw - float(r["theta_rad"]), 2 * math.pi)) < 1e-5
-            assert abs(p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec - float(r["t_s"])) < 1e-6
+            # the bag keeps the time to the nanosecond, trajectory.csv to the millisecond
+            assert abs(p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec - float(r["t_s"])) <= 5e-4 + 1e-9
 
 
 def test_export_ros_writes_the_same_bag_again(start_return, tmp_path):
@@ -120,7 +121,7 @@ def test_gpkg_layers_convert_to_shapefile_and_gpx(start_return, tmp_path):
     import pyogrio.raw
     _, _, out, _ = start_return
     layers = [name for name, _ in pyogrio.list_layers(out / "plan.gpkg")]
-    assert layers == ["legs", "rejected", "waypoints", "field"] or layers == ["legs", "waypoints", "field"]
+    assert layers in (["legs", "rejected", "worst_points", "waypoints", "field"], ["legs", "waypoints", "field"])
     gj = json.loads((out / "plan.geojson").read_text())
     assert " " not in gj["name"]
     assert all(f["properties"].get("name") for f in gj["features"])
@@ -136,17 +137,25 @@ def test_gpkg_layers_convert_to_shapefile_and_gpx(start_return, tmp_path):
         m2, _, g2, v2 = pyogrio.raw.read(shp)
         assert list(m2["fields"]) == names and len(g2) == len(geoms)
         geojson_kind = [f for f in gj["features"] if f["properties"]["kind"] in
-                        {"legs": ("leg",), "rejected": ("rejected",), "waypoints": ("waypoint", "start"),
-                         "field": ("boundary", "obstacle")}[layer]]
+                        {"legs": ("leg",), "rejected": ("rejected",), "worst_points": ("worst_point",),
+                         "waypoints": ("waypoint", "start"), "field": ("boundary", "obstacle")}[layer]]
         assert len(geoms) == len(geojson_kind)
-    # waypoints and legs as GPX waypoints and routes, names kept
-    meta, _, geoms, values = pyogrio.raw.read(out / "plan.gpkg", layer="waypoints")
-    names = list(meta["fields"])
-    gpx = tmp_path / "plan.gpx"
-    pyogrio.raw.write(str(gpx), geoms, field_data=[values[names.index("name")]], fields=["name"], driver="GPX",
-                      layer="waypoints", crs="EPSG:4326", geometry_type="Point")
-    m3, _, g3, v3 = pyogrio.raw.read(gpx, layer="waypoints")
-    assert list(v3[list(m3["fields"]).index("name")]) == list(values[names.index("name")])
+    # waypoints and legs as GPX waypoints and routes, every attribute kept as a GPX extension
+    for layer, gpx_layer, gtype in (("waypoints", "waypoints", "Point"), ("legs", "routes", "LineString")):
+        meta, _, geoms, values = pyogrio.raw.read(out / "plan.gpkg", layer=layer)
+        names = list(meta["fields"])
+        gpx = tmp_path / f"{layer}.gpx"
+        pyogrio.raw.write(str(gpx), geoms, field_data=values, fields=names, driver="GPX", layer=layer,
+                          crs="EPSG:4326", geometry_type=gtype, dataset_options={"GPX_USE_EXTENSIONS": "YES"})
+        m3, _, g3, v3 = pyogrio.raw.read(gpx, layer=gpx_layer)
+        back = dict(zip(m3["fields"], v3))
+        assert len(g3) == len(geoms)
+        for n, col in zip(names, values):
+            got = back["name" if n == "name" else f"ogr_{n}"]
+            if col.dtype.kind == "f":
+                np.testing.assert_allclose(got.astype(float), col, rtol=1e-12, equal_nan=True)
+            else:
+                assert [str(x) for x in got] == [str(x) for x in col], n
 
 
 def test_kml_legs_match_the_geojson_and_are_coloured_by_kappa(start_return):
@@ -163,8 +172,10 @@ def test_kml_legs_match_the_geojson_and_are_coloured_by_kappa(start_return):
     ns = {"k": "http://www.opengis.net/kml/2.2"}
     root = ET.parse(out / "plan.kml").getroot()
     colours = {s.get("id"): s.find("k:LineStyle/k:color", ns).text for s in root.iter("{%s}Style" % ns["k"])}
-    marks = [pm for pm in root.iter("{%s}Placemark" % ns["k"]) if pm.find("k:name", ns).text.startswith("leg ")]
-    kappa = [float(next(d.find("k:value", ns).text for d in pm.iter("{%s}Data" % ns["k"]) if d.get("name") == "max_kappa"))
+    folder = next(f for f in root.iter("{%s}Folder" % ns["k"]) if f.find("k:name", ns).text == "legs")
+    marks = list(folder.iter("{%s}Placemark" % ns["k"]))
+    assert len(marks) == len(legs)
+    kappa = [float(next(d.text for d in pm.iter("{%s}SimpleData" % ns["k"]) if d.get("name") == "max_kappa"))
              for pm in marks]
     red = [int(colours[pm.find("k:styleUrl", ns).text[1:]][6:8], 16) for pm in marks]   # aabbggrr
     order = np.argsort(kappa)
@@ -227,6 +238,9 @@ def test_several_fields_listed_picked_and_all_planned(tmp_path):
     assert [(s["index"], s["name"], s["status"]) for s in summary] == [(0, "West", "planned"), (1, "East", "planned")]
     east = json.loads((tmp_path / "all" / summary[1]["folder"] / "report.json").read_text())
     assert east["legs"] == one["legs"] or [l["length_m"] for l in east["legs"]] == [l["length_m"] for l in one["legs"]]
+    import hashlib
+    assert east["provenance"]["input"]["field"] == "East"
+    assert east["provenance"]["input"]["sha256"] == hashlib.sha256(Path(p).read_bytes()).hexdigest()
     assert "West" in proc.stdout and "East" in proc.stdout
 
 
@@ -266,3 +280,74 @@ def test_bad_new_input_exit_2_one_line(args, tmp_path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_kml_holds_rejected_candidates_hidden_waypoint_headings_typed_values_and_provenance(start_return):
+    import hashlib
+    import xml.etree.ElementTree as ET
+    import pyogrio.raw
+    _, _, out, _ = start_return
+    src = out.parent / "small.geojson"
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    root = ET.parse(out / "plan.kml").getroot()
+    folders = {f.find("k:name", ns).text: f for f in root.iter("{%s}Folder" % ns["k"])}
+    gj = json.loads((out / "plan.geojson").read_text())
+    rejected = [f for f in gj["features"] if f["properties"]["kind"] == "rejected"]
+    assert rejected, "the small example rejects some candidates"
+    hidden = folders["rejected"]
+    assert hidden.find("k:visibility", ns).text == "0"
+    lines = [pm for pm in hidden.iter("{%s}Placemark" % ns["k"]) if pm.find("k:LineString", ns) is not None]
+    assert sorted(pm.find("k:name", ns).text for pm in lines) == sorted(f["properties"]["name"] for f in rejected)
+    # each waypoint's icon turned to the heading the field file gives (a true bearing)
+    given = {f["properties"]["id"]: f["properties"]["heading_deg"] for f in json.loads(Path(src).read_text())["features"]
+             if f["properties"].get("role") == "waypoint"}
+    styles = {s.get("id"): s for s in root.iter("{%s}Style" % ns["k"])}
+    seen = 0
+    for pm in folders["waypoints"].iter("{%s}Placemark" % ns["k"]):
+        name = pm.find("k:name", ns).text
+        if name in given:
+            heading = float(styles[pm.find("k:styleUrl", ns).text[1:]].find("k:IconStyle/k:heading", ns).text)
+            assert abs(math.remainder(heading - given[name], 360.0)) <= 0.05 + 1e-9
+            seen += 1
+    assert seen == len(given)
+    # typed: GDAL reads numbers back as numbers, equal to report.json's
+    meta, _, _, values = pyogrio.raw.read(out / "plan.kml", layer="legs")
+    col = dict(zip(meta["fields"], values))
+    assert col["max_kappa"].dtype.kind == "f" and col["leg"].dtype.kind == "i"
+    report = json.loads((out / "report.json").read_text())
+    np.testing.assert_allclose(col["max_kappa"], [leg["max_kappa"] for leg in report["legs"]], rtol=1e-12)
+    prov = {d.get("name"): d.find("k:value", ns).text for d in root.find("k:Document/k:ExtendedData", ns)}
+    assert prov["input.sha256"] == hashlib.sha256(Path(src).read_bytes()).hexdigest()
+
+
+def test_worst_points_layer_and_reasons_in_lonlat(start_return):
+    import pyogrio
+    import pyogrio.raw
+    import pyproj
+    _, _, out, _ = start_return
+    src = out.parent / "small.geojson"
+    report = json.loads((out / "report.json").read_text())
+    utm = pyproj.Transformer.from_crs(report["epsg"], 4326, always_xy=True)
+    ox, oy = report["origin_utm"]
+
+    def lonlat(xy):                                  # the plan's local metres: UTM less its origin
+        return np.array(utm.transform(xy[0] + ox, xy[1] + oy))
+    worst = [(leg["leg"], c) for leg in report["legs"] for c in leg["candidate_details"]
+             if c["verdict"] == "rejected" and c["worst_lonlat_deg"] is not None]
+    meta, _, geoms, values = pyogrio.raw.read(out / "plan.gpkg", layer="worst_points")
+    col = dict(zip(meta["fields"], values))
+    assert len(geoms) == len(worst) > 0
+    for g, leg, kinds in zip(geoms, col["leg"], col["kinds"]):
+        lon, lat = shapely.from_wkb(g).coords[0]
+        match = [c for k, c in worst if k == leg and np.allclose(c["worst_lonlat_deg"], [lon, lat], rtol=0, atol=1e-9)]
+        assert match and kinds == ", ".join(dict.fromkeys(r["kind"] for r in match[0]["reasons"]))
+        # lon/lat and local metres are one place (pyproj from the report's UTM zone and origin)
+        np.testing.assert_allclose(lonlat(match[0]["worst_xy_m"]), [lon, lat], atol=1e-9)
+    for leg in report["legs"]:
+        for c in leg["candidate_details"]:
+            for r in c["reasons"]:
+                assert (r["xy_m"] is None) == (r["lonlat_deg"] is None)
+                if r["xy_m"] is not None:
+                    np.testing.assert_allclose(lonlat(r["xy_m"]), r["lonlat_deg"], atol=1e-9)
+    info = pyogrio.read_info(out / "plan.gpkg", layer="legs")
+    assert info["dataset_metadata"]["input.path"] == str(Path(src).resolve())

@@ -167,10 +167,14 @@ def _write_gdal(path, driver, geoms, names):
 
 @pytest.mark.parametrize("fmt", ["geojson", "kml", "gpkg"])
 def test_point_and_line_obstacles_of_other_formats_keep_the_robot_out(fmt, keep_out_field, tmp_path):
-    """The Farmdok boundary with three points to visit, a pole (a point) and a fence (a line)
-    across the straight lines between them: GeoJSON with roles, KML and GeoPackage written by
-    GDAL with names (the pole and the fence by the words of their names)."""
-    _, truth, _, flags = keep_out_field
+    """The Farmdok boundary with three points to visit, a pole (a point), a pond (a polygon)
+    and a fence (a line) across the straight lines between them: GeoJSON with roles, KML and
+    GeoPackage written by GDAL with names (the keep-outs by the words of their names)."""
+    path0, truth, _, flags = keep_out_field
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        f0 = fields.load_field(path0)
+    pond = shapely.Polygon(f0.to_lonlat(np.asarray(shapely.box(-28.0, -27.0, -24.0, -23.0).exterior.coords)))
     ring = [(float(d), float(c)) for c, d in re.findall(r'<PNT A="2" C="([-0-9.]+)" D="([-0-9.]+)"',
                                                         FARMDOK.read_text())]
     stops = [flags[0], flags[1], flags[2]]
@@ -184,6 +188,8 @@ def test_point_and_line_obstacles_of_other_formats_keep_the_robot_out(fmt, keep_
                    "geometry": {"type": "Point", "coordinates": list(p)}} for k, p in enumerate(stops)]
         feats += [{"type": "Feature", "properties": {"role": "obstacle", "name": "pole"},
                    "geometry": {"type": "Point", "coordinates": [pole.x, pole.y]}},
+                  {"type": "Feature", "properties": {"role": "obstacle", "name": "pond"},
+                   "geometry": shapely.geometry.mapping(pond)},
                   {"type": "Feature", "properties": {"role": "obstacle", "name": "fence", "width_m": 2.0},
                    "geometry": {"type": "LineString", "coordinates": list(map(list, fence_line.coords))}}]
         path = tmp_path / "f.geojson"
@@ -192,12 +198,12 @@ def test_point_and_line_obstacles_of_other_formats_keep_the_robot_out(fmt, keep_
     else:
         path = tmp_path / f"f.{fmt}"
         _write_gdal(path, "KML" if fmt == "kml" else "GPKG",
-                    [shapely.Polygon(ring)] + [shapely.Point(p) for p in stops] + [pole, fence_line],
-                    ["Lagerfeld", "S1", "S2", "S3", "pole", "fence"])
+                    [shapely.Polygon(ring)] + [shapely.Point(p) for p in stops] + [pole, pond, fence_line],
+                    ["Lagerfeld", "S1", "S2", "S3", "pole", "pond", "fence"])
         keep_line = 0.5                                   # the default width, 1 m
     proc, notes = check_notes(path)
     assert proc.returncode == 0, proc.stderr
-    assert re.search(r"obstacles: 2\b", proc.stdout), proc.stdout
+    assert re.search(r"obstacles: 3\b", proc.stdout), proc.stdout
     out = tmp_path / "plan"
     proc = run("plan", path, "-o", out, "--time-budget", "20")
     assert proc.returncode == 0, proc.stderr
@@ -208,6 +214,8 @@ def test_point_and_line_obstacles_of_other_formats_keep_the_robot_out(fmt, keep_
     bodies = body_rectangles(np.asarray(x), np.asarray(y), traj["theta_rad"], controller.RobotParams.default())
     assert shapely.distance(utm(pole), bodies).min() >= 1.0 - 1e-3
     assert shapely.distance(utm(fence_line), bodies).min() >= keep_line - 1e-3
+    assert not shapely.intersects(utm(pond), bodies).any()
     # both lie across the legs: without them the straight line would pass within the keep-out
     straight = shapely.LineString([to_utm.transform(*p) for p in stops])
     assert straight.distance(utm(pole)) < 0.5 and straight.distance(utm(fence_line)) < 0.5
+    assert straight.intersects(utm(pond))

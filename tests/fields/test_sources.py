@@ -301,3 +301,60 @@ def test_a_real_kml_of_planting_plots_is_four_fields_at_their_geodesic_areas():
             continue
         # 2 degrees west of the zone's central meridian areas grow by about 0.035 %
         assert abs(f.area_ha * 1e4 / geodesic_area(ring) - 1.00035) < 2e-4
+
+
+@pytest.mark.parametrize("key", ["name", "Name", "NAME", "fieldName", "FIELD_NAME"])
+def test_field_names_in_the_keys_and_cases_exports_write(tmp_path, key):
+    """QGIS and Fields2Cover write ``Name`` or ``NAME``, FieldView ``fieldName``: each names the
+    field, and ``--field`` picks it by that name."""
+    ring = boundary_lonlat((ISOXML / "farmdok_field_export" / "TASKDATA.XML").read_text())
+    east = ring + [0.01, 0.0]
+    feats = [{"type": "Feature", "properties": {"role": "boundary", key: nm},
+              "geometry": {"type": "Polygon", "coordinates": [r.tolist()]}}
+             for nm, r in (("field1", ring), ("field2", east))]
+    path = tmp_path / "two.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    src = quiet(fields.read_fields, path)
+    assert [s.name for s in src] == ["field1", "field2"]
+    f = quiet(fields.load_field, path, "field2")
+    assert abs(f.area_ha * 1e4 / geodesic_area(east) - 1) < 2e-3
+
+
+def _small_with_heading(tmp_path, offset_deg):
+    """The small example with waypoint P01's heading turned ``offset_deg`` off its row, whose
+    true bearing is the geodesic azimuth of the row's own two ends (pyproj.Geod)."""
+    data = json.loads(fields.example_path("small").read_text())
+    wp = next(f for f in data["features"] if f["properties"].get("id") == "P01")
+    p = np.asarray(wp["geometry"]["coordinates"])
+    rows = [np.asarray(f["geometry"]["coordinates"]) for f in data["features"] if f["properties"]["role"] == "row"]
+    row = min(rows, key=lambda r: shapely.LineString(r).distance(shapely.Point(p)))
+    azimuth = GEOD.inv(row[0, 0], row[0, 1], row[1, 0], row[1, 1])[0]
+    wp["properties"]["heading_deg"] = azimuth + offset_deg
+    path = tmp_path / "small.geojson"
+    path.write_text(json.dumps(data))
+    return path, azimuth
+
+
+@pytest.mark.parametrize("offset_deg", [0.9, -2.0, 6.0])
+def test_a_heading_a_few_degrees_off_its_row_is_driven_along_it(tmp_path, offset_deg):
+    path, azimuth = _small_with_heading(tmp_path, offset_deg)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        f = fields.load_field(path)
+    w = next(w for w in f.waypoints if w.id == "P01")
+    bearing = float(f.bearing_from_heading(w.heading_rad, [w.xy])[0])
+    assert abs((bearing - azimuth + 180) % 360 - 180) < 0.02          # along the row, as it was heading
+    note = next(str(m.message) for m in caught if "P01" in str(m.message))
+    assert f"{abs(offset_deg):.1f} deg off its row" in note
+
+
+def test_a_heading_beyond_the_tolerance_is_refused_naming_both_angles(tmp_path):
+    path, azimuth = _small_with_heading(tmp_path, 12.0)
+    with pytest.raises(FieldError) as err:
+        quiet(fields.load_field, path)
+    msg = str(err.value)
+    assert f"heads {azimuth + 12.0:.1f} deg" in msg and f"its row runs {azimuth:.1f} deg" in msg and "12.0 deg off" in msg
+    # a wider tolerance takes it
+    f = quiet(fields.load_field, path, settings=fields.ReadSettings(heading_tolerance_deg=15.0))
+    w = next(w for w in f.waypoints if w.id == "P01")
+    assert abs((float(f.bearing_from_heading(w.heading_rad, [w.xy])[0]) - azimuth + 180) % 360 - 180) < 0.02

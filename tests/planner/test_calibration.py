@@ -120,3 +120,17 @@ def test_a_calibration_is_for_one_controller(tmp_path):
         PlanConfig(kappa_max=f"calibrated:{path}")
     with pytest.raises(ControllerError, match="steering_pair"):
         PlanConfig(controller=ControllerSpec(steering_pair="wheels 1 and 4"))
+
+
+def test_the_library_run_in_parts_is_the_one_batch_and_says_how_far_it_is():
+    from fieldplan.controller import simulate_batch
+    calls = []
+    cal = calibrate(R0, trials=3, per_kind=2, progress=lambda done, total: calls.append((done, total)))
+    lib = manoeuvres(R0, 0.8, 2)
+    spec = default_spec(R0)
+    groups = np.repeat(np.arange(len(lib)), 3)
+    plant = spec.plant(R0, spec.draw(np.random.default_rng(0), len(groups)))
+    res = simulate_batch(lib, R0, ControllerSpec().controller(R0), plant, groups=groups)
+    tracked = [int((res.status[groups == i] == "tracked").sum()) for i in range(len(lib))]
+    assert [m["tracked"] for m in cal.provenance["manoeuvres"]] == tracked
+    assert calls[0] == (0, len(lib)) and calls[-1] == (len(lib), len(lib)) and sorted(calls) == calls

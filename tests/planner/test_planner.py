@@ -425,9 +425,11 @@ def test_the_plan_is_the_same_for_one_and_two_workers_and_for_a_leg_planned_alon
     cfg = PlanConfig(time_budget_s=18.0)
     seen = []
     one = planner.plan_survey(small, R0, cfg, workers=1)
-    two = planner.plan_survey(small, R0, cfg, workers=2, progress=lambda d, n, leg: seen.append((d, n, leg.index)))
+    two = planner.plan_survey(small, R0, cfg, workers=2,
+                              progress=lambda d, n, leg: seen.append((d, n, None if leg is None else leg.index)))
     n = len(small.waypoints) - 1
-    assert seen == [(k + 1, n, k) for k in range(n)]        # each leg reported once, in order
+    # the waypoints checked, then each leg reported once, in order
+    assert seen == [(0, n, None)] + [(k + 1, n, k) for k in range(n)]
     w = small.waypoints
     alone = planner.plan_leg(small, R0, planner.waypoint_pose(w[1]), planner.waypoint_pose(w[2]), cfg, index=1)
     for a, b in zip(one.legs, two.legs):
