@@ -142,12 +142,12 @@ def _plan_files(plan) -> dict:
     }
 
 
-def _write_plan(outdir, plan, ros: bool) -> list[str]:
+def _write_plan(outdir, plan, args) -> list[str]:
     files = _plan_files(plan)
     _write_outputs(outdir, files)
     names = list(files)
-    if ros:
-        names.append(_write_bag(plan, os.path.join(outdir, "ros2_bag"), replace=True)["path"])
+    if args.ros:
+        names.append(_write_bag(plan, os.path.join(outdir, "ros2_bag"), args, replace=True)["path"])
     return names
 
 
@@ -196,7 +196,7 @@ def cmd_plan(args, field_path) -> int:
     plan, default_outdir = _planned(args, field_path, sources, robot, say)
     from fieldplan.planner import report
     outdir = args.outdir or default_outdir
-    names = _write_plan(outdir, plan, args.ros)
+    names = _write_plan(outdir, plan, args)
     print(report.plan_table(plan))
     say(f"wrote {', '.join(os.path.basename(n) for n in names)} to {outdir}")
     return 0 if plan.success else 1
@@ -234,7 +234,7 @@ def _plan_all(args, sources, robot) -> int:
     for name, plan in planner.plan_fields(tasks, robot, workers=args.workers, scheduler=args.scheduler,
                                           progress=progress):
         plan = dataclasses.replace(plan, provenance=_provenance(args.field, *origin[name], started))
-        _write_plan(folders[name], plan, args.ros)
+        _write_plan(folders[name], plan, args)
         rows[name] = plan
     text, summary = report.farm_table([(name, f, rows[name], folders[name]) for name, f, _ in tasks], skipped)
     _write_outputs(args.outdir, {"summary.json": dumps_json(summary, indent=1)})
@@ -288,21 +288,20 @@ def _check_listing(sources) -> int:
     return 1 if bad else 0
 
 
-def _write_bag(plan, bag, replace=False) -> dict:
+def _write_bag(plan, bag, args, replace=False) -> dict:
     from fieldplan import planner
-    from fieldplan.planner import report
     replace = replace and os.path.isdir(bag) and os.path.exists(os.path.join(bag, "metadata.yaml"))
-    return planner.write_bag(report.trajectory_table(plan), plan.field.epsg, plan.field.origin_utm, bag,
-                             replace=replace)
+    frames = planner.RosFrames(map_frame=args.map_frame, utm_frame=args.utm_frame, base_frame=args.base_frame)
+    return planner.write_bag(plan, bag, replace=replace, frames=frames)
 
 
 def cmd_export_ros(args) -> int:
     from fieldplan import planner
     folder = args.outdir if os.path.isdir(args.outdir) else os.path.dirname(args.outdir)
-    out = _write_bag(planner.read_plan(args.outdir), args.output or os.path.join(folder, "ros2_bag"))
+    out = _write_bag(planner.read_plan(args.outdir), args.output or os.path.join(folder, "ros2_bag"), args)
     if not args.quiet:
-        print(f"wrote {out['counts']['/fieldplan/legs']} legs as nav_msgs/msg/Path in frame "
-              f"{out['local_frame']} (origin on /tf_static from {out['utm_frame']}) to {out['path']}")
+        print(f"wrote {out['counts']['/fieldplan/base_trajectory']} legs (base and wheel trajectories, paths) in "
+              f"frame {out['map_frame']} (origin on /tf_static from {out['utm_frame']}) to {out['path']}")
     return 0
 
 

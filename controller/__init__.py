@@ -9,7 +9,8 @@ True
 from fieldplan.errors import FieldplanError
 
 from ._arrays import ModelInputError
-from .closed_loop import BatchResult, RunStatus, SimResult, SimulationError, simulate, simulate_batch
+from .closed_loop import (BatchResult, RunStatus, SimResult, SimulationError, initial_state, simulate,
+                          simulate_batch)
 from .control import Command, FeedbackLinearizingController, all_steering_rates
 from .decoupling import decoupling_matrix, drift, kappa, pair_kappa
 from .dynamics import (coupling_matrix, computed_torque, drive_gain, eta_acceleration, h1,
@@ -25,6 +26,7 @@ from .robustness import (certified_kappa_limit, loop_gain_hinf, nonscalar_uncert
                          perturbation_bound)
 from .spec import ControllerError, ControllerSpec
 from .states import paper_chart, state_from_steering, state_from_twist, twist_norm
+from .tracker import Out, Tracker, TrackStatus
 
 __all__ = [
     "FieldplanError", "ModelInputError", "RobotParams", "RobotParamsError",
@@ -38,5 +40,5 @@ __all__ = [
     "SteeringState", "decoupling_matrix", "drift", "icr", "resteer_time", "icr_wheel_distance", "kappa",
     "sigma", "sigma_jacobian", "steering_from_twist", "wheel_angles", "wheel_turn",
     "STEERING_PAIRS", "paper_chart", "state_from_steering", "state_from_twist", "twist_norm",
-    "pair_kappa",
+    "pair_kappa", "initial_state", "Out", "Tracker", "TrackStatus",
 ]

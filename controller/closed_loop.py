@@ -180,8 +180,21 @@ RUN_STEPS_PER_CALL = 2_000_000
 
 
 def initial_state(reference, robot: RobotParams) -> np.ndarray:
-    """The state (State.SIZE,) on the reference at t = 0, moving with it; at rest, with the
-    wheels set for the way the reference starts to move (its acceleration)."""
+    """The state on the reference at t = 0, moving with it; at rest, with the wheels set for the
+    way the reference starts to move (its acceleration): where simulate starts a run.
+
+    Parameters
+    ----------
+    reference : Reference
+        The reference.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    numpy.ndarray, shape (State.SIZE,)
+        The chart-free state (fieldplan.controller.layouts.State).
+    """
     xi, xid, xidd, _ = _samples(reference, np.zeros(1))
     m = path_motion(xi, xid, xidd, robot)
     xi, tw, start = xi[0], m.twist[0], m.twist_rate[0]
@@ -377,8 +390,10 @@ def _accumulators(m):
             "diverged_at": np.full(m, np.nan), "clip_count": np.zeros((m, 3))}
 
 
-def _tables(refs, durs, k, dt_control_s, chunk=None):
-    """Reference samples of control steps k .. k + chunk - 1 (default _CHUNK), each (G, chunk, .)."""
+def reference_tables(refs, durs, k, dt_control_s, chunk=None):
+    """Reference samples of control steps k .. k + chunk - 1 (default _CHUNK) of G references
+    with durations durs (s), each array (G, chunk, .): xi, xi_dot, xi_ddot (3) and the wheel
+    angles to steer to at rest (4), at min(step * dt_control_s, duration)."""
     times = np.arange(k, k + (_CHUNK if chunk is None else chunk)) * dt_control_s
     tables = [_samples(r, np.minimum(times, d)) for r, d in zip(refs, durs)]
     return tuple(np.stack([tb[j] for tb in tables]) for j in range(4))
@@ -401,7 +416,7 @@ def _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_
     pairs = np.full(m, -1, dtype=np.int64)
     chunk = int(max(1, min(_CHUNK, RUN_STEPS_PER_CALL // max(m, 1))))
     for k in range(0, k_end, chunk):
-        table = tuple(np.ascontiguousarray(a) for a in _tables(refs, durs, k, dt_control_s, chunk))
+        table = tuple(np.ascontiguousarray(a) for a in reference_tables(refs, durs, k, dt_control_s, chunk))
         moving = loop_kernels.run_chunk(k, min(k + chunk, k_end), float(dt_control_s), substeps,
                                    float(threshold), *table, groups, last, state, pairs, int(plant.kind),
                                    plant.packed(m), bool(plant.saturate), *packs, acc["alive"],

@@ -90,11 +90,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
                 clip_count[r, j] += cmd[Cmd.CLIPPED + j]
             if k >= last_step[r]:
                 break
-            inputs(kind, cmd, rp_limits, saturate, u)
-            for j in range(n):
-                xt[j] = x[j]
-            for _ in range(substeps):
-                rk4(kind, xt, u, pp, rp_plant, h, kd, acc, y)
+            advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, acc, y)
             finite = True
             for j in range(n):
                 if not math.isfinite(xt[j]):
@@ -119,6 +115,29 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
         if alive[r] and k1 <= last_step[r]:
             moving_after += 1
     return moving_after + owing
+
+
+@jit
+def advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, acc, y):
+    """The plant over one control period under the command cmd (Cmd.SIZE,) held: its inputs
+    after the actuator limits (:func:`inputs`), then ``substeps`` RK4 steps of length h
+    (:func:`rk4`) from x (State.SIZE,) into xt; u (8,), kd (4, Chart.SIZE), acc, y scratch."""
+    inputs(kind, cmd, rp_limits, saturate, u)
+    for j in range(x.shape[0]):
+        xt[j] = x[j]
+    for _ in range(substeps):
+        rk4(kind, xt, u, pp, rp_plant, h, kd, acc, y)
+
+
+@jit_entry
+def plant_step(kind, x, cmd, rp_limits, saturate, pp, rp_plant, dt, substeps, out):
+    """:func:`advance` for one state from Python: x (State.SIZE,) under cmd held for dt (s) in
+    ``substeps`` RK4 steps, into out (State.SIZE,); the closed loop of simulate takes the same
+    step."""
+    u = np.empty(8)
+    acc, y = np.empty(CHART_SIZE), np.empty(CHART_SIZE)
+    kd = np.empty((4, CHART_SIZE))
+    advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, dt / substeps, substeps, u, out, kd, acc, y)
 
 
 @jit

@@ -9,6 +9,7 @@ So d12 = L (wheelbase) and d14 = W (track) in equations (1)-(2) of the paper.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import tomllib
@@ -62,6 +63,10 @@ class RobotParams:
     steering_lag_s : float, optional
         Time constant of the steering servos (a first-order lag), s; 0 (the default) for none.
         ``fieldplan calibrate`` draws its plants' lags up to it.
+    steering_joints, drive_joints : tuple of 4 str, optional
+        The robot's joint names (its URDF's) of the steering hinges and drive axles of wheels 1
+        to 4, for the ROS 2 wheel trajectories (default ``rear_left_steering_joint``, ...,
+        ``rear_left_wheel_joint``, ...).
 
     Raises
     ------
@@ -112,12 +117,28 @@ class RobotParams:
                                     help="largest body acceleration along the path")
     steering_lag_s: float = setting(0.0, rng=Range(0.0, 2.0, unit="s"),
                                     help="time constant of the steering servos, first order (0: none)")
+    steering_joints: tuple = setting(("rear_left_steering_joint", "front_left_steering_joint",
+                                      "front_right_steering_joint", "rear_right_steering_joint"),
+                                     help="joint names of the steering hinges of wheels 1-4 (ROS, URDF)")
+    drive_joints: tuple = setting(("rear_left_wheel_joint", "front_left_wheel_joint",
+                                   "front_right_wheel_joint", "rear_right_wheel_joint"),
+                                  help="joint names of the wheels' drive axles, wheels 1-4 (ROS, URDF)")
     # derived, not part of the parameter set
     wheel_xy: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         skip = ("max_steering_angle_rad",) if self.max_steering_angle_rad is None else ()
         validate(self, what="robot parameter ", error=RobotParamsError, skip=skip)
+        for name in ("steering_joints", "drive_joints"):
+            v = getattr(self, name)
+            if isinstance(v, str) or not isinstance(v, (list, tuple)) or len(v) != 4 or not all(
+                    isinstance(j, str) and j and not any(c.isspace() for c in j) for j in v):
+                raise RobotParamsError(f"robot parameter {name!r} = {v!r}: expected 4 joint names (wheels 1-4), "
+                                       "each a word without spaces")
+            object.__setattr__(self, name, tuple(v))
+        if len(set(self.steering_joints + self.drive_joints)) < 8:
+            raise RobotParamsError("robot parameters 'steering_joints' and 'drive_joints': the 8 joint names "
+                                   f"must differ, got {self.steering_joints + self.drive_joints}")
         if self.body_length_m < self.wheelbase_m or self.body_width_m < self.track_m:
             raise RobotParamsError(
                 "robot parameters 'body_length_m' and 'body_width_m' must be at least "
@@ -275,6 +296,9 @@ class RobotParams:
                  "# Wheel layout: 1 rear-left, 2 front-left, 3 front-right, 4 rear-right.", ""]
         for name, value in self.as_dict().items():
             meta = PARAMETERS[name].metadata
+            if isinstance(value, tuple):
+                lines += [f"# {meta['help']}", f"{name} = {json.dumps(list(value))}"]
+                continue
             lines.append(f"# {meta['help']} [{meta['range'].unit}]")
             if value is None:
                 lines.append(f"# {name} = {math.pi / 2!r}   (absent: no steering stop)")

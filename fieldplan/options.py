@@ -95,6 +95,14 @@ def _workers(sp):
                                       "depend on it")
 
 
+def _ros_frames(sp):
+    """The bag's frame ids, defaults from fieldplan.planner.RosFrames."""
+    from fieldplan.planner import RosFrames
+    for f in dataclasses.fields(RosFrames):
+        sp.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, default=f.default, metavar="ID",
+                        help=f"the bag's {f.name.split('_')[0]} frame id (default {f.default})")
+
+
 def _field_options(sp, choose=True):
     if choose:
         sp.add_argument("--field", metavar="NAME|INDEX", dest="field_choice",
@@ -175,7 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("-o", "--outdir", help="output folder (default: ./<field name>-plan in the working directory)")
         _field_options(sp, choose)
         sp.add_argument("--ros", action="store_true",
-                        help="also write the legs as a ROS 2 bag (nav_msgs/Path, MCAP) into OUTDIR/ros2_bag")
+                        help="also write the legs as a ROS 2 bag (MCAP: base and wheel trajectories, paths, "
+                             "/tf_static) into OUTDIR/ros2_bag")
+        _ros_frames(sp)
         _plan_settings(sp)
 
     sp = command("plan", help="plan a survey over a field file",
@@ -203,12 +213,14 @@ def build_parser() -> argparse.ArgumentParser:
     _field_options(sp)
 
     sp = command("export-ros", help="write a planned survey as a ROS 2 bag",
-                 description="Write each planned leg of OUTDIR as a nav_msgs/msg/Path (poses every 0.1 s, "
-                             "REP-103 local ENU frame) into a ROS 2 bag (MCAP) in OUTDIR/ros2_bag, with the "
-                             "frame's UTM origin on /tf_static and /fieldplan/map_frame. No ROS installation "
-                             "is needed.")
+                 description="Write each planned leg of OUTDIR into a ROS 2 bag (MCAP) in OUTDIR/ros2_bag: a "
+                             "trajectory_msgs/MultiDOFJointTrajectory of the base and a JointTrajectory of the "
+                             "eight wheel joints (every 0.1 s with time_from_start), a nav_msgs/Path, the "
+                             "schedule of legs and dwells, and /tf_static from the UTM frame to the map frame "
+                             "(transient-local, REP-105). No ROS installation is needed.")
     sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan' (its plan.npz), or a plan.npz")
     sp.add_argument("-o", "--output", metavar="BAG", help="bag folder to write (default OUTDIR/ros2_bag)")
+    _ros_frames(sp)
 
     sp = command("simulate", help="run a planned survey in closed loop",
                  description="Track each planned leg with the feedback-linearizing controller the plan is for "

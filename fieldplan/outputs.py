@@ -99,7 +99,8 @@ def new_folder(path, replace: bool = False):
     except OSError as exc:
         raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
     try:
-        inner = os.path.join(tmp, "new")
+        os.mkdir(os.path.join(tmp, "new"))
+        inner = os.path.join(tmp, "new", os.path.basename(os.path.abspath(path)))   # files named after it
         yield inner
         if not os.path.isdir(inner):
             raise OutputError(f"{path!r}: nothing was written")

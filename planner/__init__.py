@@ -23,18 +23,18 @@ from .montecarlo import Evaluation, EvaluationError, evaluate
 from .path import SmoothPath
 from .plan_file import PlanFileError, read_plan, write_plan
 from .results import Candidate, LegPlan, PlanError, SurveyPlan
-from .ros import RosExportError, frame_ids, write_bag
+from .ros import RosExportError, RosFrames, utm_zone, write_bag
 from .scoring import Score, score_path
 from .survey import plan_survey, survey_waypoints
 from .timing import TimingResult, time_path
 from .tour import order_waypoints, waypoint_pose
-from .trajectory import ChainTrajectory, Dwell, Trajectory
+from .trajectory import ChainTrajectory, Dwell, TimedSequence, Trajectory, survey_trajectory
 from .uncertainty import UncertaintyError, UncertaintySpec
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
 __all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "calibrate", "Candidate",
-           "ChainTrajectory", "Dwell", "evaluate", "Evaluation", "EvaluationError", "FarmError",
-           "FieldplanError", "frame_ids", "LegPlan", "LegStatus", "order_waypoints", "plan_fields",
+           "ChainTrajectory", "Dwell", "TimedSequence", "survey_trajectory", "evaluate", "Evaluation", "EvaluationError", "FarmError",
+           "FieldplanError", "RosFrames", "utm_zone", "LegPlan", "LegStatus", "order_waypoints", "plan_fields",
            "plan_leg", "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS",
            "PlanFileError", "pose_problem", "read_plan", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
            "SurveyPlan", "survey_waypoints", "time_path", "TimingResult", "Trajectory", "UncertaintyError",

@@ -158,6 +158,30 @@ def survey_report(plan) -> dict:
     }
 
 
+def leg_starts(plan) -> list:
+    """When each planned leg starts on the survey's clock: the legs before it, each followed by
+    its end waypoint's dwell.
+
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan.
+
+    Returns
+    -------
+    list of (LegPlan, float)
+        The planned legs in driving order with their start times, s.
+    """
+    dwell = {w.id: w.dwell_s for w in plan.field.waypoints}
+    out, t0 = [], 0.0
+    for leg in plan.legs:
+        if leg.trajectory is None:
+            continue
+        out.append((leg, t0))
+        t0 += leg.trajectory.duration_s + dwell.get(leg.to_id, 0.0)
+    return out
+
+
 def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
     """The planned legs on one clock: a row every ``dt_s`` from 0 (t = k dt_s, no step longer or
     shorter, no time written twice), legs one after another; through a waypoint's dwell the
@@ -179,14 +203,10 @@ def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
     -------
     numpy.ndarray, shape (K, len(COLUMNS))
     """
-    dwell = {w.id: w.dwell_s for w in plan.field.waypoints}
-    legs = [leg for leg in plan.legs if leg.trajectory is not None]
-    if not legs:
+    timed = leg_starts(plan)
+    if not timed:
         return np.empty((0, len(COLUMNS)))
-    starts, t0 = [], 0.0
-    for leg in legs:
-        starts.append(t0)
-        t0 += leg.trajectory.duration_s + dwell.get(leg.to_id, 0.0)
+    legs, starts = [leg for leg, _ in timed], [t for _, t in timed]
     end = starts[-1] + legs[-1].trajectory.duration_s
     t_all = np.arange(int(np.ceil(end / dt_s - 1e-9)) + 1) * dt_s
     which = np.searchsorted(np.asarray(starts), t_all + 1e-9 * dt_s, side="right") - 1

@@ -40,20 +40,24 @@ class TimedPath(Reference):
         """
 
     @abc.abstractmethod
-    def sample(self, t) -> dict:
+    def sample(self, t, rates: bool = False) -> dict:
         """Everything at times t.
 
         Parameters
         ----------
         t : array_like, shape (N,)
             Times, s.
+        rates : bool, optional
+            Also ``twist_rate`` (N, 3), the body twist's time derivative, and ``beta_rate``
+            (N, 4), the wheels' steering rates, rad/s (0 where a wheel sits on the ICR, whose
+            angle is then undefined).
 
         Returns
         -------
         dict
             t, s, pose (N, 3), xi_dot, xi_ddot, twist (vehicle frame), v (m/s), omega, beta
             (N, 4), eta, wheel_speed (N, 4), kappa (of the controller the path is for; inf at
-            rest), icr_distance_m.
+            rest), icr_distance_m (and the rates).
         """
 
 
@@ -134,17 +138,21 @@ class Trajectory(TimedPath):
         q, dq, ddq = self.path(s, 0), self.path(s, 1), self.path(s, 2)
         return q, dq * sd[:, None], ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
 
-    def sample(self, t) -> dict:
+    def sample(self, t, rates: bool = False) -> dict:
         s, sd, sdd = self.s_at(t)
         q, xid, xidd = self._xi(s, sd, sdd)
-        m = path_motion(q, xid, None, self.robot)
+        m = path_motion(q, xid, xidd if rates else None, self.robot)
         tw, st = m.twist, m.steering
         kap = self.controller.kappa(tw, self.robot, steering=st)
         icr = icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], self.robot)
-        return {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
-                "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
-                "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,
-                "icr_distance_m": icr}
+        out = {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
+               "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
+               "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,
+               "icr_distance_m": icr}
+        if rates:
+            out["twist_rate"] = m.twist_rate
+            out["beta_rate"] = np.where(np.isfinite(m.beta_rate), m.beta_rate, 0.0)
+        return out
 
 
 #: Time (s) kept at each stop beyond the re-steering itself, for the steering loop to settle
@@ -202,50 +210,40 @@ class Dwell(TimedPath):
     def steer_at(self, t):
         return np.tile(self.beta_to, (np.size(t), 1))
 
-    def sample(self, t) -> dict:
+    def sample(self, t, rates: bool = False) -> dict:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         n = len(t)
         turn = wheel_turn(self.beta_from, self.beta_to)
-        frac = np.clip(t[:, None] * self.robot.max_steering_rate_rad_s / np.maximum(np.abs(turn), 1e-12), 0, 1)
+        rate = self.robot.max_steering_rate_rad_s
+        frac = np.clip(t[:, None] * rate / np.maximum(np.abs(turn), 1e-12), 0, 1)
         beta = wheel_turn(0.0, self.beta_from + frac * turn)
-        return {"t": t, "s": np.zeros(n), "pose": np.tile(self.pose, (n, 1)),
-                "xi_dot": np.zeros((n, 3)), "xi_ddot": np.zeros((n, 3)), "twist": np.zeros((n, 3)),
-                "v": np.zeros(n), "omega": np.zeros(n), "beta": beta, "eta": np.zeros(n),
-                "wheel_speed": np.zeros((n, 4)), "kappa": np.full(n, np.inf),
-                "icr_distance_m": icr_wheel_distance(beta[:, 0], beta[:, 1], self.robot)}
+        out = {"t": t, "s": np.zeros(n), "pose": np.tile(self.pose, (n, 1)),
+               "xi_dot": np.zeros((n, 3)), "xi_ddot": np.zeros((n, 3)), "twist": np.zeros((n, 3)),
+               "v": np.zeros(n), "omega": np.zeros(n), "beta": beta, "eta": np.zeros(n),
+               "wheel_speed": np.zeros((n, 4)), "kappa": np.full(n, np.inf),
+               "icr_distance_m": icr_wheel_distance(beta[:, 0], beta[:, 1], self.robot)}
+        if rates:
+            out["twist_rate"] = np.zeros((n, 3))
+            out["beta_rate"] = np.where(frac < 1.0, rate * np.sign(turn), 0.0)
+        return out
 
 
-class ChainTrajectory(TimedPath):
-    """Timed pieces of a PiecewisePath one after another (s counted along the whole path). At
-    each join the robot is at rest and its wheels must turn from the angles that end one piece
-    to those that start the next (a spin on the spot needs them tangent to a circle about the
-    centre): a :class:`Dwell` of the re-steering time at the steering-rate limit plus
-    STEER_SETTLE_S holds the pose meanwhile (fieldplan.controller.resteer_time), and
-    ``steer_at`` tells the controller where to steer.
+class TimedSequence(TimedPath):
+    """Timed parts one after another (s counted along them all): a survey's legs with the dwells
+    between them (:func:`survey_trajectory`), or a leg's pieces (:class:`ChainTrajectory`).
 
     Parameters
     ----------
-    path : PiecewisePath
-        The pieces' path.
-    trajs : sequence of Trajectory
-        Each piece timed, rest to rest.
+    parts : sequence of TimedPath
+        The parts, in driving order.
+    offsets : sequence of float
+        Where along the whole each part's s starts, m.
     """
 
-    def __init__(self, path, trajs):
-        self.path = path
-        self.trajs = list(trajs)
-        self.robot = robot = self.trajs[0].robot
-        parts, offsets = [self.trajs[0]], [0.0]
-        for k in range(1, len(self.trajs)):
-            prev, nxt = path.pieces[k - 1], path.pieces[k]
-            b0 = end_wheel_angles(prev, robot, prev.length_m)
-            b1 = end_wheel_angles(nxt, robot, 0.0)
-            dwell_s = dwell_time_s(b0, b1, robot)
-            pose = self.trajs[k - 1].xi_at(np.array([self.trajs[k - 1].duration_s]))[0][0]
-            parts += [Dwell(pose, b0, b1, dwell_s, robot), self.trajs[k]]
-            offsets += [path.offsets[k], path.offsets[k]]
-        self.parts, self.part_offsets = parts, np.array(offsets)
-        self.starts = np.concatenate([[0.0], np.cumsum([p.duration_s for p in parts])])
+    def __init__(self, parts, offsets):
+        self.parts, self.part_offsets = list(parts), np.asarray(offsets, dtype=float)
+        self.robot = self.parts[0].robot
+        self.starts = np.concatenate([[0.0], np.cumsum([p.duration_s for p in self.parts])])
 
     @property
     def duration_s(self) -> float:
@@ -277,13 +275,13 @@ class ChainTrajectory(TimedPath):
     def steer_at(self, t):
         return self._gather(t, lambda k, part, tl: (part.steer_at(tl),), [(4,)])[0]
 
-    def sample(self, t) -> dict:
+    def sample(self, t, rates: bool = False) -> dict:
         t, idx = self._piece(t)
         parts = []
         for k, part in enumerate(self.parts):
             m = idx == k
             if m.any():
-                d = part.sample(t[m] - self.starts[k])
+                d = part.sample(t[m] - self.starts[k], rates)
                 d["t"] = t[m]
                 d["s"] = d["s"] + self.part_offsets[k]
                 parts.append((m, d))
@@ -295,3 +293,77 @@ class ChainTrajectory(TimedPath):
                 arr[m] = d[key]
             out[key] = arr
         return out
+
+
+class ChainTrajectory(TimedSequence):
+    """Timed pieces of a PiecewisePath one after another (s counted along the whole path). At
+    each join the robot is at rest and its wheels must turn from the angles that end one piece
+    to those that start the next (a spin on the spot needs them tangent to a circle about the
+    centre): a :class:`Dwell` of the re-steering time at the steering-rate limit plus
+    STEER_SETTLE_S holds the pose meanwhile (fieldplan.controller.resteer_time), and
+    ``steer_at`` tells the controller where to steer.
+
+    Parameters
+    ----------
+    path : PiecewisePath
+        The pieces' path.
+    trajs : sequence of Trajectory
+        Each piece timed, rest to rest.
+    """
+
+    def __init__(self, path, trajs):
+        self.path = path
+        self.trajs = list(trajs)
+        robot = self.trajs[0].robot
+        parts, offsets = [self.trajs[0]], [0.0]
+        for k in range(1, len(self.trajs)):
+            prev, nxt = path.pieces[k - 1], path.pieces[k]
+            b0 = end_wheel_angles(prev, robot, prev.length_m)
+            b1 = end_wheel_angles(nxt, robot, 0.0)
+            dwell_s = dwell_time_s(b0, b1, robot)
+            pose = self.trajs[k - 1].xi_at(np.array([self.trajs[k - 1].duration_s]))[0][0]
+            parts += [Dwell(pose, b0, b1, dwell_s, robot), self.trajs[k]]
+            offsets += [path.offsets[k], path.offsets[k]]
+        super().__init__(parts, offsets)
+
+
+def survey_trajectory(plan) -> TimedSequence:
+    """A survey as one timed reference: its planned legs in driving order, each followed by a
+    :class:`Dwell` at its end waypoint for the waypoint's dwell (the wheels turned meanwhile to
+    the angles the next leg starts with), on the clock of trajectory.csv
+    (fieldplan.planner.report.leg_starts). What a robot's tracker follows from the start of the
+    survey to its end (fieldplan.controller.Tracker).
+
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan (legs without a trajectory are left out).
+
+    Returns
+    -------
+    TimedSequence
+
+    Raises
+    ------
+    ValueError
+        If no leg is planned (fieldplan.planner.PlanError).
+    """
+    from .results import PlanError
+    dwell = {w.id: w.dwell_s for w in plan.field.waypoints}
+    legs = [leg for leg in plan.legs if leg.trajectory is not None]
+    if not legs:
+        raise PlanError("the plan has no planned leg to follow")
+    parts, offsets, s0 = [], [], 0.0
+    for k, leg in enumerate(legs):
+        traj = leg.trajectory
+        parts.append(traj)
+        offsets.append(s0)
+        s0 += traj.path.length_m
+        if k + 1 < len(legs):
+            end = traj.sample(np.array([traj.duration_s]))
+            nxt = legs[k + 1].trajectory
+            b0 = end_wheel_angles(traj.path, traj.robot, traj.path.length_m)
+            b1 = end_wheel_angles(nxt.path, nxt.robot, 0.0)
+            parts.append(Dwell(end["pose"][0], b0, b1, dwell.get(leg.to_id, 0.0), traj.robot))
+            offsets.append(s0)
+    return TimedSequence(parts, offsets)

@@ -69,40 +69,120 @@ def test_a_start_and_a_return_leg(start_return):
         assert abs(math.remainder(float(r["theta_rad"]), 2 * math.pi)) < 1e-3
 
 
-def test_ros2_bag_holds_the_trajectory(start_return):
+def _bag(path):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
-    f, _, out, _ = start_return
-    rep = json.loads((out / "report.json").read_text())
-    rows = read_csv(out / "trajectory.csv")
-    by_leg = {}
-    for r in rows:
-        by_leg.setdefault(int(r["leg"]), []).append(r)
-    with AnyReader([out / "ros2_bag"], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-        assert reader.connections[0].ext.serialization_format == "cdr"
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        assert all(c.ext.serialization_format == "cdr" for c in reader.connections)
         msgs = {c.topic: [] for c in reader.connections}
         for conn, t_ns, raw in reader.messages():
             msgs[conn.topic].append((t_ns, reader.deserialize(raw, conn.msgtype)))
-    zone = f"utm{f.epsg % 100}N"
+    return msgs
+
+
+def _seconds(d):
+    return d.sec + 1e-9 * d.nanosec
+
+
+def test_ros2_bag_holds_the_trajectories_the_csv_gives(start_return):
+    """Read back with rosbags: per leg a MultiDOFJointTrajectory of the base and a JointTrajectory
+    of the wheels that agree with trajectory.csv (interpolated at their times), whose velocities
+    are the finite differences of their positions; /tf_static utm -> map offered transient-local;
+    the dwell of the field file in the schedule."""
+    from ruamel.yaml import YAML
+    f, _, out, _ = start_return
+    rep = json.loads((out / "report.json").read_text())
+    rows = read_csv(out / "trajectory.csv")
+    col = {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0] if k != "direction"}
+    msgs = _bag(out / "ros2_bag")
     (tf,) = [m for _, m in msgs["/tf_static"]]
     tr = tf.transforms[0]
-    assert tr.header.frame_id == zone and tr.child_frame_id == zone + "_local"
+    assert tr.header.frame_id == "utm" and tr.child_frame_id == "map"
     assert (tr.transform.translation.x, tr.transform.translation.y) == tuple(rep["origin_utm"])
-    note = json.loads(msgs["/fieldplan/map_frame"][0][1].data)
-    assert note["epsg"] == f.epsg == rep["epsg"]
+    meta = YAML(typ="safe").load((out / "ros2_bag" / "metadata.yaml").read_text())
+    topics = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in meta["rosbag2_bagfile_information"]["topics_with_message_count"]}
+    (qos,) = topics["/tf_static"]["offered_qos_profiles"]
+    assert qos["durability"] == "transient_local" and qos["reliability"] == "reliable" and qos["depth"] == 1
+    sched = json.loads(msgs["/fieldplan/schedule"][0][1].data)
+    src = json.loads((out.parent / "small.geojson").read_text())
+    dwell = {p["properties"]["id"]: p["properties"]["dwell_s"] for p in src["features"]
+             if p["properties"].get("role") == "waypoint"}
+    planned = [leg for leg in rep["legs"] if leg["status"] == "planned"]
+    assert [s["leg"] for s in sched["legs"]] == [leg["leg"] for leg in planned]
+    for s in sched["legs"]:
+        assert s["dwell_after_s"] == dwell.get(s["to"], 0.0)
+    from fieldplan.planner import read_plan
+    legs = {leg.index: leg for leg in read_plan(out).legs}
+    bases = [m for _, m in msgs["/fieldplan/base_trajectory"]]
+    wheels = [m for _, m in msgs["/fieldplan/wheel_trajectory"]]
     paths = [m for _, m in msgs["/fieldplan/legs"]]
-    assert len(paths) == len(by_leg)
-    for path, leg in zip(paths, sorted(by_leg)):
-        ref = by_leg[leg]
-        assert path.header.frame_id == zone + "_local" and len(path.poses) == len(ref)
-        for p, r in zip(path.poses, ref):
-            assert abs(p.pose.position.x - float(r["x_m"])) < 1e-3 and abs(p.pose.position.y - float(r["y_m"])) < 1e-3
-            q = p.pose.orientation
-            assert abs(q.x) < 1e-12 and abs(q.y) < 1e-12 and abs(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2 - 1) < 1e-12
-            yaw = 2 * math.atan2(q.z, q.w)
-            assert abs(math.remainder(yaw - float(r["theta_rad"]), 2 * math.pi)) < 1e-5
-            # the bag keeps the time to the nanosecond, trajectory.csv to the millisecond
-            assert abs(p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec - float(r["t_s"])) <= 5e-4 + 1e-9
+    assert len(bases) == len(wheels) == len(paths) == len(planned)
+    t_csv = col["t_s"]
+    theta_csv = np.unwrap(col["theta_rad"])
+    for s, base, wheel, path in zip(sched["legs"], bases, wheels, paths):
+        assert base.header.frame_id == "map" and base.joint_names == ["base_link"]
+        assert wheel.joint_names == ["rear_left_steering_joint", "front_left_steering_joint",
+                                     "front_right_steering_joint", "rear_right_steering_joint",
+                                     "rear_left_wheel_joint", "front_left_wheel_joint",
+                                     "front_right_wheel_joint", "rear_right_wheel_joint"]
+        tl = np.array([_seconds(p.time_from_start) for p in base.points])
+        assert tl[0] == 0 and np.all(np.diff(tl) > 0) and abs(tl[-1] - s["duration_s"]) < 1e-8
+        assert np.array_equal(tl, [_seconds(p.time_from_start) for p in wheel.points])
+        T = s["start_s"] + tl
+        xy = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y] for p in base.points])
+        yaw = np.array([2 * math.atan2(p.transforms[0].rotation.z, p.transforms[0].rotation.w) for p in base.points])
+        # where the CSV's rows bracket the time within the leg (not across its end to the held rows)
+        inside = (T <= math.floor((s["start_s"] + s["duration_s"]) / 0.1 + 1e-9) * 0.1) & \
+            (T >= math.ceil(s["start_s"] / 0.1 - 1e-9) * 0.1)
+        for k, v in ((0, "x_m"), (1, "y_m")):        # the CSV's 0.1 s samples, linearly: within 2 mm
+            assert np.abs(xy[inside, k] - np.interp(T[inside], t_csv, col[v])).max() < 2e-3
+        # (a spin's angular acceleration makes linear interpolation err by up to omega' dt^2 / 8)
+        assert np.abs(np.angle(np.exp(1j * (yaw[inside] - np.interp(T[inside], t_csv, theta_csv))))).max() < 1e-2
+        # velocities (body frame) against the positions' central differences
+        vel = np.array([[p.velocities[0].linear.x, p.velocities[0].linear.y, p.velocities[0].angular.z]
+                        for p in base.points])
+        acc = np.array([[p.accelerations[0].linear.x, p.accelerations[0].linear.y, p.accelerations[0].angular.z]
+                        for p in base.points])
+        h = np.diff(tl)[:-1]
+        ok = np.abs(h - 0.1) < 1e-9
+        dxy = (xy[2:] - xy[:-2]) / (2 * 0.1)
+        c, sn = np.cos(yaw[1:-1]), np.sin(yaw[1:-1])
+        body = np.column_stack([c * dxy[:, 0] + sn * dxy[:, 1], -sn * dxy[:, 0] + c * dxy[:, 1]])
+        assert np.percentile(np.abs(body[ok] - vel[1:-1][ok][:, :2]), 95) < 5e-3
+        dv = (vel[2:] - vel[:-2]) / (2 * 0.1)
+        assert np.percentile(np.abs(dv[ok] - acc[1:-1][ok]), 90) < 0.02
+        # wheels: angles, steering rates and spin rates of the plan read back (plan.npz) at the
+        # points' times (kept to the nanosecond); drive positions the spin integrated
+        pos = np.array([p.positions for p in wheel.points])
+        rate = np.array([p.velocities for p in wheel.points])
+        smp = legs[s["leg"]].trajectory.sample(np.r_[tl[:-1], s["duration_s"]], rates=True)
+        np.testing.assert_allclose(pos[:, :4], smp["beta"], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(rate[:, :4], smp["beta_rate"], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(rate[:, 4:], smp["wheel_speed"], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(xy, smp["pose"][:, :2], rtol=0, atol=1e-8)
+        # steering rates against the angles' central differences, where no wheel re-steers fast
+        dbeta = (pos[2:, :4] - pos[:-2, :4]) / (2 * 0.1)
+        assert np.percentile(np.abs(dbeta[ok] - rate[1:-1, :4][ok]), 90) < 0.02
+        dpos = (pos[2:, 4:] - pos[:-2, 4:]) / (2 * 0.1)
+        assert np.percentile(np.abs(dpos[ok] - rate[1:-1, 4:][ok]), 95) < 2e-2
+        # the Path: the same poses, stamped on the survey's clock
+        assert path.header.frame_id == "map" and len(path.poses) == len(base.points)
+        assert np.allclose([_seconds(p.header.stamp) for p in path.poses], T, atol=1e-9)
+
+
+def test_the_bag_frames_are_options(start_return, tmp_path):
+    _, _, out, _ = start_return
+    proc = run("export-ros", out, "-o", tmp_path / "bag", "--map-frame", "field", "--utm-frame", "utm_32n",
+               "--base-frame", "robot")
+    assert proc.returncode == 0, proc.stderr
+    msgs = _bag(tmp_path / "bag")
+    tr = msgs["/tf_static"][0][1].transforms[0]
+    assert (tr.header.frame_id, tr.child_frame_id) == ("utm_32n", "field")
+    base = msgs["/fieldplan/base_trajectory"][0][1]
+    assert base.header.frame_id == "field" and base.joint_names == ["robot"]
+    bad = run("export-ros", out, "-o", tmp_path / "bag2", "--map-frame", "map", "--utm-frame", "map")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "differ" in bad.stderr
+    assert not (tmp_path / "bag2").exists()
 
 
 def test_export_ros_writes_the_same_bag_again(start_return, tmp_path):
@@ -111,7 +191,9 @@ def test_export_ros_writes_the_same_bag_again(start_return, tmp_path):
     assert proc.returncode == 0, proc.stderr
     a = sorted(p.name for p in (out / "ros2_bag").iterdir())
     b = sorted(p.name for p in (tmp_path / "bag").iterdir())
-    assert a == b
+    assert a == ["metadata.yaml", "ros2_bag.mcap"] and b == ["bag.mcap", "metadata.yaml"]   # named after the bag
+    ma, mb = _bag(out / "ros2_bag"), _bag(tmp_path / "bag")
+    assert {k: len(v) for k, v in ma.items()} == {k: len(v) for k, v in mb.items()}
     again = run("export-ros", out, "-o", tmp_path / "bag")
     assert again.returncode == 2 and "exists" in again.stderr
 
@@ -351,3 +433,27 @@ def test_worst_points_layer_and_reasons_in_lonlat(start_return):
                     np.testing.assert_allclose(lonlat(r["xy_m"]), r["lonlat_deg"], atol=1e-9)
     info = pyogrio.read_info(out / "plan.gpkg", layer="legs")
     assert info["dataset_metadata"]["input.path"] == str(Path(src).resolve())
+
+
+def test_the_nav2_example_lists_legs_with_their_dwell_and_says_in_one_line_that_ros_is_missing(start_return):
+    _, _, out, _ = start_return
+    example = ROOT / "examples" / "send_legs_nav2.py"
+    proc = subprocess.run([sys.executable, str(example), str(out / "ros2_bag")], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    src = json.loads((out.parent / "small.geojson").read_text())
+    dwell = {p["properties"]["id"]: p["properties"]["dwell_s"] for p in src["features"]
+             if p["properties"].get("role") == "waypoint"}
+    rep = json.loads((out / "report.json").read_text())
+    lines = [l for l in proc.stdout.splitlines() if l.strip().startswith("leg ")]
+    assert len(lines) == sum(leg["status"] == "planned" for leg in rep["legs"])
+    for line, leg in zip(lines, rep["legs"]):
+        assert line.endswith(f"then dwell {dwell.get(leg['to'], 0.0):g} s")
+    try:
+        import rclpy  # noqa: F401
+        pytest.skip("ROS 2 is installed here")
+    except ImportError:
+        pass
+    proc = subprocess.run([sys.executable, str(example), str(out / "ros2_bag"), "--send"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 1 and len(proc.stderr.strip().splitlines()) == 1 and "ROS 2" in proc.stderr

@@ -1,0 +1,88 @@
+"""The tracking runtime: a loop of Tracker.command on a plant is simulate's closed loop (the same
+law on the same reference samples, to 1e-12), an error past its bound stops the robot within
+its limits, and the end holds the pose."""
+
+import numpy as np
+import pytest
+
+from fieldplan import controller as C
+from fieldplan.controller.dynamics import pack_robot
+from fieldplan.controller.loop_kernels import plant_step
+
+R0 = C.RobotParams.default()
+
+
+def drive(tracker, plant, x0, steps, dt=0.01):
+    """The robot's loop: measure, command, let the plant move for a control period."""
+    lim, integ, pp = pack_robot(plant.robot), pack_robot(plant.integrated_robot), plant.packed(1)[0]
+    x, nxt = np.array(x0, dtype=float), np.empty(len(x0))
+    xs, outs = [], []
+    for k in range(steps + 1):
+        out = tracker.command(k * dt, x)
+        xs.append(x.copy())
+        outs.append(out.copy())
+        if k == steps:
+            break
+        plant_step(int(plant.kind), x, tracker.raw, lim, bool(plant.saturate), pp, integ, dt, 1, nxt)
+        x, nxt = nxt, x
+    return np.array(xs), np.array(outs)
+
+
+PLANTS = {
+    "paper": lambda: C.UncertainPlant(R0, delta_g=(1.1, 0.98, 0.98)),
+    "lag": lambda: C.UncertainPlant(R0, delta_g=(0.95, 1.02, 0.98), delta_f=0.1, steering_lag_s=0.05),
+    "dynamics": lambda: C.FullDynamicsPlant(R0, R0.replace(frame_mass_kg=1.2 * R0.frame_mass_kg)),
+}
+
+
+@pytest.mark.parametrize("pair", ["paper", "best"])
+@pytest.mark.parametrize("name", sorted(PLANTS))
+def test_a_loop_of_the_tracker_is_simulate(name, pair):
+    ref = C.CurveReference(speed_m_s=0.8, min_radius_m=2.0, straight_m=4.0)
+    ctl = C.ControllerSpec(steering_pair=pair).controller(R0)
+    plant = PLANTS[name]()
+    sim = C.simulate(ref, R0, ctl, plant)
+    xs, outs = drive(C.Tracker(ref, R0, ctl), plant, C.initial_state(ref, R0), len(sim.t) - 1)
+    np.testing.assert_allclose(xs[:, :3], sim.pose, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xs[:, 3], sim.speed, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(outs[:, C.Out.TORQUES:C.Out.TORQUES + 4], sim.wheel_torques, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(outs[:, C.Out.RATES:C.Out.RATES + 4], sim.steering_rates, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(outs[:, C.Out.STATUS], sim.command_status)
+    err = np.hypot(sim.error[:, 0], sim.error[:, 1])
+    np.testing.assert_allclose(outs[:, C.Out.POSITION_ERROR], err, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(outs[:, C.Out.HEADING_ERROR], sim.error[:, 2], rtol=0, atol=1e-12)
+
+
+def test_an_error_past_its_bound_stops_the_robot_within_its_limits():
+    ref = C.CurveReference(speed_m_s=0.8, min_radius_m=2.0, straight_m=4.0)
+    tr = C.Tracker(ref, R0, abort_position_m=0.3)
+    x0 = C.initial_state(ref, R0)
+    x0[1] += 0.4                                   # 0.4 m to the left of where it should be
+    plant = PLANTS["dynamics"]()
+    xs, outs = drive(tr, plant, x0, 400)
+    status = outs[:, C.Out.STATUS]
+    assert np.all(status == C.TrackStatus.ABORT)   # at once, and latched
+    assert np.all(np.abs(outs[:, C.Out.TORQUES:C.Out.TORQUES + 4]) <= R0.max_drive_torque_nm + 1e-12)
+    assert np.all(outs[:, C.Out.RATES:C.Out.RATES + 4] == 0.0)
+    speed = np.abs(xs[:, 3])
+    assert speed[0] > 0.7 and speed[-1] < 0.02 and np.all(np.diff(speed) <= 1e-9)   # braked to a stop
+    tr.reset()
+    out = tr.command(0.0, C.initial_state(ref, R0))
+    assert out[C.Out.STATUS] != C.TrackStatus.ABORT
+
+
+def test_after_the_end_the_tracker_holds_the_end_and_says_done():
+    ref = C.CurveReference(speed_m_s=0.8, min_radius_m=2.0, straight_m=4.0)
+    tr = C.Tracker(ref, R0)
+    end = ref.xi_at(np.array([ref.duration_s]))[0][0]
+    x = C.initial_state(ref, R0)
+    x[:3] = end
+    out = tr.command(ref.duration_s + 5.0, x)
+    assert out[C.Out.STATUS] == C.TrackStatus.DONE and out[C.Out.POSITION_ERROR] < 1e-9
+
+
+def test_bad_settings_are_refused():
+    ref = C.CurveReference(speed_m_s=0.8, min_radius_m=2.0, straight_m=4.0)
+    for kw in ({"dt_control_s": 0.0}, {"abort_position_m": -1.0}, {"abort_heading_rad": float("nan")}):
+        with pytest.raises(C.SimulationError):
+            C.Tracker(ref, R0, **kw)
