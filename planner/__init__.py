@@ -28,12 +28,13 @@ from .scoring import Score, score_path
 from .survey import plan_survey, survey_waypoints
 from .timing import TimingResult, time_path
 from .tour import order_waypoints, waypoint_pose
+from .replan import Replanner
 from .trajectory import ChainTrajectory, Dwell, TimedSequence, Trajectory, survey_trajectory
 from .uncertainty import UncertaintyError, UncertaintySpec
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
 __all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "calibrate", "Candidate",
-           "ChainTrajectory", "Dwell", "TimedSequence", "survey_trajectory", "evaluate", "Evaluation", "EvaluationError", "FarmError",
+           "ChainTrajectory", "Replanner", "Dwell", "TimedSequence", "survey_trajectory", "evaluate", "Evaluation", "EvaluationError", "FarmError",
            "FieldplanError", "RosFrames", "utm_zone", "LegPlan", "LegStatus", "order_waypoints", "plan_fields",
            "plan_leg", "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS",
            "PlanFileError", "pose_problem", "read_plan", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",

@@ -16,6 +16,8 @@ import time
 
 import numpy as np
 
+from fieldplan.checks import Range, number
+
 from .candidates import RawCandidate, leg_candidates
 from .config import PlanConfig
 from .path import PiecewisePath, SmoothPath, fine_grid, smooth
@@ -111,15 +113,16 @@ def _evaluate_raws(raws, field, robot, config, timings):
     return cands
 
 
-def _time_accepted(cands, robot, config, timings):
+def _time_accepted(cands, robot, config, timings, start_speed_m_s=0.0):
     """Time the accepted candidates with TOPPRA, fastest-looking first: one whose least
     possible duration (:func:`min_duration_s`) exceeds the best timed one cannot be chosen and
     is left untimed (its verdict stays accepted, the reason says so). The choice is the same
-    as timing them all."""
+    as timing them all. From a moving start every candidate is timed (the bound is for a start
+    at rest)."""
     out = list(cands)
     t0 = time.perf_counter()
-    bounds = {i: min_duration_s(c.path, robot, config) for i, c in enumerate(cands)
-              if c.verdict is Verdict.ACCEPTED}
+    bounds = {i: (min_duration_s(c.path, robot, config) if start_speed_m_s == 0.0 else 0.0)
+              for i, c in enumerate(cands) if c.verdict is Verdict.ACCEPTED}
     timings["timing_s"] += time.perf_counter() - t0
     best = math.inf
     for i in sorted(bounds, key=lambda i: (bounds[i], i)):
@@ -130,7 +133,7 @@ def _time_accepted(cands, robot, config, timings):
                                        f"than the chosen {best:.1f} s"),))
             continue
         t0 = time.perf_counter()
-        res = time_path(c.path, robot, config)
+        res = time_path(c.path, robot, config, start_speed_m_s=start_speed_m_s)
         timings["timing_s"] += time.perf_counter() - t0
         if not res.success:
             out[i] = Candidate(c.family, c.route, c.path, c.score, Verdict.REJECTED,
@@ -209,7 +212,7 @@ def _new_timings():
 
 
 def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: int = 0,
-             from_id: str = "start", to_id: str = "goal") -> LegPlan:
+             from_id: str = "start", to_id: str = "goal", start_speed_m_s: float = 0.0) -> LegPlan:
     """Plan one leg between two poses, in this process.
 
     A start or goal where the robot cannot stand, or start and goal at one pose, give a leg
@@ -231,11 +234,21 @@ def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: 
         ``index=k``.
     from_id, to_id : str, optional
         Names of the ends, for the report.
+    start_speed_m_s : float, optional
+        The robot's speed at the start pose along its body x axis, m/s (negative in reverse;
+        default 0, at rest): re-planning from a moving robot. The trajectory then starts at that
+        speed, on a path that leaves along the robot's motion (candidates that do not are
+        rejected by timing, saying so).
 
     Returns
     -------
     LegPlan
         The leg.
+
+    Raises
+    ------
+    PlanError
+        If a pose or the start speed is not a finite number within the robot's speed limit.
 
     Examples
     --------
@@ -252,10 +265,15 @@ def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: 
     """
     start = _pose("start_pose", start_pose)
     goal = _pose("goal_pose", goal_pose)
+    v0 = number("start_speed_m_s", start_speed_m_s, Range(-robot.max_speed_m_s, robot.max_speed_m_s, unit="m/s"),
+                error=PlanError)
     t0 = time.perf_counter()
     early = _leg_without_search(index, from_id, to_id, start, goal, field, robot, t0)
-    if early is not None:
+    if early is not None and not (v0 != 0.0 and early.status is LegStatus.PLANNED):
         return early
+    if early is not None:
+        return dataclasses.replace(early, status=LegStatus.FAILED,
+                                   reason=f"the robot moves at {v0:+.2f} m/s at the goal pose: it cannot stop there")
     from ompl import util
     # OMPL logs an error when the seed changes after the first draw, and re-seeds anyway
     util.setLogLevel(util.LOG_NONE)
@@ -269,7 +287,7 @@ def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: 
                            time.perf_counter() - t0, _new_timings(), rails=leg_rails)
     raws, cut = leg_candidates(field, robot, start, goal, config, leg_rails)
     leg = _finish_leg(index, from_id, to_id, start, goal, raws, field, robot, config,
-                      time.perf_counter() - t0, cut)
+                      time.perf_counter() - t0, cut, v0)
     return dataclasses.replace(leg, rails=leg_rails)
 
 
@@ -356,12 +374,12 @@ def _leg_without_search(index, from_id, to_id, start, goal, field, robot, t0):
     return None
 
 
-def _finish_leg(index, from_id, to_id, start, goal, raws, field, robot, config, t_cand, cut):
+def _finish_leg(index, from_id, to_id, start, goal, raws, field, robot, config, t_cand, cut, start_speed_m_s=0.0):
     timings = _new_timings()
     timings["candidates_s"] = t_cand
     t_start = time.perf_counter() - t_cand
     cands = _evaluate_raws(raws, field, robot, config, timings)
-    cands = _time_accepted(cands, robot, config, timings)
+    cands = _time_accepted(cands, robot, config, timings, start_speed_m_s)
     leg = _assemble_leg(index, from_id, to_id, start, goal, cands, t_start, timings, config, cut)
     return dataclasses.replace(leg, raw_candidates=sum(1 for r in raws if r.poses.shape[0]))
 

@@ -184,8 +184,9 @@ class TimingResult:
         return self.trajectory is not None
 
 
-def time_path(path, robot, config, field=None) -> TimingResult:
-    """Time a path rest to rest with TOPPRA and re-verify it on a 5x finer grid.
+def time_path(path, robot, config, field=None, start_speed_m_s: float = 0.0) -> TimingResult:
+    """Time a path to rest with TOPPRA (from rest, or from the robot's speed) and re-verify it
+    on a 5x finer grid.
 
     A PiecewisePath is timed piece by piece (at rest between pieces) into a ChainTrajectory.
 
@@ -199,22 +200,40 @@ def time_path(path, robot, config, field=None) -> TimingResult:
         Cruise speed and engagement speed.
     field : Field, optional
         For the footprint re-check of the timed path.
+    start_speed_m_s : float, optional
+        The robot's speed at the start along its body x axis, m/s (negative: in reverse; 0, the
+        default: at rest). The path must leave along that motion (TOPPRA's boundary condition
+        is the path speed it gives).
 
     Returns
     -------
     TimingResult
         The trajectory or why it could not be timed.
     """
+    sd0 = 0.0
+    if start_speed_m_s != 0.0:
+        first = path.pieces[0] if isinstance(path, PiecewisePath) else path
+        q, dq = first(np.zeros(1), 0)[0], first(np.zeros(1), 1)[0]
+        c, s_ = math.cos(q[2]), math.sin(q[2])
+        ahead, side = c * dq[0] + s_ * dq[1], -s_ * dq[0] + c * dq[1]
+        if not (ahead * start_speed_m_s > 0 and abs(side) <= START_ALIGN * abs(ahead)):
+            return TimingResult(None, "failed", f"the path does not leave along the robot's motion "
+                                                f"({start_speed_m_s:+.2f} m/s along its axis)")
+        sd0 = abs(start_speed_m_s) / abs(ahead)
     if isinstance(path, PiecewisePath):
         trajs = []
         for k, piece in enumerate(path.pieces):
-            res = _time_piece(piece, robot, config)
+            res = _time_piece(piece, robot, config, sd0 if k == 0 else 0.0)
             if not res.success:
                 return TimingResult(None, "failed", f"piece {k + 1} of {len(path.pieces)}: {res.message}")
             trajs.append(res.trajectory)
         chain = ChainTrajectory(path, trajs)
         return TimingResult(chain, "timed", f"timed, {chain.duration_s:.1f} s in {len(trajs)} pieces")
-    return _time_piece(path, robot, config)
+    return _time_piece(path, robot, config, sd0)
+
+
+#: How far off the robot's motion a path may leave (lateral over forward part of its tangent).
+START_ALIGN = 1e-3
 
 
 def min_duration_s(path, robot, config) -> float:
@@ -328,7 +347,7 @@ def solver_grid(length: float) -> np.ndarray:
     return np.linspace(0.0, length, n_grid)
 
 
-def _time_piece(path, robot, config) -> TimingResult:
+def _time_piece(path, robot, config, sd_start: float = 0.0) -> TimingResult:
     v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
     grid = solver_grid(path.length_m)
     n_grid = len(grid)
@@ -341,12 +360,17 @@ def _time_piece(path, robot, config) -> TimingResult:
     pad = np.concatenate([[xf[0]] * sub, xf, [xf[-1]] * sub])
     win = np.lib.stride_tricks.sliding_window_view(pad, 2 * sub + 1)[::sub]
     xmax = win.min(axis=1)[: n_grid]
+    if sd_start > 0.0 and sd_start ** 2 > xmax[0] * (1.0 + 1e-9):
+        return TimingResult(None, "failed", f"the start speed exceeds the robot's limits on this path "
+                                            f"(at most {math.sqrt(xmax[0]):.2f} m/s of path there)")
     for margin in (1.0, 0.99, 0.97, 0.94, 0.9):
         # a residual violation (solver tolerance, or the limits between the rows' samples) is
         # met by tightening every limit a little
-        cons = _Constraint(kin_fine, CONSTRAINT_SUB, xmax * margin ** 2, robot.max_accel_m_s2 * margin, margin)
+        bound = xmax * margin ** 2
+        bound[0] = max(bound[0], sd_start ** 2)          # the robot's own start speed (within the limit)
+        cons = _Constraint(kin_fine, CONSTRAINT_SUB, bound, robot.max_accel_m_s2 * margin, margin)
         inst = ta.TOPPRA([cons], path, gridpoints=grid, solver_wrapper="seidel")
-        out = inst.compute_parameterization(0.0, 0.0)
+        out = inst.compute_parameterization(sd_start, 0.0)
         if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok or out[1] is None:
             return TimingResult(None, "failed", f"TOPPRA could not time the path ({inst.problem_data.return_code.name})")
         sd = np.maximum(np.asarray(out[1], dtype=float), 0.0)

@@ -138,11 +138,15 @@ def test_simulate_and_check_and_robot(example, tmp_path):
     assert controller.RobotParams.from_toml(tmp_path / "r.toml") == controller.RobotParams.default()
 
 
-def test_help_on_every_command():
-    for cmd in ([], ["plan"], ["example"], ["check"], ["simulate"], ["robot"], ["evaluate"], ["export-ros"]):
-        proc = run(*cmd, "--help")
-        assert proc.returncode == 0 and "usage" in proc.stdout
-    assert "m/s" in run("plan", "--help").stdout and "seconds" in run("plan", "--help").stdout
+def test_help_on_every_command(capsys):
+    from fieldplan import cli
+    for cmd in ([], ["plan"], ["example"], ["check"], ["simulate"], ["robot"], ["evaluate"], ["export-ros"],
+                ["calibrate"]):
+        with pytest.raises(SystemExit) as stop:          # argparse's help exits 0
+            cli.main([*cmd, "--help"])
+        assert stop.value.code == 0 and "usage" in capsys.readouterr().out
+    proc = run("plan", "--help")                         # and the command itself, as a user runs it
+    assert proc.returncode == 0 and "m/s" in proc.stdout and "seconds" in proc.stdout
 
 
 def _bad_field_cases():

@@ -4,22 +4,16 @@ of another kind is refused in one line, and a crafted file cannot run code."""
 import io
 import json
 import os
-import warnings
 
 import numpy as np
 import pytest
 
-from fieldplan import fields, planner
-from fieldplan.controller import RobotParams
 from fieldplan.planner.plan_file import DOCUMENT, PlanFileError, plan_bytes, read_plan, write_plan
 
 
 @pytest.fixture(scope="module")
-def plan():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        field = fields.load_field(fields.example_path("small"))
-    return planner.plan_survey(field, RobotParams.default(), planner.PlanConfig(time_budget_s=10), workers=1)
+def plan(small_plan):
+    return small_plan
 
 
 def test_what_is_read_is_what_was_written(plan, tmp_path):

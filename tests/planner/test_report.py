@@ -8,15 +8,13 @@ import dataclasses
 import io
 import math
 import re
-import warnings
 from decimal import Decimal
 
 import numpy as np
 import pyproj
 import pytest
 
-from fieldplan import fields, planner
-from fieldplan.controller import RobotParams
+from fieldplan import fields
 from fieldplan.planner import report
 
 #: Decimal places each column must have (the unit's fit).
@@ -26,11 +24,8 @@ DECIMALS = {"t_s": 3, "x_m": 3, "y_m": 3, "lon_deg": 9, "lat_deg": 9, "theta_rad
 
 
 @pytest.fixture(scope="module")
-def plan():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        field = fields.load_field(fields.example_path("small"))
-    return planner.plan_survey(field, RobotParams.default(), planner.PlanConfig(time_budget_s=10), workers=1)
+def plan(small_plan):
+    return small_plan
 
 
 def _rows(plan):

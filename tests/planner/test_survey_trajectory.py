@@ -1,24 +1,20 @@
 """The survey as one reference for the robot's tracker: its legs and the dwells between them on
 trajectory.csv's clock, tracked by Tracker.command as simulate tracks it, dwells included."""
 
-import warnings
 
 import numpy as np
 import pytest
 
 from fieldplan import controller as C
-from fieldplan import fields, planner
+from fieldplan import planner
 from fieldplan.planner import report
 
 from ..controller.test_tracker import PLANTS, R0, drive
 
 
 @pytest.fixture(scope="module")
-def plan():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        field = fields.load_field(fields.example_path("small"))
-    return planner.plan_survey(field, R0, planner.PlanConfig(time_budget_s=10), workers=1)
+def plan(small_plan):
+    return small_plan
 
 
 def test_the_survey_runs_on_the_clock_of_trajectory_csv(plan):

@@ -191,6 +191,6 @@ def test_a_waypoints_direction_property_lets_it_be_taken_either_way(tmp_path):
     for turn in itertools.product((False, True), repeat=3):
         wps = [dataclasses.replace(w, either_way=False, heading_rad=w.heading_rad + math.pi * t)
                for w, t in zip(field.waypoints, turn)]
-        p = planner.plan_survey(dataclasses.replace(field, waypoints=tuple(wps)), ROBOT, cfg, workers=1)
+        p = planner.plan_survey(dataclasses.replace(field, waypoints=tuple(wps)), ROBOT, cfg, workers=2)
         durations.append((not p.success, p.total_duration_s))
     assert (False, pytest.approx(plan.total_duration_s, rel=1e-9)) == min(durations)

@@ -1,0 +1,58 @@
+"""Re-planning from a moving robot: the new trajectory starts at the robot's pose and speed and
+keeps the robot's limits (finite differences of the trajectory itself), a path that leaves
+against the motion cannot be timed from it, and bad speeds are refused."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fieldplan import planner
+from fieldplan.controller import RobotParams
+from fieldplan.planner.timed_score import travel_direction
+from fieldplan.planner.timing import time_path
+
+R0 = RobotParams.default()
+CFG = planner.PlanConfig(time_budget_s=10)
+
+
+@pytest.mark.parametrize("leg_index,t", [(0, 15.0), (1, 5.0)])     # forward, then reverse
+def test_from_a_moving_state_the_trajectory_starts_there_and_keeps_the_limits(small_plan, small_field, leg_index, t):
+    leg = small_plan.legs[leg_index]
+    smp = leg.trajectory.sample(np.array([t]))
+    way = travel_direction(smp["twist"], smp["v"])[0]
+    v = float(way * smp["v"][0])
+    assert abs(v) > 0.5
+    new = planner.Replanner(small_field, R0, CFG).plan_from(smp["pose"][0], v, leg.goal)
+    assert str(new.status) == "planned", new.reason
+    tr = new.trajectory
+    s0 = tr.sample(np.array([0.0]))
+    np.testing.assert_allclose(s0["pose"][0], smp["pose"][0], rtol=0, atol=1e-6)
+    assert travel_direction(s0["twist"], s0["v"])[0] == way
+    assert s0["v"][0] == pytest.approx(abs(v), abs=1e-5)
+    end = tr.sample(np.array([tr.duration_s]))
+    np.testing.assert_allclose(end["pose"][0][:2], leg.goal[:2], atol=1e-6)
+    assert end["v"][0] < 1e-6
+    # the limits, from the trajectory's own poses by central differences every 2 ms
+    h = 0.002
+    tt = np.arange(h, tr.duration_s - h, h)
+    xm, xc, xp = (tr.xi_at(tt + d)[0][:, :2] for d in (-h, 0.0, h))
+    acc = (xp - 2 * xc + xm) / h ** 2
+    assert np.abs(acc).max() <= R0.max_accel_m_s2 / math.sqrt(2) * 1.003
+    assert np.hypot(*((xp - xm) / (2 * h)).T).max() <= min(R0.max_speed_m_s, CFG.cruise_speed_m_s) * 1.002
+
+
+def test_a_path_that_leaves_against_the_motion_cannot_be_timed_from_it(small_plan):
+    path = small_plan.legs[0].trajectory.path                   # leaves forward
+    assert time_path(path, R0, CFG, start_speed_m_s=0.5).success
+    res = time_path(path, R0, CFG, start_speed_m_s=-0.5)
+    assert not res.success and "does not leave along the robot's motion" in res.message
+    res = time_path(path, R0, CFG, start_speed_m_s=R0.max_speed_m_s)      # faster than the cruise speed
+    assert not res.success and "start speed exceeds" in res.message
+
+
+@pytest.mark.parametrize("speed", [float("nan"), 10.0, -10.0])
+def test_a_bad_start_speed_is_refused(small_plan, small_field, speed):
+    leg = small_plan.legs[0]
+    with pytest.raises(planner.PlanError, match="start_speed_m_s"):
+        planner.plan_leg(small_field, R0, leg.start, leg.goal, CFG, start_speed_m_s=speed)
