@@ -12,6 +12,8 @@ import numpy as np
 from scipy.interpolate import PPoly
 from scipy.linalg import solveh_banded
 
+from fieldplan.errors import FieldplanError
+
 #: Resampling step of raw poses before the spline fit (m of s).
 FIT_STEP_M = 0.05
 
@@ -72,6 +74,45 @@ class SmoothPath:
             x, y (m), theta (rad).
         """
         return self(s, 0)
+
+    def after(self, s0: float) -> "SmoothPath":
+        """The rest of the path from position s0 on, its own s starting at 0 there (the piece
+        that holds s0 re-expanded about it: its Taylor coefficients at s0).
+
+        Parameters
+        ----------
+        s0 : float
+            Where the rest starts, m (0 <= s0 < length_m).
+
+        Returns
+        -------
+        SmoothPath
+            The path over [0, length_m - s0].
+
+        Raises
+        ------
+        FieldplanError
+            If s0 is not a position on the path.
+
+        Examples
+        --------
+        >>> from scipy.interpolate import CubicSpline
+        >>> sp = CubicSpline([0.0, 1.0, 2.0], np.array([[0.0, 0, 0], [1.0, 0.5, 0], [2.0, 0, 0]]))
+        >>> p = SmoothPath(PPoly(sp.c, sp.x), 2.0)
+        >>> bool(np.allclose(p.after(0.5)(np.array([0.0, 1.2])), p(np.array([0.5, 1.7]))))
+        True
+        """
+        s0 = float(s0)
+        if not (0.0 <= s0 < self.length_m):
+            raise FieldplanError(f"s0: expected a position in [0, {self.length_m:g}) m, got {s0!r}")
+        x, c = self._spline.x, self._spline.c
+        i = int(np.clip(np.searchsorted(x, s0, side="right") - 1, 0, len(x) - 2))
+        k = c.shape[0]
+        first = np.stack([self._spline.derivative(m)(s0) / math.factorial(m) if m else self._spline(s0)
+                          for m in range(k)])[::-1]             # highest power first, as PPoly keeps them
+        cc = np.concatenate([first[:, None, :], c[:, i + 1:, :]], axis=1)
+        xx = np.concatenate([[s0], x[i + 1:]]) - s0
+        return SmoothPath(PPoly(cc, xx), self.length_m - s0)
 
     def shifted(self, offset) -> "SmoothPath":
         """The same path moved by a constant offset: the constant term of every piece moves, the

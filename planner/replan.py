@@ -2,15 +2,29 @@
 planning builds once (the field's clearance indexes, the compiled kernels, loaded on its first
 call) in its process and plans from any pose and speed to a goal pose
 (:func:`fieldplan.planner.plan_leg` with ``start_speed_m_s``): the trajectory starts at that
-pose and speed, on a path that leaves along the robot's motion."""
+pose and speed, on a path that leaves along the robot's motion. Given the trajectory the robot
+was following, the rest of its path from where the robot is (it leaves along the motion by
+construction) is tried first: re-timed from the robot's speed, scored and judged as every
+candidate is, it is the new leg when it passes."""
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
 from .config import PlanConfig
-from .leg import plan_leg
-from .results import LegPlan, PlanError
+from .leg import plan_leg, timed_reasons
+from .path import SmoothPath
+from .results import Candidate, LegPlan, PlanError
+from .scoring import score_path
+from .timed_score import timed_score
+from .timing import time_path
+from .trajectory import Trajectory
+from .verdicts import LegStatus, Verdict
+
+#: How close (m) the robot must be to the path it was following for its rest to be tried.
+ON_PATH_M = 1e-3
 
 
 class Replanner:
@@ -46,7 +60,8 @@ class Replanner:
         self.field.clearance(robot)                    # the indexes, built now rather than on the first call
         self.calls = 0
 
-    def plan_from(self, pose, speed_m_s: float, goal_pose, *, from_id: str = "here", to_id: str = "goal") -> LegPlan:
+    def plan_from(self, pose, speed_m_s: float, goal_pose, *, along=None, from_id: str = "here",
+                  to_id: str = "goal") -> LegPlan:
         """A leg from the robot's pose and speed to a goal pose, the robot at rest there.
 
         Parameters
@@ -57,6 +72,10 @@ class Replanner:
             Its speed along its body x axis, m/s (negative in reverse).
         goal_pose : array_like, shape (3,)
             Where to stop (a waypoint, or a pose on the planned path).
+        along : Trajectory, optional
+            The trajectory the robot was following to that goal: when the robot is on its path
+            (within ON_PATH_M), the rest of the path from there is tried first (family
+            ``rest of the path``), and the search runs only when it does not pass.
         from_id, to_id : str, optional
             Names of the ends, for the report.
 
@@ -74,5 +93,41 @@ class Replanner:
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise PlanError(f"pose: expected three finite numbers (x, y, theta), got {pose.tolist()!r}")
         self.calls += 1
+        if isinstance(along, Trajectory) and isinstance(along.path, SmoothPath):
+            leg = self._rest_of(along.path, pose, float(speed_m_s), goal_pose, from_id, to_id)
+            if leg is not None:
+                return leg
         return plan_leg(self.field, self.robot, pose, goal_pose, self.config, index=self.calls,
                         from_id=from_id, to_id=to_id, start_speed_m_s=speed_m_s)
+
+    def _rest_of(self, path, pose, speed, goal_pose, from_id, to_id):
+        """The leg along the rest of ``path`` from the robot, or None when it does not pass."""
+        t0 = time.perf_counter()
+        ss = np.linspace(0.0, path.length_m, max(2, int(path.length_m / 0.05) + 1))
+        q = path(ss, 0)
+        k = int(np.argmin(np.hypot(q[:, 0] - pose[0], q[:, 1] - pose[1])))
+        lo, hi = ss[max(k - 1, 0)], ss[min(k + 1, len(ss) - 1)]
+        fine = np.linspace(lo, hi, 201)
+        qf = path(fine, 0)
+        j = int(np.argmin(np.hypot(qf[:, 0] - pose[0], qf[:, 1] - pose[1])))
+        s0, here = float(fine[j]), qf[j]
+        goal = np.asarray(goal_pose, dtype=float)
+        end = path(np.array([path.length_m]), 0)[0]
+        if (np.hypot(*(here[:2] - pose[:2])) > ON_PATH_M or abs(np.remainder(here[2] - pose[2] + np.pi, 2 * np.pi) - np.pi)
+                > ON_PATH_M or np.hypot(*(end[:2] - goal[:2])) > ON_PATH_M or s0 >= path.length_m - 1e-6):
+            return None
+        rest = path.after(s0)
+        score = score_path(rest, self.field, self.robot, self.config)
+        if score.verdict is not Verdict.ACCEPTED:
+            return None
+        res = time_path(rest, self.robot, self.config, start_speed_m_s=speed)
+        if not res.success:
+            return None
+        ts = timed_score(res.trajectory, self.config.controller,
+                         self.config.score_step_m / self.config.cruise_speed_m_s)
+        if timed_reasons(ts, self.config):
+            return None
+        c = Candidate("rest of the path", 0, rest, score, Verdict.ACCEPTED, (), res.trajectory, ts)
+        return LegPlan(self.calls, from_id, to_id, tuple(np.asarray(pose, float)), tuple(goal), LegStatus.PLANNED,
+                       f"the rest of the path followed, from s = {s0:.2f} m, re-timed from {speed:+.2f} m/s",
+                       res.trajectory, c, (c,), time.perf_counter() - t0, {})

@@ -23,10 +23,8 @@ R0 = controller.RobotParams.default()
 
 
 @pytest.fixture(scope="module")
-def small():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return fields.load_field(fields.example_path("small"))
+def small(small_field):
+    return small_field
 
 
 @pytest.fixture(scope="module")

@@ -56,3 +56,24 @@ def test_a_bad_start_speed_is_refused(small_plan, small_field, speed):
     leg = small_plan.legs[0]
     with pytest.raises(planner.PlanError, match="start_speed_m_s"):
         planner.plan_leg(small_field, R0, leg.start, leg.goal, CFG, start_speed_m_s=speed)
+
+
+def test_given_the_trajectory_it_follows_the_rest_of_its_path_is_the_new_leg(small_plan, small_field):
+    leg = small_plan.legs[0]
+    smp = leg.trajectory.sample(np.array([12.0]))
+    v = float(smp["v"][0])
+    new = planner.Replanner(small_field, R0, CFG).plan_from(smp["pose"][0], v, leg.goal, along=leg.trajectory)
+    assert new.chosen.family == "rest of the path" and str(new.status) == "planned"
+    tr = new.trajectory
+    s0 = tr.sample(np.array([0.0]))
+    assert np.hypot(*(s0["pose"][0][:2] - smp["pose"][0][:2])) < 1e-3 and s0["v"][0] == pytest.approx(v, abs=1e-5)
+    # the same geometry as the rest of the old path: every new pose lies on it
+    old = leg.trajectory.path(np.linspace(0.0, leg.trajectory.path.length_m, 20001), 0)
+    new_xy = tr.sample(np.linspace(0.0, tr.duration_s, 300))["pose"][:, :2]
+    gap = np.min(np.hypot(new_xy[:, None, 0] - old[None, :, 0], new_xy[:, None, 1] - old[None, :, 1]), axis=1)
+    assert gap.max() < 2e-3
+    # off the path, the search plans instead
+    th = smp["pose"][0][2]
+    off = smp["pose"][0] + 0.05 * np.array([-math.sin(th), math.cos(th), 0.0])      # 5 cm to the side
+    other = planner.Replanner(small_field, R0, CFG).plan_from(off, v, leg.goal, along=leg.trajectory)
+    assert other.chosen is None or other.chosen.family != "rest of the path"

@@ -106,11 +106,8 @@ def test_the_heading_choice_is_the_best_of_all_choices():
 
 
 @pytest.fixture(scope="module")
-def small():
-    import warnings
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return fields.load_field(fields.example_path("small"))
+def small(small_field):
+    return small_field
 
 
 def _reversing_at_speed(traj):
