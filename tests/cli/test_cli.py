@@ -99,7 +99,7 @@ def test_signed_speed_and_reverse_share_against_the_positions(example):
         x, y, th, v = (np.array([float(r[c]) for r in lr]) for c in ("x_m", "y_m", "theta_rad", "v_m_s"))
         words = [r["direction"] for r in lr]
         dx, dy = np.diff(x), np.diff(y)
-        mid = 0.5 * (th[1:] + th[:-1])
+        mid = th[:-1] + 0.5 * np.angle(np.exp(1j * np.diff(th)))    # theta is wrapped: halfway the short way
         along = dx * np.cos(mid) + dy * np.sin(mid)
         step = np.hypot(dx, dy)
         moving = step > 0.02                              # at least 0.2 m/s over the 0.1 s step
