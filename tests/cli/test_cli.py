@@ -68,21 +68,27 @@ def test_trajectory_csv_columns_units_and_consistency(example):
     # the speed column is the derivative of the positions (m/s, not km/h or per step)
     fd = np.hypot(np.diff(x), np.diff(y)) / np.diff(tt)
     assert np.abs(fd - 0.5 * np.abs(v[1:] + v[:-1]))[5:-5].max() < 0.05
-    # heading_deg is the true bearing: along the rails (straight, no turning) it is the
-    # geodesic azimuth of the motion, one way or the other
+    # heading_deg is the true bearing: where the robot translates without turning, every wheel
+    # points along the motion, so the geodesic azimuth of the motion is the heading turned by the
+    # wheel angle (clockwise bearing, anticlockwise beta), one way or the other (reverse)
     from pyproj import Geod
-    lon = np.array([float(r["lon_deg"]) for r in leg0])
-    lat = np.array([float(r["lat_deg"]) for r in leg0])
-    hdg = np.array([float(r["heading_deg"]) for r in leg0])
-    om = np.array([float(r["omega_rad_s"]) for r in leg0])
-    az, _, dist = Geod(ellps="WGS84").inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
-    straight = (v[:-1] > 0.3) & (np.abs(om[:-1]) < 1e-6) & (np.abs(om[1:]) < 1e-6)
-    assert straight.sum() > 20
-    diff = np.abs((az[straight] - hdg[:-1][straight] + 90.0) % 180.0 - 90.0)
-    # (a grid bearing would be off by the meridian convergence, 0.48 degrees here)
-    assert np.median(diff) < 0.01 and diff.max() < 0.2
-    # and the metres are ground metres: leg length against the geodesic length, to 0.1 %
-    assert np.hypot(np.diff(x), np.diff(y)).sum() == pytest.approx(dist.sum(), rel=1e-3)
+    geod = Geod(ellps="WGS84")
+    n_straight = 0
+    for leg in sorted({r["leg"] for r in rows}):
+        lr = [r for r in rows if r["leg"] == leg]
+        lon, lat, hdg, om, vv, b1, x, y = (np.array([float(r[c]) for r in lr]) for c in (
+            "lon_deg", "lat_deg", "heading_deg", "omega_rad_s", "v_m_s", "beta1_rad", "x_m", "y_m"))
+        az, _, dist = geod.inv(lon[:-1], lat[:-1], lon[1:], lat[1:])
+        straight = (np.abs(vv[:-1]) > 0.3) & (np.abs(om[:-1]) < 1e-6) & (np.abs(om[1:]) < 1e-6)
+        n_straight += straight.sum()
+        motion = hdg[:-1] - np.degrees(b1[:-1])
+        diff = np.abs((az[straight] - motion[straight] + 90.0) % 180.0 - 90.0)
+        # (a grid bearing would be off by the meridian convergence, 0.48 degrees here)
+        if straight.any():
+            assert np.median(diff) < 0.01 and diff.max() < 0.2
+        # and the metres are ground metres: leg length against the geodesic length, to 0.1 %
+        assert np.hypot(np.diff(x), np.diff(y)).sum() == pytest.approx(dist.sum(), rel=1e-3)
+    assert n_straight > 20
 
 
 def test_signed_speed_and_reverse_share_against_the_positions(example):
