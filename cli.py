@@ -307,9 +307,18 @@ def cmd_export_ros(args) -> int:
 
 def cmd_robot(args) -> int:
     from fieldplan import controller
-    controller.RobotParams.default().to_toml(args.output)
-    if not args.quiet:
-        print(f"wrote the default robot parameters to {args.output}")
+    from fieldplan.outputs import atomic_write
+    if args.mjcf:
+        robot = _robot(args.robot)
+        text = controller.robot_mjcf(robot, controller.TerrainSpec.parse(args.terrain))
+        atomic_write(args.mjcf, text)
+        if not args.quiet:
+            print(f"wrote the MuJoCo model of {'the default robot' if not args.robot else args.robot} to {args.mjcf}")
+    if args.output or not args.mjcf:
+        output = args.output or "robot.toml"
+        controller.RobotParams.default().to_toml(output)
+        if not args.quiet:
+            print(f"wrote the default robot parameters to {output}")
     return 0
 
 
@@ -318,13 +327,18 @@ def cmd_simulate(args) -> int:
 
     from fieldplan import controller
     from fieldplan.planner import UncertaintySpec, plots, read_plan, report
-    spec = UncertaintySpec.parse(args.uncertainty)
+    physics = args.plant == "mujoco"
+    spec = UncertaintySpec.parse(args.uncertainty or ("nominal" if physics else "paper"))
+    terrain = controller.TerrainSpec.parse(args.terrain)
+    if not physics and args.terrain.strip() not in ("", "flat"):
+        raise UsageError("--terrain: the ground of --plant mujoco (the model plants drive on no ground)")
     plan = read_plan(args.outdir)
     legs = [leg for leg in plan.legs if leg.trajectory is not None]
     if not legs:
         raise UsageError(f"{args.outdir!r} holds no planned leg")
     robot = plan.robot
-    plant = spec.plant(robot, spec.draw(np.random.default_rng(args.seed), 1))
+    draws = spec.draw(np.random.default_rng(args.seed), 1)
+    plant = spec.physics_plant(robot, draws, terrain) if physics else spec.plant(robot, draws)
     ctl = plan.config.controller.controller(robot)
     runs = []
     for leg in legs:
@@ -335,7 +349,8 @@ def cmd_simulate(args) -> int:
                   f"max kappa {res.max_kappa:.1f}")
     _write_outputs(args.outdir, {"tracking.csv": report.tracking_csv(runs), "tracking.png": plots.tracking_png(runs)})
     tracked = sum(res.status == "tracked" for _, res in runs)
-    print(f"{tracked}/{len(runs)} legs tracked under {spec}, max position error "
+    where = f"in MuJoCo on {args.terrain.strip() or 'flat'} ground, " if physics else ""
+    print(f"{tracked}/{len(runs)} legs tracked {where}under {spec}, max position error "
           f"{max(res.max_position_error for _, res in runs):.3f} m")
     return 0 if tracked == len(runs) else 1
 

@@ -25,8 +25,10 @@ from .references import CurveReference, Reference, ShiftReference, SpiralReferen
 from .robustness import (certified_kappa_limit, loop_gain_hinf, nonscalar_uncertainty,
                          perturbation_bound)
 from .spec import ControllerError, ControllerSpec
-from .states import paper_chart, state_from_steering, state_from_twist, twist_norm
+from .states import measured_state, paper_chart, state_from_steering, state_from_twist, twist_norm
 from .tracker import Out, Tracker, TrackStatus
+from .mjcf import TerrainError, TerrainSpec, robot_mjcf
+from .mujoco_plant import MujocoPlant, MujocoPlantError
 
 __all__ = [
     "FieldplanError", "ModelInputError", "RobotParams", "RobotParamsError",
@@ -39,6 +41,7 @@ __all__ = [
     "certified_kappa_limit", "loop_gain_hinf", "nonscalar_uncertainty", "perturbation_bound",
     "SteeringState", "decoupling_matrix", "drift", "icr", "resteer_time", "icr_wheel_distance", "kappa",
     "sigma", "sigma_jacobian", "steering_from_twist", "wheel_angles", "wheel_turn",
-    "STEERING_PAIRS", "paper_chart", "state_from_steering", "state_from_twist", "twist_norm",
+    "STEERING_PAIRS", "measured_state", "paper_chart", "state_from_steering", "state_from_twist", "twist_norm",
     "pair_kappa", "initial_state", "Out", "Tracker", "TrackStatus",
+    "MujocoPlant", "MujocoPlantError", "TerrainError", "TerrainSpec", "robot_mjcf",
 ]

@@ -25,6 +25,7 @@ from fieldplan import FieldplanError
 from fieldplan.angles import wrap_mpi_pi_upper
 from .control import FeedbackLinearizingController, pack_controller
 from .motion import path_motion
+from .mujoco_plant import MujocoPlant, mujoco_loop
 from .dynamics import pack_robot
 from .kinematics import steering_from_twist
 from .layouts import Rec
@@ -367,11 +368,18 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         state[:, 3] *= norm
         state[:, 4:7] /= norm[:, None]
     steps_run = np.round(durs / dt_control_s).astype(int)[g]       # last control step of each run
-    if not isinstance(plant, (UncertainPlant, FullDynamicsPlant)):
-        raise SimulationError(f"plant: expected an UncertainPlant or a FullDynamicsPlant, got "
+    if isinstance(plant, MujocoPlant):
+        full = _accumulators(m)
+        rec = np.full((m, int(steps_run.max()) + 2, Rec.SIZE) if record else (0, 0, Rec.SIZE), np.nan)
+        mujoco_loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s,
+                    divergence_threshold_m, full, rec)
+        series = _series(rec, dt_control_s, robot) if record else {}
+    elif isinstance(plant, (UncertainPlant, FullDynamicsPlant)):
+        full, series = _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s,
+                             substeps, divergence_threshold_m, record)
+    else:
+        raise SimulationError(f"plant: expected an UncertainPlant, a FullDynamicsPlant or a MujocoPlant, got "
                               f"{type(plant).__name__}")
-    full, series = _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s,
-                         substeps, divergence_threshold_m, record)
     max_err, sq_err, max_kap, n_live = full["max_err"], full["sq_err"], full["max_kap"], full["n_live"]
     diverged_at, singular, clip_count = full["diverged_at"], full["singular"], full["clip_count"]
     status = np.where(~np.isnan(diverged_at), DIVERGED,

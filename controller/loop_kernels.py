@@ -14,7 +14,7 @@ from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import kappa_kernels, kernel_base, law_kernels, layouts, plant_kernels
-from .kernel_base import CHART_SIZE, CMD_SIZE, jit, jit_entry
+from .kernel_base import CHART_SIZE, CMD_SIZE, jit, jit_entry, jit_inline
 from .law_kernels import command
 from .layouts import LOW_SPEED, SINGULAR, Cmd, Rec
 from .plant_kernels import inputs, rk4
@@ -55,7 +55,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             pending[r] = False
             command(state[r], table_xi[gi, 0], table_xd[gi, 0], table_xdd[gi, 0], table_steer[gi, 0],
                      pairs[r], rp_ctl, cp, mat, vec, cmd)
-            _record(rec[r], k0, state[r], table_xi[gi, 0], cmd)
+            record(rec[r], k0, state[r], table_xi[gi, 0], cmd)
         if not alive[r]:
             continue
         pp = plant_params[r]
@@ -69,26 +69,8 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             command(x, table_xi[gi, i], table_xd[gi, i], table_xdd[gi, i], table_steer[gi, i],
                      pairs[r], rp_ctl, cp, mat, vec, cmd)
             pairs[r] = int(cmd[Cmd.PAIR])
-            if recording:
-                _record(rec[r], k, x, table_xi[gi, i], cmd)
-            e0 = table_xi[gi, i, 0] - x[0]
-            e1 = table_xi[gi, i, 1] - x[1]
-            pos = math.hypot(e0, e1)
-            if not (pos <= threshold):
-                diverged_at[r] = t
-                alive[r] = False
-                break
-            n_live[r] += 1.0
-            max_err[r] = max(max_err[r], pos)
-            sq_err[r] += pos * pos
-            if cmd[Cmd.STATUS] != LOW_SPEED:
-                kv = cmd[Cmd.KAPPA]
-                max_kap[r] = kv if (math.isnan(kv) or kv > max_kap[r]) else max_kap[r]
-            if cmd[Cmd.STATUS] == SINGULAR:
-                singular[r] = True
-            for j in range(3):
-                clip_count[r, j] += cmd[Cmd.CLIPPED + j]
-            if k >= last_step[r]:
+            if not account(r, k, t, x, table_xi[gi, i], cmd, threshold, last_step[r], alive, max_err, sq_err,
+                           max_kap, n_live, singular, diverged_at, clip_count, rec):
                 break
             advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, acc, y)
             finite = True
@@ -103,7 +85,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
                     if i + 1 < k1 - k0:
                         command(x, table_xi[gi, i + 1], table_xd[gi, i + 1], table_xdd[gi, i + 1],
                                  table_steer[gi, i + 1], pairs[r], rp_ctl, cp, mat, vec, cmd)
-                        _record(rec[r], k + 1, x, table_xi[gi, i + 1], cmd)
+                        record(rec[r], k + 1, x, table_xi[gi, i + 1], cmd)
                     else:
                         pending[r] = True
                         owing += 1
@@ -115,6 +97,34 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
         if alive[r] and k1 <= last_step[r]:
             moving_after += 1
     return moving_after + owing
+
+
+@jit_inline
+def account(r, k, t, x, xr, cmd, threshold, last, alive, max_err, sq_err, max_kap, n_live, singular,
+            diverged_at, clip_count, rec):
+    """One control step of run r into its summaries and record (:func:`run_chunk`'s, and the
+    physics plant's loop, fieldplan.controller.mujoco_plant): the record row k (rec (M, K, Rec.SIZE), or
+    (0, 0, Rec.SIZE) for none), then the error against the threshold (diverged: False), the
+    error sums, kappa while engaged, singular and clipped counts. Returns whether the run goes on
+    (not diverged and k < last)."""
+    if rec.shape[0] > 0:
+        record(rec[r], k, x, xr, cmd)
+    pos = math.hypot(xr[0] - x[0], xr[1] - x[1])
+    if not (pos <= threshold):
+        diverged_at[r] = t
+        alive[r] = False
+        return False
+    n_live[r] += 1.0
+    max_err[r] = max(max_err[r], pos)
+    sq_err[r] += pos * pos
+    if cmd[Cmd.STATUS] != LOW_SPEED:
+        kv = cmd[Cmd.KAPPA]
+        max_kap[r] = kv if (math.isnan(kv) or kv > max_kap[r]) else max_kap[r]
+    if cmd[Cmd.STATUS] == SINGULAR:
+        singular[r] = True
+    for j in range(3):
+        clip_count[r, j] += cmd[Cmd.CLIPPED + j]
+    return k < last
 
 
 @jit
@@ -141,7 +151,7 @@ def plant_step(kind, x, cmd, rp_limits, saturate, pp, rp_plant, dt, substeps, ou
 
 
 @jit
-def _record(rec, k, x, xr, cmd):
+def record(rec, k, x, xr, cmd):
     """Step k of a run's time series: rec[k] laid out as fieldplan.controller.layouts.Rec."""
     for j in range(7):
         rec[k, Rec.STATE + j] = x[j]

@@ -63,6 +63,12 @@ class RobotParams:
     steering_lag_s : float, optional
         Time constant of the steering servos (a first-order lag), s; 0 (the default) for none.
         ``fieldplan calibrate`` draws its plants' lags up to it.
+    tyre_friction : float, optional
+        Coefficient of friction between tyre and ground (default 0.8, a tyre on dry firm soil;
+        about 0.5 on wet soil), for the physics plant (fieldplan.controller.MujocoPlant).
+    rolling_resistance : float, optional
+        Rolling-resistance coefficient, the resisting force over the wheel's load (default 0.02,
+        a tyre on firm soil; 0.05-0.1 on tilled or soft ground), for the physics plant.
     steering_joints, drive_joints : tuple of 4 str, optional
         The robot's joint names (its URDF's) of the steering hinges and drive axles of wheels 1
         to 4, for the ROS 2 wheel trajectories (default ``rear_left_steering_joint``, ...,
@@ -117,6 +123,10 @@ class RobotParams:
                                     help="largest body acceleration along the path")
     steering_lag_s: float = setting(0.0, rng=Range(0.0, 2.0, unit="s"),
                                     help="time constant of the steering servos, first order (0: none)")
+    tyre_friction: float = setting(0.8, rng=Range(0.0, 3.0, lo_open=True),
+                                   help="tyre-ground friction coefficient (physics plant)")
+    rolling_resistance: float = setting(0.02, rng=Range(0.0, 0.5),
+                                        help="rolling-resistance coefficient, force over load (physics plant)")
     steering_joints: tuple = setting(("rear_left_steering_joint", "front_left_steering_joint",
                                       "front_right_steering_joint", "rear_right_steering_joint"),
                                      help="joint names of the steering hinges of wheels 1-4 (ROS, URDF)")
@@ -299,7 +309,8 @@ class RobotParams:
             if isinstance(value, tuple):
                 lines += [f"# {meta['help']}", f"{name} = {json.dumps(list(value))}"]
                 continue
-            lines.append(f"# {meta['help']} [{meta['range'].unit}]")
+            unit = meta['range'].unit
+            lines.append(f"# {meta['help']}" + (f" [{unit}]" if unit else ""))
             if value is None:
                 lines.append(f"# {name} = {math.pi / 2!r}   (absent: no steering stop)")
             else:

@@ -136,6 +136,62 @@ def state_from_steering(pose, eta, beta1, beta2, robot: RobotParams) -> np.ndarr
     return out.reshape(shape + (STATE_SIZE,))
 
 
+#: Below this twist norm (m/s) a measured robot is at rest: its direction is the wheels'.
+REST_SPEED_M_S = 1e-3
+
+
+def measured_state(pose, twist, wheel_angles, robot: RobotParams, steering_rates=None) -> np.ndarray:
+    """The chart-free state of what a robot measures: its pose (localization), its body twist
+    (odometry) and its steering angles (the steering joints' positions).
+
+    Moving, the direction is the twist's (:func:`state_from_twist`); at rest (twist norm below
+    REST_SPEED_M_S) it is the one the wheels are set for, through wheels 1 and 2 (the paper's
+    Sigma(beta_1, beta_2), :func:`state_from_steering`, a sideways crab included).
+
+    Parameters
+    ----------
+    pose : array_like, shape (M, 3) or (3,)
+        x, y (m), theta (rad), field frame.
+    twist : array_like, shape (M, 3) or (3,)
+        (vx, vy, omega) in m/s, m/s, rad/s, vehicle frame (a ROS odometry message's twist).
+    wheel_angles : array_like, shape (M, 4) or (4,)
+        Steering angles of wheels 1-4, rad.
+    robot : RobotParams
+        The robot.
+    steering_rates : array_like, shape (M, 4) or (4,), optional
+        The steering joints' rates, rad/s (default 0).
+
+    Returns
+    -------
+    numpy.ndarray, shape (M, State.SIZE) or (State.SIZE,)
+
+    Raises
+    ------
+    ModelInputError
+        If an argument has the wrong shape or is not finite.
+
+    Examples
+    --------
+    >>> from fieldplan.controller import RobotParams
+    >>> robot = RobotParams.default()
+    >>> x = measured_state([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [np.pi / 2] * 4, robot)   # wheels sideways, at rest
+    >>> float(x[3]), np.round(x[4:7] / np.abs(x[4:7]).max(), 6).tolist()
+    (0.0, [0.0, 1.0, 0.0])
+    """
+    p = as_rows("pose", pose, 3)
+    tw = as_rows("twist", twist, 3)
+    b = as_rows("wheel_angles", wheel_angles, 4)
+    rates = as_rows("steering_rates", np.zeros(4) if steering_rates is None else steering_rates, 4)
+    p, tw = np.broadcast_arrays(p, tw)
+    b = np.broadcast_to(b, p.shape[:-1] + (4,))
+    rest = state_from_steering(p, 0.0, b[..., 0], b[..., 1], robot)[..., State.DIRECTION:State.DIRECTION + 3]
+    moving = twist_norm(tw, robot) > REST_SPEED_M_S
+    out = state_from_twist(p, np.where(moving[..., None], tw, 0.0), robot, at_rest=rest)
+    out[..., State.SPEED] = np.where(moving, out[..., State.SPEED], 0.0)
+    out[..., State.WHEEL_RATES:State.WHEEL_RATES + 4] = rates
+    return out
+
+
 def paper_chart(state, robot: RobotParams):
     """The paper's coordinates of chart-free states: eta and the four wheel angles (the plants'
     ``chart`` gives any pair's).

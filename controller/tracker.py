@@ -190,6 +190,22 @@ class Tracker:
         """Forget the last steering pair and an abort (after re-planning, say)."""
         self._pair, self.aborted = -1, False
 
+    def reference_pose(self, t_s: float) -> np.ndarray:
+        """The reference's pose at the control step nearest t_s (the one :meth:`command` tracks).
+
+        Parameters
+        ----------
+        t_s : float
+            Time on the reference's clock, s.
+
+        Returns
+        -------
+        numpy.ndarray, shape (3,)
+            x, y (m), theta (rad): a view of the tracker's table.
+        """
+        k = min(max(int(round(t_s / self.dt_control_s)), 0), self.last_step + 1)
+        return self._tables[0][0, k]
+
     def command(self, t_s: float, state) -> np.ndarray:
         """The command for the state measured at time t_s.
 

@@ -78,6 +78,17 @@ def _uncertainty(sp, how, default="eta=0.1,steer=0.02", group=None):
              f"{default or 'the paper s case with the robot file s steering lag'}")
 
 
+def _physics(sp):
+    sp.add_argument("--plant", choices=("model", "mujoco"), default="model",
+                    help="'model': the plants written from the model's equations (the kinematic plant (18) "
+                         "with the uncertainty's multipliers, or the full dynamics); 'mujoco': the robot in the "
+                         "MuJoCo physics engine, made from the robot file (default model)")
+    sp.add_argument("--terrain", metavar="SPEC", default="flat",
+                    help="the ground of --plant mujoco: word=value pairs among slope (deg), uphill (deg "
+                         "anticlockwise from East), bumps (height, m), wavelength (m), friction (tyre-ground), "
+                         "seed; default flat")
+
+
 def _seed(sp, what="random seed: same seed, same result"):
     from fieldplan.planner import PlanConfig
     _setting(sp, PlanConfig, "seed", help=what)
@@ -226,7 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
                  description="Track each planned leg with the feedback-linearizing controller the plan is for "
                              "on an uncertain plant; writes tracking.png and tracking.csv.")
     sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
-    _uncertainty(sp, "the plant is drawn once from these bounds")
+    _uncertainty(sp, "the plant is drawn once from these bounds (with --plant mujoco: mass, friction, lag)",
+                 default=None)
+    _physics(sp)
     _seed(sp, "random seed of the drawn plant")
 
     sp = command("evaluate", help="Monte Carlo closed loop: planned against rejected candidates",
@@ -261,7 +274,14 @@ def build_parser() -> argparse.ArgumentParser:
     _steering_pair(sp, "the controller calibrated")
     sp.add_argument("-o", "--outdir", default="calibration", help="output folder (default ./calibration)")
 
-    sp = command("robot", help="write the default robot parameters to edit")
-    sp.add_argument("-o", "--output", default="robot.toml", metavar="ROBOT.toml",
-                    help="file to write (default robot.toml)")
+    sp = command("robot", help="write the default robot parameters to edit, or a robot's MuJoCo model",
+                 description="Write the default robot parameters (robot.toml) to edit and pass with --robot; "
+                             "with --mjcf, write the robot (--robot, default the default robot) as a MuJoCo "
+                             "model on its ground (--terrain) to open in MuJoCo's viewer.")
+    sp.add_argument("-o", "--output", default=None, metavar="ROBOT.toml",
+                    help="parameter file to write (default robot.toml, none with --mjcf)")
+    sp.add_argument("--robot", metavar="ROBOT.toml", help="the robot of --mjcf (default the default robot)")
+    sp.add_argument("--mjcf", metavar="ROBOT.xml", help="write the robot's MuJoCo model (MJCF) to this file")
+    sp.add_argument("--terrain", metavar="SPEC", default="flat",
+                    help="the ground of --mjcf (see 'fieldplan simulate --help'); default flat")
     return p

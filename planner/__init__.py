@@ -29,12 +29,13 @@ from .survey import plan_survey, survey_waypoints
 from .timing import TimingResult, time_path
 from .tour import order_waypoints, waypoint_pose
 from .replan import Replanner
-from .trajectory import ChainTrajectory, Dwell, TimedSequence, Trajectory, survey_trajectory
+from .runner import RunEvent, RunState, SurveyRunner
+from .trajectory import ChainTrajectory, Dwell, TimedSequence, Trajectory, legs_sequence, survey_trajectory
 from .uncertainty import UncertaintyError, UncertaintySpec
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
 __all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "calibrate", "Candidate",
-           "ChainTrajectory", "Replanner", "Dwell", "TimedSequence", "survey_trajectory", "evaluate", "Evaluation", "EvaluationError", "FarmError",
+           "ChainTrajectory", "Replanner", "RunEvent", "RunState", "SurveyRunner", "Dwell", "TimedSequence", "survey_trajectory", "legs_sequence", "evaluate", "Evaluation", "EvaluationError", "FarmError",
            "FieldplanError", "RosFrames", "utm_zone", "LegPlan", "LegStatus", "order_waypoints", "plan_fields",
            "plan_leg", "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS",
            "PlanFileError", "pose_problem", "read_plan", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.interpolate import PPoly
 from scipy.linalg import solveh_banded
 
+from fieldplan.angles import wrap_mpi_pi
 from fieldplan.errors import FieldplanError
 
 #: Resampling step of raw poses before the spline fit (m of s).
@@ -218,6 +219,42 @@ class PiecewisePath:
     def dof(self) -> int:
         return 3
 
+    def after(self, s0: float):
+        """The rest of the path from position s0 on, its own s starting at 0 there: the piece
+        that holds s0 cut (:meth:`SmoothPath.after`), then the pieces after it.
+
+        Parameters
+        ----------
+        s0 : float
+            Where the rest starts, m (0 <= s0 < length_m).
+
+        Returns
+        -------
+        SmoothPath or PiecewisePath
+            A SmoothPath when s0 is on the last piece.
+
+        Raises
+        ------
+        FieldplanError
+            If s0 is not a position on the path.
+
+        Examples
+        --------
+        >>> from scipy.interpolate import CubicSpline
+        >>> line = SmoothPath(PPoly(CubicSpline([0.0, 2.0], np.array([[0.0, 0, 0], [2.0, 0, 0]])).c, [0.0, 2.0]), 2.0)
+        >>> rest = PiecewisePath([line, line.shifted([2.0, 0.0, 0.0])]).after(1.5)
+        >>> len(rest.pieces), rest.length_m, rest(np.array([0.0, 0.5]))[:, 0].tolist()
+        (2, 2.5, [1.5, 2.0])
+        """
+        s0 = float(s0)
+        if not (0.0 <= s0 < self.length_m):
+            raise FieldplanError(f"s0: expected a position in [0, {self.length_m:g}) m, got {s0!r}")
+        k = int(self.piece_of(s0))
+        local = s0 - self.offsets[k]
+        head = self.pieces[k].after(local) if local < self.pieces[k].length_m else None
+        rest = ([head] if head is not None else []) + self.pieces[k + 1:]
+        return rest[0] if len(rest) == 1 else PiecewisePath(rest)
+
     def piece_of(self, s):
         s = np.asarray(s, dtype=float)
         return np.clip(np.searchsorted(self.offsets, s, side="right") - 1, 0, len(self.pieces) - 1)
@@ -231,6 +268,46 @@ class PiecewisePath:
             if m.any():
                 out[m] = p(np.clip(s[m] - self.offsets[k], 0.0, p.length_m), order)
         return out
+
+
+def nearest_s(path, pose, rho: float, step_m: float = 0.05) -> float:
+    """The position s (m) on a path whose pose is nearest to a given pose, in the metric of s
+    (dx^2 + dy^2 + (rho dtheta)^2, dtheta wrapped): sampled every ``step_m``, then refined
+    about the nearest sample 100 times finer.
+
+    Parameters
+    ----------
+    path : SmoothPath or PiecewisePath
+        The path.
+    pose : array_like, shape (3,)
+        x, y (m), theta (rad).
+    rho : float
+        The weight of rotation, m (the robot's rho_m).
+    step_m : float, optional
+        The first search's step, m.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from scipy.interpolate import CubicSpline
+    >>> line = SmoothPath(PPoly(CubicSpline([0.0, 2.0], np.array([[0.0, 0, 0], [2.0, 0, 0]])).c, [0.0, 2.0]), 2.0)
+    >>> round(nearest_s(line, [0.7311, 0.2, 0.0], 0.8), 3)
+    0.731
+    """
+    pose = np.asarray(pose, dtype=float)
+
+    def nearest(ss):
+        q = path(ss, 0)
+        dth = wrap_mpi_pi(q[:, 2] - pose[2])
+        return int(np.argmin((q[:, 0] - pose[0]) ** 2 + (q[:, 1] - pose[1]) ** 2 + (rho * dth) ** 2))
+
+    ss = np.linspace(0.0, path.length_m, max(2, int(path.length_m / step_m) + 1))
+    k = nearest(ss)
+    fine = np.linspace(ss[max(k - 1, 0)], ss[min(k + 1, len(ss) - 1)], 201)
+    return float(fine[nearest(fine)])
 
 
 def as_pieces(path):

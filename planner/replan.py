@@ -13,14 +13,16 @@ import time
 
 import numpy as np
 
+from fieldplan.angles import wrap_mpi_pi
+
 from .config import PlanConfig
 from .leg import plan_leg, timed_reasons
-from .path import SmoothPath
+from .path import as_pieces, nearest_s
 from .results import Candidate, LegPlan, PlanError
 from .scoring import score_path
 from .timed_score import timed_score
 from .timing import time_path
-from .trajectory import Trajectory
+from .trajectory import ChainTrajectory, Trajectory
 from .verdicts import LegStatus, Verdict
 
 #: How close (m) the robot must be to the path it was following for its rest to be tried.
@@ -72,8 +74,8 @@ class Replanner:
             Its speed along its body x axis, m/s (negative in reverse).
         goal_pose : array_like, shape (3,)
             Where to stop (a waypoint, or a pose on the planned path).
-        along : Trajectory, optional
-            The trajectory the robot was following to that goal: when the robot is on its path
+        along : Trajectory or ChainTrajectory, optional
+            The trajectory the robot was following to that goal (a leg's): when the robot is on its path
             (within ON_PATH_M), the rest of the path from there is tried first (family
             ``rest of the path``), and the search runs only when it does not pass.
         from_id, to_id : str, optional
@@ -93,41 +95,40 @@ class Replanner:
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise PlanError(f"pose: expected three finite numbers (x, y, theta), got {pose.tolist()!r}")
         self.calls += 1
-        if isinstance(along, Trajectory) and isinstance(along.path, SmoothPath):
-            leg = self._rest_of(along.path, pose, float(speed_m_s), goal_pose, from_id, to_id)
+        if isinstance(along, (Trajectory, ChainTrajectory)):
+            leg = self._rest_of(along, pose, float(speed_m_s), goal_pose, from_id, to_id)
             if leg is not None:
                 return leg
         return plan_leg(self.field, self.robot, pose, goal_pose, self.config, index=self.calls,
                         from_id=from_id, to_id=to_id, start_speed_m_s=speed_m_s)
 
-    def _rest_of(self, path, pose, speed, goal_pose, from_id, to_id):
-        """The leg along the rest of ``path`` from the robot, or None when it does not pass."""
+    def _rest_of(self, along, pose, speed, goal_pose, from_id, to_id):
+        """The leg along the rest of the path of ``along`` from the robot, or None when the
+        robot is not on it or the rest does not pass. On a leg of pieces (a ChainTrajectory)
+        the piece the robot is on is cut and re-timed from its speed; the pieces after it keep
+        their timing (each starts and ends at rest)."""
         t0 = time.perf_counter()
-        ss = np.linspace(0.0, path.length_m, max(2, int(path.length_m / 0.05) + 1))
-        q = path(ss, 0)
-        k = int(np.argmin(np.hypot(q[:, 0] - pose[0], q[:, 1] - pose[1])))
-        lo, hi = ss[max(k - 1, 0)], ss[min(k + 1, len(ss) - 1)]
-        fine = np.linspace(lo, hi, 201)
-        qf = path(fine, 0)
-        j = int(np.argmin(np.hypot(qf[:, 0] - pose[0], qf[:, 1] - pose[1])))
-        s0, here = float(fine[j]), qf[j]
-        goal = np.asarray(goal_pose, dtype=float)
-        end = path(np.array([path.length_m]), 0)[0]
-        if (np.hypot(*(here[:2] - pose[:2])) > ON_PATH_M or abs(np.remainder(here[2] - pose[2] + np.pi, 2 * np.pi) - np.pi)
-                > ON_PATH_M or np.hypot(*(end[:2] - goal[:2])) > ON_PATH_M or s0 >= path.length_m - 1e-6):
+        path, goal = along.path, np.asarray(goal_pose, dtype=float)
+        s0 = nearest_s(path, pose, self.robot.rho_m)
+        here, end = path(np.array([s0, path.length_m]), 0)
+        if (np.hypot(*(here[:2] - pose[:2])) > ON_PATH_M or abs(wrap_mpi_pi(here[2] - pose[2])) > ON_PATH_M
+                or np.hypot(*(end[:2] - goal[:2])) > ON_PATH_M or s0 >= path.length_m - 1e-6):
             return None
         rest = path.after(s0)
         score = score_path(rest, self.field, self.robot, self.config)
         if score.verdict is not Verdict.ACCEPTED:
             return None
-        res = time_path(rest, self.robot, self.config, start_speed_m_s=speed)
+        pieces = as_pieces(rest)
+        res = time_path(pieces[0], self.robot, self.config, start_speed_m_s=speed)
         if not res.success:
             return None
-        ts = timed_score(res.trajectory, self.config.controller,
-                         self.config.score_step_m / self.config.cruise_speed_m_s)
+        traj = res.trajectory
+        if len(pieces) > 1:
+            traj = ChainTrajectory(rest, [traj] + along.trajs[len(along.trajs) - len(pieces) + 1:])
+        ts = timed_score(traj, self.config.controller, self.config.score_step_m / self.config.cruise_speed_m_s)
         if timed_reasons(ts, self.config):
             return None
-        c = Candidate("rest of the path", 0, rest, score, Verdict.ACCEPTED, (), res.trajectory, ts)
+        c = Candidate("rest of the path", 0, rest, score, Verdict.ACCEPTED, (), traj, ts)
         return LegPlan(self.calls, from_id, to_id, tuple(np.asarray(pose, float)), tuple(goal), LegStatus.PLANNED,
                        f"the rest of the path followed, from s = {s0:.2f} m, re-timed from {speed:+.2f} m/s",
-                       res.trajectory, c, (c,), time.perf_counter() - t0, {})
+                       traj, c, (c,), time.perf_counter() - t0, {})

@@ -327,6 +327,56 @@ class ChainTrajectory(TimedSequence):
         super().__init__(parts, offsets)
 
 
+def legs_sequence(trajs, dwells_s) -> TimedSequence:
+    """Leg trajectories one after another (s counted along them all), leg k followed by a
+    :class:`Dwell` of ``dwells_s[k]`` at its end pose, the wheels turned meanwhile from the
+    angles that end leg k to those that start leg k + 1.
+
+    Parameters
+    ----------
+    trajs : sequence of Trajectory or ChainTrajectory
+        The legs in driving order.
+    dwells_s : sequence of float
+        The dwell after each leg but the last, s (len(trajs) - 1 values).
+
+    Returns
+    -------
+    TimedSequence
+
+    Raises
+    ------
+    PlanError
+        If there is not one dwell between each two legs.
+
+    Examples
+    --------
+    >>> from fieldplan import fields, planner
+    >>> from fieldplan.controller import RobotParams
+    >>> plan = planner.plan_survey(fields.load_field(fields.example_path("small")), RobotParams.default(),
+    ...                            planner.PlanConfig(time_budget_s=10), workers=1)
+    >>> a, b = (leg.trajectory for leg in plan.legs)
+    >>> round(legs_sequence([a, b], [4.0]).duration_s - a.duration_s - b.duration_s, 6)
+    4.0
+    """
+    from .results import PlanError
+    trajs = list(trajs)
+    if len(dwells_s) != len(trajs) - 1:
+        raise PlanError(f"dwells_s: expected {len(trajs) - 1} values (one between each two legs), got {len(dwells_s)}")
+    parts, offsets, s0 = [], [], 0.0
+    for k, traj in enumerate(trajs):
+        parts.append(traj)
+        offsets.append(s0)
+        s0 += traj.path.length_m
+        if k + 1 < len(trajs):
+            end = traj.sample(np.array([traj.duration_s]))
+            nxt = trajs[k + 1]
+            b0 = end_wheel_angles(traj.path, traj.robot, traj.path.length_m)
+            b1 = end_wheel_angles(nxt.path, nxt.robot, 0.0)
+            parts.append(Dwell(end["pose"][0], b0, b1, float(dwells_s[k]), traj.robot))
+            offsets.append(s0)
+    return TimedSequence(parts, offsets)
+
+
 def survey_trajectory(plan) -> TimedSequence:
     """A survey as one timed reference: its planned legs in driving order, each followed by a
     :class:`Dwell` at its end waypoint for the waypoint's dwell (the wheels turned meanwhile to
@@ -353,17 +403,4 @@ def survey_trajectory(plan) -> TimedSequence:
     legs = [leg for leg in plan.legs if leg.trajectory is not None]
     if not legs:
         raise PlanError("the plan has no planned leg to follow")
-    parts, offsets, s0 = [], [], 0.0
-    for k, leg in enumerate(legs):
-        traj = leg.trajectory
-        parts.append(traj)
-        offsets.append(s0)
-        s0 += traj.path.length_m
-        if k + 1 < len(legs):
-            end = traj.sample(np.array([traj.duration_s]))
-            nxt = legs[k + 1].trajectory
-            b0 = end_wheel_angles(traj.path, traj.robot, traj.path.length_m)
-            b1 = end_wheel_angles(nxt.path, nxt.robot, 0.0)
-            parts.append(Dwell(end["pose"][0], b0, b1, dwell.get(leg.to_id, 0.0), traj.robot))
-            offsets.append(s0)
-    return TimedSequence(parts, offsets)
+    return legs_sequence([leg.trajectory for leg in legs], [dwell.get(leg.to_id, 0.0) for leg in legs[:-1]])

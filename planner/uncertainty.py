@@ -160,6 +160,47 @@ class UncertaintySpec:
         return controller.UncertainPlant(robot, delta_g=draws["delta_g"], delta_f=draws["delta_f"],
                                          steering_lag_s=draws["steering_lag_s"])
 
+    def physics_plant(self, robot, draws: dict, terrain=None):
+        """The physics plant (fieldplan.controller.MujocoPlant) of M runs drawn by :meth:`draw`:
+        each run's robot with its masses and inertias scaled (mass), its rolling resistance
+        (friction) and steering lag (lag) drawn, where the spec gives them (else the robot
+        file's).
+
+        Parameters
+        ----------
+        robot : RobotParams
+            The nominal robot.
+        draws : dict
+            From :meth:`draw`.
+        terrain : TerrainSpec, optional
+            The ground (default flat).
+
+        Returns
+        -------
+        MujocoPlant
+
+        Raises
+        ------
+        UncertaintyError
+            If the spec gives an error the physics has no place for (eta, steer, f: multipliers
+            of the kinematic plant (18)).
+        """
+        from fieldplan import controller
+        kinematic = [n for n in ("eta", "steer", "f") if getattr(self, n)]
+        if kinematic:
+            raise UncertaintyError(f"uncertainty {', '.join(kinematic)}: multipliers of the kinematic plant, which "
+                                   "the physics plant has no place for; give mass, friction or lag (or 'nominal')")
+        m = len(draws["mass_scale"])
+        robots = []
+        for k in range(m):
+            sc = float(draws["mass_scale"][k])
+            robots.append(robot.replace(
+                frame_mass_kg=robot.frame_mass_kg * sc, wheel_mass_kg=robot.wheel_mass_kg * sc,
+                frame_inertia_kgm2=robot.frame_inertia_kgm2 * sc, wheel_inertia_kgm2=robot.wheel_inertia_kgm2 * sc,
+                rolling_resistance=float(draws["rolling_resistance"][k]) if self.friction else robot.rolling_resistance,
+                steering_lag_s=float(draws["steering_lag_s"][k]) if self.lag else robot.steering_lag_s))
+        return controller.MujocoPlant(tuple(robots), terrain=terrain or controller.TerrainSpec())
+
     def draw(self, rng: np.random.Generator, m: int) -> dict:
         """Parameters of m plants, uniform in the box.
 

@@ -144,6 +144,38 @@ def test_simulate_and_check_and_robot(example, tmp_path):
     assert controller.RobotParams.from_toml(tmp_path / "r.toml") == controller.RobotParams.default()
 
 
+def test_simulate_in_mujoco_ends_each_leg_at_its_goal_and_the_robot_model_opens(example, tmp_path):
+    """--plant mujoco tracks both legs on physics (the tracking error is the rolling resistance
+    the law does not model, Crr m g over m kp: centimetres) and each run ends at its leg's goal;
+    the robot's MJCF loads in MuJoCo with the robot file's joints and masses; a bad terrain is
+    exit 2 with one line and no file."""
+    mujoco = pytest.importorskip("mujoco")
+    out, _ = example
+    proc = run("simulate", out, "--plant", "mujoco", "--terrain", "flat")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "2/2 legs tracked in MuJoCo" in proc.stdout
+    rows = list(csv.DictReader(open(out / "tracking.csv")))
+    rep = json.loads((out / "report.json").read_text())
+    for leg in rep["legs"]:
+        mine = [r for r in rows if r["leg"] == str(leg["leg"])]
+        end = np.array([float(mine[-1]["x_m"]), float(mine[-1]["y_m"])])
+        goal = np.array([float(mine[-1]["x_ref_m"]), float(mine[-1]["y_ref_m"])])
+        assert np.hypot(*(end - goal)) < 0.1 and max(float(r["error_m"]) for r in mine) < 0.1
+    robot_file = tmp_path / "r.toml"
+    text = (tmp_path / "default.toml")
+    assert run("robot", "-o", text).returncode == 0
+    robot_file.write_text(text.read_text().replace("rear_left_wheel_joint", "rl_drive").replace(
+        "frame_mass_kg = 150.0", "frame_mass_kg = 180.0"))
+    proc = run("robot", "--robot", robot_file, "--mjcf", tmp_path / "r.xml")
+    assert proc.returncode == 0 and not (tmp_path / "robot.toml").exists()
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "r.xml"))
+    assert m.joint("rl_drive").name == "rl_drive" and m.nu == 8
+    assert m.body_subtreemass[m.body("base_link").id] == pytest.approx(180.0 + 4 * 10.0, abs=0.05)
+    proc = run("robot", "--mjcf", tmp_path / "bad.xml", "--terrain", "slope=99")
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "slope" in proc.stderr
+    assert not (tmp_path / "bad.xml").exists()
+
+
 def test_help_on_every_command(capsys):
     from fieldplan import cli
     for cmd in ([], ["plan"], ["example"], ["check"], ["simulate"], ["robot"], ["evaluate"], ["export-ros"],

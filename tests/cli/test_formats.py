@@ -457,3 +457,36 @@ def test_the_nav2_example_lists_legs_with_their_dwell_and_says_in_one_line_that_
     proc = subprocess.run([sys.executable, str(example), str(out / "ros2_bag"), "--send"], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 1 and len(proc.stderr.strip().splitlines()) == 1 and "ROS 2" in proc.stderr
+
+
+def test_the_tracking_node_example_says_what_it_runs_and_in_one_line_that_ros_is_missing(start_return):
+    """--dry-run lists the legs with the durations and dwells of report.json and the joints of
+    the robot file; without ROS the node says so in one line; a bad plan file is exit 2."""
+    _, _, out, _ = start_return
+    example = ROOT / "examples" / "track_plan_ros2.py"
+    proc = subprocess.run([sys.executable, str(example), str(out / "plan.npz"), "--dry-run"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads((out / "report.json").read_text())
+    src = json.loads((out.parent / "small.geojson").read_text())
+    dwell = {p["properties"]["id"]: p["properties"]["dwell_s"] for p in src["features"]
+             if p["properties"].get("role") == "waypoint"}
+    planned = [leg for leg in rep["legs"] if leg["status"] == "planned"]
+    lines = [l.strip() for l in proc.stdout.splitlines() if l.strip().startswith("leg ")]
+    assert len(lines) == len(planned)
+    for line, leg in zip(lines, planned):
+        assert f"{leg['from']} -> {leg['to']}, {leg['duration_s']:.1f} s" in line
+        assert line.endswith(f"then dwell {dwell.get(leg['to'], 0.0):g} s" if leg is not planned[-1]
+                             else "then the survey's end")
+    assert "rear_left_wheel_joint" in proc.stdout and "rear_left_steering_joint" in proc.stdout
+    bad = subprocess.run([sys.executable, str(example), str(out / "report.json"), "--dry-run"], capture_output=True,
+                         text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    try:
+        import rclpy  # noqa: F401
+        pytest.skip("ROS 2 is installed here")
+    except ImportError:
+        pass
+    proc = subprocess.run([sys.executable, str(example), str(out / "plan.npz")], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 1 and len(proc.stderr.strip().splitlines()) == 1 and "ROS 2" in proc.stderr

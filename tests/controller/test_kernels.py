@@ -167,7 +167,7 @@ def test_plant_and_runs_are_checked():
     ref = CurveReference(min_radius_m=1.0)
     with pytest.raises(C.SimulationError, match="parameters for 4 runs"):
         C.simulate_batch(ref, R0, CTL, C.UncertainPlant(R0, delta_g=np.ones((4, 3))), runs=3)
-    with pytest.raises(C.SimulationError, match="UncertainPlant or a FullDynamicsPlant"):
+    with pytest.raises(C.SimulationError, match="UncertainPlant, a FullDynamicsPlant or a MujocoPlant"):
         C.simulate_batch(ref, R0, CTL, object())
     with pytest.raises(C.PlantError, match="state"):
         C.UncertainPlant(R0).derivative(np.zeros((3, 8)), np.zeros((3, 8)))

@@ -77,3 +77,39 @@ def test_given_the_trajectory_it_follows_the_rest_of_its_path_is_the_new_leg(sma
     off = smp["pose"][0] + 0.05 * np.array([-math.sin(th), math.cos(th), 0.0])      # 5 cm to the side
     other = planner.Replanner(small_field, R0, CFG).plan_from(off, v, leg.goal, along=leg.trajectory)
     assert other.chosen is None or other.chosen.family != "rest of the path"
+
+
+def test_on_a_leg_of_pieces_the_rest_is_the_cut_piece_retimed_and_the_later_pieces_as_they_were(small_field):
+    """An L on bare ground (drive 3 m, turn 90 deg on the spot, drive 3 m): from a state in the
+    first drive the new leg starts at that state, lies on the old path, and ends with the
+    later pieces' own timing (the spin and the second drive: rest to rest, unchanged)."""
+    import dataclasses
+
+    from fieldplan.planner.path import PiecewisePath, smooth
+    from fieldplan.planner.timing import time_path
+    bare = dataclasses.replace(small_field, rows=(), obstacles=(), _cache={})
+    n, x0, y0 = 120, 0.0, 0.0
+    a = np.column_stack([np.linspace(x0, x0 + 3, n), np.full(n, y0), np.zeros(n)])
+    b = np.column_stack([np.full(n, x0 + 3.0), np.full(n, y0), np.linspace(0, np.pi / 2, n)])
+    c = np.column_stack([np.full(n, x0 + 3.0), np.linspace(y0, y0 + 3, n), np.full(n, np.pi / 2)])
+    path = PiecewisePath([smooth(p, R0, 1e-6) for p in (a, b, c)])
+    old = time_path(path, R0, CFG).trajectory
+    t = 0.6 * old.trajs[0].duration_s
+    smp = old.sample(np.array([t]))
+    v = float(smp["v"][0])
+    assert v > 0.1
+    goal = path(np.array([path.length_m]), 0)[0]
+    new = planner.Replanner(bare, R0, CFG).plan_from(smp["pose"][0], v, goal, along=old)
+    assert new.chosen is not None and new.chosen.family == "rest of the path", new.reason
+    tr = new.trajectory
+    s0 = tr.sample(np.array([0.0]))
+    assert np.abs(s0["pose"][0] - smp["pose"][0]).max() < 1e-3 and s0["v"][0] == pytest.approx(v, abs=1e-5)
+    # the first drive's rest: from where the robot is to x0 + 3, on the line y = y0
+    first = tr.parts[0].sample(np.linspace(0.0, tr.parts[0].duration_s, 200))["pose"]
+    assert np.abs(first[:, 1] - y0).max() < 1e-3 and first[-1, 0] == pytest.approx(x0 + 3.0, abs=1e-3)
+    # what comes after: the same timed pieces as before, second for second
+    later_old = old.duration_s - old.starts[1]
+    later_new = tr.duration_s - tr.starts[1]
+    assert later_new == pytest.approx(later_old, abs=1e-9)
+    tt = np.linspace(0.0, later_old, 400)
+    assert np.abs(tr.sample(tr.starts[1] + tt)["pose"] - old.sample(old.starts[1] + tt)["pose"]).max() < 1e-9
