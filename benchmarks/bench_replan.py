@@ -41,6 +41,7 @@ def main(name="foulum", n=200, profile=False, along=True):
     warm = time.perf_counter() - t0
     rp.plan_from(legs[0].start, 0.0, legs[0].goal)               # the kernels loaded, as a robot's first call
     lat, errs, speeds, failed, families = [], [], [], collections.Counter(), collections.Counter()
+    cases = []
     prof = cProfile.Profile() if profile else None
     for i in range(n):
         leg = legs[i % len(legs)]
@@ -56,6 +57,7 @@ def main(name="foulum", n=200, profile=False, along=True):
         t0 = time.perf_counter()
         new = rp.plan_from(smp["pose"][0], v, leg.goal, along=leg.trajectory if along else None)
         lat.append(time.perf_counter() - t0)
+        cases.append((lat[-1], leg.index, new.chosen.family if new.chosen is not None else str(new.status)))
         if prof:
             prof.disable()
         if new.trajectory is None:
@@ -74,6 +76,7 @@ def main(name="foulum", n=200, profile=False, along=True):
     print(f"planned {len(errs)} of {n}; start pose error at most {max(errs):.1e} m, start speed error at most "
           f"{max(speeds):.1e} m/s")
     print("chosen: " + ", ".join(f"{f} {k}" for f, k in families.most_common()))
+    print("slowest: " + ", ".join(f"{dt:.2f} s (leg {k}, {fam})" for dt, k, fam in sorted(cases, reverse=True)[:5]))
     for why, k in failed.most_common():
         print(f"  not planned ({k}): {why}")
     if prof:

@@ -203,7 +203,8 @@ def time_path(path, robot, config, field=None, start_speed_m_s: float = 0.0) -> 
     start_speed_m_s : float, optional
         The robot's speed at the start along its body x axis, m/s (negative: in reverse; 0, the
         default: at rest). The path must leave along that motion (TOPPRA's boundary condition
-        is the path speed it gives).
+        is the path speed it gives); where the limits just ahead, or the distance to stop,
+        allow up to START_SLACK (1 %) less, the trajectory starts at that much less.
 
     Returns
     -------
@@ -234,6 +235,9 @@ def time_path(path, robot, config, field=None, start_speed_m_s: float = 0.0) -> 
 
 #: How far off the robot's motion a path may leave (lateral over forward part of its tangent).
 START_ALIGN = 1e-3
+#: How much slower than the robot (relative) a trajectory may start, where the limits just ahead
+#: or the distance to stop allow a hair less than its speed (the grid's rounding).
+START_SLACK = 0.01
 
 
 def min_duration_s(path, robot, config) -> float:
@@ -361,8 +365,10 @@ def _time_piece(path, robot, config, sd_start: float = 0.0) -> TimingResult:
     win = np.lib.stride_tricks.sliding_window_view(pad, 2 * sub + 1)[::sub]
     xmax = win.min(axis=1)[: n_grid]
     if sd_start > 0.0 and sd_start ** 2 > xmax[0] * (1.0 + 1e-9):
-        return TimingResult(None, "failed", f"the start speed exceeds the robot's limits on this path "
-                                            f"(at most {math.sqrt(xmax[0]):.2f} m/s of path there)")
+        if sd_start ** 2 > xmax[0] * (1.0 + START_SLACK) ** 2:
+            return TimingResult(None, "failed", f"the start speed exceeds the robot's limits on this path "
+                                                f"(at most {math.sqrt(xmax[0]):.2f} m/s of path there)")
+        sd_start = math.sqrt(xmax[0])                    # the limit ahead, a hair below the robot's speed
     for margin in (1.0, 0.99, 0.97, 0.94, 0.9):
         # a residual violation (solver tolerance, or the limits between the rows' samples) is
         # met by tightening every limit a little
@@ -371,6 +377,13 @@ def _time_piece(path, robot, config, sd_start: float = 0.0) -> TimingResult:
         cons = _Constraint(kin_fine, CONSTRAINT_SUB, bound, robot.max_accel_m_s2 * margin, margin)
         inst = ta.TOPPRA([cons], path, gridpoints=grid, solver_wrapper="seidel")
         out = inst.compute_parameterization(sd_start, 0.0)
+        if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok and sd_start > 0.0:
+            # from a speed on the edge of what stops in time, the grid's own rounding can put the
+            # robot just outside: start at the largest speed that stops, when it is that close
+            top = math.sqrt(max(float(np.max(inst.compute_controllable_sets(0.0, 0.0)[0])), 0.0))
+            if top < sd_start <= top * (1.0 + START_SLACK):
+                sd_start = top * (1.0 - 1e-9)
+                out = inst.compute_parameterization(sd_start, 0.0)
         if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok or out[1] is None:
             return TimingResult(None, "failed", f"TOPPRA could not time the path ({inst.problem_data.return_code.name})")
         sd = np.maximum(np.asarray(out[1], dtype=float), 0.0)

@@ -113,3 +113,25 @@ def test_on_a_leg_of_pieces_the_rest_is_the_cut_piece_retimed_and_the_later_piec
     assert later_new == pytest.approx(later_old, abs=1e-9)
     tt = np.linspace(0.0, later_old, 400)
     assert np.abs(tr.sample(tr.starts[1] + tt)["pose"] - old.sample(old.starts[1] + tt)["pose"]).max() < 1e-9
+
+
+@pytest.mark.parametrize("before_end_s", [0.3, 0.8, 1.5])
+def test_braking_into_the_goal_the_rest_is_timed_from_at_most_a_hair_below_the_speed(small_plan, small_field,
+                                                                                      before_end_s):
+    """Drawn while the trajectory brakes to its goal (where its speed is on the edge of what
+    stops in time), the rest of the path starts at the robot's speed or at most 1 % below it
+    (timing.START_SLACK) and still stops at the goal within the acceleration limit."""
+    from fieldplan.planner.timing import START_SLACK
+    leg = small_plan.legs[0]
+    smp = leg.trajectory.sample(np.array([leg.trajectory.duration_s - before_end_s]))
+    v = float(smp["v"][0])
+    new = planner.Replanner(small_field, R0, CFG).plan_from(smp["pose"][0], v, leg.goal, along=leg.trajectory)
+    assert new.chosen is not None and new.chosen.family == "rest of the path", new.reason
+    tr = new.trajectory
+    v0 = float(tr.sample(np.array([0.0]))["v"][0])
+    assert abs(v) * (1 - START_SLACK) - 1e-9 <= abs(v0) <= abs(v) + 1e-9 and np.sign(v0) == np.sign(v)
+    end = tr.sample(np.array([tr.duration_s]))
+    assert np.hypot(*(end["pose"][0][:2] - np.asarray(leg.goal)[:2])) < 1e-3 and abs(end["v"][0]) < 1e-6
+    # the deceleration it asks: (v0^2 / 2) over the distance left, within the limit a_max / sqrt 2 per axis
+    dist = tr.path.length_m
+    assert v0 ** 2 / (2 * dist) <= R0.max_accel_m_s2 * 1.01
