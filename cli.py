@@ -329,6 +329,8 @@ def cmd_simulate(args) -> int:
     from fieldplan.planner import UncertaintySpec, plots, read_plan, report
     physics = args.plant == "mujoco"
     spec = UncertaintySpec.parse(args.uncertainty or ("nominal" if physics else "paper"))
+    if physics:
+        spec.check_physics()
     terrain = controller.TerrainSpec.parse(args.terrain)
     if not physics and args.terrain.strip() not in ("", "flat"):
         raise UsageError("--terrain: the ground of --plant mujoco (the model plants drive on no ground)")
@@ -339,17 +341,18 @@ def cmd_simulate(args) -> int:
     robot = plan.robot
     draws = spec.draw(np.random.default_rng(args.seed), 1)
     plant = spec.physics_plant(robot, draws, terrain) if physics else spec.plant(robot, draws)
+    sensing = controller.SensingSpec.parse(args.sensing)
     ctl = plan.config.controller.controller(robot)
     runs = []
     for leg in legs:
-        res = controller.simulate(leg.trajectory, robot, ctl, plant)
+        res = controller.simulate(leg.trajectory, robot, ctl, plant, dt_control_s=sensing.dt_control_s, sensing=sensing)
         runs.append((leg.index, res))
         if not args.quiet:
             print(f"leg {leg.index}: {res.status}, max error {res.max_position_error:.3f} m, "
                   f"max kappa {res.max_kappa:.1f}")
     _write_outputs(args.outdir, {"tracking.csv": report.tracking_csv(runs), "tracking.png": plots.tracking_png(runs)})
     tracked = sum(res.status == "tracked" for _, res in runs)
-    where = f"in MuJoCo on {args.terrain.strip() or 'flat'} ground, " if physics else ""
+    where = (f"in MuJoCo on {args.terrain.strip() or 'flat'} ground, " if physics else "") + f"with {sensing}, "
     print(f"{tracked}/{len(runs)} legs tracked {where}under {spec}, max position error "
           f"{max(res.max_position_error for _, res in runs):.3f} m")
     return 0 if tracked == len(runs) else 1
@@ -358,8 +361,20 @@ def cmd_simulate(args) -> int:
 def cmd_evaluate(args) -> int:
     from fieldplan.outputs import dumps_json
     from fieldplan.planner import UncertaintySpec, plots
+    from fieldplan import controller
     from fieldplan.planner.montecarlo import evaluate, runs_csv, summary_lines
-    spec = UncertaintySpec.parse(args.uncertainty)
+    from fieldplan.planner.uncertainty import PHYSICS_UNCERTAINTY
+    physics = args.plant == "mujoco"
+    given = args.uncertainty
+    spec = UncertaintySpec.parse(given or (PHYSICS_UNCERTAINTY if physics else "eta=0.1,steer=0.02"))
+    if physics or not given:
+        args.uncertainty = "eta=0.1,steer=0.02"     # what a field planned first guards against: the paper's case
+    if not physics and args.terrain.strip() not in ("", "flat"):
+        raise UsageError("--terrain: the ground of --plant mujoco (the model plants drive on no ground)")
+    terrain = controller.TerrainSpec.parse(args.terrain) if physics else None
+    sensing = controller.SensingSpec.parse(args.sensing)
+    if physics:
+        spec.check_physics()
     say = (lambda text: None) if args.quiet else print
     src = args.source
     if os.path.isdir(src) or src.endswith(".npz"):
@@ -371,11 +386,13 @@ def cmd_evaluate(args) -> int:
         plan, default_outdir = _planned(args, src, _sources(src), _robot(args.robot), say)
         outdir = args.outdir or default_outdir
     n_cand = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
-    say(f"evaluating {n_cand} candidates x {args.trials} runs under {spec}")
+    say(f"evaluating {n_cand} candidates x {args.trials} runs under {spec}" +
+        (f" in MuJoCo on {terrain} ground" if physics else "") + ("" if sensing.ideal else f", {sensing}"))
     t0 = time.perf_counter()
     try:
         ev = evaluate(plan, trials=args.trials, uncertainty=spec, seed=args.seed, workers=args.workers,
-                      scheduler=args.scheduler, progress=Meter("candidates", quiet=args.quiet))
+                      scheduler=args.scheduler, progress=Meter("candidates", quiet=args.quiet), terrain=terrain,
+                      sensing=None if sensing.ideal else sensing)
     except KeyboardInterrupt as exc:
         done = f" after {exc.finished} of {exc.total} candidates" if hasattr(exc, "finished") else ""
         signum = getattr(exc, "signum", signal.SIGINT)

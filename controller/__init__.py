@@ -29,6 +29,7 @@ from .states import measured_state, paper_chart, state_from_steering, state_from
 from .tracker import Out, Tracker, TrackStatus
 from .mjcf import TerrainError, TerrainSpec, robot_mjcf
 from .mujoco_plant import MujocoPlant, MujocoPlantError
+from .sensing import Estimator, SensingError, SensingSpec
 
 __all__ = [
     "FieldplanError", "ModelInputError", "RobotParams", "RobotParamsError",
@@ -43,5 +44,5 @@ __all__ = [
     "sigma", "sigma_jacobian", "steering_from_twist", "wheel_angles", "wheel_turn",
     "STEERING_PAIRS", "measured_state", "paper_chart", "state_from_steering", "state_from_twist", "twist_norm",
     "pair_kappa", "initial_state", "Out", "Tracker", "TrackStatus",
-    "MujocoPlant", "MujocoPlantError", "TerrainError", "TerrainSpec", "robot_mjcf",
+    "MujocoPlant", "MujocoPlantError", "Estimator", "SensingError", "SensingSpec", "TerrainError", "TerrainSpec", "robot_mjcf",
 ]

@@ -25,7 +25,9 @@ from fieldplan import FieldplanError
 from fieldplan.angles import wrap_mpi_pi_upper
 from .control import FeedbackLinearizingController, pack_controller
 from .motion import path_motion
-from .mujoco_plant import MujocoPlant, mujoco_loop
+from .mujoco_plant import MujocoPlant
+from .robot_loop import robot_loop
+from .sensing import SensingSpec
 from .dynamics import pack_robot
 from .kinematics import steering_from_twist
 from .layouts import Rec
@@ -204,7 +206,7 @@ def initial_state(reference, robot: RobotParams) -> np.ndarray:
 
 def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingController, plant,
              dt_control_s: float = 0.01, duration_s: float | None = None, x0=None,
-             divergence_threshold_m: float = 1.0, substeps: int = 1) -> SimResult:
+             divergence_threshold_m: float = 1.0, substeps: int = 1, sensing=None) -> SimResult:
     """Run one closed loop and keep its time series.
 
     Parameters
@@ -215,8 +217,9 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
         The robot (initial state).
     controller : FeedbackLinearizingController
         The law.
-    plant : UncertainPlant or FullDynamicsPlant
-        The plant of one run.
+    plant : UncertainPlant, FullDynamicsPlant or MujocoPlant
+        The plant of one run (the physics plant runs the robot's loop: the tracker, then the
+        physics over each control period).
     dt_control_s : float, optional
         Control period, s (default 0.01).
     duration_s : float, optional
@@ -227,6 +230,9 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
         Position error at which the run counts as diverged, m (default 1).
     substeps : int, optional
         RK4 steps per control period (default 1).
+    sensing : SensingSpec, optional
+        What the controller measures (default the plant's own state); give ``dt_control_s``
+        its control period.
 
     Returns
     -------
@@ -252,7 +258,7 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
     """
     res = simulate_batch(reference, robot, controller, plant, runs=1, dt_control_s=dt_control_s,
                          duration_s=duration_s, x0=x0, divergence_threshold_m=divergence_threshold_m,
-                         substeps=substeps, record=True)
+                         substeps=substeps, record=True, sensing=sensing)
     s = {k: v[0] for k, v in res.series.items()}
     status = str(res.status[0])
     if status == DIVERGED:
@@ -274,7 +280,7 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
 def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizingController,
                    plant, runs: int | None = None, dt_control_s: float = 0.01,
                    duration_s: float | None = None, x0=None, divergence_threshold_m: float = 1.0,
-                   substeps: int = 1, record: bool = False, groups=None) -> BatchResult:
+                   substeps: int = 1, record: bool = False, groups=None, sensing=None) -> BatchResult:
     """M closed loops at once, one per set of plant parameters (plant arrays of length M).
 
     Each run is the compiled loop (fieldplan.controller.loop_kernels.run_chunk): the law's command held over the
@@ -290,7 +296,7 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         The robot (initial states).
     controller : FeedbackLinearizingController
         The law.
-    plant : UncertainPlant or FullDynamicsPlant
+    plant : UncertainPlant, FullDynamicsPlant or MujocoPlant
         Parameters for 1 or M runs.
     runs : int, optional
         M (default the plant's number of runs).
@@ -309,6 +315,11 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         Keep every run's time series (memory M x K x 25 floats; default False).
     groups : array_like of int, shape (M,), optional
         Each run's reference index, with a sequence of references.
+    sensing : SensingSpec, optional
+        What the controller measures (default the plant's own state): GNSS fixes fused with
+        wheel odometry (fieldplan.controller.sensing.Estimator), each run's noise seeded by its
+        index; the record and the errors are the true robot's. Give ``dt_control_s`` its
+        control period.
 
     Returns
     -------
@@ -368,18 +379,20 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
         state[:, 3] *= norm
         state[:, 4:7] /= norm[:, None]
     steps_run = np.round(durs / dt_control_s).astype(int)[g]       # last control step of each run
-    if isinstance(plant, MujocoPlant):
-        full = _accumulators(m)
-        rec = np.full((m, int(steps_run.max()) + 2, Rec.SIZE) if record else (0, 0, Rec.SIZE), np.nan)
-        mujoco_loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s,
-                    divergence_threshold_m, full, rec)
-        series = _series(rec, dt_control_s, robot) if record else {}
-    elif isinstance(plant, (UncertainPlant, FullDynamicsPlant)):
-        full, series = _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s,
-                             substeps, divergence_threshold_m, record)
-    else:
+    if not isinstance(plant, (UncertainPlant, FullDynamicsPlant, MujocoPlant)):
         raise SimulationError(f"plant: expected an UncertainPlant, a FullDynamicsPlant or a MujocoPlant, got "
                               f"{type(plant).__name__}")
+    if sensing is not None and not isinstance(sensing, SensingSpec):
+        raise SimulationError(f"sensing: expected a SensingSpec, got {type(sensing).__name__}")
+    if isinstance(plant, MujocoPlant) or (sensing is not None and not sensing.ideal):
+        full = _accumulators(m)
+        rec = np.full((m, int(steps_run.max()) + 2, Rec.SIZE) if record else (0, 0, Rec.SIZE), np.nan)
+        robot_loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s,
+                   divergence_threshold_m, full, rec, sensing, substeps)
+        series = _series(rec, dt_control_s, robot) if record else {}
+    else:
+        full, series = _loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_control_s,
+                             substeps, divergence_threshold_m, record)
     max_err, sq_err, max_kap, n_live = full["max_err"], full["sq_err"], full["max_kap"], full["n_live"]
     diverged_at, singular, clip_count = full["diverged_at"], full["singular"], full["clip_count"]
     status = np.where(~np.isnan(diverged_at), DIVERGED,

@@ -13,15 +13,15 @@ STEER_SERVO_S when that is 0), per wheel a torque motor (within max_drive_torque
 
 Contact: the tyres touch the ground only (the frame is not a collider), each at one point under
 its centre (a sphere of the wheel's radius collides; the cylinder is drawn): the thin wheel of
-the paper's kinematics, without the scrub of a rigid cylinder's two rims in a turn, with the robot's
-tyre_friction against sliding, rolling friction rolling_resistance * r (MuJoCo's rolling
-coefficient is a length: the resisting torque over the normal force) and a torsional
-coefficient tyre_friction * w / 40 (a tenth of the bore torque of a patch half the tyre's width
-across at standstill: a rolling tyre's patch is renewed as it rolls, and its turn-slip moment is
-a small part of that);
-the tyres' coefficients are the contact's (priority over the ground's); an elliptic friction
-cone with impratio 10 keeps the rolling wheel from creeping under moderate
-torque, so that it slides only where friction is exceeded.
+the paper's kinematics, without the scrub of a rigid cylinder's two rims in a turn. The tyre's
+friction is the robot's tyre_friction against sliding and tyre_friction * w / 40 against
+turning on the spot (a tenth of the bore torque of a patch half the tyre's width across at
+standstill: a rolling tyre's patch is renewed as it rolls, and its turn-slip moment is a small
+part of that); the tyres' coefficients are the contact's (priority over the ground's). An
+elliptic friction cone with impratio 10 keeps the rolling wheel from creeping under moderate
+torque, so that it slides only where friction is exceeded. Rolling resistance is a friction
+torque on each drive axle, rolling_resistance * N * r at the wheel's share N of the robot's
+weight (MuJoCo's own rolling friction makes a loaded sphere hop at this time step).
 
 Ground (:class:`TerrainSpec`): flat by default; a uniform slope is gravity tilted in the field
 frame (exact for a plane of any extent); bumps are a height field of seeded random heights on a
@@ -30,6 +30,7 @@ grid of the bump wavelength, smoothed by cubic interpolation.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -42,12 +43,14 @@ from .params import RobotParams
 
 #: Gravity, m/s^2.
 GRAVITY_M_S2 = 9.81
-#: The physics time step, s (a run at half of it agrees within 1 mm: benchmarks/bench_mujoco.py).
-TIMESTEP_S = 0.002
+#: The physics time step, s: two per control period of 10 ms (a run at half of it agrees within
+#: 1 mm: tests/controller/test_mujoco.py, benchmarks/bench_mujoco.py).
+TIMESTEP_S = 0.005
 #: Damping gain of a steering servo, N m s / rad; its stiffness is this over the servo's lag.
 STEER_KV = 200.0
-#: The steering servo's lag when the robot file gives none, s.
-STEER_SERVO_S = 0.01
+#: The steering servo's lag when the robot file gives none, s (its stiffness STEER_KV / 0.02 is
+#: integrated stably at TIMESTEP_S against the steering body's inertia).
+STEER_SERVO_S = 0.02
 #: Height of the frame's box, m (drawing only: the frame touches nothing).
 FRAME_HEIGHT_M = 0.3
 
@@ -135,6 +138,13 @@ class TerrainSpec:
                 raise TerrainError(f"terrain {word}: expected a number, got {value.strip()!r}") from None
         return cls(**kw)
 
+    def __str__(self):
+        default = {f.name: f.default for f in dataclasses.fields(self)}
+        words = {name: word for word, name in self.WORDS.items()}
+        given = [f"{words[name]}={getattr(self, name):g}" for name in self.WORDS.values()
+                 if getattr(self, name) != default[name]]
+        return ",".join(given) or "flat"
+
     @property
     def gravity(self) -> np.ndarray:
         """Gravity in the field frame (3,), m/s^2: tilted downhill by the slope."""
@@ -212,7 +222,9 @@ def robot_mjcf(robot: RobotParams, terrain: TerrainSpec | None = None, area=None
     terrain = TerrainSpec() if terrain is None else terrain
     r, w, mw = robot.wheel_radius_m, robot.wheel_width_m, robot.wheel_mass_kg
     mu = robot.tyre_friction if terrain.friction is None else terrain.friction
-    friction = _f([mu, mu * w / 40.0, robot.rolling_resistance * r])
+    friction = _f([mu, mu * w / 40.0, 0.0])
+    # the rolling resistance Crr N r of each wheel at its share of the robot's weight
+    rolling = robot.rolling_resistance * (robot.total_mass_kg + 4 * 0.01) * GRAVITY_M_S2 / 4.0 * r
     wheel_across = mw * (3.0 * r * r + w * w) / 12.0        # a cylinder's inertia about a diameter
     hub_mass, hub_inertia = 0.01, 1e-5                      # the steering body between frame and wheel
     izz = robot.frame_inertia_kgm2 - 4.0 * (wheel_across + hub_inertia)
@@ -245,9 +257,9 @@ def robot_mjcf(robot: RobotParams, terrain: TerrainSpec | None = None, area=None
         <joint name="{steer}" type="hinge" axis="0 0 1"{stop}/>
         <inertial pos="0 0 0" mass="{hub_mass}" diaginertia="{hub_inertia} {hub_inertia} {hub_inertia}"/>
         <body name="wheel_{k + 1}">
-          <joint name="{drive}" type="hinge" axis="0 1 0"/>
+          <joint name="{drive}" type="hinge" axis="0 1 0" frictionloss="{rolling:.9g}"/>
           <inertial pos="0 0 0" mass="{mw:.9g}" diaginertia="{wheel_across:.9g} {robot.wheel_inertia_kgm2:.9g} {wheel_across:.9g}"/>
-          <geom name="tyre_{k + 1}" type="sphere" size="{r:.9g}" mass="0" condim="6" priority="1" friction="{friction}"
+          <geom name="tyre_{k + 1}" type="sphere" size="{r:.9g}" mass="0" condim="4" priority="1" friction="{friction}"
                 rgba="0 0 0 0"/>
           <geom name="rim_{k + 1}" type="cylinder" size="{r:.9g} {w / 2:.9g}" zaxis="0 1 0" mass="0"
                 contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1"/>

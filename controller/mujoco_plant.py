@@ -24,9 +24,11 @@ from .kinematics import steering_from_twist
 from .layouts import STEERING_PAIRS, Cmd, State
 from .mjcf import TIMESTEP_S, TerrainSpec, robot_mjcf
 from .params import RobotParams
-from .loop_kernels import account
 from .physics_kernels import controls, measure, slave_wheels
 from .dynamics import pack_robot
+
+
+_PAIRS = np.array(STEERING_PAIRS, dtype=np.int64) - 1
 
 
 class MujocoPlantError(FieldplanError):
@@ -116,6 +118,9 @@ class MujocoRun:
         self._steer_v = np.array([m.jnt_dofadr[m.joint(j).id] for j in robot.steering_joints])
         self._drive_v = np.array([m.jnt_dofadr[m.joint(j).id] for j in robot.drive_joints])
         self._yaw = 0.0
+        d = self.data
+        self._qpos, self._qvel, self._act, self._ctrl = d.qpos, d.qvel, d.act, d.ctrl     # views of MjData
+        self._nstep = {}
         self._rp = pack_robot(robot)
         self._state = np.zeros(State.SIZE)
         self.reset(state)
@@ -168,59 +173,29 @@ class MujocoRun:
         return (x[:3].copy(), x[State.SPEED] * x[State.DIRECTION:State.DIRECTION + 3],
                 self.data.qpos[self._steer_q].copy(), x[State.WHEEL_RATES:State.WHEEL_RATES + 4].copy())
 
+    def encoders(self):
+        """The wheels' encoders: steering angles (4,) rad, spin rates (4,) rad/s, steering
+        rates (4,) rad/s."""
+        d = self.data
+        return d.qpos[self._steer_q].copy(), d.qvel[self._drive_v].copy(), d.qvel[self._steer_v].copy()
+
+    def true_pose(self) -> np.ndarray:
+        """The pose (3,) a fix measures: x, y (m), the heading continued (rad)."""
+        return self.state()[:3].copy()
+
+    def advance(self, out, cmd, dt_s: float, saturate: bool) -> None:
+        """Hold a tracker's command for dt_s (a whole number of physics steps): its torques and
+        steering rates (out, fieldplan.controller.Out), the wheels outside the law's pair
+        (cmd's, fieldplan.controller.layouts.Cmd) slaved to it."""
+        p = _PAIRS[int(cmd[Cmd.PAIR])]
+        controls(out, self._qpos, self._steer_q, p[0], p[1], self._rp, saturate, self._act, self._ctrl)
+        n = self._nstep.get(dt_s)
+        if n is None:
+            n = self._nstep[dt_s] = max(1, int(round(dt_s / self.model.opt.timestep)))
+        self._mj.mj_step(self.model, self.data, nstep=n)
+
     def state(self) -> np.ndarray:
         """The measured chart-free state (State.SIZE,): fieldplan.controller.measured_state of the
         pose, body twist and steering joints (compiled: fieldplan.controller.physics_kernels.measure)."""
-        self._yaw = measure(self.data.qpos, self.data.qvel, self._steer_q, self._steer_v, self._yaw, self._rp,
-                            self._state)
+        self._yaw = measure(self._qpos, self._qvel, self._steer_q, self._steer_v, self._yaw, self._rp, self._state)
         return self._state
-
-
-def _area(reference, duration_s, margin_m=5.0):
-    t = np.linspace(0.0, duration_s, max(2, int(duration_s / 0.5) + 1))
-    xy = reference.xi_at(t)[0][:, :2]
-    return (xy[:, 0].min() - margin_m, xy[:, 1].min() - margin_m, xy[:, 0].max() + margin_m, xy[:, 1].max() + margin_m)
-
-
-def mujoco_loop(refs, durs, g, state, steps_run, robot, controller, plant: MujocoPlant, dt_control_s, threshold,
-                acc, rec):
-    """The closed loops of simulate_batch on the physics plant: per run, every control step the
-    tracker's command (fieldplan.controller.Tracker, aborts off: the run's divergence threshold
-    ends it) for the measured state, recorded and summed as the compiled loop does
-    (fieldplan.controller.loop_kernels.account), then the physics over the control period.
-    ``acc`` (the accumulators) and ``rec`` (M, K, Rec.SIZE) or (0, 0, Rec.SIZE) are filled in
-    place; ``state`` (M, State.SIZE) ends at each run's last measured state."""
-    from .tracker import Tracker
-    n_sub = dt_control_s / plant.timestep_s
-    if abs(n_sub - round(n_sub)) > 1e-9 * n_sub:
-        raise MujocoPlantError(f"dt_control_s {dt_control_s:g} s: expected a whole number of physics steps "
-                               f"of {plant.timestep_s:g} s")
-    n_sub = int(round(n_sub))
-    trackers = {}
-    pairs = np.array(STEERING_PAIRS, dtype=np.int64) - 1
-    a = acc
-    for r in range(len(g)):
-        gi = int(g[r])
-        if gi not in trackers:
-            trackers[gi] = (Tracker(refs[gi], robot, controller, dt_control_s, 1e12, math.pi),
-                            _area(refs[gi], durs[gi]) if plant.terrain.bump_height_m > 0 else None)
-        tracker, area = trackers[gi]
-        tracker.reset()
-        run = plant.start(r, state[r], area)
-        mj, model, data, rp = run._mj, run.model, run.data, run._rp
-        x, cmd, last = run.state(), tracker.raw, int(steps_run[r])
-        for k in range(last + 1):
-            t = k * dt_control_s
-            out = tracker.command(t, x)
-            if not account(r, k, t, x, tracker.reference_pose(t), cmd, threshold, last, a["alive"], a["max_err"],
-                           a["sq_err"], a["max_kap"], a["n_live"], a["singular"], a["diverged_at"], a["clip_count"],
-                           rec):
-                break
-            p = pairs[int(cmd[Cmd.PAIR])]
-            controls(out, data.qpos, run._steer_q, p[0], p[1], rp, plant.saturate, data.act, data.ctrl)
-            mj.mj_step(model, data, nstep=n_sub)
-            x = run.state()
-            if not np.all(np.isfinite(x)):
-                a["diverged_at"][r], a["alive"][r] = t + dt_control_s, False
-                break
-        state[r] = x

@@ -34,16 +34,29 @@ def measure(qpos, qvel, steer_q, steer_v, yaw_prev, rp, out):
     wz = (2.0 * (q1 * q3 - q0 * q2)) * qvel[3] + (2.0 * (q2 * q3 + q0 * q1)) * qvel[4] + \
         (1.0 - 2.0 * (q1 * q1 + q2 * q2)) * qvel[5]
     c, s = cos_sin(yaw)
-    tw = (c * qvel[0] + s * qvel[1], -s * qvel[0] + c * qvel[1], wz)
-    out[State.X], out[State.Y], out[State.THETA] = qpos[0], qpos[1], yaw
+    chart_free(qpos[0], qpos[1], yaw, c * qvel[0] + s * qvel[1], -s * qvel[0] + c * qvel[1], wz,
+               qpos[steer_q[0]], qpos[steer_q[1]], qvel[steer_v[0]], qvel[steer_v[1]], qvel[steer_v[2]],
+               qvel[steer_v[3]], rp, out)
+    return yaw
+
+
+@jit_entry
+def chart_free(x, y, theta, vx, vy, omega, beta1, beta2, r1, r2, r3, r4, rp, out):
+    """The chart-free state (State.SIZE,) into out of a measured pose, body twist, the angles of
+    wheels 1 and 2 and the four steering rates, by the rules of
+    fieldplan.controller.measured_state: moving, the direction is the twist's; at rest, the one
+    wheels 1 and 2 are set for (Sigma of the paper's pair; the sideways translation at its crab
+    singularity)."""
+    out[State.X], out[State.Y], out[State.THETA] = x, y, theta
+    tw = (vx, vy, omega)
     n = math.sqrt(twist_dot(tw, tw, rp[RP.RHO2]))
     if n > REST:
         out[State.SPEED] = n
         for j in range(3):
             out[State.DIRECTION + j] = tw[j] / n
     else:
-        c1, s1 = cos_sin(qpos[steer_q[0]])
-        c2, s2 = cos_sin(qpos[steer_q[1]])
+        c1, s1 = cos_sin(beta1)
+        c2, s2 = cos_sin(beta2)
         sig = pair_sigma_terms(c1, s1, rp[RP.XY], rp[RP.XY + 1], c2, s2, rp[RP.XY + 2], rp[RP.XY + 3])[0]
         if eq.dot3(sig, sig) <= eq.SIGMA_SINGULAR_TOL2:
             sig = (0.0, 1.0, 0.0)
@@ -51,9 +64,8 @@ def measure(qpos, qvel, steer_q, steer_v, yaw_prev, rp, out):
         out[State.SPEED] = 0.0
         for j in range(3):
             out[State.DIRECTION + j] = sig[j] / m
-    for k in range(4):
-        out[State.WHEEL_RATES + k] = qvel[steer_v[k]]
-    return yaw
+    out[State.WHEEL_RATES], out[State.WHEEL_RATES + 1] = r1, r2
+    out[State.WHEEL_RATES + 2], out[State.WHEEL_RATES + 3] = r3, r4
 
 
 @jit_entry

@@ -184,8 +184,9 @@ def measured_state(pose, twist, wheel_angles, robot: RobotParams, steering_rates
     rates = as_rows("steering_rates", np.zeros(4) if steering_rates is None else steering_rates, 4)
     p, tw = np.broadcast_arrays(p, tw)
     b = np.broadcast_to(b, p.shape[:-1] + (4,))
-    rest = state_from_steering(p, 0.0, b[..., 0], b[..., 1], robot)[..., State.DIRECTION:State.DIRECTION + 3]
     moving = twist_norm(tw, robot) > REST_SPEED_M_S
+    rest = None if np.all(moving) else \
+        state_from_steering(p, 0.0, b[..., 0], b[..., 1], robot)[..., State.DIRECTION:State.DIRECTION + 3]
     out = state_from_twist(p, np.where(moving[..., None], tw, 0.0), robot, at_rest=rest)
     out[..., State.SPEED] = np.where(moving, out[..., State.SPEED], 0.0)
     out[..., State.WHEEL_RATES:State.WHEEL_RATES + 4] = rates

@@ -87,6 +87,11 @@ def _physics(sp):
                     help="the ground of --plant mujoco: word=value pairs among slope (deg), uphill (deg "
                          "anticlockwise from East), bumps (height, m), wavelength (m), friction (tyre-ground), "
                          "seed; default flat")
+    sp.add_argument("--sensing", metavar="SPEC", default="ideal",
+                    help="what the controller measures: 'ideal' (the plant's state, default) or word=value pairs "
+                         "among gnss (position noise, m), heading (deg), rate (GNSS fixes, Hz), delay (s), control "
+                         "(control rate, Hz), seed, e.g. gnss=0.02,heading=0.3,rate=20,delay=0.08,control=50: "
+                         "wheel odometry corrected by each late fix")
 
 
 def _seed(sp, what="random seed: same seed, same result"):
@@ -249,7 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("source", metavar="FIELD|OUTDIR", help="a field file to plan first, or a folder written by "
                     "'fieldplan plan'")
     _trials(sp, "candidate")
-    _uncertainty(sp, "each run's plant is drawn from these bounds (and a field planned first guards against them)")
+    _uncertainty(sp, "each run's plant is drawn from these bounds (and a field planned first guards against them; "
+                     "with --plant mujoco: mass, friction, lag, default mass=0.2,friction=0.05)", default=None)
+    _physics(sp)
     sp.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
     sp.add_argument("-o", "--outdir", help="output folder (default: the plan's folder)")
     _field_options(sp)

@@ -68,6 +68,8 @@ class Task:
     spec: UncertaintySpec
     trials: int
     seed: tuple
+    terrain: object = None          # a TerrainSpec: the physics plant on that ground; None: the model plants
+    sensing: object = None          # a SensingSpec, or None for the plant's own state
 
 
 class WindowReference(Reference):
@@ -100,21 +102,32 @@ class WindowReference(Reference):
 
 
 def run_tasks(tasks) -> list[dict]:
-    """Simulate several candidates (tasks with the same robot, gains and spec) in one batch,
-    each under its own ``trials`` drawn plants; one result dict per task. The numbers are the
-    same as running each task alone (the batch is elementwise across runs)."""
+    """Simulate several candidates (tasks with the same robot, gains, spec, plant and sensing)
+    in one batch, each under its own ``trials`` drawn plants; one result dict per task. The
+    numbers are the same as running each task alone (the batch is elementwise across runs; the
+    robot's loop, for the physics plant or under sensing, runs each task apart, its sensing
+    noise seeded by the task)."""
     draws = [t.spec.draw(np.random.default_rng(np.random.SeedSequence(list(t.seed))), t.trials) for t in tasks]
     t0 = tasks[0]
     robot = t0.robot
     ctl = t0.controller.controller(robot)
-    cat = {k: np.concatenate([d[k] for d in draws]) for k in draws[0]}
-    groups = np.concatenate([np.full(t.trials, i) for i, t in enumerate(tasks)])
-    plant = t0.spec.plant(robot, cat)
     refs = [WindowReference(t.trajectory, *t.window) for t in tasks]
-    res = simulate_batch(refs, robot, ctl, plant, runs=len(groups), groups=groups)
+    if t0.terrain is not None or (t0.sensing is not None and not t0.sensing.ideal):
+        dt = t0.sensing.dt_control_s if t0.sensing is not None else 0.01
+        results = []
+        for t, d, ref in zip(tasks, draws, refs):
+            plant = t.spec.physics_plant(robot, d, t.terrain) if t.terrain is not None else t.spec.plant(robot, d)
+            sensing = None if t.sensing is None else dataclasses.replace(
+                t.sensing, seed=int(np.random.SeedSequence(list(t.seed)).generate_state(1)[0]))
+            results.append(simulate_batch(ref, robot, ctl, plant, runs=t.trials, dt_control_s=dt, sensing=sensing))
+        picks = [(res, slice(None)) for res in results]
+    else:
+        cat = {k: np.concatenate([d[k] for d in draws]) for k in draws[0]}
+        groups = np.concatenate([np.full(t.trials, i) for i, t in enumerate(tasks)])
+        res = simulate_batch(refs, robot, ctl, t0.spec.plant(robot, cat), runs=len(groups), groups=groups)
+        picks = [(res, groups == i) for i in range(len(tasks))]
     out = []
-    for i, (t, d) in enumerate(zip(tasks, draws)):
-        sel = groups == i
+    for t, d, (res, sel) in zip(tasks, draws, picks):
         out.append({"leg": t.leg, "candidate": t.candidate, "family": t.family, "verdict": t.verdict,
                     "max_kappa": t.max_kappa, "min_icr_distance_m": t.min_icr_distance_m,
                     "draw": d, "status": res.status[sel].astype(str), "max_error": res.max_position_error[sel],
@@ -163,7 +176,8 @@ def _window(leg, traj):
     return (t0, float(grid_t[i1]))
 
 
-def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int) -> tuple[list[Task], list[dict]]:
+def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int, terrain=None,
+                sensing=None) -> tuple[list[Task], list[dict]]:
     """Tasks for every candidate with a path; and the candidates that could not be timed."""
     number("trials", trials, TRIALS, error=EvaluationError)
     cfg, robot = plan.config, plan.robot
@@ -184,7 +198,7 @@ def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int) -> tuple[li
                               max_kappa=c.score.max_kappa, min_icr_distance_m=c.score.min_icr_distance_m,
                               trajectory=traj, window=_window(leg, traj), robot=robot,
                               controller=cfg.controller, spec=spec, trials=trials,
-                              seed=(int(seed), leg.index, j)))
+                              seed=(int(seed), leg.index, j), terrain=terrain, sensing=sensing))
     return tasks, skipped
 
 
@@ -211,6 +225,10 @@ class Evaluation:
         Runs per candidate.
     interrupted : bool, optional
         True when the evaluation was stopped before all candidates ran.
+    plant : str, optional
+        The plants of the runs ("model", or "mujoco, terrain ...").
+    sensing : str, optional
+        What the controller measured.
     """
     runs: list = dataclasses.field(default_factory=list)        # per task result dicts (see run_task)
     skipped: list = dataclasses.field(default_factory=list)
@@ -220,6 +238,8 @@ class Evaluation:
     spec: UncertaintySpec | None = None
     trials: int = 0
     interrupted: bool = False
+    plant: str = "model"
+    sensing: str = "ideal sensing"
 
     def summary(self) -> dict:
         """The evaluation as plain values: per candidate and per group (accepted, rejected).
@@ -256,7 +276,8 @@ class Evaluation:
             overall[g] = {"runs": n, "stable": ok, "stability_rate": ok / n if n else None,
                           "wilson95": [lo, hi]}
         emp = min(fail_kappas) if fail_kappas else None
-        return {"trials_per_candidate": self.trials, "uncertainty": str(self.spec),
+        return {"trials_per_candidate": self.trials, "uncertainty": str(self.spec), "plant": self.plant,
+                "sensing": self.sensing,
                 "candidates": per_cand, "skipped": self.skipped, "overall": overall,
                 "kappa_limit": self.kappa_limit, "kappa_limit_source": self.kappa_source,
                 "steering_pair": self.steering_pair, "certified_kappa_limit": self.kappa_limit,
@@ -266,7 +287,8 @@ class Evaluation:
 
 
 def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None = None, seed: int = 0,
-             workers: int | None = None, scheduler: str | None = None, progress=None) -> Evaluation:
+             workers: int | None = None, scheduler: str | None = None, progress=None, terrain=None,
+             sensing=None) -> Evaluation:
     """Run every candidate of a plan ``trials`` times in closed loop on plants drawn from a SPEC.
 
     Parameters
@@ -285,6 +307,12 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
         Address of a Dask distributed scheduler (``tcp://host:port``) to run the same tasks on.
     progress : callable, optional
         progress(done, total) after each candidate.
+    terrain : TerrainSpec, optional
+        Run on the physics plant (fieldplan.controller.MujocoPlant) on this ground; the
+        uncertainty then draws its masses, rolling resistance and steering lag (default: the
+        model plants).
+    sensing : SensingSpec, optional
+        What the controller measures (default the plant's own state).
 
     Returns
     -------
@@ -295,6 +323,8 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
     ------
     EvaluationError
         If ``trials`` or ``workers`` is not a positive integer.
+    UncertaintyError
+        If the physics plant is asked for with errors it has no place for (eta, steer, f).
 
     Examples
     --------
@@ -310,10 +340,14 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
     spec = uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty or "")
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
         raise EvaluationError(f"workers: expected a positive whole number, got {workers!r}")
-    tasks, skipped = build_tasks(plan, trials, spec, seed)
+    if terrain is not None:
+        spec.check_physics()
+    tasks, skipped = build_tasks(plan, trials, spec, seed, terrain, sensing)
     ev = Evaluation(skipped=skipped, kappa_limit=plan.config.kappa_limit,
                     kappa_source=plan.config.kappa_source,
-                    steering_pair=plan.config.controller.steering_pair, spec=spec, trials=trials)
+                    steering_pair=plan.config.controller.steering_pair, spec=spec, trials=trials,
+                    plant="model" if terrain is None else f"mujoco, terrain {terrain}",
+                    sensing="ideal sensing" if sensing is None else str(sensing))
     if scheduler:
         results = _run_dask(tasks, scheduler, progress)
     else:

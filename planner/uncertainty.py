@@ -25,6 +25,11 @@ from fieldplan import FieldplanError
 from fieldplan.checks import Range, setting, validate
 
 
+#: The uncertainty of the physics plant's runs when none is given: every mass and inertia
+#: within 20 %, rolling resistance up to 0.05 (firm to tilled soil).
+PHYSICS_UNCERTAINTY = "mass=0.2,friction=0.05"
+
+
 class UncertaintyError(FieldplanError):
     """A malformed uncertainty specification."""
 
@@ -160,6 +165,19 @@ class UncertaintySpec:
         return controller.UncertainPlant(robot, delta_g=draws["delta_g"], delta_f=draws["delta_f"],
                                          steering_lag_s=draws["steering_lag_s"])
 
+    def check_physics(self) -> None:
+        """Refuse the errors the physics plant has no place for.
+
+        Raises
+        ------
+        UncertaintyError
+            If the spec gives eta, steer or f (multipliers of the kinematic plant (18)).
+        """
+        kinematic = [n for n in ("eta", "steer", "f") if getattr(self, n)]
+        if kinematic:
+            raise UncertaintyError(f"uncertainty {', '.join(kinematic)}: multipliers of the kinematic plant, which "
+                                   "the physics plant has no place for; give mass, friction or lag (or 'nominal')")
+
     def physics_plant(self, robot, draws: dict, terrain=None):
         """The physics plant (fieldplan.controller.MujocoPlant) of M runs drawn by :meth:`draw`:
         each run's robot with its masses and inertias scaled (mass), its rolling resistance
@@ -186,10 +204,7 @@ class UncertaintySpec:
             of the kinematic plant (18)).
         """
         from fieldplan import controller
-        kinematic = [n for n in ("eta", "steer", "f") if getattr(self, n)]
-        if kinematic:
-            raise UncertaintyError(f"uncertainty {', '.join(kinematic)}: multipliers of the kinematic plant, which "
-                                   "the physics plant has no place for; give mass, friction or lag (or 'nominal')")
+        self.check_physics()
         m = len(draws["mass_scale"])
         robots = []
         for k in range(m):

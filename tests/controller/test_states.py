@@ -45,3 +45,20 @@ def test_at_rest_the_direction_is_the_one_the_wheels_are_set_for():
     cos = np.abs(np.sum(x[:, 4:7] * d, axis=1)) / np.linalg.norm(x[:, 4:7], axis=1) / np.linalg.norm(d, axis=1)
     assert cos.min() > 1 - 1e-9
     assert axis_gap(C.paper_chart(x, R0)[1], wheels).max() < 1e-9
+
+
+def test_the_compiled_measurement_is_measured_state():
+    """fieldplan.controller.physics_kernels.chart_free (the physics plant's and the estimator's)
+    gives measured_state's state, moving, at rest and at the paper chart's crab singularity."""
+    from fieldplan.controller.dynamics import pack_robot
+    from fieldplan.controller.physics_kernels import chart_free
+    rng = np.random.default_rng(5)
+    rp = pack_robot(R0)
+    cases = [(rng.normal(size=3), rng.normal(size=3) * [0.6, 0.4, 0.3], rng.uniform(-1.5, 1.5, 4)) for _ in range(50)]
+    cases += [(rng.normal(size=3), np.zeros(3), rng.uniform(-1.5, 1.5, 4)) for _ in range(20)]
+    cases += [(np.zeros(3), np.zeros(3), np.full(4, np.pi / 2))]
+    out = np.empty(11)
+    for pose, tw, wheels in cases:
+        rates = rng.normal(size=4)
+        chart_free(*pose, *tw, wheels[0], wheels[1], *rates, rp, out)
+        np.testing.assert_allclose(out, C.measured_state(pose, tw, wheels, R0, rates), atol=1e-12)

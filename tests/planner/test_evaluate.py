@@ -63,6 +63,25 @@ def test_dask_local_cluster_gives_the_local_results(plan):
     assert _key(remote) == _key(local)
 
 
+def test_on_physics_and_under_sensing_the_runs_do_not_depend_on_the_workers(plan):
+    """The physics plant (its masses and rolling resistance drawn) and the model plant under
+    noisy late GNSS give the same runs on one worker and two; accepted candidates track, and
+    the summary says which plant and sensing ran."""
+    spec = UncertaintySpec.parse("mass=0.2,friction=0.05")
+    a = evaluate(plan, trials=2, uncertainty=spec, seed=5, workers=1, terrain=controller.TerrainSpec())
+    b = evaluate(plan, trials=2, uncertainty=spec, seed=5, workers=2, terrain=controller.TerrainSpec())
+    assert _key(a) == _key(b)
+    s = a.summary()
+    assert s["overall"]["accepted"]["stable"] == s["overall"]["accepted"]["runs"] == 4
+    assert s["plant"] == "mujoco, terrain flat"
+    sensing = controller.SensingSpec.parse("gnss=0.02,rate=20,delay=0.08,control=50")
+    c = evaluate(plan, trials=1, seed=5, workers=2, sensing=sensing)
+    d = evaluate(plan, trials=1, seed=5, workers=1, sensing=sensing)
+    assert _key(c) == _key(d) and c.summary()["sensing"] == str(sensing)
+    with pytest.raises(UncertaintyError, match="physics plant"):
+        evaluate(plan, trials=1, uncertainty="eta=0.1", terrain=controller.TerrainSpec())
+
+
 def test_every_candidate_is_run_and_groups_are_counted(plan):
     ev = evaluate(plan, trials=4, seed=1, workers=1)
     with_path = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
