@@ -57,6 +57,25 @@ def _robot(path):
     return controller.RobotParams.from_toml(path) if path else controller.RobotParams.default()
 
 
+def _physics_settings(args, model_default, physics_default=None):
+    """(terrain or None, sensing or None, uncertainty spec) of --plant, --terrain, --sensing and
+    --uncertainty: the physics plant's spec defaults to physics_default (PHYSICS_UNCERTAINTY if
+    None) and refuses the kinematic plant's multipliers; a terrain is for the physics plant only."""
+    from fieldplan import controller
+    from fieldplan.planner import UncertaintySpec
+    from fieldplan.planner.uncertainty import PHYSICS_UNCERTAINTY
+    physics = args.plant == "mujoco"
+    if not physics and args.terrain.strip() not in ("", "flat"):
+        raise UsageError("--terrain: the ground of --plant mujoco (the model plants drive on no ground)")
+    spec = UncertaintySpec.parse(args.uncertainty or ((physics_default or PHYSICS_UNCERTAINTY) if physics
+                                                      else model_default))
+    if physics:
+        spec.check_physics()
+    sensing = controller.SensingSpec.parse(args.sensing)
+    return (controller.TerrainSpec.parse(args.terrain) if physics else None,
+            None if sensing.ideal else sensing, spec)
+
+
 def _sources(path):
     if not os.path.exists(path):                  # before the heavy imports: a quick answer
         raise UsageError(f"field file {path!r} does not exist")
@@ -326,33 +345,28 @@ def cmd_simulate(args) -> int:
     import numpy as np
 
     from fieldplan import controller
-    from fieldplan.planner import UncertaintySpec, plots, read_plan, report
-    physics = args.plant == "mujoco"
-    spec = UncertaintySpec.parse(args.uncertainty or ("nominal" if physics else "paper"))
-    if physics:
-        spec.check_physics()
-    terrain = controller.TerrainSpec.parse(args.terrain)
-    if not physics and args.terrain.strip() not in ("", "flat"):
-        raise UsageError("--terrain: the ground of --plant mujoco (the model plants drive on no ground)")
+    from fieldplan.planner import plots, read_plan, report
+    terrain, sensing, spec = _physics_settings(args, "paper", "nominal")       # the robot file's own, by default
     plan = read_plan(args.outdir)
     legs = [leg for leg in plan.legs if leg.trajectory is not None]
     if not legs:
         raise UsageError(f"{args.outdir!r} holds no planned leg")
     robot = plan.robot
     draws = spec.draw(np.random.default_rng(args.seed), 1)
-    plant = spec.physics_plant(robot, draws, terrain) if physics else spec.plant(robot, draws)
-    sensing = controller.SensingSpec.parse(args.sensing)
+    plant = spec.physics_plant(robot, draws, terrain) if terrain is not None else spec.plant(robot, draws)
+    dt = sensing.dt_control_s if sensing is not None else 0.01
     ctl = plan.config.controller.controller(robot)
     runs = []
     for leg in legs:
-        res = controller.simulate(leg.trajectory, robot, ctl, plant, dt_control_s=sensing.dt_control_s, sensing=sensing)
+        res = controller.simulate(leg.trajectory, robot, ctl, plant, dt_control_s=dt, sensing=sensing)
         runs.append((leg.index, res))
         if not args.quiet:
             print(f"leg {leg.index}: {res.status}, max error {res.max_position_error:.3f} m, "
                   f"max kappa {res.max_kappa:.1f}")
     _write_outputs(args.outdir, {"tracking.csv": report.tracking_csv(runs), "tracking.png": plots.tracking_png(runs)})
     tracked = sum(res.status == "tracked" for _, res in runs)
-    where = (f"in MuJoCo on {args.terrain.strip() or 'flat'} ground, " if physics else "") + f"with {sensing}, "
+    where = (f"in MuJoCo on {terrain} ground, " if terrain is not None else "") + \
+        (f"with {sensing}, " if sensing is not None else "")
     print(f"{tracked}/{len(runs)} legs tracked {where}under {spec}, max position error "
           f"{max(res.max_position_error for _, res in runs):.3f} m")
     return 0 if tracked == len(runs) else 1
@@ -360,21 +374,11 @@ def cmd_simulate(args) -> int:
 
 def cmd_evaluate(args) -> int:
     from fieldplan.outputs import dumps_json
-    from fieldplan.planner import UncertaintySpec, plots
-    from fieldplan import controller
+    from fieldplan.planner import plots
     from fieldplan.planner.montecarlo import evaluate, runs_csv, summary_lines
-    from fieldplan.planner.uncertainty import PHYSICS_UNCERTAINTY
-    physics = args.plant == "mujoco"
-    given = args.uncertainty
-    spec = UncertaintySpec.parse(given or (PHYSICS_UNCERTAINTY if physics else "eta=0.1,steer=0.02"))
-    if physics or not given:
+    terrain, sensing, spec = _physics_settings(args, "eta=0.1,steer=0.02")
+    if terrain is not None or not args.uncertainty:
         args.uncertainty = "eta=0.1,steer=0.02"     # what a field planned first guards against: the paper's case
-    if not physics and args.terrain.strip() not in ("", "flat"):
-        raise UsageError("--terrain: the ground of --plant mujoco (the model plants drive on no ground)")
-    terrain = controller.TerrainSpec.parse(args.terrain) if physics else None
-    sensing = controller.SensingSpec.parse(args.sensing)
-    if physics:
-        spec.check_physics()
     say = (lambda text: None) if args.quiet else print
     src = args.source
     if os.path.isdir(src) or src.endswith(".npz"):
@@ -387,12 +391,12 @@ def cmd_evaluate(args) -> int:
         outdir = args.outdir or default_outdir
     n_cand = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
     say(f"evaluating {n_cand} candidates x {args.trials} runs under {spec}" +
-        (f" in MuJoCo on {terrain} ground" if physics else "") + ("" if sensing.ideal else f", {sensing}"))
+        (f" in MuJoCo on {terrain} ground" if terrain is not None else "") + (f", {sensing}" if sensing else ""))
     t0 = time.perf_counter()
     try:
         ev = evaluate(plan, trials=args.trials, uncertainty=spec, seed=args.seed, workers=args.workers,
                       scheduler=args.scheduler, progress=Meter("candidates", quiet=args.quiet), terrain=terrain,
-                      sensing=None if sensing.ideal else sensing)
+                      sensing=sensing)
     except KeyboardInterrupt as exc:
         done = f" after {exc.finished} of {exc.total} candidates" if hasattr(exc, "finished") else ""
         signum = getattr(exc, "signum", signal.SIGINT)
@@ -414,10 +418,13 @@ def cmd_calibrate(args) -> int:
     from fieldplan.planner import calibrate, plots
     robot = _robot(args.robot)
     kp, kd = args.gains
+    given = args.uncertainty
+    terrain, sensing, spec = _physics_settings(args, "paper")
     t0 = time.perf_counter()
-    cal = calibrate(robot, uncertainty=args.uncertainty, trials=args.trials,
+    cal = calibrate(robot, uncertainty=spec if (given or terrain is not None) else None, trials=args.trials,
                     controller=ControllerSpec(kp=kp, kd=kd, steering_pair=args.steering_pair),
-                    error_budget=args.error_budget, seed=args.seed, progress=Meter("manoeuvres", quiet=args.quiet))
+                    error_budget=args.error_budget, seed=args.seed, progress=Meter("manoeuvres", quiet=args.quiet),
+                    terrain=terrain, sensing=sensing)
     data = cal.as_dict()
     data["wall_time_s"] = round(time.perf_counter() - t0, 1)
     _write_outputs(args.outdir, {"calibration.json": dumps_json(data, indent=1),

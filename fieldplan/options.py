@@ -242,8 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
                  description="Track each planned leg with the feedback-linearizing controller the plan is for "
                              "on an uncertain plant; writes tracking.png and tracking.csv.")
     sp.add_argument("outdir", metavar="OUTDIR", help="a folder written by 'fieldplan plan'")
-    _uncertainty(sp, "the plant is drawn once from these bounds (with --plant mujoco: mass, friction, lag)",
-                 default=None)
+    _uncertainty(sp, "the plant is drawn once from these bounds (with --plant mujoco: mass, friction, lag; "
+                     "default there nominal, the robot file's)", default=None)
     _physics(sp)
     _seed(sp, "random seed of the drawn plant")
 
@@ -269,7 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "kappa_precise; writes calibration.json and calibration.png. Plan with it by "
                              "--kappa-max calibrated:DIR/calibration.json.")
     sp.add_argument("--robot", metavar="ROBOT.toml", help="robot parameters (see 'fieldplan robot')")
-    _uncertainty(sp, "each run's plant is drawn from these bounds", default=None)
+    _uncertainty(sp, "each run's plant is drawn from these bounds (with --plant mujoco: mass, friction, lag, "
+                     "default mass=0.2,friction=0.05)", default=None)
+    _physics(sp)
     _trials(sp, "manoeuvre")
     sp.add_argument("--gains", type=_gains, default=(4.0, 4.0), metavar="KP,KD",
                     help="the controller's gains, 1/s^2 and 1/s (default 4,4)")

@@ -407,7 +407,8 @@ PROGRESS_PARTS = 20
 
 def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: int = 200,
               controller: ControllerSpec | None = None, error_budget: float | None = None, seed: int = 0,
-              speed_m_s: float = 0.8, per_kind: int = 24, progress=None) -> Calibration:
+              speed_m_s: float = 0.8, per_kind: int = 24, progress=None, terrain=None,
+              sensing=None) -> Calibration:
     """Run the manoeuvre library in closed loop and calibrate the kappa limits.
 
     Parameters
@@ -432,6 +433,11 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     progress : callable, optional
         progress(done, total) as the manoeuvres are run (PROGRESS_PARTS times; the runs are the
         same as in one batch).
+    terrain : TerrainSpec, optional
+        Run on the physics plant (fieldplan.controller.MujocoPlant) on this ground (default: the
+        model plants); the uncertainty then draws its masses, rolling resistance and lag.
+    sensing : SensingSpec, optional
+        What the controller measures (default the plant's own state).
 
     Returns
     -------
@@ -441,6 +447,8 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     ------
     CalibrationError
         If ``trials`` is not a positive integer or the budget not a positive number.
+    UncertaintyError
+        If the physics plant is asked for with errors it has no place for (eta, steer, f).
 
     Examples
     --------
@@ -456,6 +464,8 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     number("trials", trials, TRIALS, error=CalibrationError)
     spec = default_spec(robot) if uncertainty is None else \
         uncertainty if isinstance(uncertainty, UncertaintySpec) else UncertaintySpec.parse(uncertainty)
+    if terrain is not None:
+        spec.check_physics()
     budget = error_budget_m(robot) if error_budget is None else float(error_budget)
     if not (math.isfinite(budget) and budget > 0):
         raise CalibrationError(f"error budget: expected a positive number of metres, got {error_budget!r}")
@@ -472,8 +482,10 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
         progress(0, len(lib))
     for part in parts:                  # groups run apart give the numbers of one batch
         runs = np.isin(groups, part)
-        res = simulate_batch([lib[i] for i in part], robot, ctl,
-                             spec.plant(robot, {k: v[runs] for k, v in draws.items()}), groups=groups[runs] - part[0])
+        sub = {k: v[runs] for k, v in draws.items()}
+        plant = spec.physics_plant(robot, sub, terrain) if terrain is not None else spec.plant(robot, sub)
+        res = simulate_batch([lib[i] for i in part], robot, ctl, plant, groups=groups[runs] - part[0],
+                             dt_control_s=sensing.dt_control_s if sensing is not None else 0.01, sensing=sensing)
         status.append(res.status)
         max_err.append(res.max_position_error)
         if progress is not None:
@@ -484,6 +496,8 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
             "runs": trials, "tracked": int(tracked[groups == i].sum())} for i, m in enumerate(lib)]
     prov = {"robot": robot.as_dict(), "uncertainty": str(spec), "controller": spec_c.as_dict(),
             "trials": trials, "seed": seed, "speed_m_s": speed_m_s, "steering_pair": spec_c.steering_pair,
+            "plant": "model" if terrain is None else f"mujoco, terrain {terrain}",
+            "sensing": "ideal sensing" if sensing is None else str(sensing),
             "manoeuvres": per}
     return summarize(kap, tracked, np.concatenate(max_err), budget, prov)
 

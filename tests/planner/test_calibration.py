@@ -134,3 +134,17 @@ def test_the_library_run_in_parts_is_the_one_batch_and_says_how_far_it_is():
     tracked = [int((res.status[groups == i] == "tracked").sum()) for i in range(len(lib))]
     assert [m["tracked"] for m in cal.provenance["manoeuvres"]] == tracked
     assert calls[0] == (0, len(lib)) and calls[-1] == (len(lib), len(lib)) and sorted(calls) == calls
+
+
+def test_on_physics_the_well_conditioned_manoeuvres_are_tracked():
+    """The manoeuvre library on the MuJoCo robot (its nominal masses, flat ground): every
+    manoeuvre whose max kappa is inside the certified limit of the paper's case is tracked, as
+    on the model plants; the calibration says it ran on physics."""
+    from fieldplan import controller as C
+    robot = C.RobotParams.default()
+    cal = planner.calibrate(robot, uncertainty="nominal", trials=1, per_kind=3, terrain=C.TerrainSpec())
+    limit = planner.PlanConfig().kappa_limit
+    per = cal.provenance["manoeuvres"]
+    inside = [m for m in per if m["max_kappa"] is not None and m["max_kappa"] <= limit]
+    assert len(inside) >= 3 and all(m["tracked"] == m["runs"] for m in inside)
+    assert cal.provenance["plant"] == "mujoco, terrain flat"
