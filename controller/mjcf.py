@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fieldplan import FieldplanError
-from fieldplan.checks import Range, setting, validate
+from fieldplan.checks import Range, setting, validate, word_values
 
 from .params import RobotParams
 
@@ -126,16 +126,7 @@ class TerrainSpec:
         text = text.strip()
         if text in ("", "flat"):
             return cls()
-        kw = {}
-        for item in text.split(","):
-            word, eq, value = item.partition("=")
-            word = word.strip()
-            if not eq or word not in cls.WORDS:
-                raise TerrainError(f"terrain: expected word=value with words {', '.join(cls.WORDS)}; got {item!r}")
-            try:
-                kw[cls.WORDS[word]] = int(value.strip()) if word == "seed" else float(value)
-            except ValueError:
-                raise TerrainError(f"terrain {word}: expected a number, got {value.strip()!r}") from None
+        kw = word_values(text, cls.WORDS, what="terrain", error=TerrainError)
         return cls(**kw)
 
     def __str__(self):

@@ -20,7 +20,7 @@ import numpy as np
 
 from fieldplan import FieldplanError
 from fieldplan.angles import wrap_mpi_pi
-from fieldplan.checks import Range, setting, validate
+from fieldplan.checks import Range, setting, validate, word_values
 
 from .params import RobotParams
 from .dynamics import pack_robot
@@ -105,16 +105,7 @@ class SensingSpec:
         text = (text or "").strip()
         if text in ("", "ideal"):
             return cls()
-        kw = {}
-        for item in text.split(","):
-            word, eq, value = item.partition("=")
-            word = word.strip()
-            if not eq or word not in cls.WORDS:
-                raise SensingError(f"sensing: expected word=value with words {', '.join(cls.WORDS)}; got {item!r}")
-            try:
-                kw[cls.WORDS[word]] = int(value.strip()) if word == "seed" else float(value)
-            except ValueError:
-                raise SensingError(f"sensing {word}: expected a number, got {value.strip()!r}") from None
+        kw = word_values(text, cls.WORDS, what="sensing", error=SensingError)
         return cls(**kw)
 
     @property

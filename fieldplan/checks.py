@@ -261,6 +261,52 @@ def from_table(cls, data, *, source: str, what: str, error=FieldplanError, base=
         raise error(f"{source}: {exc}") from None
 
 
+def word_values(text: str, words: dict, *, what: str, error=FieldplanError, integers=("seed",)) -> dict:
+    """The fields a spec's text sets: ``word=value`` pairs separated by commas, each word
+    naming a field (``words``: word to field name), each value a number (an integer for the
+    words in ``integers``).
+
+    Parameters
+    ----------
+    text : str
+        The spec, e.g. ``slope=5,seed=2``.
+    words : dict
+        Word to field name.
+    what : str
+        What the spec is, for messages ("terrain").
+    error : type, optional
+        The exception raised.
+    integers : tuple of str, optional
+        The words whose values are whole numbers.
+
+    Returns
+    -------
+    dict
+        Field name to value.
+
+    Raises
+    ------
+    FieldplanError
+        (``error``) If a pair is not word=value, a word is unknown or a value not a number.
+
+    Examples
+    --------
+    >>> word_values("slope=5, seed=2", {"slope": "slope_deg", "seed": "seed"}, what="terrain")
+    {'slope_deg': 5.0, 'seed': 2}
+    """
+    out = {}
+    for item in text.split(","):
+        word, eq, value = item.partition("=")
+        word = word.strip()
+        if not eq or word not in words:
+            raise error(f"{what}: expected word=value with words {', '.join(words)}; got {item.strip()!r}")
+        try:
+            out[words[word]] = int(value.strip()) if word in integers else float(value)
+        except ValueError:
+            raise error(f"{what} {word}: expected a number, got {value.strip()!r}") from None
+    return out
+
+
 def converter(name: str, rng: Range):
     """A command-line value's converter for a number in ``rng``: the text as a number, or
     argparse's error with the message of :func:`number`.
