@@ -8,8 +8,8 @@ and sensing take), and MuJoCo at its time step (fieldplan.controller.mjcf.TIMEST
 half of it. Prints per plant the legs tracked, max and 95th-percentile error, physics steps per
 second and the real-time factor on one core, and the largest pose difference between the two
 MuJoCo steps (the convergence check: within 1 mm). With --batch N: N drawn physics runs of
-every candidate of the first leg (evaluate) on 1 worker and on every core, wall times and
-their ratio. With --cases: the plan tracked on the named cases instead (the model plant; MuJoCo
+every candidate of every leg (evaluate, which spreads the legs over its workers) on 1 worker and
+on every core, wall times and their ratio. With --cases: the plan tracked on the named cases instead (the model plant; MuJoCo
 on flat ground with ideal sensing; with RTK sensing; on rough ground with RTK sensing), legs
 tracked, max and 95th-percentile error, for the README's table.
 
@@ -112,7 +112,7 @@ def main(name="small", batch=0, profile=False, table=False):
     print(f"  convergence: {1e3 * step:g} ms against {1e3 * step / 2:g} ms, largest pose difference {1e3 * gap:.2f} mm "
           f"(within 1 mm: {'yes' if gap < 1e-3 else 'no'})")
     if batch:
-        one = dataclasses.replace(plan, legs=(legs[0],))
+        one = dataclasses.replace(plan, legs=tuple(legs))
         spec = planner.UncertaintySpec.parse("mass=0.2,friction=0.05")
         times = {}
         for workers in (1, os.cpu_count() or 1):
