@@ -19,6 +19,11 @@ from .kernel_base import (PAIR_WHEELS, body_to_field, chart, cos_sin, decoupling
                           pair_sigma_terms, solve3, wheel_angle, wheel_rate, wheel_velocity, wrap)
 from .layouts import LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP, RobotPack as RP
 
+#: Below this speed (m/s, the root mean square speed of the wheel centres) the robot is at rest
+#: and its wheels may turn to the angles a stop gives (a dwell's re-steering).
+REST_STEER_M_S = 0.05
+
+
 @jit
 def command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
     """The law of Section 2 with feed-forward (docs/model.md, sections 3, 4.6, 6, 9) for one
@@ -48,11 +53,18 @@ def command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
         tw0, tw1 = field_to_body(c, s, q0, q1)
         tw2 = q2
         aiming = tw0 != 0.0 or tw1 != 0.0 or tw2 != 0.0
+        still = abs(spd) < REST_STEER_M_S
         for k in range(4):
             vx, vy = wheel_velocity(tw0, tw1, tw2, rp[RP.XY + 2 * k], rp[RP.XY + 2 * k + 1])
             target[k] = wheel_angle(vx, vy)
             if math.isfinite(steer[k]):
-                target[k] = steer[k]
+                if still:
+                    target[k] = steer[k]
+                else:
+                    # the wheels turn to the angles of a stop only once the robot is at rest:
+                    # until then they are held along its motion (no scrub while it moves)
+                    vx, vy = wheel_velocity(u0, u1, u2, rp[RP.XY + 2 * k], rp[RP.XY + 2 * k + 1])
+                    target[k] = wheel_angle(vx, vy)
                 aiming = True
     pair = choose_pair(u0, u1, u2, spd, previous, target, aiming, rp, cp)
     ci, si, cj, sj, sig, n1, n2, sigma = chart(u0, u1, u2, pair, rp)

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+REST_STEER_M_S = 0.05          # the law's: below this the wheels turn to a stop's angles
+
 from fieldplan import controller as C
 from fieldplan.controller.layouts import LOW_SPEED, SINGULAR, TRACKING
 from fieldplan.angles import wrap_mpi2_pi2_upper, wrap_mpi_pi_upper
@@ -54,7 +56,12 @@ def law(ctl, st, xi_r, xid_r, xidd_r, steer=None):
         sref = C.steering_from_twist(tw, robot)
         target = sref.beta[:, :2]
         if steer is not None:
-            target = np.where(np.isfinite(steer[low]), steer[low], target)
+            # a stop's angles once the robot is at rest (its wheel centres' rms speed below
+            # REST_STEER_M_S); the wheels held along its motion until then
+            rms = np.abs(eta[low]) * np.sqrt(sig[low, 0] ** 2 + sig[low, 1] ** 2 + robot.rho_m ** 2 * sig[low, 2] ** 2)
+            still = (rms < REST_STEER_M_S)[:, None]
+            held = np.column_stack([b1[low], b2[low]])
+            target = np.where(np.isfinite(steer[low]), np.where(still, steer[low], held), target)
         p = v[low] - alpha[low]
         v_loc = np.column_stack([np.einsum("mij,mj->mi", rot, p[:, :2]), p[:, 2]])
         sl = sig[low]
