@@ -20,7 +20,8 @@ import numpy as np
 from fieldplan import controller as C
 from fieldplan.controller.references import ShiftReference
 from fieldplan.controller.references import SpiralReference as Spiral
-from fieldplan.planner.calibration import Manoeuvre, ManoeuvreKind, calibrate
+from fieldplan.planner.calibration import calibrate
+from fieldplan.planner.manoeuvres import Manoeuvre, ManoeuvreKind
 from fieldplan.planner.montecarlo import wilson
 from fieldplan.planner.uncertainty import UncertaintySpec
 

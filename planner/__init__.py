@@ -15,7 +15,8 @@ calibration of plans.
 
 from fieldplan.errors import FieldplanError
 
-from .calibration import Calibration, CalibrationError, Manoeuvre, ManoeuvreKind, calibrate
+from .calibration import Calibration, CalibrationError, calibrate
+from .manoeuvres import Manoeuvre, ManoeuvreKind
 from .config import PLANNERS, PlanConfig, PlanConfigError
 from .farm import FarmError, plan_fields
 from .leg import plan_leg, pose_problem

@@ -19,6 +19,14 @@ from fieldplan.errors import FieldplanError
 FIT_STEP_M = 0.05
 
 
+def _position(s0, length_m: float) -> float:
+    """s0 as a position where the rest of a path may start (0 <= s0 < length_m), or the error."""
+    s0 = float(s0)
+    if not (0.0 <= s0 < length_m):
+        raise FieldplanError(f"s0: expected a position in [0, {length_m:g}) m, got {s0!r}")
+    return s0
+
+
 class SmoothPath:
     """A C2 path over s in [0, length]: ``path(s, order)`` gives (N, 3) values or derivatives.
 
@@ -103,9 +111,7 @@ class SmoothPath:
         >>> bool(np.allclose(p.after(0.5)(np.array([0.0, 1.2])), p(np.array([0.5, 1.7]))))
         True
         """
-        s0 = float(s0)
-        if not (0.0 <= s0 < self.length_m):
-            raise FieldplanError(f"s0: expected a position in [0, {self.length_m:g}) m, got {s0!r}")
+        s0 = _position(s0, self.length_m)
         x, c = self._spline.x, self._spline.c
         i = int(np.clip(np.searchsorted(x, s0, side="right") - 1, 0, len(x) - 2))
         k = c.shape[0]
@@ -246,9 +252,7 @@ class PiecewisePath:
         >>> len(rest.pieces), rest.length_m, rest(np.array([0.0, 0.5]))[:, 0].tolist()
         (2, 2.5, [1.5, 2.0])
         """
-        s0 = float(s0)
-        if not (0.0 <= s0 < self.length_m):
-            raise FieldplanError(f"s0: expected a position in [0, {self.length_m:g}) m, got {s0!r}")
+        s0 = _position(s0, self.length_m)
         k = int(self.piece_of(s0))
         local = s0 - self.offsets[k]
         head = self.pieces[k].after(local) if local < self.pieces[k].length_m else None

@@ -17,7 +17,7 @@ from fieldplan.controller import equations as eq
 from fieldplan.controller.layouts import LOW_SPEED, TRACKING
 from fieldplan.controller.references import ShiftReference
 from fieldplan.controller.references import SpiralReference
-from fieldplan.planner.calibration import Manoeuvre, ManoeuvreKind
+from fieldplan.planner.manoeuvres import Manoeuvre, ManoeuvreKind
 from fieldplan.planner.uncertainty import UncertaintySpec
 
 R0 = RobotParams.default()

@@ -12,8 +12,8 @@ from fieldplan import fields
 from fieldplan import planner
 from fieldplan.controller import ControllerError, ControllerSpec, RobotParams
 from fieldplan.planner import PlanConfig, PlanConfigError
-from fieldplan.planner.calibration import (BINS_PER_DECADE, ManoeuvreKind, calibrate, default_spec, error_budget_m,
-                                 manoeuvres, summarize)
+from fieldplan.planner.calibration import BINS_PER_DECADE, calibrate, default_spec, error_budget_m, summarize
+from fieldplan.planner.manoeuvres import ManoeuvreKind, manoeuvres
 from fieldplan.planner.verdicts import ReasonKind
 
 R0 = RobotParams.default()
