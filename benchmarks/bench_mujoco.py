@@ -10,8 +10,9 @@ second and the real-time factor on one core, and the largest pose difference bet
 MuJoCo steps (the convergence check: within 1 mm). With --batch N: N drawn physics runs of
 every candidate of every leg (evaluate, which spreads the legs over its workers) on 1 worker and
 on every core, wall times and their ratio. With --cases: the plan tracked on the named cases instead (the model plant; MuJoCo
-on flat ground with ideal sensing; with RTK sensing; on rough ground with RTK sensing), legs
-tracked, max and 95th-percentile error, for the README's table.
+on flat ground with ideal sensing; with RTK sensing; on rough ground with RTK sensing) by the
+plan's controller and by the other steering-pair choice, legs tracked, max and
+95th-percentile error, for the README's table.
 
 Run: python benchmarks/bench_mujoco.py [small|foulum] [--batch N] [--cases] [--profile]
 (--profile writes bench_mujoco.prof of the MuJoCo runs, for python -m pstats)
@@ -58,22 +59,28 @@ ROUGH = "slope=3,uphill=90,bumps=0.02,wavelength=3,friction=0.5"
 
 
 def cases(plan, legs, robot, ctl):
+    """Each named case tracked by the plan's controller and by the one that chooses its steering
+    pair (the same trajectories)."""
     rtk = C.SensingSpec.parse(RTK)
     rows = [("model plant (18), ideal sensing", C.UncertainPlant(robot), None),
             ("MuJoCo, flat, ideal sensing", C.MujocoPlant(robot), None),
             (f"MuJoCo, flat, RTK ({RTK})", C.MujocoPlant(robot), rtk),
             (f"MuJoCo, rough ({ROUGH}), RTK", C.MujocoPlant(robot, terrain=C.TerrainSpec.parse(ROUGH)), rtk)]
-    for label, plant, sensing in rows:
-        errs, tracked, wall = [], 0, 0.0
-        for leg in legs:
-            t0 = time.perf_counter()
-            res = C.simulate(leg.trajectory, robot, ctl, plant, dt_control_s=sensing.dt_control_s if sensing else 0.01,
-                             sensing=sensing)
-            wall += time.perf_counter() - t0
-            errs.append(np.hypot(*res.error[:, :2].T))
-            tracked += res.status == "tracked"
-        e = np.concatenate(errs)
-        print(f"  | {label} | {tracked}/{len(legs)} | {e.max():.3f} | {np.percentile(e, 95):.3f} | {wall:.0f} s |")
+    spec = plan.config.controller
+    other = dataclasses.replace(spec, steering_pair="best" if spec.steering_pair != "best" else "paper")
+    for name, controller in ((spec.steering_pair, ctl), (other.steering_pair, other.controller(robot))):
+        for label, plant, sensing in rows:
+            errs, tracked, wall = [], 0, 0.0
+            for leg in legs:
+                t0 = time.perf_counter()
+                res = C.simulate(leg.trajectory, robot, controller, plant,
+                                 dt_control_s=sensing.dt_control_s if sensing else 0.01, sensing=sensing)
+                wall += time.perf_counter() - t0
+                errs.append(np.hypot(*res.error[:, :2].T))
+                tracked += res.status == "tracked"
+            e = np.concatenate(errs)
+            print(f"  | {name} pair | {label} | {tracked}/{len(legs)} | {e.max():.3f} | {np.percentile(e, 95):.3f} | "
+                  f"{wall:.0f} s |", flush=True)
 
 
 def main(name="small", batch=0, profile=False, table=False):
@@ -91,7 +98,7 @@ def main(name="small", batch=0, profile=False, table=False):
         C.simulate(leg.trajectory, robot, ctl, C.UncertainPlant(robot), duration_s=1.0, sensing=ideal_but_looped)
     if table:
         print(f"{name}: {len(legs)} legs, {sum(leg.trajectory.duration_s for leg in legs):.0f} s of driving")
-        print("  | plant, ground, sensing | legs tracked | max error, m | 95th percentile, m | wall time |")
+        print("  | controller | plant, ground, sensing | legs tracked | max error, m | 95th percentile, m | wall time |")
         cases(plan, legs, robot, ctl)
         return
     prof = cProfile.Profile() if profile else None

@@ -26,7 +26,8 @@ from .robustness import (certified_kappa_limit, loop_gain_hinf, nonscalar_uncert
                          perturbation_bound)
 from .spec import ControllerError, ControllerSpec
 from .states import measured_state, paper_chart, state_from_steering, state_from_twist, twist_norm
-from .tracker import Out, Tracker, TrackStatus
+from .layouts import Out, TrackStatus
+from .tracker import Tracker
 from .mjcf import TerrainError, TerrainSpec, robot_mjcf
 from .mujoco_plant import MujocoPlant, MujocoPlantError
 from .sensing import Estimator, SensingError, SensingSpec

@@ -138,3 +138,26 @@ class Rec(enum.IntEnum):
     PAIR = 26              # the command's steering pair
     ETA = 27               # eta in that pair's chart
     SIZE = 28
+
+
+class TrackStatus(enum.IntEnum):
+    """What a command is (the law's statuses first, as fieldplan.controller.layouts gives them)."""
+
+    TRACKING = TRACKING
+    SINGULAR = SINGULAR
+    LOW_SPEED = LOW_SPEED
+    DONE = 3
+    ABORT = 4
+
+
+class Out(enum.IntEnum):
+    """float64 (16,) of :meth:`fieldplan.controller.Tracker.command`."""
+
+    TORQUES = 0            # 4 slots: drive torques of wheels 1-4, N m
+    RATES = 4              # 4 slots: steering rates, rad/s
+    WHEELS = 8             # 4 slots: the wheel angles the reference expects, rad
+    STATUS = 12            # a TrackStatus
+    POSITION_ERROR = 13    # |xi_ref - xi| in x, y, m
+    HEADING_ERROR = 14     # theta_ref - theta in (-pi, pi], rad
+    KAPPA = 15             # the law's kappa (inf at rest)
+    SIZE = 16

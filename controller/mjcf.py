@@ -46,10 +46,10 @@ GRAVITY_M_S2 = 9.81
 #: The physics time step, s: two per control period of 10 ms (a run at half of it agrees within
 #: 1 mm: tests/controller/test_mujoco.py, benchmarks/bench_mujoco.py).
 TIMESTEP_S = 0.005
-#: Damping gain of a steering servo, N m s / rad; its stiffness is this over the servo's lag.
-STEER_KV = 200.0
-#: The steering servo's lag when the robot file gives none, s (its stiffness STEER_KV / 0.02 is
-#: integrated stably at TIMESTEP_S against the steering body's inertia).
+#: The steering servo's lag when the robot file gives none, s. A servo of lag tau is critically
+#: damped against the steered wheel's inertia I about its steering axis: kv = 4 I / tau,
+#: kp = kv / tau, a double pole at -2 / tau (the lag its mean delay), which TIMESTEP_S resolves
+#: (0.5 of it at 20 ms: a stiffer servo's fast pole is not, and its steering chatters at rest).
 STEER_SERVO_S = 0.02
 #: Height of the frame's box, m (drawing only: the frame touches nothing).
 FRAME_HEIGHT_M = 0.3
@@ -256,10 +256,12 @@ def robot_mjcf(robot: RobotParams, terrain: TerrainSpec | None = None, area=None
                 contype="0" conaffinity="0" rgba="0.1 0.1 0.1 1"/>
         </body>
       </body>""")
-    kp = STEER_KV / (robot.steering_lag_s or STEER_SERVO_S)
+    tau = robot.steering_lag_s or STEER_SERVO_S
+    kv = 4.0 * (wheel_across + hub_inertia) / tau
+    kp = kv / tau
     held = "" if robot.max_steering_angle_rad is None else \
         f' actrange="{-robot.max_steering_angle_rad:.9g} {robot.max_steering_angle_rad:.9g}"'
-    actuators = [f'    <intvelocity name="steer_{k + 1}" joint="{j}" kp="{kp:.9g}" kv="{STEER_KV}"{held} ctrlrange="'
+    actuators = [f'    <intvelocity name="steer_{k + 1}" joint="{j}" kp="{kp:.9g}" kv="{kv:.9g}"{held} ctrlrange="'
                  f'{-robot.max_steering_rate_rad_s:.9g} {robot.max_steering_rate_rad_s:.9g}"/>'
                  for k, j in enumerate(robot.steering_joints)]
     actuators += [f'    <motor name="drive_{k + 1}" joint="{j}" ctrlrange="'

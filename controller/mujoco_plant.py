@@ -24,7 +24,7 @@ from .kinematics import steering_from_twist
 from .layouts import STEERING_PAIRS, Cmd, State
 from .mjcf import TIMESTEP_S, TerrainSpec, robot_mjcf
 from .params import RobotParams
-from .physics_kernels import controls, measure, slave_wheels
+from .physics_kernels import controls, measure, period
 from .dynamics import pack_robot
 
 
@@ -117,7 +117,7 @@ class MujocoRun:
         self._steer_q = np.array([m.jnt_qposadr[m.joint(j).id] for j in robot.steering_joints])
         self._steer_v = np.array([m.jnt_dofadr[m.joint(j).id] for j in robot.steering_joints])
         self._drive_v = np.array([m.jnt_dofadr[m.joint(j).id] for j in robot.drive_joints])
-        self._yaw = 0.0
+        self._yaw = np.zeros(1)                                # the heading continued, rad
         d = self.data
         self._qpos, self._qvel, self._act, self._ctrl = d.qpos, d.qvel, d.act, d.ctrl     # views of MjData
         self._nstep = {}
@@ -147,24 +147,18 @@ class MujocoRun:
         d.qvel[0:3] = c * twist[0] - s * twist[1], s * twist[0] + c * twist[1], 0.0
         d.qvel[3:6] = 0.0, 0.0, twist[2]
         d.qvel[self._drive_v] = steering_from_twist(twist, self.robot).wheel_speed
-        self._yaw = float(x[2])
+        self._yaw[0] = float(x[2])
         self._mj.mj_forward(self.model, d)
 
-    def apply(self, torques, rates, duration_s: float, pair=None) -> None:
+    def apply(self, torques, rates, duration_s: float) -> None:
         """Hold the drive torques (4,) N m and steering rates (4,) rad/s for duration_s (a whole
-        number of physics steps).
-
-        With ``pair`` (two wheel numbers, 1-4: the pair the law was written in, whose angles
-        are the state's), the other two wheels are first set to the angles (1)-(2) give them
-        from the pair's measured angles (their servos' set-points; the paper's model has only
-        the pair's angles as states), their rates then held as commanded.
+        number of physics steps), as given: no slaving, no scaling (the motors clip at their
+        limits). A tracker's commands go through :meth:`advance`.
         """
-        d = self.data
-        if pair is not None:
-            slave_wheels(d.qpos, self._steer_q, pair[0] - 1, pair[1] - 1, self._rp, d.act)
-        d.ctrl[0:4] = rates
-        d.ctrl[4:8] = torques
-        self._mj.mj_step(self.model, d, nstep=max(1, int(round(duration_s / self.model.opt.timestep))))
+        out = np.concatenate([np.broadcast_to(np.asarray(torques, dtype=float), 4),
+                              np.broadcast_to(np.asarray(rates, dtype=float), 4)])
+        controls(out, self._qpos, self._steer_q, -1, -1, self._rp, False, self._act, self._ctrl)
+        self._mj.mj_step(self.model, self.data, nstep=max(1, int(round(duration_s / self.model.opt.timestep))))
 
     def measure(self):
         """What the robot's sensors give: pose (3,) (x, y, the heading continued, not wrapped),
@@ -197,5 +191,43 @@ class MujocoRun:
     def state(self) -> np.ndarray:
         """The measured chart-free state (State.SIZE,): fieldplan.controller.measured_state of the
         pose, body twist and steering joints (compiled: fieldplan.controller.physics_kernels.measure)."""
-        self._yaw = measure(self._qpos, self._qvel, self._steer_q, self._steer_v, self._yaw, self._rp, self._state)
+        self._yaw[0] = measure(self._qpos, self._qvel, self._steer_q, self._steer_v, self._yaw[0], self._rp,
+                               self._state)
+        return self._state
+
+    def track(self, tracker, r: int, last: int, threshold_m: float, sums, saturate: bool) -> np.ndarray:
+        """Run the closed loop of ``tracker`` (a fieldplan.controller.Tracker) on this robot under
+        ideal sensing, control steps 0 .. last, each one compiled call (the measured state, the
+        tracker's command, its accounting as run r into ``sums``, the controls:
+        fieldplan.controller.physics_kernels.period) and the physics over the tracker's control
+        period; as a loop of :meth:`state`, ``tracker.command`` and :meth:`advance` does. Returns
+        the last measured state (State.SIZE,).
+
+        Parameters
+        ----------
+        tracker : Tracker
+            The tracking runtime.
+        r : int
+            The run's index into the accumulators.
+        last : int
+            The last control step.
+        threshold_m : float
+            The divergence bound on the position error, m.
+        sums : tuple
+            The accumulators of fieldplan.controller.loop_kernels.account, alive .. rec.
+        saturate : bool
+            Scale the steering rates to the limit.
+        """
+        dt = tracker.dt_control_s
+        n = self._nstep.get(dt)
+        if n is None:
+            n = self._nstep[dt] = max(1, int(round(dt / self.model.opt.timestep)))
+        head, tail = tracker.kernel_args
+        rest = (*head, *tail, r, threshold_m, last, *sums, self._qpos, self._qvel, self._steer_q, self._steer_v,
+                self._yaw, self._rp, self._state, np.empty(4), _PAIRS, saturate, self._act, self._ctrl)
+        step, model, data = self._mj.mj_step, self.model, self.data
+        for k in range(last + 1):
+            if not period(k, k * dt, *rest):
+                break
+            step(model, data, n)
         return self._state

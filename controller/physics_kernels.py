@@ -1,7 +1,9 @@
 """The compiled steps of the physics plant between MuJoCo's arrays and the chart-free state
 (fieldplan.controller.mujoco_plant): the measured state of :func:`fieldplan.controller.measured_state`
-from the free joint's pose and velocity and the steering joints, and the set-points that slave the
-two wheels outside the law's steering pair to the pair's angles through (1)-(2).
+from the free joint's pose and velocity and the steering joints, the set-points that slave the
+two wheels outside the law's steering pair to the pair's angles through (1)-(2), and a whole
+control period of the robot's loop in one call (:func:`period`: measure, the tracker, the
+accounting, the controls; the physics steps between two calls).
 """
 
 from __future__ import annotations
@@ -12,9 +14,11 @@ from fieldplan import angles
 from fieldplan.jit import key_by_sources
 
 from . import equations as eq
-from . import kernel_base, layouts
+from . import kappa_kernels, kernel_base, layouts, law_kernels, loop_kernels, plant_kernels, tracker_kernels
 from .kernel_base import cos_sin, fold, jit_entry, pair_sigma_terms, twist_dot, wheel_angle, wheel_velocity, wrap
-from .layouts import RobotPack as RP, State
+from .layouts import Cmd, RobotPack as RP, State
+from .loop_kernels import account
+from .tracker_kernels import control_step
 
 #: Below this twist norm (m/s) a measured robot is at rest (fieldplan.controller.states.REST_SPEED_M_S).
 REST = 1e-3
@@ -104,4 +108,35 @@ def controls(out, qpos, steer_q, a, b, rp, saturate, act, ctrl):
         slave_wheels(qpos, steer_q, a, b, rp, act)
 
 
-key_by_sources(globals(), (eq, layouts, angles, kernel_base))
+@jit_entry
+def period(k, t, last_step, table_xi, table_xd, table_xdd, table_steer, memo, rp, cp, abort_m, abort_rad, mat, vec,
+           cmd, out, r, threshold, last, alive, max_err, sq_err, max_kap, n_live, singular, diverged_at, clip_count,
+           rec, qpos, qvel, steer_q, steer_v, yaw, rp_run, state, wheels, pairs, saturate, act, ctrl):
+    """Control step k (time t, s) of run r of the robot's loop under ideal sensing, in one call:
+    the measured state into state (:func:`measure`; yaw (1,) the heading continued) and the
+    steering angles into wheels (4,), the tracker's command for them
+    (fieldplan.controller.tracker_kernels.control_step with the tracker's arrays, last_step ..
+    out), the step accounted as the compiled loop does
+    (fieldplan.controller.loop_kernels.account, against the reference pose of the step the
+    tracker used), then MuJoCo's controls for the command (:func:`controls`, the law's pair from
+    pairs (6, 2), 0-based). Returns whether the physics is to be stepped and the loop go on:
+    False once a measured state is not finite (diverged at t) or the run ends."""
+    yaw[0] = measure(qpos, qvel, steer_q, steer_v, yaw[0], rp_run, state)
+    if not math.isfinite(state[0] + state[1] + state[2] + state[3] + state[4] + state[5] + state[6]):
+        diverged_at[r], alive[r] = t, False
+        return False
+    for j in range(4):
+        wheels[j] = qpos[steer_q[j]]
+    i = min(max(k, 0), last_step + 1)
+    control_step(i, last_step, table_xi, table_xd, table_xdd, table_steer, state, wheels, memo, rp, cp, abort_m,
+                 abort_rad, mat, vec, cmd, out)
+    if not account(r, k, t, state, table_xi[0, i], cmd, threshold, last, alive, max_err, sq_err, max_kap, n_live,
+                   singular, diverged_at, clip_count, rec):
+        return False
+    p = int(cmd[Cmd.PAIR])
+    controls(out, qpos, steer_q, pairs[p, 0], pairs[p, 1], rp_run, saturate, act, ctrl)
+    return True
+
+
+key_by_sources(globals(), (eq, layouts, angles, kernel_base, kappa_kernels, law_kernels, loop_kernels,
+                           plant_kernels, tracker_kernels))

@@ -88,14 +88,21 @@ def robot_loop(refs, durs, g, state, steps_run, robot, controller, plant, dt_con
         run = plant.start(r, state[r], area) if physics else ModelRun(plant, packed[r], state[r], substeps)
         est = Estimator(sensing, robot, state[r][:3], r) if sensing is not None else None
         cmd, last = tracker.raw, int(steps_run[r])
-        truth = run.state()
-        command, pose_at, advance = tracker.command, tracker.reference_pose, run.advance
         sums = (a["alive"], a["max_err"], a["sq_err"], a["max_kap"], a["n_live"], a["singular"], a["diverged_at"],
                 a["clip_count"], rec)
+        if physics and est is None:                   # the same loop, a compiled call per control step
+            state[r] = run.track(tracker, r, last, threshold, sums, saturate)
+            continue
+        truth = run.state()
+        command, pose_at, advance = tracker.command, tracker.reference_pose, run.advance
         for k in range(last + 1):
             t = k * dt_control_s
-            x = truth if est is None else est.update(t, run.true_pose(), *run.encoders(), dt_control_s if k else 0.0)
-            out = command(t, x)
+            if est is None:
+                x, wheels = truth, None
+            else:
+                enc = run.encoders()
+                x, wheels = est.update(t, run.true_pose(), *enc, dt_control_s if k else 0.0), enc[0]
+            out = command(t, x, wheels)
             # the record and the error are the true robot's against the reference
             if not account(r, k, t, truth, pose_at(t), cmd, threshold, last, *sums):
                 break

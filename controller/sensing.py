@@ -151,10 +151,14 @@ def odometry_twist(wheel_angles, spin_rad_s, robot: RobotParams) -> np.ndarray:
     >>> np.round(tw, 9).tolist()
     [0.8, 0.0, 0.0]
     """
+    return _twist_of(wheel_angles, spin_rad_s, robot.wheel_radius_m, *_odometry_solver(robot))
+
+
+def _twist_of(wheel_angles, spin_rad_s, radius_m, a, solve):
+    """:func:`odometry_twist` with the rolling equations' matrix and solver made once."""
     b, w = np.asarray(wheel_angles, dtype=float), np.asarray(spin_rad_s, dtype=float)
     rhs = np.empty(8)
-    rhs[0::2], rhs[1::2] = robot.wheel_radius_m * w * np.cos(b), robot.wheel_radius_m * w * np.sin(b)
-    a, solve = _odometry_solver(robot)
+    rhs[0::2], rhs[1::2] = radius_m * w * np.cos(b), radius_m * w * np.sin(b)
     tw = solve @ rhs
     # a wheel that slips or spins in the air disagrees with the other three: leave it out
     res = np.hypot(*(a @ tw - rhs).reshape(4, 2).T)
@@ -198,6 +202,7 @@ class Estimator:
         self.pending = []                  # (t_arrival, t_taken, fix pose)
         self.next_fix_s = 0.0
         self._rp, self._state = pack_robot(robot), np.zeros(State.SIZE)
+        self._odometry = (robot.wheel_radius_m, *_odometry_solver(robot))
 
     def update(self, t_s, true_pose, wheel_angles, spin_rad_s, steering_rates, dt_s) -> np.ndarray:
         """The measured chart-free state at t_s: the estimate advanced by the odometry over the
@@ -222,7 +227,7 @@ class Estimator:
             odometry twist and the encoders (the estimator's own array, overwritten by the next
             call).
         """
-        tw = odometry_twist(wheel_angles, spin_rad_s, self.robot)
+        tw = _twist_of(wheel_angles, spin_rad_s, *self._odometry)
         if dt_s > 0.0:
             th = self.pose[2] + 0.5 * tw[2] * dt_s           # midpoint heading of the period
             c, s = math.cos(th), math.sin(th)

@@ -147,3 +147,23 @@ def test_half_the_time_step_agrees_within_a_millimetre():
     b = C.simulate(ref, robot, ctl, C.MujocoPlant(robot, timestep_s=step / 2))
     assert a.status == b.status == "tracked"
     assert np.hypot(*(a.pose[:, :2] - b.pose[:, :2]).T).max() < 1e-3
+
+
+def test_the_compiled_control_period_is_the_trackers_loop_step_for_step():
+    """simulate's physics loop (one compiled call per control period) against the loop a robot
+    runs, written out here: measure, Tracker.command with the steering angles, hold the command
+    for the period."""
+    robot = R0
+    ref = C.CurveReference(speed_m_s=0.8, min_radius_m=2.0, straight_m=4.0)
+    ctl = C.FeedbackLinearizingController(robot, C.ControllerSpec(steering_pair="best"))
+    res = C.simulate(ref, robot, ctl, C.MujocoPlant(robot))
+    tracker = C.Tracker(ref, robot, ctl, 0.01, 1e12, math.pi)
+    run = C.MujocoPlant(robot).start(0, C.initial_state(ref, robot))
+    poses = []
+    for k in range(len(res.t)):
+        x = run.state().copy()
+        poses.append(x[:3])
+        out = tracker.command(k * 0.01, x, run.encoders()[0])
+        run.advance(out, tracker.raw, 0.01, True)
+    assert res.status == "tracked"
+    np.testing.assert_array_equal(np.array(poses), res.pose)

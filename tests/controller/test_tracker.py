@@ -86,3 +86,26 @@ def test_bad_settings_are_refused():
     for kw in ({"dt_control_s": 0.0}, {"abort_position_m": -1.0}, {"abort_heading_rad": float("nan")}):
         with pytest.raises(C.SimulationError):
             C.Tracker(ref, R0, **kw)
+
+
+def test_a_wheel_steered_half_a_turn_round_gets_its_torque_turned_round():
+    """The law's wheel i rolls along its velocity under the state's direction, at the angle in
+    (-pi/2, pi/2] (the geometry of (1)-(2), written out here); a wheel steered pi from it rolls
+    the same line backwards, so its torque must change sign, and one steered a little off or
+    not measured keeps the law's."""
+    ref = C.CurveReference(speed_m_s=0.8, min_radius_m=2.0, straight_m=4.0)
+    x = C.initial_state(ref, R0)
+    x[3] = 0.5                                                   # moving, so that the law drives
+    d = x[4:7]
+    vx, vy = d[0] - d[2] * R0.wheel_xy[:, 1], d[1] + d[2] * R0.wheel_xy[:, 0]
+    law = np.arctan2(vy, vx)
+    law = np.where(law > np.pi / 2, law - np.pi, np.where(law <= -np.pi / 2, law + np.pi, law))
+    tr = C.Tracker(ref, R0)
+    base = tr.command(1.0, x).copy()
+    assert np.all(np.abs(base[C.Out.TORQUES:C.Out.TORQUES + 4]) > 0)
+    for wheels, sign in ((law, [1, 1, 1, 1]), (law + 0.3, [1, 1, 1, 1]), (law + [0, np.pi, 0, -np.pi], [1, -1, 1, -1]),
+                         (law + np.pi, [-1, -1, -1, -1]), (np.full(4, np.nan), [1, 1, 1, 1])):
+        tr.reset()
+        out = tr.command(1.0, x, wheels)
+        np.testing.assert_array_equal(out[C.Out.TORQUES:C.Out.TORQUES + 4], base[C.Out.TORQUES:C.Out.TORQUES + 4] * sign)
+        np.testing.assert_array_equal(out[C.Out.RATES:C.Out.RATES + 4], base[C.Out.RATES:C.Out.RATES + 4])

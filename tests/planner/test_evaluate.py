@@ -50,17 +50,24 @@ def test_results_do_not_depend_on_the_workers(plan):
 
 
 def test_dask_local_cluster_gives_the_local_results(plan):
+    """On the model plants and on the physics plant (MuJoCo on the cluster's worker)."""
     distributed = pytest.importorskip("distributed")
+    physics = dict(trials=2, seed=5, uncertainty=UncertaintySpec.parse("mass=0.2,friction=0.05"),
+                   terrain=controller.TerrainSpec())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                            host="127.0.0.1", dashboard_address=None)
     try:
         remote = evaluate(plan, trials=6, seed=5, scheduler=cluster.scheduler_address)
+        remote_physics = evaluate(plan, scheduler=cluster.scheduler_address, **physics)
     finally:
         cluster.close()
     local = evaluate(plan, trials=6, seed=5, workers=1)
     assert _key(remote) == _key(local)
+    local_physics = evaluate(plan, workers=1, **physics)
+    assert remote_physics.summary()["plant"] == "mujoco, terrain flat"
+    assert _key(remote_physics) == _key(local_physics) != _key(local)
 
 
 def test_on_physics_and_under_sensing_the_runs_do_not_depend_on_the_workers(plan):
