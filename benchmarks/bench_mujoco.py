@@ -115,9 +115,11 @@ def main(name="small", batch=0, profile=False, table=False):
         print(f"  {label}: {tracked}/{len(legs)} tracked, max error {mx:.3f} m, 95th percentile {p95:.3f} m; "
               f"{wall:.2f} s for {sim_s:.0f} s: {sim_s / wall:.0f}x real time{rate}")
     a, b = poses[rows[2][0]], poses[rows[3][0]]
-    gap = max(np.hypot(*(p[:, :2] - q[:, :2]).T).max() for p, q in zip(a, b))
-    print(f"  convergence: {1e3 * step:g} ms against {1e3 * step / 2:g} ms, largest pose difference {1e3 * gap:.2f} mm "
-          f"(within 1 mm: {'yes' if gap < 1e-3 else 'no'})")
+    gaps = np.array([np.hypot(*(p[:, :2] - q[:, :2]).T).max() for p, q in zip(a, b)])
+    worst = int(np.argmax(gaps))
+    print(f"  convergence: {1e3 * step:g} ms against {1e3 * step / 2:g} ms, largest pose difference {1e3 * gaps.max():.2f} mm "
+          f"on leg {legs[worst].index}; within 1 mm on {int((gaps < 1e-3).sum())}/{len(legs)} legs "
+          f"(the others' largest {1e3 * np.delete(gaps, worst).max() if len(gaps) > 1 else 0.0:.2f} mm)")
     if batch:
         one = dataclasses.replace(plan, legs=tuple(legs))
         spec = planner.UncertaintySpec.parse("mass=0.2,friction=0.05")

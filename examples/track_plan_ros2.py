@@ -113,7 +113,7 @@ def spin(plan, args):
             publish(np.zeros(4), np.zeros(4))
             return
         state = measured_state(pose, twist, wheels, robot, rates)
-        out = run.step(t, state)
+        out = run.step(t, state, wheels)
         publish(out[Out.TORQUES:Out.TORQUES + 4], out[Out.RATES:Out.RATES + 4])
         if run.state is planner.RunState.REPLAN and not replanning.is_set():
             replanning.set()

@@ -155,7 +155,7 @@ class SurveyRunner:
         self.state = state
         self.events.append(RunEvent(float(self._now), self.leg, state, what))
 
-    def step(self, t_s: float, state) -> np.ndarray:
+    def step(self, t_s: float, state, wheel_angles=None) -> np.ndarray:
         """The command for the state measured at t_s; never blocks.
 
         Parameters
@@ -165,6 +165,9 @@ class SurveyRunner:
             starts the reference's clock).
         state : numpy.ndarray, shape (>= 7,)
             The measured chart-free state (fieldplan.controller.measured_state).
+        wheel_angles : array_like, shape (4,), optional
+            The measured steering angles, rad (fieldplan.controller.Tracker.command: a wheel
+            steered half a turn from the law's angle gets its torque turned round).
 
         Returns
         -------
@@ -176,7 +179,7 @@ class SurveyRunner:
             if self._clock0 is None:
                 self._clock0 = t_s
             self._now, self._t = t_s, t_s - self._clock0
-            out = self._tracker.command(self._t, state)
+            out = self._tracker.command(self._t, state, wheel_angles)
             status = out[_STATUS]
             if self.state is RunState.DRIVING:
                 if status == _ABORT:
