@@ -424,7 +424,7 @@ def cmd_calibrate(args) -> int:
     cal = calibrate(robot, uncertainty=spec if (given or terrain is not None) else None, trials=args.trials,
                     controller=ControllerSpec(kp=kp, kd=kd, steering_pair=args.steering_pair),
                     error_budget=args.error_budget, seed=args.seed, progress=Meter("manoeuvres", quiet=args.quiet),
-                    terrain=terrain, sensing=sensing)
+                    terrain=terrain, sensing=sensing, workers=args.workers)
     data = cal.as_dict()
     data["wall_time_s"] = round(time.perf_counter() - t0, 1)
     _write_outputs(args.outdir, {"calibration.json": dumps_json(data, indent=1),

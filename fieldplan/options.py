@@ -281,6 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "default robot)")
     _seed(sp, "random seed of the plant draws")
     _steering_pair(sp, "the controller calibrated")
+    _workers(sp)
     sp.add_argument("-o", "--outdir", default="calibration", help="output folder (default ./calibration)")
 
     sp = command("robot", help="write the default robot parameters to edit, or a robot's MuJoCo model",

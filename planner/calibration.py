@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from fieldplan.controller import ControllerSpec, simulate_batch
-from fieldplan import FieldplanError
+from fieldplan import FieldplanError, pool
 from fieldplan.checks import number
 from fieldplan.outputs import finite_or_none
 
@@ -251,7 +252,7 @@ PROGRESS_PARTS = 20
 def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: int = 200,
               controller: ControllerSpec | None = None, error_budget: float | None = None, seed: int = 0,
               speed_m_s: float = 0.8, per_kind: int = 24, progress=None, terrain=None,
-              sensing=None) -> Calibration:
+              sensing=None, workers: int | None = None) -> Calibration:
     """Run the manoeuvre library in closed loop and calibrate the kappa limits.
 
     Parameters
@@ -281,6 +282,9 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
         model plants); the uncertainty then draws its masses, rolling resistance and lag.
     sensing : SensingSpec, optional
         What the controller measures (default the plant's own state).
+    workers : int, optional
+        Worker processes the parts of the library are run in (default: one per core);
+        the result does not depend on it.
 
     Returns
     -------
@@ -289,7 +293,8 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     Raises
     ------
     CalibrationError
-        If ``trials`` is not a positive integer or the budget not a positive number.
+        If ``trials`` or ``workers`` is not a positive integer or the budget not a positive
+        number.
     UncertaintyError
         If the physics plant is asked for with errors it has no place for (eta, steer, f).
 
@@ -319,20 +324,24 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
     rng = np.random.default_rng(seed)
     groups = np.repeat(np.arange(len(lib)), trials)
     draws = spec.draw(rng, len(groups))
+    if workers is not None and not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
+        raise CalibrationError(f"workers: expected a positive whole number, got {workers!r}")
     parts = np.array_split(np.arange(len(lib)), min(PROGRESS_PARTS, len(lib)))
+    # groups run apart give the numbers of one batch, so the parts may run anywhere
+    items = [(part, {k: v[np.isin(groups, part)] for k, v in draws.items()}, groups[np.isin(groups, part)] - part[0])
+             for part in parts]
+    shared = (lib, robot, ctl, spec, terrain, sensing)
+    n = workers or os.cpu_count() or 1
+    results = ((i, _run_part(shared, it)) for i, it in enumerate(items)) if n == 1 else \
+        pool.run(_run_part, shared, items, n, ordered=True)
     status, max_err = [], []
     if progress is not None:
         progress(0, len(lib))
-    for part in parts:                  # groups run apart give the numbers of one batch
-        runs = np.isin(groups, part)
-        sub = {k: v[runs] for k, v in draws.items()}
-        plant = spec.physics_plant(robot, sub, terrain) if terrain is not None else spec.plant(robot, sub)
-        res = simulate_batch([lib[i] for i in part], robot, ctl, plant, groups=groups[runs] - part[0],
-                             dt_control_s=sensing.dt_control_s if sensing is not None else 0.01, sensing=sensing)
-        status.append(res.status)
-        max_err.append(res.max_position_error)
+    for i, (st, err) in results:
+        status.append(st)
+        max_err.append(err)
         if progress is not None:
-            progress(int(part[-1]) + 1, len(lib))
+            progress(int(parts[i][-1]) + 1, len(lib))
     tracked = np.concatenate(status) == "tracked"
     kap = np.array([nominal[g][0] for g in groups])
     per = [{"kind": str(m.kind), "value": m.value, "max_kappa": finite_or_none(nominal[i][0]), "min_icr_distance_m": finite_or_none(nominal[i][1]),
@@ -343,6 +352,16 @@ def calibrate(robot, uncertainty: UncertaintySpec | str | None = None, trials: i
             "sensing": "ideal sensing" if sensing is None else str(sensing),
             "manoeuvres": per}
     return summarize(kap, tracked, np.concatenate(max_err), budget, prov)
+
+
+def _run_part(shared, item):
+    """A part of the library in one batch: (statuses, max position errors) of its runs."""
+    lib, robot, ctl, spec, terrain, sensing = shared
+    part, draws, groups = item
+    plant = spec.physics_plant(robot, draws, terrain) if terrain is not None else spec.plant(robot, draws)
+    res = simulate_batch([lib[i] for i in part], robot, ctl, plant, groups=groups,
+                         dt_control_s=sensing.dt_control_s if sensing is not None else 0.01, sensing=sensing)
+    return res.status, res.max_position_error
 
 
 def load_limit(path, steering_pair: str = "paper") -> tuple:

@@ -125,7 +125,7 @@ def test_a_calibration_is_for_one_controller(tmp_path):
 def test_the_library_run_in_parts_is_the_one_batch_and_says_how_far_it_is():
     from fieldplan.controller import simulate_batch
     calls = []
-    cal = calibrate(R0, trials=3, per_kind=2, progress=lambda done, total: calls.append((done, total)))
+    cal = calibrate(R0, trials=3, per_kind=2, workers=1, progress=lambda done, total: calls.append((done, total)))
     lib = manoeuvres(R0, 0.8, 2)
     spec = default_spec(R0)
     groups = np.repeat(np.arange(len(lib)), 3)
@@ -134,6 +134,10 @@ def test_the_library_run_in_parts_is_the_one_batch_and_says_how_far_it_is():
     tracked = [int((res.status[groups == i] == "tracked").sum()) for i in range(len(lib))]
     assert [m["tracked"] for m in cal.provenance["manoeuvres"]] == tracked
     assert calls[0] == (0, len(lib)) and calls[-1] == (len(lib), len(lib)) and sorted(calls) == calls
+    # the parts on two worker processes: the same runs
+    two = calibrate(R0, trials=3, per_kind=2, workers=2)
+    assert [m["tracked"] for m in two.provenance["manoeuvres"]] == tracked
+    assert two.bins == cal.bins
 
 
 def test_on_physics_the_well_conditioned_manoeuvres_are_tracked():
