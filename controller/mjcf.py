@@ -43,13 +43,14 @@ from .params import RobotParams
 
 #: Gravity, m/s^2.
 GRAVITY_M_S2 = 9.81
-#: The physics time step, s: two per control period of 10 ms (a run at half of it agrees within
-#: 1 mm: tests/controller/test_mujoco.py, benchmarks/bench_mujoco.py).
-TIMESTEP_S = 0.005
+#: The physics time step, s: four per control period of 10 ms. A run at half of it agrees within
+#: 1 mm on every Foulum leg, turns on the spot included (0.65 mm at most; at 5 ms, 1.21 mm in a
+#: turn on the spot): tests/controller/test_mujoco.py, benchmarks/bench_mujoco.py.
+TIMESTEP_S = 0.0025
 #: The steering servo's lag when the robot file gives none, s. A servo of lag tau is critically
 #: damped against the steered wheel's inertia I about its steering axis: kv = 4 I / tau,
 #: kp = kv / tau, a double pole at -2 / tau (the lag its mean delay), which TIMESTEP_S resolves
-#: (0.5 of it at 20 ms: a stiffer servo's fast pole is not, and its steering chatters at rest).
+#: (0.25 of it at 20 ms: a stiffer servo's fast pole is not, and its steering chatters at rest).
 STEER_SERVO_S = 0.02
 #: Height of the frame's box, m (drawing only: the frame touches nothing).
 FRAME_HEIGHT_M = 0.3

@@ -128,7 +128,9 @@ class SensingSpec:
 def odometry_twist(wheel_angles, spin_rad_s, robot: RobotParams) -> np.ndarray:
     """The body twist (3,) that best explains the wheels' rolling velocities: least squares of
     v + omega x p_i = r phi_dot_i (cos beta_i, sin beta_i) over the four wheels, then over the
-    other three when one misses it by more than SLIP_M_S (slip detection).
+    other three when one misses it by more than SLIP_M_S, and over the other two when one of
+    those three still does (slip detection: on uneven ground a rigid frame leaves one or two
+    wheels light).
 
     Parameters
     ----------
@@ -160,12 +162,17 @@ def _twist_of(wheel_angles, spin_rad_s, radius_m, a, solve):
     rhs = np.empty(8)
     rhs[0::2], rhs[1::2] = radius_m * w * np.cos(b), radius_m * w * np.sin(b)
     tw = solve @ rhs
-    # a wheel that slips or spins in the air disagrees with the other three: leave it out
-    res = np.hypot(*(a @ tw - rhs).reshape(4, 2).T)
-    k = int(np.argmax(res))
-    if res[k] > SLIP_M_S:
-        keep = np.repeat(np.arange(4) != k, 2)
-        tw = np.linalg.lstsq(a[keep], rhs[keep], rcond=None)[0]
+    # a wheel that slips or spins in the air disagrees with the others: leave it out, and a
+    # second one if the three still disagree (two wheels' rolling fix the twist)
+    keep = np.ones(4, dtype=bool)
+    for _ in range(2):
+        res = np.where(keep, np.hypot(*(a @ tw - rhs).reshape(4, 2).T), -1.0)
+        k = int(np.argmax(res))
+        if res[k] <= SLIP_M_S:
+            break
+        keep[k] = False
+        rows = np.repeat(keep, 2)
+        tw = np.linalg.lstsq(a[rows], rhs[rows], rcond=None)[0]
     return tw
 
 

@@ -44,6 +44,19 @@ def test_odometry_leaves_out_a_wheel_that_spins_in_the_air():
         np.testing.assert_allclose(C.sensing.odometry_twist(beta, s, R0), tw, atol=1e-12)
 
 
+def test_odometry_leaves_out_two_wheels_that_slip():
+    """Two wheels off (one spinning in the air, one skidding at a third of its speed, as a rigid
+    frame on bumps can leave two light wheels): the twist the other two roll with, exactly
+    (two wheels' rolling constraints fix the three unknowns)."""
+    tw = np.array([0.7, 0.1, 0.2])
+    beta, spin = wheels_of(tw)
+    for j, k in ((0, 1), (0, 2), (1, 3), (2, 3)):
+        s = spin.copy()
+        s[j] *= 3.0
+        s[k] /= 3.0
+        np.testing.assert_allclose(C.sensing.odometry_twist(beta, s, R0), tw, atol=1e-12)
+
+
 def drive_straight(spec, seconds=20.0, v=0.8, dt=0.02):
     """A robot on a straight line at v: the estimator's pose error at each step."""
     est = C.Estimator(spec, R0, [0.0, 0.0, 0.3])

@@ -1,6 +1,6 @@
 """A planned turn on the spot on the physics plant: the robot in MuJoCo turns on the spot where
 the plan does, within a few centimetres, and the physics there is resolved by its time step
-(half the step agrees within a couple of millimetres). Before the wheels steered half a turn
+(half the step agrees within a millimetre). Before the wheels steered half a turn
 round had their torques turned round, and the steering servo was damped for the step, the
 robot's wheels fought in the spin and the answer changed with the step by decimetres."""
 
@@ -53,7 +53,7 @@ def test_a_planned_turn_on_the_spot_is_tracked_on_physics_at_any_step(turn_deg):
     fine = C.simulate(traj, R0, ctl, C.MujocoPlant(R0, timestep_s=C.mjcf.TIMESTEP_S / 2))
     assert coarse.status == fine.status == "tracked"
     assert coarse.max_position_error < 0.15
-    assert np.hypot(*(coarse.pose[:, :2] - fine.pose[:, :2]).T).max() < 2e-3
+    assert np.hypot(*(coarse.pose[:, :2] - fine.pose[:, :2]).T).max() < 1e-3
     # it faces the goal's way but for the steady lag of a law without integral action under the
     # rolling resistance (about 0.1 rad: the README's "no integral action"), short of the goal
     turn = math.remainder(b[2] - a[2], 2 * math.pi)
