@@ -414,9 +414,15 @@ def _accumulators(m):
 def reference_tables(refs, durs, k, dt_control_s, chunk=None):
     """Reference samples of control steps k .. k + chunk - 1 (default _CHUNK) of G references
     with durations durs (s), each array (G, chunk, .): xi, xi_dot, xi_ddot (3) and the wheel
-    angles to steer to at rest (4), at min(step * dt_control_s, duration)."""
+    angles to steer to at rest (4), at min(step * dt_control_s, duration); past a reference's
+    end its end pose held at rest (xi_dot and xi_ddot zero: the end's own acceleration, the
+    deceleration into it, would hold the robot xi_ddot / kp off the pose)."""
     times = np.arange(k, k + (_CHUNK if chunk is None else chunk)) * dt_control_s
-    tables = [_samples(r, np.minimum(times, d)) for r, d in zip(refs, durs)]
+    tables = []
+    for r, d in zip(refs, durs):
+        xi, xd, xdd, steer = _samples(r, np.minimum(times, d))
+        past = (times > d)[:, None]
+        tables.append((xi, np.where(past, 0.0, xd), np.where(past, 0.0, xdd), steer))
     return tuple(np.stack([tb[j] for tb in tables]) for j in range(4))
 
 

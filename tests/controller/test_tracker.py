@@ -12,13 +12,13 @@ from fieldplan.controller.loop_kernels import plant_step
 R0 = C.RobotParams.default()
 
 
-def drive(tracker, plant, x0, steps, dt=0.01):
-    """The robot's loop: measure, command, let the plant move for a control period."""
+def drive(tracker, plant, x0, steps, dt=0.01, t0=0.0):
+    """The robot's loop from t0: measure, command, let the plant move for a control period."""
     lim, integ, pp = pack_robot(plant.robot), pack_robot(plant.integrated_robot), plant.packed(1)[0]
     x, nxt = np.array(x0, dtype=float), np.empty(len(x0))
     xs, outs = [], []
     for k in range(steps + 1):
-        out = tracker.command(k * dt, x)
+        out = tracker.command(t0 + k * dt, x)
         xs.append(x.copy())
         outs.append(out.copy())
         if k == steps:
@@ -79,6 +79,42 @@ def test_after_the_end_the_tracker_holds_the_end_and_says_done():
     x[:3] = end
     out = tr.command(ref.duration_s + 5.0, x)
     assert out[C.Out.STATUS] == C.TrackStatus.DONE and out[C.Out.POSITION_ERROR] < 1e-9
+
+
+class Braking(C.Reference):
+    """Straight along x at v0, braking at a constant a to rest at x = v0^2 / (2 a): its last
+    sample's acceleration is the braking's, -a (the one-sided limit at the end)."""
+
+    v0, a = 0.8, 0.35
+
+    @property
+    def duration_s(self):
+        return self.v0 / self.a
+
+    def xi_at(self, t):
+        t = np.minimum(np.asarray(t, dtype=float), self.duration_s)
+        z = np.zeros_like(t)
+        return (np.column_stack([self.v0 * t - self.a * t * t / 2, z, z]),
+                np.column_stack([self.v0 - self.a * t, z, z]), np.column_stack([z - self.a, z, z]))
+
+
+def test_past_the_end_the_pose_is_held_at_rest_without_the_ends_deceleration():
+    """Held with the end's deceleration as its feed-forward, the law would balance it by a
+    position error of a / kp (8.75 cm here): at the end pose at rest it would push the robot
+    off, and stop it there. Held at rest, the end pose takes no force and a robot off it along
+    its wheels comes back."""
+    ref = Braking()
+    tr = C.Tracker(ref, R0)
+    end = ref.xi_at(np.array([ref.duration_s]))[0][0]
+    x = C.initial_state(ref, R0)
+    x[:3], x[3] = end, 0.0
+    out = tr.command(ref.duration_s + 1.0, x)
+    assert out[C.Out.STATUS] == C.TrackStatus.DONE
+    assert np.abs(out[C.Out.TORQUES:C.Out.TORQUES + 4]).max() < 1e-9
+    off = x.copy()
+    off[0] += ref.a / 4.0                          # where the end's deceleration would hold it
+    xs, _ = drive(tr, C.UncertainPlant(R0), off, 3000, t0=ref.duration_s + 1.0)
+    assert xs[0, 0] - end[0] == pytest.approx(0.0875) and abs(xs[-1, 0] - end[0]) < 1e-3
 
 
 def test_bad_settings_are_refused():
