@@ -137,8 +137,14 @@ def test_steering_from_twist_round_trip(robot, twists):
     vy = tw[:, None, 1] + tw[:, None, 2] * robot.wheel_xy[:, 0]
     np.testing.assert_allclose(np.abs(st_.wheel_speed) * robot.wheel_radius_m, np.hypot(vx, vy),
                                atol=1e-12)
-    np.testing.assert_allclose(C.wheel_speeds(st_.beta[:, 0], st_.beta[:, 1], st_.eta, robot)[ok],
-                               st_.wheel_speed[ok], atol=1e-8)
+    # each wheel rolls at its centre's velocity: its spin times r along its angle, from the
+    # twist's angles and from wheel_speeds of the pair's (a wheel across the body, at pi/2,
+    # may be taken either way round: the angle and the spin's sign turn together)
+    for spin, angle in ((st_.wheel_speed, st_.beta),
+                        (C.wheel_speeds(st_.beta[:, 0], st_.beta[:, 1], st_.eta, robot), wa)):
+        rim = spin * robot.wheel_radius_m
+        np.testing.assert_allclose((rim * np.cos(angle))[ok], vx[ok], atol=1e-8)
+        np.testing.assert_allclose((rim * np.sin(angle))[ok], vy[ok], atol=1e-8)
 
 
 def test_crab_is_not_parametrizable_and_gives_no_nan():
