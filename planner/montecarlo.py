@@ -101,6 +101,13 @@ class WindowReference(Reference):
         return self.traj.steer_at(self.t0 + np.asarray(t, dtype=float))
 
 
+def _runs_apart(task) -> bool:
+    """Whether a task's runs go through the robot's loop (the physics plant, or sensing), each
+    candidate apart, rather than the model plants' compiled loop, where a leg's candidates
+    batch together."""
+    return task.terrain is not None or (task.sensing is not None and not task.sensing.ideal)
+
+
 def run_tasks(tasks) -> list[dict]:
     """Simulate several candidates (tasks with the same robot, gains, spec, plant and sensing)
     in one batch, each under its own ``trials`` drawn plants; one result dict per task. The
@@ -112,7 +119,7 @@ def run_tasks(tasks) -> list[dict]:
     robot = t0.robot
     ctl = t0.controller.controller(robot)
     refs = [WindowReference(t.trajectory, *t.window) for t in tasks]
-    if t0.terrain is not None or (t0.sensing is not None and not t0.sensing.ideal):
+    if _runs_apart(t0):
         dt = t0.sensing.dt_control_s if t0.sensing is not None else 0.01
         results = []
         for t, d, ref in zip(tasks, draws, refs):
@@ -184,8 +191,9 @@ def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int, terrain=Non
     tasks, skipped = [], []
     for leg in plan.legs:
         for j, c in enumerate(leg.candidates):
-            if c.path is None:
+            if not c.smoothed:
                 continue
+            c = c.in_full()
             traj = c.trajectory
             if traj is None:
                 res = time_path(c.path, robot, cfg)
@@ -363,8 +371,9 @@ def _run_unit(shared, unit):
 
 def _run_local(tasks, workers, progress, ev):
     out = []
-    units = _by_leg(tasks)
-    # longest legs first, so that the workers finish together
+    # a leg's candidates in one batch on the model plants; each apart in the robot's loop
+    units = [[t] for t in tasks] if tasks and _runs_apart(tasks[0]) else _by_leg(tasks)
+    # longest first, so that the workers finish together
     units.sort(key=lambda u: -sum(t.trials * (t.window[1] - t.window[0]) for t in u))
     try:
         if workers == 1:
