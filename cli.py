@@ -135,7 +135,8 @@ def _leg_meter(quiet):
 
 
 def _write_outputs(outdir, files: dict):
-    """All outputs are rendered before any is written; each is written atomically."""
+    """All outputs are rendered before any is written (the plan file as it is written, first);
+    each is written atomically."""
     from fieldplan.outputs import atomic_write
     os.makedirs(outdir, exist_ok=True)
     for name, data in files.items():
@@ -147,8 +148,9 @@ def _plan_files(plan) -> dict:
     from fieldplan import fields
     from fieldplan.outputs import dumps_json
     from fieldplan.planner import page, plots, report
-    from fieldplan.planner.plan_file import plan_bytes
+    from fieldplan.planner.plan_file import plan_into
     return {
+        "plan.npz": lambda fh: plan_into(plan, fh),     # written first, an array at a time
         "plan.geojson": dumps_json(fields.plan_features(plan)),
         "plan.gpkg": fields.plan_gpkg(plan),
         "plan.kml": fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit),
@@ -157,7 +159,6 @@ def _plan_files(plan) -> dict:
         "map.png": plots.map_png(plan),
         "kappa.png": plots.kappa_png(plan),
         "plan.html": page.plan_html(plan),
-        "plan.npz": plan_bytes(plan),
     }
 
 
@@ -389,7 +390,7 @@ def cmd_evaluate(args) -> int:
         Meter("", quiet=args.quiet).step(f"reading {src}")
         plan, default_outdir = _planned(args, src, _sources(src), _robot(args.robot), say)
         outdir = args.outdir or default_outdir
-    n_cand = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
+    n_cand = sum(1 for leg in plan.legs for c in leg.candidates if c.smoothed)
     say(f"evaluating {n_cand} candidates x {args.trials} runs under {spec}" +
         (f" in MuJoCo on {terrain} ground" if terrain is not None else "") + (f", {sensing}" if sensing else ""))
     t0 = time.perf_counter()

@@ -8,15 +8,25 @@ the default configuration and one worker per core. Prints, for each N, the plann
 time per leg, legs planned and the memory peak (this process and its workers), then the ratio of
 the per-leg time at 100 waypoints to that at 10 (target <= 1.5) and the 100-waypoint time
 (target <= 90 s).
-Run: python benchmarks/bench_growth.py [N ...]
+With --square HA: a square field of HA hectares given by its boundary alone (near Foulum),
+rows generated 0.75 m apart and N waypoints spread evenly over it (``fieldplan plan
+square.geojson --row-spacing 0.75 --waypoints count:N``), planned in the order generated; for
+each N the time, the time per leg and per planned kilometre, and the peak memory of the main
+process and its workers together measured as unique pages (the sum of Private_Clean and
+Private_Dirty over /proc/PID/smaps_rollup, sampled every 0.2 s), against the 2 GB target.
+Run: python benchmarks/bench_growth.py [N ...] [--square HA] [--profile]
+(--profile writes bench_growth.prof of the largest N's plan_survey, for python -m pstats)
 """
 
 from __future__ import annotations
 
+import cProfile
 import dataclasses
 import math
+import os
 import resource
 import sys
+import threading
 import time
 import warnings
 
@@ -84,6 +94,105 @@ def peak_mb():
     return own / 1024.0, kids / 1024.0
 
 
+def _unique_kb(pid: int) -> int:
+    """Unique pages of a process, kB (0 when it is gone)."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as fh:
+            return sum(int(line.split()[1]) for line in fh
+                       if line.startswith(("Private_Clean:", "Private_Dirty:")))
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def _tree(pid: int) -> list:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        try:
+            for tid in os.listdir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{tid}/children") as fh:
+                    todo += [int(c) for c in fh.read().split()]
+        except OSError:
+            pass
+    return out
+
+
+class UniquePeak:
+    """The largest sum of unique pages of this process and its descendants while it runs, MB."""
+
+    def __init__(self, every_s=0.2):
+        self.every_s, self.peak_kb, self._stop = every_s, 0, threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        while not self._stop.is_set():
+            self.peak_kb = max(self.peak_kb, sum(_unique_kb(p) for p in _tree(os.getpid())))
+            self._stop.wait(self.every_s)
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+    @property
+    def mb(self) -> float:
+        return self.peak_kb / 1024.0
+
+
+def square(area_ha: float, n: int, robot):
+    """A square field of area_ha given by its boundary, completed with rows 0.75 m apart and n
+    waypoints spread evenly (as --row-spacing 0.75 --waypoints count:n)."""
+    from fieldplan import fields
+    to_utm = Transformer.from_crs(4326, 32632, always_xy=True)
+    to_ll = Transformer.from_crs(32632, 4326, always_xy=True)
+    e0, n0 = to_utm.transform(9.57, 56.49)
+    side = math.sqrt(area_ha * 1e4)
+    xy = np.array([(0, 0), (side, 0), (side, side), (0, side), (0, 0)]) + (e0, n0)
+    lon, lat = to_ll.transform(xy[:, 0], xy[:, 1])
+    bare = fields.load_field({"type": "Polygon", "coordinates": [np.column_stack([lon, lat]).tolist()]})
+    return fields.complete_field(bare, robot, row_spacing_m=0.75, waypoints=f"count:{n}").field
+
+
+def main_square(area_ha, counts, profile=False):
+    warnings.simplefilter("ignore")
+    from fieldplan import controller
+    from fieldplan import planner
+    robot = controller.RobotParams.default()
+    config = planner.PlanConfig()
+    print(f"a {area_ha:g} ha square given by its boundary, rows 0.75 m apart, N waypoints spread evenly; "
+          f"{os.cpu_count()} workers")
+    print()
+    print("| waypoints | legs | planned | planned km | planning time (s) | per leg (s) | per planned km (s) | "
+          "peak memory, unique pages (MB, main + workers) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    per_km = {}
+    for n in counts:
+        f = square(area_ha, n, robot)
+        prof = cProfile.Profile() if profile and n == max(counts) else None
+        with UniquePeak() as mem:
+            t0 = time.perf_counter()
+            if prof:
+                prof.enable()
+            plan = planner.plan_survey(f, robot, config)
+            if prof:
+                prof.disable()
+            dt = time.perf_counter() - t0
+        if prof:
+            prof.dump_stats("bench_growth.prof")
+        km = plan.total_length_m / 1000.0
+        per_km[n] = dt / km if km > 0 else float("nan")
+        print(f"| {n} | {len(plan.legs)} | {sum(l.success for l in plan.legs)} | {km:.1f} | {dt:.1f} | "
+              f"{dt / len(plan.legs):.2f} | {per_km[n]:.1f} | {mem.mb:.0f} |", flush=True)
+        del plan
+    lo, hi = min(counts), max(counts)
+    print()
+    print(f"time per planned km, {hi} / {lo} waypoints: {per_km[hi] / per_km[lo]:.2f} (target: flat)")
+
+
 def main(counts=(10, 25, 50, 100)):
     warnings.simplefilter("ignore")
     from fieldplan import controller
@@ -119,4 +228,13 @@ def main(counts=(10, 25, 50, 100)):
 
 
 if __name__ == "__main__":
-    main(tuple(int(a) for a in sys.argv[1:]) or (10, 25, 50, 100))
+    args = sys.argv[1:]
+    prof = "--profile" in args
+    args = [a for a in args if a != "--profile"]
+    if "--square" in args:
+        i = args.index("--square")
+        ha = float(args[i + 1])
+        del args[i:i + 2]
+        main_square(ha, tuple(int(a) for a in args) or (10, 100, 1000), prof)
+    else:
+        main(tuple(int(a) for a in args) or (10, 25, 50, 100))

@@ -143,7 +143,7 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
         over.append(tm["scoring_s"] / base if base > 0 else 0.0)
     tot = {k: sum(l.timings_s[k] for l in plan.legs) for k in plan.legs[0].timings_s}
     raw = [leg.raw_candidates for leg in plan.legs]
-    with_path = [sum(c.path is not None for c in leg.candidates) for leg in plan.legs]
+    with_path = [sum(c.smoothed for c in leg.candidates) for leg in plan.legs]
     print(f"field {f.name}: {len(plan.legs)} legs, {sum(l.success for l in plan.legs)} planned by fieldplan; "
           f"compared on the {len(legs)} legs both planned")
     print(f"kappa limit {config.kappa_limit:.1f}, car-like radius {radius:.2f} m, "

@@ -222,7 +222,7 @@ def verify(data, plan, robot, along_deg=None):
         moving = (smp["v"][1:] > 0.02) | (np.abs(smp["omega"][1:]) > 0.02)
         if moving.any() and dbeta[moving].max() > robot.max_steering_rate_rad_s * LIMIT_TOL:
             out.append(f"{tag}: steering rate {dbeta[moving].max():.3f} rad/s > {robot.max_steering_rate_rad_s:g}")
-        for c in leg.candidates:                         # every accepted timed candidate, the chosen one too
+        for c in (c.in_full() for c in leg.candidates):  # every accepted timed candidate, the chosen one too
             if c.trajectory is None:
                 continue
             cs = smp if c is leg.chosen else c.trajectory.sample(np.arange(0.0, c.trajectory.duration_s, SAMPLE_DT))

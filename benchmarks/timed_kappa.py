@@ -43,7 +43,7 @@ def main(argv=None) -> int:
         v_eng, limit = plan.config.controller.engagement_speed_m_s, plan.config.kappa_limit
         ratios, sampled, cruise = [], [], []
         for leg in plan.legs:
-            for c in leg.candidates:
+            for c in (c.in_full() for c in leg.candidates):
                 if c.trajectory is None:
                     continue
                 smp = c.trajectory.sample(np.arange(0.0, c.trajectory.duration_s, SAMPLE_DT))

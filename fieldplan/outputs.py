@@ -31,8 +31,9 @@ def atomic_write(path, data) -> None:
     ----------
     path : str or os.PathLike
         The file.
-    data : str or bytes
-        What to write (text as UTF-8).
+    data : str, bytes or callable
+        What to write (text as UTF-8), or ``data(fh)`` writing it into the open binary file
+        (for what is too large to hold in memory whole).
 
     Raises
     ------
@@ -55,14 +56,19 @@ def atomic_write(path, data) -> None:
         raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+            if callable(data):
+                data(fh)
+            else:
+                fh.write(data.encode("utf-8") if isinstance(data, str) else data)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
         raise
 
 

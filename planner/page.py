@@ -108,7 +108,7 @@ def page_data(plan) -> dict:
     rejected = []
     for leg, row in zip(plan.legs, rep["legs"]):
         for j, (c, cd) in enumerate(zip(leg.candidates, row["candidate_details"])):
-            if c.verdict is not Verdict.REJECTED or c.path is None:
+            if c.verdict is not Verdict.REJECTED or not c.smoothed:
                 continue
             xy = c.path_xy
             keep = np.unique(np.linspace(0, len(xy) - 1, min(len(xy), POINTS_PER_CANDIDATE)).round().astype(int))

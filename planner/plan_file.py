@@ -63,16 +63,21 @@ def _opt(v, fn=_num):
 
 
 class _Arrays:
-    """The archive's arrays by name, and the next free name of a kind."""
+    """The archive being written: each array goes into it as it is added (as
+    ``numpy.savez_compressed`` writes them), so that a plan's arrays are never all in memory."""
 
-    def __init__(self):
-        self.items, self.count = {}, 0
+    def __init__(self, archive: zipfile.ZipFile):
+        self.archive, self.count = archive, 0
 
     def add(self, a) -> str:
         name = f"a{self.count}"
         self.count += 1
-        self.items[name] = np.ascontiguousarray(a)
+        self.put(name, a)
         return name
+
+    def put(self, name: str, a) -> None:
+        with self.archive.open(name + ".npy", "w", force_zip64=True) as fh:
+            np.lib.format.write_array(fh, np.ascontiguousarray(a), allow_pickle=False)
 
 
 def _geometry_out(arrays, geoms) -> str:
@@ -230,11 +235,14 @@ def _leg_out(arrays, leg: LegPlan) -> dict:
             "timings_s": {k: _num(v) for k, v in leg.timings_s.items()},
             "sampling_cut_by_clock": bool(leg.sampling_cut_by_clock), "raw_candidates": int(leg.raw_candidates),
             "rails": _rails_out(leg.rails),
-            "candidates": [{"family": c.family, "route": int(c.route), "verdict": c.verdict.value,
-                            "reasons": [_reason_out(r) for r in c.reasons], "score": _score_out(c.score),
-                            "path": _path_out(arrays, c.path), "trajectory": _trajectory_out(arrays, c.trajectory),
-                            "timed": _timed_out(c.timed)}
-                           for c in leg.candidates]}
+            "candidates": [_candidate_out(arrays, c.in_full()) for c in leg.candidates]}
+
+
+def _candidate_out(arrays, c: Candidate) -> dict:
+    return {"family": c.family, "route": int(c.route), "verdict": c.verdict.value,
+            "reasons": [_reason_out(r) for r in c.reasons], "score": _score_out(c.score),
+            "path": _path_out(arrays, c.path), "trajectory": _trajectory_out(arrays, c.trajectory),
+            "timed": _timed_out(c.timed)}
 
 
 def _leg_in(npz, d, robot, config) -> LegPlan:
@@ -257,6 +265,28 @@ def _leg_in(npz, d, robot, config) -> LegPlan:
                    raw_candidates=int(d["raw_candidates"]), rails=_rails_in(d["rails"]))
 
 
+def plan_into(plan: SurveyPlan, fh) -> None:
+    """Write the plan file into an open binary file, an array at a time (the candidates kept
+    on disk read back one at a time: the memory it takes is one candidate's).
+
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan.
+    fh : file object
+        Open for writing bytes.
+    """
+    with zipfile.ZipFile(fh, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as archive:
+        arrays = _Arrays(archive)
+        doc = {"schema": SCHEMA, "version": VERSION, "fieldplan": __version__,
+               "provenance": dict(plan.provenance), "field": _field_out(arrays, plan.field),
+               "robot": plan.robot.as_dict(), "config": plan.config.as_dict(), "order": list(plan.order),
+               "planning_time_s": _num(plan.planning_time_s), "turned": list(plan.turned),
+               "legs": [_leg_out(arrays, leg) for leg in plan.legs]}
+        text = json.dumps(doc, allow_nan=False).encode("utf-8")
+        arrays.put(DOCUMENT, np.frombuffer(text, dtype=np.uint8))
+
+
 def plan_bytes(plan: SurveyPlan) -> bytes:
     """The plan file's bytes (:func:`write_plan` writes them).
 
@@ -270,15 +300,8 @@ def plan_bytes(plan: SurveyPlan) -> bytes:
     bytes
         A NumPy archive (.npz).
     """
-    arrays = _Arrays()
-    doc = {"schema": SCHEMA, "version": VERSION, "fieldplan": __version__,
-           "provenance": dict(plan.provenance), "field": _field_out(arrays, plan.field),
-           "robot": plan.robot.as_dict(), "config": plan.config.as_dict(), "order": list(plan.order),
-           "planning_time_s": _num(plan.planning_time_s), "turned": list(plan.turned),
-           "legs": [_leg_out(arrays, leg) for leg in plan.legs]}
-    text = json.dumps(doc, allow_nan=False).encode("utf-8")
     buf = io.BytesIO()
-    np.savez_compressed(buf, **{DOCUMENT: np.frombuffer(text, dtype=np.uint8)}, **arrays.items)
+    plan_into(plan, buf)
     return buf.getvalue()
 
 
@@ -306,7 +329,7 @@ def write_plan(plan: SurveyPlan, path) -> None:
     >>> bool((again.legs[1].trajectory.sample(t)["pose"] == plan.legs[1].trajectory.sample(t)["pose"]).all())
     True
     """
-    atomic_write(path, plan_bytes(plan))
+    atomic_write(path, lambda fh: plan_into(plan, fh))
 
 
 def read_plan(path) -> SurveyPlan:

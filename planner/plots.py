@@ -96,7 +96,7 @@ def map_png(plan) -> bytes:
     mappable = None
     for leg in plan.legs:
         for c in leg.candidates:
-            if c.verdict is Verdict.REJECTED and c.path is not None:
+            if c.verdict is Verdict.REJECTED and c.smoothed:
                 xy = c.path_xy
                 ax.plot(xy[:, 0], xy[:, 1], color="0.45", lw=0.6, alpha=0.35, zorder=4)
                 w = c.worst_xy

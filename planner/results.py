@@ -22,6 +22,25 @@ class PlanError(FieldplanError):
 
 
 @dataclass(frozen=True)
+class Light:
+    """What the outputs need of a candidate kept on disk.
+
+    Parameters
+    ----------
+    path_xy : numpy.ndarray, shape (K, 2)
+        Its path's x, y every 0.25 m of s, m.
+    duration_s : float or None
+        Its timed path's duration, s.
+    kept : fieldplan.planner.spool.Kept
+        The whole candidate, ``kept.load()``.
+    """
+
+    path_xy: object
+    duration_s: float | None
+    kept: object
+
+
+@dataclass(frozen=True)
 class Candidate:
     """One candidate of a leg, with its scores and why it was kept or not.
 
@@ -44,6 +63,10 @@ class Candidate:
     timed : TimedScore or None, optional
         What the controller meets along the timed path (largest kappa above the engagement
         speed, the share driven in reverse), for the candidates that were timed.
+    light : Light or None, optional
+        Set when the candidate is kept on disk (:meth:`lightened`): its path and trajectory are
+        then None here, what the outputs need is in ``light``, and :meth:`in_full` reads back
+        the whole candidate.
     """
 
     family: str
@@ -54,12 +77,69 @@ class Candidate:
     reasons: tuple               # Reason records
     trajectory: Trajectory | None = None
     timed: TimedScore | None = None
+    light: Light | None = None
+
+    @property
+    def smoothed(self) -> bool:
+        """Whether the candidate has a smoothed path (in memory or on disk)."""
+        return self.path is not None or self.light is not None
 
     @property
     def path_xy(self):
+        """The path's x, y every 0.25 m of s, (K, 2) m, or None."""
+        if self.light is not None:
+            return self.light.path_xy
         if self.path is None:
             return None
         return self.path(fine_grid(self.path.length_m, 0.25), 0)[:, :2]
+
+    @property
+    def duration_s(self):
+        """The timed path's duration, s (None for a candidate not timed or not kept timed)."""
+        if self.light is not None:
+            return self.light.duration_s
+        return self.trajectory.duration_s if self.trajectory is not None else None
+
+    def in_full(self) -> "Candidate":
+        """The candidate with its path and trajectory (read back from disk when it is light).
+
+        Returns
+        -------
+        Candidate
+            Itself when it is whole; else a new copy of the candidate that was kept.
+
+        Examples
+        --------
+        >>> from fieldplan.planner.spool import Spool
+        >>> c = Candidate("direct", 0, None, None, Verdict.DROPPED, ())
+        >>> c.in_full() is c, c.lightened(Spool()) is c         # nothing to keep of a dropped one
+        (True, True)
+        """
+        return self if self.light is None else self.light.kept.load()
+
+    def lightened(self, spool) -> "Candidate":
+        """This candidate kept whole on disk, with what the outputs need in memory.
+
+        Parameters
+        ----------
+        spool : fieldplan.planner.spool.Spool
+            Where it is kept.
+
+        Returns
+        -------
+        Candidate
+            The light candidate (path and trajectory None, ``light`` set); itself when it has
+            no path or is light already.
+
+        Raises
+        ------
+        fieldplan.planner.spool.SpoolError
+            If the disk cannot take it.
+        """
+        if self.path is None:
+            return self
+        light = Light(path_xy=self.path_xy, duration_s=self.duration_s, kept=spool.keep(self))
+        return dataclasses.replace(self, path=None, trajectory=None, light=light)
 
     @property
     def worst_xy(self):
@@ -191,7 +271,28 @@ class LegPlan:
     def rejected(self):
         """(path_xy, reasons, worst_xy) of the candidates not kept, for the plan files."""
         return [(c.path_xy, c.reasons, c.worst_xy) for c in self.candidates
-                if c.verdict is Verdict.REJECTED and c.path is not None]
+                if c.verdict is Verdict.REJECTED and c.smoothed]
+
+    def lightened(self, spool) -> "LegPlan":
+        """The leg with every candidate but the chosen one kept on disk.
+
+        Parameters
+        ----------
+        spool : fieldplan.planner.spool.Spool
+            Where they are kept (:meth:`Candidate.lightened`).
+
+        Returns
+        -------
+        LegPlan
+            The same leg; the chosen candidate, with the leg's trajectory, stays whole.
+
+        Raises
+        ------
+        fieldplan.planner.spool.SpoolError
+            If the disk cannot take them.
+        """
+        cands = tuple(c if c is self.chosen else c.lightened(spool) for c in self.candidates)
+        return dataclasses.replace(self, candidates=cands)
 
     def counts(self) -> dict:
         """Candidates by verdict and rejection reason kind.

@@ -6,7 +6,9 @@ search, so the plan is the same for any number of workers, bit for bit (a leg wh
 the wall clock cut short says so, and does not change the legs after it). The workers also keep
 OMPL's native objects out of the caller's process. The waypoints are checked (and ordered)
 first, in the caller's process, which builds the field's indexes on the way: forked workers
-start with them.
+start with them. The candidates a leg did not choose are kept on disk as the legs arrive
+(:mod:`fieldplan.planner.spool`), so that the caller's memory holds of them only what the
+outputs need; ``candidate.in_full()`` reads one back.
 """
 
 
@@ -25,6 +27,7 @@ from fieldplan.angles import wrap_mpi_pi
 from .config import PlanConfig
 from .leg import plan_leg, pose_problem
 from .results import PlanError, SurveyPlan
+from .spool import Spool
 from .tour import order_waypoints, waypoint_pose
 
 #: The workers are given up on when a leg takes this many times its budget (plus 2 minutes).
@@ -156,7 +159,8 @@ def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | 
     Returns
     -------
     SurveyPlan
-        The plan.
+        The plan. Its legs' candidates other than the chosen ones are light (scores, reasons,
+        outline; :meth:`Candidate.in_full` gives the path and trajectory).
 
     Raises
     ------
@@ -198,9 +202,10 @@ def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | 
     if progress is not None:
         progress(0, len(legs), None)
     stream = stream_legs(field, robot, config, legs, workers or os.cpu_count() or 1)
+    spool = Spool()                  # the candidates not chosen, out of memory (planner.spool)
     try:
         for leg in stream:
-            out.append(leg)
+            out.append(leg.lightened(spool))
             if progress is not None:
                 progress(len(out), len(legs), leg)
     finally:

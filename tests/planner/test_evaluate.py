@@ -32,7 +32,7 @@ def plan():
     full = planner.plan_survey(f, controller.RobotParams.default(), planner.PlanConfig(time_budget_s=12.0))
     leg = full.legs[0]
     acc = [c for c in leg.candidates if c.verdict == "accepted"][:2]
-    rej = [c for c in leg.candidates if c.verdict == "rejected" and c.path is not None][:2]
+    rej = [c for c in leg.candidates if c.verdict == "rejected" and c.smoothed][:2]
     leg = dataclasses.replace(leg, candidates=tuple(acc + rej))
     return dataclasses.replace(full, legs=(leg,))
 
@@ -91,7 +91,7 @@ def test_on_physics_and_under_sensing_the_runs_do_not_depend_on_the_workers(plan
 
 def test_every_candidate_is_run_and_groups_are_counted(plan):
     ev = evaluate(plan, trials=4, seed=1, workers=1)
-    with_path = sum(1 for leg in plan.legs for c in leg.candidates if c.path is not None)
+    with_path = sum(1 for leg in plan.legs for c in leg.candidates if c.smoothed)
     assert len(ev.runs) + len(ev.skipped) == with_path
     s = ev.summary()
     acc = sum(r["stable"] for r in s["candidates"] if r["verdict"] == "accepted")

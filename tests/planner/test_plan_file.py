@@ -27,7 +27,7 @@ def test_what_is_read_is_what_was_written(plan, tmp_path):
     for a, b in zip(plan.legs, again.legs):
         assert (a.status, a.reason, a.rails, a.timings_s) == (b.status, b.reason, b.rails, b.timings_s)
         assert (b.chosen is None) == (a.chosen is None) and (b.trajectory is b.chosen.trajectory)
-        for ca, cb in zip(a.candidates, b.candidates):
+        for ca, cb in zip((c.in_full() for c in a.candidates), b.candidates):   # kept on disk, read back
             assert (ca.family, ca.verdict, ca.reasons, ca.score) == (cb.family, cb.verdict, cb.reasons, cb.score)
             if ca.trajectory is not None:
                 t = np.linspace(0.0, ca.trajectory.duration_s, 700)

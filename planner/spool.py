@@ -1,0 +1,106 @@
+"""Objects kept on disk: a survey's candidates other than the chosen ones, out of memory.
+
+A survey keeps every candidate of every leg (the outputs show the rejected ones, ``evaluate``
+runs them all), and a candidate's smoothed path is a spline with a piece every 5 cm: about
+3 MB in memory on a 700 m leg. The survey keeps in memory what the outputs need of the
+candidates it did not choose (their scores, reasons and outline) and their whole selves in a
+spool: one temporary file of this process, unlinked as it is made (no other process can open it,
+and it goes when the process does), appended to and read at positions (``os.pwrite`` and
+``os.pread``: a forked worker that inherits it moves no shared file position). What is kept is
+pickled: the file is the process's own, never one a user gives (a plan file is data only, see
+:mod:`fieldplan.planner.plan_file`).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+
+from fieldplan.errors import FieldplanError
+
+
+class SpoolError(FieldplanError):
+    """The temporary folder cannot hold what is kept on disk (full, or not writable)."""
+
+
+class Spool:
+    """An append-only temporary file of objects.
+
+    Examples
+    --------
+    >>> spool = Spool()
+    >>> kept = spool.keep({"a": [1, 2, 3]})
+    >>> kept.load()
+    {'a': [1, 2, 3]}
+    >>> spool.size_bytes > 0
+    True
+    """
+
+    def __init__(self):
+        try:
+            self._file = tempfile.TemporaryFile(prefix="fieldplan-")
+        except OSError as exc:
+            raise SpoolError(f"cannot make a temporary file in {tempfile.gettempdir()!r} to keep the "
+                             f"candidates on disk: {exc.strerror or exc}") from None
+        self.size_bytes = 0
+
+    def keep(self, obj) -> "Kept":
+        """Append ``obj`` to the file; its handle.
+
+        Raises
+        ------
+        SpoolError
+            If the file cannot take it (the disk full).
+        """
+        data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+        at, view = self.size_bytes, memoryview(data)
+        try:
+            while view:
+                n = os.pwrite(self._file.fileno(), view, at + len(data) - len(view))
+                view = view[n:]
+        except OSError as exc:
+            raise SpoolError(f"cannot keep the candidates on disk in {tempfile.gettempdir()!r}: "
+                             f"{exc.strerror or exc}") from None
+        self.size_bytes += len(data)
+        return Kept(self, at, len(data))
+
+    def read(self, at: int, size: int) -> bytes:
+        """The ``size`` bytes at ``at``."""
+        out = bytearray()
+        while len(out) < size:
+            chunk = os.pread(self._file.fileno(), size - len(out), at + len(out))
+            if not chunk:
+                raise SpoolError(f"the spool file ends at {at + len(out)} of {at + size} bytes")
+            out += chunk
+        return bytes(out)
+
+
+class Kept:
+    """An object in a :class:`Spool`: ``load()`` gives it back (a new copy each call).
+
+    Pickled (to another process), it carries its bytes: the other process has no spool.
+    """
+
+    __slots__ = ("_spool", "_at", "_size")
+
+    def __init__(self, spool: Spool, at: int, size: int):
+        self._spool, self._at, self._size = spool, at, size
+
+    def load(self):
+        return pickle.loads(self._spool.read(self._at, self._size))
+
+    def __reduce__(self):
+        return (Carried, (self._spool.read(self._at, self._size),))
+
+
+class Carried:
+    """A kept object travelling with its bytes (a :class:`Kept` pickled)."""
+
+    __slots__ = ("_data",)
+
+    def __init__(self, data: bytes):
+        self._data = data
+
+    def load(self):
+        return pickle.loads(self._data)
