@@ -5,8 +5,8 @@ Field files: GeoJSON, ISOXML task data (TASKDATA.XML, a folder or a zip), KML/KM
 (.shp or a .zip of one), GeoPackage. A bare boundary is enough: --row-spacing generates rows
 and --waypoints sampling points.
 
-Exit codes: 0 all legs planned, 1 some legs failed (the plan is still written), 2 bad input or
-usage, 3 an internal error of fieldplan, 128 + N stopped by signal N (130 Ctrl-C, 143 SIGTERM,
+Exit codes: 0 all legs planned, 1 some legs failed (the plan is still written; a leg that ran
+out of memory is one, with its reason), 2 bad input or usage or out of memory, 3 an internal error of fieldplan, 128 + N stopped by signal N (130 Ctrl-C, 143 SIGTERM,
 129 SIGHUP; nothing half-written, every worker process ended). Errors are one line on stderr;
 -v adds the traceback and debug logging.
 
@@ -474,6 +474,10 @@ def main(argv=None) -> int:
         if verbose:
             raise
         print(f"fieldplan: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except MemoryError:                                # too large for this machine: one line, exit 2
+        print(f"fieldplan: error: out of memory in '{args.command}': plan fewer waypoints at once (a part of "
+              "the field, or a coarser --waypoints), or on a machine with more memory", file=sys.stderr)
         return 2
     except Exception as exc:                           # a failure of fieldplan itself
         if verbose:

@@ -268,6 +268,18 @@ def plan_leg(field, robot, start_pose, goal_pose, config: PlanConfig, *, index: 
     v0 = number("start_speed_m_s", start_speed_m_s, Range(-robot.max_speed_m_s, robot.max_speed_m_s, unit="m/s"),
                 error=PlanError)
     t0 = time.perf_counter()
+    try:
+        return _leg(field, robot, start, goal, config, index, from_id, to_id, v0, t0)
+    except MemoryError:
+        # what the search and the candidates hold did not fit: this leg fails, the others go on
+        return LegPlan(index, from_id, to_id, tuple(start), tuple(goal), LegStatus.FAILED,
+                       "out of memory planning this leg (its candidates did not fit: plan it with fewer "
+                       "candidates_per_leg, or on a machine with more memory)", None, None, (),
+                       time.perf_counter() - t0, _new_timings())
+
+
+def _leg(field, robot, start, goal, config, index, from_id, to_id, v0, t0) -> LegPlan:
+    """plan_leg's search and candidates for checked poses."""
     early = _leg_without_search(index, from_id, to_id, start, goal, field, robot, t0)
     if early is not None and not (v0 != 0.0 and early.status is LegStatus.PLANNED):
         return early

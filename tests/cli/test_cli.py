@@ -365,3 +365,23 @@ def test_version_and_verbosity_before_or_after_the_command():
     for args in (["-q", "check", CORPUS / "bad_direction.geojson"], ["check", CORPUS / "bad_direction.geojson", "-q"]):
         proc = run(*args)
         assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_out_of_memory_is_one_line_and_exit_2_with_nothing_written(tmp_path, monkeypatch, capsys):
+    import signal
+
+    from fieldplan import cli, fields, planner
+
+    def too_large(*args, **kwargs):
+        raise MemoryError()
+
+    monkeypatch.setattr(planner, "plan_survey", too_large)
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        code = cli.main(["plan", str(fields.example_path("small")), "-o", str(tmp_path / "out")])
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "out of memory in 'plan'" in lines[0]
+    assert not (tmp_path / "out").exists()

@@ -616,3 +616,22 @@ def test_waypoints_at_one_place_facing_opposite_ways_are_a_turn():
     assert leg.success and not any(c.family.startswith("xy-") for c in leg.candidates if c.path is not None)
     end = leg.trajectory.sample([leg.duration_s])["pose"][0]
     assert np.hypot(*(end[:2] - b[:2])) < 0.02 and abs(math.remainder(end[2] - b[2], 2 * math.pi)) < 1e-3
+
+
+def test_a_leg_out_of_memory_fails_with_its_reason_and_the_survey_goes_on(small_field, monkeypatch):
+    """A leg whose candidates do not fit in memory is a failed leg saying so, not a crash; the
+    legs after it are planned."""
+    import fieldplan.planner.leg as leg_module
+    calls, real = [], leg_module.leg_candidates
+
+    def first_runs_out(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise MemoryError()
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(leg_module, "leg_candidates", first_runs_out)
+    plan = planner.plan_survey(small_field, controller.RobotParams.default(), PlanConfig(time_budget_s=10),
+                               workers=1)
+    assert [leg.status for leg in plan.legs] == ["failed", "planned"] and plan.status == "partial"
+    assert plan.legs[0].reason.startswith("out of memory planning this leg")
