@@ -145,7 +145,13 @@ def _failure(errs, procs) -> PoolError:
             with open(e, "rb") as fh:
                 text += fh.read().decode(errors="replace")
     lines = text.strip().splitlines()
-    return PoolError("a worker failed: " + (lines[-1] if lines else f"exit {procs[0].exitcode()}"), text)
+    if lines:
+        return PoolError("a worker failed: " + lines[-1], text)
+    codes = [c for c in (p.exitcode() for p in procs) if c]
+    if 128 + signal.SIGKILL in codes:
+        return PoolError("a worker failed: it was killed (SIGKILL), most often by the system's out-of-memory "
+                         "killer: run fewer workers or plan fewer waypoints at once", text)
+    return PoolError(f"a worker failed: exit {codes[0] if codes else procs[0].exitcode()}", text)
 
 
 def work(fn, shared, items, folder, parent, err_path=None) -> None:
@@ -249,8 +255,10 @@ class _FreshWorker:
                                          stdout=subprocess.DEVNULL, stderr=err)
 
     def exitcode(self):
-        """None while it runs, else its exit code."""
-        return self.proc.poll()
+        """None while it runs, else its exit code (128 + N when signal N ended it, as a forked
+        worker's)."""
+        code = self.proc.poll()
+        return 128 - code if code is not None and code < 0 else code
 
     def kill(self):
         """End it now (if it runs) and reap it."""

@@ -3,6 +3,7 @@ promises, checked from outside."""
 
 import math
 import os
+import signal
 import threading
 
 import numpy as np
@@ -85,6 +86,8 @@ def test_csv_cells_and_json_numbers():
 def _square_plus(shared, item):
     if item == "boom":
         raise RuntimeError("the item broke here")
+    if item == "killed":                          # as the out-of-memory killer ends a process
+        os.kill(os.getpid(), signal.SIGKILL)
     return item * item + shared
 
 
@@ -113,6 +116,8 @@ def test_pool_results_in_order_and_failures_named(fresh):
         with pytest.raises(pool.PoolError, match="RuntimeError: the item broke here") as err:
             list(pool.run(_square_plus, 0, [1, "boom", 2], workers=2))
         assert "Traceback" in err.value.details and "_square_plus" in err.value.details
+        with pytest.raises(pool.PoolError, match=r"killed \(SIGKILL\), most often by the system's out-of-memory"):
+            list(pool.run(_square_plus, 0, [1, "killed", 2], workers=2))
         assert _children() == before
     finally:
         stop.set()
