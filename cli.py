@@ -6,8 +6,9 @@ Field files: GeoJSON, ISOXML task data (TASKDATA.XML, a folder or a zip), KML/KM
 and --waypoints sampling points.
 
 Exit codes: 0 all legs planned, 1 some legs failed (the plan is still written; a leg that ran
-out of memory is one, with its reason), 2 bad input or usage or out of memory, 3 an internal error of fieldplan, 128 + N stopped by signal N (130 Ctrl-C, 143 SIGTERM,
-129 SIGHUP; nothing half-written, every worker process ended). Errors are one line on stderr;
+out of memory is one, with its reason), 2 bad input or usage or out of memory, 3 an internal
+error of fieldplan, 128 + N stopped by signal N (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP; nothing
+half-written, every worker process ended). Errors are one line on stderr;
 -v adds the traceback and debug logging.
 
 The options of the plan settings and of the controller are made from their declarations

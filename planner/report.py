@@ -106,7 +106,7 @@ def leg_report(leg, field) -> dict:
                                "reverse_share": finite_or_none(x.timed.reverse_share) if x.timed else None,
                                "min_icr_distance_m": finite_or_none(x.score.min_icr_distance_m) if x.score else None,
                                "length_m": finite_or_none(x.score.length_m) if x.score else None,
-                               "duration_s": None if x.duration_s is None else finite_or_none(x.duration_s)}
+                               "duration_s": finite_or_none(x.duration_s)}
                               for x in leg.candidates],
         "planning_time_s": round(leg.planning_time_s, 3),
         "planning_time_breakdown_s": {k: round(v, 3) for k, v in leg.timings_s.items()},
