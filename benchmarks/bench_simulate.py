@@ -25,7 +25,7 @@ def main(m: int = 1000, profile: bool = False) -> None:
     rng = np.random.default_rng(0)
     g = np.column_stack([rng.uniform(0.9, 1.1, m), rng.uniform(0.98, 1.02, (m, 2))])
     t0 = time.perf_counter()
-    controller.simulate_batch(ref, robot, ctl, controller.UncertainPlant(robot, delta_g=g[:1]), duration=0.1)
+    controller.simulate_batch(ref, robot, ctl, controller.UncertainPlant(robot, delta_g=g[:1]), duration_s=0.1)
     t_compile = time.perf_counter() - t0
     prof = cProfile.Profile() if profile else None
     if prof:

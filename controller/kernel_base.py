@@ -30,9 +30,9 @@ UNCERTAIN, FULL_DYNAMICS = int(PlantKind.UNCERTAIN), int(PlantKind.FULL_DYNAMICS
 
 # IEEE arithmetic (inf and nan, no ZeroDivisionError) as numpy's; the helpers are inlined into
 # their callers (one compiled function, no call overhead), compiled once and cached.
-jit = njit(cache=True, error_model="numpy")
-jit_entry = njit(cache=True, error_model="numpy")
-jit_inline = njit(cache=True, error_model="numpy", inline="always")
+jit = njit(cache=True, error_model="numpy", fastmath={"contract", "arcp"})
+jit_entry = njit(cache=True, error_model="numpy", fastmath={"contract", "arcp"})
+jit_inline = njit(cache=True, error_model="numpy", inline="always", fastmath={"contract", "arcp"})
 
 fold = jit(angles.wrap_mpi2_pi2_upper)
 wrap = jit(angles.wrap_mpi_pi_upper)

@@ -40,7 +40,7 @@ def command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
     th, spd, u0, u1, u2 = st[2], st[3], st[4], st[5], st[6]
     c, s = cos_sin(th)
     speed = abs(spd) * math.sqrt(u0 * u0 + u1 * u1)
-    ref_speed = math.hypot(xdr[0], xdr[1])
+    ref_speed = eq.norm2(xdr[0], xdr[1])
     low = speed < cp[CP.ENGAGEMENT] or ref_speed < cp[CP.ENGAGEMENT]
     # at low speed: the wheel angles the law steers to (each wheel along the reference's
     # velocity, or its acceleration at rest; the sample's angles where it gives them)

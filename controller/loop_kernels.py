@@ -109,7 +109,7 @@ def account(r, k, t, x, xr, cmd, threshold, last, alive, max_err, sq_err, max_ka
     (not diverged and k < last)."""
     if rec.shape[0] > 0:
         record(rec[r], k, x, xr, cmd)
-    pos = math.hypot(xr[0] - x[0], xr[1] - x[1])
+    pos = eq.norm2(xr[0] - x[0], xr[1] - x[1])
     if not (pos <= threshold):
         diverged_at[r] = t
         alive[r] = False

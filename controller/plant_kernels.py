@@ -82,11 +82,18 @@ def from_chart(y, pair, rp, x):
     |Sigma_p| eta (where Sigma_p vanishes, the pair's wheels both across their line: the
     translation along wheel i, at rest), and the four wheels' rates, the others' following
     the pair's through Sigma_p_dot = N_i rate_i + N_j rate_j (0 for a wheel on the ICR)."""
+    ci, si = cos_sin(y[4])
+    cj, sj = cos_sin(y[5])
+    from_chart_cs(y, ci, si, cj, sj, pair, rp, x)
+
+
+@jit_inline
+def from_chart_cs(y, ci, si, cj, sj, pair, rp, x):
+    """:func:`from_chart` with the pair's wheel angles given by their cos and sin (ci, si),
+    (cj, sj) instead of y[4:6]."""
     wi, wj = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
     xi, yi = rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1]
     xj, yj = rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1]
-    ci, si = cos_sin(y[4])
-    cj, sj = cos_sin(y[5])
     sig, ni, nj = pair_sigma_terms(ci, si, xi, yi, cj, sj, xj, yj)
     n = math.sqrt(twist_dot(sig, sig, rp[RP.RHO2]))
     x[0], x[1], x[2] = y[0], y[1], y[2]
@@ -114,10 +121,17 @@ def derivative(kind, y, u, pp, rp, out):
     wheel's rolling (smoothed sign, 1 cm/s). pp (PlantPack.SIZE,) laid out as
     fieldplan.controller.layouts.PlantPack.
     """
-    pair = int(u[7])
-    th, eta = y[2], y[3]
     ci, si = cos_sin(y[4])
     cj, sj = cos_sin(y[5])
+    derivative_cs(kind, y, ci, si, cj, sj, u, pp, rp, out)
+
+
+@jit_inline
+def derivative_cs(kind, y, ci, si, cj, sj, u, pp, rp, out):
+    """:func:`derivative` with the pair's wheel angles given by their cos and sin (ci, si),
+    (cj, sj) instead of y[4:6]."""
+    pair = int(u[7])
+    th, eta = y[2], y[3]
     wi, wj = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
     sig, ni, nj = pair_sigma_terms(ci, si, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1],
                                     cj, sj, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
@@ -156,11 +170,13 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
     """One classical fourth-order Runge-Kutta step of length h of the plant with the inputs u
     held, in the chart of their steering pair: x (State.SIZE,) is taken into the chart
     (:func:`to_chart`), advanced there (:func:`derivative`) and brought back
-    (:func:`from_chart`), in place. Where the chart is singular at x (the pair's command
-    cannot act) the body keeps its twist, the speed drifting by Delta_f. kd (4, Chart.SIZE),
-    acc, y (Chart.SIZE,) scratch."""
+    (:func:`from_chart`), in place. The pair's wheel angles are integrated as turns from their
+    angles at x, whose cos and sin the chart gives (no angle is formed). Where the chart is
+    singular at x (the pair's command cannot act) the body keeps its twist, the speed drifting
+    by Delta_f. kd (4, Chart.SIZE), acc, y (Chart.SIZE,) scratch."""
     pair = int(u[7])
-    if not to_chart(x, pair, rp, y):
+    ci, si, cj, sj, _, _, _, sigma = chart(x[4], x[5], x[6], pair, rp)
+    if not sigma * sigma > eq.SIGMA_SINGULAR_TOL2:
         f = pp[PP.DELTA_F] if kind == UNCERTAIN else 0.0
         for stage in range(4):
             a = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
@@ -172,23 +188,37 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
         for j in range(4):
             x[j] = x[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
         return
+    # the chart coordinates of to_chart, with the wheel angles counted from their angles at x
+    y[0], y[1], y[2], y[3] = x[0], x[1], x[2], x[3] / sigma
+    y[4], y[5] = 0.0, 0.0
+    y[6], y[7] = x[7 + PAIR_WHEELS[pair, 0]], x[7 + PAIR_WHEELS[pair, 1]]
     n = y.shape[0]
     for stage in range(4):
         if stage == 0:
             for j in range(n):
                 acc[j] = y[j]
+            derivative_cs(kind, acc, ci, si, cj, sj, u, pp, rp, kd[stage])
         else:
             a = h if stage == 3 else 0.5 * h
             for j in range(n):
                 acc[j] = y[j] + a * kd[stage - 1, j]
-        derivative(kind, acc, u, pp, rp, kd[stage])
+            ai, aj = _turned(ci, si, acc[4]), _turned(cj, sj, acc[5])
+            derivative_cs(kind, acc, ai[0], ai[1], aj[0], aj[1], u, pp, rp, kd[stage])
     for j in range(n):
         y[j] = y[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
     if not (kind == UNCERTAIN and pp[PP.SERVO_TAU] > 0.0):
         # without a servo lag the wheels turn at the applied rates
         g2, g3 = (pp[PP.G2], pp[PP.G3]) if kind == UNCERTAIN else (1.0, 1.0)
         y[6], y[7] = u[1] * g2, u[2] * g3
-    from_chart(y, pair, rp, x)
+    ai, aj = _turned(ci, si, y[4]), _turned(cj, sj, y[5])
+    from_chart_cs(y, ai[0], ai[1], aj[0], aj[1], pair, rp, x)
+
+
+@jit_inline
+def _turned(c, s, turn):
+    """(cos, sin) of an angle whose (cos, sin) is (c, s), turned by ``turn`` (rad)."""
+    ct, st = cos_sin(turn)
+    return c * ct - s * st, s * ct + c * st
 
 
 @jit_entry

@@ -32,7 +32,7 @@ def track(i, table_xi, table_xd, table_xdd, table_steer, x, previous, rp, cp, ab
     holds the law's command, mat (3, 3) and vec (10,) are scratch."""
     xr, xdr, xddr, steer = table_xi[0, i], table_xd[0, i], table_xdd[0, i], table_steer[0, i]
     command(x, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd)
-    pos = math.hypot(xr[0] - x[0], xr[1] - x[1])
+    pos = eq.norm2(xr[0] - x[0], xr[1] - x[1])
     head = wrap(xr[2] - x[2])
     for k in range(4):
         out[Out.TORQUES + k] = cmd[Cmd.TORQUES + k]
@@ -44,7 +44,7 @@ def track(i, table_xi, table_xd, table_xdd, table_steer, x, previous, rp, cp, ab
     # the wheel angles the reference expects: along its velocity (its acceleration at rest), or
     # the angles it gives to steer to
     c, s = cos_sin(xr[2])
-    moving = math.hypot(xdr[0], xdr[1]) > 1e-6 or abs(xdr[2]) > 1e-6
+    moving = eq.norm2(xdr[0], xdr[1]) > 1e-6 or abs(xdr[2]) > 1e-6
     q0, q1, q2 = (xdr[0], xdr[1], xdr[2]) if moving else (xddr[0], xddr[1], xddr[2])
     tw0, tw1 = field_to_body(c, s, q0, q1)
     for k in range(4):

@@ -64,8 +64,17 @@ def test_compiled_law_equals_the_array_law():
         g, w = np.atleast_1d(getattr(got, name)), np.atleast_1d(ref[name])
         g, w = g.reshape(len(st), -1)[chart], w.reshape(len(st), -1)[chart]
         np.testing.assert_array_less(np.abs(g - w), scale[chart] * (1.0 + np.abs(w)), err_msg=name)
+    # a limit flag is the reference's where the values are known to 1e-9 (kappa moderate); where
+    # kappa is of order 1e16 a value near its limit may fall either side of it, and the flag
+    # must then be that of the law's own value
     for name in ("steering_rate_clipped", "torque_clipped", "wheel_speed_clipped"):
-        np.testing.assert_array_equal(getattr(got, name), ref[name], err_msg=name)
+        np.testing.assert_array_equal(getattr(got, name)[moderate], ref[name][moderate], err_msg=name)
+    limits = {"torque_clipped": (got.wheel_torques, R0.max_drive_torque_nm),
+              "wheel_speed_clipped": (got.wheel_speeds, R0.max_wheel_speed_rad_s)}
+    for name, (value, limit) in limits.items():
+        own = np.abs(np.asarray(value).reshape(len(st), -1)).max(axis=1) > limit
+        np.testing.assert_array_equal(got_flag := np.asarray(getattr(got, name)), own, err_msg=name)
+        assert got_flag.sum() > 0 or name == "wheel_speed_clipped"
 
 
 def test_law_gives_the_linear_error_dynamics():
@@ -329,7 +338,12 @@ def test_the_paper_chart_conversions_equal_the_arrays():
     eta, beta = C.paper_chart(st, R0)
     want_eta, want_beta = A.paper_coordinates(st, R0)
     np.testing.assert_allclose(beta, want_beta, rtol=0, atol=1e-12)
-    fin = np.abs(want_eta) < 1e6
+    # eta is defined where Sigma(beta_1, beta_2) is: not where wheel 1 or 2 sits on the ICR
+    # (velocity zero to rounding), whose angle, and with it Sigma, is then free
+    u, (x, yw) = st[:, 4:7], R0.wheel_xy[:2].T
+    speed_12 = np.hypot(u[:, :1] - u[:, 2:3] * yw, u[:, 1:2] + u[:, 2:3] * x).min(axis=1)
+    fin = (np.abs(want_eta) < 1e6) & (speed_12 > 1e-9)
+    assert fin.sum() > 150
     np.testing.assert_allclose(eta[fin], want_eta[fin], rtol=1e-9, atol=1e-12)
     y = np.column_stack([st[:, :3], want_eta, want_beta[:, :2], np.zeros((200, 2))])
     y[0, 3:6] = [0.7, np.pi / 2, np.pi / 2]
