@@ -55,14 +55,18 @@ class EvaluationInterrupted(KeyboardInterrupt):
 
 @dataclass(frozen=True)
 class Task:
+    """One candidate to run ``trials`` times: the candidate itself (light, kept on disk, or
+    whole), what it needs to be timed (its leg's rails, the plan's robot and configuration) and
+    the plants to draw. A worker times it (:func:`prepare`) when the plan did not."""
     leg: int
     candidate: int
     family: str
     verdict: str
     max_kappa: float
     min_icr_distance_m: float
-    trajectory: object
-    window: tuple           # (t0, t1) s
+    source: object                  # the Candidate (its trajectory, or the path to time)
+    rails: tuple                    # the leg's rails (start, goal): the part shared by all its candidates
+    config: object                  # the plan's PlanConfig (timing limits)
     robot: object
     controller: ControllerSpec
     spec: UncertaintySpec
@@ -114,11 +118,17 @@ def run_tasks(tasks) -> list[dict]:
     numbers are the same as running each task alone (the batch is elementwise across runs; the
     robot's loop, for the physics plant or under sensing, runs each task apart, its sensing
     noise seeded by the task)."""
+    prepared = [prepare(t) for t in tasks]
+    untimed = [p for p in prepared if isinstance(p, dict)]
+    timed = [(t, p) for t, p in zip(tasks, prepared) if not isinstance(p, dict)]
+    if not timed:
+        return untimed
+    tasks = [t for t, _ in timed]
     draws = [t.spec.draw(np.random.default_rng(np.random.SeedSequence(list(t.seed))), t.trials) for t in tasks]
     t0 = tasks[0]
     robot = t0.robot
     ctl = t0.controller.controller(robot)
-    refs = [WindowReference(t.trajectory, *t.window) for t in tasks]
+    refs = [WindowReference(traj, *window) for _, (traj, window) in timed]
     if _runs_apart(t0):
         dt = t0.sensing.dt_control_s if t0.sensing is not None else 0.01
         results = []
@@ -134,13 +144,29 @@ def run_tasks(tasks) -> list[dict]:
         res = simulate_batch(refs, robot, ctl, t0.spec.plant(robot, cat), runs=len(groups), groups=groups)
         picks = [(res, groups == i) for i in range(len(tasks))]
     out = []
-    for t, d, (res, sel) in zip(tasks, draws, picks):
+    for (t, (_, window)), d, (res, sel) in zip(timed, draws, picks):
         out.append({"leg": t.leg, "candidate": t.candidate, "family": t.family, "verdict": t.verdict,
                     "max_kappa": t.max_kappa, "min_icr_distance_m": t.min_icr_distance_m,
                     "draw": d, "status": res.status[sel].astype(str), "max_error": res.max_position_error[sel],
                     "rms_error": res.rms_position_error[sel], "sim_max_kappa": res.max_kappa[sel],
-                    "window_s": t.window})
-    return out
+                    "window_s": window})
+    return out + untimed
+
+
+def prepare(task: Task):
+    """A task's trajectory and the window of it that is run: the plan's timing of the candidate,
+    or the candidate timed now as the plan times its legs (a rejected candidate was scored, not
+    timed); or, when it cannot be timed, the dict saying so (leg, candidate, family, verdict,
+    reason and ``untimed`` True)."""
+    c = task.source.in_full()
+    traj = c.trajectory
+    if traj is None:
+        res = time_path(c.path, task.robot, task.config)
+        if not res.success:
+            return {"leg": task.leg, "candidate": task.candidate, "family": task.family,
+                    "verdict": task.verdict, "reason": res.message, "untimed": True}
+        traj = res.trajectory
+    return traj, _window(task.rails, traj)
 
 
 def run_task(task: Task) -> dict:
@@ -167,9 +193,9 @@ def wilson(k: int, n: int, z: float = 1.959964) -> tuple:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def _window(leg, traj):
+def _window(rails, traj):
     """Times (t0, t1) of the part of a candidate off the rails its leg's candidates share."""
-    la, lb = leg.rails
+    la, lb = rails
     if not la or not lb:
         return (0.0, traj.duration_s)
     s_a = min(rail_length_m(r) for r in la) - RAIL_KEEP_M
@@ -184,30 +210,16 @@ def _window(leg, traj):
 
 
 def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int, terrain=None,
-                sensing=None) -> tuple[list[Task], list[dict]]:
-    """Tasks for every candidate with a path; and the candidates that could not be timed."""
+                sensing=None) -> list[Task]:
+    """A task for every candidate with a path (timed in the workers where the plan did not
+    time it, :func:`prepare`)."""
     number("trials", trials, TRIALS, error=EvaluationError)
     cfg, robot = plan.config, plan.robot
-    tasks, skipped = [], []
-    for leg in plan.legs:
-        for j, c in enumerate(leg.candidates):
-            if not c.smoothed:
-                continue
-            c = c.in_full()
-            traj = c.trajectory
-            if traj is None:
-                res = time_path(c.path, robot, cfg)
-                if not res.success:
-                    skipped.append({"leg": leg.index, "candidate": j, "family": c.family,
-                                    "verdict": c.verdict, "reason": res.message})
-                    continue
-                traj = res.trajectory
-            tasks.append(Task(leg=leg.index, candidate=j, family=c.family, verdict=c.verdict,
-                              max_kappa=c.score.max_kappa, min_icr_distance_m=c.score.min_icr_distance_m,
-                              trajectory=traj, window=_window(leg, traj), robot=robot,
-                              controller=cfg.controller, spec=spec, trials=trials,
-                              seed=(int(seed), leg.index, j), terrain=terrain, sensing=sensing))
-    return tasks, skipped
+    return [Task(leg=leg.index, candidate=j, family=c.family, verdict=c.verdict,
+                 max_kappa=c.score.max_kappa, min_icr_distance_m=c.score.min_icr_distance_m,
+                 source=c, rails=leg.rails, config=cfg, robot=robot, controller=cfg.controller, spec=spec,
+                 trials=trials, seed=(int(seed), leg.index, j), terrain=terrain, sensing=sensing)
+            for leg in plan.legs for j, c in enumerate(leg.candidates) if c.smoothed]
 
 
 @dataclass
@@ -350,8 +362,8 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
         raise EvaluationError(f"workers: expected a positive whole number, got {workers!r}")
     if terrain is not None:
         spec.check_physics()
-    tasks, skipped = build_tasks(plan, trials, spec, seed, terrain, sensing)
-    ev = Evaluation(skipped=skipped, kappa_limit=plan.config.kappa_limit,
+    tasks = build_tasks(plan, trials, spec, seed, terrain, sensing)
+    ev = Evaluation(kappa_limit=plan.config.kappa_limit,
                     kappa_source=plan.config.kappa_source,
                     steering_pair=plan.config.controller.steering_pair, spec=spec, trials=trials,
                     plant="model" if terrain is None else f"mujoco, terrain {terrain}",
@@ -360,7 +372,10 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
         results = _run_dask(tasks, scheduler, progress)
     else:
         results = _run_local(tasks, workers or os.cpu_count() or 1, progress, ev)
-    ev.runs = sorted(results, key=lambda r: (r["leg"], r["candidate"]))
+    results = sorted(results, key=lambda r: (r["leg"], r["candidate"]))
+    ev.runs = [r for r in results if not r.get("untimed")]
+    ev.skipped = [{k: r[k] for k in ("leg", "candidate", "family", "verdict", "reason")}
+                  for r in results if r.get("untimed")]
     return ev
 
 
@@ -374,7 +389,7 @@ def _run_local(tasks, workers, progress, ev):
     # a leg's candidates in one batch on the model plants; each apart in the robot's loop
     units = [[t] for t in tasks] if tasks and _runs_apart(tasks[0]) else _by_leg(tasks)
     # longest first, so that the workers finish together
-    units.sort(key=lambda u: -sum(t.trials * (t.window[1] - t.window[0]) for t in u))
+    units.sort(key=lambda u: -sum(t.trials * t.source.score.length_m for t in u))
     try:
         if workers == 1:
             results = (run_tasks(unit) for unit in units)

@@ -87,13 +87,14 @@ def test_the_outputs_and_the_evaluation_of_a_light_plan_are_those_of_the_plan_in
     a, b = (np.load(io.BytesIO(plan_bytes(p)), allow_pickle=False) for p in (plan, full))
     assert sorted(a.files) == sorted(b.files) and all(np.array_equal(a[k], b[k]) for k in a.files)
     spec = UncertaintySpec.parse("eta=0.1")
-    ta, _ = montecarlo.build_tasks(plan, 3, spec, 0)
-    tb, _ = montecarlo.build_tasks(full, 3, spec, 0)
+    ta = montecarlo.build_tasks(plan, 3, spec, 0)
+    tb = montecarlo.build_tasks(full, 3, spec, 0)
     assert len(ta) == len(tb) > len(plan.legs)
     for x, y in zip(ta, tb):
-        t = np.linspace(0.0, y.trajectory.duration_s, 300)
-        assert x.window == y.window
-        assert np.array_equal(x.trajectory.sample(t)["pose"], y.trajectory.sample(t)["pose"])
+        (tx, wx), (ty, wy) = montecarlo.prepare(x), montecarlo.prepare(y)
+        t = np.linspace(0.0, ty.duration_s, 300)
+        assert wx == wy
+        assert np.array_equal(tx.sample(t)["pose"], ty.sample(t)["pose"])
 
 
 def _load_in_child(kept, queue):
