@@ -8,29 +8,34 @@ True
 
 from fieldplan.errors import FieldplanError
 
-from ._arrays import ModelInputError
-from .closed_loop import (BatchResult, RunStatus, SimResult, SimulationError, initial_state, simulate,
-                          simulate_batch)
-from .control import Command, FeedbackLinearizingController, all_steering_rates
-from .decoupling import decoupling_matrix, drift, kappa, pair_kappa
-from .dynamics import (coupling_matrix, computed_torque, drive_gain, eta_acceleration, h1,
-                       inertia_matrix, phi1, rolling_jacobian, torque_distribution, wheel_speeds)
-from .kinematics import (SteeringState, icr, icr_wheel_distance, resteer_time, sigma, sigma_jacobian,
-                         steering_from_twist, wheel_angles, wheel_turn)
-from .layouts import STEERING_PAIRS
-from .motion import PathMotion, path_motion
-from .params import RobotParams, RobotParamsError
-from .plants import FullDynamicsPlant, PlantError, UncertainPlant
-from .references import CurveReference, Reference, ShiftReference, SpiralReference
-from .robustness import (certified_kappa_limit, loop_gain_hinf, nonscalar_uncertainty,
-                         perturbation_bound)
-from .spec import ControllerError, ControllerSpec
-from .states import measured_state, paper_chart, state_from_steering, state_from_twist, twist_norm
-from .layouts import Out, TrackStatus
-from .tracker import Tracker
-from .mjcf import TerrainError, TerrainSpec, robot_mjcf
-from .mujoco_plant import MujocoPlant, MujocoPlantError
-from .sensing import Estimator, SensingError, SensingSpec
+from fieldplan.lazy import exports
+
+#: Where each public name lives: a module is imported when one of its names is first used
+#: (fieldplan.lazy).
+_MODULES = {
+    "_arrays": ("ModelInputError",),
+    "closed_loop": ("BatchResult", "RunStatus", "SimResult", "SimulationError", "initial_state", "simulate",
+                    "simulate_batch"),
+    "control": ("Command", "FeedbackLinearizingController", "all_steering_rates"),
+    "decoupling": ("decoupling_matrix", "drift", "kappa", "pair_kappa"),
+    "dynamics": ("coupling_matrix", "computed_torque", "drive_gain", "eta_acceleration", "h1",
+                 "inertia_matrix", "phi1", "rolling_jacobian", "torque_distribution", "wheel_speeds"),
+    "kinematics": ("SteeringState", "icr", "icr_wheel_distance", "resteer_time", "sigma", "sigma_jacobian",
+                   "steering_from_twist", "wheel_angles", "wheel_turn"),
+    "layouts": ("STEERING_PAIRS", "Out", "TrackStatus"),
+    "motion": ("PathMotion", "path_motion"),
+    "params": ("RobotParams", "RobotParamsError"),
+    "plants": ("FullDynamicsPlant", "PlantError", "UncertainPlant"),
+    "references": ("CurveReference", "Reference", "ShiftReference", "SpiralReference"),
+    "robustness": ("certified_kappa_limit", "loop_gain_hinf", "nonscalar_uncertainty", "perturbation_bound"),
+    "spec": ("ControllerError", "ControllerSpec"),
+    "states": ("measured_state", "paper_chart", "state_from_steering", "state_from_twist", "twist_norm"),
+    "tracker": ("Tracker",),
+    "mjcf": ("TerrainError", "TerrainSpec", "robot_mjcf"),
+    "mujoco_plant": ("MujocoPlant", "MujocoPlantError"),
+    "sensing": ("Estimator", "SensingError", "SensingSpec"),
+}
+__getattr__, __dir__ = exports(__name__, _MODULES)
 
 __all__ = [
     "FieldplanError", "ModelInputError", "RobotParams", "RobotParamsError",

@@ -100,7 +100,7 @@ def _seed(sp, what="random seed: same seed, same result"):
 
 
 def _trials(sp, what):
-    from fieldplan.planner.montecarlo import TRIALS
+    from fieldplan.planner.uncertainty import TRIALS
     sp.add_argument("--trials", type=converter("trials", TRIALS), default=200,
                     metavar="M", help=f"closed-loop runs per {what} (default 200)")
 

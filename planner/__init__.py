@@ -14,26 +14,33 @@ calibration of plans.
 """
 
 from fieldplan.errors import FieldplanError
+from fieldplan.lazy import exports
 
-from .calibration import Calibration, CalibrationError, calibrate
-from .manoeuvres import Manoeuvre, ManoeuvreKind
-from .config import PLANNERS, PlanConfig, PlanConfigError
-from .farm import FarmError, plan_fields
-from .leg import plan_leg, pose_problem
-from .montecarlo import Evaluation, EvaluationError, evaluate
-from .path import SmoothPath
-from .plan_file import PlanFileError, read_plan, write_plan
-from .results import Candidate, LegPlan, PlanError, SurveyPlan
-from .ros import RosExportError, RosFrames, utm_zone, write_bag
-from .scoring import Score, score_path
-from .survey import plan_survey, survey_waypoints
-from .timing import TimingResult, time_path
-from .tour import order_waypoints, waypoint_pose
-from .replan import Replanner
-from .runner import RunEvent, RunState, SurveyRunner
-from .trajectory import ChainTrajectory, Dwell, TimedSequence, Trajectory, legs_sequence, survey_trajectory
-from .uncertainty import UncertaintyError, UncertaintySpec
-from .verdicts import LegStatus, Reason, ReasonKind, Verdict
+#: Where each public name lives: a module is imported when one of its names is first used
+#: (fieldplan.lazy).
+_MODULES = {
+    "calibration": ("Calibration", "CalibrationError", "calibrate"),
+    "manoeuvres": ("Manoeuvre", "ManoeuvreKind"),
+    "config": ("PLANNERS", "PlanConfig", "PlanConfigError"),
+    "farm": ("FarmError", "plan_fields"),
+    "leg": ("plan_leg", "pose_problem"),
+    "montecarlo": ("Evaluation", "EvaluationError", "evaluate"),
+    "path": ("SmoothPath",),
+    "plan_file": ("PlanFileError", "read_plan", "write_plan"),
+    "results": ("Candidate", "LegPlan", "PlanError", "SurveyPlan"),
+    "ros": ("RosExportError", "RosFrames", "utm_zone", "write_bag"),
+    "scoring": ("Score", "score_path"),
+    "survey": ("plan_survey", "survey_waypoints"),
+    "timing": ("TimingResult", "time_path"),
+    "tour": ("order_waypoints", "waypoint_pose"),
+    "replan": ("Replanner",),
+    "runner": ("RunEvent", "RunState", "SurveyRunner"),
+    "trajectory": ("ChainTrajectory", "Dwell", "TimedSequence", "Trajectory", "legs_sequence",
+                   "survey_trajectory"),
+    "uncertainty": ("UncertaintyError", "UncertaintySpec"),
+    "verdicts": ("LegStatus", "Reason", "ReasonKind", "Verdict"),
+}
+__getattr__, __dir__ = exports(__name__, _MODULES)
 
 __all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "calibrate", "Candidate",
            "ChainTrajectory", "Replanner", "RunEvent", "RunState", "SurveyRunner", "Dwell", "TimedSequence", "survey_trajectory", "legs_sequence", "evaluate", "Evaluation", "EvaluationError", "FarmError",

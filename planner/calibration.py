@@ -34,8 +34,8 @@ from fieldplan.checks import number
 from fieldplan.outputs import finite_or_none
 
 from .manoeuvres import manoeuvres
-from .montecarlo import TRIALS, wilson
-from .uncertainty import UncertaintySpec
+from .montecarlo import wilson
+from .uncertainty import TRIALS, UncertaintySpec
 
 #: Bins of max kappa: BINS_PER_DECADE a decade from 1 to 10^KAPPA_DECADES.
 BINS_PER_DECADE = 2

@@ -26,16 +26,14 @@ from fieldplan.controller import ControllerSpec, simulate_batch
 from fieldplan.controller.references import Reference
 from fieldplan import FieldplanError
 from fieldplan import pool
-from fieldplan.checks import Range, number
+from fieldplan.checks import number
 from fieldplan.outputs import Column, csv_text, finite_or_none
 
 from .cluster import dask_map
 from .rails import rail_length_m
 from .timing import time_path
-from .uncertainty import UncertaintySpec
+from .uncertainty import TRIALS, UncertaintySpec
 
-#: Runs of one candidate (or manoeuvre, for the calibration).
-TRIALS = Range(1, 10 ** 7, integer=True)
 #: Margin (m of s) kept of the rails on either side of the part where candidates differ.
 RAIL_KEEP_M = 2.0
 

@@ -24,6 +24,8 @@ import numpy as np
 from fieldplan import FieldplanError
 from fieldplan.checks import Range, setting, validate
 
+#: Runs of one candidate (or manoeuvre, for the calibration): the plants drawn.
+TRIALS = Range(1, 10 ** 7, integer=True)
 
 #: The uncertainty of the physics plant's runs when none is given: every mass and inertia
 #: within 20 %, rolling resistance up to 0.05 (firm to tilled soil).
