@@ -27,6 +27,11 @@ def _position(s0, length_m: float) -> float:
     return s0
 
 
+def _with_derivatives(spline):
+    """(spline, its first derivative, its second)."""
+    return (spline, spline.derivative(1), spline.derivative(2))
+
+
 class SmoothPath:
     """A C2 path over s in [0, length]: ``path(s, order)`` gives (N, 3) values or derivatives.
 
@@ -42,13 +47,54 @@ class SmoothPath:
     """
 
     def __init__(self, spline, length):
-        self._spline = spline
-        self._d = (spline, spline.derivative(1), spline.derivative(2))
+        self._kept = None
+        self._here = _with_derivatives(spline)
         self.length_m = float(length)
+
+    @property
+    def _d(self):
+        """The spline and its first two derivatives (read back from disk when kept there)."""
+        return self._here if self._kept is None else self._kept.shared(_with_derivatives)
+
+    @property
+    def _spline(self):
+        return self._d[0]
+
+    def keep_in(self, spool) -> None:
+        """Keep the spline on disk (:class:`fieldplan.planner.spool.Spool`) instead of in memory:
+        the path stays the same, its spline read back when it is evaluated (the last few read
+        stay in memory, :meth:`~fieldplan.planner.spool.Spool.shared`). A survey does this to
+        the paths its legs chose once they are planned.
+
+        Parameters
+        ----------
+        spool : fieldplan.planner.spool.Spool
+            Where the spline is kept.
+
+        Raises
+        ------
+        fieldplan.planner.spool.SpoolError
+            If the disk cannot take it.
+
+        Examples
+        --------
+        >>> from scipy.interpolate import CubicSpline
+        >>> from fieldplan.planner.spool import Spool
+        >>> sp = CubicSpline([0.0, 1.0, 2.0], np.array([[0.0, 0, 0], [1.0, 0.5, 0], [2.0, 0, 0]]))
+        >>> p = SmoothPath(PPoly(sp.c, sp.x), 2.0)
+        >>> before = p(np.array([0.3, 1.7]), 1)
+        >>> p.keep_in(Spool())
+        >>> bool(np.array_equal(p(np.array([0.3, 1.7]), 1), before))
+        True
+        """
+        if self._kept is None:
+            self._kept = spool.keep(self._here[0])
+            self._here = None
 
     def __getstate__(self):
         # the derivatives are the spline's, made again on loading (a plan holds thousands of
-        # pieces: pickled, they were more than half of a worker's result)
+        # pieces: pickled, they were more than half of a worker's result); a spline kept on
+        # disk travels whole
         return {"spline": self._spline, "length": self.length_m}
 
     def __setstate__(self, state):

@@ -23,21 +23,26 @@ class PlanError(FieldplanError):
 
 @dataclass(frozen=True)
 class Light:
-    """What the outputs need of a candidate kept on disk.
+    """What the outputs need of a candidate kept on disk, itself on disk too.
 
     Parameters
     ----------
-    path_xy : numpy.ndarray, shape (K, 2)
-        Its path's x, y every 0.25 m of s, m.
+    outline : fieldplan.planner.spool.Kept
+        Its path's x, y every 0.25 m of s, (K, 2) m (:attr:`path_xy`).
     duration_s : float or None
         Its timed path's duration, s.
     kept : fieldplan.planner.spool.Kept
         The whole candidate, ``kept.load()``.
     """
 
-    path_xy: object
+    outline: object
     duration_s: float | None
     kept: object
+
+    @property
+    def path_xy(self):
+        """The outline, read back (shared: do not change it)."""
+        return self.outline.shared()
 
 
 @dataclass(frozen=True)
@@ -138,7 +143,7 @@ class Candidate:
         """
         if self.path is None:
             return self
-        light = Light(path_xy=self.path_xy, duration_s=self.duration_s, kept=spool.keep(self))
+        light = Light(outline=spool.keep(self.path_xy), duration_s=self.duration_s, kept=spool.keep(self))
         return dataclasses.replace(self, path=None, trajectory=None, light=light)
 
     @property
@@ -274,7 +279,8 @@ class LegPlan:
                 if c.verdict is Verdict.REJECTED and c.smoothed]
 
     def lightened(self, spool) -> "LegPlan":
-        """The leg with every candidate but the chosen one kept on disk.
+        """The leg with every candidate but the chosen one kept on disk, and the chosen path's
+        splines.
 
         Parameters
         ----------
@@ -284,7 +290,8 @@ class LegPlan:
         Returns
         -------
         LegPlan
-            The same leg; the chosen candidate, with the leg's trajectory, stays whole.
+            The same leg; the chosen candidate, with the leg's trajectory, stays whole, its
+            path's splines on disk (:meth:`fieldplan.planner.path.SmoothPath.keep_in`).
 
         Raises
         ------
@@ -292,6 +299,9 @@ class LegPlan:
             If the disk cannot take them.
         """
         cands = tuple(c if c is self.chosen else c.lightened(spool) for c in self.candidates)
+        if self.chosen is not None and self.chosen.path is not None:
+            for piece in getattr(self.chosen.path, "pieces", (self.chosen.path,)):
+                piece.keep_in(spool)
         return dataclasses.replace(self, candidates=cands)
 
     def counts(self) -> dict:

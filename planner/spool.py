@@ -2,9 +2,10 @@
 
 A survey keeps every candidate of every leg (the outputs show the rejected ones, ``evaluate``
 runs them all), and a candidate's smoothed path is a spline with a piece every 5 cm: about
-3 MB in memory on a 700 m leg. The survey keeps in memory what the outputs need of the
-candidates it did not choose (their scores, reasons and outline) and their whole selves in a
-spool: one temporary file of this process, unlinked as it is made (no other process can open it,
+8 MB in memory on a 1.8 km leg with its two derivatives, and its outline every 0.25 m another
+0.1 MB. The survey keeps in memory the scores and reasons of its candidates, and on disk the
+candidates it did not choose whole, their outlines, and the chosen paths' splines (read back
+when used, the last few kept in memory: :meth:`Spool.shared`), in a spool: one temporary file of this process, unlinked as it is made (no other process can open it,
 and it goes when the process does), appended to and read at positions (``os.pwrite`` and
 ``os.pread``: a forked worker that inherits it moves no shared file position). What is kept is
 pickled: the file is the process's own, never one a user gives (a plan file is data only, see
@@ -37,7 +38,12 @@ class Spool:
     True
     """
 
+    #: Objects read back by :meth:`shared` kept in memory, the last used (a leg's pieces: its
+    #: outputs and its closed loop read them over and over, one leg after the other).
+    SHARED = 8
+
     def __init__(self):
+        self._shared = {}
         try:
             self._file = tempfile.TemporaryFile(prefix="fieldplan-")
         except OSError as exc:
@@ -65,6 +71,27 @@ class Spool:
         self.size_bytes += len(data)
         return Kept(self, at, len(data))
 
+    def shared(self, at: int, size: int, make=None):
+        """The object at ``at`` (or ``make`` of it), the same one while it is among the last
+        :attr:`SHARED` read this way: for read-only use.
+
+        Examples
+        --------
+        >>> spool = Spool()
+        >>> kept = spool.keep([1.0, 2.0])
+        >>> kept.shared() is kept.shared(), kept.shared() == kept.load()
+        (True, True)
+        """
+        key = (at, make)
+        obj = self._shared.pop(key, None)
+        if obj is None:
+            obj = pickle.loads(self.read(at, size))
+            obj = make(obj) if make is not None else obj
+        self._shared[key] = obj                     # the last used last
+        while len(self._shared) > self.SHARED:
+            del self._shared[next(iter(self._shared))]
+        return obj
+
     def read(self, at: int, size: int) -> bytes:
         """The ``size`` bytes at ``at``."""
         out = bytearray()
@@ -90,6 +117,10 @@ class Kept:
     def load(self):
         return pickle.loads(self._spool.read(self._at, self._size))
 
+    def shared(self, make=None):
+        """The object (or ``make`` of it) for read-only use: :meth:`Spool.shared`."""
+        return self._spool.shared(self._at, self._size, make)
+
     def __reduce__(self):
         return (Carried, (self._spool.read(self._at, self._size),))
 
@@ -97,10 +128,16 @@ class Kept:
 class Carried:
     """A kept object travelling with its bytes (a :class:`Kept` pickled)."""
 
-    __slots__ = ("_data",)
+    __slots__ = ("_data", "_shared")
 
     def __init__(self, data: bytes):
-        self._data = data
+        self._data, self._shared = data, {}
 
     def load(self):
         return pickle.loads(self._data)
+
+    def shared(self, make=None):
+        if make not in self._shared:
+            obj = self.load()
+            self._shared[make] = make(obj) if make is not None else obj
+        return self._shared[make]

@@ -1,6 +1,7 @@
-"""Candidates kept on disk: a survey holds in memory only what the outputs need of the
-candidates it did not choose, reads them back whole, and writes the same outputs and the same
-evaluation as a plan that holds every candidate in memory."""
+"""Candidates kept on disk: a survey holds in memory the scores and reasons of the candidates
+it did not choose and none of their arrays, nor the splines of the paths it chose; it reads
+them back whole, and writes the same outputs and the same evaluation as a plan that holds every
+candidate in memory."""
 
 import dataclasses
 import io
@@ -19,9 +20,10 @@ from fieldplan.planner.uncertainty import UncertaintySpec
 
 
 def _array_bytes(obj, seen=None) -> int:
-    """The bytes of every distinct numpy array reachable from obj (the memory it holds)."""
+    """The bytes of every distinct numpy array reachable from obj (the memory it holds), not
+    counting what a spool keeps in memory of what it read back (a few objects, shared)."""
     seen = set() if seen is None else seen
-    if id(obj) in seen:
+    if id(obj) in seen or isinstance(obj, Spool):
         return 0
     seen.add(id(obj))
     if isinstance(obj, np.ndarray):
@@ -75,7 +77,14 @@ def test_a_survey_keeps_of_the_candidates_not_chosen_what_the_outputs_need(plan,
             assert (c.score, c.reasons, c.timed, c.verdict) == (ref.score, ref.reasons, ref.timed, ref.verdict)
             light_bytes += _array_bytes(c)
             full_bytes += _array_bytes(whole)
-    assert full_bytes > 20 * light_bytes > 0          # the outline every 0.25 m against the 5 cm spline
+        # the chosen path is the one planned alone, its splines on disk
+        s = np.linspace(0, leg.chosen.path.length_m, 701)
+        for order in range(3):
+            assert np.array_equal(leg.chosen.path(s, order), alone.chosen.path(s, order))
+        t = np.linspace(0, leg.duration_s, 301)
+        assert np.array_equal(leg.trajectory.sample(t)["pose"], alone.trajectory.sample(t)["pose"])
+        assert _array_bytes(leg.chosen.path) == 0 < _array_bytes(alone.chosen.path)
+    assert light_bytes == 0 < full_bytes              # nothing of theirs in memory but scalars
 
 
 def test_the_outputs_and_the_evaluation_of_a_light_plan_are_those_of_the_plan_in_full(plan):
