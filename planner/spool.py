@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import pickle
 import tempfile
+import threading
 
 from fieldplan.errors import FieldplanError
 
@@ -43,7 +44,7 @@ class Spool:
     SHARED = 8
 
     def __init__(self):
-        self._shared = {}
+        self._shared, self._lock = {}, threading.Lock()
         try:
             self._file = tempfile.TemporaryFile(prefix="fieldplan-")
         except OSError as exc:
@@ -83,13 +84,15 @@ class Spool:
         (True, True)
         """
         key = (at, make)
-        obj = self._shared.pop(key, None)
+        with self._lock:                            # a robot's loop and a replan may share it
+            obj = self._shared.pop(key, None)
         if obj is None:
             obj = pickle.loads(self.read(at, size))
             obj = make(obj) if make is not None else obj
-        self._shared[key] = obj                     # the last used last
-        while len(self._shared) > self.SHARED:
-            del self._shared[next(iter(self._shared))]
+        with self._lock:
+            self._shared[key] = obj                 # the last used last
+            while len(self._shared) > self.SHARED:
+                del self._shared[next(iter(self._shared))]
         return obj
 
     def read(self, at: int, size: int) -> bytes:

@@ -124,3 +124,17 @@ def test_kept_objects_read_back_anywhere_and_travel_whole_when_pickled():
     assert [k.load()["n"] for k in kept] == [1, 2, 3, 4, 5]
     again = pickle.loads(pickle.dumps(kept[1]))
     assert isinstance(again, Carried) and np.array_equal(again.load()["a"], np.arange(2000.0))
+
+
+def test_objects_read_back_shared_are_the_last_few_and_no_more():
+    spool = Spool()
+    kept = [spool.keep(np.full(1000, float(k))) for k in range(3 * Spool.SHARED)]
+    first = [k.shared() for k in kept]
+    assert all(np.array_equal(a, np.full(1000, float(k))) for k, a in enumerate(first))
+    # the last SHARED read are the same objects when read again, the earlier ones read anew
+    again = [k.shared() for k in kept[-Spool.SHARED:]]
+    assert all(a is b for a, b in zip(again, first[-Spool.SHARED:]))
+    assert kept[0].shared() is not first[0] and np.array_equal(kept[0].shared(), first[0])
+    # a shared object made from the kept one (a spline's derivatives) is kept apart from it
+    negated = kept[-1].shared(np.negative)
+    assert np.array_equal(negated, -first[-1]) and kept[-1].shared(np.negative) is negated
