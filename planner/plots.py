@@ -17,6 +17,14 @@ def _plt():
     return plt
 
 
+def _plain_log(axis) -> None:
+    """Label a log axis with plain numbers (1, 10, 100, 1e+03), not typeset powers of ten (whose
+    mathematical text takes longer to lay out than the rest of a picture)."""
+    from matplotlib.ticker import LogFormatter
+    axis.set_major_formatter(LogFormatter())
+    axis.set_minor_formatter(LogFormatter(labelOnlyBase=False))       # labelled on a short axis
+
+
 def _png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=fig.dpi, bbox_inches="tight")
@@ -126,6 +134,7 @@ def map_png(plan) -> bytes:
     if mappable is not None:
         cb = fig.colorbar(mappable, ax=ax, shrink=0.7)
         cb.set_label("kappa(delta) along the planned legs")
+        _plain_log(cb.ax.yaxis)
         cb.ax.axhline(kmax, color="red", lw=1.5)
     ax.set_aspect("equal")
     ax.set_xlabel("East [m]")
@@ -162,6 +171,8 @@ def kappa_png(plan) -> bytes:
     a2.axhline(plan.config.d_min_m, color="red", ls="--", label="least ICR distance")
     a1.set_ylabel("kappa(delta)")
     a2.set_ylabel("ICR to nearest wheel [m]\n(gap: straight, no ICR)")
+    for ax in (a1, a2):
+        _plain_log(ax.yaxis)
     a2.set_xlabel("distance along the survey (path length incl. rotation) [m]")
     a1.legend(loc="upper right", fontsize=7, ncol=1 + len(plan.legs) // 6)     # legs in the colours of both
     a2.legend(loc="upper right")
