@@ -155,7 +155,7 @@ def _plan_files(plan) -> dict:
         "plan.geojson": dumps_json(fields.plan_features(plan)),
         "plan.gpkg": fields.plan_gpkg(plan),
         "plan.kml": fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit),
-        "trajectory.csv": report.table_csv(report.trajectory_table(plan)),
+        "trajectory.csv": lambda fh: report.write_trajectory_csv(plan, fh),     # a leg at a time
         "report.json": dumps_json(report.survey_report(plan), indent=1),
         "map.png": plots.map_png(plan),
         "kappa.png": plots.kappa_png(plan),

@@ -234,7 +234,7 @@ class Column:
         return text[1:] if text.startswith("-") and not text.strip("-0.") else text   # no "-0.000"
 
 
-def csv_text(columns, rows) -> str:
+def csv_text(columns, rows, header: bool = True) -> str:
     """A CSV table: a header of the columns' names, then one line per row.
 
     Parameters
@@ -243,6 +243,9 @@ def csv_text(columns, rows) -> str:
         The columns.
     rows : iterable of sequences
         The rows, each one value per column (a 2-D array works).
+    header : bool, optional
+        Begin with the header (default); without it, the lines of the rows only (a part of a
+        table written in parts; '' for no rows).
 
     Returns
     -------
@@ -257,7 +260,7 @@ def csv_text(columns, rows) -> str:
     0.100,0,2.5
     0.200,0,
     """
-    lines = [",".join(c.name for c in columns)]
+    lines = [",".join(c.name for c in columns)] if header else []
     for r in rows:
         lines.append(",".join(c.cell(v) for c, v in zip(columns, r)))
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" if lines else ""

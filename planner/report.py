@@ -203,14 +203,32 @@ def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
     -------
     numpy.ndarray, shape (K, len(COLUMNS))
     """
+    return np.concatenate([np.empty((0, len(COLUMNS))), *trajectory_blocks(plan, dt_s)])
+
+
+def trajectory_blocks(plan, dt_s: float = 0.1):
+    """The rows of :func:`trajectory_table` a leg at a time (each leg's trajectory sampled
+    once, the legs one after another: what a long survey holds at a time).
+
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan.
+    dt_s : float, optional
+        The step, s.
+
+    Yields
+    ------
+    numpy.ndarray, shape (K_leg, len(COLUMNS))
+        The rows of each leg that has any, in the order of the table.
+    """
     timed = leg_starts(plan)
     if not timed:
-        return np.empty((0, len(COLUMNS)))
+        return
     legs, starts = [leg for leg, _ in timed], [t for _, t in timed]
     end = starts[-1] + legs[-1].trajectory.duration_s
     t_all = np.arange(int(np.ceil(end / dt_s - 1e-9)) + 1) * dt_s
     which = np.searchsorted(np.asarray(starts), t_all + 1e-9 * dt_s, side="right") - 1
-    rows = []
     for k, leg in enumerate(legs):
         t = t_all[which == k]
         if not len(t):
@@ -220,13 +238,12 @@ def trajectory_table(plan, dt_s: float = 0.1) -> np.ndarray:
         ll = plan.field.to_lonlat(smp["pose"][:, :2])
         bearing = plan.field.bearing_from_heading(smp["pose"][:, 2], smp["pose"][:, :2])
         way = travel_direction(smp["twist"], smp["v"])
-        rows.append(np.column_stack([
+        yield np.column_stack([
             t, np.full(len(t), leg.index), smp["pose"][:, 0], smp["pose"][:, 1], ll[:, 0], ll[:, 1],
             wrap_mpi_pi(smp["pose"][:, 2]), bearing, np.where(way < 0, -smp["v"], smp["v"]), way, smp["omega"],
             smp["beta"], smp["wheel_speed"],
             np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan),
-            smp["icr_distance_m"]]))
-    return np.concatenate(rows)
+            smp["icr_distance_m"]])
 
 
 #: How trajectory.csv writes each column: fixed decimals fit for the unit (time to the
@@ -254,6 +271,25 @@ def table_csv(table: np.ndarray) -> str:
     str
     """
     return csv_text(CSV_COLUMNS, table)
+
+
+def write_trajectory_csv(plan, fh, dt_s: float = 0.1) -> None:
+    """trajectory.csv (:func:`table_csv` of :func:`trajectory_table`) written into a binary file
+    a leg at a time (:func:`trajectory_blocks`), the same bytes without the whole table in
+    memory.
+
+    Parameters
+    ----------
+    plan : SurveyPlan
+        The plan.
+    fh : binary file
+        Where to write.
+    dt_s : float, optional
+        The step, s.
+    """
+    fh.write(csv_text(CSV_COLUMNS, ()).encode("utf-8"))
+    for block in trajectory_blocks(plan, dt_s):
+        fh.write(csv_text(CSV_COLUMNS, block, header=False).encode("utf-8"))
 
 
 def plan_table(plan) -> str:

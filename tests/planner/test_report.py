@@ -29,7 +29,18 @@ def plan(small_plan):
 
 
 def _rows(plan):
-    return list(csv.DictReader(io.StringIO(report.table_csv(report.trajectory_table(plan)))))
+    """trajectory.csv as the command line writes it (a leg at a time), read back."""
+    buf = io.BytesIO()
+    report.write_trajectory_csv(plan, buf)
+    return list(csv.DictReader(io.StringIO(buf.getvalue().decode("utf-8"))))
+
+
+def test_trajectory_csv_written_a_leg_at_a_time_is_the_whole_table(plan):
+    buf = io.BytesIO()
+    report.write_trajectory_csv(plan, buf)
+    table = report.trajectory_table(plan)
+    assert buf.getvalue().decode("utf-8") == report.table_csv(table)
+    assert len(table) == len(_rows(plan)) > 100 and set(table[:, 1]) == {leg.index for leg in plan.legs}
 
 
 def _starts(plan):
