@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import shapely
 from scipy.interpolate import PPoly
 from scipy.linalg import solveh_banded
 
@@ -255,6 +256,37 @@ def smooth(poses: np.ndarray, robot, lam: float) -> SmoothPath | None:
 def fine_grid(length: float, step: float) -> np.ndarray:
     n = max(2, int(math.ceil(length / step)) + 1)
     return np.linspace(0.0, length, n)
+
+
+#: A path's outline for the plan files and pictures: x, y every OUTLINE_STEP_M of s, with the
+#: points that lie within OUTLINE_TOLERANCE_M of the line through their neighbours left out.
+OUTLINE_STEP_M, OUTLINE_TOLERANCE_M = 0.25, 1e-3
+
+
+def outline(path) -> np.ndarray:
+    """A path's x, y every 0.25 m of s, simplified to within 1 mm (Douglas-Peucker): a straight
+    run along a crop gap is its two ends, a curve keeps its points.
+
+    Parameters
+    ----------
+    path : SmoothPath or PiecewisePath
+        The path.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, 2)
+        m; every sample of the path every 0.25 m lies within 1 mm of the line through these.
+
+    Examples
+    --------
+    >>> from scipy.interpolate import CubicSpline
+    >>> sp = CubicSpline([0.0, 5.0, 10.0], np.array([[0.0, 0, 0], [5.0, 0, 0], [10.0, 0, 0]]))
+    >>> outline(SmoothPath(PPoly(sp.c, sp.x), 10.0)).tolist()      # a straight run: its ends
+    [[0.0, 0.0], [10.0, 0.0]]
+    """
+    xy = path(fine_grid(path.length_m, OUTLINE_STEP_M), 0)[:, :2]
+    line = shapely.simplify(shapely.LineString(xy), OUTLINE_TOLERANCE_M, preserve_topology=False)
+    return shapely.get_coordinates(line)
 
 
 class PiecewisePath:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from fieldplan.errors import FieldplanError
 
 from .config import PlanConfig
-from .path import SmoothPath, fine_grid
+from .path import SmoothPath, outline
 from .scoring import Score
 from .timed_score import TimedScore
 from .trajectory import Trajectory
@@ -28,7 +28,7 @@ class Light:
     Parameters
     ----------
     outline : fieldplan.planner.spool.Kept
-        Its path's x, y every 0.25 m of s, (K, 2) m (:attr:`path_xy`).
+        Its path's outline, (K, 2) m (:attr:`path_xy`; fieldplan.planner.path.outline).
     duration_s : float or None
         Its timed path's duration, s.
     kept : fieldplan.planner.spool.Kept
@@ -91,12 +91,13 @@ class Candidate:
 
     @property
     def path_xy(self):
-        """The path's x, y every 0.25 m of s, (K, 2) m, or None."""
+        """The path's outline (:func:`fieldplan.planner.path.outline`: every 0.25 m of s,
+        simplified to within 1 mm), (K, 2) m, or None."""
         if self.light is not None:
             return self.light.path_xy
         if self.path is None:
             return None
-        return self.path(fine_grid(self.path.length_m, 0.25), 0)[:, :2]
+        return outline(self.path)
 
     @property
     def duration_s(self):

@@ -1,11 +1,12 @@
 """The smoothing spline against scipy's make_smoothing_spline (another implementation of the
-same problem) and its own defining properties."""
+same problem) and its own defining properties; a path's outline against the path."""
 
 import numpy as np
 import pytest
+import shapely
 from scipy.interpolate import make_smoothing_spline
 
-from fieldplan.planner.path import smoothing_spline
+from fieldplan.planner.path import fine_grid, outline, smoothing_spline
 
 
 @pytest.mark.parametrize("n,lam", [(8, 1e-2), (57, 1e-5), (800, 1e-2), (800, 1e-4)])
@@ -60,3 +61,19 @@ def test_a_pickled_path_evaluates_as_the_original():
     knots = max(8, int(np.ceil(path.length_m / FIT_STEP_M)) + 1)
     one_spline = (knots - 1) * 4 * 3 * 8 + knots * 8           # cubic coefficients of x, y, theta; knots
     assert len(pickle.dumps(path)) < 1.1 * one_spline
+
+
+def test_an_outline_is_the_path_to_a_millimetre_with_its_straight_runs_as_their_ends(small_plan):
+    paths = [c.in_full().path for leg in small_plan.legs for c in leg.candidates if c.smoothed]
+    assert len(paths) > 5
+    kept = total = 0
+    for path in paths:
+        xy = outline(path)
+        every = path(fine_grid(path.length_m, 0.25), 0)[:, :2]
+        # every sample within 1 mm of the outline, whose points are samples, ends included
+        gap = shapely.distance(shapely.points(every), shapely.LineString(xy))
+        assert gap.max() <= 1e-3 + 1e-12
+        assert np.array_equal(xy[[0, -1]], every[[0, -1]])
+        assert all(np.any(np.all(every == p, axis=1)) for p in xy)
+        kept, total = kept + len(xy), total + len(every)
+    assert kept < total / 3          # the small field's legs run mostly along their crop gaps
