@@ -14,6 +14,8 @@ import shutil
 import tempfile
 from dataclasses import dataclass
 
+import numpy as np
+
 from .errors import FieldplanError
 
 
@@ -233,6 +235,39 @@ class Column:
         text = format(v, self.fmt)
         return text[1:] if text.startswith("-") and not text.strip("-0.") else text   # no "-0.000"
 
+    def cells(self, values) -> list:
+        """The texts of many values, each that of :meth:`cell` (a column of a table at once).
+
+        Parameters
+        ----------
+        values : array_like, shape (N,)
+            The values.
+
+        Returns
+        -------
+        list of str
+
+        Examples
+        --------
+        >>> Column("v_m_s", ".3f").cells([1.23456, -0.0001, float("nan")])
+        ['1.235', '0.000', '']
+        """
+        if self.fmt == "s":
+            return [str(v) for v in values]
+        a = np.asarray(values, dtype=float)
+        finite = np.isfinite(a)
+        if self.labels is not None:
+            return [self.labels[int(v)] if f else "" for v, f in zip(a.tolist(), finite.tolist())]
+        if self.fmt == "d":
+            return [str(int(v)) if f else "" for v, f in zip(a.tolist(), finite.tolist())]
+        fmt = self.fmt
+        out = [format(v, fmt) if f else "" for v, f in zip(a.tolist(), finite.tolist())]
+        for i in np.flatnonzero(finite & (a <= 0.0) & (a > -1.0)).tolist():        # no "-0.000"
+            text = out[i]
+            if text.startswith("-") and not text.strip("-0."):
+                out[i] = text[1:]
+        return out
+
 
 def csv_text(columns, rows, header: bool = True) -> str:
     """A CSV table: a header of the columns' names, then one line per row.
@@ -261,6 +296,10 @@ def csv_text(columns, rows, header: bool = True) -> str:
     0.200,0,
     """
     lines = [",".join(c.name for c in columns)] if header else []
-    for r in rows:
-        lines.append(",".join(c.cell(v) for c, v in zip(columns, r)))
+    if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.shape[1] == len(columns):
+        values = [rows[:, j] for j in range(len(columns))]           # a column at a time
+    else:
+        values = list(zip(*rows))
+    if values:
+        lines.extend(map(",".join, zip(*(c.cells(v) for c, v in zip(columns, values)))))
     return "\n".join(lines) + "\n" if lines else ""

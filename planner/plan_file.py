@@ -276,7 +276,9 @@ def plan_into(plan: SurveyPlan, fh) -> None:
     fh : file object
         Open for writing bytes.
     """
-    with zipfile.ZipFile(fh, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as archive:
+    # deflate at level 1: 1.6 times as fast as the default level, the file 1 % larger (Foulum)
+    with zipfile.ZipFile(fh, mode="w", compression=zipfile.ZIP_DEFLATED, compresslevel=1,
+                         allowZip64=True) as archive:
         arrays = _Arrays(archive)
         doc = {"schema": SCHEMA, "version": VERSION, "fieldplan": __version__,
                "provenance": dict(plan.provenance), "field": _field_out(arrays, plan.field),

@@ -81,6 +81,25 @@ def test_csv_cells_and_json_numbers():
         outputs.dumps_json({"a": math.nan})
 
 
+def test_a_column_at_once_is_written_as_value_by_value():
+    rng = np.random.default_rng(5)
+    v = np.concatenate([rng.normal(0, 3, 2000), -rng.uniform(0, 2e-3, 500), rng.uniform(-1, 1, 500) * 1e-9,
+                        [0.0, -0.0, -0.0005, -0.00049999, 0.0005, -1e300, np.nan, np.inf, -np.inf, 7.0, -7.0]])
+    for col in (outputs.Column("x_m", ".3f"), outputs.Column("lon", ".9f"), outputs.Column("k"),
+                outputs.Column("n", "d"), outputs.Column("way", "d", {1: "forward", -1: "reverse", 0: "rest"})):
+        with np.errstate(invalid="ignore"):                         # inf % 3 is nan: an empty cell
+            vals = np.round(v) % 3 - 1 if col.labels else (np.trunc(v) if col.fmt == "d" else v)
+        want = [col.cell(x) for x in vals]
+        assert col.cells(vals) == want
+        assert not any(t.startswith("-") and not t.strip("-0.") for t in want)        # no "-0.000"
+    table = np.column_stack([v, np.trunc(v)])
+    text = outputs.csv_text([outputs.Column("x_m", ".3f"), outputs.Column("n", "d")], table)
+    rows = text.splitlines()
+    assert rows[0] == "x_m,n" and len(rows) == len(v) + 1
+    assert rows[1:] == [f"{outputs.Column('x_m', '.3f').cell(a)},{outputs.Column('n', 'd').cell(b)}"
+                        for a, b in table]
+
+
 # -- pool -------------------------------------------------------------------------------------
 
 def _square_plus(shared, item):
