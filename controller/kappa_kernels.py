@@ -16,8 +16,8 @@ from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import kernel_base, layouts
-from .kernel_base import (N_PAIRS, PAIR_WHEELS, chart, cos_sin, cross3, dot3, jit_entry, jit_inline,
-                          pair_sigma_terms, twist_dot)
+from .kernel_base import (N_PAIRS, PAIR_WHEELS, chart, chart_of_axes, cos_sin, cross3, dot3, jit_entry,
+                          jit_inline, pair_sigma_terms, twist_dot, wheel_axis_at)
 from .layouts import ControllerPack as CP, RobotPack as RP
 
 #: Speed (m/s) at which the steering pairs are compared when the robot is slower (at rest every
@@ -196,14 +196,28 @@ def _target_kappa(target, speed, pair, rp):
 
 
 @jit_inline
-def _pair_score(u0, u1, u2, at, pair, target, aiming, rp):
-    """How well the pair's chart serves: kappa at the state, and while the law steers the
-    wheels to ``target`` (``aiming``) the larger of that and kappa at the target (a pair singular
-    where the wheels are going cannot take them there)."""
-    k = chart_kappa(u0, u1, u2, at, pair, rp)
+def _pair_score(u0, u1, u2, axes, at, pair, target, aiming, rp):
+    """How well the pair's chart serves: kappa at the state (the four wheels' axes ``axes``,
+    :func:`_wheel_axes`), and while the law steers the wheels to ``target`` (``aiming``) the
+    larger of that and kappa at the target (a pair singular where the wheels are going cannot
+    take them there)."""
+    i, j = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
+    _, _, _, _, sig, ni, nj, sigma = chart_of_axes(u0, u1, u2, axes[2 * i], axes[2 * i + 1], axes[2 * j],
+                                                   axes[2 * j + 1], pair, rp)
+    k = columns_kappa(sig, ni, nj, sigma, at)
     if aiming:
         k = max(k, _target_kappa(target, at, pair, rp))
     return k
+
+
+@jit_inline
+def _wheel_axes(u0, u1, u2, rp):
+    """The four wheels' axes (cos, sin) for the twist direction, as 8 floats."""
+    c0, s0 = wheel_axis_at(u0, u1, u2, 0, rp)
+    c1, s1 = wheel_axis_at(u0, u1, u2, 1, rp)
+    c2, s2 = wheel_axis_at(u0, u1, u2, 2, rp)
+    c3, s3 = wheel_axis_at(u0, u1, u2, 3, rp)
+    return (c0, s0, c1, s1, c2, s2, c3, s3)
 
 
 @jit_inline
@@ -217,14 +231,16 @@ def choose_pair(u0, u1, u2, speed, previous, target, aiming, rp, cp):
     if mode >= 0:
         return mode
     at = max(abs(speed), cp[CP.ENGAGEMENT], CHART_MIN_SPEED)
-    best, k_best = 0, math.inf
+    axes = _wheel_axes(u0, u1, u2, rp)                 # each wheel's once, for all six pairs
+    best, k_best, k_prev = 0, math.inf, math.inf
     for p in range(N_PAIRS):
-        k = _pair_score(u0, u1, u2, at, p, target, aiming, rp)
+        k = _pair_score(u0, u1, u2, axes, at, p, target, aiming, rp)
+        if p == previous:
+            k_prev = k
         if k < k_best:
             best, k_best = p, k
     if previous < 0 or previous == best:
         return best
-    k_prev = _pair_score(u0, u1, u2, at, previous, target, aiming, rp)
     return previous if k_prev <= cp[CP.HYSTERESIS] * k_best else best
 
 

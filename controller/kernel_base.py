@@ -96,15 +96,26 @@ def chart(u0, u1, u2, pair, rp):
     through its two wheels).
     """
     i, j = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
-    xi, yi = rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1]
-    xj, yj = rp[RP.XY + 2 * j], rp[RP.XY + 2 * j + 1]
-    vx, vy = wheel_velocity(u0, u1, u2, xi, yi)
+    ci, si = wheel_axis_at(u0, u1, u2, i, rp)
+    cj, sj = wheel_axis_at(u0, u1, u2, j, rp)
+    return chart_of_axes(u0, u1, u2, ci, si, cj, sj, pair, rp)
+
+
+@jit_inline
+def wheel_axis_at(u0, u1, u2, k, rp):
+    """(cos, sin) of wheel k's axis, folded, for the twist direction (u0, u1, u2): along its
+    velocity ((1, 0) on the ICR)."""
+    vx, vy = wheel_velocity(u0, u1, u2, rp[RP.XY + 2 * k], rp[RP.XY + 2 * k + 1])
     dx, dy = wheel_direction(vx, vy)
-    ci, si = wheel_axis(dx, dy)
-    vx, vy = wheel_velocity(u0, u1, u2, xj, yj)
-    dx, dy = wheel_direction(vx, vy)
-    cj, sj = wheel_axis(dx, dy)
-    sig, ni, nj = pair_sigma_terms(ci, si, xi, yi, cj, sj, xj, yj)
+    return wheel_axis(dx, dy)
+
+
+@jit_inline
+def chart_of_axes(u0, u1, u2, ci, si, cj, sj, pair, rp):
+    """:func:`chart` with the pair's wheel axes (ci, si), (cj, sj) given (:func:`wheel_axis_at`)."""
+    i, j = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
+    sig, ni, nj = pair_sigma_terms(ci, si, rp[RP.XY + 2 * i], rp[RP.XY + 2 * i + 1],
+                                    cj, sj, rp[RP.XY + 2 * j], rp[RP.XY + 2 * j + 1])
     rho2 = rp[RP.RHO2]
     sigma = twist_dot((u0, u1, u2), sig, rho2) / twist_dot((u0, u1, u2), (u0, u1, u2), rho2)
     return ci, si, cj, sj, sig, ni, nj, sigma
