@@ -6,9 +6,10 @@ chooses its pair, beside the whole compiled loop (simulate_batch) per step.
 The states are those of a 30 s run (a 1 m radius half turn between two 15 m straights, the
 uncertain plant): every step's chart-free state, reference sample and the pair of the command
 before. Each kernel runs over all of them ROUNDS times, the kernels in turn; the figure is the
-least over rounds (as timeit) in nanoseconds a step, printed beside the targets (law 390 ns,
-plant 450 ns a step) with their ratio, and the largest difference of the commands from those
-the stepped run recorded (the same law).
+least over rounds (as timeit) in nanoseconds a step, with the largest difference of the
+commands from those the stepped run recorded (the same law). A version whose state is the
+paper's chart has none of these kernels: bench_simulate.py --baseline times the whole loop
+against it.
 
 Run: python benchmarks/bench_step.py [ROUNDS] [--baseline=SITE] [--profile]
 (--baseline=SITE: also measure the fieldplan installed in SITE, pip install --target SITE, in
@@ -35,8 +36,6 @@ from fieldplan.controller.law_kernels import commands
 from fieldplan.controller.loop_kernels import plant_step
 from fieldplan.controller.plant_kernels import plant_inputs, plant_steps
 from fieldplan.controller.references import CurveReference
-
-TARGET_LAW_NS, TARGET_PLANT_NS = 390.0, 450.0
 
 
 def recorded(x0, tables, rp, cp, plant, dt):
@@ -131,11 +130,9 @@ def main(repeat=100, baseline=None, rounds=3):
                     keep[name] = min(keep[name], figs[name])
     print(f"3000 steps of a 30 s run (a 1 m radius half turn between two 15 m straights), least of "
           f"{repeat} rounds{f' x {rounds} on each side' if baseline else ''}, ns a step")
-    print(f"{'fieldplan':<10}{'pair':<7}{'law':>7}{'target':>8}{'ratio':>7}{'plant':>7}{'target':>8}{'ratio':>7}"
-          f"{'loop':>7}   checks")
+    print(f"{'fieldplan':<10}{'pair':<7}{'law':>7}{'plant':>7}{'loop':>7}   checks")
     for (side, pair), f in best.items():
-        print(f"{side:<10}{pair:<7}{f['law']:7.0f}{TARGET_LAW_NS:8.0f}{f['law'] / TARGET_LAW_NS:7.2f}"
-              f"{f['plant']:7.0f}{TARGET_PLANT_NS:8.0f}{f['plant'] / TARGET_PLANT_NS:7.2f}{f['loop']:7.0f}"
+        print(f"{side:<10}{pair:<7}{f['law']:7.0f}{f['plant']:7.0f}{f['loop']:7.0f}"
               f"   commands against the stepped run's {f['commands_diff']:.0e}, "
               f"its max error against simulate's {f['error_diff']:.0e} m")
     if baseline:
