@@ -67,13 +67,21 @@ def to_chart(x, pair, rp, y):
     """The chart coordinates y (Chart.SIZE,) of the chart-free state x in the pair's chart:
     pose, eta = speed / sigma, the pair's wheel angles (folded) and actual rates. Returns
     whether the chart is regular there (sigma != 0); where it is not, eta is 0."""
+    regular, ci, si, cj, sj = _chart_but_angles(x, pair, rp, y)
+    y[4], y[5] = math.atan2(si, ci), math.atan2(sj, cj)
+    return regular
+
+
+@jit_inline
+def _chart_but_angles(x, pair, rp, y):
+    """:func:`to_chart` but the wheel angles y[4:6], left as they are; returns whether the chart
+    is regular and the cos, sin of the pair's two wheel angles (ci, si, cj, sj)."""
     ci, si, cj, sj, _, _, _, sigma = chart(x[4], x[5], x[6], pair, rp)
     regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
     y[0], y[1], y[2] = x[0], x[1], x[2]
     y[3] = x[3] / sigma if regular else 0.0
-    y[4], y[5] = math.atan2(si, ci), math.atan2(sj, cj)
     y[6], y[7] = x[7 + PAIR_WHEELS[pair, 0]], x[7 + PAIR_WHEELS[pair, 1]]
-    return regular
+    return regular, ci, si, cj, sj
 
 
 @jit_inline
@@ -175,8 +183,8 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
     singular at x (the pair's command cannot act) the body keeps its twist, the speed drifting
     by Delta_f. kd (4, Chart.SIZE), acc, y (Chart.SIZE,) scratch."""
     pair = int(u[7])
-    ci, si, cj, sj, _, _, _, sigma = chart(x[4], x[5], x[6], pair, rp)
-    if not sigma * sigma > eq.SIGMA_SINGULAR_TOL2:
+    regular, ci, si, cj, sj = _chart_but_angles(x, pair, rp, y)
+    if not regular:
         f = pp[PP.DELTA_F] if kind == UNCERTAIN else 0.0
         for stage in range(4):
             a = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
@@ -188,10 +196,7 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
         for j in range(4):
             x[j] = x[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
         return
-    # the chart coordinates of to_chart, with the wheel angles counted from their angles at x
-    y[0], y[1], y[2], y[3] = x[0], x[1], x[2], x[3] / sigma
-    y[4], y[5] = 0.0, 0.0
-    y[6], y[7] = x[7 + PAIR_WHEELS[pair, 0]], x[7 + PAIR_WHEELS[pair, 1]]
+    y[4], y[5] = 0.0, 0.0                 # the wheel angles counted from their angles at x
     n = y.shape[0]
     for stage in range(4):
         if stage == 0:

@@ -223,20 +223,10 @@ class Column:
         -------
         str
         """
-        if self.fmt == "s":
-            return str(v)
-        v = float(v)
-        if not math.isfinite(v):
-            return ""
-        if self.labels is not None:
-            return self.labels[int(v)]
-        if self.fmt == "d":
-            return str(int(v))
-        text = format(v, self.fmt)
-        return text[1:] if text.startswith("-") and not text.strip("-0.") else text   # no "-0.000"
+        return self.cells([v])[0]
 
     def cells(self, values) -> list:
-        """The texts of many values, each that of :meth:`cell` (a column of a table at once).
+        """The texts of many values, each written as the class says (a column of a table at once).
 
         Parameters
         ----------

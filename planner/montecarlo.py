@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan.controller import ControllerSpec, simulate_batch
+from fieldplan.controller import simulate_batch
 from fieldplan.controller.references import Reference
 from fieldplan import FieldplanError
 from fieldplan import pool
@@ -64,9 +64,8 @@ class Task:
     min_icr_distance_m: float
     source: object                  # the Candidate (its trajectory, or the path to time)
     rails: tuple                    # the leg's rails (start, goal): the part shared by all its candidates
-    config: object                  # the plan's PlanConfig (timing limits)
+    config: object                  # the plan's PlanConfig (timing limits, the controller)
     robot: object
-    controller: ControllerSpec
     spec: UncertaintySpec
     trials: int
     seed: tuple
@@ -125,7 +124,7 @@ def run_tasks(tasks) -> list[dict]:
     draws = [t.spec.draw(np.random.default_rng(np.random.SeedSequence(list(t.seed))), t.trials) for t in tasks]
     t0 = tasks[0]
     robot = t0.robot
-    ctl = t0.controller.controller(robot)
+    ctl = t0.config.controller.controller(robot)
     refs = [WindowReference(traj, *window) for _, (traj, window) in timed]
     if _runs_apart(t0):
         dt = t0.sensing.dt_control_s if t0.sensing is not None else 0.01
@@ -215,7 +214,7 @@ def build_tasks(plan, trials: int, spec: UncertaintySpec, seed: int, terrain=Non
     cfg, robot = plan.config, plan.robot
     return [Task(leg=leg.index, candidate=j, family=c.family, verdict=c.verdict,
                  max_kappa=c.score.max_kappa, min_icr_distance_m=c.score.min_icr_distance_m,
-                 source=c, rails=leg.rails, config=cfg, robot=robot, controller=cfg.controller, spec=spec,
+                 source=c, rails=leg.rails, config=cfg, robot=robot, spec=spec,
                  trials=trials, seed=(int(seed), leg.index, j), terrain=terrain, sensing=sensing)
             for leg in plan.legs for j, c in enumerate(leg.candidates) if c.smoothed]
 
@@ -369,7 +368,7 @@ def evaluate(plan, trials: int = 200, uncertainty: UncertaintySpec | str | None 
     if scheduler:
         results = _run_dask(tasks, scheduler, progress)
     else:
-        results = _run_local(tasks, workers or os.cpu_count() or 1, progress, ev)
+        results = _run_local(tasks, workers or os.cpu_count() or 1, progress)
     results = sorted(results, key=lambda r: (r["leg"], r["candidate"]))
     ev.runs = [r for r in results if not r.get("untimed")]
     ev.skipped = [{k: r[k] for k in ("leg", "candidate", "family", "verdict", "reason")}
@@ -382,7 +381,7 @@ def _run_unit(shared, unit):
     return run_tasks(unit)
 
 
-def _run_local(tasks, workers, progress, ev):
+def _run_local(tasks, workers, progress):
     out = []
     # a leg's candidates in one batch on the model plants; each apart in the robot's loop
     units = [[t] for t in tasks] if tasks and _runs_apart(tasks[0]) else _by_leg(tasks)

@@ -5,8 +5,9 @@ runs them all), and a candidate's smoothed path is a spline with a piece every 5
 8 MB in memory on a 1.8 km leg with its two derivatives, and its outline every 0.25 m another
 0.1 MB. The survey keeps in memory the scores and reasons of its candidates, and on disk the
 candidates it did not choose whole, their outlines, and the chosen paths' splines (read back
-when used, the last few kept in memory: :meth:`Spool.shared`), in a spool: one temporary file of this process, unlinked as it is made (no other process can open it,
-and it goes when the process does), appended to and read at positions (``os.pwrite`` and
+when used, the last few kept in memory: :meth:`Spool.shared`), in a spool: one temporary
+file of this process, unlinked as it is made (no other process can open it, and it goes when
+the process does), appended to and read at positions (``os.pwrite`` and
 ``os.pread``: a forked worker that inherits it moves no shared file position). What is kept is
 pickled: the file is the process's own, never one a user gives (a plan file is data only, see
 :mod:`fieldplan.planner.plan_file`).

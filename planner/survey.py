@@ -6,9 +6,9 @@ search, so the plan is the same for any number of workers, bit for bit (a leg wh
 the wall clock cut short says so, and does not change the legs after it). The workers also keep
 OMPL's native objects out of the caller's process. The waypoints are checked (and ordered)
 first, in the caller's process, which builds the field's indexes on the way: forked workers
-start with them. The candidates a leg did not choose are kept on disk as the legs arrive
-(:mod:`fieldplan.planner.spool`), so that the caller's memory holds of them only what the
-outputs need; ``candidate.in_full()`` reads one back.
+start with them. As the legs arrive, the candidates a leg did not choose, their outlines and the
+chosen paths' splines are kept on disk (:mod:`fieldplan.planner.spool`), so that the caller's
+memory holds of a leg its scores, reasons and timing; ``candidate.in_full()`` reads one back.
 """
 
 
@@ -159,8 +159,9 @@ def plan_survey(field, robot, config: PlanConfig, progress=None, workers: int | 
     Returns
     -------
     SurveyPlan
-        The plan. Its legs' candidates other than the chosen ones are light (scores, reasons,
-        outline; :meth:`Candidate.in_full` gives the path and trajectory).
+        The plan. Its legs' candidates other than the chosen ones are light (scores and reasons
+        in memory, outline on disk; :meth:`Candidate.in_full` gives the path and trajectory),
+        and the chosen paths' splines are on disk (read back when evaluated).
 
     Raises
     ------
