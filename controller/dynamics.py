@@ -132,6 +132,35 @@ def drive_terms(b1: np.ndarray, b2: np.ndarray, robot: RobotParams) -> DriveTerm
                       gain=j1sig / robot.wheel_radius_m)
 
 
+def drive_terms_along(sig: np.ndarray, nmat: np.ndarray, robot: RobotParams):
+    """h1, Phi1 and the drive gains of :class:`DriveTerms` for Sigma (N, 3) and N(beta) (N, 3, 2)
+    already known (a :class:`fieldplan.controller.motion.PathMotion`'s), in one compiled pass
+    (:func:`fieldplan.controller.motion_kernels.drive_samples`; unchecked).
+
+    Returns
+    -------
+    h1 : numpy.ndarray, shape (N,)
+    phi1 : numpy.ndarray, shape (N, 2)
+    gain : numpy.ndarray, shape (N, 4)
+
+    Examples
+    --------
+    >>> from fieldplan.controller.motion import path_motion
+    >>> r = RobotParams.default()
+    >>> m = path_motion([[0.0, 0.0, 0.0]], [[1.0, 0.0, 0.5]], robot=r)
+    >>> h1, phi1, gain = drive_terms_along(m.sigma, m.sigma_jacobian, r)
+    >>> d = drive_terms(m.beta[:, 0], m.beta[:, 1], r)
+    >>> bool(np.allclose(h1, d.h1) and np.allclose(phi1, d.phi1) and np.allclose(gain, d.gain))
+    True
+    """
+    from .motion_kernels import drive_samples
+    n = sig.shape[0]
+    h1, phi1, gain = np.empty(n), np.empty((n, 2)), np.empty((n, 4))
+    drive_samples(np.ascontiguousarray(sig, dtype=float), np.ascontiguousarray(nmat[..., 0], dtype=float),
+                  np.ascontiguousarray(nmat[..., 1], dtype=float), pack_robot(robot), h1, phi1, gain)
+    return h1, phi1, gain
+
+
 def _effective_mass_terms(beta1, beta2, robot):
     b1, b2 = broadcast_samples(beta1=beta1, beta2=beta2)
     return b1, b2, drive_terms(b1, b2, robot)

@@ -171,6 +171,36 @@ def wheel_angle(vx, vy):
 
 
 @_formula
+def wheel_setting(vx, vy):
+    """A wheel aligned with its centre's velocity (vx, vy): the angle of :func:`wheel_angle`
+    (rad, in (-pi/2, pi/2]), its cos and sin, and the speed along the wheel's direction
+    u . v (negative rolling backwards), from one arctan2 and one square root (no wrap, cos or
+    sin). The direction is flipped (k = -1) where vx < 0, or vx = 0 and vy < 0. At zero
+    velocity: 0, (1, 0), 0."""
+    k = 1.0 - 2.0 * ((vx < 0.0) | ((vx == 0.0) & (vy < 0.0)))
+    n = norm2(vx, vy)
+    ok = n > 0.0
+    inv = k / where(ok, n, 1.0)
+    return np.arctan2(k * vy, k * vx) + 0.0, where(ok, vx * inv, 1.0), where(ok, vy * inv, 0.0), k * n
+
+
+@_formula
+def icr_wheel_distance(sig, rp):
+    """Distance (m) from the ICR of the twist direction ``sig`` (3-tuple) to the nearest wheel
+    centre: min_i |v_i| / |sig_2|, a wheel's speed over the yaw rate (finite where the ICR
+    itself is far); inf for a pure translation (sig_2 = 0)."""
+    xy = RP.XY
+    vx, vy = wheel_velocity(sig[0], sig[1], sig[2], rp[xy], rp[xy + 1])
+    best = norm2(vx, vy)
+    for k in (1, 2, 3):
+        vx, vy = wheel_velocity(sig[0], sig[1], sig[2], rp[xy + 2 * k], rp[xy + 2 * k + 1])
+        n = norm2(vx, vy)
+        best = where(n < best, n, best)
+    turning = sig[2] != 0.0
+    return where(turning, best / where(turning, np.abs(sig[2]), 1.0), np.inf)
+
+
+@_formula
 def steering_rate(vx, vy, dvx, dvy):
     """d beta / dt of a wheel whose velocity (vx, vy) changes at (dvx, dvy):
     (vx dvy - vy dvx) / |v|^2; +-inf where the wheel sits on the ICR (|v| = 0) and the ICR moves

@@ -239,11 +239,8 @@ def icr_wheel_distance(beta1, beta2, robot: RobotParams) -> np.ndarray:
 
 
 def _icr_wheel_distance_raw(sig, robot: RobotParams) -> np.ndarray:
-    vx, vy = _wheel_velocities(sig, robot)
-    speed = np.hypot(vx, vy).min(axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        d = speed / np.abs(sig[2])
-    return np.where(sig[2] == 0.0, np.inf, d)
+    from .dynamics import pack_robot
+    return np.asarray(eq.icr_wheel_distance(sig, pack_robot(robot)), dtype=float)
 
 
 @dataclass(frozen=True)
@@ -294,12 +291,60 @@ def steering_from_twist(twist, robot: RobotParams) -> SteeringState:
         If the twist has the wrong shape or is not finite.
     """
     tw = as_rows("twist", twist, 3)
-    vx, vy = _wheel_velocities((tw[..., 0], tw[..., 1], tw[..., 2]), robot)
-    beta = np.array(eq.wheel_angle(vx, vy), dtype=float)
-    wheel_speed = (np.cos(beta) * vx + np.sin(beta) * vy) / robot.wheel_radius_m
-    sig, _, _ = sigma_raw(beta[..., 0], beta[..., 1], robot)
-    eta = eq.eta_of_twist(sig, tw[..., 0], tw[..., 1], tw[..., 2])
-    ok = eq.dot3(sig, sig) > eq.SIGMA_SINGULAR_TOL2
-    moving = np.einsum("...i,...i->...", tw, tw) > 0.0
-    return SteeringState(beta=beta, eta=eta, wheel_speed=wheel_speed,
-                         parametrizable=ok | ~moving)
+    st = twist_motion(tw.reshape(-1, 3), None, robot)["steering"]
+    if tw.ndim == 2:
+        return st
+    return SteeringState(beta=st.beta[0], eta=st.eta[0], wheel_speed=st.wheel_speed[0],
+                         parametrizable=st.parametrizable[0])
+
+
+def twist_motion(twist: np.ndarray, twist_rate, robot: RobotParams) -> dict:
+    """The wheel set-points and the paper's chart at body twists, and with their rates the
+    wheels' steering rates and eta's rate, in one compiled pass
+    (:func:`fieldplan.controller.motion_kernels.motion_samples`; no checking).
+
+    Parameters
+    ----------
+    twist : numpy.ndarray, shape (N, 3)
+        Body twists (vx, vy, omega), vehicle frame.
+    twist_rate : numpy.ndarray, shape (N, 3), or None
+        Their rates (per unit of a parameter), or None for no rates.
+    robot : RobotParams
+        The robot.
+
+    Returns
+    -------
+    dict
+        ``beta``, ``wheel_speed`` (N, 4); ``eta`` (N,); ``sigma``, ``n1``, ``n2`` (N, 3): Sigma
+        and its Jacobian columns of (12); ``icr_distance_m`` (N,): the ICR's distance to the
+        nearest wheel (:func:`icr_wheel_distance`); ``parametrizable``, ``regular`` (N,) bool (see
+        :class:`SteeringState` and :class:`fieldplan.controller.motion.PathMotion`); ``steering``:
+        the :class:`SteeringState` of these; with rates
+        ``beta_rate`` (N, 4) and ``eta_rate`` (N,), else None.
+
+    Examples
+    --------
+    Straight ahead at 1 m/s: every wheel at 0, eta = -v / L (docs/model.md, section 2).
+
+    >>> m = twist_motion(np.array([[1.0, 0.0, 0.0]]), None, RobotParams.default())
+    >>> m["beta"].tolist(), bool(np.isclose(m["eta"][0], -1.0 / RobotParams.default().wheelbase_m))
+    ([[0.0, 0.0, 0.0, 0.0]], True)
+    """
+    from .dynamics import pack_robot
+    from .motion_kernels import motion_samples
+    tw = np.ascontiguousarray(twist, dtype=float)
+    n = tw.shape[0]
+    rate = np.zeros((0, 3)) if twist_rate is None else np.ascontiguousarray(twist_rate, dtype=float)
+    m = rate.shape[0] if twist_rate is not None else 0
+    out = {"beta": np.empty((n, 4)), "eta": np.empty(n), "wheel_speed": np.empty((n, 4)),
+           "sigma": np.empty((n, 3)), "n1": np.empty((n, 3)), "n2": np.empty((n, 3)),
+           "icr_distance_m": np.empty(n)}
+    flags = np.empty((n, 2), dtype=np.bool_)
+    beta_rate, eta_rate = np.empty((m, 4)), np.empty(m)
+    motion_samples(tw, rate, pack_robot(robot), out["beta"], out["eta"], out["wheel_speed"], out["sigma"],
+                   out["n1"], out["n2"], out["icr_distance_m"], flags, beta_rate, eta_rate)
+    out["parametrizable"], out["regular"] = flags[:, 0].copy(), flags[:, 1].copy()
+    out["steering"] = SteeringState(beta=out["beta"], eta=out["eta"], wheel_speed=out["wheel_speed"],
+                                    parametrizable=out["parametrizable"])
+    out["beta_rate"], out["eta_rate"] = (beta_rate, eta_rate) if twist_rate is not None else (None, None)
+    return out

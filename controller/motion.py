@@ -2,7 +2,8 @@
 respect to time, or to any path parameter), the body twist and its rate, the wheel angles and
 their rates, the mobility input eta and its rate (:func:`path_motion`). The planner's timing,
 scoring and timed trajectories all take the robot's motion from here, so it is written once,
-on the formulas of :mod:`fieldplan.controller.equations`.
+on the formulas of :mod:`fieldplan.controller.equations`, compiled into one pass over the samples
+(:mod:`fieldplan.controller.motion_kernels`).
 
 With q = (x, y, theta) and q' its derivative, the body twist is v = R_theta q' (vehicle frame,
 R_theta the field-to-vehicle rotation, docs/model.md, section 1) and its derivative
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import equations as eq
-from .kinematics import SteeringState, sigma_raw, steering_from_twist
+from .kinematics import SteeringState, twist_motion
 from .params import RobotParams
 
 
@@ -49,6 +50,9 @@ class PathMotion:
         d beta_i / d parameter; +-inf where a wheel sits on a moving ICR.
     eta_rate : numpy.ndarray, shape (N,) or None
         d eta / d parameter; 0 where the paper's chart is singular (the crab).
+    icr_distance_m : numpy.ndarray, shape (N,)
+        Distance from the ICR to the nearest wheel centre, m (inf for a translation;
+        fieldplan.controller.icr_wheel_distance).
     """
 
     twist: np.ndarray
@@ -59,6 +63,7 @@ class PathMotion:
     twist_rate: np.ndarray | None = None
     beta_rate: np.ndarray | None = None
     eta_rate: np.ndarray | None = None
+    icr_distance_m: np.ndarray | None = None
 
     @property
     def beta(self) -> np.ndarray:
@@ -69,6 +74,34 @@ class PathMotion:
     def eta(self) -> np.ndarray:
         """The mobility input (N,) (R_theta xi_dot = Sigma eta)."""
         return self.steering.eta
+
+
+def body_twist(q, dq) -> np.ndarray:
+    """The body twists v = R_theta q' (vehicle frame) of poses q with derivatives dq (the twist
+    of :func:`path_motion`, without the rest of the motion).
+
+    Parameters
+    ----------
+    q, dq : array_like, shape (N, 3)
+        Poses x, y (m), theta (rad), and their derivatives.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        (vx, vy, omega) per unit of the parameter.
+
+    Examples
+    --------
+    >>> body_twist([[0.0, 0.0, np.pi / 2]], [[0.0, 2.0, 0.1]]).round(12).tolist()
+    [[2.0, 0.0, 0.1]]
+    """
+    q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+    return _twist(np.cos(q[:, 2]), np.sin(q[:, 2]), dq)
+
+
+def _twist(c, sn, dq):
+    vx, vy = eq.field_to_body(c, sn, dq[:, 0], dq[:, 1])
+    return np.column_stack([vx, vy, dq[:, 2]])
 
 
 def path_motion(q, dq, ddq=None, robot: RobotParams = None) -> PathMotion:
@@ -107,27 +140,15 @@ def path_motion(q, dq, ddq=None, robot: RobotParams = None) -> PathMotion:
     """
     q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
     c, sn = np.cos(q[:, 2]), np.sin(q[:, 2])
-    vx, vy = eq.field_to_body(c, sn, dq[:, 0], dq[:, 1])
-    w = dq[:, 2]
-    twist = np.column_stack([vx, vy, w])
-    st = steering_from_twist(twist, robot)
-    sig_t, n1, n2 = sigma_raw(st.beta[:, 0], st.beta[:, 1], robot)
-    sig = np.stack(sig_t, -1)
-    nmat = np.stack([np.stack(n1, -1), np.stack(n2, -1)], -1)
-    n2_sig = np.einsum("ni,ni->n", sig, sig)
-    ok = st.parametrizable & (n2_sig > eq.SIGMA_SINGULAR_TOL2)
-    if ddq is None:
-        return PathMotion(twist, st, sig, nmat, ok)
-    ddq = np.asarray(ddq, dtype=float)
-    ax, ay = eq.field_to_body(c, sn, ddq[:, 0], ddq[:, 1])
-    dvx, dvy, dw = ax + w * vy, ay - w * vx, ddq[:, 2]
-    xy = robot.wheel_xy
-    wx, wy = eq.wheel_velocity(vx[:, None], vy[:, None], w[:, None], xy[:, 0], xy[:, 1])
-    dwx, dwy = eq.wheel_velocity(dvx[:, None], dvy[:, None], dw[:, None], xy[:, 0], xy[:, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        beta_rate = np.asarray(eq.steering_rate(wx, wy, dwx, dwy), dtype=float)
-    twist_rate = np.column_stack([dvx, dvy, dw])
-    resid = twist_rate - np.einsum("nij,nj->ni", nmat, beta_rate[:, :2]) * st.eta[:, None]
-    with np.errstate(invalid="ignore"):
-        eta_rate = np.where(ok, np.einsum("ni,ni->n", sig, resid) / np.where(ok, n2_sig, 1.0), 0.0)
-    return PathMotion(twist, st, sig, nmat, ok, twist_rate, beta_rate, eta_rate)
+    twist = _twist(c, sn, dq)
+    twist_rate = None
+    if ddq is not None:
+        ddq = np.asarray(ddq, dtype=float)
+        ax, ay = eq.field_to_body(c, sn, ddq[:, 0], ddq[:, 1])
+        vx, vy, w = twist.T
+        twist_rate = np.column_stack([ax + w * vy, ay - w * vx, ddq[:, 2]])
+    m = twist_motion(twist, twist_rate, robot)
+    st = m["steering"]
+    nmat = np.stack([m["n1"], m["n2"]], -1)
+    return PathMotion(twist, st, m["sigma"], nmat, m["regular"], twist_rate, m["beta_rate"], m["eta_rate"],
+                      m["icr_distance_m"])

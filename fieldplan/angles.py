@@ -8,8 +8,8 @@ function                   range               used for
 ``wrap_mpi2_pi2_upper(a)`` (-pi/2, pi/2]       wheel directions (a wheel's direction is an axis)
 =========================  ==================  =======================================================
 
-Each takes a float or an array, in radians, and is one numpy expression: numpy broadcasts it over
-arrays, and the compiled closed loop compiles the same function for scalars
+Each takes a float or an array, in radians, and is one numpy expression (the first takes Python's
+own float modulo for a float, the same arithmetic): numpy broadcasts it over arrays, and the compiled closed loop compiles the same function for scalars
 (fieldplan.controller.equations registers the last two with numba), so each wrap is written once.
 """
 
@@ -24,7 +24,11 @@ _HALF_PI = 0.5 * math.pi
 
 
 def wrap_mpi_pi(a):
-    """``a`` wrapped to [-pi, pi)."""
+    """``a`` wrapped to [-pi, pi). A Python float takes Python's float modulo, the arithmetic of
+    numpy.mod (fmod, then the divisor's sign; the same numbers, tested) without numpy's
+    per-call cost: a sampling planner wraps headings one at a time."""
+    if type(a) is float:
+        return (a + math.pi) % _TWO_PI - math.pi
     return np.mod(np.add(a, math.pi), _TWO_PI) - math.pi
 
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan.controller import icr_wheel_distance, steering_from_twist
-from fieldplan.controller.motion import path_motion
+from fieldplan.controller.kinematics import twist_motion
+from fieldplan.controller.motion import body_twist
 from .path import as_pieces, fine_grid
 from .verdicts import Reason, ReasonKind, Verdict
 
@@ -97,7 +97,7 @@ def twists_of(q, dq, speed: float, robot) -> np.ndarray:
     """
     gen = np.maximum(np.hypot(dq[:, 0], dq[:, 1]), robot.rho_m * np.abs(dq[:, 2]))
     sd = speed / np.where(gen > 1e-12, gen, 1.0)
-    return path_motion(q, dq, None, robot).twist * sd[:, None]
+    return body_twist(q, dq) * sd[:, None]
 
 
 def kappa_and_icr(twists, robot, spec):
@@ -117,8 +117,9 @@ def kappa_and_icr(twists, robot, spec):
     -------
     kappa, icr_distance_m : numpy.ndarray, shape (N,)
     """
-    st = steering_from_twist(twists, robot)
-    return spec.kappa(twists, robot, steering=st), icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], robot)
+    tw = np.asarray(twists, dtype=float)
+    m = twist_motion(tw, None, robot)
+    return spec.kappa(tw, robot, steering=m["steering"]), m["icr_distance_m"]
 
 
 def score_path(path, field, robot, config) -> Score:

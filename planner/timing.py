@@ -29,7 +29,7 @@ import toppra
 import toppra.algorithm as ta
 import toppra.constraint
 
-from fieldplan.controller.dynamics import drive_terms
+from fieldplan.controller.dynamics import drive_terms_along
 from fieldplan.controller.motion import path_motion
 
 from .path import PiecewisePath, as_pieces
@@ -80,12 +80,12 @@ def path_kinematics(path, s, robot) -> PathKinematics:
     q, dq, ddq = path(s, 0), path(s, 1), path(s, 2)
     m = path_motion(q, dq, ddq, robot)
     st, dbeta = m.steering, m.beta_rate
-    d = drive_terms(st.beta[:, 0], st.beta[:, 1], robot)          # h1, Phi1 and the gains at once
+    h1, phi1, gain = drive_terms_along(m.sigma, m.sigma_jacobian, robot)
     ok = m.regular
-    a_sum = np.abs(d.gain).sum(-1)
+    a_sum = np.abs(gain).sum(-1)
     db12 = np.where(np.isfinite(dbeta[:, :2]), dbeta[:, :2], 0.0)
-    ta = np.where(ok, d.h1 * st.eta, 0.0)
-    tb = np.where(ok, d.h1 * m.eta_rate + np.einsum("ni,ni->n", d.phi1, db12) * st.eta, 0.0)
+    ta = np.where(ok, h1 * st.eta, 0.0)
+    tb = np.where(ok, h1 * m.eta_rate + np.einsum("ni,ni->n", phi1, db12) * st.eta, 0.0)
     cap = np.where(ok & (a_sum > 0), robot.max_drive_torque_nm * a_sum, np.inf)
     return PathKinematics(s=s, q=q, dq=dq, ddq=ddq, beta=st.beta, eta=st.eta,
                           spin=np.abs(st.wheel_speed), dbeta=dbeta, torque_a=ta, torque_b=tb,
@@ -335,7 +335,10 @@ def _relaxed_duration(cap, m, d, ds):
 
 #: Samples per solver interval of the constraint rows, and of the re-verification (finer, so
 #: that what varies between the rows' samples is caught: a limit that held on the rows'
-#: samples was measured up to 1.7 % over in between; the timing is then tightened).
+#: samples was measured up to 1.7 % over in between; the timing is then tightened). Rows at
+#: every re-verification sample spare the re-solves (a third of Foulum's) but cost more than
+#: they save: TOPPRA's steps grow with the rows (Foulum's survey: timing 4.0 s against 2.5 s,
+#: summed over its legs).
 CONSTRAINT_SUB = 5
 VERIFY_SUB = 20
 

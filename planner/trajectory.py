@@ -144,7 +144,7 @@ class Trajectory(TimedPath):
         m = path_motion(q, xid, xidd if rates else None, self.robot)
         tw, st = m.twist, m.steering
         kap = self.controller.kappa(tw, self.robot, steering=st)
-        icr = icr_wheel_distance(st.beta[:, 0], st.beta[:, 1], self.robot)
+        icr = m.icr_distance_m
         out = {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
                "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
                "beta": st.beta, "eta": st.eta, "wheel_speed": st.wheel_speed, "kappa": kap,

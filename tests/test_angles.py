@@ -33,3 +33,15 @@ def test_ends_of_the_range(fn, period, lo, hi, low_closed):
     assert fn(kept) == kept and fn(moved) == kept
     assert fn(kept + 3 * period) == pytest.approx(kept, abs=1e-12)
     assert fn(0.0) == 0.0
+
+
+def test_a_float_wraps_as_numpy_wraps_it():
+    """wrap_mpi_pi's float path (Python's float modulo) against numpy.mod, bit for bit: at the
+    ends of the range, at whole periods, signed zeros, tiny and huge angles and random ones."""
+    rng = np.random.default_rng(5)
+    edge = [0.0, -0.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 2 * math.pi, -2 * math.pi, 1e-300, -1e-300,
+            5e-324, 1e16, -1e16, 1e300, math.nextafter(math.pi, 0.0), math.nextafter(-math.pi, 0.0)]
+    for x in edge + list(rng.uniform(-1e3, 1e3, 5000)) + list(rng.normal(0.0, 1e-8, 500)):
+        want = np.mod(np.add(np.float64(x), math.pi), 2 * math.pi) - math.pi
+        got = wrap_mpi_pi(float(x))
+        assert type(got) is float and np.float64(got).tobytes() == np.float64(want).tobytes(), x

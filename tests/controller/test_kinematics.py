@@ -223,3 +223,27 @@ def test_resteer_time_is_the_fastest_wheel_integrated_along_the_turn():
     assert C.resteer_time(b, a, R0) == pytest.approx(expected, rel=2e-3)
     # slower than turning each wheel alone at the limit: wheels 3, 4 sweep further
     assert expected > np.abs(spin).max() / R0.max_steering_rate_rad_s
+
+
+def test_wheel_setting_is_the_wheel_angle_and_its_direction():
+    """eq.wheel_setting (one arctan2 and a square root, for arrays and compiled) against the
+    angle of eq.wheel_angle (arctan2 folded by the wrap), numpy's cos and sin of it, and the
+    speed u . v; on the axes, at zero and on random velocities."""
+    from numba import njit
+
+    from fieldplan.controller import equations as eq
+    rng = np.random.default_rng(3)
+    v = np.vstack([rng.normal(size=(500, 2)), [[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0],
+                                               [-2.0, 1e-300], [-2.0, -1e-300], [3.0, -4.0]]])
+    b, c, s, u = eq.wheel_setting(v[:, 0], v[:, 1])
+    np.testing.assert_allclose(b, eq.wheel_angle(v[:, 0], v[:, 1]), rtol=0, atol=1e-15)
+    assert np.all((b > -np.pi / 2) & (b <= np.pi / 2)) and not np.signbit(b[-6]) and b[-5] == b[-4] == np.pi / 2
+    moving = np.hypot(v[:, 0], v[:, 1]) > 0
+    np.testing.assert_allclose(c[moving], np.cos(b[moving]), atol=1e-15)
+    np.testing.assert_allclose(s[moving], np.sin(b[moving]), atol=1e-15)
+    np.testing.assert_allclose(u, np.cos(b) * v[:, 0] + np.sin(b) * v[:, 1], rtol=1e-15, atol=1e-300)
+    assert (b[-8], c[-8], s[-8], u[-8]) == (0.0, 1.0, 0.0, 0.0)              # at rest: straight ahead
+    assert u[-1] == 5.0 and u[-6] == -1.0 and u[-3] == u[-2] == -2.0             # the signed speed
+    compiled_setting = njit(eq.wheel_setting)
+    compiled = [compiled_setting(x, y) for x, y in v]
+    np.testing.assert_allclose(np.array(compiled), np.column_stack([b, c, s, u]), rtol=1e-15, atol=1e-15)

@@ -63,3 +63,17 @@ def test_the_spec_builds_its_controller_and_round_trips():
     tw = np.column_stack([np.full(5, 0.8), np.zeros(5), np.linspace(0.0, 0.8, 5)])
     st = C.steering_from_twist(tw, R0)
     np.testing.assert_allclose(C.ControllerSpec().kappa(tw, R0), C.kappa(st.beta[:, 0], st.beta[:, 1], st.eta, R0))
+
+
+def test_icr_distance_is_the_distance_from_the_instant_centre_to_the_nearest_wheel():
+    """The motion's ICR distance against plane geometry: a twist (vx, vy, omega) turns about
+    the point (-vy, vx) / omega of the vehicle frame; its distance to the nearest wheel centre.
+    A translation has no ICR (inf)."""
+    s = np.linspace(0.2, 6.0, 300)
+    m = path_motion(*wavy(s), R0)
+    vx, vy, w = m.twist.T
+    centre = np.column_stack([-vy / w, vx / w])
+    want = np.linalg.norm(centre[:, None, :] - R0.wheel_xy[None, :, :], axis=2).min(axis=1)
+    np.testing.assert_allclose(m.icr_distance_m, want, rtol=1e-9)
+    line = path_motion([[0.0, 0.0, 0.3]], [[1.0, 0.5, 0.0]], None, R0)
+    assert line.icr_distance_m[0] == np.inf

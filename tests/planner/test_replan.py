@@ -16,13 +16,22 @@ R0 = RobotParams.default()
 CFG = planner.PlanConfig(time_budget_s=10)
 
 
-@pytest.mark.parametrize("leg_index,t", [(0, 15.0), (1, 5.0)])     # forward, then reverse
-def test_from_a_moving_state_the_trajectory_starts_there_and_keeps_the_limits(small_plan, small_field, leg_index, t):
+def _moving(trajectory, way, after_s=5.0):
+    """The first time (s) after ``after_s``, on a 0.5 s grid, where the trajectory moves the
+    given way (+1 forward, -1 in reverse) faster than 0.5 m/s."""
+    t = np.arange(after_s, trajectory.duration_s, 0.5)
+    smp = trajectory.sample(t)
+    ok = (travel_direction(smp["twist"], smp["v"]) == way) & (smp["v"] > 0.5)
+    assert ok.any(), "the leg never moves that way at speed"
+    return float(t[np.argmax(ok)])
+
+
+@pytest.mark.parametrize("leg_index,way", [(0, 1), (1, -1)])     # forward, then reverse
+def test_from_a_moving_state_the_trajectory_starts_there_and_keeps_the_limits(small_plan, small_field, leg_index, way):
     leg = small_plan.legs[leg_index]
-    smp = leg.trajectory.sample(np.array([t]))
-    way = travel_direction(smp["twist"], smp["v"])[0]
+    smp = leg.trajectory.sample(np.array([_moving(leg.trajectory, way)]))
+    assert travel_direction(smp["twist"], smp["v"])[0] == way
     v = float(way * smp["v"][0])
-    assert abs(v) > 0.5
     new = planner.Replanner(small_field, R0, CFG).plan_from(smp["pose"][0], v, leg.goal)
     assert str(new.status) == "planned", new.reason
     tr = new.trajectory

@@ -33,7 +33,9 @@ def test_the_survey_runs_on_the_clock_of_trajectory_csv(plan):
     d0 = legs[0].trajectory.duration_s
     hold = ref.sample(np.linspace(d0, d0 + dwell[legs[0].to_id], 50))
     assert np.ptp(hold["pose"], axis=0).max() < 1e-12 and np.all(hold["v"] == 0)
-    turn = np.abs(np.diff(hold["beta"], axis=0)).max() / (dwell[legs[0].to_id] / 49)
+    # (a wheel's direction is an axis: the turn between samples is the smallest one, across the
+    # fold at +-pi/2 too)
+    turn = np.abs(C.wheel_turn(hold["beta"][:-1], hold["beta"][1:])).max() / (dwell[legs[0].to_id] / 49)
     assert turn <= R0.max_steering_rate_rad_s * (1 + 1e-9)
 
 
