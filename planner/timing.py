@@ -8,8 +8,9 @@ With s_dot the path speed, everything the robot does is linear in s_dot or in (s
 - drive torque of (13): total = h1 eta_dot + Phi1 zeta eta = A(s) s_ddot + B(s) s_dot^2 with
   A = h1 eta', B = h1 eta'' + (Phi1 . beta_12') eta' (eta' = eta per unit s_dot), and
   |tau_i| = |total| / sum_j |a_j| <= max drive torque.
-The first three are velocity bounds, the last two a second-order constraint; both are one
-toppra LinearConstraint. Velocity bounds at a grid point take the minimum over the fine grid
+The first three are velocity bounds, the last two a second-order constraint: rows
+|a u + b s_dot^2| <= 1 at each grid point, solved by TOPPRA's reachability analysis
+(:mod:`fieldplan.planner.reachability`, compiled; tested against the ``toppra`` package). Velocity bounds at a grid point take the minimum over the fine grid
 between its neighbours, so they hold between grid points too. The result is re-verified on a
 grid twenty times finer than the solver's (four times the rows'); start and end are at rest.
 :func:`min_duration_s` bounds the duration from below at a small share of the cost (the same
@@ -25,14 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-import toppra
-import toppra.algorithm as ta
-import toppra.constraint
-
 from fieldplan.controller.dynamics import drive_terms_along
 from fieldplan.controller.motion import path_motion
 
 from .path import PiecewisePath, as_pieces
+from .reachability import parameterize
 from .trajectory import ChainTrajectory, Trajectory, dwell_time_s
 
 #: Solver grid step (m of s) and the largest number of solver grid points.
@@ -129,37 +127,40 @@ def limit_rows(k: PathKinematics, a_max: float, scale: float = 1.0):
     return a, b
 
 
-class _Constraint(toppra.constraint.LinearConstraint):
-    """The leg's limits as one toppra canonical linear constraint.
+def constraint_rows(kin_fine: PathKinematics, sub: int, grid: np.ndarray, a_max: float, scale: float):
+    """The second-order limits as the rows |a u_i + b s_dot_i^2| <= 1 of TOPPRA's grid point i.
 
     Rows (x_ddot, y_ddot) / (a_max / sqrt 2) and torque total / cap, each within [-1, 1], for
-    every fine sample s in [s_i, s_i+1] (both ends): with TOPPRA's constant path acceleration u_i on that
-    interval, s_dot^2(s) = x_i + 2 u_i (s - s_i), so a row a(s) u + b(s) s_dot^2 is exactly
-    (a(s) + 2 b(s) (s - s_i)) u_i + b(s) x_i: the limits hold on the fine grid, not only at
-    the solver's grid points. s_dot^2 <= xmax bounds the velocity-type limits.
+    every fine sample s in [s_i, s_i+1] (both ends): with TOPPRA's constant path acceleration u_i
+    on that interval, s_dot^2(s) = x_i + 2 u_i (s - s_i), so a row a(s) u + b(s) s_dot^2 is
+    exactly (a(s) + 2 b(s) (s - s_i)) u_i + b(s) x_i: the limits hold on the fine grid, not
+    only at the solver's grid points. Fine sample j = sub i + r, r = 0..sub: both ends of the
+    interval, so a row holds on both sides of every grid point, the left limit with this
+    interval's u_i and the right one with the next's (the last grid point repeats itself).
+
+    Parameters
+    ----------
+    kin_fine : PathKinematics
+        The path's kinematics every 1 / sub of a grid interval.
+    sub : int
+        Fine samples per interval.
+    grid : numpy.ndarray, shape (G,)
+        TOPPRA's grid points.
+    a_max : float
+        Body acceleration limit, m/s^2.
+    scale : float
+        Share of the torque cap.
+
+    Returns
+    -------
+    a, b : numpy.ndarray, shape (G, 3 (sub + 1))
     """
-
-    def __init__(self, kin_fine: PathKinematics, sub: int, xmax: np.ndarray, a_max: float,
-                 scale: float):
-        super().__init__()
-        self.identical = True
-        self.k, self.sub, self.xmax, self.a_max, self.scale = kin_fine, sub, xmax, a_max, scale
-
-    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-        k, sub = self.k, self.sub
-        n = len(gridpoints)
-        a_f, b_f = limit_rows(k, self.a_max, self.scale)
-        # fine sample index j = sub * i + r, r = 0..sub: both ends of the interval, so a row
-        # holds on both sides of every grid point, the left limit with this interval's u_i
-        # and the right one with the next's (the last grid point repeats itself)
-        idx = np.minimum(sub * np.arange(n)[:, None] + np.arange(sub + 1)[None, :], len(k.s) - 1)
-        off = k.s[idx] - gridpoints[:, None]                       # (n, sub)
-        a = (a_f[idx] + 2.0 * b_f[idx] * off[..., None]).reshape(n, -1)
-        b = b_f[idx].reshape(n, -1)
-        m = a.shape[1]
-        f = np.vstack([np.eye(m), -np.eye(m)])
-        xbound = np.column_stack([np.zeros_like(self.xmax), self.xmax])
-        return a, b, np.zeros_like(a), f, np.ones(2 * m), None, xbound
+    a_f, b_f = limit_rows(kin_fine, a_max, scale)
+    n = len(grid)
+    idx = np.minimum(sub * np.arange(n)[:, None] + np.arange(sub + 1)[None, :], len(kin_fine.s) - 1)
+    off = kin_fine.s[idx] - grid[:, None]                       # (n, sub + 1)
+    a = (a_f[idx] + 2.0 * b_f[idx] * off[..., None]).reshape(n, -1)
+    return a, b_f[idx].reshape(n, -1)
 
 
 @dataclass(frozen=True)
@@ -377,19 +378,19 @@ def _time_piece(path, robot, config, sd_start: float = 0.0) -> TimingResult:
         # met by tightening every limit a little
         bound = xmax * margin ** 2
         bound[0] = max(bound[0], sd_start ** 2)          # the robot's own start speed (within the limit)
-        cons = _Constraint(kin_fine, CONSTRAINT_SUB, bound, robot.max_accel_m_s2 * margin, margin)
-        inst = ta.TOPPRA([cons], path, gridpoints=grid, solver_wrapper="seidel")
-        out = inst.compute_parameterization(sd_start, 0.0)
-        if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok and sd_start > 0.0:
+        a, b = constraint_rows(kin_fine, CONSTRAINT_SUB, grid, robot.max_accel_m_s2 * margin, margin)
+        sd, k = parameterize(a, b, bound, grid, sd_start, 0.0)
+        if sd is None and sd_start > 0.0 and np.isfinite(k[0, 1]):
             # from a speed on the edge of what stops in time, the grid's own rounding can put the
             # robot just outside: start at the largest speed that stops, when it is that close
-            top = math.sqrt(max(float(np.max(inst.compute_controllable_sets(0.0, 0.0)[0])), 0.0))
+            top = math.sqrt(max(float(k[0, 1]), 0.0))
             if top < sd_start <= top * (1.0 + START_SLACK):
                 sd_start = top * (1.0 - 1e-9)
-                out = inst.compute_parameterization(sd_start, 0.0)
-        if inst.problem_data.return_code != ta.ParameterizationReturnCode.Ok or out[1] is None:
-            return TimingResult(None, "failed", f"TOPPRA could not time the path ({inst.problem_data.return_code.name})")
-        sd = np.maximum(np.asarray(out[1], dtype=float), 0.0)
+                sd, k = parameterize(a, b, bound, grid, sd_start, 0.0)
+        if sd is None:
+            why = ("no speed along the path reaches the end at rest" if np.isnan(k).any() else
+                   "the start speed cannot stop in time" if sd_start ** 2 > k[0, 1] else "the forward pass failed")
+            return TimingResult(None, "failed", f"TOPPRA could not time the path: {why}")
         traj = Trajectory(path, grid, sd, robot, config.controller)
         worst = verify_limits(traj, robot, v_max, kin_dense)
         if worst <= VERIFY_RTOL:
