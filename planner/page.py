@@ -20,7 +20,7 @@ import numpy as np
 
 from fieldplan.outputs import dumps_json, finite_or_none
 
-from .plots import direction_arrows
+from .plots import ICR_STRAIGHT_M, direction_arrows
 from .report import lonlat_of, survey_report
 from .timed_score import travel_direction
 from .verdicts import Verdict
@@ -59,7 +59,7 @@ def _leg_samples(leg, engagement_m_s: float) -> dict | None:
     way = travel_direction(smp["twist"], smp["v"])
     kappa = np.where(smp["v"] > engagement_m_s, smp["kappa"], np.nan)
     return {"x_m": _xy(smp["pose"][:, 0]), "y_m": _xy(smp["pose"][:, 1]), "s_m": _nulls(smp["s"], 3),
-            "kappa": _nulls(kappa, 4), "icr_distance_m": _nulls(smp["icr_distance_m"], 3),
+            "kappa": _nulls(kappa, 4), "icr_distance_m": _nulls(np.where(smp["icr_distance_m"] < ICR_STRAIGHT_M, smp["icr_distance_m"], np.nan), 3),
             "direction": way.astype(int).tolist()}, smp, way
 
 
@@ -79,7 +79,8 @@ def page_data(plan) -> dict:
         rows as segments), ``waypoints``, ``legs`` (the report's legs with ``samples`` along the
         timed trajectory and ``arrows``), ``rejected`` (every rejected candidate with a path:
         leg, candidate number, family, reasons with lon/lat, ``path`` and ``worst``), ``totals``,
-        ``status``, ``kappa_limit``, ``kappa_source``, ``d_min_m`` and ``provenance``.
+        ``status``, ``kappa_limit``, ``kappa_source``, ``d_min_m``, ``icr_straight_m`` (ICR
+        distances beyond it are left out of the samples: straight driving) and ``provenance``.
 
     Examples
     --------
@@ -134,7 +135,7 @@ def page_data(plan) -> dict:
                       "obstacles": [_rings(ob) for ob in f.obstacles], "rows": rows},
             "waypoints": waypoints, "legs": legs, "rejected": rejected, "totals": rep["totals"],
             "status": rep["status"], "kappa_limit": rep["kappa_limit"], "kappa_source": rep["kappa_limit_source"],
-            "d_min_m": rep["d_min_m"], "provenance": rep["provenance"]}
+            "d_min_m": rep["d_min_m"], "icr_straight_m": ICR_STRAIGHT_M, "provenance": rep["provenance"]}
 
 
 def plan_html(plan) -> str:

@@ -10,11 +10,12 @@ from .timed_score import travel_direction
 from .verdicts import Verdict
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
+def _figure(nrows: int = 0, ncols: int = 1, **kw):
+    """A figure drawn by Agg, without pyplot (no global figure manager, nothing to close, and
+    pyplot's import spared): with nrows, also its grid of axes (``Figure.subplots``)."""
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=kw.pop("figsize"), dpi=kw.pop("dpi"))
+    return fig if nrows == 0 else (fig, fig.subplots(nrows, ncols, **kw))
 
 
 def _plain_log(axis) -> None:
@@ -28,7 +29,6 @@ def _plain_log(axis) -> None:
 def _png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=fig.dpi, bbox_inches="tight")
-    _plt().close(fig)
     return buf.getvalue()
 
 
@@ -36,6 +36,10 @@ def _png(fig) -> bytes:
 #: map's width).
 ARROWS_PER_LEG = 6
 ARROW_FRACTION = 1 / 45
+#: An ICR farther than this (m) from every wheel is drawn as straight driving (a gap in the
+#: kappa picture): a smoothed straight run turns at rounding-level yaw rates, whose ICR lies
+#: anywhere from 1e12 m to infinity.
+ICR_STRAIGHT_M = 1e3
 #: Colour of the arrows and dashes of the stretches driven in reverse.
 REVERSE_COLOUR = "#c71585"
 
@@ -80,11 +84,10 @@ def map_png(plan) -> bytes:
     """The field, rows, obstacles, waypoints; legs coloured by kappa on one scale, with arrows
     of the direction of travel (black forward, magenta in reverse, where the leg is also
     dashed); rejected candidates faint with a marker at their worst point."""
-    plt = _plt()
     from matplotlib.collections import LineCollection
     from matplotlib.colors import LogNorm
     f = plan.field
-    fig, ax = plt.subplots(figsize=(10, 10), dpi=120)
+    fig, ax = _figure(1, figsize=(10, 10), dpi=120)
     geoms = getattr(f.boundary, "geoms", [f.boundary])
     for g in geoms:
         x, y = g.exterior.xy
@@ -152,8 +155,7 @@ def map_png(plan) -> bytes:
 
 def kappa_png(plan) -> bytes:
     """kappa and ICR-to-wheel distance against distance along the survey, limits drawn."""
-    plt = _plt()
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(11, 6), dpi=110, sharex=True)
+    fig, (a1, a2) = _figure(2, 1, figsize=(11, 6), dpi=110, sharex=True)
     s0 = 0.0
     for leg in plan.legs:
         if leg.trajectory is None:
@@ -164,13 +166,13 @@ def kappa_png(plan) -> bytes:
         k = np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan)
         a1.semilogy(s, k, lw=1, label=f"leg {leg.index}")
         icr = smp["icr_distance_m"]
-        a2.semilogy(s, np.where(np.isfinite(icr), icr, np.nan), lw=1)
+        a2.semilogy(s, np.where(icr < ICR_STRAIGHT_M, icr, np.nan), lw=1)
         a1.axvline(s0, color="0.85", lw=0.5)
         s0 += tr.path.length_m
     a1.axhline(plan.config.kappa_limit, color="red", ls="--", label="kappa limit")
     a2.axhline(plan.config.d_min_m, color="red", ls="--", label="least ICR distance")
     a1.set_ylabel("kappa(delta)")
-    a2.set_ylabel("ICR to nearest wheel [m]\n(gap: straight, no ICR)")
+    a2.set_ylabel(f"ICR to nearest wheel [m]\n(gap: straight, ICR beyond {ICR_STRAIGHT_M:g} m)")
     for ax in (a1, a2):
         _plain_log(ax.yaxis)
     a2.set_xlabel("distance along the survey (path length incl. rotation) [m]")
@@ -183,8 +185,7 @@ def kappa_png(plan) -> bytes:
 def tracking_png(rows) -> bytes:
     """Reference against actual path, tracking error and kappa against time. rows: list of
     (leg index, SimResult)."""
-    plt = _plt()
-    fig = plt.figure(figsize=(12, 8), dpi=110)
+    fig = _figure(figsize=(12, 8), dpi=110)
     a0 = fig.add_subplot(1, 2, 1)
     a1 = fig.add_subplot(2, 2, 2)
     a2 = fig.add_subplot(2, 2, 4, sharex=a1)
@@ -206,8 +207,7 @@ def tracking_png(rows) -> bytes:
 def evaluation_png(ev) -> bytes:
     """Max kappa against max tracking error per run, by verdict, limits drawn; and the
     stability rate by kappa bin."""
-    plt = _plt()
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5), dpi=110)
+    fig, (a1, a2) = _figure(1, 2, figsize=(12, 5), dpi=110)
     colours = {"accepted": "#2e8b57", "rejected": "#b22222"}
     allk = []
     for verdict in ("accepted", "rejected"):
@@ -254,8 +254,7 @@ def calibration_png(cal) -> bytes:
     """The calibration: share tracked per kappa bin with its Wilson interval and the monotone
     fit, and the 95th-percentile tracking error with its upper bound, the fit and the budget;
     the two limits drawn."""
-    plt = _plt()
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5), dpi=110)
+    fig, (a1, a2) = _figure(1, 2, figsize=(12, 5), dpi=110)
     mids = np.array([np.sqrt(b["lo"] * b["hi"]) for b in cal.bins])
     share = np.array([b["tracked"] / b["runs"] for b in cal.bins])
     lo = np.array([b["wilson95"][0] for b in cal.bins])
