@@ -12,6 +12,8 @@ once, here.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from . import footprint
@@ -263,23 +265,24 @@ class Clearance:
         return check
 
     def pose_checker(self):
-        """A fast :meth:`clear_at`: ``check(x, y, theta) -> bool`` (floats).
+        """A fast :meth:`clear_at`: ``check(x, y, theta) -> bool`` (floats), the compiled query
+        with this clearance's inputs bound by ``functools.partial`` (no Python call between).
 
         Returns
         -------
         callable
         """
-        return self.bind(footprint.pose_clear)
+        return functools.partial(footprint.pose_clear_given, *self.inputs)
 
     def motion_checker(self):
         """A fast :meth:`motion_clear`: ``check(start, end, n) -> bool`` with start, end poses
-        (float arrays or tuples) and n an int.
+        (float arrays or tuples) and n an int (bound as :meth:`pose_checker`).
 
         Returns
         -------
         callable
         """
-        return self.bind(footprint.motion_clear)
+        return functools.partial(footprint.motion_clear_given, *self.inputs)
 
 
 def _poses(poses) -> np.ndarray:

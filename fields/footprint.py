@@ -252,3 +252,16 @@ def all_clear(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin
             j += 1
         i = j
     return True
+
+
+@_jit_entry
+def pose_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin, x, y, th):
+    """:func:`pose_clear` with the field's inputs first, so that ``functools.partial`` binds them
+    once and a planner's state-by-state callback calls the compiled query directly."""
+    return _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
+
+
+@_jit_entry
+def motion_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin, p0, p1, n):
+    """:func:`motion_clear` with the field's inputs first (as :func:`pose_clear_given`)."""
+    return motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)

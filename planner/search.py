@@ -35,19 +35,21 @@ def _planner(name, si, og):
     return {"RRTConnect": og.RRTConnect, "RRTstar": og.RRTstar, "BITstar": og.BITstar,
             "KPIECE1": og.KPIECE1, "LBKPIECE1": og.LBKPIECE1}[name](si)
 
-def _motion_validator(si, ob, motion_check, resolution_m, se2):
+def _motion_validator(si, ob, motion_check, per_pose, counter, resolution_m, se2):
     """A MotionValidator that checks an edge in one compiled call (poses every resolution_m,
-    coarse to fine, stopping at the first blocked one), not one Python call per state."""
+    coarse to fine, stopping at the first blocked one), not one Python call per state; an edge
+    of n poses checked at ``per_pose`` headings each counts 1 + per_pose n / 50 checks."""
 
     class Motion(ob.MotionValidator):
         def checkMotion(self, a, b):
             # the poses as tuples: the compiled query takes them as they are
             if se2:
                 x0, y0, t0, x1, y1 = a.getX(), a.getY(), a.getYaw(), b.getX(), b.getY()
-                t1 = t0 + float(wrap_mpi_pi(b.getYaw() - t0))          # OMPL's SE2 interpolation
+                t1 = t0 + wrap_mpi_pi(b.getYaw() - t0)          # OMPL's SE2 interpolation
             else:
                 x0, y0, t0, x1, y1, t1 = a[0], a[1], 0.0, b[0], b[1], 0.0
             n = max(2, int(math.ceil(math.hypot(x1 - x0, y1 - y0) / resolution_m)) + 1)
+            counter[0] += 1 + (per_pose * n) // 50
             return bool(motion_check((x0, y0, t0), (x1, y1, t1), n))
 
     return Motion(si)
@@ -101,14 +103,9 @@ def solve(space, validity, start, goal, planner_name, budget_s, max_checks, reso
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(max(resolution_m / space.getMaximumExtent(), 1e-6))
     if motion is not None:
-        se2 = isinstance(space, ob.SE2StateSpace)
         edge_check, per_pose = motion
-
-        def counted(p0, p1, n):
-            counter[0] += 1 + (per_pose * n) // 50      # one edge costs about that many single checks
-            return edge_check(p0, p1, n)
-
-        si.setMotionValidator(_motion_validator(si, ob, counted, resolution_m, se2))
+        si.setMotionValidator(_motion_validator(si, ob, edge_check, per_pose, counter, resolution_m,
+                                                isinstance(space, ob.SE2StateSpace)))
     if dubins_edge is not None:
         si.setMotionValidator(_dubins_motion_validator(si, ob, space, dubins_edge, counter))
     a, b = space.allocState(), space.allocState()

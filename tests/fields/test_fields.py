@@ -457,6 +457,7 @@ def test_motion_clear_gives_the_verdict_of_checking_every_pose():
     f = load_quiet(fields.example_path("foulum"))
     rng = np.random.default_rng(11)
     wp = f.waypoints
+    motion_check, pose_check = f.clearance(R0).motion_checker(), f.clearance(R0).pose_checker()
     verdicts = []
     for trial in range(600):
         w = wp[trial % len(wp)]
@@ -474,6 +475,9 @@ def test_motion_clear_gives_the_verdict_of_checking_every_pose():
         poses = p0 + np.linspace(0.0, 1.0, n)[:, None] * (p1 - p0) if n > 1 else p0[None]
         want = bool(f.clearance(R0).pose_clear(poses).all())
         assert f.clearance(R0).motion_clear(p0, p1, n) == want, trial
+        # the planner's bound checkers give the same verdicts
+        assert bool(motion_check(tuple(p0), tuple(p1), n)) == want, trial
+        assert [bool(pose_check(*p)) for p in poses[::17]] == list(f.clearance(R0).pose_clear(poses[::17]))
         verdicts.append(want)
     assert 60 < sum(verdicts) < 540
 
