@@ -136,12 +136,11 @@ def _leg_meter(quiet):
 
 
 def _write_outputs(outdir, files: dict):
-    """All outputs are rendered before any is written (the plan file as it is written, first);
-    each is written atomically."""
-    from fieldplan.outputs import atomic_write
+    """All outputs are rendered before any is written (the plan file as it is written, in a
+    thread beside the others: fieldplan.outputs.write_files); each is written atomically."""
+    from fieldplan.outputs import write_files
     os.makedirs(outdir, exist_ok=True)
-    for name, data in files.items():
-        atomic_write(os.path.join(outdir, name), data)
+    write_files(outdir, files)
 
 
 def _plan_files(plan) -> dict:

@@ -12,6 +12,7 @@ import math
 import os
 import shutil
 import tempfile
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,6 +73,83 @@ def atomic_write(path, data) -> None:
         if isinstance(exc, OSError):
             raise OutputError(f"cannot write {path!r}: {exc.strerror or exc}") from None
         raise
+
+
+class _Stopped(Exception):
+    """A file written beside others was stopped because another failed."""
+
+
+class _StoppableFile:
+    """A binary file whose writes fail once ``stop`` is set (the rest is the file's own)."""
+
+    def __init__(self, fh, stop: threading.Event):
+        self._fh, self._stop = fh, stop
+
+    def write(self, data):
+        if self._stop.is_set():
+            raise _Stopped()
+        return self._fh.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self._fh, name)
+
+
+def write_files(folder, files: dict) -> None:
+    """Write files into a folder, each with :func:`atomic_write`, in the order given; the first
+    one given as a writer ``data(fh)`` (the largest: a plan file) is written in a thread beside
+    the others, since compressing it releases the interpreter (zlib) while the others are
+    formatted. When any write fails, or the caller is interrupted, the thread's file stops at its
+    next write and is not left behind; the error is raised once both are done.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        An existing folder.
+    files : dict
+        File name -> what :func:`atomic_write` takes.
+
+    Raises
+    ------
+    OutputError
+        If a file cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> folder = tempfile.mkdtemp()
+    >>> write_files(folder, {"big.bin": lambda fh: fh.write(b"0" * 10), "small.txt": "one\\n"})
+    >>> sorted(p.name for p in pathlib.Path(folder).iterdir())
+    ['big.bin', 'small.txt']
+    """
+    names = list(files)
+    first = next((n for n in names if callable(files[n])), None)
+    if first is None:
+        for name in names:
+            atomic_write(os.path.join(folder, name), files[name])
+        return
+    stop, failed = threading.Event(), []
+
+    def background():
+        try:
+            atomic_write(os.path.join(folder, first), lambda fh: files[first](_StoppableFile(fh, stop)))
+        except BaseException as exc:                # noqa: B902 (re-raised in the caller)
+            failed.append(exc)
+
+    worker = threading.Thread(target=background, name=f"write {first}", daemon=True)
+    worker.start()
+    try:
+        for name in names:
+            if failed:                              # the plan file failed: write no more
+                break
+            if name != first:
+                atomic_write(os.path.join(folder, name), files[name])
+        worker.join()
+    except BaseException:
+        stop.set()
+        worker.join()
+        raise
+    if failed and not isinstance(failed[0], _Stopped):
+        raise failed[0]
 
 
 @contextlib.contextmanager

@@ -51,6 +51,50 @@ def test_atomic_write_replaces_whole_or_not_at_all(tmp_path):
         outputs.atomic_write(tmp_path / "missing" / "b.txt", "x")
 
 
+def _slow_writer(chunks, seen):
+    """A writer of ``chunks`` 1 kB chunks, 5 ms apart, noting the thread it runs in."""
+    import time
+
+    def write(fh):
+        seen.append(threading.current_thread())
+        for _ in range(chunks):
+            fh.write(b"x" * 1024)
+            time.sleep(0.005)
+    return write
+
+
+def test_write_files_writes_the_writer_beside_the_others(tmp_path):
+    seen = []
+    outputs.write_files(tmp_path, {"plan.bin": _slow_writer(20, seen), "a.txt": "a\n", "b.bin": b"b"})
+    assert sorted(os.listdir(tmp_path)) == ["a.txt", "b.bin", "plan.bin"]
+    assert (tmp_path / "plan.bin").stat().st_size == 20 * 1024 and (tmp_path / "a.txt").read_text() == "a\n"
+    assert seen and seen[0] is not threading.main_thread()             # in a thread of its own
+
+
+@pytest.mark.parametrize("failure", [KeyboardInterrupt, RuntimeError])
+def test_write_files_stops_the_writer_when_another_fails(tmp_path, failure):
+    """An interrupt or an error while the others are written stops the writer at its next write
+    (long before its 10 s): no file of it, no temporary file, the failure raised."""
+    import time
+
+    def fail(fh):
+        time.sleep(0.05)
+        raise failure("stop")
+    t0 = time.perf_counter()
+    with pytest.raises(failure):
+        outputs.write_files(tmp_path, {"plan.bin": _slow_writer(2000, []), "a.txt": "a", "bad.bin": fail})
+    assert time.perf_counter() - t0 < 2.0
+    assert sorted(os.listdir(tmp_path)) == ["a.txt"]
+
+
+def test_write_files_raises_the_writer_s_error_and_writes_no_more(tmp_path):
+    def broken(fh):
+        raise OSError(28, "No space left on device")
+    with pytest.raises(outputs.OutputError, match="No space left"):
+        outputs.write_files(tmp_path, {"plan.bin": broken, "a.txt": "a"})
+    assert [p for p in os.listdir(tmp_path) if p.startswith(".tmp-")] == []
+
+
 def test_new_folder_appears_whole_or_not_at_all(tmp_path):
     target = tmp_path / "bag"
     with pytest.raises(RuntimeError):
