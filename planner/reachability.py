@@ -175,7 +175,8 @@ def parameterize(a, b, x_max, grid, sd_start: float, sd_end: float):
     Returns
     -------
     sd : numpy.ndarray, shape (N + 1,) or None
-        Path speeds; None when the start is not controllable or the pass failed.
+        Path speeds; None when the start is not controllable, the pass failed, or a limit, the
+        grid or an end speed is not a number (nan, or inf for a row).
     k : numpy.ndarray, shape (N + 1, 2)
         The controllable sets (nan where there are none).
 
@@ -193,6 +194,9 @@ def parameterize(a, b, x_max, grid, sd_start: float, sd_end: float):
     a, b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
     x_max = np.ascontiguousarray(x_max, dtype=float)
     deltas = np.diff(np.asarray(grid, dtype=float))
+    if not (np.isfinite(a).all() and np.isfinite(b).all() and not np.isnan(x_max).any()
+            and np.all(deltas > 0.0) and np.isfinite(sd_start) and np.isfinite(sd_end)):
+        return None, np.full((len(x_max), 2), np.nan)          # no timing of undefined limits
     k = controllable_sets(a, b, x_max, deltas, float(sd_end) ** 2)
     x0 = float(sd_start) ** 2
     if np.isnan(k).any() or x0 + SMALL < k[0, 0] or k[0, 1] + SMALL < x0:

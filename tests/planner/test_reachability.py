@@ -95,3 +95,20 @@ def test_without_a_timing_both_say_so(sd_start, sd_end):
     want, k_want = by_toppra(a, b, x_max, grid, sd_start, sd_end)
     assert sd is None and want is None
     assert np.isnan(k).any() == np.isnan(k_want).any()
+
+
+@pytest.mark.parametrize("spoil", ["row", "bound", "grid", "speed"])
+def test_undefined_limits_give_no_timing_not_nan(spoil):
+    grid = np.linspace(0.0, 2.0, 51)
+    a, b, x_max = np.ones((51, 1)), np.zeros((51, 1)), np.ones(51)
+    sd_start = 0.0
+    if spoil == "row":
+        a[20, 0] = np.nan
+    elif spoil == "bound":
+        x_max[30] = np.nan
+    elif spoil == "grid":
+        grid[10] = grid[9]
+    else:
+        sd_start = np.inf
+    sd, k = parameterize(a, b, x_max, grid, sd_start, 0.0)
+    assert sd is None and np.isnan(k).all()
