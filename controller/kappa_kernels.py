@@ -153,6 +153,46 @@ def kappa_columns(a, b, c):
     return _kappa_pqd(p, q, dot3(a, bc))
 
 
+#: Relative margin of :func:`kappa_at_least`: its bounds decide only where they clear the
+#: threshold by more than the rounding of the closed form (a few 1e-16), so that its answer
+#: agrees with :func:`kappa_columns` computed in floating point.
+_BOUND_MARGIN = 1.0 - 1e-9
+
+
+@jit_inline
+def _norm_bounds(a, b, c):
+    """What the squared norms of the columns a, b, c bound (:func:`kappa_at_least`):
+    (lambda_1 >= max(p / 3, the largest), lambda_3 <= the smallest)."""
+    na, nb, nc = dot3(a, a), dot3(b, b), dot3(c, c)
+    return max((na + nb + nc) * (1.0 / 3.0), na, nb, nc), min(na, nb, nc)
+
+
+@jit_inline
+def kappa_at_least(a, b, c, t2):
+    """True where the kappa of the 3x3 matrix A with columns a, b, c (3-tuples) is surely at
+    least sqrt(t2), decided from bounds without the cubic of :func:`_kappa_pqd` (False: not
+    sure). With lambda_1 >= lambda_2 >= lambda_3 the eigenvalues of A^T A, p, q, d as there and
+    m the largest squared 2x2 minor (docs/model.md, section 9):
+
+    - lambda_1 >= p / 3 and lambda_1 >= ||a||^2 (a diagonal entry of A^T A), likewise b, c;
+    - lambda_3 <= ||a||^2 (likewise b, c), lambda_3 <= 3 d^2 / q (q <= 3 lambda_1 lambda_2) and
+      lambda_3 <= d^2 / m (sigma_1 sigma_2 >= |a x b|, the area two columns span);
+
+    so kappa^2 = lambda_1 / lambda_3 >= the ratio of the two. Division-free: kappa^2 >= t2 is
+    sure where lambda_1's bound times the margin reaches t2 times any one of lambda_3's. The
+    columns' norms alone (no cross product) decide most cases, so they are tried first.
+    A singular A (d = 0) with t2 finite is sure (its kappa is inf)."""
+    low1, high3 = _norm_bounds(a, b, c)
+    low1 *= _BOUND_MARGIN
+    if low1 >= t2 * high3:
+        return True
+    ab, bc, ca = cross3(a, b), cross3(b, c), cross3(c, a)
+    mab, mbc, mca = dot3(ab, ab), dot3(bc, bc), dot3(ca, ca)
+    d = dot3(a, bc)
+    r = d * d
+    return low1 * (mab + mbc + mca) >= 3.0 * t2 * r or low1 * max(mab, mbc, mca) >= t2 * r
+
+
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def kappa_samples(b1, b2, eta, rp, out):
     """kappa (:func:`_kappa`) of samples b1, b2, eta (N,) into out (N,): what fieldplan.controller.kappa
@@ -221,17 +261,76 @@ def _wheel_axes(u0, u1, u2, rp):
 
 
 @jit_inline
+def compared_speed(speed, cp):
+    """The speed (m/s) at which :func:`choose_pair` compares the pairs: the motion's, or the
+    engagement speed (at least CHART_MIN_SPEED) when slower, so that a choice exists at rest."""
+    return max(abs(speed), cp[CP.ENGAGEMENT], CHART_MIN_SPEED)
+
+
+@jit_inline
+def _scaled_columns(u0, u1, u2, axes, at, pair, rp):
+    """The columns of the pair's delta_p (up to the rotation, which keeps kappa) at the state
+    for a motion of speed ``at``: Sigma_p, N_i eta, N_j eta (three 3-tuples) and whether the
+    chart is regular (sigma != 0)."""
+    i, j = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
+    _, _, _, _, sig, ni, nj, sigma = chart_of_axes(u0, u1, u2, axes[2 * i], axes[2 * i + 1], axes[2 * j],
+                                                   axes[2 * j + 1], pair, rp)
+    regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
+    eta = at / sigma if regular else 0.0
+    return sig, (ni[0] * eta, ni[1] * eta, ni[2] * eta), (nj[0] * eta, nj[1] * eta, nj[2] * eta), regular
+
+
+@jit_inline
+def _column_bound2(a, b, c):
+    """A lower bound of kappa^2 of the matrix with columns a, b, c from their norms alone
+    (:func:`kappa_at_least`'s first test): max(p / 3, the largest squared norm) over the
+    smallest squared norm (inf where a column vanishes)."""
+    low1, high3 = _norm_bounds(a, b, c)
+    return low1 / high3 if high3 > 0.0 else math.inf
+
+
+@jit_inline
 def choose_pair(u0, u1, u2, speed, previous, target, aiming, rp, cp):
     """The steering pair of the law at the motion speed * u: the controller's fixed pair, or the
     best-conditioned one (docs/model.md, section 9), kept while its score is within the
     hysteresis ratio of the best (:func:`_pair_score`: at low speed also where the wheels are
-    steered to). Pairs are compared at the speed, or at the engagement speed (at least
-    CHART_MIN_SPEED) when slower, so that a choice exists at rest; previous < 0: none yet."""
+    steered to). Pairs are compared at :func:`compared_speed`; previous < 0: none yet.
+
+    Returns (pair, score): the pair's score (kappa at the compared speed, inf where singular),
+    or -1.0 for a fixed pair (not scored).
+
+    The previous pair is kept without scoring the others exactly where each of them is surely
+    at least its score over the ratio (:func:`kappa_at_least`; a singular chart is): the same
+    choice as scoring all six, at a fraction of the cost.
+    """
     mode = int(cp[CP.PAIR_MODE])
     if mode >= 0:
-        return mode
-    at = max(abs(speed), cp[CP.ENGAGEMENT], CHART_MIN_SPEED)
+        return mode, -1.0
+    at = compared_speed(speed, cp)
     axes = _wheel_axes(u0, u1, u2, rp)                 # each wheel's once, for all six pairs
+    if previous >= 0:
+        # the others' bounds first: they do not wait for the previous pair's score
+        bound2 = math.inf
+        for p in range(N_PAIRS):
+            if p != previous:
+                a, b, c, regular = _scaled_columns(u0, u1, u2, axes, at, p, rp)
+                if regular:
+                    bound2 = min(bound2, _column_bound2(a, b, c))
+        k_prev = _pair_score(u0, u1, u2, axes, at, previous, target, aiming, rp)
+        t = k_prev / cp[CP.HYSTERESIS]
+        if t < math.inf:
+            t2 = t * t
+            if bound2 * _BOUND_MARGIN >= t2:
+                return previous, k_prev
+            kept = True
+            for p in range(N_PAIRS):
+                if p != previous:
+                    a, b, c, regular = _scaled_columns(u0, u1, u2, axes, at, p, rp)
+                    if regular and not kappa_at_least(a, b, c, t2):
+                        kept = False
+                        break
+            if kept:
+                return previous, k_prev
     best, k_best, k_prev = 0, math.inf, math.inf
     for p in range(N_PAIRS):
         k = _pair_score(u0, u1, u2, axes, at, p, target, aiming, rp)
@@ -240,8 +339,8 @@ def choose_pair(u0, u1, u2, speed, previous, target, aiming, rp, cp):
         if k < k_best:
             best, k_best = p, k
     if previous < 0 or previous == best:
-        return best
-    return previous if k_prev <= cp[CP.HYSTERESIS] * k_best else best
+        return best, k_best
+    return (previous, k_prev) if k_prev <= cp[CP.HYSTERESIS] * k_best else (best, k_best)
 
 
 @jit_entry
@@ -252,8 +351,10 @@ def pair_kappa_samples(u, speed, rp, cp, kappa, pair):
     previous = -1
     none = np.zeros(4)
     for k in range(u.shape[0]):
-        p = choose_pair(u[k, 0], u[k, 1], u[k, 2], speed[k], previous, none, False, rp, cp)
-        kappa[k] = chart_kappa(u[k, 0], u[k, 1], u[k, 2], speed[k], p, rp)
+        p, k_p = choose_pair(u[k, 0], u[k, 1], u[k, 2], speed[k], previous, none, False, rp, cp)
+        # the choice's score is this kappa where the compared speed is the sample's
+        kappa[k] = k_p if (k_p >= 0.0 and compared_speed(speed[k], cp) == abs(speed[k])) else \
+            chart_kappa(u[k, 0], u[k, 1], u[k, 2], speed[k], p, rp)
         pair[k] = p
         previous = p
 

@@ -11,9 +11,9 @@ kappa u gamma < 1, gamma the H-infinity norm of K (sI - (A - BK))^{-1} B.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from fieldplan import FieldplanError
+
 from .decoupling import decoupling_matrix, kappa
 from .params import RobotParams
 
@@ -42,7 +42,12 @@ def closed_loop_matrices(kp, kd):
 def loop_gain_hinf(kp, kd) -> float:
     """gamma = sup_w sigma_max(K (jw I - (A - BK))^{-1} B), the loop gain of the small-gain test.
 
-    Computed on a frequency grid and refined by a bounded scalar search around the grid's peak.
+    The loop of (15) is three decoupled double integrators under PD control, so the transfer
+    matrix is diagonal, T_i(s) = (kd_i s + kp_i) / (s^2 + kd_i s + kp_i), and gamma is the
+    largest of their peaks. |T(jw)|^2 = (kp^2 + kd^2 x) / ((kp - x)^2 + kd^2 x) with x = w^2 has
+    its one maximum on x > 0 where kd^2 x^2 + 2 kp^2 x - 2 kp^3 = 0, that is at
+    x = 2 kp / (1 + sqrt(1 + 2 kd^2 / kp)) (written without the cancellation of the textbook
+    root); so gamma is exact, with no frequency search.
 
     Parameters
     ----------
@@ -58,24 +63,15 @@ def loop_gain_hinf(kp, kd) -> float:
     ------
     RobustnessError
         If a gain is not positive and finite.
+
+    Examples
+    --------
+    >>> round(loop_gain_hinf(4.0, 4.0) ** 2, 12)      # the peak at w^2 = 2: 48 / 36
+    1.333333333333
     """
-    acl, b, k = closed_loop_matrices(kp, kd)
-    eye = np.eye(6)
-
-    def gain(w):
-        g = k @ np.linalg.solve(1j * w * eye - acl, b)
-        return np.linalg.svd(g, compute_uv=False)[0]
-
-    ws = np.concatenate([[0.0], np.logspace(-3, 3, 600)])
-    vals = np.array([gain(w) for w in ws])
-    i = int(np.argmax(vals))
-    lo, hi = ws[max(i - 1, 0)], ws[min(i + 1, len(ws) - 1)]
-    best = vals[i]
-    if hi > lo:
-        res = minimize_scalar(lambda w: -gain(w), bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-10})
-        best = max(best, -res.fun)
-    return float(best)
+    kp, kd = _gains(kp, kd)
+    x = 2.0 * kp / (1.0 + np.sqrt(1.0 + 2.0 * kd ** 2 / kp))
+    return float(np.sqrt(np.max((kp ** 2 + kd ** 2 * x) / ((kp - x) ** 2 + kd ** 2 * x))))
 
 
 def nonscalar_uncertainty(delta_g) -> float:

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+from fieldplan import FieldplanError
 from fieldplan import controller as C
 import fieldplan.controller.closed_loop as closed_loop_module
-from fieldplan.controller import RobotParams
+from fieldplan.controller import RobotParams, robustness
 from fieldplan.controller.control import LOW_SPEED, SINGULAR, TRACKING
 from fieldplan.controller.closed_loop import initial_state
 from fieldplan.controller.references import CurveReference
@@ -115,15 +116,24 @@ def test_inner_loop_shrinks_the_eta_uncertainty():
     assert g1 * nu_a == pytest.approx(p.effective_g1 * nu)
 
 
-def test_hinf_gain_against_the_double_integrator_closed_form():
-    for p_, d_ in [(4.0, 4.0), (1.0, 3.0), (9.0, 2.0)]:
-        x = (-p_ ** 2 + p_ * np.sqrt(p_ ** 2 + 2 * p_ * d_ ** 2)) / d_ ** 2     # peak w^2
-        gamma = np.sqrt((p_ ** 2 + d_ ** 2 * x) / ((p_ - x) ** 2 + d_ ** 2 * x))
-        assert C.loop_gain_hinf(p_, d_) == pytest.approx(gamma, rel=1e-6)
-    # per-axis gains: the worst axis counts
-    assert C.loop_gain_hinf((4, 4, 9), (4, 4, 2)) == pytest.approx(
-        max(C.loop_gain_hinf(4, 4), C.loop_gain_hinf(9, 2)), rel=1e-6)
-    assert C.certified_kappa_limit(4, 4, 0.06) == pytest.approx(1 / (np.sqrt(4 / 3) * 0.06), rel=1e-6)
+def test_hinf_gain_is_the_peak_of_the_state_space_transfer_matrix():
+    """gamma against sigma_max(K (jw I - (A - BK))^{-1} B) of the matrices of (15), swept over
+    frequency (a dense grid, then a fine one around its peak), for equal and per-axis gains;
+    and the paper's case: kp = kd = 4 peaks at |T|^2 = 4/3, a certified limit of 14.4."""
+    def swept(kp, kd):
+        acl, b, k = robustness.closed_loop_matrices(kp, kd)
+        def peak(ws):
+            return max(np.linalg.svd(k @ np.linalg.solve(1j * w * np.eye(6) - acl, b), compute_uv=False)[0]
+                       for w in ws)
+        ws = np.logspace(-3, 3, 3000)
+        w0 = ws[int(np.argmax([peak([w]) for w in ws]))]
+        return peak(np.linspace(w0 * 0.99, w0 * 1.01, 2001))
+    for p_, d_ in [(4.0, 4.0), (1.0, 3.0), (9.0, 2.0), (0.01, 50.0), ((4, 4, 9), (4, 4, 2))]:
+        assert C.loop_gain_hinf(p_, d_) == pytest.approx(swept(p_, d_), rel=1e-8)
+    assert C.loop_gain_hinf(4, 4) ** 2 == pytest.approx(4 / 3, rel=1e-14)
+    assert C.certified_kappa_limit(4, 4, 0.06) == pytest.approx(14.4, abs=0.05)
+    with pytest.raises(FieldplanError, match="positive gains"):
+        C.loop_gain_hinf(0.0, 4.0)
 
 
 def test_inequality_20_holds():

@@ -341,3 +341,68 @@ def test_with_six_pairs_kappa_is_bounded_for_every_motion():
         assert each.min(axis=1).max() < bound
         assert C.pair_kappa(tw, R0, C.ControllerSpec(steering_pair="best"))[0].max() < C.ControllerSpec().pair_hysteresis * bound
         assert each[:, 0].max() > 1e12
+
+
+def test_kappa_at_least_is_sound_and_decides_every_matrix_three_times_past_its_threshold():
+    """The bounds of kappa_at_least against an SVD: where it says 'surely at least' the SVD's
+    kappa is at least the threshold, and from its derivation (lambda_1 >= p / 3, lambda_3 <= 3
+    d^2 / q <= 3 lambda_3) it is sure wherever kappa is three times the threshold or more."""
+    from fieldplan.controller.kappa_kernels import kappa_at_least
+    rng = np.random.default_rng(11)
+    sure = decided = 0
+    for _ in range(3000):
+        u, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        v, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        s = np.sort(10.0 ** rng.uniform(-6, 2, 3))[::-1] * 10.0 ** rng.uniform(-3, 3)
+        a = (u * s) @ v.T
+        sv = np.linalg.svd(a, compute_uv=False)
+        kappa = sv[0] / sv[2]
+        t = kappa * 10.0 ** rng.uniform(-1.5, 0.5)
+        got = kappa_at_least(tuple(a[:, 0]), tuple(a[:, 1]), tuple(a[:, 2]), t * t)
+        if got:
+            sure += 1
+            assert kappa >= t * (1 - 1e-9), (kappa, t)
+        if kappa >= 3.0 * t * (1 + 1e-6):
+            decided += 1
+            assert got, (kappa, t, sv)
+    assert sure > 1000 and decided > 500
+    zero = (1.0, 0.0, 0.0)
+    assert kappa_at_least(zero, (0.0, 1.0, 0.0), (1.0, 1.0, 0.0), 1e6)   # singular: kappa is inf
+
+
+def brute_force_pair(twist, previous, ratio):
+    """The rule of docs/model.md, section 9 from the six pairs' SVD kappas: the best pair, or
+    the previous one while its kappa is within the ratio of the best; None where the rule's
+    comparison is within rounding (kappa_prev / best = ratio to 1e-9)."""
+    each = np.array([chart_kappa(twist, p) for p in PAIRS])
+    best = int(np.argmin(each))
+    if previous < 0 or previous == best:
+        return best
+    q = each[previous] / each[best]
+    if abs(q - ratio) < 1e-9 * ratio or np.sort(each)[1] <= each[best] * (1 + 1e-9):
+        return None
+    return previous if q <= ratio else best
+
+
+@pytest.mark.parametrize("ratio", [1.0, 2.0, 5.0])
+def test_the_pair_the_law_chooses_is_the_rule_applied_to_all_six_svd_kappas(ratio):
+    """The law's choice (which scores the other pairs only where bounds cannot exclude them)
+    against the rule applied to the six pairs' SVD kappas, for drawn motions whose translation
+    is above the engagement speed (below it the law also scores where the wheels are steered
+    to) and every previous pair (none, each of the six)."""
+    rng = np.random.default_rng(int(ratio * 10))
+    tw = rng.normal(0, 1, (400, 3)) * [0.8, 0.8, 0.6]
+    tw *= (rng.uniform(0.3, 1.5, len(tw)) / np.hypot(tw[:, 0], tw[:, 1]))[:, None]   # above the engagement speed
+    spec = C.ControllerSpec(steering_pair="best", pair_hysteresis=ratio)
+    ctl = C.FeedbackLinearizingController(R0, spec)
+    st = C.state_from_twist(np.zeros((len(tw), 3)), tw, R0)
+    ref = (np.zeros(3), np.array([0.5, 0.0, 0.0]), np.zeros(3))
+    compared = 0
+    for previous in range(-1, len(PAIRS)):
+        got = ctl.step(0.0, st, ref, previous_pair=np.full(len(tw), previous)).pair
+        for k in range(len(tw)):
+            want = brute_force_pair(tw[k], previous, ratio)
+            if want is not None:
+                compared += 1
+                assert got[k] == want, (previous, tw[k], got[k], want)
+    assert compared > 0.95 * 7 * len(tw)
