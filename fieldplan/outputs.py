@@ -127,14 +127,19 @@ def write_files(folder, files: dict) -> None:
         for name in names:
             atomic_write(os.path.join(folder, name), files[name])
         return
-    stop, failed = threading.Event(), []
+    stop, done, failed = threading.Event(), threading.Event(), []
 
     def background():
         try:
             atomic_write(os.path.join(folder, first), lambda fh: files[first](_StoppableFile(fh, stop)))
         except BaseException as exc:                # noqa: B902 (re-raised in the caller)
             failed.append(exc)
+        finally:
+            done.set()
 
+    # The caller waits on ``done``, not Thread.join: a signal's exception raised inside join
+    # can mark the thread finished while it still runs (CPython issue 90882), and the process
+    # would then end with the thread's temporary file left behind.
     worker = threading.Thread(target=background, name=f"write {first}", daemon=True)
     worker.start()
     try:
@@ -143,13 +148,24 @@ def write_files(folder, files: dict) -> None:
                 break
             if name != first:
                 atomic_write(os.path.join(folder, name), files[name])
-        worker.join()
+        done.wait()
     except BaseException:
         stop.set()
-        worker.join()
+        _wait_through_signals(done)                 # the writer stops at its next write
         raise
     if failed and not isinstance(failed[0], _Stopped):
         raise failed[0]
+
+
+def _wait_through_signals(event: threading.Event) -> None:
+    """Wait for ``event``; a further signal's exception meanwhile (a second Ctrl-C) does not cut
+    the wait short, which lasts until the writer's next write."""
+    while True:
+        try:
+            event.wait()
+            return
+        except BaseException:                       # noqa: BLE001, S112 (the first one is raised by the caller)
+            continue
 
 
 @contextlib.contextmanager

@@ -4,7 +4,10 @@ promises, checked from outside."""
 import math
 import os
 import signal
+import subprocess
+import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -85,6 +88,41 @@ def test_write_files_stops_the_writer_when_another_fails(tmp_path, failure):
         outputs.write_files(tmp_path, {"plan.bin": _slow_writer(2000, []), "a.txt": "a", "bad.bin": fail})
     assert time.perf_counter() - t0 < 2.0
     assert sorted(os.listdir(tmp_path)) == ["a.txt"]
+
+
+_SIGNALLED_WRITER = """
+import signal, sys, time
+from fieldplan import outputs
+from fieldplan.cli import _stop
+signal.signal(signal.SIGTERM, _stop)                     # the command line's handlers
+signal.signal(signal.SIGINT, signal.default_int_handler)
+def slow(fh):
+    for _ in range(600):
+        time.sleep(0.05)
+        fh.write(b"x" * 1024)
+try:
+    outputs.write_files(sys.argv[1], {"plan.bin": slow, "a.txt": "a"})
+except KeyboardInterrupt:
+    sys.exit(130)
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_plan_file_is_written_last_leaves_no_part_of_it(tmp_path, signum):
+    """A real signal to a process waiting for the plan file's thread (every other file
+    written): it ends within a second, with the other file whole and no temporary file of the
+    plan file (a signal raised inside Thread.join could mark the thread done while it ran)."""
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.Popen([sys.executable, "-c", _SIGNALLED_WRITER, str(out)])
+    deadline = time.monotonic() + 30
+    while not (out / "a.txt").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)                                     # now waiting for the writer
+    t0 = time.monotonic()
+    proc.send_signal(signum)
+    assert proc.wait(timeout=10) == 130 and time.monotonic() - t0 < 1.0
+    assert sorted(os.listdir(out)) == ["a.txt"]
 
 
 def test_write_files_raises_the_writer_s_error_and_writes_no_more(tmp_path):
