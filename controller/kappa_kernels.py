@@ -204,14 +204,23 @@ def kappa_samples(b1, b2, eta, rp, out):
         out[i] = _kappa(c1, s1, c2, s2, eta[i], rp)
 
 @jit_inline
+def _delta_columns(sig, ni, nj, sigma, speed):
+    """The columns of delta_p up to the rotation (which keeps kappa) for the motion of that
+    speed: Sigma_p, N_i eta, N_j eta with eta = speed / sigma (three 3-tuples), and whether the
+    chart is regular (sigma != 0; else eta is 0)."""
+    regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
+    eta = speed / sigma if regular else 0.0
+    return sig, (ni[0] * eta, ni[1] * eta, ni[2] * eta), (nj[0] * eta, nj[1] * eta, nj[2] * eta), regular
+
+
+@jit_inline
 def columns_kappa(sig, ni, nj, sigma, speed):
-    """kappa of delta_p (columns Sigma_p, N_i eta, N_j eta, eta = speed / sigma) for the motion
-    of that speed; inf where the chart is singular (sigma = 0)."""
+    """kappa of delta_p (:func:`_delta_columns`) for the motion of that speed; inf where the
+    chart is singular (sigma = 0)."""
     if not sigma * sigma > eq.SIGMA_SINGULAR_TOL2:
         return math.inf
-    eta = speed / sigma
-    return kappa_columns(sig, (ni[0] * eta, ni[1] * eta, ni[2] * eta),
-                          (nj[0] * eta, nj[1] * eta, nj[2] * eta))
+    a, b, c, _ = _delta_columns(sig, ni, nj, sigma, speed)
+    return kappa_columns(a, b, c)
 
 
 @jit_inline
@@ -268,16 +277,21 @@ def compared_speed(speed, cp):
 
 
 @jit_inline
+def score_is_kappa(score, speed, cp):
+    """Whether :func:`choose_pair`'s score is kappa of its pair's chart at the motion of this
+    speed: scored (>= 0) at that very speed (not raised to :func:`compared_speed`). Where the
+    law also steers towards a target the score is not kappa alone: the caller checks that."""
+    return score >= 0.0 and compared_speed(speed, cp) == abs(speed)
+
+
+@jit_inline
 def _scaled_columns(u0, u1, u2, axes, at, pair, rp):
-    """The columns of the pair's delta_p (up to the rotation, which keeps kappa) at the state
-    for a motion of speed ``at``: Sigma_p, N_i eta, N_j eta (three 3-tuples) and whether the
-    chart is regular (sigma != 0)."""
+    """:func:`_delta_columns` of the pair's chart at the state (the four wheels' axes ``axes``,
+    :func:`_wheel_axes`) for a motion of speed ``at``."""
     i, j = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
     _, _, _, _, sig, ni, nj, sigma = chart_of_axes(u0, u1, u2, axes[2 * i], axes[2 * i + 1], axes[2 * j],
                                                    axes[2 * j + 1], pair, rp)
-    regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
-    eta = at / sigma if regular else 0.0
-    return sig, (ni[0] * eta, ni[1] * eta, ni[2] * eta), (nj[0] * eta, nj[1] * eta, nj[2] * eta), regular
+    return _delta_columns(sig, ni, nj, sigma, at)
 
 
 @jit_inline
@@ -353,8 +367,8 @@ def pair_kappa_samples(u, speed, rp, cp, kappa, pair):
     for k in range(u.shape[0]):
         p, k_p = choose_pair(u[k, 0], u[k, 1], u[k, 2], speed[k], previous, none, False, rp, cp)
         # the choice's score is this kappa where the compared speed is the sample's
-        kappa[k] = k_p if (k_p >= 0.0 and compared_speed(speed[k], cp) == abs(speed[k])) else \
-            chart_kappa(u[k, 0], u[k, 1], u[k, 2], speed[k], p, rp)
+        kappa[k] = k_p if score_is_kappa(k_p, speed[k], cp) else chart_kappa(u[k, 0], u[k, 1], u[k, 2],
+                                                                          speed[k], p, rp)
         pair[k] = p
         previous = p
 

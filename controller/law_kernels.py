@@ -13,7 +13,7 @@ from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import kappa_kernels, kernel_base, layouts
-from .kappa_kernels import choose_pair, compared_speed, kappa_columns
+from .kappa_kernels import choose_pair, kappa_columns, score_is_kappa
 from .kernel_base import (PAIR_WHEELS, body_to_field, chart, cos_sin, decoupling_columns, distribute, dot3,
                           drift_terms, drive_terms, eta_of_twist, field_to_body, fold, jit, jit_entry,
                           pair_sigma_terms, solve3, wheel_angle, wheel_rate, wheel_velocity, wrap)
@@ -81,7 +81,7 @@ def command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
     v0 = xddr[0] + cp[CP.KD] * (xdr[0] - xd0) + cp[CP.KP] * e0 + al0
     v1 = xddr[1] + cp[CP.KD + 1] * (xdr[1] - xd1) + cp[CP.KP + 1] * e1 + al1
     v2 = xddr[2] + cp[CP.KD + 2] * (xdr[2] - xd2) + cp[CP.KP + 2] * e2
-    if score >= 0.0 and not low and compared_speed(spd, cp) == abs(spd):
+    if not low and score_is_kappa(score, spd, cp):
         kap = score          # the choice scored this chart at this speed (and no target: not low)
     else:
         kap = kappa_columns(sig, (n1[0] * eta, n1[1] * eta, n1[2] * eta),

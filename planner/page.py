@@ -20,7 +20,7 @@ import numpy as np
 
 from fieldplan.outputs import dumps_json, finite_or_none
 
-from .plots import ICR_STRAIGHT_M, direction_arrows
+from .plots import ICR_STRAIGHT_M, direction_arrows, turning_icr
 from .report import lonlat_of, survey_report
 from .timed_score import travel_direction
 from .verdicts import Verdict
@@ -59,7 +59,7 @@ def _leg_samples(leg, engagement_m_s: float) -> dict | None:
     way = travel_direction(smp["twist"], smp["v"])
     kappa = np.where(smp["v"] > engagement_m_s, smp["kappa"], np.nan)
     return {"x_m": _xy(smp["pose"][:, 0]), "y_m": _xy(smp["pose"][:, 1]), "s_m": _nulls(smp["s"], 3),
-            "kappa": _nulls(kappa, 4), "icr_distance_m": _nulls(np.where(smp["icr_distance_m"] < ICR_STRAIGHT_M, smp["icr_distance_m"], np.nan), 3),
+            "kappa": _nulls(kappa, 4), "icr_distance_m": _nulls(turning_icr(smp["icr_distance_m"]), 3),
             "direction": way.astype(int).tolist()}, smp, way
 
 

@@ -44,6 +44,17 @@ ICR_STRAIGHT_M = 1e3
 REVERSE_COLOUR = "#c71585"
 
 
+def turning_icr(icr_m):
+    """ICR distances (m) with those of straight driving (beyond :data:`ICR_STRAIGHT_M`, or inf)
+    as nan: what the pictures and the page draw.
+
+    >>> turning_icr(np.array([0.5, 2e3, np.inf])).tolist()
+    [0.5, nan, nan]
+    """
+    icr_m = np.asarray(icr_m, dtype=float)
+    return np.where(icr_m < ICR_STRAIGHT_M, icr_m, np.nan)
+
+
 def direction_arrows(smp, count: int = ARROWS_PER_LEG):
     """Where to draw arrows of the direction of travel along a sampled trajectory: ``count``
     points evenly spread by distance, where the robot moves.
@@ -165,8 +176,7 @@ def kappa_png(plan) -> bytes:
         s = s0 + smp["s"]
         k = np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan)
         a1.semilogy(s, k, lw=1, label=f"leg {leg.index}")
-        icr = smp["icr_distance_m"]
-        a2.semilogy(s, np.where(icr < ICR_STRAIGHT_M, icr, np.nan), lw=1)
+        a2.semilogy(s, turning_icr(smp["icr_distance_m"]), lw=1)
         a1.axvline(s0, color="0.85", lw=0.5)
         s0 += tr.path.length_m
     a1.axhline(plan.config.kappa_limit, color="red", ls="--", label="kappa limit")
