@@ -17,6 +17,8 @@ rad, lengths in m; ``rp`` is a robot packed as :class:`fieldplan.controller.layo
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba.extending import overload, register_jitable
 
@@ -68,6 +70,34 @@ def cos_sin(angle):
     t2 = t * t
     inv = 1.0 / (1.0 + t2)
     return (1.0 - t2) * inv, 2.0 * t * inv
+
+
+#: Taylor coefficients of sin(h) / h and cos(h) in h^2, to h^16 and h^18: their remainders are
+#: below 1e-19 on |h| <= pi/4.
+SIN_TAYLOR = np.array([(-1.0) ** k / math.factorial(2 * k + 1) for k in range(9)])
+COS_TAYLOR = np.array([(-1.0) ** k / math.factorial(2 * k) for k in range(10)])
+
+
+#: |h| up to which :func:`cos_sin_taylor` with ``short`` keeps the polynomials to h^7 and h^8:
+#: the remainders h^9 / 9! and h^10 / 10! are then below 1e-19 of sin h and cos h.
+SHORT_TAYLOR = 1.0 / 32.0
+
+
+@_formula
+def cos_sin_taylor(h, short=False):
+    """(cos, sin) of ``h`` for |h| <= pi/4 by the polynomials of :data:`SIN_TAYLOR` and
+    :data:`COS_TAYLOR` (Horner; ``short``: for |h| <= :data:`SHORT_TAYLOR`, their terms to h^7
+    and h^8): within an ulp or two, and no library call, so that a loop of them compiles to
+    SIMD instructions and a small turn costs a few multiply-adds."""
+    h2 = h * h
+    ns, nc = (3, 4) if short else (8, 9)
+    sh = SIN_TAYLOR[ns]
+    for j in range(ns - 1, -1, -1):
+        sh = sh * h2 + SIN_TAYLOR[j]
+    ch = COS_TAYLOR[nc]
+    for j in range(nc - 1, -1, -1):
+        ch = ch * h2 + COS_TAYLOR[j]
+    return ch, sh * h
 
 
 @_formula

@@ -16,8 +16,8 @@ from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import kernel_base, layouts
-from .kernel_base import (N_PAIRS, PAIR_WHEELS, chart, chart_of_axes, cos_sin, cross3, dot3, jit_entry,
-                          jit_inline, pair_sigma_terms, twist_dot, wheel_axis_at)
+from .kernel_base import (N_PAIRS, PAIR_WHEELS, chart, chart_of_axes, cos_sin, cos_sin_taylor, cross3, dot3,
+                          jit_entry, jit_inline, pair_sigma_terms, twist_dot, wheel_axis_at)
 from .layouts import ControllerPack as CP, RobotPack as RP
 
 #: Speed (m/s) at which the steering pairs are compared when the robot is slower (at rest every
@@ -35,10 +35,6 @@ _COS_THIRD_ACOS = np.array([
     -1.9510325998059317e-08, 2.7823204559010003e-09, -4.049388894375888e-10, 5.990392392655957e-11,
     -8.980856993751355e-12, 1.3616213419933693e-12, -2.07903869558753e-13, 3.2371766086438774e-14,
     -4.487638331116422e-15, 9.758276058547428e-16, 2.0451476769410778e-16])
-#: Taylor coefficients of sin(h) / h and cos(h) in h^2, to h^16 and h^18: below 1e-19 on
-#: |h| <= pi/4.
-_SIN_TAYLOR = np.array([(-1.0) ** k / math.factorial(2 * k + 1) for k in range(9)])
-_COS_TAYLOR = np.array([(-1.0) ** k / math.factorial(2 * k) for k in range(10)])
 _PI_LO = 1.2246467991473532e-16          # pi - float(pi), for the reduction mod pi
 
 
@@ -58,15 +54,7 @@ def _cos_sin_mod_pi(b):
     polynomials of the half angle: no library call, so that a loop of them compiles to SIMD
     instructions. kappa does not change when both of a wheel's cos and sin change sign."""
     k = math.floor(b * (1.0 / math.pi) + 0.5)
-    h = 0.5 * ((b - k * math.pi) - k * _PI_LO)
-    h2 = h * h
-    sh = _SIN_TAYLOR[8]
-    for j in range(7, -1, -1):
-        sh = sh * h2 + _SIN_TAYLOR[j]
-    sh *= h
-    ch = _COS_TAYLOR[9]
-    for j in range(8, -1, -1):
-        ch = ch * h2 + _COS_TAYLOR[j]
+    ch, sh = cos_sin_taylor(0.5 * ((b - k * math.pi) - k * _PI_LO))
     return (ch - sh) * (ch + sh), 2.0 * sh * ch
 
 

@@ -37,6 +37,7 @@ jit_inline = njit(cache=True, error_model="numpy", inline="always", fastmath={"c
 fold = jit(angles.wrap_mpi2_pi2_upper)
 wrap = jit(angles.wrap_mpi_pi_upper)
 cos_sin = jit_inline(eq.cos_sin)
+cos_sin_taylor = jit_inline(eq.cos_sin_taylor)
 wheel_velocity = jit(eq.wheel_velocity)
 body_to_field = jit(eq.body_to_field)
 field_to_body = jit(eq.field_to_body)

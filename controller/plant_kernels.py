@@ -15,7 +15,7 @@ from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import kernel_base, layouts
-from .kernel_base import (CHART_SIZE, PAIR_WHEELS, UNCERTAIN, body_to_field, chart, cos_sin,
+from .kernel_base import (CHART_SIZE, PAIR_WHEELS, UNCERTAIN, body_to_field, chart, cos_sin, cos_sin_taylor,
                           dot3, drive_terms, jit, jit_entry, jit_inline, pair_sigma_terms, twist_dot,
                           wheel_rate)
 from .layouts import Cmd, PlantPack as PP, RobotPack as RP
@@ -131,19 +131,19 @@ def derivative(kind, y, u, pp, rp, out):
     """
     ci, si = cos_sin(y[4])
     cj, sj = cos_sin(y[5])
-    derivative_cs(kind, y, ci, si, cj, sj, u, pp, rp, out)
+    c, s = cos_sin(y[2])
+    derivative_cs(kind, y, ci, si, cj, sj, c, s, u, pp, rp, out)
 
 
 @jit_inline
-def derivative_cs(kind, y, ci, si, cj, sj, u, pp, rp, out):
-    """:func:`derivative` with the pair's wheel angles given by their cos and sin (ci, si),
-    (cj, sj) instead of y[4:6]."""
+def derivative_cs(kind, y, ci, si, cj, sj, c, s, u, pp, rp, out):
+    """:func:`derivative` with the pair's wheel angles and the heading given by their cos and
+    sin (ci, si), (cj, sj), (c, s) instead of y[4:6] and y[2]."""
     pair = int(u[7])
-    th, eta = y[2], y[3]
+    eta = y[3]
     wi, wj = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
     sig, ni, nj = pair_sigma_terms(ci, si, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1],
                                     cj, sj, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
-    c, s = cos_sin(th)
     out[0], out[1] = body_to_field(c, s, sig[0] * eta, sig[1] * eta)
     out[2] = sig[2] * eta
     if kind == UNCERTAIN:
@@ -179,7 +179,9 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
     held, in the chart of their steering pair: x (State.SIZE,) is taken into the chart
     (:func:`to_chart`), advanced there (:func:`derivative`) and brought back
     (:func:`from_chart`), in place. The pair's wheel angles are integrated as turns from their
-    angles at x, whose cos and sin the chart gives (no angle is formed). Where the chart is
+    angles at x, whose cos and sin the chart gives (no angle is formed), and each stage's
+    heading is the heading at x turned (:func:`turned`: the stages' turns are small, so one
+    library call a step, for the heading at x). Where the chart is
     singular at x (the pair's command cannot act) the body keeps its twist, the speed drifting
     by Delta_f. kd (4, Chart.SIZE), acc, y (Chart.SIZE,) scratch."""
     pair = int(u[7])
@@ -197,32 +199,42 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
             x[j] = x[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
         return
     y[4], y[5] = 0.0, 0.0                 # the wheel angles counted from their angles at x
+    c, s = cos_sin(y[2])
     n = y.shape[0]
     for stage in range(4):
         if stage == 0:
             for j in range(n):
                 acc[j] = y[j]
-            derivative_cs(kind, acc, ci, si, cj, sj, u, pp, rp, kd[stage])
+            derivative_cs(kind, acc, ci, si, cj, sj, c, s, u, pp, rp, kd[stage])
         else:
             a = h if stage == 3 else 0.5 * h
             for j in range(n):
                 acc[j] = y[j] + a * kd[stage - 1, j]
-            ai, aj = _turned(ci, si, acc[4]), _turned(cj, sj, acc[5])
-            derivative_cs(kind, acc, ai[0], ai[1], aj[0], aj[1], u, pp, rp, kd[stage])
+            ai, aj = turned(ci, si, acc[4]), turned(cj, sj, acc[5])
+            ca, sa = turned(c, s, a * kd[stage - 1, 2])
+            derivative_cs(kind, acc, ai[0], ai[1], aj[0], aj[1], ca, sa, u, pp, rp, kd[stage])
     for j in range(n):
         y[j] = y[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
     if not (kind == UNCERTAIN and pp[PP.SERVO_TAU] > 0.0):
         # without a servo lag the wheels turn at the applied rates
         g2, g3 = (pp[PP.G2], pp[PP.G3]) if kind == UNCERTAIN else (1.0, 1.0)
         y[6], y[7] = u[1] * g2, u[2] * g3
-    ai, aj = _turned(ci, si, y[4]), _turned(cj, sj, y[5])
+    ai, aj = turned(ci, si, y[4]), turned(cj, sj, y[5])
     from_chart_cs(y, ai[0], ai[1], aj[0], aj[1], pair, rp, x)
 
 
 @jit_inline
-def _turned(c, s, turn):
-    """(cos, sin) of an angle whose (cos, sin) is (c, s), turned by ``turn`` (rad)."""
-    ct, st = cos_sin(turn)
+def turned(c, s, turn):
+    """(cos, sin) of an angle whose (cos, sin) is (c, s), turned by ``turn`` (rad): a turn of
+    at most pi/4 (any within a step) by its Taylor polynomials (:func:`fieldplan.controller.
+    equations.cos_sin_taylor`), a larger one by :func:`fieldplan.controller.equations.cos_sin`."""
+    a = abs(turn)
+    if a <= eq.SHORT_TAYLOR:
+        ct, st = cos_sin_taylor(turn, True)
+    elif a <= 0.25 * math.pi:
+        ct, st = cos_sin_taylor(turn, False)
+    else:
+        ct, st = cos_sin(turn)
     return c * ct - s * st, s * ct + c * st
 
 

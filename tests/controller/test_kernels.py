@@ -317,6 +317,36 @@ def test_cos_sin_mod_pi_is_cos_sin_up_to_a_common_sign():
     np.testing.assert_allclose(np.hypot(got[:, 0], got[:, 1]), 1.0, rtol=0, atol=4e-16)
 
 
+def test_cos_sin_taylor_is_cos_and_sin_to_an_ulp():
+    """Both polynomials against the library's cos and sin (correctly rounded to within an ulp):
+    the long one on |h| <= pi/4, the short one on |h| <= 1/32, where its dropped terms are
+    below 1e-19 of the values; the short one would be off beyond its range."""
+    from fieldplan.controller import equations as eq
+    from fieldplan.controller.kernel_base import cos_sin_taylor
+    for short, top in ((False, np.pi / 4), (True, eq.SHORT_TAYLOR)):
+        h = np.concatenate([np.linspace(-top, top, 20001), [0.0, -0.0, 1e-300, 5e-324, top, -top]])
+        for got in (np.column_stack(eq.cos_sin_taylor(h, short)),           # the formula on arrays
+                    np.array([cos_sin_taylor(x, short) for x in h])):       # compiled, for scalars
+            assert np.all(np.abs(got[:, 0] - np.cos(h)) <= 2.3e-16)
+            assert np.all(np.abs(got[:, 1] - np.sin(h)) <= 2 * np.spacing(np.abs(np.sin(h))))
+            assert np.all(np.signbit(got[:, 1]) == np.signbit(h))
+    c, s = eq.cos_sin_taylor(np.array([0.3]), True)
+    assert abs(s[0] - np.sin(0.3)) > 1e-11              # the short one is only good where it says
+
+
+def test_the_plants_turn_is_a_rotation_by_the_turn():
+    """A turn of (cos, sin) of a by t is (cos, sin) of a + t: small turns (the polynomials), up
+    to pi/4 and beyond (the library), and a nan turn gives nan."""
+    from fieldplan.controller.plant_kernels import turned
+    rng = np.random.default_rng(3)
+    a = rng.uniform(-np.pi, np.pi, 3000)
+    t = np.concatenate([rng.uniform(-0.03, 0.03, 1000), rng.uniform(-0.8, 0.8, 1000), rng.uniform(-9, 9, 1000)])
+    got = np.array([turned(math.cos(x), math.sin(x), y) for x, y in zip(a, t)])
+    np.testing.assert_allclose(got[:, 0], np.cos(a + t), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(got[:, 1], np.sin(a + t), rtol=0, atol=1e-15)
+    assert np.isnan(turned(1.0, 0.0, math.nan)).all()
+
+
 def test_kappa_of_the_loop_and_of_the_api_agree():
     """fieldplan.controller.kappa (the sample loop, with fused multiply-adds) and the law's kappa (the
     closed loop's) are the one kernel: equal to rounding."""
