@@ -10,10 +10,13 @@ from __future__ import annotations
 import abc
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.special import erf
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 from ._arrays import ModelInputError
 
@@ -91,6 +94,8 @@ def positions_along(theta, length_m: float, step_m: float) -> CubicSpline:
     ds = np.diff(s)
     x = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(th[1:]) + np.cos(th[:-1])) * ds)])
     y = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(th[1:]) + np.sin(th[:-1])) * ds)])
+    # imported here: only the test curves need it (scipy.interpolate takes 0.2 s to import)
+    from scipy.interpolate import CubicSpline
     return CubicSpline(s, np.stack([x, y], -1))
 
 
@@ -230,7 +235,7 @@ class CurveReference(CurvaturePath):
     min_radius_m: float = 0.6
     straight_m: float = 5.0
     ramp_m: float = 0.3
-    _spline: CubicSpline = dataclasses.field(init=False, repr=False, compare=False)
+    _spline: object = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for name in ("speed_m_s", "min_radius_m", "straight_m"):

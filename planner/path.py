@@ -10,11 +10,12 @@ import math
 
 import numpy as np
 import shapely
-from scipy.interpolate import PPoly
 from scipy.linalg import solveh_banded
 
 from fieldplan.angles import wrap_mpi_pi
 from fieldplan.errors import FieldplanError
+
+from .spline import Spline
 
 #: Resampling step of raw poses before the spline fit (m of s).
 FIT_STEP_M = 0.05
@@ -41,7 +42,7 @@ class SmoothPath:
 
     Parameters
     ----------
-    spline : scipy.interpolate.PPoly
+    spline : fieldplan.planner.spline.Spline
         The three components (x, y, theta) over s.
     length : float
         The arc length, m.
@@ -58,8 +59,11 @@ class SmoothPath:
         return self._here if self._kept is None else self._kept.shared(_with_derivatives)
 
     @property
-    def _spline(self):
+    def spline(self):
+        """The path's :class:`~fieldplan.planner.spline.Spline` (x, y, theta over s)."""
         return self._d[0]
+
+    _spline = spline
 
     def keep_in(self, spool) -> None:
         """Keep the spline on disk (:class:`fieldplan.planner.spool.Spool`) instead of in memory:
@@ -82,7 +86,7 @@ class SmoothPath:
         >>> from scipy.interpolate import CubicSpline
         >>> from fieldplan.planner.spool import Spool
         >>> sp = CubicSpline([0.0, 1.0, 2.0], np.array([[0.0, 0, 0], [1.0, 0.5, 0], [2.0, 0, 0]]))
-        >>> p = SmoothPath(PPoly(sp.c, sp.x), 2.0)
+        >>> p = SmoothPath(Spline(sp.c, sp.x), 2.0)
         >>> before = p(np.array([0.3, 1.7]), 1)
         >>> p.keep_in(Spool())
         >>> bool(np.array_equal(p(np.array([0.3, 1.7]), 1), before))
@@ -154,7 +158,7 @@ class SmoothPath:
         --------
         >>> from scipy.interpolate import CubicSpline
         >>> sp = CubicSpline([0.0, 1.0, 2.0], np.array([[0.0, 0, 0], [1.0, 0.5, 0], [2.0, 0, 0]]))
-        >>> p = SmoothPath(PPoly(sp.c, sp.x), 2.0)
+        >>> p = SmoothPath(Spline(sp.c, sp.x), 2.0)
         >>> bool(np.allclose(p.after(0.5)(np.array([0.0, 1.2])), p(np.array([0.5, 1.7]))))
         True
         """
@@ -163,10 +167,10 @@ class SmoothPath:
         i = int(np.clip(np.searchsorted(x, s0, side="right") - 1, 0, len(x) - 2))
         k = c.shape[0]
         first = np.stack([self._spline.derivative(m)(s0) / math.factorial(m) if m else self._spline(s0)
-                          for m in range(k)])[::-1]             # highest power first, as PPoly keeps them
+                          for m in range(k)])[::-1]             # highest power first, as a Spline keeps them
         cc = np.concatenate([first[:, None, :], c[:, i + 1:, :]], axis=1)
         xx = np.concatenate([[s0], x[i + 1:]]) - s0
-        return SmoothPath(PPoly(cc, xx), self.length_m - s0)
+        return SmoothPath(Spline(cc, xx), self.length_m - s0)
 
     def shifted(self, offset) -> "SmoothPath":
         """The same path moved by a constant offset: the constant term of every piece moves, the
@@ -184,10 +188,10 @@ class SmoothPath:
         """
         c = self._spline.c.copy()
         c[-1] += np.asarray(offset, dtype=float)
-        return SmoothPath(PPoly(c, self._spline.x), self.length_m)
+        return SmoothPath(Spline(c, self._spline.x), self.length_m)
 
 
-def smoothing_spline(x, y, w, lam) -> PPoly:
+def smoothing_spline(x, y, w, lam) -> Spline:
     """The natural cubic smoothing spline of data y (n, d) at knots x (n,) with weights w (n,):
     the minimizer of sum_i w_i |y_i - f(x_i)|^2 + lam int |f''|^2 (the problem of
     scipy.interpolate.make_smoothing_spline, solved for all d columns at once).
@@ -195,7 +199,7 @@ def smoothing_spline(x, y, w, lam) -> PPoly:
     Reinsch's method: with h the knot spacings, Q (n, n - 2) the second-difference matrix and R
     (n - 2, n - 2) the tridiagonal Gram matrix of the natural spline's second derivatives
     gamma, (R + lam Q^T W^-1 Q) gamma = Q^T y is a banded (pentadiagonal) positive definite
-    system, and the fitted values are g = y - lam W^-1 Q gamma. Returns a PPoly over x."""
+    system, and the fitted values are g = y - lam W^-1 Q gamma. Returns a Spline over x."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     y2 = y.reshape(len(x), -1)
@@ -222,7 +226,7 @@ def smoothing_spline(x, y, w, lam) -> PPoly:
     c[1] = gamma[:-1] / 2.0
     c[2] = (g[1:] - g[:-1]) / hh - hh * (2.0 * gamma[:-1] + gamma[1:]) / 6.0
     c[3] = g[:-1]
-    return PPoly(c.reshape((4, len(h)) + y.shape[1:]), x)
+    return Spline(c.reshape((4, len(h)) + y.shape[1:]), x)
 
 
 def parameter(poses: np.ndarray, rho: float) -> np.ndarray:
@@ -281,7 +285,7 @@ def outline(path) -> np.ndarray:
     --------
     >>> from scipy.interpolate import CubicSpline
     >>> sp = CubicSpline([0.0, 5.0, 10.0], np.array([[0.0, 0, 0], [5.0, 0, 0], [10.0, 0, 0]]))
-    >>> outline(SmoothPath(PPoly(sp.c, sp.x), 10.0)).tolist()      # a straight run: its ends
+    >>> outline(SmoothPath(Spline(sp.c, sp.x), 10.0)).tolist()      # a straight run: its ends
     [[0.0, 0.0], [10.0, 0.0]]
     """
     xy = path(fine_grid(path.length_m, OUTLINE_STEP_M), 0)[:, :2]
@@ -325,7 +329,7 @@ class PiecewisePath:
         Examples
         --------
         >>> from scipy.interpolate import CubicSpline
-        >>> line = SmoothPath(PPoly(CubicSpline([0.0, 2.0], np.array([[0.0, 0, 0], [2.0, 0, 0]])).c, [0.0, 2.0]), 2.0)
+        >>> line = SmoothPath(Spline(CubicSpline([0.0, 2.0], np.array([[0.0, 0, 0], [2.0, 0, 0]])).c, [0.0, 2.0]), 2.0)
         >>> rest = PiecewisePath([line, line.shifted([2.0, 0.0, 0.0])]).after(1.5)
         >>> len(rest.pieces), rest.length_m, rest(np.array([0.0, 0.5]))[:, 0].tolist()
         (2, 2.5, [1.5, 2.0])
@@ -375,7 +379,7 @@ def nearest_s(path, pose, rho: float, step_m: float = 0.05) -> float:
     Examples
     --------
     >>> from scipy.interpolate import CubicSpline
-    >>> line = SmoothPath(PPoly(CubicSpline([0.0, 2.0], np.array([[0.0, 0, 0], [2.0, 0, 0]])).c, [0.0, 2.0]), 2.0)
+    >>> line = SmoothPath(Spline(CubicSpline([0.0, 2.0], np.array([[0.0, 0, 0], [2.0, 0, 0]])).c, [0.0, 2.0]), 2.0)
     >>> round(nearest_s(line, [0.7311, 0.2, 0.0], 0.8), 3)
     0.731
     """

@@ -19,7 +19,6 @@ import zipfile
 import numpy as np
 import shapely
 from pyproj import Transformer
-from scipy.interpolate import PPoly
 
 from fieldplan import __version__
 from fieldplan.controller import RobotParams
@@ -30,6 +29,7 @@ from fieldplan.outputs import atomic_write
 from .config import PlanConfig
 from .path import PiecewisePath, SmoothPath
 from .rails import Rail
+from .spline import Spline
 from .results import Candidate, LegPlan, SurveyPlan
 from .scoring import Score
 from .timed_score import TimedScore
@@ -136,14 +136,14 @@ def _path_out(arrays, path):
     if path is None:
         return None
     pieces = path.pieces if isinstance(path, PiecewisePath) else [path]
-    out = [{"c": arrays.add(p._spline.c), "x": arrays.add(p._spline.x), "length_m": _num(p.length_m)} for p in pieces]
+    out = [{"c": arrays.add(p.spline.c), "x": arrays.add(p.spline.x), "length_m": _num(p.length_m)} for p in pieces]
     return {"pieces": out, "chain": isinstance(path, PiecewisePath)}
 
 
 def _path_in(npz, d):
     if d is None:
         return None
-    pieces = [SmoothPath(PPoly(npz[p["c"]], npz[p["x"]]), float(p["length_m"])) for p in d["pieces"]]
+    pieces = [SmoothPath(Spline(npz[p["c"]], npz[p["x"]]), float(p["length_m"])) for p in d["pieces"]]
     return PiecewisePath(pieces) if d["chain"] else pieces[0]
 
 
