@@ -139,38 +139,57 @@ def derivative(kind, y, u, pp, rp, out):
 def derivative_cs(kind, y, ci, si, cj, sj, c, s, u, pp, rp, out):
     """:func:`derivative` with the pair's wheel angles and the heading given by their cos and
     sin (ci, si), (cj, sj), (c, s) instead of y[4:6] and y[2]."""
+    d = _rates(kind, y[3], y[6], y[7], ci, si, cj, sj, c, s, u, pp, rp)
+    for j in range(8):
+        out[j] = d[j]
+
+
+@jit_inline
+def _rates(kind, eta, rate_i, rate_j, ci, si, cj, sj, c, s, u, pp, rp):
+    """:func:`derivative_cs` as an 8-tuple, from the chart coordinates it reads (eta and the
+    pair's actual steering rates) and the cos and sin of the angles."""
     pair = int(u[7])
-    eta = y[3]
     wi, wj = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
     sig, ni, nj = pair_sigma_terms(ci, si, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1],
                                     cj, sj, rp[RP.XY + 2 * wj], rp[RP.XY + 2 * wj + 1])
-    out[0], out[1] = body_to_field(c, s, sig[0] * eta, sig[1] * eta)
-    out[2] = sig[2] * eta
+    d0, d1 = body_to_field(c, s, sig[0] * eta, sig[1] * eta)
+    d2 = sig[2] * eta
     if kind == UNCERTAIN:
         zc1, zc2 = u[1] * pp[PP.G2], u[2] * pp[PP.G3]
         tau = pp[PP.SERVO_TAU]
-        out[3] = pp[PP.DELTA_F] * eta + pp[PP.G1_EFFECTIVE] * u[0]
+        d3 = pp[PP.DELTA_F] * eta + pp[PP.G1_EFFECTIVE] * u[0]
         if tau > 0.0:
-            out[4], out[5] = y[6], y[7]
-            out[6] = (zc1 - y[6]) / tau
-            out[7] = (zc2 - y[7]) / tau
-        else:
-            out[4], out[5] = zc1, zc2
-            out[6], out[7] = 0.0, 0.0
-    else:
-        j1sig, ms, h1 = drive_terms(sig, rp)
-        r = rp[RP.R]
-        scale, force = pp[PP.MASS_SCALE], pp[PP.ROLL_FORCE]
-        gen = j1sig[0] / r * u[3] + j1sig[1] / r * u[4] + j1sig[2] / r * u[5] + j1sig[3] / r * u[6]
-        if force > 0.0:
-            roll = 0.0
-            for i in range(4):
-                roll += math.tanh(j1sig[i] * eta / 0.01) * j1sig[i]
-            gen -= force * scale * roll
-        phi_1, phi_2 = dot3(ms, ni), dot3(ms, nj)
-        out[3] = (gen - (phi_1 * u[1] + phi_2 * u[2]) * eta * scale) / (h1 * scale)
-        out[4], out[5] = u[1], u[2]
-        out[6], out[7] = 0.0, 0.0
+            return d0, d1, d2, d3, rate_i, rate_j, (zc1 - rate_i) / tau, (zc2 - rate_j) / tau
+        return d0, d1, d2, d3, zc1, zc2, 0.0, 0.0
+    j1sig, ms, h1 = drive_terms(sig, rp)
+    r = rp[RP.R]
+    scale, force = pp[PP.MASS_SCALE], pp[PP.ROLL_FORCE]
+    gen = j1sig[0] / r * u[3] + j1sig[1] / r * u[4] + j1sig[2] / r * u[5] + j1sig[3] / r * u[6]
+    if force > 0.0:
+        roll = 0.0
+        for i in range(4):
+            roll += math.tanh(j1sig[i] * eta / 0.01) * j1sig[i]
+        gen -= force * scale * roll
+    phi_1, phi_2 = dot3(ms, ni), dot3(ms, nj)
+    d3 = (gen - (phi_1 * u[1] + phi_2 * u[2]) * eta * scale) / (h1 * scale)
+    return d0, d1, d2, d3, u[1], u[2], 0.0, 0.0
+
+
+@jit_inline
+def _stage(y, a, k):
+    """y + a k of two 8-tuples."""
+    return (y[0] + a * k[0], y[1] + a * k[1], y[2] + a * k[2], y[3] + a * k[3],
+            y[4] + a * k[4], y[5] + a * k[5], y[6] + a * k[6], y[7] + a * k[7])
+
+
+@jit_inline
+def _stage_rates(kind, y, a, k, ci, si, cj, sj, c, s, u, pp, rp):
+    """The rates (:func:`_rates`) at the stage y + a k of RK4 (8-tuples), its wheel angles and
+    heading the step's start turned by the stage's increments (:func:`turned`)."""
+    acc = _stage(y, a, k)
+    ai, aj = turned(ci, si, acc[4]), turned(cj, sj, acc[5])
+    ca, sa = turned(c, s, a * k[2])
+    return acc, _rates(kind, acc[3], acc[6], acc[7], ai[0], ai[1], aj[0], aj[1], ca, sa, u, pp, rp)
 
 
 @jit
@@ -198,23 +217,16 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
         for j in range(4):
             x[j] = x[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
         return
-    y[4], y[5] = 0.0, 0.0                 # the wheel angles counted from their angles at x
-    c, s = cos_sin(y[2])
-    n = y.shape[0]
-    for stage in range(4):
-        if stage == 0:
-            for j in range(n):
-                acc[j] = y[j]
-            derivative_cs(kind, acc, ci, si, cj, sj, c, s, u, pp, rp, kd[stage])
-        else:
-            a = h if stage == 3 else 0.5 * h
-            for j in range(n):
-                acc[j] = y[j] + a * kd[stage - 1, j]
-            ai, aj = turned(ci, si, acc[4]), turned(cj, sj, acc[5])
-            ca, sa = turned(c, s, a * kd[stage - 1, 2])
-            derivative_cs(kind, acc, ai[0], ai[1], aj[0], aj[1], ca, sa, u, pp, rp, kd[stage])
-    for j in range(n):
-        y[j] = y[j] + (h / 6.0) * (kd[0, j] + 2.0 * kd[1, j] + 2.0 * kd[2, j] + kd[3, j])
+    # the stages in locals (8-tuples), not in the scratch arrays: nothing is stored and read back
+    y0 = (y[0], y[1], y[2], y[3], 0.0, 0.0, y[6], y[7])   # the wheel angles counted from their angles at x
+    c, s = cos_sin(y0[2])
+    k0 = _rates(kind, y0[3], y0[6], y0[7], ci, si, cj, sj, c, s, u, pp, rp)
+    _, k1 = _stage_rates(kind, y0, 0.5 * h, k0, ci, si, cj, sj, c, s, u, pp, rp)
+    _, k2 = _stage_rates(kind, y0, 0.5 * h, k1, ci, si, cj, sj, c, s, u, pp, rp)
+    _, k3 = _stage_rates(kind, y0, h, k2, ci, si, cj, sj, c, s, u, pp, rp)
+    h6 = h / 6.0
+    for j in range(8):
+        y[j] = y0[j] + h6 * (k0[j] + 2.0 * k1[j] + 2.0 * k2[j] + k3[j])
     if not (kind == UNCERTAIN and pp[PP.SERVO_TAU] > 0.0):
         # without a servo lag the wheels turn at the applied rates
         g2, g3 = (pp[PP.G2], pp[PP.G3]) if kind == UNCERTAIN else (1.0, 1.0)
