@@ -154,7 +154,7 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
     for label, r in (("fieldplan", fp), ("car-like Reeds-Shepp", cl)):
         print(f"| {label} | {r['kappa']:.3g} | {r['icr']:.2f} | {r['duration']:.0f} | {r['length']:.0f} | {r['time']:.1f} |")
     print()
-    print(f"planning time fieldplan / car-like: {fp['time'] / cl['time']:.2f} (target <= 2; and <= 15 s); "
+    print(f"planning time fieldplan / car-like: {fp['time'] / cl['time']:.2f} (target <= 1.0 in the median of --repeat); "
           f"each includes building the field's indexes, {t_index:.2f} s")
     if len(pairs) > 1:
         ratios = [a / b for a, b in pairs]
@@ -184,7 +184,7 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
         if not same:
             print(f"  leg {i}: plan_leg alone differs from the survey's leg")
     print(f"fieldplan.planner.plan_leg on each leg: median {np.median(times):.2f} s, max {max(times):.2f} s "
-          f"(targets 0.5 and 2 s)")
+          f"(targets: median <= 0.15 s, max <= 0.5 s)")
 
 
 if __name__ == "__main__":

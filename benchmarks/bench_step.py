@@ -38,6 +38,10 @@ from fieldplan.controller.plant_kernels import plant_inputs, plant_steps
 from fieldplan.controller.references import CurveReference
 
 
+#: The cost a step may have on this machine, the law's and the plant's (ns).
+TARGET_NS = {"law": 390, "plant": 450}
+
+
 def recorded(x0, tables, rp, cp, plant, dt):
     """One run stepped from Python with the compiled law and plant step (what
     fieldplan.controller.Tracker and the robot's loop do): the chart-free states (N,
@@ -135,6 +139,9 @@ def main(repeat=100, baseline=None, rounds=3):
         print(f"{side:<10}{pair:<7}{f['law']:7.0f}{f['plant']:7.0f}{f['loop']:7.0f}"
               f"   commands against the stepped run's {f['commands_diff']:.0e}, "
               f"its max error against simulate's {f['error_diff']:.0e} m")
+    print(f"targets for either pair: law <= {TARGET_NS['law']} ns, plant <= {TARGET_NS['plant']} ns a step: "
+          + ", ".join(f"{pair} {'met' if all(best[('this', pair)][k] <= v for k, v in TARGET_NS.items()) else 'not met'}"
+                      for pair in ("paper", "best")))
     if baseline:
         for pair in ("paper", "best"):
             a, b = best[("this", pair)], best[("baseline", pair)]
