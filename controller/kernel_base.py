@@ -60,30 +60,29 @@ PAIR_WHEELS = np.array(STEERING_PAIRS, dtype=np.int64) - 1
 N_PAIRS = len(STEERING_PAIRS)
 
 
-@jit_inline
-def solve3(a, b, c, rhs):
-    """x (3-tuple) with [a b c] x = rhs, the 3x3 matrix given by its columns a, b, c (3-tuples),
-    by Gaussian elimination with partial pivoting (LAPACK's getrf/getrs: the row of the largest
-    magnitude first, the first of equals), in locals: rows of (m_i0, m_i1, m_i2, rhs_i)."""
-    r0, r1, r2 = (a[0], b[0], c[0], rhs[0]), (a[1], b[1], c[1], rhs[1]), (a[2], b[2], c[2], rhs[2])
-    if abs(r1[0]) > abs(r0[0]):
-        if abs(r2[0]) > abs(r1[0]):
-            r0, r2 = r2, r0
-        else:
-            r0, r1 = r1, r0
-    elif abs(r2[0]) > abs(r0[0]):
-        r0, r2 = r2, r0
-    f1, f2 = r1[0] / r0[0], r2[0] / r0[0]
-    r1 = (r1[0], r1[1] - f1 * r0[1], r1[2] - f1 * r0[2], r1[3] - f1 * r0[3])
-    r2 = (r2[0], r2[1] - f2 * r0[1], r2[2] - f2 * r0[2], r2[3] - f2 * r0[3])
-    if abs(r2[1]) > abs(r1[1]):
-        r1, r2 = r2, r1
-    f = r2[1] / r1[1]
-    m22, b2 = r2[2] - f * r1[2], r2[3] - f * r1[3]
-    x2 = b2 / m22
-    x1 = (r1[3] - r1[2] * x2) / r1[1]
-    x0 = ((r0[3] - r0[1] * x1) - r0[2] * x2) / r0[0]
-    return x0, x1, x2
+@jit
+def solve3(m, b, out):
+    """m (3, 3) x = b by Gaussian elimination with partial pivoting (LAPACK's getrf/getrs);
+    m and b are overwritten."""
+    for k in range(3):
+        p = k
+        for i in range(k + 1, 3):
+            if abs(m[i, k]) > abs(m[p, k]):
+                p = i
+        if p != k:
+            for j in range(3):
+                m[k, j], m[p, j] = m[p, j], m[k, j]
+            b[k], b[p] = b[p], b[k]
+        for i in range(k + 1, 3):
+            f = m[i, k] / m[k, k]
+            for j in range(k + 1, 3):
+                m[i, j] -= f * m[k, j]
+            b[i] -= f * b[k]
+    for i in range(2, -1, -1):
+        s = b[i]
+        for j in range(i + 1, 3):
+            s -= m[i, j] * out[j]
+        out[i] = s / m[i, i]
 
 
 

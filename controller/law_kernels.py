@@ -15,7 +15,7 @@ from . import equations as eq
 from . import kappa_kernels, kernel_base, layouts
 from .kappa_kernels import choose_pair, kappa_columns, score_is_kappa
 from .kernel_base import (PAIR_WHEELS, body_to_field, chart, cos_sin, decoupling_columns, distribute, dot3,
-                          drift_terms, drive_terms, eta_of_twist, field_to_body, fold, jit_entry, jit_inline,
+                          drift_terms, drive_terms, eta_of_twist, field_to_body, fold, jit, jit_entry,
                           pair_sigma_terms, solve3, wheel_angle, wheel_rate, wheel_velocity, wrap)
 from .layouts import LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP, RobotPack as RP
 
@@ -24,8 +24,8 @@ from .layouts import LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP, R
 REST_STEER_M_S = 0.05
 
 
-@jit_inline
-def command(st, xr, xdr, xddr, steer, previous, rp, cp, vec, cmd):
+@jit
+def command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
     """The law of Section 2 with feed-forward (docs/model.md, sections 3, 4.6, 6, 9) for one
     state, in the chart of the steering pair :func:`choose_pair` gives.
 
@@ -34,7 +34,8 @@ def command(st, xr, xdr, xddr, steer, previous, rp, cp, vec, cmd):
     wheels steered towards the reference's, nu the law projected on Sigma_p); where kappa
     exceeds the controller's limit no inverse (status SINGULAR). st (>= 7,) the chart-free
     state (fieldplan.controller.layouts.State); xr, xdr, xddr (3,) reference; steer (4,) wheel angles at
-    rest (nan: none); previous: the pair of the last command (-1: none); vec (10,) scratch. Writes cmd (Cmd.SIZE,), laid out as fieldplan.controller.layouts.Cmd.
+    rest (nan: none); previous: the pair of the last command (-1: none); mat (3, 3), vec (10,)
+    scratch. Writes cmd (Cmd.SIZE,), laid out as fieldplan.controller.layouts.Cmd.
     """
     th, spd, u0, u1, u2 = st[2], st[3], st[4], st[5], st[6]
     c, s = cos_sin(th)
@@ -90,7 +91,13 @@ def command(st, xr, xdr, xddr, steer, previous, rp, cp, vec, cmd):
     if not low and not sing:
         # delta_p(chi) of (16): columns R^T Sigma_p, R^T N_i eta, R^T N_j eta
         cols = decoupling_columns(c, s, sig, n1, n2, eta)
-        nu, z1, z2 = solve3(cols[0], cols[1], cols[2], (v0, v1, v2))
+        for j in range(3):
+            for i in range(3):
+                mat[i, j] = cols[j][i]
+        b, u = vec[4:7], vec[7:10]
+        b[0], b[1], b[2] = v0, v1, v2
+        solve3(mat, b, u)
+        nu, z1, z2 = u[0], u[1], u[2]
     elif low:
         # the reference's eta in the pair's chart (its wheels along the reference's velocity)
         vx, vy = wheel_velocity(tw0, tw1, tw2, rp[RP.XY + 2 * wi], rp[RP.XY + 2 * wi + 1])
@@ -145,9 +152,9 @@ def commands(st, xi, xd, xdd, steer, previous, rp, cp, out):
     """The law (:func:`command`) for M states st (M, >= 7) and reference samples xi, xd, xdd
     (M, 3), steer (M, 4), the pairs of the last commands previous (M,) int (-1: none), into out
     (M, Cmd.SIZE)."""
-    vec = np.empty(10)
+    mat, vec = np.empty((3, 3)), np.empty(10)
     for i in range(st.shape[0]):
-        command(st[i], xi[i], xd[i], xdd[i], steer[i], previous[i], rp, cp, vec, out[i])
+        command(st[i], xi[i], xd[i], xdd[i], steer[i], previous[i], rp, cp, mat, vec, out[i])
 
 
 

@@ -39,7 +39,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
     """
     m, n = state.shape[0], state.shape[1]
     cmd = np.empty(CMD_SIZE)
-    vec = np.empty(10)
+    mat, vec = np.empty((3, 3)), np.empty(10)
     u = np.empty(8)
     x = np.empty(n)
     xt = np.empty(n)
@@ -54,7 +54,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
         if pending[r]:
             pending[r] = False
             command(state[r], table_xi[gi, 0], table_xd[gi, 0], table_xdd[gi, 0], table_steer[gi, 0],
-                     pairs[r], rp_ctl, cp, vec, cmd)
+                     pairs[r], rp_ctl, cp, mat, vec, cmd)
             record(rec[r], k0, state[r], table_xi[gi, 0], cmd)
         if not alive[r]:
             continue
@@ -67,7 +67,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             i = k - k0
             t = k * dt
             command(x, table_xi[gi, i], table_xd[gi, i], table_xdd[gi, i], table_steer[gi, i],
-                     pairs[r], rp_ctl, cp, vec, cmd)
+                     pairs[r], rp_ctl, cp, mat, vec, cmd)
             pairs[r] = int(cmd[Cmd.PAIR])
             if not account(r, k, t, x, table_xi[gi, i], cmd, threshold, last_step[r], alive, max_err, sq_err,
                            max_kap, n_live, singular, diverged_at, clip_count, rec):
@@ -84,7 +84,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
                     # the frozen state is recorded once more, at the next step
                     if i + 1 < k1 - k0:
                         command(x, table_xi[gi, i + 1], table_xd[gi, i + 1], table_xdd[gi, i + 1],
-                                 table_steer[gi, i + 1], pairs[r], rp_ctl, cp, vec, cmd)
+                                 table_steer[gi, i + 1], pairs[r], rp_ctl, cp, mat, vec, cmd)
                         record(rec[r], k + 1, x, table_xi[gi, i + 1], cmd)
                     else:
                         pending[r] = True

@@ -109,7 +109,7 @@ def controls(out, qpos, steer_q, a, b, rp, saturate, act, ctrl):
 
 
 @jit_entry
-def period(k, t, last_step, table_xi, table_xd, table_xdd, table_steer, memo, rp, cp, abort_m, abort_rad, vec,
+def period(k, t, last_step, table_xi, table_xd, table_xdd, table_steer, memo, rp, cp, abort_m, abort_rad, mat, vec,
            cmd, out, r, threshold, last, alive, max_err, sq_err, max_kap, n_live, singular, diverged_at, clip_count,
            rec, qpos, qvel, steer_q, steer_v, yaw, rp_run, state, wheels, pairs, saturate, act, ctrl):
     """Control step k (time t, s) of run r of the robot's loop under ideal sensing, in one call:
@@ -129,7 +129,7 @@ def period(k, t, last_step, table_xi, table_xd, table_xdd, table_steer, memo, rp
         wheels[j] = qpos[steer_q[j]]
     i = min(max(k, 0), last_step + 1)
     control_step(i, last_step, table_xi, table_xd, table_xdd, table_steer, state, wheels, memo, rp, cp, abort_m,
-                 abort_rad, vec, cmd, out)
+                 abort_rad, mat, vec, cmd, out)
     if not account(r, k, t, state, table_xi[0, i], cmd, threshold, last, alive, max_err, sq_err, max_kap, n_live,
                    singular, diverged_at, clip_count, rec):
         return False

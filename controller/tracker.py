@@ -85,7 +85,7 @@ class Tracker:
         self.duration_s = float(reference.duration_s)
         self.last_step = int(round(self.duration_s / self.dt_control_s))
         self._rp, self._cp = pack_robot(robot), pack_controller(ctl)
-        self._vec = np.empty(10)
+        self._mat, self._vec = np.empty((3, 3)), np.empty(10)
         self._memo = np.array([-1, 0], dtype=np.int64)
         self._unknown = np.full(4, np.nan)
         self.raw = np.full(Cmd.SIZE, np.nan)          # the law's own command of the last call
@@ -113,7 +113,7 @@ class Tracker:
         law's command and the output): for a compiled loop that runs this tracker itself, the
         arrays its :meth:`command` uses."""
         return ((self.last_step, *self._tables),
-                (self._memo, self._rp, self._cp, self.abort_position_m, self.abort_heading_rad,
+                (self._memo, self._rp, self._cp, self.abort_position_m, self.abort_heading_rad, self._mat,
                  self._vec, self.raw, self.out))
 
     def reference_pose(self, t_s: float) -> np.ndarray:
@@ -155,5 +155,5 @@ class Tracker:
         k = min(max(int(round(t_s / self.dt_control_s)), 0), self.last_step + 1)
         wheels = self._unknown if wheel_angles is None else np.asarray(wheel_angles, dtype=float)
         control_step(k, self.last_step, *self._tables, state, wheels, self._memo, self._rp, self._cp,
-                     self.abort_position_m, self.abort_heading_rad, self._vec, self.raw, self.out)
+                     self.abort_position_m, self.abort_heading_rad, self._mat, self._vec, self.raw, self.out)
         return self.out

@@ -13,7 +13,7 @@ from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import kappa_kernels, kernel_base, law_kernels, layouts
-from .kernel_base import cos_sin, field_to_body, jit_entry, jit_inline, wheel_angle, wheel_velocity, wrap
+from .kernel_base import cos_sin, field_to_body, jit_entry, wheel_angle, wheel_velocity, wrap
 from .layouts import Cmd, Out, RobotPack as RP, State, TrackStatus
 from .law_kernels import command
 
@@ -23,15 +23,15 @@ _DONE, _ABORT = float(TrackStatus.DONE), float(TrackStatus.ABORT)
 BRAKE_SPIN_RAD_S = 0.5
 
 
-@jit_inline
+@jit_entry
 def track(i, table_xi, table_xd, table_xdd, table_steer, x, previous, rp, cp, abort_m, abort_rad, done,
-          vec, cmd, out):
+          mat, vec, cmd, out):
     """One command: the law (:func:`command`) at reference sample i of the tables (1, K, .)
     for the state x (>= 7,), then the errors, the expected wheel angles and the status into out
     (Out.SIZE,); past either error bound the braking command (status ABORT). cmd (Cmd.SIZE,)
-    holds the law's command, vec (10,) is scratch."""
+    holds the law's command, mat (3, 3) and vec (10,) are scratch."""
     xr, xdr, xddr, steer = table_xi[0, i], table_xd[0, i], table_xdd[0, i], table_steer[0, i]
-    command(x, xr, xdr, xddr, steer, previous, rp, cp, vec, cmd)
+    command(x, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd)
     pos = eq.norm2(xr[0] - x[0], xr[1] - x[1])
     head = wrap(xr[2] - x[2])
     for k in range(4):
@@ -84,9 +84,9 @@ def brake(cmd, rp, out):
 PAIR_MEMO, ABORTED_MEMO = 0, 1
 
 
-@jit_inline
+@jit_entry
 def control_step(i, last_step, table_xi, table_xd, table_xdd, table_steer, x, wheels, memo, rp, cp, abort_m,
-                 abort_rad, vec, cmd, out):
+                 abort_rad, mat, vec, cmd, out):
     """:meth:`fieldplan.controller.Tracker.command` at control step i (0 .. last_step + 1: past
     the end the law holds the end pose, status DONE) for the state x and the measured steering
     angles wheels (4,) (nan where not known): :func:`track` from the pair in memo (int64 (2,):
@@ -94,7 +94,7 @@ def control_step(i, last_step, table_xi, table_xd, table_xdd, table_steer, x, wh
     is reset; otherwise memo keeps the pair the law used. The torques of out are then for the
     wheels as they are steered (:func:`turn_round`); cmd stays the law's."""
     track(i, table_xi, table_xd, table_xdd, table_steer, x, memo[PAIR_MEMO], rp, cp, abort_m, abort_rad,
-          i > last_step, vec, cmd, out)
+          i > last_step, mat, vec, cmd, out)
     if memo[ABORTED_MEMO]:
         brake(cmd, rp, out)
     elif out[Out.STATUS] == _ABORT:

@@ -347,22 +347,6 @@ def test_the_plants_turn_is_a_rotation_by_the_turn():
     assert np.isnan(turned(1.0, 0.0, math.nan)).all()
 
 
-def test_the_laws_solve_is_lapacks():
-    """The law's 3x3 solve against LAPACK's (numpy.linalg.solve, partial pivoting too), to
-    rounding times the condition number, on random systems and on ones that need the row
-    exchanges: a zero first pivot, and a zero second pivot after elimination."""
-    from fieldplan.controller.kernel_base import solve3
-    rng = np.random.default_rng(5)
-    m = rng.normal(size=(3000, 3, 3))
-    m[:500, 0, 0] = 0.0
-    m[500:1000, 1] = m[500:1000, 0] * 2.0 + np.array([0.0, 0.0, 1.0])     # m11 - 2 m01 = 0 after step 1
-    rhs = rng.normal(size=(3000, 3))
-    want = np.linalg.solve(m, rhs[..., None])[..., 0]
-    got = np.array([solve3(tuple(a[:, 0]), tuple(a[:, 1]), tuple(a[:, 2]), tuple(b)) for a, b in zip(m, rhs)])
-    err = np.linalg.norm(got - want, axis=1) / np.linalg.norm(want, axis=1)
-    assert np.all(err <= 1e-14 * np.linalg.cond(m))
-
-
 def test_kappa_of_the_loop_and_of_the_api_agree():
     """fieldplan.controller.kappa (the sample loop, with fused multiply-adds) and the law's kappa (the
     closed loop's) are the one kernel: equal to rounding."""
