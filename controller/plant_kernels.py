@@ -238,13 +238,12 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
 @jit_inline
 def turned(c, s, turn):
     """(cos, sin) of an angle whose (cos, sin) is (c, s), turned by ``turn`` (rad): a turn of
-    at most pi/4 (any within a step) by its Taylor polynomials (:func:`fieldplan.controller.
-    equations.cos_sin_taylor`), a larger one by :func:`fieldplan.controller.equations.cos_sin`."""
-    a = abs(turn)
-    if a <= eq.SHORT_TAYLOR:
+    at most :data:`fieldplan.controller.equations.SHORT_TAYLOR` (any within a step at rates
+    below 3 rad/s) by its short Taylor polynomials (:func:`fieldplan.controller.equations.
+    cos_sin_taylor`), a larger one by :func:`fieldplan.controller.equations.cos_sin` (one
+    branch of each inlined eleven times a step: the kernels stay quick to compile)."""
+    if abs(turn) <= eq.SHORT_TAYLOR:
         ct, st = cos_sin_taylor(turn, True)
-    elif a <= 0.25 * math.pi:
-        ct, st = cos_sin_taylor(turn, False)
     else:
         ct, st = cos_sin(turn)
     return c * ct - s * st, s * ct + c * st
