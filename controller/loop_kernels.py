@@ -43,7 +43,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
     u = np.empty(8)
     x = np.empty(n)
     xt = np.empty(n)
-    acc, y = np.empty(CHART_SIZE), np.empty(CHART_SIZE)
+    y = np.empty(CHART_SIZE)
     kd = np.empty((4, CHART_SIZE))
     h = dt / substeps
     moving_after = 0
@@ -72,7 +72,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
             if not account(r, k, t, x, table_xi[gi, i], cmd, threshold, last_step[r], alive, max_err, sq_err,
                            max_kap, n_live, singular, diverged_at, clip_count, rec):
                 break
-            advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, acc, y)
+            advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, y)
             finite = True
             for j in range(n):
                 if not math.isfinite(xt[j]):
@@ -128,15 +128,15 @@ def account(r, k, t, x, xr, cmd, threshold, last, alive, max_err, sq_err, max_ka
 
 
 @jit
-def advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, acc, y):
+def advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, y):
     """The plant over one control period under the command cmd (Cmd.SIZE,) held: its inputs
     after the actuator limits (:func:`inputs`), then ``substeps`` RK4 steps of length h
-    (:func:`rk4`) from x (State.SIZE,) into xt; u (8,), kd (4, Chart.SIZE), acc, y scratch."""
+    (:func:`rk4`) from x (State.SIZE,) into xt; u (8,), kd (4, Chart.SIZE), y scratch."""
     inputs(kind, cmd, rp_limits, saturate, u)
     for j in range(x.shape[0]):
         xt[j] = x[j]
     for _ in range(substeps):
-        rk4(kind, xt, u, pp, rp_plant, h, kd, acc, y)
+        rk4(kind, xt, u, pp, rp_plant, h, kd, y)
 
 
 @jit_entry
@@ -145,9 +145,9 @@ def plant_step(kind, x, cmd, rp_limits, saturate, pp, rp_plant, dt, substeps, ou
     ``substeps`` RK4 steps, into out (State.SIZE,); the closed loop of simulate takes the same
     step."""
     u = np.empty(8)
-    acc, y = np.empty(CHART_SIZE), np.empty(CHART_SIZE)
+    y = np.empty(CHART_SIZE)
     kd = np.empty((4, CHART_SIZE))
-    advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, dt / substeps, substeps, u, out, kd, acc, y)
+    advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, dt / substeps, substeps, u, out, kd, y)
 
 
 @jit

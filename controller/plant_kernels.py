@@ -189,11 +189,11 @@ def _stage_rates(kind, y, a, k, ci, si, cj, sj, c, s, u, pp, rp):
     acc = _stage(y, a, k)
     ai, aj = turned(ci, si, acc[4]), turned(cj, sj, acc[5])
     ca, sa = turned(c, s, a * k[2])
-    return acc, _rates(kind, acc[3], acc[6], acc[7], ai[0], ai[1], aj[0], aj[1], ca, sa, u, pp, rp)
+    return _rates(kind, acc[3], acc[6], acc[7], ai[0], ai[1], aj[0], aj[1], ca, sa, u, pp, rp)
 
 
 @jit
-def rk4(kind, x, u, pp, rp, h, kd, acc, y):
+def rk4(kind, x, u, pp, rp, h, kd, y):
     """One classical fourth-order Runge-Kutta step of length h of the plant with the inputs u
     held, in the chart of their steering pair: x (State.SIZE,) is taken into the chart
     (:func:`to_chart`), advanced there (:func:`derivative`) and brought back
@@ -202,7 +202,7 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
     heading is the heading at x turned (:func:`turned`: the stages' turns are small, so one
     library call a step, for the heading at x). Where the chart is
     singular at x (the pair's command cannot act) the body keeps its twist, the speed drifting
-    by Delta_f. kd (4, Chart.SIZE), acc, y (Chart.SIZE,) scratch."""
+    by Delta_f. kd (4, Chart.SIZE), y (Chart.SIZE,) scratch."""
     pair = int(u[7])
     regular, ci, si, cj, sj = _chart_but_angles(x, pair, rp, y)
     if not regular:
@@ -221,9 +221,9 @@ def rk4(kind, x, u, pp, rp, h, kd, acc, y):
     y0 = (y[0], y[1], y[2], y[3], 0.0, 0.0, y[6], y[7])   # the wheel angles counted from their angles at x
     c, s = cos_sin(y0[2])
     k0 = _rates(kind, y0[3], y0[6], y0[7], ci, si, cj, sj, c, s, u, pp, rp)
-    _, k1 = _stage_rates(kind, y0, 0.5 * h, k0, ci, si, cj, sj, c, s, u, pp, rp)
-    _, k2 = _stage_rates(kind, y0, 0.5 * h, k1, ci, si, cj, sj, c, s, u, pp, rp)
-    _, k3 = _stage_rates(kind, y0, h, k2, ci, si, cj, sj, c, s, u, pp, rp)
+    k1 = _stage_rates(kind, y0, 0.5 * h, k0, ci, si, cj, sj, c, s, u, pp, rp)
+    k2 = _stage_rates(kind, y0, 0.5 * h, k1, ci, si, cj, sj, c, s, u, pp, rp)
+    k3 = _stage_rates(kind, y0, h, k2, ci, si, cj, sj, c, s, u, pp, rp)
     h6 = h / 6.0
     for j in range(8):
         y[j] = y0[j] + h6 * (k0[j] + 2.0 * k1[j] + 2.0 * k2[j] + k3[j])
@@ -287,12 +287,12 @@ def plant_steps(kind, x, u, pp, rp, h, substeps, out):
     """x (M, State.SIZE) advanced by ``substeps`` RK4 steps of length h each (:func:`rk4`)
     into out."""
     n = x.shape[1]
-    kd, acc, y = np.empty((4, CHART_SIZE)), np.empty(CHART_SIZE), np.empty(CHART_SIZE)
+    kd, y = np.empty((4, CHART_SIZE)), np.empty(CHART_SIZE)
     for i in range(x.shape[0]):
         for j in range(n):
             out[i, j] = x[i, j]
         for _ in range(substeps):
-            rk4(kind, out[i], u[i], pp[i], rp, h, kd, acc, y)
+            rk4(kind, out[i], u[i], pp[i], rp, h, kd, y)
 
 
 

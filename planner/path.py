@@ -63,8 +63,6 @@ class SmoothPath:
         """The path's :class:`~fieldplan.planner.spline.Spline` (x, y, theta over s)."""
         return self._d[0]
 
-    _spline = spline
-
     def keep_in(self, spool) -> None:
         """Keep the spline on disk (:class:`fieldplan.planner.spool.Spool`) instead of in memory:
         the path stays the same, its spline read back when it is evaluated (the last few read
@@ -100,7 +98,7 @@ class SmoothPath:
         # the derivatives are the spline's, made again on loading (a plan holds thousands of
         # pieces: pickled, they were more than half of a worker's result); a spline kept on
         # disk travels whole
-        return {"spline": self._spline, "length": self.length_m}
+        return {"spline": self.spline, "length": self.length_m}
 
     def __setstate__(self, state):
         self.__init__(state["spline"], state["length"])
@@ -163,10 +161,10 @@ class SmoothPath:
         True
         """
         s0 = _position(s0, self.length_m)
-        x, c = self._spline.x, self._spline.c
+        x, c = self.spline.x, self.spline.c
         i = int(np.clip(np.searchsorted(x, s0, side="right") - 1, 0, len(x) - 2))
         k = c.shape[0]
-        first = np.stack([self._spline.derivative(m)(s0) / math.factorial(m) if m else self._spline(s0)
+        first = np.stack([self.spline.derivative(m)(s0) / math.factorial(m) if m else self.spline(s0)
                           for m in range(k)])[::-1]             # highest power first, as a Spline keeps them
         cc = np.concatenate([first[:, None, :], c[:, i + 1:, :]], axis=1)
         xx = np.concatenate([[s0], x[i + 1:]]) - s0
@@ -186,9 +184,9 @@ class SmoothPath:
         SmoothPath
             The moved path.
         """
-        c = self._spline.c.copy()
+        c = self.spline.c.copy()
         c[-1] += np.asarray(offset, dtype=float)
-        return SmoothPath(Spline(c, self._spline.x), self.length_m)
+        return SmoothPath(Spline(c, self.spline.x), self.length_m)
 
 
 def smoothing_spline(x, y, w, lam) -> Spline:
