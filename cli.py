@@ -19,6 +19,7 @@ are stated there once.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import logging
 import os
 import signal
@@ -490,5 +491,15 @@ def main(argv=None) -> int:
         return 3
 
 
+def console() -> None:
+    """The ``fieldplan`` command: :func:`main` on the process's arguments, then exit with its
+    code. What the command leaves in memory is frozen first (``gc.freeze``), so that the
+    interpreter's last collections at exit do not walk it object by object (a third of a second
+    of a plan's exit); nothing else is left to run by then."""
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

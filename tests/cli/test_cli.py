@@ -230,6 +230,17 @@ def test_bad_input_exit_2_one_line_no_files(args, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_installed_command_exits_with_the_commands_code(tmp_path):
+    # the entry point the package installs (not cli.py): its exit code is the command's, its
+    # error one line
+    code = ("import sys; from importlib.metadata import entry_points; "
+            "ep = entry_points(group='console_scripts')['fieldplan']; "
+            f"sys.argv = ['fieldplan', 'plan', {str(CORPUS / 'missing.geojson')!r}]; ep.load()()")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "missing.geojson" in proc.stderr and "does not exist" in proc.stderr
+
+
 @pytest.mark.parametrize("content,match", [("wheelbase_m = [", "not valid TOML"),
                                            ("track_m = -1\n", "track_m"),
                                            ("speed = 3\n", "unknown parameter")])
