@@ -137,29 +137,30 @@ def _leg_meter(quiet):
 
 
 def _write_outputs(outdir, files: dict):
-    """All outputs are rendered before any is written (the plan file as it is written, in a
-    thread beside the others: fieldplan.outputs.write_files); each is written atomically."""
+    """The outputs written, each atomically: the plan file in a thread from the start, the
+    others made meanwhile (fieldplan.outputs.Deferred), all before any of them is written
+    (fieldplan.outputs.write_files)."""
     from fieldplan.outputs import write_files
     os.makedirs(outdir, exist_ok=True)
     write_files(outdir, files)
 
 
 def _plan_files(plan) -> dict:
-    """Every output of a plan, rendered (nothing written yet)."""
+    """Every output of a plan, to be made as it is written (nothing made or written yet)."""
     from fieldplan import fields
-    from fieldplan.outputs import dumps_json
+    from fieldplan.outputs import Deferred, dumps_json
     from fieldplan.planner import page, plots, report
     from fieldplan.planner.plan_file import plan_into
     return {
         "plan.npz": lambda fh: plan_into(plan, fh),     # written first, an array at a time
-        "plan.geojson": dumps_json(fields.plan_features(plan)),
-        "plan.gpkg": fields.plan_gpkg(plan),
-        "plan.kml": fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit),
+        "plan.geojson": Deferred(lambda: dumps_json(fields.plan_features(plan))),
+        "plan.gpkg": Deferred(lambda: fields.plan_gpkg(plan)),
+        "plan.kml": Deferred(lambda: fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit)),
         "trajectory.csv": lambda fh: report.write_trajectory_csv(plan, fh),     # a leg at a time
-        "report.json": dumps_json(report.survey_report(plan), indent=1),
-        "map.png": plots.map_png(plan),
-        "kappa.png": plots.kappa_png(plan),
-        "plan.html": page.plan_html(plan),
+        "report.json": Deferred(lambda: dumps_json(report.survey_report(plan), indent=1)),
+        "map.png": Deferred(lambda: plots.map_png(plan)),
+        "kappa.png": Deferred(lambda: plots.kappa_png(plan)),
+        "plan.html": Deferred(lambda: page.plan_html(plan)),
     }
 
 

@@ -1,5 +1,6 @@
 """Files out, written once: whole or not at all (:func:`atomic_write` a file,
-:func:`new_folder` a folder), JSON whose numbers are finite or null (:func:`finite_or_none`,
+:func:`write_files` several, their contents made while the largest is written
+(:class:`Deferred`), :func:`new_folder` a folder), JSON whose numbers are finite or null (:func:`finite_or_none`,
 :func:`dumps_json`), and CSV tables with a format per column (:class:`Column`,
 :func:`csv_text`).
 """
@@ -11,13 +12,22 @@ import json
 import math
 import os
 import shutil
+import sys
 import tempfile
 import threading
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from .errors import FieldplanError
+
+
+#: The interpreter's switch interval (s) while :func:`write_files` writes its largest file in a
+#: thread beside the others (restored after): the thread waits this long at most for the
+#: interpreter after each array it compressed (Foulum's plan: 3.7 s to write all outputs, 4.3 s at
+#: the default 5 ms).
+WRITER_SWITCH_S = 2e-4
 
 
 class OutputError(FieldplanError):
@@ -94,19 +104,40 @@ class _StoppableFile:
         return getattr(self._fh, name)
 
 
+@dataclass(frozen=True)
+class Deferred:
+    """A file's content made when :func:`write_files` begins: ``make()`` returns the text or
+    bytes. All of a call's deferred contents are made, in order, while its largest file is
+    being written beside them, and before any other file is written.
+
+    Examples
+    --------
+    >>> Deferred(lambda: "one\\n").make()
+    'one\\n'
+    """
+
+    make: Callable[[], str | bytes]
+
+
+def _made(data):
+    return data.make() if isinstance(data, Deferred) else data
+
+
 def write_files(folder, files: dict) -> None:
     """Write files into a folder, each with :func:`atomic_write`, in the order given; the first
     one given as a writer ``data(fh)`` (the largest: a plan file) is written in a thread beside
-    the others, since compressing it releases the interpreter (zlib) while the others are
-    formatted. When any write fails, or the caller is interrupted, the thread's file stops at its
-    next write and is not left behind; the error is raised once both are done.
+    the others, since compressing it releases the interpreter (zlib): the :class:`Deferred`
+    contents are made meanwhile (pictures drawn, pages formatted), then the others written.
+    No file but that one is written before every content is made. When any making or write
+    fails, or the caller is interrupted, the thread's file stops at its next write and is not
+    left behind; the error is raised once both are done.
 
     Parameters
     ----------
     folder : str or os.PathLike
         An existing folder.
     files : dict
-        File name -> what :func:`atomic_write` takes.
+        File name -> what :func:`atomic_write` takes, or a :class:`Deferred` making it.
 
     Raises
     ------
@@ -117,15 +148,16 @@ def write_files(folder, files: dict) -> None:
     --------
     >>> import tempfile, pathlib
     >>> folder = tempfile.mkdtemp()
-    >>> write_files(folder, {"big.bin": lambda fh: fh.write(b"0" * 10), "small.txt": "one\\n"})
-    >>> sorted(p.name for p in pathlib.Path(folder).iterdir())
-    ['big.bin', 'small.txt']
+    >>> write_files(folder, {"big.bin": lambda fh: fh.write(b"0" * 10), "small.txt": Deferred(lambda: "one\\n")})
+    >>> sorted(p.name for p in pathlib.Path(folder).iterdir()), pathlib.Path(folder, "small.txt").read_text()
+    (['big.bin', 'small.txt'], 'one\\n')
     """
     names = list(files)
     first = next((n for n in names if callable(files[n])), None)
     if first is None:
+        made = {name: _made(files[name]) for name in names}
         for name in names:
-            atomic_write(os.path.join(folder, name), files[name])
+            atomic_write(os.path.join(folder, name), made[name])
         return
     stop, done, failed = threading.Event(), threading.Event(), []
 
@@ -141,18 +173,30 @@ def write_files(folder, files: dict) -> None:
     # can mark the thread finished while it still runs (CPython issue 90882), and the process
     # would then end with the thread's temporary file left behind.
     worker = threading.Thread(target=background, name=f"write {first}", daemon=True)
+    # the writer takes the interpreter back after each array it compressed: at the default
+    # switch interval (5 ms) it would wait that long each time while the contents are made
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, WRITER_SWITCH_S))
     worker.start()
     try:
+        made = {}
         for name in names:
-            if failed:                              # the plan file failed: write no more
+            if failed:                              # the plan file failed: make and write no more
                 break
             if name != first:
-                atomic_write(os.path.join(folder, name), files[name])
+                made[name] = _made(files[name])
+        for name in names:
+            if failed:
+                break
+            if name != first:
+                atomic_write(os.path.join(folder, name), made[name])
         done.wait()
     except BaseException:
         stop.set()
         _wait_through_signals(done)                 # the writer stops at its next write
         raise
+    finally:
+        sys.setswitchinterval(switch)
     if failed and not isinstance(failed[0], _Stopped):
         raise failed[0]
 

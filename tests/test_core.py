@@ -90,6 +90,38 @@ def test_write_files_stops_the_writer_when_another_fails(tmp_path, failure):
     assert sorted(os.listdir(tmp_path)) == ["a.txt"]
 
 
+def test_deferred_contents_are_made_while_the_writer_runs_and_before_any_other_is_written(tmp_path):
+    """The writer cannot finish until the deferred content is made (it waits for it): made
+    after the writer, the call would time out. The content made sees no other file written."""
+    made, seen = threading.Event(), []
+
+    def writer(fh):
+        assert made.wait(timeout=10), "the deferred content was not made beside the writer"
+        fh.write(b"plan")
+
+    def make():
+        seen.append(sorted(p for p in os.listdir(tmp_path) if not p.startswith(".tmp-")))
+        made.set()
+        return "b\n"
+    outputs.write_files(tmp_path, {"plan.bin": writer, "a.txt": "a\n", "b.txt": outputs.Deferred(make)})
+    assert seen == [[]]                                  # nothing written before it was made
+    assert (tmp_path / "b.txt").read_text() == "b\n" and (tmp_path / "plan.bin").read_bytes() == b"plan"
+    assert sorted(os.listdir(tmp_path)) == ["a.txt", "b.txt", "plan.bin"]
+    assert sys.getswitchinterval() == pytest.approx(0.005)    # the interpreter's default, back
+
+
+@pytest.mark.parametrize("with_writer", [True, False])
+def test_a_deferred_content_that_fails_leaves_no_file_at_all(tmp_path, with_writer):
+    def make():
+        raise RuntimeError("the picture failed")
+    files = {"a.txt": "a", "b.png": outputs.Deferred(make)}
+    if with_writer:
+        files = {"plan.bin": _slow_writer(2000, []), **files}
+    with pytest.raises(RuntimeError, match="the picture failed"):
+        outputs.write_files(tmp_path, files)
+    assert os.listdir(tmp_path) == []
+
+
 _SIGNALLED_WRITER = """
 import signal, sys, time
 from fieldplan import outputs
