@@ -292,7 +292,8 @@ def test_save_plan_is_atomic(tmp_path):
     path = tmp_path / "plan.geojson"
     path.write_text("old")
     bad = _Leg(0, np.array([[0.0, 0.0], [np.nan, 1.0]]))
-    with pytest.raises(Exception):
+    with pytest.raises(Exception), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # shapely's, of the nan it is given
         fields.save_plan(_Plan(f, [bad]), path)
     assert path.read_text() == "old"
     assert not list(tmp_path.glob(".tmp-*"))
