@@ -145,27 +145,9 @@ def _write_outputs(outdir, files: dict):
     write_files(outdir, files)
 
 
-def _plan_files(plan) -> dict:
-    """Every output of a plan, to be made as it is written (nothing made or written yet)."""
-    from fieldplan import fields
-    from fieldplan.outputs import Deferred, dumps_json
-    from fieldplan.planner import page, plots, report
-    from fieldplan.planner.plan_file import plan_into
-    return {
-        "plan.npz": lambda fh: plan_into(plan, fh),     # written first, an array at a time
-        "plan.geojson": Deferred(lambda: dumps_json(fields.plan_features(plan))),
-        "plan.gpkg": Deferred(lambda: fields.plan_gpkg(plan)),
-        "plan.kml": Deferred(lambda: fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit)),
-        "trajectory.csv": lambda fh: report.write_trajectory_csv(plan, fh),     # a leg at a time
-        "report.json": Deferred(lambda: dumps_json(report.survey_report(plan), indent=1)),
-        "map.png": Deferred(lambda: plots.map_png(plan)),
-        "kappa.png": Deferred(lambda: plots.kappa_png(plan)),
-        "plan.html": Deferred(lambda: page.plan_html(plan)),
-    }
-
-
 def _write_plan(outdir, plan, args) -> list[str]:
-    files = _plan_files(plan)
+    from fieldplan.planner import plan_files
+    files = plan_files(plan)
     _write_outputs(outdir, files)
     names = list(files)
     if args.ros:

@@ -27,6 +27,7 @@ _MODULES = {
     "montecarlo": ("Evaluation", "EvaluationError", "evaluate"),
     "path": ("SmoothPath",),
     "plan_file": ("PlanFileError", "read_plan", "write_plan"),
+    "plan_folder": ("plan_files",),
     "results": ("Candidate", "LegPlan", "PlanError", "SurveyPlan"),
     "ros": ("RosExportError", "RosFrames", "utm_zone", "write_bag"),
     "scoring": ("Score", "score_path"),
@@ -46,6 +47,6 @@ __all__ = ["Calibration", "CalibrationError", "Manoeuvre", "ManoeuvreKind", "cal
            "ChainTrajectory", "Replanner", "RunEvent", "RunState", "SurveyRunner", "Dwell", "TimedSequence", "survey_trajectory", "legs_sequence", "evaluate", "Evaluation", "EvaluationError", "FarmError",
            "FieldplanError", "RosFrames", "utm_zone", "LegPlan", "LegStatus", "order_waypoints", "plan_fields",
            "plan_leg", "plan_survey", "PlanConfig", "PlanConfigError", "PlanError", "PLANNERS",
-           "PlanFileError", "pose_problem", "read_plan", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
+           "PlanFileError", "plan_files", "pose_problem", "read_plan", "Reason", "ReasonKind", "RosExportError", "Score", "score_path", "SmoothPath",
            "SurveyPlan", "survey_waypoints", "time_path", "TimingResult", "Trajectory", "UncertaintyError",
            "UncertaintySpec", "Verdict", "waypoint_pose", "write_bag", "write_plan"]
