@@ -147,7 +147,7 @@ def _write_outputs(outdir, files: dict):
 
 def _write_plan(outdir, plan, args) -> list[str]:
     from fieldplan.planner import plan_files
-    files = plan_files(plan)
+    files = plan_files(plan, getattr(args, "helper", None))
     _write_outputs(outdir, files)
     names = list(files)
     if args.ros:
@@ -438,7 +438,36 @@ def main(argv=None) -> int:
     int
         The exit code (module docstring).
     """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    helper = _picture_helper(argv)
+    try:
+        return _run(argv, helper)
+    finally:
+        if helper is not None:
+            helper.close()
+
+
+#: The commands that draw a plan's pictures.
+PICTURE_COMMANDS = ("plan", "example")
+
+
+def _picture_helper(argv):
+    """For a command that draws a plan's pictures, a helper process forked before anything else
+    is imported, which gets ready to draw them (matplotlib imported, a first figure drawn:
+    fieldplan.planner.plots.warm_up) on the other core while the command reads the field and
+    plans; None for the other commands, on one core, or where it cannot be forked. The command
+    is the first argument that is not an option (the options before it take no value)."""
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command not in PICTURE_COMMANDS or {"-h", "--help"} & set(argv) or (os.cpu_count() or 1) < 2:
+        return None
+    from fieldplan import helper
+    from fieldplan.planner.plots import warm_up
+    return helper.start(warm_up)
+
+
+def _run(argv, helper) -> int:
     args = build_parser().parse_args(argv)
+    args.helper = helper
     verbose = args.verbose
     logging.basicConfig(level=logging.DEBUG if verbose else (logging.WARNING if args.quiet else logging.INFO),
                         format="%(message)s")

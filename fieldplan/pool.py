@@ -29,6 +29,7 @@ import tempfile
 import threading
 import time
 import traceback
+from typing import Callable
 
 from .lifetime import guard, parent_alive
 
@@ -201,28 +202,42 @@ def work(fn, shared, items, folder, parent, err_path=None) -> None:
         os.replace(tmp, _result(folder, k))
 
 
+def fork(run: Callable[[], object]) -> int:
+    """Fork a child process that runs ``run()`` and exits: 0 when it returns, 1 when it raises
+    (its traceback on the child's standard error). The signals that end a worker
+    (``WORKER_SIGNALS``) wait in the child until ``run`` installs its handlers and unblocks
+    them; the caller's signal mask is as it was. Returns the child's pid.
+
+    Examples
+    --------
+    >>> pid = fork(lambda: None)
+    >>> os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+    0
+    """
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, WORKER_SIGNALS)     # a fork inherits the mask
+    try:
+        pid = os.fork()
+        if pid == 0:
+            code = 1
+            try:
+                run()
+                code = 0
+            except BaseException:
+                traceback.print_exc()
+            finally:
+                sys.stderr.flush()
+                os._exit(code)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    return pid
+
+
 class _ForkedWorker:
     """A worker forked from this process, running :func:`work`."""
 
     def __init__(self, fn, shared, items, folder, err_path):
-        # until the child has installed its own handlers the signals that end it wait (a fork
-        # inherits the mask)
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, WORKER_SIGNALS)
         parent = os.getpid()
-        try:
-            self.pid = os.fork()
-            if self.pid == 0:
-                code = 1
-                try:
-                    work(fn, shared, items, folder, parent, err_path)
-                    code = 0
-                except BaseException:
-                    traceback.print_exc()
-                finally:
-                    sys.stderr.flush()
-                    os._exit(code)
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        self.pid = fork(lambda: work(fn, shared, items, folder, parent, err_path))
         self._code = None
 
     def exitcode(self):

@@ -11,15 +11,19 @@ from . import page, plots, report
 from .plan_file import plan_into
 
 
-def plan_files(plan) -> dict:
+def plan_files(plan, helper=None) -> dict:
     """The outputs of a plan, file name -> what :func:`fieldplan.outputs.write_files` takes:
     the plan file and trajectory.csv as writers (an array, a leg at a time), the others as
-    :class:`fieldplan.outputs.Deferred` contents. Nothing is made yet.
+    :class:`fieldplan.outputs.Deferred` contents. Nothing is made yet, but for a ``helper``'s
+    pictures: what they draw is taken of the plan now and the helper starts drawing them.
 
     Parameters
     ----------
     plan : fieldplan.planner.SurveyPlan
         The plan.
+    helper : fieldplan.helper.Helper, optional
+        A helper process (ready to draw: :func:`fieldplan.planner.plots.warm_up`) that draws
+        the pictures beside the caller; if it fails, a picture is drawn here instead.
 
     Returns
     -------
@@ -35,6 +39,11 @@ def plan_files(plan) -> dict:
     >>> list(plan_files(plan))
     ['plan.npz', 'plan.geojson', 'plan.gpkg', 'plan.kml', 'trajectory.csv', 'report.json', 'map.png', 'kappa.png', 'plan.html']
     """
+    pictures = {"map.png": (plots.map_data, plots.draw_map), "kappa.png": (plots.kappa_data, plots.draw_kappa)}
+    if helper is None:
+        drawn = {name: Deferred(lambda data=data, draw=draw: draw(data(plan))) for name, (data, draw) in pictures.items()}
+    else:
+        drawn = {name: _drawn_by(helper, draw, data(plan)) for name, (data, draw) in pictures.items()}
     return {
         "plan.npz": lambda fh: plan_into(plan, fh),
         "plan.geojson": Deferred(lambda: dumps_json(fields.plan_features(plan))),
@@ -42,7 +51,21 @@ def plan_files(plan) -> dict:
         "plan.kml": Deferred(lambda: fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit)),
         "trajectory.csv": lambda fh: report.write_trajectory_csv(plan, fh),
         "report.json": Deferred(lambda: dumps_json(report.survey_report(plan), indent=1)),
-        "map.png": Deferred(lambda: plots.map_png(plan)),
-        "kappa.png": Deferred(lambda: plots.kappa_png(plan)),
+        "map.png": drawn["map.png"],
+        "kappa.png": drawn["kappa.png"],
         "plan.html": Deferred(lambda: page.plan_html(plan)),
     }
+
+
+def _drawn_by(helper, draw, data) -> Deferred:
+    """A picture ``draw(data)`` drawn by ``helper`` from now on; drawn here if the helper
+    ended without it (its error raised here the same either way)."""
+    from fieldplan.helper import HelperError
+    call = helper.submit(draw, data)
+
+    def made():
+        try:
+            return call.result()
+        except HelperError:
+            return draw(data)
+    return Deferred(made)

@@ -32,6 +32,26 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
+def warm_up() -> None:
+    """Import what the pictures need and draw a small one (a colour bar, log axes, text, a PNG
+    written), so that fonts, caches and lazily imported parts are loaded: how a helper process
+    (:mod:`fieldplan.helper`) gets ready to draw while the plan is being made."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import LogNorm
+    fig, ax = _figure(1, figsize=(2, 2), dpi=40)
+    lc = LineCollection([np.array([[0.0, 1.0], [1.0, 2.0]])], cmap="viridis", norm=LogNorm(vmin=1.0, vmax=10.0))
+    lc.set_array(np.array([2.0]))
+    ax.add_collection(lc)
+    ax.quiver([0.0], [1.0], [1.0], [0.0])
+    ax.semilogy([0.0, 1.0], [1.0, 2.0], lw=1, label="a")
+    ax.annotate("a", (0.5, 1.5), xytext=(4, 4), textcoords="offset points", fontsize=8)
+    _plain_log(fig.colorbar(lc, ax=ax).ax.yaxis)
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title("a\nb", fontsize=10)
+    fig.tight_layout()
+    _png(fig)
+
+
 #: Arrows of the direction of travel per leg on the map, and their length (a fraction of the
 #: map's width).
 ARROWS_PER_LEG = 6
@@ -91,60 +111,78 @@ def direction_arrows(smp, count: int = ARROWS_PER_LEG):
     return at, xy / np.linalg.norm(xy, axis=1)[:, None]
 
 
-def map_png(plan) -> bytes:
-    """The field, rows, obstacles, waypoints; legs coloured by kappa on one scale, with arrows
-    of the direction of travel (black forward, magenta in reverse, where the leg is also
-    dashed); rejected candidates faint with a marker at their worst point."""
-    from matplotlib.collections import LineCollection
-    from matplotlib.colors import LogNorm
+def map_data(plan) -> dict:
+    """What the map draws of a plan (:func:`draw_map`), as plain arrays, numbers and text: the
+    field's outlines, rows, obstacles and waypoints; each rejected candidate's line and worst
+    point; each planned leg sampled at 600 instants (position, kappa, way of travel, arrows);
+    the title's figures. Light enough to send to another process
+    (:mod:`fieldplan.helper`)."""
     f = plan.field
-    fig, ax = _figure(1, figsize=(10, 10), dpi=120)
-    geoms = getattr(f.boundary, "geoms", [f.boundary])
-    for g in geoms:
-        x, y = g.exterior.xy
-        ax.fill(x, y, color="#eef3e2", zorder=0)
-        ax.plot(x, y, color="#556b2f", lw=1.5, zorder=1)
-        for hole in g.interiors:
-            hx, hy = hole.xy
-            ax.fill(hx, hy, color="#9fb7d8", zorder=1)
-    if f.rows:
-        segs = [np.asarray(r.line.coords)[:, :2] for r in f.rows]
-        ax.add_collection(LineCollection(segs, colors="#8fbc8f", linewidths=0.3, zorder=2))
-    for ob in f.obstacles:
-        x, y = ob.exterior.xy
-        ax.fill(x, y, color="#5b7fb0", alpha=0.8, zorder=3)
-    kmax = plan.config.kappa_limit
-    norm = LogNorm(vmin=1.0, vmax=max(kmax * 2.0, 2.0))
-    mappable = None
+    c = plan.config
+    rejected, legs = [], []
     for leg in plan.legs:
-        for c in leg.candidates:
-            if c.verdict is Verdict.REJECTED and c.smoothed:
-                xy = c.path_xy
-                ax.plot(xy[:, 0], xy[:, 1], color="0.45", lw=0.6, alpha=0.35, zorder=4)
-                w = c.worst_xy
-                if w is not None:
-                    ax.plot(*w, marker="x", color="#b22222", ms=5, alpha=0.7, zorder=5)
+        for cand in leg.candidates:
+            if cand.verdict is Verdict.REJECTED and cand.smoothed:
+                rejected.append((cand.path_xy, cand.worst_xy))
         if leg.trajectory is None:
             continue
         smp = leg.trajectory.sample(np.linspace(0, leg.trajectory.duration_s, 600))
-        pts = smp["pose"][:, :2]
-        k = np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], 1.0)
+        k = np.where(smp["v"] > c.controller.engagement_speed_m_s, smp["kappa"], 1.0)
+        at, u = direction_arrows(smp)
+        legs.append({"xy": smp["pose"][:, :2], "kappa": k, "way": travel_direction(smp["twist"], smp["v"]),
+                     "arrows_at": at, "arrows_u": u})
+    dist = sum(leg.chosen.timed.distance_m for leg in plan.legs if leg.chosen is not None and leg.chosen.timed)
+    return {"name": f.name, "kappa_limit": c.kappa_limit,
+            "outlines": [(np.asarray(g.exterior.coords)[:, :2], [np.asarray(h.coords)[:, :2] for h in g.interiors])
+                         for g in getattr(f.boundary, "geoms", [f.boundary])],
+            "rows": [np.asarray(r.line.coords)[:, :2] for r in f.rows],
+            "obstacles": [np.asarray(ob.exterior.coords)[:, :2] for ob in f.obstacles],
+            "waypoints": [(w.id, tuple(w.xy)) for w in f.waypoints],
+            "rejected": rejected, "legs": legs,
+            "planned": sum(leg.success for leg in plan.legs), "legs_total": len(plan.legs),
+            "reverse_m": sum(leg.reverse_m or 0.0 for leg in plan.legs), "distance_m": dist}
+
+
+def draw_map(d: dict) -> bytes:
+    """The map of :func:`map_data` as PNG bytes: the field, rows, obstacles, waypoints; legs
+    coloured by kappa on one scale, with arrows of the direction of travel (black forward,
+    magenta in reverse, where the leg is also dashed); rejected candidates faint with a marker
+    at their worst point."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import LogNorm
+    fig, ax = _figure(1, figsize=(10, 10), dpi=120)
+    for outline, holes in d["outlines"]:
+        ax.fill(outline[:, 0], outline[:, 1], color="#eef3e2", zorder=0)
+        ax.plot(outline[:, 0], outline[:, 1], color="#556b2f", lw=1.5, zorder=1)
+        for hole in holes:
+            ax.fill(hole[:, 0], hole[:, 1], color="#9fb7d8", zorder=1)
+    if d["rows"]:
+        ax.add_collection(LineCollection(d["rows"], colors="#8fbc8f", linewidths=0.3, zorder=2))
+    for ob in d["obstacles"]:
+        ax.fill(ob[:, 0], ob[:, 1], color="#5b7fb0", alpha=0.8, zorder=3)
+    kmax = d["kappa_limit"]
+    norm = LogNorm(vmin=1.0, vmax=max(kmax * 2.0, 2.0))
+    mappable = None
+    for xy, w in d["rejected"]:
+        ax.plot(xy[:, 0], xy[:, 1], color="0.45", lw=0.6, alpha=0.35, zorder=4)
+        if w is not None:
+            ax.plot(*w, marker="x", color="#b22222", ms=5, alpha=0.7, zorder=5)
+    for leg in d["legs"]:
+        pts, k, way, at, u = leg["xy"], leg["kappa"], leg["way"], leg["arrows_at"], leg["arrows_u"]
         segs = np.stack([pts[:-1], pts[1:]], 1)
         lc = LineCollection(segs, cmap="viridis", norm=norm, linewidths=2.2, zorder=6)
         lc.set_array(np.clip(k[:-1], 1.0, norm.vmax))
         mappable = ax.add_collection(lc)
-        way = travel_direction(smp["twist"], smp["v"])
         if (way[:-1] < 0).any():
             ax.add_collection(LineCollection(segs[way[:-1] < 0], colors=REVERSE_COLOUR, linewidths=1.0,
                                              linestyles=(0, (2, 2)), zorder=6.5))
-        at, u = direction_arrows(smp)
         if len(at):
             ax.quiver(pts[at, 0], pts[at, 1], u[:, 0], u[:, 1], angles="xy", pivot="mid", zorder=7,
                       scale=1 / ARROW_FRACTION, width=0.004, headwidth=4, headlength=5,
                       color=np.where(way[at][:, None] < 0, REVERSE_COLOUR, "#111111").ravel().tolist())
-    for w in f.waypoints:
-        ax.plot(*w.xy, "o", color="#d2691e", ms=6, zorder=7)
-        ax.annotate(w.id, w.xy, xytext=(4, 4), textcoords="offset points", fontsize=8, zorder=8)
+    for name, xy in d["waypoints"]:
+        ax.plot(*xy, "o", color="#d2691e", ms=6, zorder=7)
+        ax.annotate(name, xy, xytext=(4, 4), textcoords="offset points", fontsize=8, zorder=8)
     if mappable is not None:
         cb = fig.colorbar(mappable, ax=ax, shrink=0.7)
         cb.set_label("kappa(delta) along the planned legs")
@@ -153,43 +191,62 @@ def map_png(plan) -> bytes:
     ax.set_aspect("equal")
     ax.set_xlabel("East [m]")
     ax.set_ylabel("North [m]")
-    n_ok = sum(leg.success for leg in plan.legs)
-    rev = sum(leg.reverse_m or 0.0 for leg in plan.legs)
-    dist = sum(leg.chosen.timed.distance_m for leg in plan.legs if leg.chosen is not None and leg.chosen.timed)
-    ax.set_title(f"{f.name}: {n_ok}/{len(plan.legs)} legs planned, kappa limit {kmax:.1f}, "
-                 f"{100 * rev / dist if dist > 0 else 0:.0f} % of the way in reverse\n"
+    dist = d["distance_m"]
+    ax.set_title(f"{d['name']}: {d['planned']}/{d['legs_total']} legs planned, kappa limit {kmax:.1f}, "
+                 f"{100 * d['reverse_m'] / dist if dist > 0 else 0:.0f} % of the way in reverse\n"
                  "arrows: way of travel (magenta, dashed: reverse); grey: rejected, x: their worst point",
                  fontsize=10)
     ax.autoscale_view()
     return _png(fig)
 
 
-def kappa_png(plan) -> bytes:
-    """kappa and ICR-to-wheel distance against distance along the survey, limits drawn."""
-    fig, (a1, a2) = _figure(2, 1, figsize=(11, 6), dpi=110, sharex=True)
-    s0 = 0.0
+def map_png(plan) -> bytes:
+    """The map of a plan as PNG bytes (:func:`draw_map` of :func:`map_data`)."""
+    return draw_map(map_data(plan))
+
+
+def kappa_data(plan) -> dict:
+    """What the kappa picture draws of a plan (:func:`draw_kappa`): each planned leg sampled at
+    800 instants, its distance along the survey, kappa (nan at rest) and ICR distance (nan
+    driving straight); the limits. Light enough to send to another process."""
+    legs, s0 = [], 0.0
     for leg in plan.legs:
         if leg.trajectory is None:
             continue
         tr = leg.trajectory
         smp = tr.sample(np.linspace(0, tr.duration_s, 800))
-        s = s0 + smp["s"]
-        k = np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan)
-        a1.semilogy(s, k, lw=1, label=f"leg {leg.index}")
-        a2.semilogy(s, turning_icr(smp["icr_distance_m"]), lw=1)
-        a1.axvline(s0, color="0.85", lw=0.5)
+        legs.append({"index": leg.index, "s0": s0, "s": s0 + smp["s"],
+                     "kappa": np.where(smp["v"] > plan.config.controller.engagement_speed_m_s, smp["kappa"], np.nan),
+                     "icr_m": turning_icr(smp["icr_distance_m"])})
         s0 += tr.path.length_m
-    a1.axhline(plan.config.kappa_limit, color="red", ls="--", label="kappa limit")
-    a2.axhline(plan.config.d_min_m, color="red", ls="--", label="least ICR distance")
+    return {"legs": legs, "kappa_limit": plan.config.kappa_limit, "d_min_m": plan.config.d_min_m,
+            "legs_total": len(plan.legs)}
+
+
+def draw_kappa(d: dict) -> bytes:
+    """The kappa picture of :func:`kappa_data` as PNG bytes: kappa and ICR-to-wheel distance
+    against distance along the survey, limits drawn."""
+    fig, (a1, a2) = _figure(2, 1, figsize=(11, 6), dpi=110, sharex=True)
+    for leg in d["legs"]:
+        a1.semilogy(leg["s"], leg["kappa"], lw=1, label=f"leg {leg['index']}")
+        a2.semilogy(leg["s"], leg["icr_m"], lw=1)
+        a1.axvline(leg["s0"], color="0.85", lw=0.5)
+    a1.axhline(d["kappa_limit"], color="red", ls="--", label="kappa limit")
+    a2.axhline(d["d_min_m"], color="red", ls="--", label="least ICR distance")
     a1.set_ylabel("kappa(delta)")
     a2.set_ylabel(f"ICR to nearest wheel [m]\n(gap: straight, ICR beyond {ICR_STRAIGHT_M:g} m)")
     for ax in (a1, a2):
         _plain_log(ax.yaxis)
     a2.set_xlabel("distance along the survey (path length incl. rotation) [m]")
-    a1.legend(loc="upper right", fontsize=7, ncol=1 + len(plan.legs) // 6)     # legs in the colours of both
+    a1.legend(loc="upper right", fontsize=7, ncol=1 + d["legs_total"] // 6)     # legs in the colours of both
     a2.legend(loc="upper right")
     fig.tight_layout()
     return _png(fig)
+
+
+def kappa_png(plan) -> bytes:
+    """The kappa picture of a plan as PNG bytes (:func:`draw_kappa` of :func:`kappa_data`)."""
+    return draw_kappa(kappa_data(plan))
 
 
 def tracking_png(rows) -> bytes:

@@ -13,6 +13,9 @@ from pathlib import Path
 import pytest
 
 from fieldplan import fields
+
+from ..processes import wait_for
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -35,15 +38,6 @@ def group_alive(pgid) -> bool:
     except ProcessLookupError:
         return False
     return True
-
-
-def wait_for(cond, timeout):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.fixture(scope="module")

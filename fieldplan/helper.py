@@ -1,0 +1,194 @@
+"""A helper process: forked early, it gets ready for one kind of work on the other core while
+the caller does something else, then runs the calls it is given beside the caller.
+
+A plan's pictures are its use (the plan command): the helper imports matplotlib and draws a
+first small figure (fonts loaded, caches filled) while the caller reads the field, completes it
+and plans; then it draws the map and the kappa picture while the caller writes the other
+outputs. Each call's function and arguments go to the helper pickled (so give it light data:
+arrays, not a whole plan), its result or its exception comes back the same way.
+
+:func:`start` forks the helper where forking is safe (Linux, no other thread running in the
+caller, as :mod:`fieldplan.pool`), else returns None and the caller does the work itself. The
+helper ends with its caller however that ends: :meth:`Helper.close` (a ``with`` block) kills and
+reaps it and removes its folder; Ctrl-C is the caller's to handle (the helper ignores it);
+SIGTERM and SIGHUP end it; a caller killed hard ends it through the kernel
+(:func:`fieldplan.lifetime.guard`).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import shutil
+import signal
+import sys
+import tempfile
+import threading
+from typing import Callable
+
+from .lifetime import guard
+from .pool import WORKER_SIGNALS, fork
+
+
+class HelperError(RuntimeError):
+    """The helper process ended before it returned a call's result; ``details`` holds its
+    error output."""
+
+    def __init__(self, message: str, details: str = ""):
+        super().__init__(message)
+        self.details = details
+
+
+def start(prepare: Callable[[], object] | None = None) -> "Helper | None":
+    """A :class:`Helper` forked now that runs ``prepare()`` first (imports, warm caches), or
+    None where forking is not safe (not Linux, or another thread is running: it might hold a
+    lock the fork would copy held).
+
+    Examples
+    --------
+    >>> import os
+    >>> with start() as helper:
+    ...     helper.submit(os.getpid).result() != os.getpid()
+    True
+    """
+    if not sys.platform.startswith("linux") or threading.active_count() != 1:
+        return None
+    return Helper(prepare)
+
+
+class Call:
+    """A call given to a :class:`Helper`; :meth:`result` waits for it."""
+
+    def __init__(self, helper: "Helper", index: int):
+        self._helper, self._index = helper, index
+
+    def result(self):
+        """The call's return value (waiting for it), or its exception raised here."""
+        return self._helper._result(self._index)
+
+
+class Helper:
+    """A forked helper process (:func:`start`). Calls run one at a time in the order given.
+
+    Parameters
+    ----------
+    prepare : callable, optional
+        Run in the helper before any call (what the calls will need imported or warmed).
+    """
+
+    def __init__(self, prepare: Callable[[], object] | None = None):
+        self.folder = tempfile.mkdtemp(prefix="fieldplan-helper-")
+        self._sent = 0
+        self._done = 0
+        self._results = {}                          # call -> (returned, its value or exception)
+        jobs_r, jobs_w = os.pipe()
+        done_r, done_w = os.pipe()
+        parent = os.getpid()
+
+        def child():
+            os.close(jobs_w)
+            os.close(done_r)
+            _serve(prepare, jobs_r, done_w, self.folder, parent)
+        self.pid = fork(child)
+        os.close(jobs_r)
+        os.close(done_w)
+        self._jobs, self._finished = jobs_w, done_r
+
+    def submit(self, fn: Callable, *args) -> Call:
+        """Give the helper ``fn(*args)`` (both pickled: ``fn`` a module's function); returns
+        at once."""
+        k = self._sent
+        path = os.path.join(self.folder, f"call{k}.pkl")
+        with open(path + ".part", "wb") as fh:
+            pickle.dump((fn, args), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(path + ".part", path)
+        os.write(self._jobs, b"c")
+        self._sent += 1
+        return Call(self, k)
+
+    def _result(self, k: int):
+        if k not in self._results:
+            while self._done <= k:
+                if self._finished is None or not os.read(self._finished, 1):
+                    raise HelperError(f"the helper process ended before its call {k} returned: "
+                                      f"{self._failure()}", self._errors())
+                self._done += 1
+            path = os.path.join(self.folder, f"result{k}.pkl")
+            with open(path, "rb") as fh:
+                self._results[k] = pickle.load(fh)
+            os.unlink(path)
+        ok, value = self._results[k]
+        if not ok:
+            raise value
+        return value
+
+    def _errors(self) -> str:
+        try:
+            with open(os.path.join(self.folder, "stderr.txt"), "rb") as fh:
+                return fh.read().decode(errors="replace")
+        except OSError:
+            return ""
+
+    def _failure(self) -> str:
+        lines = self._errors().strip().splitlines()
+        if lines:
+            return lines[-1]
+        if self.pid is None:
+            return "it was closed"
+        _, status = os.waitpid(self.pid, 0)
+        self.pid = None
+        return f"exit {os.waitstatus_to_exitcode(status)}"
+
+    def close(self) -> None:
+        """End the helper now (whatever it is doing) and remove its folder."""
+        if self._jobs is not None:
+            os.close(self._jobs)
+            os.close(self._finished)
+            self._jobs = self._finished = None
+        if self.pid is not None:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            os.waitpid(self.pid, 0)
+            self.pid = None
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _serve(prepare, jobs: int, done: int, folder: str, parent: int) -> None:
+    """The helper's body: guarded, ``prepare()``, then each call announced on ``jobs`` run and
+    its result written whole, announced on ``done``, until the caller closes ``jobs``."""
+    fd = os.open(os.path.join(folder, "stderr.txt"), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.dup2(fd, 2)
+    os.close(fd)
+    sys.stderr = open(2, "w", buffering=1, closefd=False)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    guard(parent, folder)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, WORKER_SIGNALS)
+    if prepare is not None:
+        prepare()
+    k = 0
+    while os.read(jobs, 1):
+        with open(os.path.join(folder, f"call{k}.pkl"), "rb") as fh:
+            fn, args = pickle.load(fh)
+        try:
+            out = (True, fn(*args))
+        except Exception as exc:                    # noqa: BLE001 (raised again in the caller)
+            out = (False, exc)
+        tmp = os.path.join(folder, f".result{k}.tmp")
+        with open(tmp, "wb") as fh:
+            try:
+                pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception:                       # noqa: BLE001 (an exception that does not pickle)
+                fh.seek(0)
+                fh.truncate()
+                pickle.dump((False, RuntimeError(f"{type(out[1]).__name__}: {out[1]}")), fh)
+        os.replace(tmp, os.path.join(folder, f"result{k}.pkl"))
+        os.write(done, b"d")
+        k += 1

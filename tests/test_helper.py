@@ -1,0 +1,119 @@
+"""The helper process (fieldplan.helper): its calls run in another process after its preparation,
+in order; their errors come back; it ends with its caller however that ends."""
+
+import functools
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from fieldplan import helper
+
+from .processes import wait_for
+
+
+def ended(pid) -> bool:
+    """Whether process ``pid`` is gone (or a zombie nobody reaps: it runs no more)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+def test_calls_run_in_the_helper_after_its_preparation_in_order():
+    os.environ.pop("FIELDPLAN_TEST_PREPARED", None)
+    prepare = functools.partial(os.environ.__setitem__, "FIELDPLAN_TEST_PREPARED", "yes")
+    with helper.Helper(prepare) as h:
+        calls = [h.submit(math.pow, 2.0, k) for k in range(5)]
+        pid = h.submit(os.getpid)
+        prepared = h.submit(os.getenv, "FIELDPLAN_TEST_PREPARED")
+        # asked in another order than given: each its own result
+        assert prepared.result() == "yes"
+        assert [c.result() for c in reversed(calls)] == [16.0, 8.0, 4.0, 2.0, 1.0]
+        assert pid.result() == h.pid != os.getpid()
+        folder = h.folder
+    assert "FIELDPLAN_TEST_PREPARED" not in os.environ          # prepared there, not here
+    assert ended(pid.result()) and not os.path.exists(folder)
+
+
+def test_a_call_s_error_is_raised_in_the_caller_and_the_helper_goes_on():
+    with helper.Helper() as h:
+        bad = h.submit(int, "twelve")
+        unpicklable = h.submit(_raise_unpicklable)
+        good = h.submit(abs, -3)
+        with pytest.raises(ValueError, match="twelve"):
+            bad.result()
+        with pytest.raises(RuntimeError, match="cannot pickle me"):
+            unpicklable.result()
+        assert good.result() == 3
+
+
+class _Unpicklable(Exception):
+    def __reduce__(self):
+        raise TypeError("no")
+
+
+def _raise_unpicklable():
+    raise _Unpicklable("cannot pickle me")
+
+
+def test_a_helper_that_dies_is_named_with_its_exit_and_its_last_error_line():
+    with helper.Helper() as h:
+        with pytest.raises(helper.HelperError, match="exit 7"):
+            h.submit(os._exit, 7).result()
+    with helper.Helper(_fail_preparing) as h:
+        with pytest.raises(helper.HelperError, match="OSError: no fonts here"):
+            h.submit(abs, 1).result()
+
+
+def _fail_preparing():
+    raise OSError("no fonts here")
+
+
+def test_closing_ends_a_busy_helper_at_once_and_removes_its_folder():
+    h = helper.Helper()
+    h.submit(time.sleep, 60)
+    pid, folder = h.pid, h.folder
+    t0 = time.monotonic()
+    h.close()
+    assert time.monotonic() - t0 < 2.0
+    assert ended(pid) and not os.path.exists(folder)
+
+
+def test_ctrl_c_is_the_caller_s_to_handle():
+    with helper.Helper() as h:
+        assert h.submit(abs, 1).result() == 1              # its handlers in place
+        os.kill(h.pid, signal.SIGINT)
+        assert h.submit(abs, -2).result() == 2
+
+
+def test_a_caller_killed_hard_ends_its_helper_and_its_folder(tmp_path):
+    code = ("import time; from fieldplan import helper; h = helper.start(); "
+            "print(h.pid, h.folder, flush=True); h.submit(time.sleep, 60); time.sleep(60)")
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=env)
+    pid, folder = p.stdout.readline().split()
+    assert os.path.isdir(folder)
+    p.kill()
+    p.wait()
+    assert wait_for(lambda: ended(int(pid)), 10), "the helper outlived its caller"
+    assert wait_for(lambda: not os.path.exists(folder), 10)
+
+
+def test_no_helper_where_another_thread_runs():
+    go = threading.Event()
+    t = threading.Thread(target=go.wait)
+    t.start()
+    try:
+        assert helper.start() is None
+    finally:
+        go.set()
+        t.join()
+    with helper.start() as h:
+        assert h.submit(os.getppid).result() == os.getpid()
