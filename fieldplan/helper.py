@@ -42,7 +42,8 @@ class HelperError(RuntimeError):
 def start(prepare: Callable[[], object] | None = None) -> "Helper | None":
     """A :class:`Helper` forked now that runs ``prepare()`` first (imports, warm caches), or
     None where forking is not safe (not Linux, or another thread is running: it might hold a
-    lock the fork would copy held).
+    lock the fork would copy held) or not possible (no temporary folder, pipe or process to be
+    had): the caller then does the work itself.
 
     Examples
     --------
@@ -53,7 +54,10 @@ def start(prepare: Callable[[], object] | None = None) -> "Helper | None":
     """
     if not sys.platform.startswith("linux") or threading.active_count() != 1:
         return None
-    return Helper(prepare)
+    try:
+        return Helper(prepare)
+    except OSError:                                 # no temporary folder, pipe or process to be had
+        return None
 
 
 class Call:
@@ -81,32 +85,52 @@ class Helper:
         self._sent = 0
         self._done = 0
         self._results = {}                          # call -> (returned, its value or exception)
-        jobs_r, jobs_w = os.pipe()
-        done_r, done_w = os.pipe()
+        self._unsent = None                         # (the first call not given to it, why)
         parent = os.getpid()
+        ends = []                                   # the pipes' ends opened so far
+        try:
+            ends += os.pipe()
+            ends += os.pipe()
+            jobs_r, jobs_w, done_r, done_w = ends
 
-        def child():
-            os.close(jobs_w)
-            os.close(done_r)
-            _serve(prepare, jobs_r, done_w, self.folder, parent)
-        self.pid = fork(child)
+            def child():
+                os.close(jobs_w)
+                os.close(done_r)
+                _serve(prepare, jobs_r, done_w, self.folder, parent)
+            self.pid = fork(child)
+        except OSError:                             # no pipes or no process left: nothing stays behind
+            for fd in ends:
+                os.close(fd)
+            shutil.rmtree(self.folder, ignore_errors=True)
+            raise
         os.close(jobs_r)
         os.close(done_w)
         self._jobs, self._finished = jobs_w, done_r
 
     def submit(self, fn: Callable, *args) -> Call:
         """Give the helper ``fn(*args)`` (both pickled: ``fn`` a module's function); returns
-        at once."""
+        at once. A call that cannot be given (the helper gone or closed, its folder not
+        writable) and every call after it raise :class:`HelperError` when their result is
+        asked for."""
         k = self._sent
-        path = os.path.join(self.folder, f"call{k}.pkl")
-        with open(path + ".part", "wb") as fh:
-            pickle.dump((fn, args), fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(path + ".part", path)
-        os.write(self._jobs, b"c")
         self._sent += 1
+        if self._unsent is None:
+            if self._jobs is None:
+                self._unsent = (k, "it was closed")
+                return Call(self, k)
+            path = os.path.join(self.folder, f"call{k}.pkl")
+            try:
+                with open(path + ".part", "wb") as fh:
+                    pickle.dump((fn, args), fh, protocol=pickle.HIGHEST_PROTOCOL)
+                os.replace(path + ".part", path)
+                os.write(self._jobs, b"c")
+            except OSError as exc:                  # a full disk, or the helper gone (a broken pipe)
+                self._unsent = (k, exc.strerror or str(exc))
         return Call(self, k)
 
     def _result(self, k: int):
+        if self._unsent is not None and k >= self._unsent[0]:
+            raise HelperError(f"the helper process could not be given call {k}: {self._unsent[1]}", self._errors())
         if k not in self._results:
             while self._done <= k:
                 if self._finished is None or not os.read(self._finished, 1):

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -74,6 +75,38 @@ def test_a_helper_that_dies_is_named_with_its_exit_and_its_last_error_line():
 
 def _fail_preparing():
     raise OSError("no fonts here")
+
+
+def test_calls_given_to_a_helper_gone_or_closed_raise_when_their_result_is_asked():
+    with helper.Helper() as h:
+        assert h.submit(abs, -1).result() == 1
+        os.kill(h.pid, signal.SIGKILL)
+        assert wait_for(lambda: ended(h.pid), 5.0)
+        late, later = h.submit(abs, -2), h.submit(abs, -3)       # the pipe is broken: no error yet
+        for call in (late, later):
+            with pytest.raises(helper.HelperError, match="could not be given call .*: Broken pipe"):
+                call.result()
+    with helper.Helper() as h:
+        pass
+    with pytest.raises(helper.HelperError, match="it was closed"):
+        h.submit(abs, -4).result()
+
+
+def _open_fds():
+    return sorted(os.listdir("/proc/self/fd"))
+
+
+def test_no_helper_and_nothing_left_behind_where_no_folder_or_process_can_be_had(monkeypatch, tmp_path):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "gone"))
+    assert helper.start() is None                                # no temporary folder
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+
+    def no_process(run):
+        raise BlockingIOError(11, "Resource temporarily unavailable")
+    monkeypatch.setattr(helper, "fork", no_process)
+    before = _open_fds()
+    assert helper.start() is None                                # no process
+    assert _open_fds() == before and list(tmp_path.iterdir()) == []
 
 
 def test_closing_ends_a_busy_helper_at_once_and_removes_its_folder():
