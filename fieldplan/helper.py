@@ -47,10 +47,11 @@ def start(prepare: Callable[[], object] | None = None) -> "Helper | None":
 
     Examples
     --------
-    >>> import os
-    >>> with start() as helper:
-    ...     helper.submit(os.getpid).result() != os.getpid()
+    >>> helper = start()
+    >>> helper is None or helper.submit(abs, -2).result() == 2
     True
+    >>> if helper is not None:
+    ...     helper.close()
     """
     if not sys.platform.startswith("linux") or threading.active_count() != 1:
         return None
@@ -78,6 +79,13 @@ class Helper:
     ----------
     prepare : callable, optional
         Run in the helper before any call (what the calls will need imported or warmed).
+
+    Examples
+    --------
+    >>> import os
+    >>> with Helper() as helper:
+    ...     helper.submit(os.getpid).result() != os.getpid()
+    True
     """
 
     def __init__(self, prepare: Callable[[], object] | None = None):

@@ -140,6 +140,7 @@ def test_a_caller_killed_hard_ends_its_helper_and_its_folder(tmp_path):
 
 
 def test_no_helper_where_another_thread_runs():
+    alone = threading.active_count() == 1            # (a test run may hold threads of its own)
     go = threading.Event()
     t = threading.Thread(target=go.wait)
     t.start()
@@ -148,5 +149,6 @@ def test_no_helper_where_another_thread_runs():
     finally:
         go.set()
         t.join()
-    with helper.start() as h:
-        assert h.submit(os.getppid).result() == os.getpid()
+    if alone:
+        with helper.start() as h:
+            assert h.submit(os.getppid).result() == os.getpid()
