@@ -97,6 +97,17 @@ def test_a_plan_file_of_version_1_is_read(plan, tmp_path):
             assert all(np.array_equal(sa[k], sb[k], equal_nan=True) for k in sa)
 
 
+def test_a_path_s_numbers_not_packed_in_a_file_of_version_2_are_refused(plan, tmp_path):
+    npz = np.load(io.BytesIO(plan_bytes(plan)), allow_pickle=False)
+    doc = json.loads(npz[DOCUMENT].tobytes())
+    arrays = {k: npz[k] for k in npz.files if k != DOCUMENT}
+    piece = doc["legs"][0]["candidates"][0]["path"]["pieces"][0]
+    arrays[piece["c"]] = reference_unpack(arrays[piece["c"]], 1)             # as version 1 stored them
+    (tmp_path / "p.npz").write_bytes(_archive(doc, **arrays))
+    with pytest.raises(PlanFileError, match="damaged plan file .*expected 8 byte planes of uint8, got float64"):
+        read_plan(tmp_path / "p.npz")
+
+
 def test_packed_numbers_keep_every_bit_of_awkward_values():
     from fieldplan.planner.plan_file import packed, unpacked
     rng = np.random.default_rng(3)
