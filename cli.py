@@ -29,6 +29,7 @@ import warnings
 
 from fieldplan import __version__
 from fieldplan.errors import FieldplanError
+from fieldplan.exits import run
 from fieldplan.options import build_parser
 from fieldplan.progress import Meter
 from fieldplan.outputs import sha256_of
@@ -38,18 +39,6 @@ log = logging.getLogger("fieldplan")
 
 class UsageError(FieldplanError):
     """A bad command-line value."""
-
-
-class Stopped(KeyboardInterrupt):
-    """SIGTERM or SIGHUP: unwinds like Ctrl-C, so every worker and temporary folder ends."""
-
-    def __init__(self, signum):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-def _stop(signum, frame):
-    raise Stopped(signum)
 
 
 # -- helpers ----------------------------------------------------------------------------------
@@ -147,7 +136,7 @@ def _write_outputs(outdir, files: dict):
 
 def _write_plan(outdir, plan, args) -> list[str]:
     from fieldplan.planner import plan_files
-    files = plan_files(plan, getattr(args, "helper", None))
+    files = plan_files(plan, args.helper)
     _write_outputs(outdir, files)
     names = list(files)
     if args.ros:
@@ -453,16 +442,14 @@ PICTURE_COMMANDS = ("plan", "example")
 
 def _picture_helper(argv):
     """For a command that draws a plan's pictures, a helper process forked before anything else
-    is imported, which gets ready to draw them (matplotlib imported, a first figure drawn:
-    fieldplan.planner.plots.warm_up) on the other core while the command reads the field and
-    plans; None for the other commands, on one core, or where it cannot be forked. The command
-    is the first argument that is not an option (the options before it take no value)."""
+    is imported, which gets ready to draw them while the command reads the field and plans
+    (fieldplan.planner.plots.picture_helper); None for the other commands. The command is the
+    first argument that is not an option (the options before it take no value)."""
     command = next((a for a in argv if not a.startswith("-")), None)
-    if command not in PICTURE_COMMANDS or {"-h", "--help"} & set(argv) or (os.cpu_count() or 1) < 2:
+    if command not in PICTURE_COMMANDS or {"-h", "--help"} & set(argv):
         return None
-    from fieldplan import helper
-    from fieldplan.planner.plots import warm_up
-    return helper.start(warm_up)
+    from fieldplan.planner.plots import picture_helper
+    return picture_helper()
 
 
 def _run(argv, helper) -> int:
@@ -474,33 +461,7 @@ def _run(argv, helper) -> int:
     logging.getLogger("pyogrio").setLevel(logging.DEBUG if verbose else logging.WARNING)
     if not verbose:
         warnings.simplefilter("ignore")
-    for signum in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(signum, _stop)
-    try:
-        return COMMANDS[args.command](args)
-    except KeyboardInterrupt as exc:
-        signum = getattr(exc, "signum", signal.SIGINT)
-        print(f"fieldplan: interrupted ({signal.Signals(signum).name}); nothing half-written was left",
-              file=sys.stderr)
-        return 128 + signum
-    except (FieldplanError, OSError) as exc:             # bad input: one line, exit 2
-        if verbose:
-            raise
-        print(f"fieldplan: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    except MemoryError:                                # too large for this machine: one line, exit 2
-        print(f"fieldplan: error: out of memory in '{args.command}': plan fewer waypoints at once (a part of "
-              "the field, or a coarser --waypoints), or on a machine with more memory", file=sys.stderr)
-        return 2
-    except Exception as exc:                           # a failure of fieldplan itself
-        if verbose:
-            details = getattr(exc, "details", "")
-            if details:
-                print(details, file=sys.stderr, end="" if details.endswith("\n") else "\n")
-            raise
-        print(f"fieldplan: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
-              "(run with -v for the traceback)", file=sys.stderr)
-        return 3
+    return run(lambda: COMMANDS[args.command](args), args.command, verbose)
 
 
 def console() -> None:

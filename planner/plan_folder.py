@@ -39,11 +39,6 @@ def plan_files(plan, helper=None) -> dict:
     >>> list(plan_files(plan))
     ['plan.npz', 'plan.geojson', 'plan.gpkg', 'plan.kml', 'trajectory.csv', 'report.json', 'map.png', 'kappa.png', 'plan.html']
     """
-    pictures = {"map.png": (plots.map_data, plots.draw_map), "kappa.png": (plots.kappa_data, plots.draw_kappa)}
-    if helper is None:
-        drawn = {name: Deferred(lambda data=data, draw=draw: draw(data(plan))) for name, (data, draw) in pictures.items()}
-    else:
-        drawn = {name: _drawn_by(helper, draw, data(plan)) for name, (data, draw) in pictures.items()}
     return {
         "plan.npz": lambda fh: plan_into(plan, fh),
         "plan.geojson": Deferred(lambda: dumps_json(fields.plan_features(plan))),
@@ -51,21 +46,25 @@ def plan_files(plan, helper=None) -> dict:
         "plan.kml": Deferred(lambda: fields.plan_kml(plan, kappa_limit=plan.config.kappa_limit)),
         "trajectory.csv": lambda fh: report.write_trajectory_csv(plan, fh),
         "report.json": Deferred(lambda: dumps_json(report.survey_report(plan), indent=1)),
-        "map.png": drawn["map.png"],
-        "kappa.png": drawn["kappa.png"],
+        "map.png": _picture(plan, plots.map_data, plots.draw_map, helper),
+        "kappa.png": _picture(plan, plots.kappa_data, plots.draw_kappa, helper),
         "plan.html": Deferred(lambda: page.plan_html(plan)),
     }
 
 
-def _drawn_by(helper, draw, data) -> Deferred:
-    """A picture ``draw(data)`` drawn by ``helper`` from now on; drawn here if the helper
-    ended without it (its error raised here the same either way)."""
+def _picture(plan, data, draw, helper) -> Deferred:
+    """The picture ``draw(data(plan))``: drawn when it is made, or with a ``helper`` drawn by it
+    from now on (its data taken now) and drawn here if the helper ended without it (an error
+    of the drawing raised here the same either way)."""
+    if helper is None:
+        return Deferred(lambda: draw(data(plan)))
     from fieldplan.helper import HelperError
-    call = helper.submit(draw, data)
+    taken = data(plan)
+    call = helper.submit(draw, taken)
 
     def made():
         try:
             return call.result()
         except HelperError:
-            return draw(data)
+            return draw(taken)
     return Deferred(made)

@@ -52,6 +52,16 @@ def warm_up() -> None:
     _png(fig)
 
 
+def picture_helper():
+    """A helper process (:func:`fieldplan.helper.start`) that gets ready to draw a plan's
+    pictures on the other core (:func:`warm_up`) while the caller plans: what
+    :func:`fieldplan.planner.plan_files` takes to draw them beside the caller. None on one core
+    or where no helper can be forked."""
+    import os
+    from fieldplan import helper
+    return helper.start(warm_up) if (os.cpu_count() or 1) >= 2 else None
+
+
 #: Arrows of the direction of travel per leg on the map, and their length (a fraction of the
 #: map's width).
 ARROWS_PER_LEG = 6
@@ -200,11 +210,6 @@ def draw_map(d: dict) -> bytes:
     return _png(fig)
 
 
-def map_png(plan) -> bytes:
-    """The map of a plan as PNG bytes (:func:`draw_map` of :func:`map_data`)."""
-    return draw_map(map_data(plan))
-
-
 def kappa_data(plan) -> dict:
     """What the kappa picture draws of a plan (:func:`draw_kappa`): each planned leg sampled at
     800 instants, its distance along the survey, kappa (nan at rest) and ICR distance (nan
@@ -242,11 +247,6 @@ def draw_kappa(d: dict) -> bytes:
     a2.legend(loc="upper right")
     fig.tight_layout()
     return _png(fig)
-
-
-def kappa_png(plan) -> bytes:
-    """The kappa picture of a plan as PNG bytes (:func:`draw_kappa` of :func:`kappa_data`)."""
-    return draw_kappa(kappa_data(plan))
 
 
 def tracking_png(rows) -> bytes:
