@@ -21,7 +21,8 @@ class Stopped(KeyboardInterrupt):
         self.signum = signum
 
 
-def _stop(signum, frame):
+def on_signal(signum, frame):
+    """The handler of SIGTERM and SIGHUP while a command runs: raises :class:`Stopped`."""
     raise Stopped(signum)
 
 
@@ -41,7 +42,7 @@ def run(command: Callable[[], int], name: str, verbose: bool = False) -> int:
     2
     """
     for signum in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(signum, _stop)
+        signal.signal(signum, on_signal)
     try:
         return command()
     except KeyboardInterrupt as exc:

@@ -125,8 +125,8 @@ def test_a_deferred_content_that_fails_leaves_no_file_at_all(tmp_path, with_writ
 _SIGNALLED_WRITER = """
 import signal, sys, time
 from fieldplan import outputs
-from fieldplan.cli import _stop
-signal.signal(signal.SIGTERM, _stop)                     # the command line's handlers
+from fieldplan.exits import on_signal
+signal.signal(signal.SIGTERM, on_signal)                 # the command line's handlers
 signal.signal(signal.SIGINT, signal.default_int_handler)
 def slow(fh):
     for _ in range(600):
