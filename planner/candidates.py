@@ -7,7 +7,8 @@ first without a search (fieldplan.planner.lanes), and from rounds over the searc
 round limit or the budget is reached. The budget is a count of validity checks, so the result
 does not depend on the machine's speed; the clock bounds the leg. Every route a free search
 finds is also driven car-like (Dubins arcs through its corners) and with the other heading
-policies.
+policies; a family whose motion is driven so along its route is not searched in the first round
+(it would look for the same: only its shortest Dubins path is tried), later rounds search it.
 """
 
 from __future__ import annotations
@@ -137,6 +138,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
     # result does not depend on the machine's speed; the clock bounds the leg
     pool = config.time_budget_s * CHECKS_PER_BUDGET_S
     used, clock_cut = 0, False
+    motions = {}                  # route -> the motions (Family.motion) driven along it so far
     attempts = [(r, fam) for r in range(MAX_ROUNDS) for fam in fams]
     for i, (rnd, fam) in enumerate(attempts):
         distinct = sum(1 for c in out if c.poses.shape[0])
@@ -163,7 +165,11 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
         checks = int(max(MIN_QUERY_CHECKS, min(left, share)))
         budget = min(left_s, CLOCK_SLACK * checks / CHECKS_PER_BUDGET_S)
         spent = []
-        poses, status = fam.sample(ctx, budget, checks, rnd == 0, spent)
+        # a family whose motion is known along this route (a found route driven car-like or by
+        # a heading policy) would search for the same: the first round runs only its part
+        # without a search (the shortest Dubins path); later rounds, short of K, search
+        known = rnd == 0 and fam.motion is not None and fam.motion in motions.get(fam.ends.route, ())
+        poses, status = fam.sample(ctx, budget, checks, rnd == 0, spent, not known)
         used += sum(n for n, _ in spent)
         clock_cut |= any(by_clock for _, by_clock in spent)
         ends = fam.ends
@@ -181,6 +187,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
                 g = guided_dubins(poses, r, ends, field, robot, config)
                 if g is not None:
                     found.append((f"dubins-{r:g}-guided", g, spin_joins))
+                    motions.setdefault(ends.route, set()).add(("car-like", r))
             # and the other heading policies on the same positions (a long headland route is
             # costly to find and cheap to re-use)
             for policy in POLICIES:
@@ -189,6 +196,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
                 p = policy_on_route(poses, policy, ends, field, robot)
                 if p is not None:
                     found.append((f"{policy}-on-{fam.name}", p, None))
+                    motions.setdefault(ends.route, set()).add(("positions", policy))
         for fam_name, p, joins in found:
             full = ends.assemble(p)
             sig = path_signature(full)

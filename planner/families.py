@@ -17,8 +17,11 @@
 
 A family is a frozen dataclass with its rail ends; ``name``, ``rank`` (its place in a round),
 ``lead`` (it gets LEAD_SHARE of the first round's budget), ``reuses_route`` (the route it finds is
-also driven by the other families' motions) and ``stops`` (its paths can hold a turn on the spot,
-where the robot comes to rest) say how the search treats it, and ``sample`` runs one query.
+also driven by the other families' motions), ``motion`` (the kind of motion it searches for, the
+key of the re-used routes' motions: :func:`reused_motions`) and ``stops`` (its paths can hold a
+turn on the spot, where the robot comes to rest) say how the search treats it, and ``sample``
+runs one query; with ``search`` False only its part without a search (a query of a motion
+already found along the route: the first round's share is spent on the others).
 :func:`families` lists them for a leg; a new family is one class and one line there.
 """
 
@@ -39,6 +42,8 @@ from .search import shortest_dubins, solve, spin_poses
 
 #: Heading policies of a position path.
 POLICIES = ("along", "blend", "fixed")
+#: The status of a query made without its search.
+NOT_SEARCHED = "not searched: this motion along this route is known"
 
 
 @dataclass(frozen=True)
@@ -62,13 +67,15 @@ class Family:
     lead = False
     reuses_route = False
     stops = False
+    motion = None
 
     @property
     def name(self) -> str:
         raise NotImplementedError
 
-    def sample(self, ctx: SearchContext, budget_s, checks, shortest, spent):
-        """One query: (poses (K, 3) of the headland part, or None; OMPL's status text)."""
+    def sample(self, ctx: SearchContext, budget_s, checks, shortest, spent, search=True):
+        """One query: (poses (K, 3) of the headland part, or None; OMPL's status text); with
+        ``search`` False none of its OMPL search."""
         raise NotImplementedError
 
     def joins(self, full) -> tuple:
@@ -86,9 +93,14 @@ class Dubins(Family):
     def name(self) -> str:
         return "dubins-%g" % self.radius
 
-    def sample(self, ctx, budget_s, checks, shortest, spent, offset=None):
-        """The shortest Dubins path first (when ``shortest``), then RRTConnect on a Dubins space,
-        the robot's heading ``offset`` (default: the rail's) from the motion direction."""
+    @property
+    def motion(self):
+        return ("car-like", self.radius)
+
+    def sample(self, ctx, budget_s, checks, shortest, spent, search=True, offset=None):
+        """The shortest Dubins path first (when ``shortest``), then (when ``search``) RRTConnect
+        on a Dubins space, the robot's heading ``offset`` (default: the rail's) from the motion
+        direction."""
         from ompl import base as ob
         e = self.ends
         res = ctx.config.planner_resolution_m
@@ -105,6 +117,8 @@ class Dubins(Family):
         if shortest:
             poses = shortest_dubins(self.radius, start, goal, all_valid, res)
             status = "Exact solution" if poses is not None else ""
+        if poses is None and not search:
+            return None, NOT_SEARCHED
         if poses is None:
             bound = ctx.field.clearance(ctx.robot).bind(dubins_motion_clear)
 
@@ -134,7 +148,12 @@ class SpinDubins(Family):
     def name(self) -> str:
         return ("spin-dubins-%g" if self.spin_first else "dubins-spin-%g") % self.radius
 
-    def sample(self, ctx, budget_s, checks, shortest, spent):
+    @property
+    def motion(self):
+        # a turn where the robot leaves, then car-like: what a route's guided Dubins drives
+        return ("car-like", self.radius) if self.spin_first else None
+
+    def sample(self, ctx, budget_s, checks, shortest, spent, search=True):
         e = self.ends
         offset = e.off_b if self.spin_first else e.off_a
         best = None
@@ -148,7 +167,7 @@ class SpinDubins(Family):
             break
         if best is None:
             return None, "no room to turn on the spot"
-        dub, status = Dubins(e, self.radius).sample(ctx, budget_s, checks, shortest, spent, offset=offset)
+        dub, status = Dubins(e, self.radius).sample(ctx, budget_s, checks, shortest, spent, search, offset=offset)
         if dub is None:
             return None, status
         dub[:, 2] = np.unwrap(dub[:, 2])
@@ -177,7 +196,7 @@ class FreeSE2(Family):
     def name(self) -> str:
         return f"se2-{self.planner}"
 
-    def sample(self, ctx, budget_s, checks, shortest, spent):
+    def sample(self, ctx, budget_s, checks, shortest, spent, search=True):
         from ompl import base as ob
         e, field, robot = self.ends, ctx.field, ctx.robot
         return solve(ob.SE2StateSpace(), ctx.pose_valid, e.pa, e.pb, self.planner, budget_s,
@@ -198,12 +217,18 @@ class Positions(Family):
     def name(self) -> str:
         return f"xy-{self.policy}"
 
-    def sample(self, ctx, budget_s, checks, shortest, spent):
+    @property
+    def motion(self):
+        return ("positions", self.policy)
+
+    def sample(self, ctx, budget_s, checks, shortest, spent, search=True):
         from ompl import base as ob
         e, field, robot = self.ends, ctx.field, ctx.robot
         h0, h1 = e.pa[2], e.pb[2]
         if self.policy == "fixed" and abs(wrap_mpi_pi(h0 - h1)) > 1e-6:
             return None, "fixed heading needs equal start and goal headings"
+        if not search:
+            return None, NOT_SEARCHED
 
         motion_clear = field.clearance(robot).motion_checker()
 
@@ -237,7 +262,7 @@ class Crab(Family):
     def name(self) -> str:
         return "crab"
 
-    def sample(self, ctx, budget_s, checks, shortest, spent):
+    def sample(self, ctx, budget_s, checks, shortest, spent, search=True):
         e = self.ends
         turn = wrap_mpi_pi(e.pb[2] - e.pa[2])
         n = max(2, int(math.ceil(e.gap_m / ctx.config.planner_resolution_m)) + 1)

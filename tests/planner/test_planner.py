@@ -317,6 +317,61 @@ def test_heading_policies_on_a_found_route_follow_their_geometry():
     np.testing.assert_allclose(fixed[:, 2], 0.0, atol=1e-12)
 
 
+
+def test_the_first_round_searches_no_motion_already_driven_along_its_route(small, monkeypatch):
+    # every query and every re-use of a found route logged in order; the rule checked on the
+    # log: in the first round a family searches (OMPL) exactly when no earlier re-use drove
+    # its motion (car-like at its radius, or positions with its heading policy) on its route
+    from fieldplan.planner import candidates, families
+    events, rounds = [], {}
+
+    def logged(cls):
+        real = cls.sample
+
+        def sample(self, ctx, budget_s, checks, shortest, spent, search=True):
+            key = (self.name, self.ends.route)
+            rounds[key] = rounds.get(key, -1) + 1
+            out = real(self, ctx, budget_s, checks, shortest, spent, search)
+            events.append(("query", self.ends.route, self.motion, rounds[key], search, out[1]))
+            return out
+        monkeypatch.setattr(cls, "sample", sample)
+    for cls in (families.Dubins, families.SpinDubins, families.FreeSE2, families.Positions):
+        logged(cls)
+    real_guided, real_policy = candidates.guided_dubins, candidates.policy_on_route
+
+    def guided(poses, radius, ends, *a):
+        g = real_guided(poses, radius, ends, *a)
+        if g is not None:
+            events.append(("driven", ends.route, ("car-like", radius)))
+        return g
+
+    def policy(poses, name, ends, *a):
+        p = real_policy(poses, name, ends, *a)
+        if p is not None:
+            events.append(("driven", ends.route, ("positions", name)))
+        return p
+    monkeypatch.setattr(candidates, "guided_dubins", guided)
+    monkeypatch.setattr(candidates, "policy_on_route", policy)
+    w = small.waypoints
+    cfg = PlanConfig(time_budget_s=18.0)
+    leg = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), cfg)
+    driven, skipped = set(), 0
+    for e in events:
+        if e[0] == "driven":
+            driven.add(e[1:])
+            continue
+        _, route, motion, rnd, search, status = e
+        if rnd == 0:
+            known = motion is not None and (route, motion) in driven
+            assert search == (not known), e
+            skipped += known
+            if known:
+                assert status in ("", families.NOT_SEARCHED, "Exact solution"), e
+        else:
+            assert search, e
+    assert skipped >= 1                      # the leg has such a family: the rule was exercised
+    assert leg.success and leg.raw_candidates >= cfg.candidates_per_leg
+
 def test_headland_routes_go_both_ways_round_on_their_lanes():
     from fieldplan.planner.lanes import LANE_JOIN_M, headland_routes
     f = fields.load_field(fields.example_path("foulum"))
