@@ -125,8 +125,8 @@ def pose_clearance(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, out):
 def _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether one pose keeps every wheel centre ``wheel_margin`` from the bands and the body
     discs ``body_margin`` inside free ground (the tests of :func:`pose_clearance`): its
-    :func:`_pose_slack` is not negative."""
-    return _pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin) >= 0.0
+    :func:`pose_slack` is not negative."""
+    return pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin) >= 0.0
 
 
 @_jit_entry
@@ -136,7 +136,7 @@ def pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_ma
 
 
 @_jit
-def _arm(wheel_xy, disc_offsets):
+def footprint_arm(wheel_xy, disc_offsets):
     """The farthest wheel centre or body disc from the reference point, m: a pose's change
     (dxy, dtheta) moves none of them more than |dxy| + arm |dtheta|."""
     arm = 0.0
@@ -149,7 +149,7 @@ def _arm(wheel_xy, disc_offsets):
 
 @_jit
 def _motion_pose_slack(p0, p1, f, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
-    return _pose_slack(p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), p0[2] + f * (p1[2] - p0[2]),
+    return pose_slack(p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), p0[2] + f * (p1[2] - p0[2]),
                        wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
@@ -158,12 +158,12 @@ def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel
     """Whether all n poses p0 + f (p1 - p0), f = i / (n - 1), are clear, with the verdict of
     checking each, found faster: the end first, then each interval of poses not yet covered at
     its middle, coarse to fine (so a blocked motion is found after a few poses), and a clear
-    pose's slack (:func:`_pose_slack`) covers the poses on either side whose wheels and discs
+    pose's slack (:func:`pose_slack`) covers the poses on either side whose wheels and discs
     have moved less than it (each step moves a point at distance l from the reference point at
     most (|dxy| + l |dtheta|) / (n - 1))."""
     if n < 1:
         return True
-    arm = _arm(wheel_xy, disc_offsets)
+    arm = footprint_arm(wheel_xy, disc_offsets)
     inv = 1.0 / (n - 1) if n > 1 else 0.0
     step = (math.hypot(p1[0] - p0[0], p1[1] - p0[1]) + arm * abs(p1[2] - p0[2])) * inv
     slack = _motion_pose_slack(p0, p1, 1.0 if n > 1 else 0.0, wheel_xy, disc_offsets, table, segs, sdf, prm,
@@ -200,7 +200,7 @@ _SDF_LIPSCHITZ = math.sqrt(2.0)
 
 
 @_jit
-def _pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
+def pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """How far (m) a pose is inside the tests of :func:`_pose_clear`: the least of each wheel
     centre's band distance minus ``wheel_margin`` and each body disc's raster value minus its
     margin over the raster's Lipschitz constant. Negative (or nan) when the pose is not clear.
@@ -230,15 +230,15 @@ def _pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_m
 @_jit_entry
 def all_clear(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether every pose of poses (N, 3) is clear (:func:`_pose_clear`), with the verdict of
-    checking each pose, computed faster: a clear pose's slack (:func:`_pose_slack`) covers
+    checking each pose, computed faster: a clear pose's slack (:func:`pose_slack`) covers
     the poses after it while the wheels and discs have moved less (the motion of a point at
     distance l from the reference point bounded by |dxy| + l |dtheta| per step, summed), and
     only the first pose beyond is computed. Stops at the first pose that is not clear."""
-    arm = _arm(wheel_xy, disc_offsets)
+    arm = footprint_arm(wheel_xy, disc_offsets)
     n = poses.shape[0]
     i = 0
     while i < n:
-        slack = _pose_slack(poses[i, 0], poses[i, 1], poses[i, 2], wheel_xy, disc_offsets, table, segs,
+        slack = pose_slack(poses[i, 0], poses[i, 1], poses[i, 2], wheel_xy, disc_offsets, table, segs,
                             sdf, prm, wheel_margin, body_margin)
         if not (slack >= 0.0):
             return False

@@ -20,7 +20,8 @@ from fieldplan.checks import Range, number
 
 from .candidates import RawCandidate, leg_candidates
 from .config import PlanConfig
-from .path import PiecewisePath, SmoothPath, fine_grid, smooth
+from .path import PiecewisePath, SmoothPath, smooth
+from .recheck import clear_along
 from .rails import rails
 from .results import Candidate, LegPlan, PlanError, count_candidates
 from .scoring import score_path
@@ -63,8 +64,7 @@ def _smooth_checked(raw: RawCandidate, field, robot, config):
             # the robot stands still at a join: start exactly where the last piece ended
             # (each fit keeps its ends only to within its error), and check it again there
             piece = piece.shifted(pieces[-1](np.array([pieces[-1].length_m]), 0)[0] - piece(np.array([0.0]), 0)[0])
-            q = piece(fine_grid(piece.length_m, config.planner_resolution_m / RECHECK_FACTOR), 0)
-            if not field.clearance(robot).all_clear(q):
+            if not clear_along(piece, field.clearance(robot), config.planner_resolution_m / RECHECK_FACTOR):
                 return None, "a piece moved onto its join broke clearance"
         pieces.append(piece)
     return (pieces[0] if len(pieces) == 1 else PiecewisePath(pieces)), ""
@@ -76,9 +76,9 @@ def _smooth_piece(poses, field, robot, config):
         path = smooth(poses, robot, lam)
         if path is None:
             return None, "degenerate path"
-        q = path(fine_grid(path.length_m, step), 0)
+        q = path(np.array([0.0, path.length_m]), 0)
         ends_ok = np.allclose(q[0], poses[0], atol=0.02) and np.allclose(q[-1], poses[-1], atol=0.02)
-        if ends_ok and field.clearance(robot).all_clear(q):
+        if ends_ok and clear_along(path, field.clearance(robot), step):
             return path, ""
     return None, "smoothing broke clearance at every smoothing level"
 

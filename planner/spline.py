@@ -24,7 +24,7 @@ from fieldplan.errors import FieldplanError
 def _evaluate(c, x, s, out):
     """out[i, j] = the polynomial of s[i]'s piece, component j (c (K, n, d), x (n + 1,), s (N,),
     out (N, d)): scipy.interpolate.PPoly's sum, term by term from the constant up, with
-    (s - x_i)^k as the running product. The piece is found by binary search from the last one
+    (s - x_i)^k as the running product (:func:`piece_value`). The piece is found by binary search from the last one
     (sorted points cost a step or two)."""
     k, n, d = c.shape
     a, b = x[0], x[n]
@@ -58,12 +58,21 @@ def _evaluate(c, x, s, out):
             piece = lo
         h = v - x[piece]
         for j in range(d):
-            res, z = 0.0, 1.0
-            for m in range(k):
-                res = res + c[k - 1 - m, piece, j] * z
-                if m < k - 1:
-                    z *= h
-            out[i, j] = res
+            out[i, j] = piece_value(c, piece, h, j)
+
+
+@njit(cache=True, inline="always")
+def piece_value(c, piece, h, j):
+    """Component j of the polynomial of ``piece`` at h = s - x[piece] (c (K, n, d)):
+    scipy.interpolate.PPoly's sum, term by term from the constant up, with h^k as the running
+    product (what :class:`Spline` evaluates)."""
+    k = c.shape[0]
+    res, z = 0.0, 1.0
+    for m in range(k):
+        res = res + c[k - 1 - m, piece, j] * z
+        if m < k - 1:
+            z *= h
+    return res
 
 
 @dataclass(frozen=True, eq=False)
