@@ -34,11 +34,12 @@ class RawCandidate:
     poses: np.ndarray
     planner_status: str
     stops: tuple = ()          # indices into poses where the robot comes to rest (joins)
-    #: the poses at 64 equal arc-length fractions (for telling candidates apart), or None
-    signature: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+    #: the poses at 64 equal arc-length fractions (for telling candidates apart; made of the
+    #: poses when not given), or None for no poses
+    signature: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
-        if self.poses.shape[0]:
+        if self.poses.shape[0] and self.signature is None:
             object.__setattr__(self, "signature", path_signature(self.poses))
 
     def near(self, signature) -> bool:
@@ -124,7 +125,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
             sig = path_signature(full)
             if any(c.near(sig) for c in out + lanes):
                 continue
-            lanes.append(RawCandidate(name, ends.route, full, "Exact solution (headland lane)", spin_joins(full)))
+            lanes.append(RawCandidate(name, ends.route, full, "Exact solution (headland lane)", spin_joins(full), sig))
             found += 1
             if found >= config.candidates_per_leg:
                 break
@@ -202,7 +203,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
             sig = path_signature(full)
             if any(c.near(sig) for c in out):
                 continue
-            out.append(RawCandidate(fam_name, ends.route, full, status, joins(full) if joins else ()))
+            out.append(RawCandidate(fam_name, ends.route, full, status, joins(full) if joins else (), sig))
     fill = config.candidates_per_leg - sum(1 for o in out if o.poses.shape[0])
     return out + _distinct_from(lanes, out)[:max(0, fill)], clock_cut
 

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import shapely
-from scipy.linalg import solveh_banded
+from numba import njit
 
 from fieldplan.angles import wrap_mpi_pi
 from fieldplan.errors import FieldplanError
@@ -197,34 +197,85 @@ def smoothing_spline(x, y, w, lam) -> Spline:
     Reinsch's method: with h the knot spacings, Q (n, n - 2) the second-difference matrix and R
     (n - 2, n - 2) the tridiagonal Gram matrix of the natural spline's second derivatives
     gamma, (R + lam Q^T W^-1 Q) gamma = Q^T y is a banded (pentadiagonal) positive definite
-    system, and the fitted values are g = y - lam W^-1 Q gamma. Returns a Spline over x."""
-    x = np.asarray(x, dtype=float)
+    system, and the fitted values are g = y - lam W^-1 Q gamma (:func:`_reinsch`, compiled).
+    Returns a Spline over x."""
+    x = np.ascontiguousarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
-    y2 = y.reshape(len(x), -1)
-    winv = 1.0 / np.asarray(w, dtype=float)
-    h = np.diff(x)
-    r0, r2 = 1.0 / h[:-1], 1.0 / h[1:]                 # Q's column j: rows j, j+1, j+2
-    r1 = -r0 - r2
-    m = len(x) - 2
-    ab = np.zeros((3, m))
-    ab[2] = (h[:-1] + h[1:]) / 3.0 + lam * (r0 ** 2 * winv[:-2] + r1 ** 2 * winv[1:-1] + r2 ** 2 * winv[2:])
-    ab[1, 1:] = h[1:-1] / 6.0 + lam * (r1[:-1] * r0[1:] * winv[1:-2] + r2[:-1] * r1[1:] * winv[2:-1])
-    ab[0, 2:] = lam * r2[:-2] * r0[2:] * winv[2:-2]
-    rhs = r0[:, None] * y2[:-2] + r1[:, None] * y2[1:-1] + r2[:, None] * y2[2:]
-    gamma = np.zeros_like(y2)
-    gamma[1:-1] = solveh_banded(ab, rhs)
-    qg = np.zeros_like(y2)                             # Q gamma
-    qg[:-2] += r0[:, None] * gamma[1:-1]
-    qg[1:-1] += r1[:, None] * gamma[1:-1]
-    qg[2:] += r2[:, None] * gamma[1:-1]
-    g = y2 - lam * winv[:, None] * qg
-    hh = h[:, None]
-    c = np.empty((4, len(h), y2.shape[1]))
-    c[0] = (gamma[1:] - gamma[:-1]) / (6.0 * hh)
-    c[1] = gamma[:-1] / 2.0
-    c[2] = (g[1:] - g[:-1]) / hh - hh * (2.0 * gamma[:-1] + gamma[1:]) / 6.0
-    c[3] = g[:-1]
-    return Spline(c.reshape((4, len(h)) + y.shape[1:]), x)
+    y2 = np.ascontiguousarray(y.reshape(len(x), -1))
+    c = np.empty((4, len(x) - 1, y2.shape[1]))
+    _reinsch(x, y2, 1.0 / np.ascontiguousarray(w, dtype=float), float(lam), c)
+    return Spline(c.reshape((4, len(x) - 1) + y.shape[1:]), x)
+
+
+@njit(cache=True, error_model="numpy")
+def _reinsch(x, y, winv, lam, c):
+    """:func:`smoothing_spline`'s solve for x (n,), y (n, d), winv (n,) into c (4, n - 1, d):
+    the pentadiagonal system's bands, its Cholesky factor U (U^T U, as LAPACK's pbsv: each
+    row scaled by its pivot's reciprocal, the trailing block updated), the two triangular
+    solves, then g and the pieces' coefficients."""
+    n, d = y.shape
+    m = n - 2
+    h = np.empty(n - 1)
+    for i in range(n - 1):
+        h[i] = x[i + 1] - x[i]
+    # Q's column j has r0[j], r1[j], r2[j] in rows j, j + 1, j + 2
+    r0, r1, r2 = np.empty(m), np.empty(m), np.empty(m)
+    for j in range(m):
+        r0[j] = 1.0 / h[j]
+        r2[j] = 1.0 / h[j + 1]
+        r1[j] = -r0[j] - r2[j]
+    d0, d1, d2 = np.empty(m), np.zeros(m), np.zeros(m)      # the diagonal, the next two
+    for j in range(m):
+        d0[j] = (h[j] + h[j + 1]) / 3.0 + lam * (r0[j] ** 2 * winv[j] + r1[j] ** 2 * winv[j + 1]
+                                                 + r2[j] ** 2 * winv[j + 2])
+        if j + 1 < m:
+            d1[j] = h[j + 1] / 6.0 + lam * (r1[j] * r0[j + 1] * winv[j + 1] + r2[j] * r1[j + 1] * winv[j + 2])
+        if j + 2 < m:
+            d2[j] = lam * r2[j] * r0[j + 2] * winv[j + 2]
+    gamma = np.zeros((n, d))
+    for j in range(m):
+        for k in range(d):
+            gamma[j + 1, k] = r0[j] * y[j, k] + r1[j] * y[j + 1, k] + r2[j] * y[j + 2, k]
+    for j in range(m):                                      # U: U[j, j], U[j, j + 1], U[j, j + 2]
+        ajj = math.sqrt(d0[j])
+        d0[j] = ajj
+        inv = 1.0 / ajj
+        d1[j] *= inv
+        d2[j] *= inv
+        if j + 1 < m:
+            d0[j + 1] -= d1[j] * d1[j]
+            if j + 2 < m:
+                d1[j + 1] -= d1[j] * d2[j]
+                d0[j + 2] -= d2[j] * d2[j]
+    for k in range(d):
+        for j in range(m):                                  # U^T z = rhs
+            v = gamma[j + 1, k]
+            if j >= 1:
+                v -= d1[j - 1] * gamma[j, k]
+            if j >= 2:
+                v -= d2[j - 2] * gamma[j - 1, k]
+            gamma[j + 1, k] = v / d0[j]
+        for j in range(m - 1, -1, -1):                      # U gamma = z
+            v = gamma[j + 1, k]
+            if j + 1 < m:
+                v -= d1[j] * gamma[j + 2, k]
+            if j + 2 < m:
+                v -= d2[j] * gamma[j + 3, k]
+            gamma[j + 1, k] = v / d0[j]
+    for k in range(d):
+        for i in range(n - 1):
+            qg0 = (r0[i] * gamma[i + 1, k] if i < m else 0.0) + (r1[i - 1] * gamma[i, k] if 1 <= i <= m else 0.0) \
+                + (r2[i - 2] * gamma[i - 1, k] if 2 <= i <= m + 1 else 0.0)
+            i1 = i + 1
+            qg1 = (r0[i1] * gamma[i1 + 1, k] if i1 < m else 0.0) + (r1[i1 - 1] * gamma[i1, k] if 1 <= i1 <= m else 0.0) \
+                + (r2[i1 - 2] * gamma[i1 - 1, k] if 2 <= i1 <= m + 1 else 0.0)
+            g0 = y[i, k] - lam * winv[i] * qg0
+            g1 = y[i1, k] - lam * winv[i1] * qg1
+            hh = h[i]
+            c[0, i, k] = (gamma[i1, k] - gamma[i, k]) / (6.0 * hh)
+            c[1, i, k] = gamma[i, k] / 2.0
+            c[2, i, k] = (g1 - g0) / hh - hh * (2.0 * gamma[i, k] + gamma[i1, k]) / 6.0
+            c[3, i, k] = g0
 
 
 def parameter(poses: np.ndarray, rho: float) -> np.ndarray:
