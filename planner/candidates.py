@@ -21,7 +21,8 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
-from .families import POLICIES, Positions, SearchContext, families, policy_on_route
+from .families import (POLICIES, Positions, SearchContext, car_like_motion, families, policy_on_route,
+                       positions_motion)
 from .lanes import guided_dubins, headland_paths, spin_joins
 from .rails import in_crop, rail_ends
 
@@ -188,7 +189,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
                 g = guided_dubins(poses, r, ends, field, robot, config)
                 if g is not None:
                     found.append((f"dubins-{r:g}-guided", g, spin_joins))
-                    motions.setdefault(ends.route, set()).add(("car-like", r))
+                    motions.setdefault(ends.route, set()).add(car_like_motion(r))
             # and the other heading policies on the same positions (a long headland route is
             # costly to find and cheap to re-use)
             for policy in POLICIES:
@@ -197,7 +198,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
                 p = policy_on_route(poses, policy, ends, field, robot)
                 if p is not None:
                     found.append((f"{policy}-on-{fam.name}", p, None))
-                    motions.setdefault(ends.route, set()).add(("positions", policy))
+                    motions.setdefault(ends.route, set()).add(positions_motion(policy))
         for fam_name, p, joins in found:
             full = ends.assemble(p)
             sig = path_signature(full)

@@ -17,11 +17,11 @@
 
 A family is a frozen dataclass with its rail ends; ``name``, ``rank`` (its place in a round),
 ``lead`` (it gets LEAD_SHARE of the first round's budget), ``reuses_route`` (the route it finds is
-also driven by the other families' motions), ``motion`` (the kind of motion it searches for, the
-key of the re-used routes' motions: :func:`reused_motions`) and ``stops`` (its paths can hold a
-turn on the spot, where the robot comes to rest) say how the search treats it, and ``sample``
-runs one query; with ``search`` False only its part without a search (a query of a motion
-already found along the route: the first round's share is spent on the others).
+also driven by the other families' motions), ``motion`` (the kind of motion it searches for,
+:func:`car_like_motion` or :func:`positions_motion`, the key by which a leg's search knows that a
+found route already drives it) and ``stops`` (its paths can hold a turn on the spot, where the
+robot comes to rest) say how the search treats it, and ``sample`` runs one query; with
+``search`` False only its part without a search (the first round's share spent on the others).
 :func:`families` lists them for a leg; a new family is one class and one line there.
 """
 
@@ -44,6 +44,26 @@ from .search import shortest_dubins, solve, spin_poses
 POLICIES = ("along", "blend", "fixed")
 #: The status of a query made without its search.
 NOT_SEARCHED = "not searched: this motion along this route is known"
+
+
+def car_like_motion(radius: float) -> tuple:
+    """The key of car-like motion at a turning radius (m): a :class:`Dubins` family's, and that
+    of a found route driven with Dubins arcs of that radius through its corners.
+
+    >>> car_like_motion(2) == Dubins(None, 2.0).motion
+    True
+    """
+    return ("car-like", float(radius))
+
+
+def positions_motion(policy: str) -> tuple:
+    """The key of a position path with a heading policy (:data:`POLICIES`): a :class:`Positions`
+    family's, and that of a found route's positions with the policy's headings.
+
+    >>> positions_motion("blend") == Positions(None, "blend").motion
+    True
+    """
+    return ("positions", policy)
 
 
 @dataclass(frozen=True)
@@ -95,7 +115,7 @@ class Dubins(Family):
 
     @property
     def motion(self):
-        return ("car-like", self.radius)
+        return car_like_motion(self.radius)
 
     def sample(self, ctx, budget_s, checks, shortest, spent, search=True, offset=None):
         """The shortest Dubins path first (when ``shortest``), then (when ``search``) RRTConnect
@@ -151,7 +171,7 @@ class SpinDubins(Family):
     @property
     def motion(self):
         # a turn where the robot leaves, then car-like: what a route's guided Dubins drives
-        return ("car-like", self.radius) if self.spin_first else None
+        return car_like_motion(self.radius) if self.spin_first else None
 
     def sample(self, ctx, budget_s, checks, shortest, spent, search=True):
         e = self.ends
@@ -219,7 +239,7 @@ class Positions(Family):
 
     @property
     def motion(self):
-        return ("positions", self.policy)
+        return positions_motion(self.policy)
 
     def sample(self, ctx, budget_s, checks, shortest, spent, search=True):
         from ompl import base as ob
