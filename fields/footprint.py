@@ -150,7 +150,7 @@ def footprint_arm(wheel_xy, disc_offsets):
 @_jit
 def _motion_pose_slack(p0, p1, f, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     return pose_slack(p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), p0[2] + f * (p1[2] - p0[2]),
-                       wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
+                      wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
 @_jit_entry
@@ -239,7 +239,7 @@ def all_clear(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin
     i = 0
     while i < n:
         slack = pose_slack(poses[i, 0], poses[i, 1], poses[i, 2], wheel_xy, disc_offsets, table, segs,
-                            sdf, prm, wheel_margin, body_margin)
+                           sdf, prm, wheel_margin, body_margin)
         if not (slack >= 0.0):
             return False
         moved = 0.0

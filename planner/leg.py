@@ -21,8 +21,8 @@ from fieldplan.checks import Range, number
 from .candidates import RawCandidate, leg_candidates
 from .config import PlanConfig
 from .path import PiecewisePath, SmoothPath, smooth
-from .recheck import clear_along
 from .rails import rails
+from .recheck import clear_along
 from .results import Candidate, LegPlan, PlanError, count_candidates
 from .scoring import score_path
 from .timed_score import timed_score
