@@ -354,7 +354,12 @@ def test_the_first_round_searches_no_motion_already_driven_along_its_route(small
     monkeypatch.setattr(candidates, "policy_on_route", policy)
     w = small.waypoints
     cfg = PlanConfig(time_budget_s=18.0)
-    leg = planner.plan_leg(small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), cfg)
+    args = (small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), cfg)
+    planner.plan_leg(*args)                  # kernels compiled and loaded: the clock cuts nothing
+    events.clear()
+    rounds.clear()
+    leg = planner.plan_leg(*args)
+    assert not leg.sampling_cut_by_clock
     driven, skipped = set(), 0
     for e in events:
         if e[0] == "driven":
