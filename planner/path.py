@@ -263,19 +263,17 @@ def _reinsch(x, y, winv, lam, c):
                 v -= d2[j] * gamma[j + 3, k]
             gamma[j + 1, k] = v / d0[j]
     for k in range(d):
-        for i in range(n - 1):
-            qg0 = (r0[i] * gamma[i + 1, k] if i < m else 0.0) + (r1[i - 1] * gamma[i, k] if 1 <= i <= m else 0.0) \
+        g = np.empty(n)                                     # the fitted values: y - lam W^-1 Q gamma
+        for i in range(n):
+            qg = (r0[i] * gamma[i + 1, k] if i < m else 0.0) + (r1[i - 1] * gamma[i, k] if 1 <= i <= m else 0.0) \
                 + (r2[i - 2] * gamma[i - 1, k] if 2 <= i <= m + 1 else 0.0)
-            i1 = i + 1
-            qg1 = (r0[i1] * gamma[i1 + 1, k] if i1 < m else 0.0) + (r1[i1 - 1] * gamma[i1, k] if 1 <= i1 <= m else 0.0) \
-                + (r2[i1 - 2] * gamma[i1 - 1, k] if 2 <= i1 <= m + 1 else 0.0)
-            g0 = y[i, k] - lam * winv[i] * qg0
-            g1 = y[i1, k] - lam * winv[i1] * qg1
+            g[i] = y[i, k] - lam * winv[i] * qg
+        for i in range(n - 1):
             hh = h[i]
-            c[0, i, k] = (gamma[i1, k] - gamma[i, k]) / (6.0 * hh)
+            c[0, i, k] = (gamma[i + 1, k] - gamma[i, k]) / (6.0 * hh)
             c[1, i, k] = gamma[i, k] / 2.0
-            c[2, i, k] = (g1 - g0) / hh - hh * (2.0 * gamma[i, k] + gamma[i1, k]) / 6.0
-            c[3, i, k] = g0
+            c[2, i, k] = (g[i + 1] - g[i]) / hh - hh * (2.0 * gamma[i, k] + gamma[i + 1, k]) / 6.0
+            c[3, i, k] = g[i]
 
 
 def parameter(poses: np.ndarray, rho: float) -> np.ndarray:

@@ -65,16 +65,18 @@ def clear_on_grid(c, x, s, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_
             return False
         # walk the slack along the pieces: the next grid pose it does not cover is checked
         cur, p, j = v, piece, i + 1
+        rate = _rate(c, x, p, arm)
         while j < s.shape[0]:
             target = s[j]
             while True:
                 end = x[p + 1] if p < n - 1 else math.inf
                 upto = min(end, target)
-                slack -= _rate(c, x, p, arm) * (upto - cur)
+                slack -= rate * (upto - cur)
                 cur = upto
                 if upto == target or not (slack >= 0.0):
                     break
                 p += 1
+                rate = _rate(c, x, p, arm)
             if not (slack >= 0.0):
                 break
             j += 1
