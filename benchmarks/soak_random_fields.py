@@ -14,8 +14,9 @@ with pyproj into the plan's UTM zone, shapely for the geometry, and the trajecto
   acceleration components (second differences of the positions);
 - ends: each leg starts and ends at its waypoints' positions and true headings;
 - kappa: on every accepted timed trajectory (the chosen one and the others) the largest kappa
-  above the engagement speed (sampled every 2 ms) is within the limit, and the reported max
-  kappa equals it to 1 %;
+  above the engagement speed (sampled every 2 ms, and just before each control instant of each
+  piece, where a controller that chooses its steering pair may leave one whose kappa is then
+  at its largest) is within the limit, and the reported max kappa equals it to 1 %;
 - reproducibility: every REPLAN-th field planned twice gives the same trajectories.
 
 With --heading-scatter DEG each waypoint's heading is written off its row by a normal draw of
@@ -51,6 +52,21 @@ SAMPLE_DT = 0.002
 REPLAN = 10
 #: The reported max kappa and the sampled one agree to this (relative).
 KAPPA_TOL = 0.01
+
+
+def engaged_kappa(traj, v_engage):
+    """The largest kappa above the engagement speed along a timed trajectory: sampled every
+    SAMPLE_DT and 0.1 us before every control instant k CONTROL_PERIOD_S of each of its timed
+    pieces (counted from the piece's start, where its pair choice starts); -inf if never
+    engaged."""
+    from fieldplan.controller import CONTROL_PERIOD_S
+    t = [np.arange(0.0, traj.duration_s, SAMPLE_DT)]
+    parts, starts = getattr(traj, "parts", [traj]), getattr(traj, "starts", [0.0])
+    for part, t0 in zip(parts, starts):
+        t.append(t0 + np.arange(1, int(part.duration_s / CONTROL_PERIOD_S) + 1) * CONTROL_PERIOD_S - 1e-7)
+    smp = traj.sample(np.concatenate(t))
+    engaged = smp["v"] > v_engage
+    return float(smp["kappa"][engaged].max()) if engaged.any() else -math.inf
 
 
 def utm_of(lon, lat):
@@ -225,11 +241,9 @@ def verify(data, plan, robot, along_deg=None):
         for c in (c.in_full() for c in leg.candidates):  # every accepted timed candidate, the chosen one too
             if c.trajectory is None:
                 continue
-            cs = smp if c is leg.chosen else c.trajectory.sample(np.arange(0.0, c.trajectory.duration_s, SAMPLE_DT))
-            engaged = cs["v"] > plan.config.controller.engagement_speed_m_s
-            if not engaged.any():
+            k_max = engaged_kappa(c.trajectory, plan.config.controller.engagement_speed_m_s)
+            if k_max == -math.inf:
                 continue
-            k_max = float(cs["kappa"][engaged].max())
             if not k_max <= plan.config.kappa_limit:
                 out.append(f"{tag} {c.family}: kappa {k_max:.3f} above the engagement speed > the limit "
                            f"{plan.config.kappa_limit:.3f}")
@@ -351,7 +365,7 @@ def main(argv=None) -> int:
     if len(pairs):
         ratio = pairs[:, 0] / pairs[:, 1]
         print(f"max kappa above the engagement speed: {len(pairs)} accepted timed trajectories, largest {pairs[:, 1].max():.2f} "
-              f"(limit {min(r.get('kappa_limit', math.inf) for r in done):.1f}); reported / sampled every {SAMPLE_DT * 1e3:g} ms: "
+              f"(limit {min(r.get('kappa_limit', math.inf) for r in done):.1f}); reported / sampled (every {SAMPLE_DT * 1e3:g} ms and before each control instant): "
               f"{ratio.min():.4f}-{ratio.max():.4f}")
     print(f"violations: {len(viol)}")
     for seed, v in viol:

@@ -17,7 +17,7 @@ _MODULES = {
     "closed_loop": ("BatchResult", "RunStatus", "SimResult", "SimulationError", "initial_state", "simulate",
                     "simulate_batch"),
     "control": ("Command", "FeedbackLinearizingController", "all_steering_rates"),
-    "decoupling": ("decoupling_matrix", "drift", "kappa", "pair_kappa"),
+    "decoupling": ("decoupling_matrix", "drift", "kappa", "kappa_in_pairs", "pair_kappa"),
     "dynamics": ("coupling_matrix", "computed_torque", "drive_gain", "eta_acceleration", "h1",
                  "inertia_matrix", "phi1", "rolling_jacobian", "torque_distribution", "wheel_speeds"),
     "kinematics": ("SteeringState", "icr", "icr_wheel_distance", "resteer_time", "sigma", "sigma_jacobian",
@@ -28,7 +28,7 @@ _MODULES = {
     "plants": ("FullDynamicsPlant", "PlantError", "UncertainPlant"),
     "references": ("CurveReference", "Reference", "ShiftReference", "SpiralReference"),
     "robustness": ("certified_kappa_limit", "loop_gain_hinf", "nonscalar_uncertainty", "perturbation_bound"),
-    "spec": ("ControllerError", "ControllerSpec"),
+    "spec": ("CONTROL_PERIOD_S", "ControllerError", "ControllerSpec"),
     "states": ("measured_state", "paper_chart", "state_from_steering", "state_from_twist", "twist_norm"),
     "tracker": ("Tracker",),
     "mjcf": ("TerrainError", "TerrainSpec", "robot_mjcf"),
@@ -39,7 +39,7 @@ __getattr__, __dir__ = exports(__name__, _MODULES)
 
 __all__ = [
     "FieldplanError", "ModelInputError", "RobotParams", "RobotParamsError",
-    "ControllerSpec", "ControllerError", "Command", "FeedbackLinearizingController", "all_steering_rates",
+    "ControllerSpec", "ControllerError", "CONTROL_PERIOD_S", "Command", "FeedbackLinearizingController", "all_steering_rates",
     "FullDynamicsPlant", "PlantError", "UncertainPlant",
     "BatchResult", "RunStatus", "SimResult", "SimulationError", "simulate", "simulate_batch",
     "Reference", "CurveReference", "ShiftReference", "SpiralReference", "PathMotion", "path_motion",
@@ -49,6 +49,6 @@ __all__ = [
     "SteeringState", "decoupling_matrix", "drift", "icr", "resteer_time", "icr_wheel_distance", "kappa",
     "sigma", "sigma_jacobian", "steering_from_twist", "wheel_angles", "wheel_turn",
     "STEERING_PAIRS", "measured_state", "paper_chart", "state_from_steering", "state_from_twist", "twist_norm",
-    "pair_kappa", "initial_state", "Out", "Tracker", "TrackStatus",
+    "pair_kappa", "kappa_in_pairs", "initial_state", "Out", "Tracker", "TrackStatus",
     "MujocoPlant", "MujocoPlantError", "Estimator", "SensingError", "SensingSpec", "TerrainError", "TerrainSpec", "robot_mjcf",
 ]

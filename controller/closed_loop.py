@@ -34,6 +34,7 @@ from .layouts import Rec
 from .params import RobotParams
 from .plants import FullDynamicsPlant, UncertainPlant
 from .references import Reference
+from .spec import CONTROL_PERIOD_S
 from .states import STATE_SIZE, state_from_twist, twist_norm
 
 class RunStatus(enum.StrEnum):
@@ -205,7 +206,7 @@ def initial_state(reference, robot: RobotParams) -> np.ndarray:
 
 
 def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingController, plant,
-             dt_control_s: float = 0.01, duration_s: float | None = None, x0=None,
+             dt_control_s: float = CONTROL_PERIOD_S, duration_s: float | None = None, x0=None,
              divergence_threshold_m: float = 1.0, substeps: int = 1, sensing=None) -> SimResult:
     """Run one closed loop and keep its time series.
 
@@ -221,7 +222,7 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
         The plant of one run (the physics plant runs the robot's loop: the tracker, then the
         physics over each control period).
     dt_control_s : float, optional
-        Control period, s (default 0.01).
+        Control period, s (default CONTROL_PERIOD_S, 0.01).
     duration_s : float, optional
         Time to simulate, s (default the reference's).
     x0 : array_like, shape (10,) or (7,), optional
@@ -278,7 +279,7 @@ def simulate(reference, robot: RobotParams, controller: FeedbackLinearizingContr
 
 
 def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizingController,
-                   plant, runs: int | None = None, dt_control_s: float = 0.01,
+                   plant, runs: int | None = None, dt_control_s: float = CONTROL_PERIOD_S,
                    duration_s: float | None = None, x0=None, divergence_threshold_m: float = 1.0,
                    substeps: int = 1, record: bool = False, groups=None, sensing=None) -> BatchResult:
     """M closed loops at once, one per set of plant parameters (plant arrays of length M).
@@ -301,7 +302,7 @@ def simulate_batch(reference, robot: RobotParams, controller: FeedbackLinearizin
     runs : int, optional
         M (default the plant's number of runs).
     dt_control_s : float, optional
-        Control period, s (default 0.01).
+        Control period, s (default CONTROL_PERIOD_S, 0.01).
     duration_s : float, optional
         Time to simulate, s (one reference; default its duration).
     x0 : array_like, shape (10,) or (M, 10), optional

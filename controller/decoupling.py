@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import equations as eq
-from ._arrays import as_rows, broadcast_samples
+from ._arrays import ModelInputError, as_rows, broadcast_samples
 from .dynamics import pack_robot
 from .kinematics import sigma_raw
 from .params import RobotParams
@@ -160,12 +160,63 @@ def pair_kappa(twist, robot: RobotParams, spec=None):
     from . import kappa_kernels
     from .control import FeedbackLinearizingController, pack_controller
     from .spec import ControllerSpec
+    ctl = FeedbackLinearizingController(robot, ControllerSpec(steering_pair="best") if spec is None else spec)
+    u, speed = _directions(twist, robot)
+    kap, pair = np.empty(len(u)), np.empty(len(u), dtype=np.int64)
+    kappa_kernels.pair_kappa_samples(u, speed, pack_robot(robot), pack_controller(ctl), kap, pair)
+    return kap, pair
+
+
+def kappa_in_pairs(twist, robot: RobotParams, pairs):
+    """kappa of delta along a sampled motion, each sample in the chart of a given steering
+    pair: what the law meets with that pair in force (docs/model.md, section 9).
+
+    Parameters
+    ----------
+    twist : array_like, shape (N, 3)
+        Body twists (vx, vy, omega) in m/s, m/s, rad/s.
+    robot : RobotParams
+        The robot.
+    pairs : array_like of int, shape (N,)
+        Each sample's pair, an index into fieldplan.controller.STEERING_PAIRS.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        kappa >= 1, inf where delta is singular in that chart (at rest among them).
+
+    Raises
+    ------
+    ModelInputError
+        If the twists are not (N, 3) and finite, or the pairs are not N indices of pairs.
+
+    Examples
+    --------
+    A sideways crab in the paper's pair (wheels 1 and 2 across the motion: singular) and in the
+    pair of wheels 1 and 4:
+
+    >>> from fieldplan.controller import RobotParams, STEERING_PAIRS, kappa_in_pairs
+    >>> k = kappa_in_pairs([[0.0, 0.8, 0.0]] * 2, RobotParams.default(), [0, STEERING_PAIRS.index((1, 4))])
+    >>> bool(k[0] == float("inf")), bool(k[1] < 3)
+    (True, True)
+    """
+    from . import kappa_kernels
+    from .layouts import STEERING_PAIRS
+    u, speed = _directions(twist, robot)
+    p = np.asarray(pairs)
+    if p.shape != (len(u),) or not np.issubdtype(p.dtype, np.integer) or (
+            len(p) and (p.min() < 0 or p.max() >= len(STEERING_PAIRS))):
+        raise ModelInputError(f"pairs: expected {len(u)} indices into STEERING_PAIRS (0 to "
+                              f"{len(STEERING_PAIRS) - 1}), got {np.shape(pairs)} values")
+    out = np.empty(len(u))
+    kappa_kernels.chart_kappa_samples(u, speed, np.ascontiguousarray(p, dtype=np.int64), pack_robot(robot), out)
+    return out
+
+
+def _directions(twist, robot):
+    """Unit directions (N, 3) and speeds (N,) of body twists (a motion at rest: (1, 0, 0), 0)."""
     from .states import twist_norm
     tw = np.atleast_2d(as_rows("twist", twist, 3))
-    ctl = FeedbackLinearizingController(robot, ControllerSpec(steering_pair="best") if spec is None else spec)
     speed = twist_norm(tw, robot)
     u = np.where(speed[:, None] > 0, tw / np.where(speed > 0, speed, 1.0)[:, None], [1.0, 0.0, 0.0])
-    kap, pair = np.empty(len(tw)), np.empty(len(tw), dtype=np.int64)
-    kappa_kernels.pair_kappa_samples(np.ascontiguousarray(u), np.ascontiguousarray(speed),
-                                     pack_robot(robot), pack_controller(ctl), kap, pair)
-    return kap, pair
+    return np.ascontiguousarray(u), np.ascontiguousarray(speed)

@@ -361,5 +361,13 @@ def pair_kappa_samples(u, speed, rp, cp, kappa, pair):
         previous = p
 
 
+@jit_entry
+def chart_kappa_samples(u, speed, pair, rp, kappa):
+    """kappa of delta in given pairs' charts (:func:`chart_kappa`) along a sampled motion:
+    directions u (N, 3), speeds (N,), pairs (N,) int, into kappa (N,)."""
+    for k in range(u.shape[0]):
+        kappa[k] = chart_kappa(u[k, 0], u[k, 1], u[k, 2], speed[k], pair[k], rp)
+
+
 
 key_by_sources(globals(), (eq, layouts, angles, kernel_base))

@@ -19,6 +19,10 @@ from .layouts import BEST_PAIR, STEERING_PAIRS
 
 #: The steering pairs a plan can name by word: the paper's (wheels 1, 2) or the best-conditioned.
 PAIR_CHOICES = ("paper", "best")
+#: The control period, s: how often the law samples the state (the closed loop's and a
+#: tracker's default) and so where along a trajectory a controller that chooses its pair
+#: chooses it (fieldplan.planner.Trajectory).
+CONTROL_PERIOD_S = 0.01
 
 
 class ControllerError(FieldplanError):

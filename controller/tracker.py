@@ -30,7 +30,7 @@ from .control import FeedbackLinearizingController, pack_controller
 from .dynamics import pack_robot
 from .layouts import Cmd, Out
 from .params import RobotParams
-from .spec import ControllerSpec
+from .spec import CONTROL_PERIOD_S, ControllerSpec
 from .tracker_kernels import ABORTED_MEMO, PAIR_MEMO, control_step
 
 
@@ -54,7 +54,7 @@ class Tracker:
     controller : ControllerSpec or FeedbackLinearizingController, optional
         The controller the plan is for (default ``ControllerSpec()``).
     dt_control_s : float, optional
-        The control period, s (default 0.01): command(t) uses the reference at the control step
+        The control period, s (default CONTROL_PERIOD_S, 0.01): command(t) uses the reference at the control step
         nearest t, as simulate does.
     abort_position_m, abort_heading_rad : float, optional
         The error bounds beyond which the tracker aborts (defaults ABORT_POSITION_M,
@@ -71,7 +71,7 @@ class Tracker:
     ('ABORT', True)
     """
 
-    def __init__(self, reference, robot: RobotParams, controller=None, dt_control_s: float = 0.01,
+    def __init__(self, reference, robot: RobotParams, controller=None, dt_control_s: float = CONTROL_PERIOD_S,
                  abort_position_m: float = ABORT_POSITION_M, abort_heading_rad: float = ABORT_HEADING_RAD):
         ctl = controller if isinstance(controller, FeedbackLinearizingController) else \
             (controller or ControllerSpec()).controller(robot)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan.controller import Out, Tracker, TrackStatus, paper_chart
+from fieldplan.controller import CONTROL_PERIOD_S, Out, Tracker, TrackStatus, paper_chart
 from fieldplan.controller.layouts import State
 from fieldplan.controller.tracker import ABORT_HEADING_RAD, ABORT_POSITION_M
 
@@ -76,7 +76,7 @@ class SurveyRunner:
     plan : SurveyPlan
         The plan (legs without a trajectory are left out).
     dt_control_s : float, optional
-        The control period, s (default 0.01).
+        The control period, s (default CONTROL_PERIOD_S, 0.01).
     abort_position_m, abort_heading_rad : float, optional
         The tracker's error bounds (fieldplan.controller.Tracker's defaults).
     max_replans : int, optional
@@ -102,7 +102,7 @@ class SurveyRunner:
     ('driving', 0, (16,))
     """
 
-    def __init__(self, plan, *, dt_control_s: float = 0.01, abort_position_m: float = ABORT_POSITION_M,
+    def __init__(self, plan, *, dt_control_s: float = CONTROL_PERIOD_S, abort_position_m: float = ABORT_POSITION_M,
                  abort_heading_rad: float = ABORT_HEADING_RAD, max_replans: int = MAX_REPLANS,
                  replanner: Replanner | None = None):
         self.plan, self.robot, self.config = plan, plan.robot, plan.config

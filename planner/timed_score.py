@@ -10,7 +10,9 @@ microsecond: the trajectory is sampled every ``grid_s``, each crossing of the en
 speed is narrowed to its instant and each local maximum of kappa between samples is refined,
 by zooming in :data:`ZOOM_ROUNDS` times on :data:`ZOOM_POINTS` points (all in one vectorized
 sample per round). The supremum over the engaged moments is the value at a crossing itself
-(kappa is continuous in the twist).
+(kappa is continuous in the twist). For a controller that chooses its steering pair, kappa
+falls where it takes a better one (fieldplan.planner.Trajectory.pairs_at): each such switch is
+sampled :data:`SWITCH_LEFT_S` before it, where the pair it leaves is at its worst.
 
 TOPPRA's profile is time-optimal: the speed at each point of the path is the largest any
 timing within the robot's limits can reach there, so no timing keeps the speed up where this
@@ -32,6 +34,8 @@ ZOOM_POINTS = 33
 ZOOM_ROUNDS = 3
 #: Local maxima of kappa between samples that are refined (the largest ones).
 REFINED_MAXIMA = 4
+#: How far before a switch of the steering pair its left limit is sampled, s.
+SWITCH_LEFT_S = 1e-9
 #: Driving counts as reverse where the velocity's component along the body x axis is below
 #: -BACKWARDS times the speed (a sideways crab, at zero, is not reverse).
 BACKWARDS = 1e-3
@@ -224,7 +228,10 @@ def timed_score(traj, spec, grid_s: float = GRID_S) -> TimedScore:
         rev = (float(t[j]), float(smp["s"][j]), (float(smp["pose"][j, 0]), float(smp["pose"][j, 1])))
     if not engaged.any():
         return TimedScore(None, None, None, None, None, distance, reverse, rev)
-    extra = np.concatenate([_crossings(traj, t, engaged, v_engage), _maxima(traj, t, k, v_engage)])
+    # kappa falls where the controller takes a better pair: its largest may be just before
+    switches = traj.pair_switches() - SWITCH_LEFT_S
+    extra = np.concatenate([_crossings(traj, t, engaged, v_engage), _maxima(traj, t, k, v_engage),
+                            switches[switches > 0.0]])
     if extra.size:
         more = traj.sample(extra)
         t = np.concatenate([t, extra])

@@ -12,7 +12,8 @@ import abc
 
 import numpy as np
 
-from fieldplan.controller import ControllerSpec, icr_wheel_distance, resteer_time, wheel_turn
+from fieldplan.controller import (CONTROL_PERIOD_S, ControllerSpec, icr_wheel_distance, kappa_in_pairs,
+                                  pair_kappa, resteer_time, wheel_turn)
 from fieldplan.controller.motion import path_motion
 from fieldplan.controller.references import Reference
 
@@ -60,6 +61,17 @@ class TimedPath(Reference):
             rest), icr_distance_m (and the rates).
         """
 
+    def pair_switches(self) -> np.ndarray:
+        """Where the controller takes another steering pair (kappa may fall there: its largest
+        values may be just before); none for a fixed pair or at rest.
+
+        Returns
+        -------
+        numpy.ndarray, shape (M,)
+            Times, s, increasing.
+        """
+        return np.zeros(0)
+
 
 class Trajectory(TimedPath):
     """A timed path: piecewise constant path acceleration between grid points (as TOPPRA's
@@ -78,11 +90,16 @@ class Trajectory(TimedPath):
     robot : RobotParams
         The robot (wheel angles and speeds of :meth:`sample`).
     controller : ControllerSpec
-        The controller the trajectory is for: the kappa :meth:`sample` gives is its.
+        The controller the trajectory is for: the kappa :meth:`sample` gives is its. One that
+        chooses its steering pair ("best") chooses it at the control instants k CONTROL_PERIOD_S
+        from the trajectory's start, as its law would tracking it (:meth:`pairs_at`), and
+        kappa at any time is in the pair in force then: one function of time, however it is
+        sampled.
     """
 
     def __init__(self, path, grid, sd, robot, controller: ControllerSpec):
         self.path = path
+        self._pairs = None                          # the pair schedule, made when first needed
         self.grid = np.asarray(grid, dtype=float)
         self.sd = np.asarray(sd, dtype=float)
         self.robot = robot
@@ -138,12 +155,47 @@ class Trajectory(TimedPath):
         q, dq, ddq = self.path(s, 0), self.path(s, 1), self.path(s, 2)
         return q, dq * sd[:, None], ddq * (sd ** 2)[:, None] + dq * sdd[:, None]
 
+    def pairs_at(self, t) -> np.ndarray:
+        """The steering pair in force at times t (clamped to [0, duration_s]): for a controller
+        that chooses its pair, the one it chose at the last control instant k CONTROL_PERIOD_S
+        at or before t, choosing along the trajectory's twists at those instants with its
+        hysteresis (fieldplan.controller.pair_kappa); a fixed pair's index everywhere.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Times, s.
+
+        Returns
+        -------
+        numpy.ndarray of int, shape (N,)
+            Indices into fieldplan.controller.STEERING_PAIRS.
+        """
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration_s)
+        if self.controller.pair_mode >= 0:
+            return np.full(len(t), self.controller.pair_mode, dtype=np.int64)
+        if self._pairs is None:
+            n = int(np.floor(self.duration_s / CONTROL_PERIOD_S + 1e-9)) + 1
+            q, xid, _ = self._xi(*self.s_at(np.arange(n) * CONTROL_PERIOD_S))
+            self._pairs = pair_kappa(path_motion(q, xid, None, self.robot).twist, self.robot, self.controller)[1]
+        k = np.floor(t / CONTROL_PERIOD_S + 1e-9).astype(np.int64)
+        return self._pairs[np.minimum(k, len(self._pairs) - 1)]
+
+    def pair_switches(self) -> np.ndarray:
+        if self.controller.pair_mode >= 0:
+            return np.zeros(0)
+        self.pairs_at(np.zeros(1))
+        return (np.flatnonzero(np.diff(self._pairs)) + 1) * CONTROL_PERIOD_S
+
     def sample(self, t, rates: bool = False) -> dict:
         s, sd, sdd = self.s_at(t)
         q, xid, xidd = self._xi(s, sd, sdd)
         m = path_motion(q, xid, xidd if rates else None, self.robot)
         tw, st = m.twist, m.steering
-        kap = self.controller.kappa(tw, self.robot, steering=st)
+        if self.controller.pair_mode < 0:
+            kap = kappa_in_pairs(tw, self.robot, self.pairs_at(t))
+        else:
+            kap = self.controller.kappa(tw, self.robot, steering=st)
         icr = m.icr_distance_m
         out = {"t": np.asarray(t, dtype=float), "s": s, "pose": q, "xi_dot": xid, "xi_ddot": xidd,
                "twist": tw, "v": np.hypot(xid[:, 0], xid[:, 1]), "omega": xid[:, 2],
@@ -274,6 +326,9 @@ class TimedSequence(TimedPath):
 
     def steer_at(self, t):
         return self._gather(t, lambda k, part, tl: (part.steer_at(tl),), [(4,)])[0]
+
+    def pair_switches(self) -> np.ndarray:
+        return np.concatenate([np.zeros(0)] + [p.pair_switches() + t0 for p, t0 in zip(self.parts, self.starts)])
 
     def sample(self, t, rates: bool = False) -> dict:
         t, idx = self._piece(t)

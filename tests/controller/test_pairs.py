@@ -91,6 +91,24 @@ def test_kappa_of_every_pair_is_its_svd_condition_number(pair):
     np.testing.assert_allclose(got[ok], want[ok], rtol=1e-8)
 
 
+def test_kappa_in_given_pairs_is_each_samples_svd_condition_number():
+    rng = np.random.default_rng(11)
+    tw = rng.normal(0, 1, (120, 3)) * [0.8, 0.8, 0.6]
+    which = rng.integers(0, len(PAIRS), len(tw))
+    got = C.kappa_in_pairs(tw, R0, which)
+    want = np.array([chart_kappa(t, PAIRS[p]) for t, p in zip(tw, which)])
+    ok = want < 1e8
+    assert ok.sum() > 100 and set(which[ok].tolist()) == set(range(len(PAIRS)))
+    np.testing.assert_allclose(got[ok], want[ok], rtol=1e-8)
+    assert C.kappa_in_pairs([[0.0, 0.0, 0.0]], R0, [2])[0] == math.inf          # at rest
+
+
+@pytest.mark.parametrize("pairs", [[0], [0, 6], [-1, 0], [0.0, 1.0]])
+def test_kappa_in_pairs_refuses_what_is_not_one_pair_a_sample(pairs):
+    with pytest.raises(C.ModelInputError, match="pairs"):
+        C.kappa_in_pairs([[0.8, 0.0, 0.0]] * 2, R0, pairs)
+
+
 def test_each_pair_is_singular_where_the_icr_is_on_its_line():
     """Geometry: a pair's delta is singular when the ICR lies on the line through its wheels
     (at infinity for a straight or sideways translation along that line's normal); the other
