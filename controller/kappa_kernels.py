@@ -235,12 +235,11 @@ def _target_kappa(target, speed, pair, rp):
 @jit_inline
 def _pair_score(u0, u1, u2, axes, at, pair, target, aiming, rp):
     """How well the pair's chart serves: kappa at the state (the four wheels' axes ``axes``,
-    :func:`_wheel_axes`), and while the law steers the wheels to ``target`` (``aiming``) the
+    :func:`wheel_axes`), and while the law steers the wheels to ``target`` (``aiming``) the
     larger of that and kappa at the target (a pair singular where the wheels are going cannot
     take them there)."""
-    i, j = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
-    _, _, _, _, sig, ni, nj, sigma = chart_of_axes(u0, u1, u2, axes[2 * i], axes[2 * i + 1], axes[2 * j],
-                                                   axes[2 * j + 1], pair, rp)
+    ci, si, cj, sj = pair_axes(axes, pair)
+    _, _, _, _, sig, ni, nj, sigma = chart_of_axes(u0, u1, u2, ci, si, cj, sj, pair, rp)
     k = columns_kappa(sig, ni, nj, sigma, at)
     if aiming:
         k = max(k, _target_kappa(target, at, pair, rp))
@@ -248,13 +247,20 @@ def _pair_score(u0, u1, u2, axes, at, pair, target, aiming, rp):
 
 
 @jit_inline
-def _wheel_axes(u0, u1, u2, rp):
+def wheel_axes(u0, u1, u2, rp):
     """The four wheels' axes (cos, sin) for the twist direction, as 8 floats."""
     c0, s0 = wheel_axis_at(u0, u1, u2, 0, rp)
     c1, s1 = wheel_axis_at(u0, u1, u2, 1, rp)
     c2, s2 = wheel_axis_at(u0, u1, u2, 2, rp)
     c3, s3 = wheel_axis_at(u0, u1, u2, 3, rp)
     return (c0, s0, c1, s1, c2, s2, c3, s3)
+
+
+@jit_inline
+def pair_axes(axes, pair):
+    """The axes (ci, si, cj, sj) of the pair's two wheels among the four of :func:`wheel_axes`."""
+    i, j = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
+    return axes[2 * i], axes[2 * i + 1], axes[2 * j], axes[2 * j + 1]
 
 
 @jit_inline
@@ -275,10 +281,9 @@ def score_is_kappa(score, speed, cp):
 @jit_inline
 def _scaled_columns(u0, u1, u2, axes, at, pair, rp):
     """:func:`_delta_columns` of the pair's chart at the state (the four wheels' axes ``axes``,
-    :func:`_wheel_axes`) for a motion of speed ``at``."""
-    i, j = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
-    _, _, _, _, sig, ni, nj, sigma = chart_of_axes(u0, u1, u2, axes[2 * i], axes[2 * i + 1], axes[2 * j],
-                                                   axes[2 * j + 1], pair, rp)
+    :func:`wheel_axes`) for a motion of speed ``at``."""
+    ci, si, cj, sj = pair_axes(axes, pair)
+    _, _, _, _, sig, ni, nj, sigma = chart_of_axes(u0, u1, u2, ci, si, cj, sj, pair, rp)
     return _delta_columns(sig, ni, nj, sigma, at)
 
 
@@ -308,8 +313,15 @@ def choose_pair(u0, u1, u2, speed, previous, target, aiming, rp, cp):
     mode = int(cp[CP.PAIR_MODE])
     if mode >= 0:
         return mode, -1.0
+    return choose_of_axes(u0, u1, u2, wheel_axes(u0, u1, u2, rp), speed, previous, target, aiming, rp, cp)
+
+
+@jit_inline
+def choose_of_axes(u0, u1, u2, axes, speed, previous, target, aiming, rp, cp):
+    """:func:`choose_pair` of a controller that chooses its pair, with the four wheels' axes
+    ``axes`` (:func:`wheel_axes`) at hand: each wheel's found once, for all six pairs (and for
+    the law's chart of the pair chosen)."""
     at = compared_speed(speed, cp)
-    axes = _wheel_axes(u0, u1, u2, rp)                 # each wheel's once, for all six pairs
     if previous >= 0:
         # the others' bounds first: they do not wait for the previous pair's score
         bound2 = math.inf

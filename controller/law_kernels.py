@@ -13,10 +13,10 @@ from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import kappa_kernels, kernel_base, layouts
-from .kappa_kernels import choose_pair, kappa_columns, score_is_kappa
-from .kernel_base import (PAIR_WHEELS, body_to_field, chart, cos_sin, decoupling_columns, distribute, dot3,
-                          drift_terms, drive_terms, eta_of_twist, field_to_body, fold, jit, jit_entry,
-                          pair_sigma_terms, solve3, wheel_angle, wheel_rate, wheel_velocity, wrap)
+from .kappa_kernels import choose_of_axes, kappa_columns, pair_axes, score_is_kappa, wheel_axes
+from .kernel_base import (PAIR_WHEELS, body_to_field, chart, chart_of_axes, cos_sin, decoupling_columns,
+                          distribute, dot3, drift_terms, drive_terms, eta_of_twist, field_to_body, fold, jit,
+                          jit_entry, pair_sigma_terms, solve3, wheel_angle, wheel_rate, wheel_velocity, wrap)
 from .layouts import LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP, RobotPack as RP
 
 #: Below this speed (m/s, the root mean square speed of the wheel centres) the robot is at rest
@@ -66,8 +66,15 @@ def command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
                     vx, vy = wheel_velocity(u0, u1, u2, rp[RP.XY + 2 * k], rp[RP.XY + 2 * k + 1])
                     target[k] = wheel_angle(vx, vy)
                 aiming = True
-    pair, score = choose_pair(u0, u1, u2, spd, previous, target, aiming, rp, cp)
-    ci, si, cj, sj, sig, n1, n2, sigma = chart(u0, u1, u2, pair, rp)
+    mode = int(cp[CP.PAIR_MODE])
+    if mode >= 0:                       # a fixed pair: its chart alone
+        pair, score = mode, -1.0
+        ci, si, cj, sj, sig, n1, n2, sigma = chart(u0, u1, u2, pair, rp)
+    else:                               # the wheels' axes found once, for the choice and the chart
+        axes = wheel_axes(u0, u1, u2, rp)
+        pair, score = choose_of_axes(u0, u1, u2, axes, spd, previous, target, aiming, rp, cp)
+        ai, bi, aj, bj = pair_axes(axes, pair)
+        ci, si, cj, sj, sig, n1, n2, sigma = chart_of_axes(u0, u1, u2, ai, bi, aj, bj, pair, rp)
     regular = sigma * sigma > eq.SIGMA_SINGULAR_TOL2
     eta = spd / sigma if regular else 0.0
     wi, wj = PAIR_WHEELS[pair, 0], PAIR_WHEELS[pair, 1]
