@@ -262,18 +262,28 @@ def _reinsch(x, y, winv, lam, c):
             if j + 2 < m:
                 v -= d2[j] * gamma[j + 3, k]
             gamma[j + 1, k] = v / d0[j]
+    g = np.empty((n, d))                                    # the fitted values: y - lam W^-1 Q gamma
     for k in range(d):
-        g = np.empty(n)                                     # the fitted values: y - lam W^-1 Q gamma
         for i in range(n):
             qg = (r0[i] * gamma[i + 1, k] if i < m else 0.0) + (r1[i - 1] * gamma[i, k] if 1 <= i <= m else 0.0) \
                 + (r2[i - 2] * gamma[i - 1, k] if 2 <= i <= m + 1 else 0.0)
-            g[i] = y[i, k] - lam * winv[i] * qg
-        for i in range(n - 1):
-            hh = h[i]
+            g[i, k] = y[i, k] - lam * winv[i] * qg
+    cubic_pieces(x, g, gamma, c)
+
+
+@njit(cache=True, error_model="numpy")
+def cubic_pieces(x, g, gamma, c):
+    """The coefficients c (4, n - 1, d) (highest power first, as scipy's PPoly) of the cubic
+    spline through values g (n, d) at knots x (n,) with second derivatives gamma (n, d) there:
+    how :func:`smoothing_spline` makes its pieces, and how a plan file rebuilds them from the
+    values and second derivatives it keeps (fieldplan.planner.plan_file)."""
+    for k in range(g.shape[1]):
+        for i in range(x.shape[0] - 1):
+            hh = x[i + 1] - x[i]
             c[0, i, k] = (gamma[i + 1, k] - gamma[i, k]) / (6.0 * hh)
             c[1, i, k] = gamma[i, k] / 2.0
-            c[2, i, k] = (g[i + 1] - g[i]) / hh - hh * (2.0 * gamma[i, k] + gamma[i + 1, k]) / 6.0
-            c[3, i, k] = g[i]
+            c[2, i, k] = (g[i + 1, k] - g[i, k]) / hh - hh * (2.0 * gamma[i, k] + gamma[i + 1, k]) / 6.0
+            c[3, i, k] = g[i, k]
 
 
 def parameter(poses: np.ndarray, rho: float) -> np.ndarray:

@@ -12,7 +12,13 @@ word but the first XOR the one before it, in 8 byte planes (byte j of every word
 a uint8 array (8, ...) of the array's shape with that axis last. Neighbouring numbers share
 their sign, exponent and leading digits, so the planes of high bytes are mostly zeros and
 deflate faster and smaller (Foulum's plan file 72 MB against 100, written in 0.6 of the time);
-unpacking is one cumulative XOR, exact. Version 1 stored them as they are; both are read.
+unpacking is one cumulative XOR, exact. Since version 3 a smoothing spline's pieces are kept
+as the spline makes them: its second derivatives over 2 (c[1]) and values (c[3]) at every knot
+but the last, and its last piece whole; the other coefficients are rebuilt from them by the
+spline's own formula (fieldplan.planner.path.cubic_pieces), which the writer checks gives every
+bit of them (a spline it does not rebuild exactly, such as one moved by an offset, is stored
+whole): half the numbers to deflate (Foulum's plan file 44.5 MB against 71.5, written in 0.68
+of the time). Versions 1 and 2 are read too.
 
 ``evaluate``, ``simulate`` and ``export-ros`` read plans in this format.
 """
@@ -36,7 +42,7 @@ from fieldplan.fields import Field, Row, Waypoint
 from fieldplan.outputs import atomic_write
 
 from .config import PlanConfig
-from .path import PiecewisePath, SmoothPath
+from .path import PiecewisePath, SmoothPath, cubic_pieces
 from .rails import Rail
 from .spline import Spline
 from .results import Candidate, LegPlan, SurveyPlan
@@ -47,8 +53,8 @@ from .verdicts import LegStatus, Reason, ReasonKind, Verdict
 
 #: The schema of the JSON document, the version this fieldplan writes and the versions it reads.
 SCHEMA = "fieldplan-plan"
-VERSION = 2
-READS = (1, 2)
+VERSION = 3
+READS = (1, 2, 3)
 #: The name of the JSON document among the archive's arrays.
 DOCUMENT = "plan.json"
 
@@ -206,17 +212,57 @@ def _path_out(arrays, path):
     if path is None:
         return None
     pieces = path.pieces if isinstance(path, PiecewisePath) else [path]
-    out = [{"c": arrays.add(packed(p.spline.c, 1)), "x": arrays.add(packed(p.spline.x, 0)), "length_m": _num(p.length_m)}
+    out = [dict(_spline_out(arrays, p.spline), x=arrays.add(packed(p.spline.x, 0)), length_m=_num(p.length_m))
            for p in pieces]
     return {"pieces": out, "chain": isinstance(path, PiecewisePath)}
+
+
+def _spline_out(arrays, sp) -> dict:
+    """A spline's coefficients: as the spline makes them (c[1] and c[3] of every piece, the last
+    piece whole) where :func:`rebuilt` gives all of them back bit for bit, else whole."""
+    c = sp.c
+    if c.ndim == 3 and c.shape[1] >= 2:
+        again = rebuilt(c[1], c[3], c[:, -1], sp.x)
+        if np.array_equal(again.view(np.uint64), np.ascontiguousarray(c).view(np.uint64)):
+            return {"c1": arrays.add(packed(c[1], 0)), "c3": arrays.add(packed(c[3], 0)),
+                    "last": arrays.add(packed(c[:, -1], 0))}
+    return {"c": arrays.add(packed(c, 1))}
+
+
+def rebuilt(c1, c3, last, x) -> np.ndarray:
+    """A cubic spline's coefficients (4, n, d) from its pieces' c[1] (n, d) and c[3] (n, d),
+    its last piece's coefficients (4, d) and its knots x (n + 1,): each piece but the last as
+    :func:`fieldplan.planner.path.cubic_pieces` makes it from the values c[3] and the second
+    derivatives 2 c[1] at its two knots.
+
+    Examples
+    --------
+    >>> from fieldplan.planner.path import smoothing_spline
+    >>> x = np.linspace(0.0, 3.0, 7)
+    >>> sp = smoothing_spline(x, np.column_stack([x, np.sin(x), x * x]), np.ones(7), 0.1)
+    >>> bool(np.array_equal(rebuilt(sp.c[1], sp.c[3], sp.c[:, -1], sp.x), sp.c))
+    True
+    """
+    n = c3.shape[0]
+    c = np.empty((4, n) + c3.shape[1:])
+    cubic_pieces(np.ascontiguousarray(x[:n], dtype=float), np.ascontiguousarray(c3, dtype=float),
+                 np.ascontiguousarray(2.0 * c1, dtype=float), c[:, :n - 1])
+    c[:, n - 1] = last
+    return c
 
 
 def _path_in(npz, d):
     if d is None:
         return None
-    pieces = [SmoothPath(Spline(npz.floats(p["c"], 1), npz.floats(p["x"], 0)), float(p["length_m"]))
+    pieces = [SmoothPath(Spline(_spline_in(npz, p), npz.floats(p["x"], 0)), float(p["length_m"]))
               for p in d["pieces"]]
     return PiecewisePath(pieces) if d["chain"] else pieces[0]
+
+
+def _spline_in(npz, p) -> np.ndarray:
+    if "c" in p:
+        return npz.floats(p["c"], 1)
+    return rebuilt(npz.floats(p["c1"], 0), npz.floats(p["c3"], 0), npz.floats(p["last"], 0), npz.floats(p["x"], 0))
 
 
 def _trajectory_out(arrays, traj):

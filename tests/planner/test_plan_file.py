@@ -1,5 +1,5 @@
 """The data-only plan file: what is read back is the plan written, the paths' numbers are stored
-as its format says (read here by a decoder of its own), a file of the version before is read, a
+as its format says (read here by a decoder of its own), files of the versions before are read, a
 file of another version or of another kind is refused in one line, and a crafted file cannot run
 code."""
 
@@ -58,38 +58,100 @@ def reference_unpack(planes, axis):
     return np.moveaxis(np.array(out).reshape(inner), -1, axis)
 
 
+def reference_coefficients(npz, stored):
+    """A stored spline's coefficients (4, n, 3) by the format's definition: whole ("c"), or
+    rebuilt from c[1] and c[3] of every piece and the last piece whole ("c1", "c3", "last"):
+    piece i of length h between knots x_i, x_i+1 is the cubic with values g_i = c3_i, g_i+1
+    (the next piece's c3) and second derivatives 2 c1_i, 2 c1_i+1 there:
+    c0 = (gamma_i+1 - gamma_i) / (6 h), c2 = (g_i+1 - g_i) / h - h (2 gamma_i + gamma_i+1) / 6."""
+    if "c" in stored:
+        return reference_unpack(npz[stored["c"]], 1)
+    c1, c3 = reference_unpack(npz[stored["c1"]], 0), reference_unpack(npz[stored["c3"]], 0)
+    last, x = reference_unpack(npz[stored["last"]], 0), reference_unpack(npz[stored["x"]], 0)
+    n = len(c3)
+    c = np.empty((4, n, 3))
+    for i in range(n - 1):
+        h = x[i + 1] - x[i]
+        for k in range(3):
+            g0, g1, y0, y1 = c3[i, k], c3[i + 1, k], 2.0 * c1[i, k], 2.0 * c1[i + 1, k]
+            c[:, i, k] = [(y1 - y0) / (6.0 * h), c1[i, k], (g1 - g0) / h - h * (2.0 * y0 + y1) / 6.0, g0]
+    c[:, n - 1] = last
+    return c
+
+
 def test_the_paths_numbers_are_stored_as_the_format_says(plan):
     npz = np.load(io.BytesIO(plan_bytes(plan)), allow_pickle=False)
     doc = json.loads(npz[DOCUMENT].tobytes())
-    assert doc["version"] == 2
+    assert doc["version"] == 3
+    kinds = set()
+    for leg, stored_leg in zip(plan.legs, doc["legs"]):
+        for cand, stored in zip((c.in_full() for c in leg.candidates), stored_leg["candidates"]):
+            if cand.path is None:
+                continue
+            pieces = cand.path.pieces if hasattr(cand.path, "pieces") else [cand.path]
+            for piece, sp in zip(pieces, stored["path"]["pieces"]):
+                kinds.add("c" in sp)
+                assert reference_coefficients(npz, sp).tobytes() == piece.spline.c.tobytes()   # bit for bit
+                assert reference_unpack(npz[sp["x"]], 0).tobytes() == piece.spline.x.tobytes()
+    assert False in kinds                     # smoothing splines kept by their parts
     leg = next(leg for leg in plan.legs if leg.chosen is not None)
     piece = (leg.chosen.path.pieces if hasattr(leg.chosen.path, "pieces") else [leg.chosen.path])[0]
-    stored = doc["legs"][leg.index]["candidates"][doc["legs"][leg.index]["chosen"]]
-    c, x = npz[stored["path"]["pieces"][0]["c"]], npz[stored["path"]["pieces"][0]["x"]]
-    assert c.dtype == np.uint8 and c.shape == (8, 4, 3, piece.spline.x.size - 1)
-    assert reference_unpack(c, 1).tobytes() == piece.spline.c.tobytes()          # bit for bit
-    assert reference_unpack(x, 0).tobytes() == piece.spline.x.tobytes()
+    stored = doc["legs"][leg.index]["candidates"][doc["legs"][leg.index]["chosen"]]["path"]["pieces"][0]
+    c1, x = npz[stored["c1"]], npz[stored["x"]]              # the chosen path: a smoothing spline
+    assert c1.dtype == np.uint8 and c1.shape == (8, 3, piece.spline.x.size - 1)
     # neighbours share their high bytes: the sign and exponent planes are mostly zeros
-    assert np.mean(c[7] == 0) > 0.5 and np.mean(x[7] == 0) > 0.9
+    assert np.mean(c1[7] == 0) > 0.5 and np.mean(x[7] == 0) > 0.9
 
 
-def test_a_plan_file_of_version_1_is_read(plan, tmp_path):
-    """Version 1 stored the paths' numbers as they are: the file of the version before, made
-    from this one's with the reference decoder."""
+def test_a_spline_the_format_cannot_rebuild_bit_for_bit_is_stored_whole():
+    """A smoothing spline moved by an offset (its values moved, its slopes not: rebuilt from the
+    moved values, a slope differs in its last bits) and one with a subnormal second derivative
+    (halved, it loses a bit) are kept whole; the spline itself by its parts."""
+    from fieldplan.planner.path import SmoothPath, smoothing_spline
+    from fieldplan.planner.plan_file import _spline_out
+    x = np.linspace(0.0, 20.0, 401)
+    sp = smoothing_spline(x, np.column_stack([x, 3.0 * np.sin(0.4 * x), 0.1 * x]), np.ones(len(x)), 1e-3)
+
+    class Names:
+        count = 0
+
+        def add(self, a):
+            self.count += 1
+            return f"a{self.count}"
+    assert set(_spline_out(Names(), sp)) == {"c1", "c3", "last"}
+    moved = SmoothPath(sp, 20.0).shifted([31.7, -12.9, 0.3]).spline
+    assert set(_spline_out(Names(), moved)) == {"c"}
+    tiny = sp.c.copy()
+    tiny[1, 5, 0] = 3e-310
+    from fieldplan.planner.spline import Spline
+    assert set(_spline_out(Names(), Spline(tiny, sp.x))) == {"c"}
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_a_plan_file_of_a_version_before_is_read(plan, tmp_path, version):
+    """Version 1 stored the paths' numbers as they are, version 2 packed and every spline
+    whole: the files of the versions before, made from this one's with the reference decoder
+    (and its packing, the module's tested below)."""
+    from fieldplan.planner.plan_file import packed
     npz = np.load(io.BytesIO(plan_bytes(plan)), allow_pickle=False)
     doc = json.loads(npz[DOCUMENT].tobytes())
     arrays = {k: npz[k] for k in npz.files if k != DOCUMENT}
+    store = (lambda a, axis: a) if version == 1 else packed
     for leg in doc["legs"]:
         for cand in leg["candidates"]:
             for piece in (cand["path"] or {"pieces": []})["pieces"]:
-                arrays[piece["c"]] = reference_unpack(arrays[piece["c"]], 1)
-                arrays[piece["x"]] = reference_unpack(arrays[piece["x"]], 0)
+                c = reference_coefficients(arrays, piece)
+                for key in ("c1", "c3", "last"):
+                    arrays.pop(piece.pop(key, None), None)
+                piece["c"] = piece["x"] + "c"
+                arrays[piece["c"]] = store(c, 1)
+                arrays[piece["x"]] = store(reference_unpack(arrays[piece["x"]], 0), 0)
             for t in cand["trajectory"] or []:
-                arrays[t["grid"]] = reference_unpack(arrays[t["grid"]], 0)
-                arrays[t["sd"]] = reference_unpack(arrays[t["sd"]], 0)
-    doc["version"] = 1
-    (tmp_path / "v1.npz").write_bytes(_archive(doc, **arrays))
-    again = read_plan(tmp_path / "v1.npz")
+                arrays[t["grid"]] = store(reference_unpack(arrays[t["grid"]], 0), 0)
+                arrays[t["sd"]] = store(reference_unpack(arrays[t["sd"]], 0), 0)
+    doc["version"] = version
+    (tmp_path / "old.npz").write_bytes(_archive(doc, **arrays))
+    again = read_plan(tmp_path / "old.npz")
     for a, b in zip(plan.legs, again.legs):
         if a.trajectory is not None:
             t = np.linspace(0.0, a.trajectory.duration_s, 500)
@@ -97,12 +159,13 @@ def test_a_plan_file_of_version_1_is_read(plan, tmp_path):
             assert all(np.array_equal(sa[k], sb[k], equal_nan=True) for k in sa)
 
 
-def test_a_path_s_numbers_not_packed_in_a_file_of_version_2_are_refused(plan, tmp_path):
+def test_a_path_s_numbers_not_packed_in_a_file_of_version_3_are_refused(plan, tmp_path):
     npz = np.load(io.BytesIO(plan_bytes(plan)), allow_pickle=False)
     doc = json.loads(npz[DOCUMENT].tobytes())
     arrays = {k: npz[k] for k in npz.files if k != DOCUMENT}
     piece = doc["legs"][0]["candidates"][0]["path"]["pieces"][0]
-    arrays[piece["c"]] = reference_unpack(arrays[piece["c"]], 1)             # as version 1 stored them
+    key = "c" if "c" in piece else "c1"
+    arrays[piece[key]] = reference_unpack(arrays[piece[key]], 1 if key == "c" else 0)   # as version 1 stored them
     (tmp_path / "p.npz").write_bytes(_archive(doc, **arrays))
     with pytest.raises(PlanFileError, match="damaged plan file .*expected 8 byte planes of uint8, got float64"):
         read_plan(tmp_path / "p.npz")
@@ -140,7 +203,7 @@ class Payload:
 def test_a_crafted_file_runs_nothing_and_is_refused(plan, tmp_path):
     marker = tmp_path / "ran"
     doc = json.loads(np.load(io.BytesIO(plan_bytes(plan)), allow_pickle=False)[DOCUMENT].tobytes())
-    ref = doc["legs"][0]["candidates"][0]["path"]["pieces"][0]["c"]
+    ref = doc["legs"][0]["candidates"][0]["path"]["pieces"][0]["x"]
     evil = np.empty(1, dtype=object)
     evil[0] = Payload(str(marker))
     as_document = io.BytesIO()
@@ -155,7 +218,7 @@ def test_a_crafted_file_runs_nothing_and_is_refused(plan, tmp_path):
 
 
 @pytest.mark.parametrize("change,match", [
-    (lambda d: d.update(version=3), "version 3; this fieldplan .* reads versions 1, 2"),
+    (lambda d: d.update(version=4), "version 4; this fieldplan .* reads versions 1, 2, 3"),
     (lambda d: d.update(schema="something else"), "not a fieldplan plan file"),
     (lambda d: d["legs"][0].update(status="maybe"), "damaged plan file"),
     (lambda d: d["config"].update(seed=-1), "seed"),
