@@ -103,28 +103,35 @@ def test_the_paths_numbers_are_stored_as_the_format_says(plan):
     assert np.mean(c1[7] == 0) > 0.5 and np.mean(x[7] == 0) > 0.9
 
 
-def test_a_spline_the_format_cannot_rebuild_bit_for_bit_is_stored_whole():
-    """A smoothing spline moved by an offset (its values moved, its slopes not: rebuilt from the
-    moved values, a slope differs in its last bits) and one with a subnormal second derivative
-    (halved, it loses a bit) are kept whole; the spline itself by its parts."""
-    from fieldplan.planner.path import SmoothPath, smoothing_spline
-    from fieldplan.planner.plan_file import _spline_out
-    x = np.linspace(0.0, 20.0, 401)
-    sp = smoothing_spline(x, np.column_stack([x, 3.0 * np.sin(0.4 * x), 0.1 * x]), np.ones(len(x)), 1e-3)
-
-    class Names:
-        count = 0
-
-        def add(self, a):
-            self.count += 1
-            return f"a{self.count}"
-    assert set(_spline_out(Names(), sp)) == {"c1", "c3", "last"}
-    moved = SmoothPath(sp, 20.0).shifted([31.7, -12.9, 0.3]).spline
-    assert set(_spline_out(Names(), moved)) == {"c"}
-    tiny = sp.c.copy()
-    tiny[1, 5, 0] = 3e-310
+def test_a_spline_the_format_cannot_rebuild_bit_for_bit_is_stored_whole(plan, tmp_path):
+    """A path moved by an offset (its values moved, its slopes not: rebuilt from the moved
+    values, a slope differs in its last bits) and one with a subnormal second derivative (halved,
+    it loses a bit) are kept whole, and read back bit for bit like the others."""
+    import dataclasses
+    from fieldplan.planner.path import SmoothPath
     from fieldplan.planner.spline import Spline
-    assert set(_spline_out(Names(), Spline(tiny, sp.x))) == {"c"}
+    leg = next(leg for leg in plan.legs
+               if sum(not hasattr(c.in_full().path, "pieces") for c in leg.candidates if c.in_full().path) >= 2)
+    cands = [c.in_full() for c in leg.candidates]
+    k0, k1 = [k for k, c in enumerate(cands) if c.path is not None and not hasattr(c.path, "pieces")][:2]
+    moved = cands[k0].path.shifted([31.7, -12.9, 0.3])
+    tiny_c = cands[k1].path.spline.c.copy()
+    tiny_c[1, 5, 0] = 3e-310
+    tiny = SmoothPath(Spline(tiny_c, cands[k1].path.spline.x), cands[k1].path.length_m)
+    cands[k0] = dataclasses.replace(cands[k0], path=moved, trajectory=None)
+    cands[k1] = dataclasses.replace(cands[k1], path=tiny, trajectory=None)
+    changed = dataclasses.replace(leg, candidates=tuple(cands))
+    other = dataclasses.replace(plan, legs=tuple(changed if l is leg else l for l in plan.legs))
+    data = plan_bytes(other)
+    npz = np.load(io.BytesIO(data), allow_pickle=False)
+    doc = json.loads(npz[DOCUMENT].tobytes())
+    stored = doc["legs"][leg.index]["candidates"]
+    assert "c" in stored[k0]["path"]["pieces"][0] and "c" in stored[k1]["path"]["pieces"][0]
+    assert sum("c1" in p for c in stored if c["path"] for p in c["path"]["pieces"]) >= 1   # the others by parts
+    (tmp_path / "p.npz").write_bytes(data)
+    again = read_plan(tmp_path / "p.npz").legs[leg.index].candidates
+    for k, path in ((k0, moved), (k1, tiny)):
+        assert again[k].in_full().path.spline.c.tobytes() == path.spline.c.tobytes()
 
 
 @pytest.mark.parametrize("version", [1, 2])
