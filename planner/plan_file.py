@@ -144,7 +144,7 @@ def unpacked(b, axis: int) -> np.ndarray:
 
 class _Stored:
     """The arrays of a plan file being read, by name; :meth:`floats` gives the paths' and
-    timings' numbers unpacked (version 2) or as they are stored (version 1)."""
+    timings' numbers unpacked (versions 2 and 3) or as they are stored (version 1)."""
 
     def __init__(self, npz, version: int):
         self.npz, self.packed = npz, version >= 2
