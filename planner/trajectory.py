@@ -178,7 +178,7 @@ class Trajectory(TimedPath):
             n = int(np.floor(self.duration_s / CONTROL_PERIOD_S + 1e-9)) + 1
             q, xid, _ = self._xi(*self.s_at(np.arange(n) * CONTROL_PERIOD_S))
             self._pairs = pair_kappa(path_motion(q, xid, None, self.robot).twist, self.robot, self.controller)[1]
-        k = np.floor(t / CONTROL_PERIOD_S + 1e-9).astype(np.int64)
+        k = np.floor(np.nan_to_num(t, nan=0.0) / CONTROL_PERIOD_S + 1e-9).astype(np.int64)
         return self._pairs[np.minimum(k, len(self._pairs) - 1)]
 
     def pair_switches(self) -> np.ndarray:
