@@ -7,9 +7,8 @@ first without a search (fieldplan.planner.lanes), and from rounds over the searc
 round limit or the budget is reached. The budget is a count of validity checks, so the result
 does not depend on the machine's speed; the clock bounds the leg. Every route a free search
 finds is also driven car-like (Dubins arcs through its corners) and with the other heading
-policies; a family whose motion is driven so along its route, or by a headland lane (car-like
-at a radius), is not searched in the first round (it would look for the same: only its
-shortest Dubins path is tried), later rounds search it.
+policies; a family whose motion is driven so along its route is not searched in the first round
+(it would look for the same: only its shortest Dubins path is tried), later rounds search it.
 """
 
 from __future__ import annotations
@@ -119,13 +118,11 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
     # metres of headland, where a sampling search spends its budget) get routes by
     # construction; they count towards K from the start and fill up what the search leaves
     lanes: list[RawCandidate] = []
-    motions = {}                  # route -> the motions (Family.motion) driven along it so far
     for ends in routes:
         if time.monotonic() > t_end:
             break
         found = 0
-        for name, radius, full in headland_paths(ends, field, robot, config, t_end):
-            motions.setdefault(ends.route, set()).add(car_like_motion(radius))
+        for name, full in headland_paths(ends, field, robot, config, t_end):
             sig = path_signature(full)
             if any(c.near(sig) for c in out + lanes):
                 continue
@@ -143,6 +140,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
     # result does not depend on the machine's speed; the clock bounds the leg
     pool = config.time_budget_s * CHECKS_PER_BUDGET_S
     used, clock_cut = 0, False
+    motions = {}                  # route -> the motions (Family.motion) driven along it so far
     attempts = [(r, fam) for r in range(MAX_ROUNDS) for fam in fams]
     for i, (rnd, fam) in enumerate(attempts):
         distinct = sum(1 for c in out if c.poses.shape[0])
@@ -169,8 +167,8 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
         checks = int(max(MIN_QUERY_CHECKS, min(left, share)))
         budget = min(left_s, CLOCK_SLACK * checks / CHECKS_PER_BUDGET_S)
         spent = []
-        # a family whose motion is known along this route (a headland lane, or a found route
-        # driven car-like or by a heading policy) would search for the same: the first round runs only its part
+        # a family whose motion is known along this route (a found route driven car-like or by
+        # a heading policy) would search for the same: the first round runs only its part
         # without a search (the shortest Dubins path); later rounds, short of K, search
         known = rnd == 0 and fam.motion is not None and fam.motion in motions.get(fam.ends.route, ())
         poses, status = fam.sample(ctx, budget, checks, rnd == 0, spent, not known)

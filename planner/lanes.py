@@ -62,10 +62,10 @@ def headland_routes(field, pa, pb) -> list[tuple[float, str, np.ndarray]]:
 
 
 def headland_paths(ends, field, robot, config, t_end=math.inf):
-    """Whole-leg pose paths (name, turning radius m, poses (K, 3)) along the headland routes
-    between ``ends`` (a RailEnds): Dubins arcs of each turning radius through a route's
-    corners, shortest route first, none longer than HEADLAND_DETOUR times the shortest that
-    gave one; until the deadline ``t_end`` (time.monotonic)."""
+    """Whole-leg pose paths (name, poses (K, 3)) along the headland routes between ``ends``
+    (a RailEnds): Dubins arcs of each turning radius through a route's corners, shortest route
+    first, none longer than HEADLAND_DETOUR times the shortest that gave one; until the
+    deadline ``t_end`` (time.monotonic)."""
     shortest = None
     for length, name, xy in headland_routes(field, ends.pa, ends.pb):
         if (shortest is not None and length > HEADLAND_DETOUR * shortest) or time.monotonic() > t_end:
@@ -76,7 +76,7 @@ def headland_paths(ends, field, robot, config, t_end=math.inf):
             if g is None:
                 continue
             shortest = length if shortest is None else shortest
-            yield f"{name}-dubins-{r:g}", r, ends.assemble(g)
+            yield f"{name}-dubins-{r:g}", ends.assemble(g)
 
 
 def guided_dubins(poses, radius, ends, field, robot, config):

@@ -318,21 +318,17 @@ def test_heading_policies_on_a_found_route_follow_their_geometry():
 
 
 
-@pytest.mark.parametrize("name, k", [("small", 0), ("foulum", 8)])
-def test_the_first_round_searches_no_motion_already_driven_along_its_route(name, k, monkeypatch):
-    # every query, every headland lane and every re-use of a found route logged in order; the
-    # rule checked on the log: in the first round a family searches (OMPL) exactly when no
-    # lane or earlier re-use drove its motion (car-like at its radius, or positions with its
-    # heading policy) on its route
-    from fieldplan.planner import candidates, families, lanes
+def test_the_first_round_searches_no_motion_already_driven_along_its_route(small, monkeypatch):
+    # every query and every re-use of a found route logged in order; the rule checked on the
+    # log: in the first round a family searches (OMPL) exactly when no earlier re-use drove
+    # its motion (car-like at its radius, or positions with its heading policy) on its route
+    from fieldplan.planner import candidates, families
     events, rounds = [], {}
 
     def logged(cls):
         real = cls.sample
 
-        def sample(self, ctx, budget_s, checks, shortest, spent, search=True, **inner):
-            if inner:                        # a turn on the spot's Dubins part: its family's query
-                return real(self, ctx, budget_s, checks, shortest, spent, search, **inner)
+        def sample(self, ctx, budget_s, checks, shortest, spent, search=True):
             key = (self.name, self.ends.route)
             rounds[key] = rounds.get(key, -1) + 1
             out = real(self, ctx, budget_s, checks, shortest, spent, search)
@@ -343,46 +339,42 @@ def test_the_first_round_searches_no_motion_already_driven_along_its_route(name,
         logged(cls)
     real_guided, real_policy = candidates.guided_dubins, candidates.policy_on_route
 
-    def guided(poses, radius, ends, *a, by="route"):
+    def guided(poses, radius, ends, *a):
         g = real_guided(poses, radius, ends, *a)
         if g is not None:
-            events.append(("driven", ends.route, ("car-like", radius), by))
+            events.append(("driven", ends.route, ("car-like", radius)))
         return g
 
     def policy(poses, name, ends, *a):
         p = real_policy(poses, name, ends, *a)
         if p is not None:
-            events.append(("driven", ends.route, ("positions", name), "route"))
+            events.append(("driven", ends.route, ("positions", name)))
         return p
     monkeypatch.setattr(candidates, "guided_dubins", guided)
-    monkeypatch.setattr(lanes, "guided_dubins", lambda *a: guided(*a, by="lane"))
     monkeypatch.setattr(candidates, "policy_on_route", policy)
-    f = fields.load_field(fields.example_path(name))
-    w = f.waypoints
+    w = small.waypoints
     cfg = PlanConfig(time_budget_s=18.0)
-    args = (f, R0, planner.waypoint_pose(w[k]), planner.waypoint_pose(w[k + 1]), cfg)
+    args = (small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), cfg)
     planner.plan_leg(*args)                  # kernels compiled and loaded: the clock cuts nothing
     events.clear()
     rounds.clear()
     leg = planner.plan_leg(*args)
     assert not leg.sampling_cut_by_clock
-    driven, skipped = {}, []
+    driven, skipped = set(), 0
     for e in events:
         if e[0] == "driven":
-            driven.setdefault(e[1:3], set()).add(e[3])
+            driven.add(e[1:])
             continue
         _, route, motion, rnd, search, status = e
         if rnd == 0:
             known = motion is not None and (route, motion) in driven
             assert search == (not known), e
+            skipped += known
             if known:
-                skipped.append(frozenset(driven[route, motion]))
                 assert status in ("", families.NOT_SEARCHED, "Exact solution"), e
         else:
             assert search, e
-    # the leg has such families: the rule was exercised (on Foulum's leg a motion only a
-    # headland lane drove too)
-    assert len(skipped) >= 1 and (name == "small" or {"lane"} in skipped)
+    assert skipped >= 1                      # the leg has such a family: the rule was exercised
     assert leg.success and leg.raw_candidates >= cfg.candidates_per_leg
 
 def test_headland_routes_go_both_ways_round_on_their_lanes():
