@@ -14,7 +14,7 @@ import numpy as np
 
 from fieldplan.controller import (CONTROL_PERIOD_S, ControllerSpec, icr_wheel_distance, kappa_in_pairs,
                                   pair_kappa, resteer_time, wheel_turn)
-from fieldplan.controller.motion import path_motion
+from fieldplan.controller.motion import body_twist, path_motion
 from fieldplan.controller.references import Reference
 
 
@@ -176,8 +176,10 @@ class Trajectory(TimedPath):
             return np.full(len(t), self.controller.pair_mode, dtype=np.int64)
         if self._pairs is None:
             n = int(np.floor(self.duration_s / CONTROL_PERIOD_S + 1e-9)) + 1
-            q, xid, _ = self._xi(*self.s_at(np.arange(n) * CONTROL_PERIOD_S))
-            self._pairs = pair_kappa(path_motion(q, xid, None, self.robot).twist, self.robot, self.controller)[1]
+            s, sd, _ = self.s_at(np.arange(n) * CONTROL_PERIOD_S)
+            # the twists sample() gives there (body_twist: path_motion's, without the rest)
+            tw = body_twist(self.path(s, 0), self.path(s, 1) * sd[:, None])
+            self._pairs = pair_kappa(tw, self.robot, self.controller)[1]
         k = np.floor(np.nan_to_num(t, nan=0.0) / CONTROL_PERIOD_S + 1e-9).astype(np.int64)
         return self._pairs[np.minimum(k, len(self._pairs) - 1)]
 
