@@ -139,7 +139,7 @@ def test_a_plan_file_of_a_version_before_is_read(plan, tmp_path, version):
     """Version 1 stored the paths' numbers as they are, version 2 packed and every spline
     whole: the files of the versions before, made from this one's with the reference decoder
     (and its packing, the module's tested below)."""
-    from fieldplan.planner.plan_file import packed
+    from fieldplan.planner.plan_numbers import packed
     npz = np.load(io.BytesIO(plan_bytes(plan)), allow_pickle=False)
     doc = json.loads(npz[DOCUMENT].tobytes())
     arrays = {k: npz[k] for k in npz.files if k != DOCUMENT}
@@ -179,7 +179,7 @@ def test_a_path_s_numbers_not_packed_in_a_file_of_version_3_are_refused(plan, tm
 
 
 def test_packed_numbers_keep_every_bit_of_awkward_values():
-    from fieldplan.planner.plan_file import packed, unpacked
+    from fieldplan.planner.plan_numbers import packed, unpacked
     rng = np.random.default_rng(3)
     a = rng.normal(size=(4, 50, 3)) * 10.0 ** rng.integers(-300, 300, size=(4, 50, 3))
     a[0, :5, 0] = [np.nan, -np.nan, np.inf, -np.inf, -0.0]
