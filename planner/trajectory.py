@@ -174,20 +174,24 @@ class Trajectory(TimedPath):
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration_s)
         if self.controller.pair_mode >= 0:
             return np.full(len(t), self.controller.pair_mode, dtype=np.int64)
+        pairs = self._schedule()
+        k = np.floor(np.nan_to_num(t, nan=0.0) / CONTROL_PERIOD_S + 1e-9).astype(np.int64)
+        return pairs[np.minimum(k, len(pairs) - 1)]
+
+    def _schedule(self) -> np.ndarray:
+        """The pairs chosen at the control instants k CONTROL_PERIOD_S (made once)."""
         if self._pairs is None:
             n = int(np.floor(self.duration_s / CONTROL_PERIOD_S + 1e-9)) + 1
             s, sd, _ = self.s_at(np.arange(n) * CONTROL_PERIOD_S)
             # the twists sample() gives there (body_twist: path_motion's, without the rest)
             tw = body_twist(self.path(s, 0), self.path(s, 1) * sd[:, None])
             self._pairs = pair_kappa(tw, self.robot, self.controller)[1]
-        k = np.floor(np.nan_to_num(t, nan=0.0) / CONTROL_PERIOD_S + 1e-9).astype(np.int64)
-        return self._pairs[np.minimum(k, len(self._pairs) - 1)]
+        return self._pairs
 
     def pair_switches(self) -> np.ndarray:
         if self.controller.pair_mode >= 0:
             return np.zeros(0)
-        self.pairs_at(np.zeros(1))
-        return (np.flatnonzero(np.diff(self._pairs)) + 1) * CONTROL_PERIOD_S
+        return (np.flatnonzero(np.diff(self._schedule())) + 1) * CONTROL_PERIOD_S
 
     def sample(self, t, rates: bool = False) -> dict:
         s, sd, sdd = self.s_at(t)
