@@ -26,9 +26,11 @@ def _plain_log(axis) -> None:
     axis.set_minor_formatter(LogFormatter(labelOnlyBase=False))       # labelled on a short axis
 
 
-def _png(fig) -> bytes:
+def _png(fig, tight: bool = True) -> bytes:
+    """The figure as PNG bytes: cropped to what it draws (``tight``: a layout pass more), or
+    as laid out (a figure whose margins are set)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=fig.dpi, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=fig.dpi, bbox_inches="tight" if tight else None)
     return buf.getvalue()
 
 
@@ -70,6 +72,9 @@ ARROW_FRACTION = 1 / 45
 #: kappa picture): a smoothed straight run turns at rounding-level yaw rates, whose ICR lies
 #: anywhere from 1e12 m to infinity.
 ICR_STRAIGHT_M = 1e3
+#: The kappa picture's margins (fractions of its 11 x 6 in): room for its two-line axis label,
+#: tick labels of five characters and half of one at the right end of the distance axis.
+KAPPA_MARGINS = {"left": 0.095, "right": 0.975, "bottom": 0.095, "top": 0.975, "hspace": 0.08}
 #: Colour of the arrows and dashes of the stretches driven in reverse.
 REVERSE_COLOUR = "#c71585"
 
@@ -229,8 +234,14 @@ def kappa_data(plan) -> dict:
 
 
 def draw_kappa(d: dict) -> bytes:
-    """The kappa picture of :func:`kappa_data` as PNG bytes: kappa and ICR-to-wheel distance
-    against distance along the survey, limits drawn."""
+    """The kappa picture of :func:`kappa_data` as PNG bytes (:func:`kappa_figure`)."""
+    return _png(kappa_figure(d), tight=False)
+
+
+def kappa_figure(d: dict):
+    """The kappa picture of :func:`kappa_data`: kappa and ICR-to-wheel distance against
+    distance along the survey, limits drawn; a matplotlib Figure of 11 x 6 in at 110 dpi, its
+    margins :data:`KAPPA_MARGINS`."""
     fig, (a1, a2) = _figure(2, 1, figsize=(11, 6), dpi=110, sharex=True)
     for leg in d["legs"]:
         a1.semilogy(leg["s"], leg["kappa"], lw=1, label=f"leg {leg['index']}")
@@ -245,8 +256,10 @@ def draw_kappa(d: dict) -> bytes:
     a2.set_xlabel("distance along the survey (path length incl. rotation) [m]")
     a1.legend(loc="upper right", fontsize=7, ncol=1 + d["legs_total"] // 6)     # legs in the colours of both
     a2.legend(loc="upper right")
-    fig.tight_layout()
-    return _png(fig)
+    # margins set, not found: the labels are the same text on every plan and the log axes'
+    # tick labels at most five characters wide (a tight layout drew the figure twice more)
+    fig.subplots_adjust(**KAPPA_MARGINS)
+    return fig
 
 
 def tracking_png(rows) -> bytes:
