@@ -17,7 +17,7 @@ from fieldplan.jit import key_by_sources
 from . import equations as eq
 from . import kernel_base, layouts
 from .kernel_base import (N_PAIRS, PAIR_WHEELS, chart, chart_of_axes, cos_sin, cos_sin_taylor, cross3, dot3,
-                          jit_entry, jit_inline, pair_sigma_terms, twist_dot, wheel_axis_at)
+                          jit, jit_alloc, jit_entry, jit_inline, pair_sigma_terms, twist_dot, wheel_axis_at)
 from .layouts import ControllerPack as CP, RobotPack as RP
 
 #: Speed (m/s) at which the steering pairs are compared when the robot is slower (at rest every
@@ -357,13 +357,18 @@ def choose_of_axes(u0, u1, u2, axes, speed, previous, target, aiming, rp, cp):
     return (previous, k_prev) if k_prev <= cp[CP.HYSTERESIS] * k_best else (best, k_best)
 
 
-@jit_entry
+@jit_alloc
 def pair_kappa_samples(u, speed, rp, cp, kappa, pair):
     """The controller's steering pair (:func:`choose_pair`, with its hysteresis, sample after
     sample) and kappa of delta in that pair's chart along a sampled motion: directions u (N, 3),
     speeds (N,), into kappa (N,) and pair (N,) int."""
+    pair_kappa_rows(u, speed, rp, cp, kappa, pair, np.zeros(4))
+
+
+@jit
+def pair_kappa_rows(u, speed, rp, cp, kappa, pair, none):
+    """:func:`pair_kappa_samples` with the wheel angles of no target, none (4,)."""
     previous = -1
-    none = np.zeros(4)
     for k in range(u.shape[0]):
         p, k_p = choose_pair(u[k, 0], u[k, 1], u[k, 2], speed[k], previous, none, False, rp, cp)
         # the choice's score is this kappa where the compared speed is the sample's

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from fieldplan import angles
-from fieldplan.jit import key_by_sources
+from fieldplan.jit import NO_RUNTIME, key_by_sources
 
 from . import equations as eq
 from . import layouts
@@ -29,9 +29,13 @@ CHART_SIZE = int(Chart.SIZE)
 UNCERTAIN, FULL_DYNAMICS = int(PlantKind.UNCERTAIN), int(PlantKind.FULL_DYNAMICS)
 
 # IEEE arithmetic (inf and nan, no ZeroDivisionError) as numpy's; the helpers are inlined into
-# their callers (one compiled function, no call overhead), compiled once and cached.
-jit = njit(cache=True, error_model="numpy", fastmath={"contract", "arcp"})
-jit_entry = njit(cache=True, error_model="numpy", fastmath={"contract", "arcp"})
+# their callers (one compiled function, no call overhead), compiled once and cached. Helpers and
+# entries run without numba's reference counts (fieldplan.jit.NO_RUNTIME: they write into the
+# arrays they are given); an entry that allocates its scratch arrays (jit_alloc) hands them to
+# a helper that does the work.
+jit = njit(cache=True, error_model="numpy", fastmath={"contract", "arcp"}, **NO_RUNTIME)
+jit_entry = jit
+jit_alloc = njit(cache=True, error_model="numpy", fastmath={"contract", "arcp"})
 jit_inline = njit(cache=True, error_model="numpy", inline="always", fastmath={"contract", "arcp"})
 
 fold = jit(angles.wrap_mpi2_pi2_upper)

@@ -16,7 +16,7 @@ from . import kappa_kernels, kernel_base, layouts
 from .kappa_kernels import choose_of_axes, kappa_columns, pair_axes, score_is_kappa, wheel_axes
 from .kernel_base import (PAIR_WHEELS, body_to_field, chart, chart_of_axes, cos_sin, decoupling_columns,
                           distribute, dot3, drift_terms, drive_terms, eta_of_twist, field_to_body, fold, jit,
-                          jit_entry, pair_sigma_terms, solve3, wheel_angle, wheel_rate, wheel_velocity, wrap)
+                          jit_alloc, pair_sigma_terms, solve3, wheel_angle, wheel_rate, wheel_velocity, wrap)
 from .layouts import LOW_SPEED, SINGULAR, TRACKING, Cmd, ControllerPack as CP, RobotPack as RP
 
 #: Below this speed (m/s, the root mean square speed of the wheel centres) the robot is at rest
@@ -154,12 +154,17 @@ def command(st, xr, xdr, xddr, steer, previous, rp, cp, mat, vec, cmd):
     cmd[Cmd.PAIR] = pair
 
 
-@jit_entry
+@jit_alloc
 def commands(st, xi, xd, xdd, steer, previous, rp, cp, out):
     """The law (:func:`command`) for M states st (M, >= 7) and reference samples xi, xd, xdd
     (M, 3), steer (M, 4), the pairs of the last commands previous (M,) int (-1: none), into out
     (M, Cmd.SIZE)."""
-    mat, vec = np.empty((3, 3)), np.empty(10)
+    command_rows(st, xi, xd, xdd, steer, previous, rp, cp, out, np.empty((3, 3)), np.empty(10))
+
+
+@jit
+def command_rows(st, xi, xd, xdd, steer, previous, rp, cp, out, mat, vec):
+    """:func:`commands` with its scratch mat (3, 3), vec (10,)."""
     for i in range(st.shape[0]):
         command(st[i], xi[i], xd[i], xdd[i], steer[i], previous[i], rp, cp, mat, vec, out[i])
 

@@ -14,12 +14,12 @@ from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import kappa_kernels, kernel_base, law_kernels, layouts, plant_kernels
-from .kernel_base import CHART_SIZE, CMD_SIZE, jit, jit_entry, jit_inline
+from .kernel_base import CHART_SIZE, CMD_SIZE, jit, jit_alloc, jit_inline
 from .law_kernels import command
 from .layouts import LOW_SPEED, SINGULAR, Cmd, Rec
 from .plant_kernels import inputs, rk4
 
-@jit_entry
+@jit_alloc
 def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, table_steer,
               groups, last_step, state, pairs, kind, plant_params, saturate, rp_ctl, rp_limits,
               rp_plant, cp, alive, max_err, sq_err, max_kap, n_live, singular, diverged_at,
@@ -41,62 +41,88 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
     cmd = np.empty(CMD_SIZE)
     mat, vec = np.empty((3, 3)), np.empty(10)
     u = np.empty(8)
+    xr, xdr, xddr, sr = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
     x = np.empty(n)
     xt = np.empty(n)
     y = np.empty(CHART_SIZE)
     kd = np.empty((4, CHART_SIZE))
-    h = dt / substeps
     moving_after = 0
-    recording = rec.shape[0] > 0
-    owing = 0
     for r in range(m):
-        gi = groups[r]
-        if pending[r]:
-            pending[r] = False
-            command(state[r], table_xi[gi, 0], table_xd[gi, 0], table_xdd[gi, 0], table_steer[gi, 0],
-                     pairs[r], rp_ctl, cp, mat, vec, cmd)
-            record(rec[r], k0, state[r], table_xi[gi, 0], cmd)
-        if not alive[r]:
-            continue
-        pp = plant_params[r]
+        moving_after += run_steps(r, k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, table_steer,
+                                  groups, last_step, state, pairs, kind, plant_params, saturate, rp_ctl,
+                                  rp_limits, rp_plant, cp, alive, max_err, sq_err, max_kap, n_live, singular,
+                                  diverged_at, clip_count, rec, pending, cmd, mat, vec, u, xr, xdr, xddr, sr,
+                                  x, xt, y, kd)
+    return moving_after
+
+
+@jit
+def run_steps(r, k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, table_steer, groups,
+              last_step, state, pairs, kind, plant_params, saturate, rp_ctl, rp_limits, rp_plant, cp, alive,
+              max_err, sq_err, max_kap, n_live, singular, diverged_at, clip_count, rec, pending, cmd, mat,
+              vec, u, xr, xdr, xddr, sr, x, xt, y, kd):
+    """Control steps k0 <= k < k1 of run r (:func:`run_chunk`'s arguments, then its scratch
+    arrays). Returns 1 where the run is still moving (or owes a row) after the chunk, else 0."""
+    n = state.shape[1]
+    h = dt / substeps
+    recording = rec.shape[0] > 0
+    gi = groups[r]
+    if pending[r]:
+        pending[r] = False
+        for j in range(3):
+            xr[j], xdr[j], xddr[j] = table_xi[gi, 0, j], table_xd[gi, 0, j], table_xdd[gi, 0, j]
+        for j in range(4):
+            sr[j] = table_steer[gi, 0, j]
+        command(state[r], xr, xdr, xddr, sr, pairs[r], rp_ctl, cp, mat, vec, cmd)
+        record(rec[r], k0, state[r], xr, cmd)
+    if not alive[r]:
+        return 0
+    pp = plant_params[r]
+    for j in range(n):
+        x[j] = state[r, j]
+    for k in range(k0, k1):
+        if k > last_step[r] or not alive[r]:
+            break
+        i = k - k0
+        t = k * dt
+        for j in range(3):
+            xr[j], xdr[j], xddr[j] = table_xi[gi, i, j], table_xd[gi, i, j], table_xdd[gi, i, j]
+        for j in range(4):
+            sr[j] = table_steer[gi, i, j]
+        command(x, xr, xdr, xddr, sr, pairs[r], rp_ctl, cp, mat, vec, cmd)
+        pairs[r] = int(cmd[Cmd.PAIR])
+        if not account(r, k, t, x, xr, cmd, threshold, last_step[r], alive, max_err, sq_err,
+                       max_kap, n_live, singular, diverged_at, clip_count, rec):
+            break
+        advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, y)
+        finite = True
         for j in range(n):
-            x[j] = state[r, j]
-        for k in range(k0, k1):
-            if k > last_step[r] or not alive[r]:
-                break
-            i = k - k0
-            t = k * dt
-            command(x, table_xi[gi, i], table_xd[gi, i], table_xdd[gi, i], table_steer[gi, i],
-                     pairs[r], rp_ctl, cp, mat, vec, cmd)
-            pairs[r] = int(cmd[Cmd.PAIR])
-            if not account(r, k, t, x, table_xi[gi, i], cmd, threshold, last_step[r], alive, max_err, sq_err,
-                           max_kap, n_live, singular, diverged_at, clip_count, rec):
-                break
-            advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, y)
-            finite = True
-            for j in range(n):
-                if not math.isfinite(xt[j]):
-                    finite = False
-            if not finite:
-                diverged_at[r] = t + dt
-                alive[r] = False
-                if recording:
-                    # the frozen state is recorded once more, at the next step
-                    if i + 1 < k1 - k0:
-                        command(x, table_xi[gi, i + 1], table_xd[gi, i + 1], table_xdd[gi, i + 1],
-                                 table_steer[gi, i + 1], pairs[r], rp_ctl, cp, mat, vec, cmd)
-                        record(rec[r], k + 1, x, table_xi[gi, i + 1], cmd)
-                    else:
-                        pending[r] = True
-                        owing += 1
-                break
-            for j in range(n):
-                x[j] = xt[j]
+            if not math.isfinite(xt[j]):
+                finite = False
+        if not finite:
+            diverged_at[r] = t + dt
+            alive[r] = False
+            if recording:
+                # the frozen state is recorded once more, at the next step
+                if i + 1 < k1 - k0:
+                    for j in range(3):
+                        xr[j], xdr[j] = table_xi[gi, i + 1, j], table_xd[gi, i + 1, j]
+                        xddr[j] = table_xdd[gi, i + 1, j]
+                    for j in range(4):
+                        sr[j] = table_steer[gi, i + 1, j]
+                    command(x, xr, xdr, xddr, sr, pairs[r], rp_ctl, cp, mat, vec, cmd)
+                    record(rec[r], k + 1, x, xr, cmd)
+                else:
+                    pending[r] = True
+                    for j in range(n):
+                        state[r, j] = x[j]
+                    return 1
+            break
         for j in range(n):
-            state[r, j] = x[j]
-        if alive[r] and k1 <= last_step[r]:
-            moving_after += 1
-    return moving_after + owing
+            x[j] = xt[j]
+    for j in range(n):
+        state[r, j] = x[j]
+    return 1 if alive[r] and k1 <= last_step[r] else 0
 
 
 @jit_inline
@@ -139,7 +165,7 @@ def advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt,
         rk4(kind, xt, u, pp, rp_plant, h, kd, y)
 
 
-@jit_entry
+@jit_alloc
 def plant_step(kind, x, cmd, rp_limits, saturate, pp, rp_plant, dt, substeps, out):
     """:func:`advance` for one state from Python: x (State.SIZE,) under cmd held for dt (s) in
     ``substeps`` RK4 steps, into out (State.SIZE,); the closed loop of simulate takes the same

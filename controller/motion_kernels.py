@@ -9,17 +9,18 @@ exactly 0 (no ICR), as the array formulas give it.
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from fieldplan import angles
-from fieldplan.jit import key_by_sources
+from fieldplan.jit import NO_RUNTIME, key_by_sources
 
 from . import equations as eq
 from . import layouts
 from .layouts import RobotPack as RP
 
-jit_entry = njit(cache=True, error_model="numpy")
+#: Entries without numba's reference counts (fieldplan.jit.NO_RUNTIME): they write into the
+#: arrays they are given.
+jit_entry = njit(cache=True, error_model="numpy", **NO_RUNTIME)
 
 
 @jit_entry
@@ -55,8 +56,7 @@ def motion_samples(twist, rate, rp, beta, eta, wheel_speed, sigma, n1, n2, icr, 
     n = twist.shape[0]
     with_rate = rate.shape[0] == n and n > 0
     h, g, r = rp[RP.H], rp[RP.G], rp[RP.R]
-    cs = np.empty(4)
-    sn = np.empty(4)
+    c0 = s0 = c1 = s1 = 0.0                  # the paper's pair's wheels' axes
     for i in range(n):
         vx, vy, w = twist[i, 0], twist[i, 1], twist[i, 2]
         for k in range(4):
@@ -64,12 +64,15 @@ def motion_samples(twist, rate, rp, beta, eta, wheel_speed, sigma, n1, n2, icr, 
             wx, wy = eq.wheel_velocity(vx, vy, w, x, y)
             b, c, s, u = eq.wheel_setting(wx, wy)
             beta[i, k] = b
-            cs[k], sn[k] = c, s
+            if k == 0:
+                c0, s0 = c, s
+            elif k == 1:
+                c1, s1 = c, s
             wheel_speed[i, k] = u / r
             if with_rate:
                 dwx, dwy = eq.wheel_velocity(rate[i, 0], rate[i, 1], rate[i, 2], x, y)
                 beta_rate[i, k] = eq.steering_rate(wx, wy, dwx, dwy)
-        sig, d1, d2 = eq.sigma_terms(cs[0], sn[0], cs[1], sn[1], h, g)
+        sig, d1, d2 = eq.sigma_terms(c0, s0, c1, s1, h, g)
         for j in range(3):
             sigma[i, j], n1[i, j], n2[i, j] = sig[j], d1[j], d2[j]
         e = eq.eta_of_twist(sig, vx, vy, w)

@@ -16,7 +16,7 @@ from fieldplan.jit import key_by_sources
 from . import equations as eq
 from . import kernel_base, layouts
 from .kernel_base import (CHART_SIZE, PAIR_WHEELS, UNCERTAIN, body_to_field, chart, cos_sin, cos_sin_taylor,
-                          dot3, drive_terms, jit, jit_entry, jit_inline, pair_sigma_terms, twist_dot,
+                          dot3, drive_terms, jit, jit_alloc, jit_entry, jit_inline, pair_sigma_terms, twist_dot,
                           wheel_rate)
 from .layouts import Cmd, PlantPack as PP, RobotPack as RP
 
@@ -272,22 +272,32 @@ def chart_states(y, pairs, rp, out):
         from_chart(y[i], pairs[i], rp, out[i])
 
 
-@jit_entry
+@jit_alloc
 def plant_derivatives(kind, x, u, pp, rp, out):
     """:func:`derivative` at the states x (M, State.SIZE), taken into the charts of the inputs
     u (M, 8), with plant packs pp (M, .), into out (M, Chart.SIZE)."""
-    y = np.empty(CHART_SIZE)
+    derivative_rows(kind, x, u, pp, rp, out, np.empty(CHART_SIZE))
+
+
+@jit
+def derivative_rows(kind, x, u, pp, rp, out, y):
+    """:func:`plant_derivatives` with its scratch y (Chart.SIZE,)."""
     for i in range(x.shape[0]):
         to_chart(x[i], int(u[i, 7]), rp, y)
         derivative(kind, y, u[i], pp[i], rp, out[i])
 
 
-@jit_entry
+@jit_alloc
 def plant_steps(kind, x, u, pp, rp, h, substeps, out):
     """x (M, State.SIZE) advanced by ``substeps`` RK4 steps of length h each (:func:`rk4`)
     into out."""
+    step_rows(kind, x, u, pp, rp, h, substeps, out, np.empty((4, CHART_SIZE)), np.empty(CHART_SIZE))
+
+
+@jit
+def step_rows(kind, x, u, pp, rp, h, substeps, out, kd, y):
+    """:func:`plant_steps` with its scratch kd (4, Chart.SIZE), y (Chart.SIZE,)."""
     n = x.shape[1]
-    kd, y = np.empty((4, CHART_SIZE)), np.empty(CHART_SIZE)
     for i in range(x.shape[0]):
         for j in range(n):
             out[i, j] = x[i, j]
