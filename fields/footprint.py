@@ -14,8 +14,13 @@ import math
 import numpy as np
 from numba import njit
 
+from fieldplan.jit import NO_RUNTIME
+
 _jit = njit(cache=True, error_model="numpy", inline="always")
-_jit_entry = njit(cache=True, error_model="numpy")
+# entries without numba's reference counts (fieldplan.jit.NO_RUNTIME); one that allocates, or
+# calls one that does, has them
+_jit_entry = njit(cache=True, error_model="numpy", **NO_RUNTIME)
+_jit_alloc = njit(cache=True, error_model="numpy")
 
 
 #: Slots of the packed parameters (float64 array) of the kernels.
@@ -153,7 +158,7 @@ def _motion_pose_slack(p0, p1, f, wheel_xy, disc_offsets, table, segs, sdf, prm,
                       wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
-@_jit_entry
+@_jit_alloc
 def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether all n poses p0 + f (p1 - p0), f = i / (n - 1), are clear, with the verdict of
     checking each, found faster: the end first, then each interval of poses not yet covered at
@@ -261,7 +266,7 @@ def pose_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin
     return _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
-@_jit_entry
+@_jit_alloc
 def motion_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin, p0, p1, n):
     """:func:`motion_clear` with the field's inputs first (as :func:`pose_clear_given`)."""
     return motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)

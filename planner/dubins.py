@@ -17,9 +17,10 @@ from numba import njit
 
 from fieldplan.fields import footprint
 from fieldplan.fields.footprint import pose_clear
-from fieldplan.jit import key_by_sources
+from fieldplan.jit import NO_RUNTIME, key_by_sources
 
-_jit = njit(cache=True, error_model="numpy")
+_jit = njit(cache=True, error_model="numpy", **NO_RUNTIME)
+_jit_alloc = njit(cache=True, error_model="numpy")
 
 _TWO_PI = 2.0 * math.pi
 _EPS = 1e-6           # a goal within this (in radii) of the start, same heading: no motion
@@ -187,7 +188,7 @@ def dubins_poses(radius, start, goal, step_m):
     return out
 
 
-@_jit
+@_jit_alloc
 def motion_clear(p0, p1, prm, wheel_xy, disc_offsets, table, segs, sdf, fprm, wheel_margin, body_margin):
     """OMPL's discrete motion check of the edge from pose ``p0`` to ``p1`` (3,) on a Dubins
     space, in one call: the end state first, then the states at j / n of the shortest path,

@@ -19,7 +19,7 @@ from numba import njit
 
 from fieldplan.fields import footprint
 from fieldplan.fields.footprint import footprint_arm, pose_slack
-from fieldplan.jit import key_by_sources
+from fieldplan.jit import NO_RUNTIME, key_by_sources
 
 from . import spline
 from .path import fine_grid
@@ -44,7 +44,7 @@ def _rate(c, x, piece, arm):
     return math.sqrt(bx * bx + by * by) + arm * bt
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **NO_RUNTIME)
 def clear_on_grid(c, x, s, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether the spline c (K, n, 3) over x (n + 1,) is clear (fieldplan.fields.footprint.pose_slack
     not negative) at every s of the increasing grid s (N,) within [x[0], x[n]], each pose

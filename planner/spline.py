@@ -18,9 +18,10 @@ import numpy as np
 from numba import njit
 
 from fieldplan.errors import FieldplanError
+from fieldplan.jit import NO_RUNTIME
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_RUNTIME)
 def _evaluate(c, x, s, out):
     """out[i, j] = the polynomial of s[i]'s piece, component j (c (K, n, d), x (n + 1,), s (N,),
     out (N, d)): scipy.interpolate.PPoly's sum, term by term from the constant up, with
