@@ -33,10 +33,10 @@ UNCERTAIN, FULL_DYNAMICS = int(PlantKind.UNCERTAIN), int(PlantKind.FULL_DYNAMICS
 # entries run without numba's reference counts (fieldplan.jit.NO_RUNTIME: they write into the
 # arrays they are given); an entry that allocates its scratch arrays (jit_alloc) hands them to
 # a helper that does the work.
-jit = njit(cache=True, error_model="numpy", fastmath={"contract", "arcp"}, **NO_RUNTIME)
+jit = njit(cache=True, error_model="numpy", **NO_RUNTIME)
 jit_entry = jit
-jit_alloc = njit(cache=True, error_model="numpy", fastmath={"contract", "arcp"})
-jit_inline = njit(cache=True, error_model="numpy", inline="always", fastmath={"contract", "arcp"})
+jit_alloc = njit(cache=True, error_model="numpy")
+jit_inline = njit(cache=True, error_model="numpy", inline="always")
 
 fold = jit(angles.wrap_mpi2_pi2_upper)
 wrap = jit(angles.wrap_mpi_pi_upper)
