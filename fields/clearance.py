@@ -20,6 +20,9 @@ from . import footprint
 from .field import FieldError
 from .indexes import NO_SEGS, NO_TABLE, kernel_params
 
+#: Rows of a motion checker's queue of intervals (:meth:`Clearance.motion_checker`): a motion of
+#: up to this many poses less one is checked coarse to fine (64 KiB).
+MOTION_QUEUE_ROWS = 4096
 #: Empty inputs of the compiled queries: no wheels or no body discs to check.
 _NO_WHEELS = np.zeros((0, 2))
 _NO_DISCS = np.zeros(0)
@@ -276,13 +279,15 @@ class Clearance:
 
     def motion_checker(self):
         """A fast :meth:`motion_clear`: ``check(start, end, n) -> bool`` with start, end poses
-        (float arrays or tuples) and n an int (bound as :meth:`pose_checker`).
+        (float arrays or tuples) and n an int (bound as :meth:`pose_checker`, with a queue of
+        MOTION_QUEUE_ROWS intervals of its own: a longer motion is checked pose after pose).
 
         Returns
         -------
         callable
         """
-        return functools.partial(footprint.motion_clear_given, *self.inputs)
+        queue = np.empty((MOTION_QUEUE_ROWS, 2), dtype=np.int64)
+        return functools.partial(footprint.motion_clear_given, *self.inputs, queue)
 
 
 def _poses(poses) -> np.ndarray:

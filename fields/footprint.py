@@ -166,6 +166,15 @@ def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel
     pose's slack (:func:`pose_slack`) covers the poses on either side whose wheels and discs
     have moved less than it (each step moves a point at distance l from the reference point at
     most (|dxy| + l |dtheta|) / (n - 1))."""
+    return motion_clear_into(p0, p1, n, np.empty((max(n, 0) + 1, 2), dtype=np.int64), wheel_xy, disc_offsets,
+                             table, segs, sdf, prm, wheel_margin, body_margin)
+
+
+@_jit_entry
+def motion_clear_into(p0, p1, n, queue, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
+    """:func:`motion_clear` with its queue of intervals given, queue (Q, 2) int64; where n + 1
+    rows do not fit in it, the poses are checked one after another instead (each clear pose's
+    slack still covering the next), with the same verdict."""
     if n < 1:
         return True
     arm = footprint_arm(wheel_xy, disc_offsets)
@@ -176,8 +185,16 @@ def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel
     if not (slack >= 0.0):
         return False
     cover = n if not (step > 0.0) else int(min(slack / step, float(n)))
-    queue = np.empty((n + 1, 2), dtype=np.int64)      # intervals [lo, hi] still to check, FIFO
-    head, tail = 0, 0
+    if queue.shape[0] < n + 1:
+        i = 0
+        while i <= n - 2 - cover:
+            slack = _motion_pose_slack(p0, p1, i * inv, wheel_xy, disc_offsets, table, segs, sdf, prm,
+                                       wheel_margin, body_margin)
+            if not (slack >= 0.0):
+                return False
+            i += 1 + (n if not (step > 0.0) else int(min(slack / step, float(n))))
+        return True
+    head, tail = 0, 0                                 # intervals [lo, hi] still to check, FIFO
     if n - 2 - cover >= 0:
         queue[tail, 0], queue[tail, 1] = 0, n - 2 - cover
         tail += 1
@@ -266,7 +283,9 @@ def pose_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin
     return _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
-@_jit_alloc
-def motion_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin, p0, p1, n):
-    """:func:`motion_clear` with the field's inputs first (as :func:`pose_clear_given`)."""
-    return motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
+@_jit_entry
+def motion_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin, queue, p0, p1, n):
+    """:func:`motion_clear_into` with the field's inputs and a queue first (as
+    :func:`pose_clear_given`)."""
+    return motion_clear_into(p0, p1, n, queue, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin,
+                             body_margin)

@@ -512,3 +512,26 @@ def test_grid_contains_is_shapely_s_answer_at_every_grid_point():
         want = shapely.contains_xy(g, gx.ravel(), gy.ravel()).reshape(gy.shape)
         assert np.array_equal(grid_contains(g, xs, ys), want)
     assert not grid_contains(shapely.Polygon(), xs, ys).any()
+
+
+def test_a_motion_longer_than_the_checkers_queue_gets_the_verdict_of_checking_every_pose():
+    """A motion checker's queue holds MOTION_QUEUE_ROWS intervals: a motion of more poses is
+    checked pose after pose, with the same verdict as pose_clear on each of them."""
+    from fieldplan.fields.clearance import MOTION_QUEUE_ROWS
+    f = load_quiet(fields.example_path("foulum"))
+    rng = np.random.default_rng(12)
+    motion_check = f.clearance(R0).motion_checker()
+    verdicts = []
+    for trial, w in enumerate(f.waypoints * 2):
+        h = w.heading_rad
+        p0 = np.array([w.xy[0], w.xy[1], h])
+        length = rng.uniform(5.0, 120.0)
+        turn = rng.normal(0, 0.3) if trial % 2 else 0.0
+        p1 = p0 + np.array([length * math.cos(h + turn), length * math.sin(h + turn), turn])
+        n = int(rng.integers(MOTION_QUEUE_ROWS - 2, 2 * MOTION_QUEUE_ROWS))
+        poses = p0 + np.linspace(0.0, 1.0, n)[:, None] * (p1 - p0)
+        want = bool(f.clearance(R0).pose_clear(poses).all())
+        assert bool(motion_check(tuple(p0), tuple(p1), n)) == want, trial
+        assert f.clearance(R0).motion_clear(p0, p1, n) == want, trial
+        verdicts.append(want)
+    assert 0 < sum(verdicts) < len(verdicts)        # both verdicts are met
