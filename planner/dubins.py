@@ -204,17 +204,28 @@ def motion_clear(p0, p1, prm, wheel_xy, disc_offsets, table, segs, sdf, fprm, wh
     int
         The number of states checked, negative when one was not clear (the last checked).
     """
+    w, t, p, q = _shortest(p0[0], p0[1], p0[2], p1[0], p1[1], p1[2], prm[0])
+    nd = max(1, int(math.ceil(prm[0] * (t + p + q) / prm[1])))
+    return motion_clear_into(p0, p1, prm, np.empty(nd, np.int64), np.empty(nd, np.int64), wheel_xy,
+                             disc_offsets, table, segs, sdf, fprm, wheel_margin, body_margin)
+
+
+@_jit
+def motion_clear_into(p0, p1, prm, lo, hi, wheel_xy, disc_offsets, table, segs, sdf, fprm, wheel_margin,
+                      body_margin):
+    """:func:`motion_clear` with its queue of ranges given, lo and hi (Q,) int64: 0 (nothing
+    checked) where the edge's n states do not fit in it."""
     radius, step, offset = prm[0], prm[1], prm[2]
+    w, t, p, q = _shortest(p0[0], p0[1], p0[2], p1[0], p1[1], p1[2], radius)
+    nd = int(math.ceil(radius * (t + p + q) / step))
+    if nd > lo.shape[0]:
+        return 0
     if not pose_clear(p1[0], p1[1], p1[2] + offset, wheel_xy, disc_offsets, table, segs, sdf, fprm,
                       wheel_margin, body_margin):
         return -1
-    w, t, p, q = _shortest(p0[0], p0[1], p0[2], p1[0], p1[1], p1[2], radius)
-    nd = int(math.ceil(radius * (t + p + q) / step))
     checks = 1
     if nd < 2:
         return checks
-    lo = np.empty(nd, np.int64)
-    hi = np.empty(nd, np.int64)
     lo[0], hi[0] = 1, nd - 1
     head, tail = 0, 1
     total = t + p + q
@@ -240,5 +251,34 @@ def motion_clear(p0, p1, prm, wheel_xy, disc_offsets, table, segs, sdf, fprm, wh
             tail += 1
     return checks
 
+
+
+#: Entries of a Dubins motion checker's queue (:func:`motion_checker`).
+MOTION_QUEUE_ROWS = 4096
+
+
+def motion_checker(clearance, rows: int = MOTION_QUEUE_ROWS):
+    """:func:`motion_clear` bound to a field's clearance, with a queue of its own of ``rows``
+    ranges (a longer edge is checked by :func:`motion_clear`, which makes its own).
+
+    Parameters
+    ----------
+    clearance : fieldplan.fields.Clearance
+        The field's footprint query for the robot (``Field.clearance``).
+    rows : int, optional
+        Ranges the queue holds.
+
+    Returns
+    -------
+    callable
+        ``check(p0, p1, prm) -> int``, as :func:`motion_clear`.
+    """
+    lo, hi = np.empty(rows, np.int64), np.empty(rows, np.int64)
+    inputs = clearance.inputs
+
+    def check(p0, p1, prm):
+        n = motion_clear_into(p0, p1, prm, lo, hi, *inputs)
+        return n if n != 0 else motion_clear(p0, p1, prm, *inputs)
+    return check
 
 key_by_sources(globals(), (footprint,))

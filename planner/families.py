@@ -35,7 +35,7 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
-from .dubins import motion_clear as dubins_motion_clear
+from .dubins import motion_checker as dubins_motion_checker
 from .lanes import corner_joins, spin_joins
 from .rails import RailEnds
 from .search import shortest_dubins, solve, spin_poses
@@ -140,7 +140,7 @@ class Dubins(Family):
         if poses is None and not search:
             return None, NOT_SEARCHED
         if poses is None:
-            bound = ctx.field.clearance(ctx.robot).bind(dubins_motion_clear)
+            bound = dubins_motion_checker(ctx.field.clearance(ctx.robot))
 
             def edge(p0, p1, step):
                 return bound(p0, p1, (self.radius, step, offset))

@@ -66,21 +66,22 @@ def test_no_motion_when_the_goal_is_the_start():
 
 
 def test_an_edge_is_checked_as_ompl_checks_it_state_by_state():
-    """fieldplan.planner.dubins.motion_clear against OMPL's own motion check on a Dubins space (its
-    validity callback called per state): the same verdict and the same number of states
-    checked, on random edges from clear poses across the small example field (most blocked, some 90
+    """fieldplan.planner.dubins.motion_clear (and the planner's checker of it, whose queue holds a
+    given number of ranges) against OMPL's own motion check on a Dubins space (its validity
+    callback called per state): the same verdict and the same number of states checked, on random edges from clear poses across the small example field (most blocked, some 90
     clear)."""
     import warnings
     from ompl import base as ob
     from fieldplan import controller
     from fieldplan import fields
-    from fieldplan.planner.dubins import motion_clear
+    from fieldplan.planner.dubins import motion_checker, motion_clear
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = fields.load_field(fields.example_path("small"))
     robot = controller.RobotParams.default()
     pose_ok = f.clearance(robot).pose_checker()
     edge = f.clearance(robot).bind(motion_clear)
+    checker, short = motion_checker(f.clearance(robot)), motion_checker(f.clearance(robot), rows=3)
     minx, miny, maxx, maxy = f.boundary.bounds
     rng = np.random.default_rng(4)
     verdicts = []
@@ -114,7 +115,10 @@ def test_an_edge_is_checked_as_ompl_checks_it_state_by_state():
             z.setYaw(p1[2])
             calls[0] = 0
             ok = si.checkMotion(a, z)
-            n = edge((a.getX(), a.getY(), a.getYaw()), (z.getX(), z.getY(), z.getYaw()), (radius, step, offset))
+            ends = (a.getX(), a.getY(), a.getYaw()), (z.getX(), z.getY(), z.getYaw()), (radius, step, offset)
+            n = edge(*ends)
             assert (n > 0) == ok and abs(n) == calls[0]
+            # the planner's checker, with its own queue, and with one too short for most edges
+            assert checker(*ends) == n and short(*ends) == n
             verdicts.append(ok)
     assert 0.05 < np.mean(verdicts) < 0.95                     # both kinds, many of each
