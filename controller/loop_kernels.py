@@ -34,7 +34,8 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
     controller's, the one whose limits the plant applies, the one the plant integrates. rec
     (M, K, Rec.SIZE): the time series of every run (one row per control step, see _record), or
     (0, 0, Rec.SIZE) for none; pending (M,) bool: a run whose state went non-finite at the end
-    of the previous chunk still owes the row of its frozen state.
+    of the previous chunk still owes the row of its frozen state. Each run's steps are
+    :func:`run_steps`, with the scratch arrays made here.
     Returns the number of runs still moving (or owing a row) after the chunk.
     """
     m, n = state.shape[0], state.shape[1]
