@@ -32,10 +32,9 @@ UNCERTAIN, FULL_DYNAMICS = int(PlantKind.UNCERTAIN), int(PlantKind.FULL_DYNAMICS
 # into fused multiply-adds, which would round differently where a helper is inlined into a
 # caller compiled with it than where it is called from the cache (docs/model.md, section 8);
 # the helpers are inlined into their callers (one compiled function, no call overhead),
-# compiled once and cached. Helpers and
-# entries run without numba's reference counts (fieldplan.jit.NO_RUNTIME: they write into the
-# arrays they are given); an entry that allocates its scratch arrays (jit_alloc) hands them to
-# a helper that does the work.
+# compiled once and cached. Helpers and entries run without numba's reference counts
+# (fieldplan.jit.NO_RUNTIME: they write into the arrays they are given); an entry that
+# allocates its scratch arrays (jit_alloc) hands them to a helper that does the work.
 jit = njit(cache=True, error_model="numpy", **NO_RUNTIME)
 jit_entry = jit
 jit_alloc = njit(cache=True, error_model="numpy")

@@ -42,7 +42,6 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
     cmd = np.empty(CMD_SIZE)
     mat, vec = np.empty((3, 3)), np.empty(10)
     u = np.empty(8)
-    xr, xdr, xddr, sr = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
     x = np.empty(n)
     xt = np.empty(n)
     y = np.empty(CHART_SIZE)
@@ -52,8 +51,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
         moving_after += run_steps(r, k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, table_steer,
                                   groups, last_step, state, pairs, kind, plant_params, saturate, rp_ctl,
                                   rp_limits, rp_plant, cp, alive, max_err, sq_err, max_kap, n_live, singular,
-                                  diverged_at, clip_count, rec, pending, cmd, mat, vec, u, xr, xdr, xddr, sr,
-                                  x, xt, y, kd)
+                                  diverged_at, clip_count, rec, pending, cmd, mat, vec, u, x, xt, y, kd)
     return moving_after
 
 
@@ -61,7 +59,7 @@ def run_chunk(k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, ta
 def run_steps(r, k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd, table_steer, groups,
               last_step, state, pairs, kind, plant_params, saturate, rp_ctl, rp_limits, rp_plant, cp, alive,
               max_err, sq_err, max_kap, n_live, singular, diverged_at, clip_count, rec, pending, cmd, mat,
-              vec, u, xr, xdr, xddr, sr, x, xt, y, kd):
+              vec, u, x, xt, y, kd):
     """Control steps k0 <= k < k1 of run r (:func:`run_chunk`'s arguments, then its scratch
     arrays). Returns 1 where the run is still moving (or owes a row) after the chunk, else 0."""
     n = state.shape[1]
@@ -70,12 +68,9 @@ def run_steps(r, k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd,
     gi = groups[r]
     if pending[r]:
         pending[r] = False
-        for j in range(3):
-            xr[j], xdr[j], xddr[j] = table_xi[gi, 0, j], table_xd[gi, 0, j], table_xdd[gi, 0, j]
-        for j in range(4):
-            sr[j] = table_steer[gi, 0, j]
-        command(state[r], xr, xdr, xddr, sr, pairs[r], rp_ctl, cp, mat, vec, cmd)
-        record(rec[r], k0, state[r], xr, cmd)
+        command(state[r], table_xi[gi, 0], table_xd[gi, 0], table_xdd[gi, 0], table_steer[gi, 0],
+                 pairs[r], rp_ctl, cp, mat, vec, cmd)
+        record(rec[r], k0, state[r], table_xi[gi, 0], cmd)
     if not alive[r]:
         return 0
     pp = plant_params[r]
@@ -86,13 +81,10 @@ def run_steps(r, k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd,
             break
         i = k - k0
         t = k * dt
-        for j in range(3):
-            xr[j], xdr[j], xddr[j] = table_xi[gi, i, j], table_xd[gi, i, j], table_xdd[gi, i, j]
-        for j in range(4):
-            sr[j] = table_steer[gi, i, j]
-        command(x, xr, xdr, xddr, sr, pairs[r], rp_ctl, cp, mat, vec, cmd)
+        command(x, table_xi[gi, i], table_xd[gi, i], table_xdd[gi, i], table_steer[gi, i],
+                 pairs[r], rp_ctl, cp, mat, vec, cmd)
         pairs[r] = int(cmd[Cmd.PAIR])
-        if not account(r, k, t, x, xr, cmd, threshold, last_step[r], alive, max_err, sq_err,
+        if not account(r, k, t, x, table_xi[gi, i], cmd, threshold, last_step[r], alive, max_err, sq_err,
                        max_kap, n_live, singular, diverged_at, clip_count, rec):
             break
         advance(kind, x, cmd, rp_limits, saturate, pp, rp_plant, h, substeps, u, xt, kd, y)
@@ -106,13 +98,9 @@ def run_steps(r, k0, k1, dt, substeps, threshold, table_xi, table_xd, table_xdd,
             if recording:
                 # the frozen state is recorded once more, at the next step
                 if i + 1 < k1 - k0:
-                    for j in range(3):
-                        xr[j], xdr[j] = table_xi[gi, i + 1, j], table_xd[gi, i + 1, j]
-                        xddr[j] = table_xdd[gi, i + 1, j]
-                    for j in range(4):
-                        sr[j] = table_steer[gi, i + 1, j]
-                    command(x, xr, xdr, xddr, sr, pairs[r], rp_ctl, cp, mat, vec, cmd)
-                    record(rec[r], k + 1, x, xr, cmd)
+                    command(x, table_xi[gi, i + 1], table_xd[gi, i + 1], table_xdd[gi, i + 1],
+                             table_steer[gi, i + 1], pairs[r], rp_ctl, cp, mat, vec, cmd)
+                    record(rec[r], k + 1, x, table_xi[gi, i + 1], cmd)
                 else:
                     pending[r] = True
                     for j in range(n):

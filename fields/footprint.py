@@ -158,6 +158,13 @@ def _motion_pose_slack(p0, p1, f, wheel_xy, disc_offsets, table, segs, sdf, prm,
                       wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
+@_jit
+def _cover(slack, step, n):
+    """How many poses on either side a clear pose's slack covers, poses ``step`` apart (at
+    most n; all of them where the poses do not move)."""
+    return n if not (step > 0.0) else int(min(slack / step, float(n)))
+
+
 @_jit_alloc
 def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether all n poses p0 + f (p1 - p0), f = i / (n - 1), are clear, with the verdict of
@@ -184,7 +191,7 @@ def motion_clear_into(p0, p1, n, queue, wheel_xy, disc_offsets, table, segs, sdf
                                wheel_margin, body_margin)
     if not (slack >= 0.0):
         return False
-    cover = n if not (step > 0.0) else int(min(slack / step, float(n)))
+    cover = _cover(slack, step, n)
     if queue.shape[0] < n + 1:
         i = 0
         while i <= n - 2 - cover:
@@ -192,7 +199,7 @@ def motion_clear_into(p0, p1, n, queue, wheel_xy, disc_offsets, table, segs, sdf
                                        wheel_margin, body_margin)
             if not (slack >= 0.0):
                 return False
-            i += 1 + (n if not (step > 0.0) else int(min(slack / step, float(n))))
+            i += 1 + _cover(slack, step, n)
         return True
     head, tail = 0, 0                                 # intervals [lo, hi] still to check, FIFO
     if n - 2 - cover >= 0:
@@ -206,7 +213,7 @@ def motion_clear_into(p0, p1, n, queue, wheel_xy, disc_offsets, table, segs, sdf
                                    wheel_margin, body_margin)
         if not (slack >= 0.0):
             return False
-        cover = n if not (step > 0.0) else int(min(slack / step, float(n)))
+        cover = _cover(slack, step, n)
         if lo <= i - cover - 1:
             queue[tail, 0], queue[tail, 1] = lo, i - cover - 1
             tail += 1

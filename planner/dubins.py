@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from fieldplan.fields import footprint
+from fieldplan.fields.clearance import MOTION_QUEUE_ROWS
 from fieldplan.fields.footprint import pose_clear
 from fieldplan.jit import NO_RUNTIME, key_by_sources
 
@@ -251,10 +252,6 @@ def motion_clear_into(p0, p1, prm, lo, hi, wheel_xy, disc_offsets, table, segs, 
             tail += 1
     return checks
 
-
-
-#: Entries of a Dubins motion checker's queue (:func:`motion_checker`).
-MOTION_QUEUE_ROWS = 4096
 
 
 def motion_checker(clearance, rows: int = MOTION_QUEUE_ROWS):
