@@ -23,6 +23,7 @@ from fieldplan.angles import wrap_mpi_pi
 
 from .families import (POLICIES, Positions, SearchContext, car_like_motion, families, policy_on_route,
                        positions_motion)
+from .assembly import signature, unwrap
 from .lanes import guided_dubins, headland_paths, spin_joins
 from .rails import in_crop, rail_ends
 
@@ -68,10 +69,9 @@ LEAD_SHARE = 0.5
 
 
 def path_signature(poses) -> np.ndarray:
-    """A pose path (K, 3) resampled at 64 equal arc-length fractions, (64, 3)."""
-    d = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
-    f = np.linspace(0.0, d[-1], 64)
-    return np.column_stack([np.interp(f, d, poses[:, k]) for k in range(3)])
+    """A pose path (K, 3) resampled at 64 equal arc-length fractions, (64, 3)
+    (fieldplan.planner.assembly.signature)."""
+    return signature(poses)
 
 
 def _signature_distance(a, b, rho: float = 0.8) -> float:
@@ -180,7 +180,7 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
                 out.append(RawCandidate(fam.name, ends.route, np.empty((0, 3)), status))
             continue
         # align the planned part with the rails' headings (unwrap across the joins)
-        poses[:, 2] = np.unwrap(poses[:, 2])
+        poses[:, 2] = unwrap(poses[:, 2])
         poses[:, 2] += ends.pa[2] - poses[0, 2]
         found = [(fam.name, poses, fam.joins)]
         if fam.reuses_route:

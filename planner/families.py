@@ -35,6 +35,7 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
+from .assembly import unwrap
 from .dubins import motion_checker as dubins_motion_checker
 from .lanes import corner_joins, spin_joins
 from .rails import RailEnds
@@ -147,7 +148,7 @@ class Dubins(Family):
             poses, status = solve(ob.DubinsStateSpace(self.radius), valid, start, goal, "RRTConnect",
                                   budget_s, checks, res, ctx.field, spent=spent, dubins_edge=edge)
         if poses is not None:
-            poses[:, 2] = np.unwrap(poses[:, 2]) + offset
+            poses[:, 2] = unwrap(poses[:, 2]) + offset
         return poses, status
 
 
@@ -190,7 +191,7 @@ class SpinDubins(Family):
         dub, status = Dubins(e, self.radius).sample(ctx, budget_s, checks, shortest, spent, search, offset=offset)
         if dub is None:
             return None, status
-        dub[:, 2] = np.unwrap(dub[:, 2])
+        dub[:, 2] = unwrap(dub[:, 2])
         if self.spin_first:
             dub[:, 2] += best[-1, 2] - dub[0, 2]
             return np.concatenate([best, dub[1:]]), status
@@ -340,7 +341,7 @@ def headings(xy, policy, h0, h1, offset0, offset1):
         return np.full(len(xy), h0)
     motion = np.arctan2(seg[:, 1], seg[:, 0])
     motion = np.concatenate([motion, motion[-1:]])
-    motion = np.unwrap(motion)
+    motion = unwrap(motion)
     off = offset0 + frac * wrap_mpi_pi(offset1 - offset0)
     return motion + off
 

@@ -15,6 +15,7 @@ import time
 import numpy as np
 import shapely
 
+from .assembly import unwrap
 from .search import shortest_dubins, spin_poses
 
 #: Lanes round the headland at these offsets (m) from the middle of its width; a route joins
@@ -110,7 +111,7 @@ def guided_dubins(poses, radius, ends, field, robot, config):
         seg[:, 2] += offset                          # continuous within a segment already
         pieces.append(seg if k == 0 else seg[1:])
     out = np.concatenate(pieces)
-    out[:, 2] = np.unwrap(out[:, 2])
+    out[:, 2] = unwrap(out[:, 2])
     if not field.clearance(robot).all_clear(out):
         return None
     return out

@@ -15,6 +15,8 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
+from .assembly import assemble
+
 #: Step along a rail (m) and the margin driven past the last crop row before turning.
 RAIL_STEP_M = 0.1
 RAIL_MARGIN_M = 0.6
@@ -162,18 +164,10 @@ class RailEnds:
 
     def assemble(self, middle) -> np.ndarray:
         """The whole leg's poses (K, 3): rail A, the headland part ``middle``, rail B driven
-        inwards; repeated poses dropped, headings unwrapped."""
-        parts = []
-        if self.rail_a is not None:
-            parts.append(self.rail_a.poses)
-        parts.append(middle)
-        if self.rail_b is not None:
-            parts.append(self.rail_b.poses[::-1])
-        p = np.concatenate(parts)
-        keep = np.r_[True, np.any(np.abs(np.diff(p, axis=0)) > 1e-9, axis=1)]
-        p = p[keep]
-        p[:, 2] = np.unwrap(p[:, 2])
-        return p
+        inwards; repeated poses dropped, headings unwrapped (fieldplan.planner.assembly)."""
+        none = np.empty((0, 3))
+        return assemble(self.rail_a.poses if self.rail_a is not None else none, middle,
+                        self.rail_b.poses if self.rail_b is not None else none)
 
 
 def rail_ends(rails_a, rails_b, start, goal, routes: int = 2, forward: bool = False) -> list[RailEnds]:

@@ -20,6 +20,7 @@ problem relaxed until one backward and one forward pass solve it), for choosing 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -96,6 +97,26 @@ def path_kinematics(path, s, robot) -> PathKinematics:
 STEER_RATE_MARGIN = 0.98
 
 
+def _row_min(a) -> np.ndarray:
+    """The least of each row of ``a`` (N, C): ``a.min(axis=1)``, NaN kept the same, by C - 1
+    element-wise minima of its columns (numpy's reduction along a short row costs about 15
+    times more).
+
+    >>> _row_min(np.array([[3.0, 1.0, 2.0], [0.5, np.nan, 4.0]])).tolist()
+    [1.0, nan]
+    """
+    return functools.reduce(np.minimum, np.asarray(a).T)
+
+
+def _row_max(a) -> np.ndarray:
+    """The largest of each row of ``a`` (N, C): ``a.max(axis=1)``, as :func:`_row_min`.
+
+    >>> _row_max(np.array([[3.0, 1.0, 2.0], [0.5, -1.0, 4.0]])).tolist()
+    [3.0, 4.0]
+    """
+    return functools.reduce(np.maximum, np.asarray(a).T)
+
+
 def speed_bound_sq(k: PathKinematics, robot, v_max: float) -> np.ndarray:
     """Upper bound (N,) on s_dot^2 from the velocity-type limits."""
     rho = robot.rho_m
@@ -103,8 +124,8 @@ def speed_bound_sq(k: PathKinematics, robot, v_max: float) -> np.ndarray:
         b = np.minimum.reduce([
             v_max / np.hypot(k.dq[:, 0], k.dq[:, 1]),
             (v_max / rho) / np.abs(k.dq[:, 2]),
-            (robot.max_wheel_speed_rad_s / k.spin).min(axis=1),
-            (STEER_RATE_MARGIN * robot.max_steering_rate_rad_s / np.abs(k.dbeta)).min(axis=1),
+            _row_min(robot.max_wheel_speed_rad_s / k.spin),
+            _row_min(STEER_RATE_MARGIN * robot.max_steering_rate_rad_s / np.abs(k.dbeta)),
         ])
     return np.minimum(b, 1e6) ** 2
 
@@ -294,7 +315,7 @@ def min_duration_s(path, robot, config) -> float:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             r = np.where(moving, np.sign(a) * b / np.where(moving, alpha, 1.0), 0.0)
             # a row without u is a velocity limit |b| s_dot^2 <= 1
-            cap = np.minimum(cap, np.where(moving | (b == 0.0), np.inf, 1.0 / np.abs(b)).min(axis=1))
+            cap = np.minimum(cap, _row_min(np.where(moving | (b == 0.0), np.inf, 1.0 / np.abs(b))))
         slope = 1.0 - 2.0 * ds * r                   # d s_dot^2(next) / d s_dot^2(here) of a row
         kept = moving & (slope >= 0.0)
         m = np.where(kept, slope, 1.0)
@@ -411,8 +432,8 @@ def verify_limits(traj, robot, v_max, kin_fine=None) -> float:
     excess = [
         np.hypot(k.dq[:, 0], k.dq[:, 1]) * sd / v_max,
         np.abs(k.dq[:, 2]) * rho * sd / v_max,
-        (k.spin * sd[:, None]).max(1) / robot.max_wheel_speed_rad_s,
-        np.nan_to_num(np.abs(k.dbeta) * sd[:, None], posinf=0.0).max(1) / robot.max_steering_rate_rad_s,
+        _row_max(k.spin * sd[:, None]) / robot.max_wheel_speed_rad_s,
+        _row_max(np.nan_to_num(np.abs(k.dbeta) * sd[:, None], posinf=0.0)) / robot.max_steering_rate_rad_s,
     ]
     for u in (sdd, sdd_left):          # both sides of a grid point, where the acceleration jumps
         excess += [np.abs(k.dq[:, 0] * u + k.ddq[:, 0] * sd ** 2) / lim,
