@@ -3,8 +3,10 @@
 A worker process (candidate sampling, Monte Carlo evaluation) must not outlive the command
 that started it, however that command ends: Ctrl-C, SIGTERM or SIGHUP (handled by the caller,
 which stops its workers), or a hard kill that leaves no chance to clean up. For the last case a
-worker asks the kernel for a signal when its parent dies (Linux ``PR_SET_PDEATHSIG``) and also
-checks :func:`parent_alive` where it can, so it notices either way.
+worker asks the kernel for a signal of its own when its parent dies (Linux
+``PR_SET_PDEATHSIG`` with :data:`PARENT_DEATH_SIGNAL`: it then knows the parent is gone,
+however long the dying process takes to be reaped) and also checks :func:`parent_alive` where
+it can, so it notices either way.
 
 ``python -m fieldplan.lifetime PARENT_PID FOLDER MODULE [ARGS...]`` runs MODULE as a worker
 guarded from its first moment, before MODULE's own (heavy) imports: on SIGTERM or SIGHUP, or
@@ -27,6 +29,11 @@ _PR_SET_PDEATHSIG = 1
 #: it: the kernel signals when the parent's *thread* ends, and a process being killed may still
 #: have other threads then (the worker is handed to one of them, so the parent looks alive).
 PARENT_GONE_WAIT_S = 0.5
+#: The signal the kernel sends when the parent dies: one nobody else sends a worker, so that its
+#: handler need not guess whether the parent is gone (SIGTERM may also come from a terminal or a
+#: service manager while the parent is alive and cleaning up). The parent's thread that forked
+#: the worker has ended: what it would have removed is the worker's to remove.
+PARENT_DEATH_SIGNAL = signal.SIGUSR2
 
 
 def die_with_parent(signum: int = signal.SIGTERM) -> int:
@@ -49,9 +56,9 @@ def parent_alive(parent: int) -> bool:
 
 def guard(parent: int, folder: str) -> None:
     """Make this process end with ``parent``: SIGTERM and SIGHUP exit it (removing ``folder``
-    when the parent is gone), the kernel sends SIGTERM when the parent dies, and a parent
-    already gone ends it now. The handlers are installed before the request, so that a parent
-    dying in between still finds them."""
+    when the parent is gone), the kernel sends :data:`PARENT_DEATH_SIGNAL` when the parent dies
+    (``folder`` removed, exit), and a parent already gone ends it now. The handlers are
+    installed before the request, so that a parent dying in between still finds them."""
 
     def on_term(signum, frame):
         deadline = time.monotonic() + PARENT_GONE_WAIT_S
@@ -61,11 +68,18 @@ def guard(parent: int, folder: str) -> None:
             shutil.rmtree(folder, ignore_errors=True)
         os._exit(128 + signum)
 
+    def on_parent_death(signum, frame):
+        # a process killed hard may look alive for a while (its other threads end, the
+        # machine is busy): the kernel's signal says its forking thread is gone either way
+        shutil.rmtree(folder, ignore_errors=True)
+        os._exit(128 + signum)
+
     signal.signal(signal.SIGTERM, on_term)
     signal.signal(signal.SIGHUP, on_term)
-    die_with_parent(signal.SIGTERM)
+    signal.signal(PARENT_DEATH_SIGNAL, on_parent_death)
+    die_with_parent(PARENT_DEATH_SIGNAL)
     if not parent_alive(parent):                         # it died before the request
-        on_term(signal.SIGTERM, None)
+        on_parent_death(PARENT_DEATH_SIGNAL, None)
 
 
 def main(argv) -> None:
