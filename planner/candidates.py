@@ -8,7 +8,9 @@ round limit or the budget is reached. The budget is a count of validity checks, 
 does not depend on the machine's speed; the clock bounds the leg. Every route a free search
 finds is also driven car-like (Dubins arcs through its corners) and with the other heading
 policies; a family whose motion is driven so along its route is not searched in the first round
-(it would look for the same: only its shortest Dubins path is tried), later rounds search it.
+(it would look for the same: only its shortest Dubins path is tried), nor is one on a Dubins
+space (``Family.first_round_search``: such a search runs to its budget on a headland); later
+rounds search them.
 """
 
 from __future__ import annotations
@@ -168,9 +170,11 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
         budget = min(left_s, CLOCK_SLACK * checks / CHECKS_PER_BUDGET_S)
         spent = []
         # a family whose motion is known along this route (a found route driven car-like or by
-        # a heading policy) would search for the same: the first round runs only its part
-        # without a search (the shortest Dubins path); later rounds, short of K, search
-        known = rnd == 0 and fam.motion is not None and fam.motion in motions.get(fam.ends.route, ())
+        # a heading policy) would search for the same, and one on a Dubins space searches to
+        # its budget: the first round runs only their part without a search (the shortest
+        # Dubins path); later rounds, short of K, search
+        known = rnd == 0 and (not fam.first_round_search or (
+            fam.motion is not None and fam.motion in motions.get(fam.ends.route, ())))
         poses, status = fam.sample(ctx, budget, checks, rnd == 0, spent, not known)
         used += sum(n for n, _ in spent)
         clock_cut |= any(by_clock for _, by_clock in spent)

@@ -2,7 +2,7 @@
 
 - :class:`Dubins` (``dubins-R``): car-like motion on a Dubins space of turning radius R,
   heading along the path (or against it when the robot drives in reverse along both rails);
-  the shortest Dubins path first, then RRTConnect;
+  the shortest Dubins path, and in the rounds after the first RRTConnect;
 - :class:`SpinDubins` (``spin-dubins-R``, ``dubins-spin-R``): a turn on the spot at the start
   (or the end) and car-like motion, where the robot leaves driving one way round and must
   arrive the other;
@@ -19,7 +19,9 @@ A family is a frozen dataclass with its rail ends; ``name``, ``rank`` (its place
 ``lead`` (it gets LEAD_SHARE of the first round's budget), ``reuses_route`` (the route it finds is
 also driven by the other families' motions), ``motion`` (the kind of motion it searches for,
 :func:`car_like_motion` or :func:`positions_motion`, the key by which a leg's search knows that a
-found route already drives it) and ``stops`` (its paths can hold a turn on the spot, where the
+found route already drives it), ``first_round_search`` (it searches in the first round: not on a
+Dubins space, where a search runs to its budget on a headland while car-like motion comes from
+the lanes and the found routes) and ``stops`` (its paths can hold a turn on the spot, where the
 robot comes to rest) say how the search treats it, and ``sample`` runs one query; with
 ``search`` False only its part without a search (the first round's share spent on the others).
 :func:`families` lists them for a leg; a new family is one class and one line there.
@@ -89,6 +91,7 @@ class Family:
     reuses_route = False
     stops = False
     motion = None
+    first_round_search = True
 
     @property
     def name(self) -> str:
@@ -109,6 +112,9 @@ class Family:
 class Dubins(Family):
     radius: float = 1.0
     rank = 1
+    # on Foulum none of the first round's 79 searches on a Dubins space found a path (an
+    # eighth of the planning time); on 59 random fields they cost a fifth to a quarter
+    first_round_search = False
 
     @property
     def name(self) -> str:
@@ -160,6 +166,7 @@ class SpinDubins(Family):
     radius: float = 1.0
     spin_first: bool = True
     stops = True
+    first_round_search = False                      # its search is a Dubins family's
 
     @property
     def rank(self) -> int:

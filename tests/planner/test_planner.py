@@ -320,8 +320,9 @@ def test_heading_policies_on_a_found_route_follow_their_geometry():
 
 def test_the_first_round_searches_no_motion_already_driven_along_its_route(small, monkeypatch):
     # every query and every re-use of a found route logged in order; the rule checked on the
-    # log: in the first round a family searches (OMPL) exactly when no earlier re-use drove
-    # its motion (car-like at its radius, or positions with its heading policy) on its route
+    # log: in the first round a family searches (OMPL) exactly when it is not on a Dubins space
+    # and no earlier re-use drove its motion (car-like at its radius, or positions with its
+    # heading policy) on its route; later rounds search every family
     from fieldplan.planner import candidates, families
     events, rounds = [], {}
 
@@ -332,7 +333,8 @@ def test_the_first_round_searches_no_motion_already_driven_along_its_route(small
             key = (self.name, self.ends.route)
             rounds[key] = rounds.get(key, -1) + 1
             out = real(self, ctx, budget_s, checks, shortest, spent, search)
-            events.append(("query", self.ends.route, self.motion, rounds[key], search, out[1]))
+            events.append(("query", self.ends.route, self.motion, rounds[key], search, out[1],
+                           isinstance(self, (families.Dubins, families.SpinDubins))))
             return out
         monkeypatch.setattr(cls, "sample", sample)
     for cls in (families.Dubins, families.SpinDubins, families.FreeSE2, families.Positions):
@@ -353,29 +355,37 @@ def test_the_first_round_searches_no_motion_already_driven_along_its_route(small
     monkeypatch.setattr(candidates, "guided_dubins", guided)
     monkeypatch.setattr(candidates, "policy_on_route", policy)
     w = small.waypoints
-    cfg = PlanConfig(time_budget_s=18.0)
-    args = (small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), cfg)
-    planner.plan_leg(*args)                  # kernels compiled and loaded: the clock cuts nothing
-    events.clear()
-    rounds.clear()
-    leg = planner.plan_leg(*args)
-    assert not leg.sampling_cut_by_clock
-    driven, skipped = set(), 0
-    for e in events:
-        if e[0] == "driven":
-            driven.add(e[1:])
-            continue
-        _, route, motion, rnd, search, status = e
-        if rnd == 0:
-            known = motion is not None and (route, motion) in driven
-            assert search == (not known), e
-            skipped += known
-            if known:
-                assert status in ("", families.NOT_SEARCHED, "Exact solution"), e
-        else:
-            assert search, e
-    assert skipped >= 1                      # the leg has such a family: the rule was exercised
-    assert leg.success and leg.raw_candidates >= cfg.candidates_per_leg
+    for k in (8, 20):                        # K reached in the first round; later rounds too
+        cfg = PlanConfig(time_budget_s=18.0, candidates_per_leg=k)
+        args = (small, R0, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), cfg)
+        planner.plan_leg(*args)              # kernels compiled and loaded: the clock cuts nothing
+        events.clear()
+        rounds.clear()
+        leg = planner.plan_leg(*args)
+        assert not leg.sampling_cut_by_clock
+        driven, skipped, later_dubins = set(), 0, 0
+        for e in events:
+            if e[0] == "driven":
+                driven.add(e[1:])
+                continue
+            _, route, motion, rnd, search, status, dubins_space = e
+            if rnd == 0:
+                known = motion is not None and (route, motion) in driven
+                assert search == (not known and not dubins_space), e
+                skipped += known
+                if known or dubins_space:
+                    assert status in ("", families.NOT_SEARCHED, "Exact solution", "no room to turn on the spot"), e
+            else:
+                assert search, e
+            later_dubins += rnd > 0 and dubins_space
+        assert skipped >= 1                  # the leg has such a family: the rule was exercised
+        assert leg.success
+        if k == 8:
+            assert leg.raw_candidates >= k
+        else:                                # short of K after the first round: searched later
+            assert later_dubins >= 1 and any(e[0] == "query" and e[3] > 0 and e[6] and e[5] == "Exact solution"
+                                             for e in events)
+
 
 def test_headland_routes_go_both_ways_round_on_their_lanes():
     from fieldplan.planner.lanes import LANE_JOIN_M, headland_routes
