@@ -10,7 +10,7 @@ spent on kappa/ICR scoring and re-verification.
 Also: fieldplan.planner.plan_leg on every leg alone (median, max), the distinct raw candidates per leg.
 Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S] [--repeat=N] [--profile]
 (--repeat=N: N runs of both planners in turn, each run's ratio and their median, the tables of
-the last; --profile: cProfile of every leg planned in one process instead, written to
+the last, and every leg planned N times by plan_leg, each leg's least time printed too; --profile: cProfile of every leg planned in one process instead, written to
 fieldplan.planner.prof)
 """
 
@@ -171,20 +171,34 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
           f"per-leg median {100 * np.median(over):.1f}%, total "
           f"{100 * tot['scoring_s'] / (tot['candidates_s'] + tot['timing_s']):.1f}% (target <= 25%)")
     print("time split summed over legs (s): " + ", ".join(f"{k} {v:.1f}" for k, v in tot.items()))
-    # one leg for mission software: plan_leg in this process, after one warm-up leg
+    # one leg for mission software: plan_leg in this process, after one warm-up leg; with
+    # --repeat=N every leg N times, the rounds one after another (the machine's speed drifts:
+    # each leg's least of its N runs is the figure the drift moves least)
     w = f.waypoints
     planner.plan_leg(f, robot, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), config)
-    times = []
-    for i in range(len(w) - 1):
-        t0 = time.perf_counter()
-        leg = planner.plan_leg(f, robot, planner.waypoint_pose(w[i]), planner.waypoint_pose(w[i + 1]), config, index=i)
-        times.append(time.perf_counter() - t0)
-        same = leg.trajectory is not None and plan.legs[i].trajectory is not None and \
-            leg.trajectory.duration_s == plan.legs[i].trajectory.duration_s
-        if not same:
-            print(f"  leg {i}: plan_leg alone differs from the survey's leg")
-    print(f"fieldplan.planner.plan_leg on each leg: median {np.median(times):.2f} s, max {max(times):.2f} s "
+    walls, cpus = [], []
+    for _ in range(max(1, repeat)):
+        wall, cpu = [], []
+        for i in range(len(w) - 1):
+            t0, c0 = time.perf_counter(), time.process_time()
+            leg = planner.plan_leg(f, robot, planner.waypoint_pose(w[i]), planner.waypoint_pose(w[i + 1]), config,
+                                   index=i)
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+            same = leg.trajectory is not None and plan.legs[i].trajectory is not None and \
+                leg.trajectory.duration_s == plan.legs[i].trajectory.duration_s
+            if not same:
+                print(f"  leg {i}: plan_leg alone differs from the survey's leg")
+        walls.append(wall)
+        cpus.append(cpu)
+    least, least_cpu = np.min(walls, axis=0), np.min(cpus, axis=0)
+    print(f"fieldplan.planner.plan_leg on each leg: median {np.median(walls[0]):.3f} s, max {max(walls[0]):.3f} s "
           f"(targets: median <= 0.15 s, max <= 0.5 s)")
+    if len(walls) > 1:
+        print(f"  each leg's least of {len(walls)} runs: median {np.median(least):.3f} s, max {least.max():.3f} s "
+              f"(processor time: median {np.median(least_cpu):.3f} s, max {least_cpu.max():.3f} s, "
+              f"{least_cpu.sum():.2f} s over the {len(least)} legs); the runs' medians "
+              + ", ".join(f"{np.median(r):.3f}" for r in walls) + " s")
 
 
 if __name__ == "__main__":
