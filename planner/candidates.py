@@ -23,9 +23,9 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
+from .assembly import signature, unwrap
 from .families import (POLICIES, Positions, SearchContext, car_like_motion, families, policy_on_route,
                        positions_motion)
-from .assembly import signature, unwrap
 from .lanes import guided_dubins, headland_paths, spin_joins
 from .rails import in_crop, rail_ends
 

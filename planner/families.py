@@ -113,7 +113,7 @@ class Dubins(Family):
     radius: float = 1.0
     rank = 1
     # on Foulum none of the first round's 79 searches on a Dubins space found a path (an
-    # eighth of the planning time); on 59 random fields they cost a fifth to a quarter
+    # eighth of the planning time); on 59 random fields an eighth to a fifth
     first_round_search = False
 
     @property
