@@ -112,7 +112,7 @@ class Family:
 class Dubins(Family):
     radius: float = 1.0
     rank = 1
-    # on Foulum none of the first round's 79 searches on a Dubins space found a path (an
+    # on Foulum none of the first round's 68 searches on a Dubins space found a path (an
     # eighth of the planning time); on 59 random fields an eighth to a fifth
     first_round_search = False
 
