@@ -15,10 +15,9 @@ from __future__ import annotations
 
 
 import numpy as np
-from numba import njit
 
 from fieldplan import angles
-from fieldplan.jit import NO_RUNTIME, key_by_sources
+from fieldplan.jit import kernel, kernel_alloc, kernel_inline, key_by_sources
 
 from . import equations as eq
 from . import layouts
@@ -28,17 +27,13 @@ CMD_SIZE = int(Cmd.SIZE)
 CHART_SIZE = int(Chart.SIZE)
 UNCERTAIN, FULL_DYNAMICS = int(PlantKind.UNCERTAIN), int(PlantKind.FULL_DYNAMICS)
 
-# IEEE arithmetic (inf and nan, no ZeroDivisionError) as numpy's, and only it: no contraction
-# into fused multiply-adds, which would round differently where a helper is inlined into a
-# caller compiled with it than where it is called from the cache (docs/model.md, section 8);
-# the helpers are inlined into their callers (one compiled function, no call overhead),
-# compiled once and cached. Helpers and entries run without numba's reference counts
-# (fieldplan.jit.NO_RUNTIME: they write into the arrays they are given); an entry that
-# allocates its scratch arrays (jit_alloc) hands them to a helper that does the work.
-jit = njit(cache=True, error_model="numpy", **NO_RUNTIME)
-jit_entry = jit
-jit_alloc = njit(cache=True, error_model="numpy")
-jit_inline = njit(cache=True, error_model="numpy", inline="always")
+# fieldplan.jit's decorators (no fused multiply-adds: docs/model.md, section 8). Helpers and
+# entries run without numba's reference counts (they write into the arrays they are given);
+# an entry that allocates its scratch arrays (jit_alloc) hands them to a helper that does the
+# work; the small helpers are inlined into their callers.
+jit = jit_entry = kernel
+jit_alloc = kernel_alloc
+jit_inline = kernel_inline
 
 fold = jit(angles.wrap_mpi2_pi2_upper)
 wrap = jit(angles.wrap_mpi_pi_upper)

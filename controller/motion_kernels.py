@@ -9,19 +9,13 @@ exactly 0 (no ICR), as the array formulas give it.
 
 from __future__ import annotations
 
-from numba import njit
-
 from fieldplan import angles
-from fieldplan.jit import NO_RUNTIME, key_by_sources
+from fieldplan.jit import kernel as jit_entry
+from fieldplan.jit import key_by_sources
 
 from . import equations as eq
 from . import layouts
 from .layouts import RobotPack as RP
-
-#: Entries without numba's reference counts (fieldplan.jit.NO_RUNTIME): they write into the
-#: arrays they are given.
-jit_entry = njit(cache=True, error_model="numpy", **NO_RUNTIME)
-
 
 @jit_entry
 def motion_samples(twist, rate, rp, beta, eta, wheel_speed, sigma, n1, n2, icr, flags, beta_rate, eta_rate):

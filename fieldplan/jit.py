@@ -6,12 +6,19 @@ a function of another module that the kernel calls or inlines (a formula of
 seen, and a stale kernel would be loaded. :func:`key_by_sources` adds a digest of those
 modules' files to the cache key of every cached kernel of a module; each module with cached
 kernels calls it once, at its end, naming what its kernels compile in.
+
+The decorators every kernel module compiles with are here too: cached on disk, IEEE arithmetic
+as numpy's (inf and nan, no ZeroDivisionError) and only it (no contraction into fused
+multiply-adds, which would round differently where a helper is inlined into a caller compiled
+with it than where it is called from the cache).
 """
 
 from __future__ import annotations
 
 import hashlib
 import pathlib
+
+from numba import njit
 
 #: numba options of a kernel compiled without numba's runtime (its reference counts): the
 #: kernel takes arrays, writes into them and returns numbers or tuples, and numba refuses to
@@ -20,6 +27,14 @@ import pathlib
 #: of a helper that is not inlined: 0.6-0.8 of a closed-loop step's time on a 2-core machine
 #: (measured with perf), and 80 ns an array argument of a call from Python.
 NO_RUNTIME = {"_nrt": False}
+
+#: A kernel without numba's reference counts (:data:`NO_RUNTIME`): it writes into the arrays it
+#: is given.
+kernel = njit(cache=True, error_model="numpy", **NO_RUNTIME)
+#: A kernel that allocates arrays (or calls one that does), with numba's reference counts.
+kernel_alloc = njit(cache=True, error_model="numpy")
+#: A helper inlined into its callers (one compiled function, no call between them).
+kernel_inline = njit(cache=True, error_model="numpy", inline="always")
 
 
 def sources_digest(modules) -> str:

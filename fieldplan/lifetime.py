@@ -36,7 +36,7 @@ PARENT_GONE_WAIT_S = 0.5
 PARENT_DEATH_SIGNAL = signal.SIGUSR2
 
 
-def die_with_parent(signum: int = signal.SIGTERM) -> int:
+def die_with_parent(signum: int = PARENT_DEATH_SIGNAL) -> int:
     """Ask for ``signum`` when the parent process dies; returns the parent's pid now (for
     :func:`parent_alive`; a parent that may have died before this call is better named by the
     pid it gave the child). Where the kernel has no such request, only the polling remains."""

@@ -12,15 +12,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from fieldplan.jit import NO_RUNTIME
-
-_jit = njit(cache=True, error_model="numpy", inline="always")
-# entries without numba's reference counts (fieldplan.jit.NO_RUNTIME); one that allocates, or
-# calls one that does, has them
-_jit_entry = njit(cache=True, error_model="numpy", **NO_RUNTIME)
-_jit_alloc = njit(cache=True, error_model="numpy")
+from fieldplan.jit import kernel as _jit_entry
+from fieldplan.jit import kernel_alloc as _jit_alloc
+from fieldplan.jit import kernel_inline as _jit
 
 
 #: Slots of the packed parameters (float64 array) of the kernels.

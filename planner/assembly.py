@@ -14,17 +14,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from fieldplan.jit import NO_RUNTIME
+from fieldplan.jit import kernel, kernel_inline
 
 #: Consecutive poses closer than this in every coordinate (m, rad) are one pose.
 REPEATED = 1e-9
 #: Poses of a signature: the path at this many equal fractions of its arc length.
 SIGNATURE_POSES = 64
-
-_jit = njit(cache=True, error_model="numpy", **NO_RUNTIME)
-
 
 def assemble(first, middle, last_reversed) -> np.ndarray:
     """The poses ``first``, ``middle`` and ``last_reversed`` read backwards, one after the other,
@@ -102,7 +98,7 @@ def signature(poses) -> np.ndarray:
     return out
 
 
-@_jit
+@kernel
 def _assemble_into(a, m, b, out):
     """:func:`assemble` into ``out`` (at least Ka + Km + Kb rows); returns the poses written."""
     na, nm, nb = a.shape[0], m.shape[0], b.shape[0]
@@ -125,7 +121,7 @@ def _assemble_into(a, m, b, out):
     return n
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel_inline
 def _unwrap_column(a, c, n):
     """numpy.unwrap (period 2 pi) of a[:n, c] in place: each step's jump of more than pi folded
     into [-pi, pi] (+pi for a jump of +pi), the corrections summed in order."""
@@ -146,12 +142,12 @@ def _unwrap_column(a, c, n):
         a[i, c] = t + correction
 
 
-@_jit
+@kernel
 def _unwrap_into(a, c):
     _unwrap_column(a, c, a.shape[0])
 
 
-@_jit
+@kernel
 def _signature_into(p, d, out):
     """:func:`signature` of ``p`` (K, 3) into ``out`` (S, 3), ``d`` (K,) scratch for the
     cumulative length."""

@@ -23,7 +23,8 @@ import numpy as np
 
 from fieldplan.angles import wrap_mpi_pi
 
-from .assembly import signature, unwrap
+from .assembly import signature as path_signature
+from .assembly import unwrap
 from .families import (POLICIES, Positions, SearchContext, car_like_motion, families, policy_on_route,
                        positions_motion)
 from .lanes import guided_dubins, headland_paths, spin_joins
@@ -68,12 +69,6 @@ MIN_QUERY_CHECKS = 200
 
 #: Share of the leg's budget of the lead family (free-heading RRTConnect) in the first round.
 LEAD_SHARE = 0.5
-
-
-def path_signature(poses) -> np.ndarray:
-    """A pose path (K, 3) resampled at 64 equal arc-length fractions, (64, 3)
-    (fieldplan.planner.assembly.signature)."""
-    return signature(poses)
 
 
 def _signature_distance(a, b, rho: float = 0.8) -> float:
@@ -173,9 +168,9 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
         # a heading policy) would search for the same, and one on a Dubins space searches to
         # its budget: the first round runs only their part without a search (the shortest
         # Dubins path); later rounds, short of K, search
-        known = rnd == 0 and (not fam.first_round_search or (
+        shortest_only = rnd == 0 and (not fam.first_round_search or (
             fam.motion is not None and fam.motion in motions.get(fam.ends.route, ())))
-        poses, status = fam.sample(ctx, budget, checks, rnd == 0, spent, not known)
+        poses, status = fam.sample(ctx, budget, checks, rnd == 0, spent, not shortest_only)
         used += sum(n for n, _ in spent)
         clock_cut |= any(by_clock for _, by_clock in spent)
         ends = fam.ends

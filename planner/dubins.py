@@ -13,15 +13,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from fieldplan.fields import footprint
 from fieldplan.fields.clearance import MOTION_QUEUE_ROWS
 from fieldplan.fields.footprint import pose_clear
-from fieldplan.jit import NO_RUNTIME, key_by_sources
-
-_jit = njit(cache=True, error_model="numpy", **NO_RUNTIME)
-_jit_alloc = njit(cache=True, error_model="numpy")
+from fieldplan.jit import kernel as _jit
+from fieldplan.jit import kernel_alloc as _jit_alloc
+from fieldplan.jit import key_by_sources
 
 _TWO_PI = 2.0 * math.pi
 _EPS = 1e-6           # a goal within this (in radii) of the start, same heading: no motion

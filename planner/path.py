@@ -10,10 +10,10 @@ import math
 
 import numpy as np
 import shapely
-from numba import njit
 
 from fieldplan.angles import wrap_mpi_pi
 from fieldplan.errors import FieldplanError
+from fieldplan.jit import kernel_alloc
 
 from .spline import Spline
 
@@ -207,7 +207,7 @@ def smoothing_spline(x, y, w, lam) -> Spline:
     return Spline(c.reshape((4, len(x) - 1) + y.shape[1:]), x)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel_alloc
 def _reinsch(x, y, winv, lam, c):
     """:func:`smoothing_spline`'s solve for x (n,), y (n, d), winv (n,) into c (4, n - 1, d):
     the pentadiagonal system's bands, its Cholesky factor U (U^T U, as LAPACK's pbsv: each
@@ -271,7 +271,7 @@ def _reinsch(x, y, winv, lam, c):
     cubic_pieces(x, g, gamma, c)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel_alloc
 def cubic_pieces(x, g, gamma, c):
     """The coefficients c (4, n - 1, d) (highest power first, as scipy's PPoly) of the cubic
     spline through values g (n, d) at knots x (n,) with second derivatives gamma (n, d) there:

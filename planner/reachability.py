@@ -14,7 +14,8 @@ from below gives a bound on x), so each step is exact up to rounding.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from fieldplan.jit import kernel_alloc as _jit
 
 #: toppra's constants: the forward pass keeps each next x at least TINY (and 0.01 %) inside what
 #: the greedy step reaches, and reduces a state it cannot leave by up to MAX_TRIES steps of
@@ -24,8 +25,6 @@ SMALL = 1e-5
 MAX_TRIES = 10
 #: Relative slack under which an empty interval (rounding) counts as the single point.
 ROUND_TOL = 1e-12
-
-_jit = njit(cache=True, error_model="numpy")
 
 
 @_jit

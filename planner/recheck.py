@@ -15,18 +15,16 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
 from fieldplan.fields import footprint
 from fieldplan.fields.footprint import footprint_arm, pose_slack
-from fieldplan.jit import NO_RUNTIME, key_by_sources
+from fieldplan.jit import kernel, kernel_inline, key_by_sources
 
 from . import spline
 from .path import fine_grid
 from .spline import piece_value
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel_inline
 def _rate(c, x, piece, arm):
     """A bound of how fast (m of motion per m of s) any wheel or disc moves along ``piece``
     of the spline c (K, n, 3) over x: sqrt(bx^2 + by^2) + arm b_theta, with b the bound
@@ -44,7 +42,7 @@ def _rate(c, x, piece, arm):
     return math.sqrt(bx * bx + by * by) + arm * bt
 
 
-@njit(cache=True, error_model="numpy", **NO_RUNTIME)
+@kernel
 def clear_on_grid(c, x, s, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether the spline c (K, n, 3) over x (n + 1,) is clear (fieldplan.fields.footprint.pose_slack
     not negative) at every s of the increasing grid s (N,) within [x[0], x[n]], each pose

@@ -25,10 +25,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from fieldplan.controller.dynamics import drive_terms_along
 from fieldplan.controller.motion import path_motion
+from fieldplan.jit import kernel_alloc
 
 from .path import PiecewisePath, as_pieces
 from .reachability import parameterize
@@ -328,7 +328,7 @@ def min_duration_s(path, robot, config) -> float:
     return total * (1.0 - 1e-6)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel_alloc
 def _relaxed_duration(cap, m, d, ds):
     """The greedy pass of :func:`min_duration_s` over one piece: s_dot^2 <= cap (G,) at each
     grid point, and for each row k at grid point i the next s_dot^2 within
