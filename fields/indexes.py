@@ -11,9 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from scipy import ndimage
+
+from fieldplan.jit import kernel
 
 from . import footprint
+from .distance import distance_to_false
 
 #: A row index up to this size (bytes) lists every cell of its grid, so that a query finds its
 #: cell by the cell's id; a larger one (a large, sparsely planted bounding box) lists only the
@@ -93,7 +95,6 @@ def row_index(rows, bounds) -> RowIndex | None:
         None without rows.
     """
     if not rows:
-        return None
         return None
     segs, half = [], []
     for r in rows:
@@ -182,8 +183,8 @@ def free_ground_raster(free, bounds) -> FreeGroundRaster:
     xs = x0 + np.arange(nx) * res
     ys = y0 + np.arange(ny) * res
     inside = grid_contains(free, xs, ys)
-    d_in = _cell_distance(inside) * res
-    d_out = _cell_distance(~inside) * res
+    d_in = distance_to_false(inside) * res
+    d_out = distance_to_false(~inside) * res
     values = np.where(inside, d_in - 0.5 * res, -(d_out - 0.5 * res)).astype(np.float32)
     return FreeGroundRaster(values=values, x0=x0, y0=y0, res=res)
 
@@ -216,7 +217,7 @@ def grid_contains(geometry, xs, ys) -> np.ndarray:
     numpy.ndarray of bool, shape (H, W)
         True where the point is inside.
     """
-    xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+    xs, ys = np.ascontiguousarray(xs, dtype=float), np.ascontiguousarray(ys, dtype=float)
     rings = [shapely.get_coordinates(r) for p in shapely.get_parts(geometry) if not p.is_empty
              for r in (p.exterior, *p.interiors)]
     out = np.zeros((len(ys), len(xs)), dtype=bool)
@@ -224,38 +225,59 @@ def grid_contains(geometry, xs, ys) -> np.ndarray:
         return out
     a = np.concatenate([r[:-1] for r in rings])
     b = np.concatenate([r[1:] for r in rings])
-    lo, hi = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
-    heights = np.sort(a[:, 1])
-    tol = GRID_EDGE_TOLERANCE_M
     unsure = np.zeros_like(out)
-    for j, y in enumerate(ys):
-        near = np.searchsorted(heights, [y - tol, y + tol])
-        if near[1] > near[0]:                          # a vertex at this height
-            unsure[j] = True
-            continue
-        cross = (lo < y) & (y < hi)
-        e0, e1 = a[cross], b[cross]
-        xc = np.sort(e0[:, 0] + (y - e0[:, 1]) * (e1[:, 0] - e0[:, 0]) / (e1[:, 1] - e0[:, 1]))
-        k = np.searchsorted(xc, xs)
-        out[j] = k % 2 == 1
-        if len(xc):
-            gap = np.minimum(np.abs(xs - xc[np.maximum(k - 1, 0)]), np.abs(xc[np.minimum(k, len(xc) - 1)] - xs))
-            unsure[j] = gap < tol
+    _grid_crossings(np.ascontiguousarray(a), np.ascontiguousarray(b), np.sort(a[:, 1]), xs, ys,
+                    GRID_EDGE_TOLERANCE_M, out, unsure, np.empty(len(a)))
     if unsure.any():
         jj, ii = np.nonzero(unsure)
         out[jj, ii] = shapely.contains_xy(geometry, xs[ii], ys[jj])
     return out
 
 
-def _cell_distance(mask) -> np.ndarray:
-    """For each cell of ``mask`` (H, W) the distance (in cells) to the nearest cell where it is
-    False: scipy.ndimage.distance_transform_edt's values, from its feature transform with the
-    squared distances summed in integers (the same numbers, at less than half the cost)."""
-    ft = ndimage.distance_transform_edt(mask, return_distances=False, return_indices=True)
-    dy = ft[0] - np.arange(mask.shape[0], dtype=ft.dtype)[:, None]
-    dx = ft[1] - np.arange(mask.shape[1], dtype=ft.dtype)[None, :]
-    return np.sqrt((dy * dy + dx * dx).astype(np.float64))
+@kernel
+def _grid_crossings(a, b, heights, xs, ys, tol, out, unsure, xc):
+    """grid_contains' even-odd count, row by row: into ``out`` (H, W) whether a point has
+    crossed an odd number of the edges a -> b (E, 2) left of it, into ``unsure`` whether it is
+    within ``tol`` of a crossing or on a row within ``tol`` of a vertex's height (``heights``,
+    the edges' start heights sorted); xc (E,) is scratch."""
+    for j in range(len(ys)):
+        y = ys[j]
+        if _count_below(heights, y + tol) > _count_below(heights, y - tol):    # a vertex at this height
+            for i in range(len(xs)):
+                unsure[j, i] = True
+            continue
+        n = 0
+        for e in range(len(a)):
+            if min(a[e, 1], b[e, 1]) < y < max(a[e, 1], b[e, 1]):
+                xc[n] = a[e, 0] + (y - a[e, 1]) * (b[e, 0] - a[e, 0]) / (b[e, 1] - a[e, 1])
+                n += 1
+        for m in range(1, n):                       # sorted (a row crosses few edges)
+            x, k = xc[m], m
+            while k > 0 and xc[k - 1] > x:
+                xc[k] = xc[k - 1]
+                k -= 1
+            xc[k] = x
+        k = 0
+        for i in range(len(xs)):
+            x = xs[i]
+            while k < n and xc[k] < x:
+                k += 1
+            out[j, i] = k % 2 == 1
+            if n:
+                unsure[j, i] = min(abs(x - xc[max(k - 1, 0)]), abs(xc[min(k, n - 1)] - x)) < tol
 
+
+@kernel
+def _count_below(sorted_values, v):
+    """How many of ``sorted_values`` are below ``v`` (numpy.searchsorted's left side)."""
+    lo, hi = 0, len(sorted_values)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if sorted_values[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 #: Empty inputs of the compiled queries: no rows, no wheels or no body discs to check.
