@@ -1,16 +1,17 @@
 """Candidate paths for one leg: the search that schedules the families.
 
-A leg from a waypoint between rows runs along its gap to the headland (fieldplan.planner.rails), across
-the headland and along the goal's gap. The headland part comes from the headland lanes, built
-first without a search (fieldplan.planner.lanes), and from rounds over the search families
-(fieldplan.planner.families, OMPL queries in fieldplan.planner.search) until K distinct candidates are found, the
-round limit or the budget is reached. The budget is a count of validity checks, so the result
-does not depend on the machine's speed; the clock bounds the leg. Every route a free search
-finds is also driven car-like (Dubins arcs through its corners) and with the other heading
-policies; a family whose motion is driven so along its route is not searched in the first round
-(it would look for the same: only its shortest Dubins path is tried), nor is one on a Dubins
-space (``Family.first_round_search``: such a search runs to its budget on a headland); later
-rounds search them.
+A leg from a waypoint between rows runs along its gap to the headland (fieldplan.planner.rails),
+across the headland and along the goal's gap. The headland part comes from rounds over the search
+families (fieldplan.planner.families, OMPL queries in fieldplan.planner.search) until K distinct
+candidates are found, the round limit or the budget is reached, counting the headland lanes, built
+without a search (fieldplan.planner.lanes), which fill up what the search leaves; the lanes are
+made as far as they are counted or taken, in their fixed order. The budget is a count of validity
+checks, so the result does not depend on the machine's speed; the clock bounds the leg. Every route
+a free search finds is also driven car-like (Dubins arcs through its corners) and with the other
+heading policies; a family whose motion is driven so along its route is not searched in the first
+round (it would look for the same: only its shortest Dubins path is tried), nor is one on a Dubins
+space (``Family.first_round_search``: such a search runs to its budget on a headland); later rounds
+search them.
 """
 
 from __future__ import annotations
@@ -113,20 +114,9 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
         out.append(RawCandidate("direct", 0, direct, "Exact solution"))
     # car-like runs round the headland along fixed lanes: no search, so long legs (hundreds of
     # metres of headland, where a sampling search spends its budget) get routes by
-    # construction; they count towards K from the start and fill up what the search leaves
-    lanes: list[RawCandidate] = []
-    for ends in routes:
-        if time.monotonic() > t_end:
-            break
-        found = 0
-        for name, full in headland_paths(ends, field, robot, config, t_end):
-            sig = path_signature(full)
-            if any(c.near(sig) for c in out + lanes):
-                continue
-            lanes.append(RawCandidate(name, ends.route, full, "Exact solution (headland lane)", spin_joins(full), sig))
-            found += 1
-            if found >= config.candidates_per_leg:
-                break
+    # construction; they count towards K from the start and fill up what the search leaves,
+    # made only as far as they are asked for (_Lanes)
+    lanes = _Lanes(routes, field, robot, config, list(out))
     spare = {}                    # number of searched candidates -> lanes distinct from them
     fams = [f for ends in routes for f in families(ends, config)]
     # interleave routes so that a short budget still sees both
@@ -141,9 +131,9 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
     attempts = [(r, fam) for r in range(MAX_ROUNDS) for fam in fams]
     for i, (rnd, fam) in enumerate(attempts):
         distinct = sum(1 for c in out if c.poses.shape[0])
-        if rnd > 0 and distinct < config.candidates_per_leg <= distinct + len(lanes):
+        if rnd > 0 and distinct < config.candidates_per_leg:
             if len(out) not in spare:
-                spare[len(out)] = len(_distinct_from(lanes, out))
+                spare[len(out)] = len(lanes.distinct_from(out, config.candidates_per_leg - distinct))
             distinct += spare[len(out)]
         if distinct >= config.candidates_per_leg and rnd > 0:
             break
@@ -205,12 +195,44 @@ def leg_candidates(field, robot, start, goal, config, leg_rails) -> tuple[list[R
                 continue
             out.append(RawCandidate(fam_name, ends.route, full, status, joins(full) if joins else (), sig))
     fill = config.candidates_per_leg - sum(1 for o in out if o.poses.shape[0])
-    return out + _distinct_from(lanes, out)[:max(0, fill)], clock_cut
+    return out + lanes.distinct_from(out, max(0, fill)), clock_cut
 
 
-def _distinct_from(cands, found):
-    """The candidates of ``cands`` farther than DISTINCT_M from every path in ``found``."""
-    return [c for c in cands if not any(o.near(c.signature) for o in found)]
+class _Lanes:
+    """The headland lanes of a leg (fieldplan.planner.lanes.headland_paths of each of its
+    ``routes``, at most K a route, none within DISTINCT_M of an earlier one or of ``taken``),
+    made in that order as far as :meth:`distinct_from` asks: the first lanes distinct from
+    the search's candidates are the same as when every lane is made first, and most legs ask
+    for a few or none (the search finds K). Made without the clock (a bounded amount of work:
+    no search), so that they do not depend on how long the search took."""
+
+    def __init__(self, routes, field, robot, config, taken):
+        self.made: list[RawCandidate] = []
+        self._more = self._making(routes, field, robot, config, taken)
+
+    def _making(self, routes, field, robot, config, taken):
+        for ends in routes:
+            found = 0
+            for name, full in headland_paths(ends, field, robot, config):
+                sig = path_signature(full)
+                if any(c.near(sig) for c in taken + self.made):
+                    continue
+                self.made.append(RawCandidate(name, ends.route, full, "Exact solution (headland lane)",
+                                              spin_joins(full), sig))
+                yield
+                found += 1
+                if found >= config.candidates_per_leg:
+                    break
+
+    def distinct_from(self, found, n: int) -> list[RawCandidate]:
+        """The first ``n`` lanes farther than DISTINCT_M from every path in ``found`` (fewer
+        when there are not so many)."""
+        out = [c for c in self.made if not any(o.near(c.signature) for o in found)][:n]
+        while len(out) < n and next(self._more, False) is None:
+            c = self.made[-1]
+            if not any(o.near(c.signature) for o in found):
+                out.append(c)
+        return out
 
 
 def _direct(field, robot, start, goal):

@@ -387,6 +387,56 @@ def test_the_first_round_searches_no_motion_already_driven_along_its_route(small
                                              for e in events)
 
 
+def test_a_leg_takes_the_first_headland_lanes_distinct_from_its_searched_candidates(monkeypatch):
+    """The lanes a leg's candidates end with are those the rule names when every lane is made
+    first (each route's headland paths in order, at most K a route, none near an earlier one or
+    the direct run): the first K - (searched candidates) of them not near a searched one;
+    fewer lanes are made than that list holds."""
+    from fieldplan.planner import candidates
+    from fieldplan.planner.lanes import headland_paths
+    from fieldplan.planner.rails import rail_ends, rails
+    f = fields.load_field(fields.example_path("foulum"))
+    w = f.waypoints
+    made = []
+
+    def counted(*a, **k):
+        for out in headland_paths(*a, **k):
+            made.append(out[0])
+            yield out
+    monkeypatch.setattr(candidates, "headland_paths", counted)
+    lazier = 0
+    for i, k in ((0, 8), (5, 8), (11, 8), (11, 20)):
+        cfg = PlanConfig(time_budget_s=60.0, candidates_per_leg=k)
+        start, goal = planner.waypoint_pose(w[i]), planner.waypoint_pose(w[i + 1])
+        leg_rails = (tuple(rails(f, R0, start)), tuple(rails(f, R0, goal)))
+        made.clear()
+        raws, cut = candidates.leg_candidates(f, R0, start, goal, cfg, leg_rails)
+        assert not cut
+        lane = [c.planner_status.endswith("(headland lane)") for c in raws]
+        searched = [c for c, is_lane in zip(raws, lane) if not is_lane]
+        every, yielded = [c for c in searched if c.family == "direct"], 0
+        for ends in rail_ends(*leg_rails, start, goal, forward=cfg.direction == "forward"):
+            found = 0
+            for name, full in headland_paths(ends, f, R0, cfg):
+                yielded += 1
+                c = candidates.RawCandidate(name, ends.route, full, "")
+                if any(o.near(c.signature) for o in every):
+                    continue
+                every.append(c)
+                found += 1
+                if found >= k:
+                    break
+        every = [c for c in every if c.family != "direct"]
+        fill = k - sum(1 for c in searched if c.poses.shape[0])
+        want = [c for c in every if not any(o.near(c.signature) for o in searched)][:max(0, fill)]
+        got = [c for c, is_lane in zip(raws, lane) if is_lane]
+        assert [(c.family, c.route) for c in got] == [(c.family, c.route) for c in want], (i, k)
+        assert all(np.array_equal(a.poses, b.poses) for a, b in zip(got, want))
+        assert len(made) <= yielded                     # a part of what making them all makes
+        lazier += len(made) < yielded
+    assert lazier >= 1
+
+
 def test_headland_routes_go_both_ways_round_on_their_lanes():
     from fieldplan.planner.lanes import LANE_JOIN_M, headland_routes
     f = fields.load_field(fields.example_path("foulum"))
