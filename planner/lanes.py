@@ -10,7 +10,6 @@ where a sampling search spends its budget) get their routes this way.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import shapely
@@ -62,14 +61,13 @@ def headland_routes(field, pa, pb) -> list[tuple[float, str, np.ndarray]]:
     return [(length, name, xy) for length, _, name, xy in routes]
 
 
-def headland_paths(ends, field, robot, config, t_end=math.inf):
+def headland_paths(ends, field, robot, config):
     """Whole-leg pose paths (name, poses (K, 3)) along the headland routes between ``ends``
     (a RailEnds): Dubins arcs of each turning radius through a route's corners, shortest route
-    first, none longer than HEADLAND_DETOUR times the shortest that gave one; until the
-    deadline ``t_end`` (time.monotonic)."""
+    first, none longer than HEADLAND_DETOUR times the shortest that gave one."""
     shortest = None
     for length, name, xy in headland_routes(field, ends.pa, ends.pb):
-        if (shortest is not None and length > HEADLAND_DETOUR * shortest) or time.monotonic() > t_end:
+        if shortest is not None and length > HEADLAND_DETOUR * shortest:
             return
         route_xy = np.column_stack([xy, np.full(len(xy), np.nan)])
         for r in config.turning_radii_m:
