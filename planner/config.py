@@ -31,8 +31,9 @@ class PlanConfig:
     planners : tuple of str, optional
         OMPL geometric planners of the free-heading and position families.
     time_budget_s : float, optional
-        Upper bound on a leg's candidate search (rails, lanes and sampling; the wall clock
-        stops it there), spent as a count of validity checks
+        Upper bound on a leg's candidate search (its OMPL queries: the wall clock stops them
+        there; the rails and headland lanes are built without a search and are not cut), spent
+        as a count of validity checks
         (fieldplan.planner.candidates.CHECKS_PER_BUDGET_S per second, about a third of what a
         2-core machine checks, so that a slower or busy machine still gives the same plan); a leg
         that finds its K candidates early stops early. Default 60 s.
