@@ -10,14 +10,13 @@ exactly 0 (no ICR), as the array formulas give it.
 from __future__ import annotations
 
 from fieldplan import angles
-from fieldplan.jit import kernel as jit_entry
-from fieldplan.jit import key_by_sources
+from fieldplan.jit import kernel, key_by_sources
 
 from . import equations as eq
 from . import layouts
 from .layouts import RobotPack as RP
 
-@jit_entry
+@kernel
 def motion_samples(twist, rate, rp, beta, eta, wheel_speed, sigma, n1, n2, icr, flags, beta_rate, eta_rate):
     """The wheel set-points and the chart of the paper's pair at N body twists, and with their
     rates the wheels' steering rates and eta's rate (the formulas of
@@ -84,7 +83,7 @@ def motion_samples(twist, rate, rp, beta, eta, wheel_speed, sigma, n1, n2, icr, 
 
 
 
-@jit_entry
+@kernel
 def drive_samples(sigma, n1, n2, rp, h1, phi1, gain):
     """The drive terms of (10)-(13) along a motion (:func:`fieldplan.controller.equations.drive_terms`
     of each Sigma): h1 (N,) of (11), Phi1 = Sigma^T (M + E J_phi E^T) N (N, 2) of (12) and the

@@ -13,9 +13,7 @@ import math
 
 import numpy as np
 
-from fieldplan.jit import kernel as _jit_entry
-from fieldplan.jit import kernel_alloc as _jit_alloc
-from fieldplan.jit import kernel_inline as _jit
+from fieldplan.jit import kernel, kernel_alloc, kernel_inline
 
 
 #: Slots of the packed parameters (float64 array) of the kernels.
@@ -26,7 +24,7 @@ P_SIZE = 10
 S_AX, S_AY, S_DX, S_DY, S_DD, S_HALF = range(6)
 
 
-@_jit
+@kernel_inline
 def _band_distance(px, py, table, segs, prm):
     """Distance from (px, py) to the nearest crop band edge (negative inside a band), at
     most the reach: the segments listed in the point's cell. table (U, 1 + K) int64: per
@@ -67,7 +65,7 @@ def _band_distance(px, py, table, segs, prm):
     return best
 
 
-@_jit
+@kernel_inline
 def _sdf_at(values, x0, y0, res, px, py):
     """Bilinear interpolation of the raster at (px, py); -1e3 outside it (as
     scipy.ndimage.map_coordinates with order=1, mode='constant', cval=-1e3)."""
@@ -86,14 +84,14 @@ def _sdf_at(values, x0, y0, res, px, py):
     return (v00 * (1.0 - fc) + v01 * fc) * (1.0 - fr) + (v10 * (1.0 - fc) + v11 * fc) * fr
 
 
-@_jit_entry
+@kernel
 def band_clearance(points, table, segs, prm, out):
     """out[i] = distance (m) of points (N, 2) to the nearest band edge, at most the reach."""
     for i in range(points.shape[0]):
         out[i] = _band_distance(points[i, 0], points[i, 1], table, segs, prm)
 
 
-@_jit_entry
+@kernel
 def pose_clearance(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, out):
     """For poses (N, 3): out[i, 0] = least distance (m) of a wheel centre (wheel_xy (W, 2) in
     the vehicle frame; W = 0 or an empty table: inf) to a band edge; out[i, 1] = least value
@@ -121,7 +119,7 @@ def pose_clearance(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, out):
         out[i, 1] = b
 
 
-@_jit
+@kernel_inline
 def _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether one pose keeps every wheel centre ``wheel_margin`` from the bands and the body
     discs ``body_margin`` inside free ground (the tests of :func:`pose_clearance`): its
@@ -129,13 +127,13 @@ def _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_m
     return pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin) >= 0.0
 
 
-@_jit_entry
+@kernel
 def pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """One pose: :func:`_pose_clear` (for a planner's state-by-state validity check)."""
     return _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
-@_jit
+@kernel_inline
 def footprint_arm(wheel_xy, disc_offsets):
     """The farthest wheel centre or body disc from the reference point, m: a pose's change
     (dxy, dtheta) moves none of them more than |dxy| + arm |dtheta|."""
@@ -147,20 +145,20 @@ def footprint_arm(wheel_xy, disc_offsets):
     return arm
 
 
-@_jit
+@kernel_inline
 def _motion_pose_slack(p0, p1, f, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     return pose_slack(p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), p0[2] + f * (p1[2] - p0[2]),
                       wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
-@_jit
+@kernel_inline
 def _cover(slack, step, n):
     """How many poses on either side a clear pose's slack covers, poses ``step`` apart (at
     most n; all of them where the poses do not move)."""
     return n if not (step > 0.0) else int(min(slack / step, float(n)))
 
 
-@_jit_alloc
+@kernel_alloc
 def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether all n poses p0 + f (p1 - p0), f = i / (n - 1), are clear, with the verdict of
     checking each, found faster: the end first, then each interval of poses not yet covered at
@@ -172,7 +170,7 @@ def motion_clear(p0, p1, n, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel
                              table, segs, sdf, prm, wheel_margin, body_margin)
 
 
-@_jit_entry
+@kernel
 def motion_clear_into(p0, p1, n, queue, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """:func:`motion_clear` with its queue of intervals given, queue (Q, 2) int64; where n + 1
     rows do not fit in it, the poses are checked one after another instead (each clear pose's
@@ -223,7 +221,7 @@ def motion_clear_into(p0, p1, n, queue, wheel_xy, disc_offsets, table, segs, sdf
 _SDF_LIPSCHITZ = math.sqrt(2.0)
 
 
-@_jit
+@kernel_inline
 def pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """How far (m) a pose is inside the tests of :func:`_pose_clear`: the least of each wheel
     centre's band distance minus ``wheel_margin`` and each body disc's raster value minus its
@@ -251,7 +249,7 @@ def pose_slack(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_ma
     return slack
 
 
-@_jit_entry
+@kernel
 def all_clear(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin):
     """Whether every pose of poses (N, 3) is clear (:func:`_pose_clear`), with the verdict of
     checking each pose, computed faster: a clear pose's slack (:func:`pose_slack`) covers
@@ -278,14 +276,14 @@ def all_clear(poses, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin
     return True
 
 
-@_jit_entry
+@kernel
 def pose_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin, x, y, th):
     """:func:`pose_clear` with the field's inputs first, so that ``functools.partial`` binds them
     once and a planner's state-by-state callback calls the compiled query directly."""
     return _pose_clear(x, y, th, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin)
 
 
-@_jit_entry
+@kernel
 def motion_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin, queue, p0, p1, n):
     """:func:`motion_clear_into` with the field's inputs and a queue first (as
     :func:`pose_clear_given`)."""

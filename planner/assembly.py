@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from fieldplan.errors import FieldplanError
 from fieldplan.jit import kernel, kernel_inline
 
 #: Consecutive poses closer than this in every coordinate (m, rad) are one pose.
@@ -83,6 +84,11 @@ def signature(poses) -> np.ndarray:
     -------
     numpy.ndarray, shape (SIGNATURE_POSES, 3)
 
+    Raises
+    ------
+    FieldplanError
+        If ``poses`` is empty.
+
     Examples
     --------
     >>> t = np.linspace(0.0, 1.0, 5)
@@ -92,7 +98,7 @@ def signature(poses) -> np.ndarray:
     """
     p = np.ascontiguousarray(poses, dtype=float).reshape(-1, 3)
     if not len(p):
-        raise ValueError("signature: a path of at least one pose expected, got none")
+        raise FieldplanError("signature: a path of at least one pose expected, got none")
     out = np.empty((SIGNATURE_POSES, 3))
     _signature_into(p, np.empty(len(p)), out)
     return out

@@ -227,9 +227,10 @@ class _Lanes:
     def distinct_from(self, found, n: int) -> list[RawCandidate]:
         """The first ``n`` lanes farther than DISTINCT_M from every path in ``found`` (fewer
         when there are not so many)."""
-        out = [c for c in self.made if not any(o.near(c.signature) for o in found)][:n]
-        while len(out) < n and next(self._more, False) is None:
-            c = self.made[-1]
+        out, k = [], 0
+        while len(out) < n and (k < len(self.made) or next(self._more, False) is None):
+            c = self.made[k]
+            k += 1
             if not any(o.near(c.signature) for o in found):
                 out.append(c)
         return out

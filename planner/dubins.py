@@ -17,9 +17,7 @@ import numpy as np
 from fieldplan.fields import footprint
 from fieldplan.fields.clearance import MOTION_QUEUE_ROWS
 from fieldplan.fields.footprint import pose_clear
-from fieldplan.jit import kernel as _jit
-from fieldplan.jit import kernel_alloc as _jit_alloc
-from fieldplan.jit import key_by_sources
+from fieldplan.jit import kernel, kernel_alloc, key_by_sources
 
 _TWO_PI = 2.0 * math.pi
 _EPS = 1e-6           # a goal within this (in radii) of the start, same heading: no motion
@@ -32,12 +30,12 @@ _NAMES = tuple(WORDS)
 _KINDS = np.array(list(WORDS.values()), dtype=np.int64)
 
 
-@_jit
+@kernel
 def _mod2pi(a):
     return a % _TWO_PI
 
 
-@_jit
+@kernel
 def _shortest(x0, y0, th0, x1, y1, th1, radius):
     """The shortest word between two poses: its index in :data:`WORDS` and its three
     segment lengths in radii (the normalised problem: distance d in radii, start and goal
@@ -94,7 +92,7 @@ def _shortest(x0, y0, th0, x1, y1, th1, radius):
     return best, bt, bp, bq
 
 
-@_jit
+@kernel
 def _along(x0, y0, th0, word, t, p, q, radius, seg):
     """The pose ``seg`` radii along the word from (x0, y0, th0), as OMPL's DubinsStateSpace
     interpolates (in radii from the origin, then scaled); the heading continues from th0."""
@@ -115,7 +113,7 @@ def _along(x0, y0, th0, word, t, p, q, radius, seg):
     return x * radius + x0, y * radius + y0, phi
 
 
-@_jit
+@kernel
 def _sample(x0, y0, th0, word, t, p, q, radius, s, out):
     for j in range(s.shape[0]):
         out[j, 0], out[j, 1], out[j, 2] = _along(x0, y0, th0, word, t, p, q, radius, s[j] / radius)
@@ -187,7 +185,7 @@ def dubins_poses(radius, start, goal, step_m):
     return out
 
 
-@_jit_alloc
+@kernel_alloc
 def motion_clear(p0, p1, prm, wheel_xy, disc_offsets, table, segs, sdf, fprm, wheel_margin, body_margin):
     """OMPL's discrete motion check of the edge from pose ``p0`` to ``p1`` (3,) on a Dubins
     space, in one call: the end state first, then the states at j / n of the shortest path,
@@ -209,7 +207,7 @@ def motion_clear(p0, p1, prm, wheel_xy, disc_offsets, table, segs, sdf, fprm, wh
                              disc_offsets, table, segs, sdf, fprm, wheel_margin, body_margin)
 
 
-@_jit
+@kernel
 def motion_clear_into(p0, p1, prm, lo, hi, wheel_xy, disc_offsets, table, segs, sdf, fprm, wheel_margin,
                       body_margin):
     """:func:`motion_clear` with its queue of ranges given, lo and hi (Q,) int64: 0 (nothing

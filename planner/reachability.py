@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fieldplan.jit import kernel_alloc as _jit
+from fieldplan.jit import kernel_alloc
 
 #: toppra's constants: the forward pass keeps each next x at least TINY (and 0.01 %) inside what
 #: the greedy step reaches, and reduces a state it cannot leave by up to MAX_TRIES steps of
@@ -27,7 +27,7 @@ MAX_TRIES = 10
 ROUND_TOL = 1e-12
 
 
-@_jit
+@kernel_alloc
 def _x_interval(a, b, x_lo, x_hi, two_delta, nxt_lo, nxt_hi):
     """The x in [x_lo, x_hi] for which some u keeps every row |a_j u + b_j x| <= 1 and
     nxt_lo <= x + two_delta u <= nxt_hi: (lo, hi), lo > hi when there are none."""
@@ -70,7 +70,7 @@ def _x_interval(a, b, x_lo, x_hi, two_delta, nxt_lo, nxt_hi):
     return lo, hi
 
 
-@_jit
+@kernel_alloc
 def controllable_sets(a, b, x_max, deltas, x_end):
     """The controllable sets K (N + 1, 2) of squared path speeds, backward from K_N = [x_end,
     x_end]: K_i the x at grid point i from which the end is reachable (toppra's
@@ -99,7 +99,7 @@ def controllable_sets(a, b, x_max, deltas, x_end):
     return k
 
 
-@_jit
+@kernel_alloc
 def _u_interval(a, b, x, two_delta, nxt_lo, nxt_hi):
     """The u that keep every row at this x and x + two_delta u within [nxt_lo, nxt_hi]."""
     lo = (nxt_lo - x) / two_delta
@@ -117,7 +117,7 @@ def _u_interval(a, b, x, two_delta, nxt_lo, nxt_hi):
     return lo, hi
 
 
-@_jit
+@kernel_alloc
 def forward_pass(a, b, k, deltas, x_start):
     """The greedy pass: from x_start, at each grid point the largest u that keeps the next x in
     its controllable set, that x taken TINY and 0.01 % inside what u reaches and clipped to
