@@ -30,9 +30,7 @@ import warnings
 from fieldplan import __version__
 from fieldplan.errors import FieldplanError
 from fieldplan.exits import run
-from fieldplan.options import build_parser
 from fieldplan.progress import Meter
-from fieldplan.outputs import sha256_of
 
 log = logging.getLogger("fieldplan")
 
@@ -147,6 +145,7 @@ def _write_plan(outdir, plan, args) -> list[str]:
 def _provenance(field_path, src, notes, started) -> dict:
     """Where a plan comes from: fieldplan's version, the command line, the input file (path,
     SHA-256, format, which field) with what was noted reading it, the start and end times."""
+    from fieldplan.outputs import sha256_of
     return {"fieldplan": __version__, "command": ["fieldplan", *sys.argv[1:]],
             "input": {"path": os.path.abspath(field_path), "sha256": sha256_of(field_path),
                       "format": src.format, "field": src.name, "index": src.index, "read": list(notes)},
@@ -409,13 +408,61 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_serve(args) -> int:
+    from fieldplan import server
+    t0 = time.perf_counter()
+
+    def ready(path):
+        print(f"fieldplan: serving at {path} (warm in {time.perf_counter() - t0:.1f} s): send a command with "
+              f"'fieldplan --server {path} COMMAND ...'; stop with Ctrl-C or SIGTERM", flush=True)
+    server.serve(args.socket, _served, warm=_warm_up, ready=ready)
+    return 0
+
+
+def _warm_up() -> None:
+    """What a served command then finds done: the shipped small example planned here once, a
+    leg in this process (the planner's compiled kernels loaded from numba's cache) and then the
+    whole survey with every output made in a temporary folder (their imports, the pictures'
+    matplotlib)."""
+    import tempfile
+    from fieldplan import controller, fields, planner
+    from fieldplan.outputs import write_files
+    from fieldplan.planner import plots
+    plots.warm_up()                 # once: the commands' picture helpers, forked from here, find it done
+    field = fields.load_field(fields.example_path("small"))
+    robot, config = controller.RobotParams.default(), planner.PlanConfig()
+    w = field.waypoints
+    planner.plan_leg(field, robot, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), config)
+    plan = planner.plan_survey(field, robot, config)
+    with tempfile.TemporaryDirectory(prefix="fieldplan-warm-") as tmp:
+        write_files(tmp, planner.plan_files(plan))
+
+
+def _served(argv) -> int:
+    """A command sent to the server, run in its own process as :func:`main` would run it in a
+    fresh one: its command line in ``sys.argv`` (the plan's provenance), logging and warnings
+    as a fresh interpreter starts them (Python's default warning filters)."""
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command == "serve":
+        print("fieldplan: error: 'serve' cannot be sent to a server", file=sys.stderr)
+        return 2
+    sys.argv = ["fieldplan", *argv]
+    for h in list(logging.root.handlers):
+        logging.root.removeHandler(h)
+    warnings.resetwarnings()
+    for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+        warnings.simplefilter("ignore", category)
+    warnings.filterwarnings("default", category=DeprecationWarning, module="__main__")
+    return main(argv)
+
+
 COMMANDS = {"plan": lambda a: cmd_plan(a, a.field), "example": cmd_example, "check": cmd_check,
             "simulate": cmd_simulate, "robot": cmd_robot, "evaluate": cmd_evaluate,
-            "export-ros": cmd_export_ros, "calibrate": cmd_calibrate}
+            "export-ros": cmd_export_ros, "calibrate": cmd_calibrate, "serve": cmd_serve}
 
 
 def main(argv=None) -> int:
-    """Run the command line.
+    """Run the command line (in the server of ``--server SOCKET`` when it is given).
 
     Parameters
     ----------
@@ -428,12 +475,46 @@ def main(argv=None) -> int:
         The exit code (module docstring).
     """
     argv = sys.argv[1:] if argv is None else list(argv)
+    socket_path, argv = _server_option(argv)
+    if socket_path is not None:
+        return _submitted(socket_path, argv)
+    from fieldplan.options import build_parser      # (numpy with it) before the helper is forked: it starts with them
     helper = _picture_helper(argv)
     try:
-        return _run(argv, helper)
+        return _run(build_parser().parse_args(argv), helper)
     finally:
         if helper is not None:
             helper.close()
+
+
+def _server_option(argv):
+    """(SOCKET or None, the arguments without it) of ``--server SOCKET`` (or ``--server=SOCKET``)
+    among the options before the command; found before anything is imported, so that a command
+    sent to a server starts nothing here."""
+    rest = list(argv)
+    for i, a in enumerate(rest):
+        if a == "--server":
+            if i + 1 == len(rest):
+                return "", rest[:i]
+            return rest[i + 1], rest[:i] + rest[i + 2:]
+        if a.startswith("--server="):
+            return a.split("=", 1)[1], rest[:i] + rest[i + 1:]
+        if not a.startswith("-"):
+            break
+    return None, rest
+
+
+def _submitted(socket_path, argv) -> int:
+    """The command ``argv`` run in the server at ``socket_path`` (fieldplan.server.submit): its
+    exit code, or 2 and one line when there is no server there."""
+    from fieldplan import server
+    try:
+        if not socket_path:
+            raise UsageError("--server: expected the server's socket (as given to 'fieldplan serve')")
+        return server.submit(socket_path, argv)
+    except FieldplanError as exc:
+        print(f"fieldplan: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
 
 
 #: The commands that draw a plan's pictures.
@@ -452,8 +533,7 @@ def _picture_helper(argv):
     return picture_helper()
 
 
-def _run(argv, helper) -> int:
-    args = build_parser().parse_args(argv)
+def _run(args, helper) -> int:
     args.helper = helper
     verbose = args.verbose
     logging.basicConfig(level=logging.DEBUG if verbose else (logging.WARNING if args.quiet else logging.INFO),
@@ -470,7 +550,8 @@ def console() -> None:
     interpreter's last collections at exit do not walk it object by object (a third of a second
     of a plan's exit); nothing else is left to run by then."""
     code = main()
-    gc.freeze()
+    if "ompl" not in sys.modules:   # OMPL's module objects must go in the last collections (nanobind
+        gc.freeze()                 # reports a frozen one as leaked): a server plans in its own process
     sys.exit(code)
 
 

@@ -187,6 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
                 "feedback-linearization controller well-conditioned (kappa(delta) bounded).")
     p.add_argument("--version", action="version", version=f"fieldplan {__version__}")
     verbosity(p, False)
+    p.add_argument("--server", metavar="SOCKET",
+                   help="run the command in the warm server listening at SOCKET (see 'fieldplan serve'), as if "
+                        "it ran here: this folder, these streams, its exit code")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -283,6 +286,15 @@ def build_parser() -> argparse.ArgumentParser:
     _steering_pair(sp, "the controller calibrated")
     _workers(sp)
     sp.add_argument("-o", "--outdir", default="calibration", help="output folder (default ./calibration)")
+
+    sp = command("serve", help="keep a warm fieldplan that runs the commands sent to it",
+                 description="Import and load what the commands need (the shipped small example is planned once), "
+                             "then run each command sent with 'fieldplan --server SOCKET COMMAND ...' in a process "
+                             "forked from this one: it starts warm (a small plan in about a third of its cold "
+                             "time), in the sender's folder with its streams, in this server's environment. Runs "
+                             "until Ctrl-C, SIGTERM or SIGHUP, which also end the commands running.")
+    sp.add_argument("socket", metavar="SOCKET", help="the Unix socket to create (mode 0600), e.g. "
+                    "$XDG_RUNTIME_DIR/fieldplan.sock; one left by a server that is gone is replaced")
 
     sp = command("robot", help="write the default robot parameters to edit, or a robot's MuJoCo model",
                  description="Write the default robot parameters (robot.toml) to edit and pass with --robot; "

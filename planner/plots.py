@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import io
 
 import numpy as np
@@ -34,10 +35,12 @@ def _png(fig, tight: bool = True) -> bytes:
     return buf.getvalue()
 
 
+@functools.cache
 def warm_up() -> None:
     """Import what the pictures need and draw a small one (a colour bar, log axes, text, a PNG
     written), so that fonts, caches and lazily imported parts are loaded: how a helper process
-    (:mod:`fieldplan.helper`) gets ready to draw while the plan is being made."""
+    (:mod:`fieldplan.helper`) gets ready to draw while the plan is being made. Once a process
+    (and the processes forked from it after): a second call returns at once."""
     from matplotlib.collections import LineCollection
     from matplotlib.colors import LogNorm
     fig, ax = _figure(1, figsize=(2, 2), dpi=40)
