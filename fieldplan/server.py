@@ -57,6 +57,9 @@ def _socket() -> socket.socket:
 
 
 def _path(path) -> str:
+    if not sys.platform.startswith("linux"):
+        raise ServerError("the server and --server work on Linux (SOCK_SEQPACKET, fork, SIGIO): run the "
+                          "command without --server here")
     p = os.fspath(path)
     if not p or "\0" in p:
         raise ServerError(f"socket path: expected a file name, got {path!r}")
