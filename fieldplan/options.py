@@ -290,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp = command("serve", help="keep a warm fieldplan that runs the commands sent to it",
                  description="Import and load what the commands need (the shipped small example is planned once), "
                              "then run each command sent with 'fieldplan --server SOCKET COMMAND ...' in a process "
-                             "forked from this one: it starts warm (a small plan in about a third of its cold "
+                             "forked from this one: it starts warm (a small plan in less than half its cold "
                              "time), in the sender's folder with its streams, in this server's environment. Runs "
                              "until Ctrl-C, SIGTERM or SIGHUP, which also end the commands running.")
     sp.add_argument("socket", metavar="SOCKET", help="the Unix socket to create (mode 0600), e.g. "

@@ -110,6 +110,31 @@ def test_a_served_plan_is_the_plan_made_cold_in_the_clients_folder(served):
     assert rb["provenance"]["input"]["path"] == str(work / "small.geojson")
 
 
+def test_a_served_command_writes_to_the_senders_terminal(served, tmp_path):
+    import pty
+    sock, _, _, work = served
+    master, slave = pty.openpty()
+    p = subprocess.Popen([*CLI, "--server", str(sock), "plan", "small.geojson", "-o", str(tmp_path / "out")],
+                         cwd=work, stdout=subprocess.DEVNULL, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:                              # the terminal closed with the sender
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    assert p.wait(timeout=120) == 0
+    text = b"".join(chunks).decode()
+    # the steps and the bar a command shows on a terminal, not piped: the sender's stderr is one
+    for word in ("reading ", "completing small", "checking 3 waypoints", " elapsed"):
+        assert word in text, (word, text)
+    assert "\r[" + "#" * 28 + "]" in text
+
+
 @pytest.mark.parametrize("args, says", [
     (["plan", "missing.geojson"], "missing.geojson"),
     (["plan", "small.geojson", "--no-such-option"], "unrecognized arguments: --no-such-option"),
