@@ -1,5 +1,9 @@
-"""What the tests of processes share: waiting for a condition, a bounded time."""
+"""What the tests of processes share: waiting for a condition, a bounded time; a command's
+standard error on a terminal."""
 
+import os
+import pty
+import subprocess
 import time
 
 
@@ -11,3 +15,22 @@ def wait_for(cond, timeout: float, every: float = 0.02) -> bool:
             return True
         time.sleep(every)
     return False
+
+
+def on_a_terminal(cmd, timeout: float, **popen) -> tuple:
+    """(exit code, text) of ``cmd`` run with its standard error on a terminal (a pty) and its
+    output thrown away: what it shows a user at a terminal."""
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=slave, **popen)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:                              # the terminal closed with the process
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    return proc.wait(timeout=timeout), b"".join(chunks).decode()

@@ -20,7 +20,7 @@ import pytest
 
 from fieldplan import fields
 
-from .processes import wait_for
+from .processes import on_a_terminal, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, str(ROOT / "cli.py")]
@@ -111,24 +111,10 @@ def test_a_served_plan_is_the_plan_made_cold_in_the_clients_folder(served):
 
 
 def test_a_served_command_writes_to_the_senders_terminal(served, tmp_path):
-    import pty
     sock, _, _, work = served
-    master, slave = pty.openpty()
-    p = subprocess.Popen([*CLI, "--server", str(sock), "plan", "small.geojson", "-o", str(tmp_path / "out")],
-                         cwd=work, stdout=subprocess.DEVNULL, stderr=slave)
-    os.close(slave)
-    chunks = []
-    while True:
-        try:
-            data = os.read(master, 4096)
-        except OSError:                              # the terminal closed with the sender
-            break
-        if not data:
-            break
-        chunks.append(data)
-    os.close(master)
-    assert p.wait(timeout=120) == 0
-    text = b"".join(chunks).decode()
+    code, text = on_a_terminal([*CLI, "--server", str(sock), "plan", "small.geojson", "-o", str(tmp_path / "out")],
+                               120, cwd=work)
+    assert code == 0
     # the steps and the bar a command shows on a terminal, not piped: the sender's stderr is one
     for word in ("reading ", "completing small", "checking 3 waypoints", " elapsed"):
         assert word in text, (word, text)

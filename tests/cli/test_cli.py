@@ -328,24 +328,10 @@ def test_plan_for_the_controller_that_chooses_its_steering_pair(tmp_path):
 
 
 def test_on_a_terminal_progress_shows_the_steps_the_elapsed_time_and_an_estimate(tmp_path):
-    import os
-    import pty
-    master, slave = pty.openpty()
-    proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "example", "--field", "small", "-o",
-                             str(tmp_path / "out"), "--time-budget", "15"], stdout=subprocess.DEVNULL, stderr=slave)
-    os.close(slave)
-    chunks = []
-    while True:
-        try:
-            data = os.read(master, 4096)
-        except OSError:                              # the terminal closed with the process
-            break
-        if not data:
-            break
-        chunks.append(data)
-    os.close(master)
-    assert proc.wait(timeout=600) == 0
-    text = b"".join(chunks).decode()
+    from ..processes import on_a_terminal
+    code, text = on_a_terminal([sys.executable, str(ROOT / "cli.py"), "example", "--field", "small", "-o",
+                                str(tmp_path / "out"), "--time-budget", "15"], 600)
+    assert code == 0
     for word in ("reading ", "completing small", "checking 3 waypoints", "legs, ", " elapsed", " left"):
         assert word in text, (word, text)
     assert "\r[" + "#" * 28 + "]" in text            # the bar reaches its end
