@@ -11,6 +11,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -397,6 +398,59 @@ class Column:
         return out
 
 
+#: A table of at least this many cells (a 2-D array) is written by the compiled writer
+#: (:mod:`fieldplan.decimals`, the same text); a smaller one cell by cell here (the writer's
+#: first load in a process costs about what this many cells take here).
+COMPILED_CELLS = 20_000
+
+
+def _compiled_text(columns, rows: np.ndarray):
+    """The lines of ``rows`` by :func:`fieldplan.decimals.table_text`, or None where a column
+    is not fixed decimals (up to 15), whole numbers or words (one set of words for all): the
+    cells whose digits the writer cannot be sure of (:func:`fieldplan.decimals.nearest_scaled`)
+    and whole numbers beyond its integers are written by :meth:`Column.cells`, and given to it
+    as text."""
+    from .decimals import DIGITS, EMPTY, FIXED, LABEL, POOLED, WHOLE, nearest_scaled, table_text
+    kinds, decimals, labels = [], [], None
+    for c in columns:
+        fixed = re.fullmatch(r"\.(\d{1,2})f", c.fmt)
+        if c.labels is not None:
+            if labels is not None and c.labels != labels:
+                return None
+            labels = c.labels
+            kinds.append(LABEL)
+        elif c.fmt == "d":
+            kinds.append(WHOLE)
+        elif fixed and int(fixed.group(1)) <= 15:
+            kinds.append(FIXED)
+        else:
+            return None
+        decimals.append(int(fixed.group(1)) if kinds[-1] == FIXED else 0)
+    a = np.asarray(rows, dtype=float)
+    finite = np.isfinite(a)
+    ints = np.zeros(a.shape, dtype=np.int64)
+    cells = np.where(finite, DIGITS, EMPTY).astype(np.int8)
+    pool = []
+    for j, (c, kind, d) in enumerate(zip(columns, kinds, decimals)):
+        col = a[:, j]
+        if kind == FIXED:
+            ints[:, j], sure = nearest_scaled(col, d)
+        else:
+            sure = finite[:, j] & (np.abs(np.where(finite[:, j], col, 0.0)) < 2.0 ** 62)
+            ints[sure, j] = np.trunc(col[sure]).astype(np.int64)        # int(v), as the cells here
+            if kind == LABEL and not np.isin(ints[sure, j], list(labels)).all():
+                return None                                     # a code without a word: said here
+        rest = np.flatnonzero(finite[:, j] & ~sure)
+        if len(rest):
+            ints[rest, j] = np.arange(len(pool), len(pool) + len(rest))
+            cells[rest, j] = POOLED
+            pool += c.cells(col[rest])
+    words = [(int(k), str(w)) for k, w in labels.items()] if labels else []
+    if not all(t.isascii() for t in [w for _, w in words] + pool):
+        return None
+    return table_text(ints, cells, kinds, decimals, words, pool)
+
+
 def csv_text(columns, rows, header: bool = True) -> str:
     """A CSV table: a header of the columns' names, then one line per row.
 
@@ -425,6 +479,10 @@ def csv_text(columns, rows, header: bool = True) -> str:
     """
     lines = [",".join(c.name for c in columns)] if header else []
     if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.shape[1] == len(columns):
+        if rows.size >= COMPILED_CELLS:
+            text = _compiled_text(columns, rows)
+            if text is not None:
+                return "".join(line + "\n" for line in lines) + text
         values = [rows[:, j] for j in range(len(columns))]           # a column at a time
     else:
         values = list(zip(*rows))
