@@ -1,6 +1,6 @@
 """Tables of fixed-decimal numbers as text, compiled: the cells Python's ``format(v, ".Nf")``
-writes (and ``str(int(v))``, and a word for a whole number), byte for byte, at a few tens of
-nanoseconds a cell instead of half a microsecond (a survey's trajectory.csv has millions).
+writes (and ``str(int(v))``, and a word for a whole number), byte for byte, in under 0.1 us
+a cell instead of a third of a microsecond (a survey's trajectory.csv has millions of cells).
 
 A cell's digits are those of the integer nearest ``v * 10**N``. Python rounds the exact binary
 value of ``v`` to N decimals, ties to even; the product is rounded once more in floating point,
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import FieldplanError
 from .jit import kernel
 
 #: The kinds of a column: fixed decimals, a whole number, a word for a whole number.
@@ -88,6 +89,11 @@ def table_text(ints, cells, kinds, decimals, words=(), pool=()) -> str:
     str
         One line per row, each ending with a newline ('' for no rows).
 
+    Raises
+    ------
+    FieldplanError
+        If ``ints`` and ``cells`` are not (rows, columns) arrays of one shape, a kind a column.
+
     Examples
     --------
     >>> print(table_text([[100, 3, 1], [-5, 0, -1]], [[DIGITS] * 3, [DIGITS, POOLED, EMPTY]],
@@ -99,7 +105,7 @@ def table_text(ints, cells, kinds, decimals, words=(), pool=()) -> str:
     ints = np.ascontiguousarray(ints, dtype=np.int64)
     cells = np.ascontiguousarray(cells, dtype=np.int8)
     if ints.ndim != 2 or ints.shape != cells.shape or ints.shape[1] != len(kinds):
-        raise ValueError("table_text: ints and cells must be (rows, columns) arrays, one kind a column")
+        raise FieldplanError("table_text: ints and cells must be (rows, columns) arrays, one kind a column")
     kinds = np.asarray(kinds, dtype=np.int64)
     decimals = np.asarray(decimals, dtype=np.int64)
     rows, cols = ints.shape
