@@ -26,6 +26,21 @@ def on_signal(signum, frame):
     raise Stopped(signum)
 
 
+def interrupted(exc: KeyboardInterrupt) -> int:
+    """The end of a command that Ctrl-C (or :class:`Stopped`'s signal) stopped: its line on
+    stderr and its exit code, 128 + the signal's number.
+
+    Examples
+    --------
+    >>> interrupted(Stopped(signal.SIGTERM))   # and on stderr: fieldplan: interrupted (SIGTERM); ...
+    143
+    """
+    signum = getattr(exc, "signum", signal.SIGINT)
+    print(f"fieldplan: interrupted ({signal.Signals(signum).name}); nothing half-written was left",
+          file=sys.stderr)
+    return 128 + signum
+
+
 def run(command: Callable[[], int], name: str, verbose: bool = False) -> int:
     """Run ``command()`` (the command ``name``) with SIGTERM and SIGHUP raising :class:`Stopped`,
     and its end as an exit code: its own return value, or one line on stderr for what stopped
@@ -46,10 +61,7 @@ def run(command: Callable[[], int], name: str, verbose: bool = False) -> int:
     try:
         return command()
     except KeyboardInterrupt as exc:
-        signum = getattr(exc, "signum", signal.SIGINT)
-        print(f"fieldplan: interrupted ({signal.Signals(signum).name}); nothing half-written was left",
-              file=sys.stderr)
-        return 128 + signum
+        return interrupted(exc)
     except (FieldplanError, OSError) as exc:             # bad input: one line, exit 2
         if verbose:
             raise

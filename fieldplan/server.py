@@ -35,7 +35,7 @@ import time
 from typing import Callable
 
 from .errors import FieldplanError
-from .exits import Stopped
+from .exits import Stopped, interrupted
 from .pool import WORKER_SIGNALS, fork
 
 #: The signals a client passes on to its command (and that end the server).
@@ -299,15 +299,15 @@ def _command(conn: socket.socket, listener: socket.socket, run) -> None:
         except OSError as exc:
             print(f"fieldplan: error: the client's working directory {cwd!r}: {exc.strerror}", file=sys.stderr)
             return
-        _watch(conn)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, WORKER_SIGNALS)
         try:
+            _watch(conn)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, WORKER_SIGNALS)
             code = run(argv)
         except SystemExit as exc:                   # argparse's usage errors and --help
             code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
         except KeyboardInterrupt as exc:            # a signal before the command's own handling
-            code = 128 + getattr(exc, "signum", signal.SIGINT)
+            code = interrupted(exc)
     except (OSError, ValueError, KeyError, TypeError) as exc:
         print(f"fieldplan: error: a bad request to the server: {exc}", file=sys.stderr)
     finally:

@@ -193,3 +193,28 @@ def test_a_stopped_server_ends_its_commands_and_removes_its_socket(tmp_path):
     assert wait_for(lambda: group(server.pid) == [], 15), "a process outlived the server"
     assert not list(tmp.iterdir())
 
+
+
+def test_a_signal_sent_before_the_server_is_warm_ends_the_command_as_soon_as_it_is_taken(tmp_path):
+    # the server binds its socket first and warms up then (a second or more): a command sent
+    # meanwhile waits, and its sender's Ctrl-C waits with it
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    (tmp_path / "foulum.geojson").write_bytes(fields.example_path("foulum").read_bytes())
+    sock = tmp_path / "fp.sock"
+    server = subprocess.Popen([*CLI, "serve", str(sock)], env=dict(os.environ, TMPDIR=str(tmp)),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                              preexec_fn=_default_sigint)
+    try:
+        assert wait_for(sock.exists, 60), "the server never bound its socket"
+        p = client(["--server", sock, "plan", "foulum.geojson", "-o", "out"], tmp_path)
+        time.sleep(0.5)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 130, err
+        assert err.strip() == "fieldplan: interrupted (SIGINT); nothing half-written was left"
+        assert not (tmp_path / "out").exists()
+        assert wait_for(lambda: group(server.pid) == [server.pid], 15)
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.communicate(timeout=60)
