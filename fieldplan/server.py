@@ -15,7 +15,7 @@ returned as the client's. It runs as the server's user (the socket is that user'
 its command, which ends as it would alone (its workers ended, nothing half-written, exit
 128 + N); a client that dies ends its command as SIGHUP would. The server ends on SIGINT,
 SIGTERM or SIGHUP: it stops taking commands, removes its socket and ends the commands it runs
-(SIGTERM; their clients are told so).
+(SIGTERM; their clients are told so); killed hard, its commands end as on SIGHUP.
 
 The requests are messages on a SOCK_SEQPACKET socket: the client's first is a JSON object
 (``argv``, ``cwd``) with its three standard streams attached; its later ones a byte each, a
@@ -36,6 +36,7 @@ from typing import Callable
 
 from .errors import FieldplanError
 from .exits import Stopped, interrupted
+from .lifetime import die_with_parent, parent_alive
 from .pool import WORKER_SIGNALS, fork
 
 #: The signals a client passes on to its command (and that end the server).
@@ -182,7 +183,7 @@ def serve(path, run: Callable[[list], int], warm: Callable[[], object] | None = 
     p = _path(path)
     listener = _listen(p)
     ident = os.stat(p).st_ino
-    children = set()
+    children, server = set(), os.getpid()
 
     def reap(signum=None, frame=None):
         for pid in list(children):
@@ -203,7 +204,7 @@ def serve(path, run: Callable[[list], int], warm: Callable[[], object] | None = 
             try:
                 sys.stdout.flush()
                 sys.stderr.flush()
-                children.add(fork(lambda: _command(conn, listener, run)))
+                children.add(fork(lambda: _command(conn, listener, run, server)))
             finally:
                 conn.close()
             reap()
@@ -276,11 +277,13 @@ def _end(children: set) -> None:
             time.sleep(0.01)
 
 
-def _command(conn: socket.socket, listener: socket.socket, run) -> None:
+def _command(conn: socket.socket, listener: socket.socket, run, server: int) -> None:
     """The body of a command's process: take the request, put its streams and directory in
-    place, pass the client's signals on, run it and answer its exit code."""
+    place, pass the client's signals on, run it and answer its exit code. A server killed
+    hard ends it as SIGHUP would (the kernel's signal when its parent dies)."""
     listener.close()
     signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+    die_with_parent(signal.SIGHUP)              # held with the others until the command's handlers are in place
     code = 2
     try:
         msg, fds, _, _ = socket.recv_fds(conn, MAX_REQUEST, 3)
@@ -300,6 +303,8 @@ def _command(conn: socket.socket, listener: socket.socket, run) -> None:
             print(f"fieldplan: error: the client's working directory {cwd!r}: {exc.strerror}", file=sys.stderr)
             return
         try:
+            if not parent_alive(server):
+                raise Stopped(signal.SIGHUP)
             _watch(conn)
             signal.signal(signal.SIGINT, signal.default_int_handler)
             signal.pthread_sigmask(signal.SIG_UNBLOCK, WORKER_SIGNALS)

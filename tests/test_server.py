@@ -218,3 +218,21 @@ def test_a_signal_sent_before_the_server_is_warm_ends_the_command_as_soon_as_it_
     finally:
         server.send_signal(signal.SIGTERM)
         server.communicate(timeout=60)
+
+
+def test_a_server_killed_hard_ends_its_commands_as_sighup_would(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    (tmp_path / "foulum.geojson").write_bytes(fields.example_path("foulum").read_bytes())
+    sock = tmp_path / "fp.sock"
+    server = start_server(sock, tmp)
+    p = client(["--server", sock, "plan", "foulum.geojson", "-o", "out"], tmp_path)
+    assert wait_for(lambda: any(tmp.glob("fieldplan-*/claim*")), 60), "no worker ever started"
+    server.kill()
+    server.communicate(timeout=60)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 128 + signal.SIGHUP, err
+    assert err.strip() == "fieldplan: interrupted (SIGHUP); nothing half-written was left"
+    assert wait_for(lambda: group(server.pid) == [], 15), "a process outlived the server"
+    assert wait_for(lambda: not list(tmp.iterdir()), 15), list(tmp.iterdir())
+    assert not (tmp_path / "out").exists()
