@@ -32,6 +32,7 @@ import socket
 import stat
 import sys
 import time
+import traceback
 from typing import Callable
 
 from .errors import FieldplanError
@@ -286,35 +287,7 @@ def _command(conn: socket.socket, listener: socket.socket, run, server: int) -> 
     die_with_parent(signal.SIGHUP)              # held with the others until the command's handlers are in place
     code = 2
     try:
-        msg, fds, _, _ = socket.recv_fds(conn, MAX_REQUEST, 3)
-        request = json.loads(msg)
-        argv, cwd = list(request["argv"]), request["cwd"]
-        if len(fds) != 3 or not all(isinstance(a, str) for a in argv):
-            raise ValueError("a request without its three streams or with a bad command line")
-        for target, fd in zip((0, 1, 2), fds):
-            os.dup2(fd, target)
-            os.close(fd)
-        sys.stdin = open(0, closefd=False)
-        sys.stdout = open(1, "w", closefd=False)                # line-buffered on a terminal
-        sys.stderr = open(2, "w", buffering=1, errors="backslashreplace", closefd=False)
-        try:
-            os.chdir(cwd)
-        except OSError as exc:
-            print(f"fieldplan: error: the client's working directory {cwd!r}: {exc.strerror}", file=sys.stderr)
-            return
-        try:
-            if not parent_alive(server):
-                raise Stopped(signal.SIGHUP)
-            _watch(conn)
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, WORKER_SIGNALS)
-            code = run(argv)
-        except SystemExit as exc:                   # argparse's usage errors and --help
-            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
-        except KeyboardInterrupt as exc:            # a signal before the command's own handling
-            code = interrupted(exc)
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        print(f"fieldplan: error: a bad request to the server: {exc}", file=sys.stderr)
+        code = _answer(conn, run, server)
     finally:
         for stream in (sys.stdout, sys.stderr):
             try:
@@ -328,6 +301,53 @@ def _command(conn: socket.socket, listener: socket.socket, run, server: int) -> 
         except OSError:                             # the client is gone
             pass
         os._exit(code)
+
+
+def _answer(conn: socket.socket, run, server: int) -> int:
+    """The exit code of the request on ``conn``, run in this process as it would end alone: a
+    bad request, or a client's folder that is not there, in one line (2); an exception raised
+    again for its traceback (``-v``) printed as Python prints one it ends with (1)."""
+    try:
+        argv, cwd = _request(conn)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        print(f"fieldplan: error: a bad request to the server: {exc}", file=sys.stderr)
+        return 2
+    try:
+        os.chdir(cwd)
+    except OSError as exc:
+        print(f"fieldplan: error: the client's working directory {cwd!r}: {exc.strerror}", file=sys.stderr)
+        return 2
+    try:
+        if not parent_alive(server):
+            raise Stopped(signal.SIGHUP)
+        _watch(conn)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, WORKER_SIGNALS)
+        return run(argv)
+    except SystemExit as exc:                       # argparse's usage errors and --help
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except KeyboardInterrupt as exc:                # a signal before the command's own handling
+        return interrupted(exc)
+    except BaseException:                           # noqa: B902 (what -v raises again for its traceback)
+        traceback.print_exc()
+        return 1
+
+
+def _request(conn: socket.socket):
+    """(argv, cwd) of the request on ``conn``, its three streams put in place of this
+    process's (and ``sys``'s)."""
+    msg, fds, _, _ = socket.recv_fds(conn, MAX_REQUEST, 3)
+    request = json.loads(msg)
+    argv, cwd = list(request["argv"]), request["cwd"]
+    if len(fds) != 3 or not all(isinstance(a, str) for a in argv) or not isinstance(cwd, str):
+        raise ValueError("a request without its three streams or with a bad command line")
+    for target, fd in zip((0, 1, 2), fds):
+        os.dup2(fd, target)
+        os.close(fd)
+    sys.stdin = open(0, closefd=False)
+    sys.stdout = open(1, "w", closefd=False)                    # line-buffered on a terminal
+    sys.stderr = open(2, "w", buffering=1, errors="backslashreplace", closefd=False)
+    return argv, cwd
 
 
 def _watch(conn: socket.socket) -> None:

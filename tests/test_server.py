@@ -135,6 +135,18 @@ def test_bad_input_sent_to_the_server_is_exit_2_and_one_line(served, args, says)
     assert len(err.strip().splitlines()) == 1 and says in err, err
 
 
+def test_verbose_through_the_server_ends_as_it_ends_here(served):
+    # -v logs what a fresh command logs and raises bad input again for its traceback
+    sock, _, _, work = served
+    for args in (["-v", "check", "small.geojson"], ["-v", "plan", "missing.geojson"]):
+        here = subprocess.run([*CLI, *args], cwd=work, capture_output=True, text=True, timeout=120)
+        p = client(["--server", sock, *args], work)
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == here.returncode and out == here.stdout, (err, here.stderr)
+        assert err.splitlines()[-1:] == here.stderr.splitlines()[-1:]      # the error, or nothing
+    assert here.returncode == 1 and err.startswith("Traceback") and "does not exist" in err
+
+
 def test_no_server_at_the_socket_is_exit_2_and_one_line(tmp_path):
     p = client(["--server", tmp_path / "none.sock", "check", "field.geojson"], tmp_path)
     out, err = p.communicate(timeout=60)
