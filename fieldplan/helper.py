@@ -24,9 +24,10 @@ import signal
 import sys
 import tempfile
 import threading
+import time
 from typing import Callable
 
-from .lifetime import guard
+from .lifetime import guard, parent_alive
 from .pool import WORKER_SIGNALS, fork
 
 
@@ -206,21 +207,44 @@ def _serve(prepare, jobs: int, done: int, folder: str, parent: int) -> None:
     if prepare is not None:
         prepare()
     k = 0
-    while os.read(jobs, 1):
-        with open(os.path.join(folder, f"call{k}.pkl"), "rb") as fh:
-            fn, args = pickle.load(fh)
-        try:
-            out = (True, fn(*args))
-        except Exception as exc:                    # noqa: BLE001 (raised again in the caller)
-            out = (False, exc)
-        tmp = os.path.join(folder, f".result{k}.tmp")
-        with open(tmp, "wb") as fh:
+    try:
+        while os.read(jobs, 1):
+            with open(os.path.join(folder, f"call{k}.pkl"), "rb") as fh:
+                fn, args = pickle.load(fh)
             try:
-                pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
-            except Exception:                       # noqa: BLE001 (an exception that does not pickle)
-                fh.seek(0)
-                fh.truncate()
-                pickle.dump((False, RuntimeError(f"{type(out[1]).__name__}: {out[1]}")), fh)
-        os.replace(tmp, os.path.join(folder, f"result{k}.pkl"))
-        os.write(done, b"d")
-        k += 1
+                out = (True, fn(*args))
+            except Exception as exc:                # noqa: BLE001 (raised again in the caller)
+                out = (False, exc)
+            tmp = os.path.join(folder, f".result{k}.tmp")
+            with open(tmp, "wb") as fh:
+                try:
+                    pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
+                except Exception:                   # noqa: BLE001 (an exception that does not pickle)
+                    fh.seek(0)
+                    fh.truncate()
+                    pickle.dump((False, RuntimeError(f"{type(out[1]).__name__}: {out[1]}")), fh)
+            os.replace(tmp, os.path.join(folder, f"result{k}.pkl"))
+            os.write(done, b"d")
+            k += 1
+    except BrokenPipeError:                         # the caller's end of ``done`` closed
+        pass
+    _caller_left(parent, folder)
+
+
+#: How long (s) a helper whose caller's pipe closed waits to be killed by the caller or to see
+#: it gone.
+CALLER_GONE_WAIT_S = 10.0
+
+
+def _caller_left(parent: int, folder: str) -> None:
+    """The caller's end of a pipe closed: by :meth:`Helper.close`, which then kills this
+    process and removes the folder itself, or with the caller, killed hard, whose files close
+    before the kernel reparents this process and sends it the parent-death signal (whose
+    handler removes the folder, :func:`fieldplan.lifetime.guard`). Wait for either; a caller
+    seen gone meanwhile leaves the folder to this process to remove."""
+    deadline = time.monotonic() + CALLER_GONE_WAIT_S
+    while time.monotonic() < deadline:
+        if not parent_alive(parent):
+            shutil.rmtree(folder, ignore_errors=True)
+            return
+        time.sleep(0.01)

@@ -139,6 +139,21 @@ def test_a_caller_killed_hard_ends_its_helper_and_its_folder(tmp_path):
     assert wait_for(lambda: not os.path.exists(folder), 10)
 
 
+def test_a_caller_whose_pipe_closes_before_it_dies_still_leaves_no_folder(tmp_path):
+    # a caller killed hard closes its files before the kernel signals its death: the helper
+    # sees the end of its pipe first, and must not leave the folder behind for that
+    code = ("import os, time; from fieldplan import helper; h = helper.start(); "
+            "print(h.pid, h.folder, flush=True); os.close(h._jobs); time.sleep(60)")
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=env)
+    pid, folder = p.stdout.readline().split()
+    time.sleep(0.5)                                 # the helper has read the end of its pipe
+    p.kill()
+    p.wait()
+    assert wait_for(lambda: ended(int(pid)), 10), "the helper outlived its caller"
+    assert wait_for(lambda: not os.path.exists(folder), 10), "the helper left its folder"
+
+
 def test_no_helper_where_another_thread_runs():
     alone = threading.active_count() == 1            # (a test run may hold threads of its own)
     go = threading.Event()
