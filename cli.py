@@ -27,7 +27,7 @@ import sys
 import time
 import warnings
 
-from fieldplan import __version__
+from fieldplan import __version__, serving
 from fieldplan.errors import FieldplanError
 from fieldplan.exits import run
 from fieldplan.progress import Meter
@@ -415,45 +415,8 @@ def cmd_serve(args) -> int:
     def ready(path):
         print(f"fieldplan: serving at {path} (warm in {time.perf_counter() - t0:.1f} s): send a command with "
               f"'fieldplan --server {path} COMMAND ...'; stop with Ctrl-C or SIGTERM", flush=True)
-    server.serve(args.socket, _served, warm=_warm_up, ready=ready)
+    server.serve(args.socket, lambda argv: serving.run_sent(argv, main), warm=serving.warm_up, ready=ready)
     return 0
-
-
-def _warm_up() -> None:
-    """What a served command then finds done: the shipped small example planned here once, a
-    leg in this process (the planner's compiled kernels loaded from numba's cache) and then the
-    whole survey with every output made in a temporary folder (their imports, the pictures'
-    matplotlib)."""
-    import tempfile
-    from fieldplan import controller, fields, planner
-    from fieldplan.outputs import write_files
-    from fieldplan.planner import plots
-    plots.warm_up()                 # once: the commands' picture helpers, forked from here, find it done
-    field = fields.load_field(fields.example_path("small"))
-    robot, config = controller.RobotParams.default(), planner.PlanConfig()
-    w = field.waypoints
-    planner.plan_leg(field, robot, planner.waypoint_pose(w[0]), planner.waypoint_pose(w[1]), config)
-    plan = planner.plan_survey(field, robot, config)
-    with tempfile.TemporaryDirectory(prefix="fieldplan-warm-") as tmp:
-        write_files(tmp, planner.plan_files(plan))
-
-
-def _served(argv) -> int:
-    """A command sent to the server, run in its own process as :func:`main` would run it in a
-    fresh one: its command line in ``sys.argv`` (the plan's provenance), logging and warnings
-    as a fresh interpreter starts them (Python's default warning filters)."""
-    command = next((a for a in argv if not a.startswith("-")), None)
-    if command == "serve":
-        print("fieldplan: error: 'serve' cannot be sent to a server", file=sys.stderr)
-        return 2
-    sys.argv = ["fieldplan", *argv]
-    for h in list(logging.root.handlers):
-        logging.root.removeHandler(h)
-    warnings.resetwarnings()
-    for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
-        warnings.simplefilter("ignore", category)
-    warnings.filterwarnings("default", category=DeprecationWarning, module="__main__")
-    return main(argv)
 
 
 COMMANDS = {"plan": lambda a: cmd_plan(a, a.field), "example": cmd_example, "check": cmd_check,
@@ -475,9 +438,9 @@ def main(argv=None) -> int:
         The exit code (module docstring).
     """
     argv = sys.argv[1:] if argv is None else list(argv)
-    socket_path, argv = _server_option(argv)
+    socket_path, argv = serving.server_option(argv)
     if socket_path is not None:
-        return _submitted(socket_path, argv)
+        return serving.submitted(socket_path, argv)
     from fieldplan.options import build_parser      # (numpy with it) before the helper is forked: it starts with them
     helper = _picture_helper(argv)
     try:
@@ -485,36 +448,6 @@ def main(argv=None) -> int:
     finally:
         if helper is not None:
             helper.close()
-
-
-def _server_option(argv):
-    """(SOCKET or None, the arguments without it) of ``--server SOCKET`` (or ``--server=SOCKET``)
-    among the options before the command; found before anything is imported, so that a command
-    sent to a server starts nothing here."""
-    rest = list(argv)
-    for i, a in enumerate(rest):
-        if a == "--server":
-            if i + 1 == len(rest):
-                return "", rest[:i]
-            return rest[i + 1], rest[:i] + rest[i + 2:]
-        if a.startswith("--server="):
-            return a.split("=", 1)[1], rest[:i] + rest[i + 1:]
-        if not a.startswith("-"):
-            break
-    return None, rest
-
-
-def _submitted(socket_path, argv) -> int:
-    """The command ``argv`` run in the server at ``socket_path`` (fieldplan.server.submit): its
-    exit code, or 2 and one line when there is no server there."""
-    from fieldplan import server
-    try:
-        if not socket_path:
-            raise UsageError("--server: expected the server's socket (as given to 'fieldplan serve')")
-        return server.submit(socket_path, argv)
-    except FieldplanError as exc:
-        print(f"fieldplan: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
 
 
 #: The commands that draw a plan's pictures.
@@ -525,9 +458,9 @@ def _picture_helper(argv):
     """For a command that draws a plan's pictures, a helper process forked before anything else
     is imported, which gets ready to draw them while the command reads the field and plans
     (fieldplan.planner.plots.picture_helper); None for the other commands. The command is the
-    first argument that is not an option (the options before it take no value)."""
-    command = next((a for a in argv if not a.startswith("-")), None)
-    if command not in PICTURE_COMMANDS or {"-h", "--help"} & set(argv):
+    first argument that is not an option (fieldplan.options.command_word)."""
+    from fieldplan.options import command_word
+    if command_word(argv) not in PICTURE_COMMANDS or {"-h", "--help"} & set(argv):
         return None
     from fieldplan.planner.plots import picture_helper
     return picture_helper()

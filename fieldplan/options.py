@@ -169,6 +169,16 @@ def _plan_settings(sp, own_uncertainty=True):
     _workers(sp)
 
 
+def command_word(argv):
+    """The command of a command line: its first argument that is not an option (the options
+    before the command take no value, ``--server SOCKET`` taken out first), or None.
+
+    >>> command_word(["-q", "plan", "field.geojson"]), command_word(["--version"])
+    ('plan', None)
+    """
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser: a subcommand each, -v/-q before or after it.
 

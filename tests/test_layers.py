@@ -12,7 +12,7 @@ ROOMS = {"fieldplan.controller": ROOT / "controller", "fieldplan.fields": ROOT /
 MAY_USE = {"base": set(), "fieldplan.controller": {"base"}, "fieldplan.fields": {"base"},
            "fieldplan.planner": {"base", "fieldplan.controller", "fieldplan.fields"},
            "cli": {"base", "fieldplan.controller", "fieldplan.fields", "fieldplan.planner", "cli"}}
-CLI = {"fieldplan.cli", "fieldplan.options"}
+CLI = {"fieldplan.cli", "fieldplan.options", "fieldplan.serving"}
 
 
 def _modules():
