@@ -126,31 +126,33 @@ def test_ctrl_c_is_the_caller_s_to_handle():
         assert h.submit(abs, -2).result() == 2
 
 
-def test_a_caller_killed_hard_ends_its_helper_and_its_folder(tmp_path):
-    code = ("import time; from fieldplan import helper; h = helper.start(); "
-            "print(h.pid, h.folder, flush=True); h.submit(time.sleep, 60); time.sleep(60)")
+def _caller_killed_hard(tmp_path, code, settle_s=0.0):
+    """(helper pid, its folder) of a caller running ``code`` (which prints them) killed hard
+    ``settle_s`` after it printed them."""
     env = dict(os.environ, TMPDIR=str(tmp_path))
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=env)
     pid, folder = p.stdout.readline().split()
     assert os.path.isdir(folder)
+    time.sleep(settle_s)
     p.kill()
     p.wait()
-    assert wait_for(lambda: ended(int(pid)), 10), "the helper outlived its caller"
+    return int(pid), folder
+
+
+def test_a_caller_killed_hard_ends_its_helper_and_its_folder(tmp_path):
+    pid, folder = _caller_killed_hard(tmp_path, "import time; from fieldplan import helper; h = helper.start(); "
+                                      "print(h.pid, h.folder, flush=True); h.submit(time.sleep, 60); time.sleep(60)")
+    assert wait_for(lambda: ended(pid), 10), "the helper outlived its caller"
     assert wait_for(lambda: not os.path.exists(folder), 10)
 
 
 def test_a_caller_whose_pipe_closes_before_it_dies_still_leaves_no_folder(tmp_path):
     # a caller killed hard closes its files before the kernel signals its death: the helper
     # sees the end of its pipe first, and must not leave the folder behind for that
-    code = ("import os, time; from fieldplan import helper; h = helper.start(); "
-            "print(h.pid, h.folder, flush=True); os.close(h._jobs); time.sleep(60)")
-    env = dict(os.environ, TMPDIR=str(tmp_path))
-    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=env)
-    pid, folder = p.stdout.readline().split()
-    time.sleep(0.5)                                 # the helper has read the end of its pipe
-    p.kill()
-    p.wait()
-    assert wait_for(lambda: ended(int(pid)), 10), "the helper outlived its caller"
+    pid, folder = _caller_killed_hard(tmp_path, "import os, time; from fieldplan import helper; h = helper.start(); "
+                                      "print(h.pid, h.folder, flush=True); os.close(h._jobs); time.sleep(60)",
+                                      settle_s=0.5)     # the helper has read the end of its pipe
+    assert wait_for(lambda: ended(pid), 10), "the helper outlived its caller"
     assert wait_for(lambda: not os.path.exists(folder), 10), "the helper left its folder"
 
 
