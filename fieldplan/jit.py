@@ -15,10 +15,14 @@ with it than where it is called from the cache).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import pathlib
 
+import numpy as np
 from numba import njit
+
+from fieldplan.errors import FieldplanError
 
 #: numba options of a kernel compiled without numba's runtime (its reference counts): the
 #: kernel takes arrays, writes into them and returns numbers or tuples, and numba refuses to
@@ -35,6 +39,63 @@ kernel = njit(cache=True, error_model="numpy", **NO_RUNTIME)
 kernel_alloc = njit(cache=True, error_model="numpy")
 #: A helper inlined into its callers (one compiled function, no call between them).
 kernel_inline = njit(cache=True, error_model="numpy", inline="always")
+
+
+def bound_kernel(dispatcher, bound, example):
+    """A kernel with its first arguments ``bound``, compiled for them and for free arguments of
+    the types of ``example`` (loaded from the cache or compiled once), called without numba's
+    dispatch.
+
+    numba's dispatcher finds the compiled version by the types of every argument of every
+    call: about 0.6 us of the 1.2 us a footprint query of a dozen arguments costs from Python.
+    A sampling planner's validity callback is called some 200,000 times a plan with the field's
+    arrays and a pose: bound here once, the version found computes the same without the search.
+    The free arguments are numbers or tuples of numbers (what can be checked at each call):
+    numbers are converted as numba converts them (an int for a float, a float for an int
+    rounded toward zero), a tuple of another size or anything else raises TypeError or
+    ValueError; arrays are bound, never free (a compiled version takes an array of another
+    kind without a check).
+
+    Parameters
+    ----------
+    dispatcher : numba dispatcher
+        A kernel (:data:`kernel`, :data:`kernel_alloc`).
+    bound : tuple
+        Its first arguments, arrays among them.
+    example : tuple
+        Free arguments of the types it will be called with: numbers, or tuples of numbers.
+
+    Returns
+    -------
+    functools.partial
+        ``f(*free)``: ``dispatcher(*bound, *free)``.
+
+    Raises
+    ------
+    FieldplanError
+        When an example is not a number or a tuple of numbers.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> @njit
+    ... def scaled(a, k, pair):
+    ...     return a.sum() * k + pair[0] - pair[1]
+    >>> f = bound_kernel(scaled, (np.arange(3.0),), (1.0, (0.0, 0.0)))
+    >>> f(2.0, (1.0, 0.5)), f(2, (0, 1))
+    (6.5, 5.0)
+    """
+    for a in example:
+        if not (_number(a) or (isinstance(a, tuple) and all(_number(v) for v in a))):
+            raise FieldplanError(f"bound_kernel: a free argument must be a number or a tuple of "
+                                 f"numbers, got {type(a).__name__}")
+    types = tuple(dispatcher.typeof_pyval(a) for a in (*bound, *example))
+    dispatcher.compile(types)
+    return functools.partial(dispatcher.get_overload(types), *bound)
+
+
+def _number(a) -> bool:
+    return isinstance(a, (int, float, np.integer, np.floating))
 
 
 def sources_digest(modules) -> str:

@@ -12,9 +12,9 @@ once, here.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
+
+from fieldplan.jit import bound_kernel
 
 from . import footprint
 from .field import FieldError
@@ -268,18 +268,19 @@ class Clearance:
         return check
 
     def pose_checker(self):
-        """A fast :meth:`clear_at`: ``check(x, y, theta) -> bool`` (floats), the compiled query
-        with this clearance's inputs bound by ``functools.partial`` (no Python call between).
+        """A fast :meth:`clear_at`: ``check(x, y, theta) -> bool`` (numbers), the compiled query
+        with this clearance's inputs bound (:func:`fieldplan.jit.bound_kernel`: no Python call
+        between, and no search by the arguments' types).
 
         Returns
         -------
         callable
         """
-        return functools.partial(footprint.pose_clear_given, *self.inputs)
+        return bound_kernel(footprint.pose_clear_given, self.inputs, (0.0, 0.0, 0.0))
 
     def motion_checker(self):
         """A fast :meth:`motion_clear`: ``check(start, end, n) -> bool`` with start, end poses
-        (float arrays or tuples) and n an int (bound as :meth:`pose_checker`, with a queue of
+        (tuples of 3 numbers) and n an int (bound as :meth:`pose_checker`, with a queue of
         MOTION_QUEUE_ROWS intervals of its own: a longer motion is checked pose after pose).
 
         Returns
@@ -287,7 +288,8 @@ class Clearance:
         callable
         """
         queue = np.empty((MOTION_QUEUE_ROWS, 2), dtype=np.int64)
-        return functools.partial(footprint.motion_clear_given, *self.inputs, queue)
+        pose = (0.0, 0.0, 0.0)
+        return bound_kernel(footprint.motion_clear_given, (*self.inputs, queue), (pose, pose, 2))
 
 
 def _poses(poses) -> np.ndarray:

@@ -284,3 +284,35 @@ def test_every_cached_kernel_is_keyed_by_what_it_compiles_in():
                 assert getattr(obj._cache._index_key, "_fieldplan_keyed", False), (name, obj.__name__, foreign)
                 checked += 1
     assert checked >= 10
+
+
+def test_a_bound_kernel_computes_what_the_kernel_does_and_refuses_what_it_cannot_check():
+    """fieldplan.jit.bound_kernel against the kernel called through numba's dispatcher: the same
+    numbers for floats, ints and numpy scalars in its free arguments (converted as numba
+    converts them); a free argument of the wrong kind raises at the call (a tuple of another
+    size, None, a list, an array), never crashes; an array is refused as a free argument when
+    bound, since a compiled version would take one of another kind unchecked."""
+    from numba import njit
+
+    from fieldplan.jit import bound_kernel
+
+    @njit
+    def query(table, scale, pose, n):
+        return table[n % table.shape[0]] * scale + pose[0] - 2.0 * pose[1] + pose[2] / 3.0
+
+    table = np.arange(5.0) ** 2
+    f = bound_kernel(query, (table, 1.5), ((0.0, 0.0, 0.0), 2))
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        pose = tuple(rng.normal(0.0, 10.0, 3))
+        n = int(rng.integers(0, 50))
+        assert f(pose, n) == query(table, 1.5, pose, n)
+    assert f((1, 2, 3), np.int64(7)) == query(table, 1.5, (1.0, 2.0, 3.0), 7)
+    assert f((np.float64(0.5), 0.0, 0.0), 3.9) == query(table, 1.5, (0.5, 0.0, 0.0), 3)   # toward zero
+    assert math.isnan(f((math.nan, 0.0, 0.0), 1))
+    for bad in (((0.0, 0.0), 1), ((0.0, 0.0, 0.0, 0.0), 1), (None, 1), ([0.0, 0.0, 0.0], 1),
+                (np.zeros(3), 1), ((0.0, "a", 0.0), 1), ((0.0, 0.0, 0.0), None)):
+        with pytest.raises((TypeError, ValueError)):
+            f(*bad)
+    with pytest.raises(FieldplanError, match="free argument must be a number or a tuple of numbers, got ndarray"):
+        bound_kernel(query, (table, 1.5), (np.zeros(3), 2))
