@@ -7,7 +7,10 @@ ICR scoring. Each planner starts from the loaded field and builds the indexes it
 queries use (row cells, free-ground raster) in its own time (printed). Prints a table of max
 kappa, min ICR distance, duration, length and planning time, and the share of planning time
 spent on kappa/ICR scoring and re-verification.
-Also: fieldplan.planner.plan_leg on every leg alone (median, max), the distinct raw candidates per leg.
+Also: fieldplan.planner.plan_leg on every leg alone (median, max), the distinct raw candidates per leg,
+each planner's time split by stage, and the floor of the ratio: the legs' processor time spread
+over the cores with no survey overhead, against the car-like planner's time (both evaluate their
+paths with the same smoothing, scoring and timing functions, so speeding those up moves both).
 Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S] [--repeat=N] [--profile]
 (--repeat=N: N runs of both planners in turn, each run's ratio and their median, the tables of
 the last, and every leg planned N times by plan_leg, each leg's least time printed too; --profile: cProfile of every leg planned in one process instead, written to
@@ -45,7 +48,9 @@ def split_at_cusps(poses):
 
 def car_like_leg(field, robot, a, b, config, radius):
     t0 = time.perf_counter()
+    split = {"rails_s": 0.0, "reeds_shepp_s": 0.0, "smoothing_s": 0.0, "scoring_s": 0.0, "timing_s": 0.0}
     ra, rb = rails(field, robot, a), rails(field, robot, b)
+    split["rails_s"] = time.perf_counter() - t0
     if not ra or not rb:
         return None
     best = None
@@ -56,23 +61,32 @@ def car_like_leg(field, robot, a, b, config, radius):
                 best = (d, x, y)
     _, x, y = best
     valid = lambda q: bool(field.clearance(robot).pose_clear(q).all())
+    t1 = time.perf_counter()
     mid = shortest_dubins(radius, x.end, y.end, valid, 0.05, reeds_shepp=True)
     if mid is None:                                  # the shortest path leaves the field
         mid = shortest_dubins(radius, x.end, y.end, None, 0.05, reeds_shepp=True)
+    split["reeds_shepp_s"] = time.perf_counter() - t1
     mid[:, 2] = np.unwrap(mid[:, 2])
     mid[:, 2] += x.poses[-1, 2] - mid[0, 2]
     full = np.concatenate([x.poses, mid, y.poses[::-1]])
     full[:, 2] = np.unwrap(full[:, 2])
-    out = {"length": 0.0, "duration": 0.0, "kappa": 0.0, "icr": math.inf, "timed": True, "untimed": 0}
+    out = {"length": 0.0, "duration": 0.0, "kappa": 0.0, "icr": math.inf, "timed": True, "untimed": 0,
+           "split": split}
     for piece in split_at_cusps(full):
+        t1 = time.perf_counter()
         path = smooth(piece, robot, 1e-5)
+        t2 = time.perf_counter()
+        split["smoothing_s"] += t2 - t1
         if path is None:
             continue
         sc = score_path(path, field, robot, config)
+        t3 = time.perf_counter()
+        split["scoring_s"] += t3 - t2
         out["length"] += path.length_m
         out["kappa"] = max(out["kappa"], sc.max_kappa)
         out["icr"] = min(out["icr"], sc.min_icr_distance_m)
         tr = time_path(path, robot, config)
+        split["timing_s"] += time.perf_counter() - t3
         if tr.success:
             out["duration"] += tr.trajectory.duration_s
         else:
@@ -171,6 +185,8 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
           f"per-leg median {100 * np.median(over):.1f}%, total "
           f"{100 * tot['scoring_s'] / (tot['candidates_s'] + tot['timing_s']):.1f}% (target <= 25%)")
     print("time split summed over legs (s): " + ", ".join(f"{k} {v:.1f}" for k, v in tot.items()))
+    car_tot = {k: sum(c["split"][k] for c in car if c) for k in car[0]["split"]} if car[0] else {}
+    print("car-like time split summed over legs (s): " + ", ".join(f"{k} {v:.2f}" for k, v in car_tot.items()))
     # one leg for mission software: plan_leg in this process, after one warm-up leg; with
     # --repeat=N every leg N times, the rounds one after another (the machine's speed drifts:
     # each leg's least of its N runs is the figure the drift moves least)
@@ -199,6 +215,13 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
               f"(processor time: median {np.median(least_cpu):.3f} s, max {least_cpu.max():.3f} s, "
               f"{least_cpu.sum():.2f} s over the {len(least)} legs); the runs' medians "
               + ", ".join(f"{np.median(r):.3f}" for r in walls) + " s")
+    # both planners evaluate their paths with the same functions (smooth, score_path, time_path),
+    # so a faster one speeds up both: the legs' processor time spread over the cores with no
+    # survey overhead at all bounds the ratio from below, whatever those functions cost
+    cores = os.cpu_count() or 1
+    car_least = min(b for _, b in pairs)
+    print(f"the ratio's floor: the legs' least processor time {least_cpu.sum():.2f} s over {cores} cores, no "
+          f"overhead, against the car-like planner's least run {car_least:.2f} s: {least_cpu.sum() / cores / car_least:.2f}")
 
 
 if __name__ == "__main__":
