@@ -93,6 +93,8 @@ class SmoothPath:
         if self._kept is None:
             self._kept = spool.keep(self._here[0])
             self._here = None
+        else:                                       # kept by a worker: into this spool as it is
+            self._kept = spool.adopt(self._kept)
 
     def __getstate__(self):
         # the derivatives are the spline's, made again on loading (a plan holds thousands of

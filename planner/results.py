@@ -44,6 +44,10 @@ class Light:
         """The outline, read back (shared: do not change it)."""
         return self.outline.shared()
 
+    def adopted(self, spool) -> "Light":
+        """The same, its handles taken into ``spool`` (:meth:`fieldplan.planner.spool.Spool.adopt`)."""
+        return Light(spool.adopt(self.outline), self.duration_s, spool.adopt(self.kept))
+
 
 @dataclass(frozen=True)
 class Candidate:
@@ -135,13 +139,17 @@ class Candidate:
         -------
         Candidate
             The light candidate (path and trajectory None, ``light`` set); itself when it has
-            no path or is light already.
+            no path; one light already with what it keeps taken into ``spool``
+            (:meth:`Light.adopted`: a worker's candidate, lightened there by a
+            :class:`fieldplan.planner.spool.Carrier`).
 
         Raises
         ------
         fieldplan.planner.spool.SpoolError
             If the disk cannot take it.
         """
+        if self.light is not None:
+            return dataclasses.replace(self, light=self.light.adopted(spool))
         if self.path is None:
             return self
         light = Light(outline=spool.keep(self.path_xy), duration_s=self.duration_s, kept=spool.keep(self))

@@ -61,7 +61,28 @@ class Spool:
         SpoolError
             If the file cannot take it (the disk full).
         """
-        data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+        return self._append(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def adopt(self, handle):
+        """A handle of this spool for a kept object: a :class:`Carried` one (kept by a worker
+        process's :class:`Carrier`) appended as its bytes are, neither unpickled nor pickled
+        again; any other handle as it is.
+
+        Raises
+        ------
+        SpoolError
+            If the file cannot take it (the disk full).
+
+        Examples
+        --------
+        >>> spool = Spool()
+        >>> kept = spool.adopt(Carrier().keep({"a": 1}))
+        >>> type(kept).__name__, kept.load()
+        ('Kept', {'a': 1})
+        """
+        return self._append(handle._data) if isinstance(handle, Carried) else handle
+
+    def _append(self, data: bytes) -> "Kept":
         at, view = self.size_bytes, memoryview(data)
         try:
             while view:
@@ -130,12 +151,16 @@ class Kept:
 
 
 class Carried:
-    """A kept object travelling with its bytes (a :class:`Kept` pickled)."""
+    """A kept object travelling with its bytes (a :class:`Kept` pickled, or kept by a
+    :class:`Carrier`)."""
 
     __slots__ = ("_data", "_shared")
 
     def __init__(self, data: bytes):
         self._data, self._shared = data, {}
+
+    def __reduce__(self):
+        return (Carried, (self._data,))
 
     def load(self):
         return pickle.loads(self._data)
@@ -145,3 +170,27 @@ class Carried:
             obj = self.load()
             self._shared[make] = make(obj) if make is not None else obj
         return self._shared[make]
+
+
+class Carrier:
+    """Where a worker process keeps what its caller is to keep in its :class:`Spool`: each
+    object as its pickled bytes (:class:`Carried`), which go to the caller with the worker's
+    result and into the caller's spool as they are (:meth:`Spool.adopt`). The pickling is then
+    the worker's work, done once, not the caller's (which would unpickle the objects it is
+    sent and pickle them again for its spool).
+
+    Examples
+    --------
+    >>> carried = Carrier().keep([1.0, 2.0])
+    >>> import pickle
+    >>> pickle.loads(pickle.dumps(carried)).load()
+    [1.0, 2.0]
+    """
+
+    def keep(self, obj) -> Carried:
+        """``obj`` as its pickled bytes."""
+        return Carried(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def adopt(self, handle):
+        """The handle as it is (what a :class:`Spool` would take in, a worker keeps as it is)."""
+        return handle

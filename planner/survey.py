@@ -6,9 +6,10 @@ search, so the plan is the same for any number of workers, bit for bit (a leg wh
 the wall clock cut short says so, and does not change the legs after it). The workers also keep
 OMPL's native objects out of the caller's process. The waypoints are checked (and ordered)
 first, in the caller's process, which builds the field's indexes on the way: forked workers
-start with them. As the legs arrive, the candidates a leg did not choose, their outlines and the
-chosen paths' splines are kept on disk (:mod:`fieldplan.planner.spool`), so that the caller's
-memory holds of a leg its scores, reasons and timing; ``candidate.in_full()`` reads one back.
+start with them. The candidates a leg did not choose, their outlines and the chosen paths'
+splines are pickled in the worker and, as the legs arrive, kept on disk as they come
+(:mod:`fieldplan.planner.spool`), so that the caller's memory holds of a leg its scores,
+reasons and timing; ``candidate.in_full()`` reads one back.
 """
 
 
@@ -27,7 +28,7 @@ from fieldplan.angles import wrap_mpi_pi
 from .config import PlanConfig
 from .leg import plan_leg, pose_problem
 from .results import PlanError, SurveyPlan
-from .spool import Spool
+from .spool import Carrier, Spool
 from .tour import order_waypoints, waypoint_pose
 
 #: The workers are given up on when a leg takes this many times its budget (plus 2 minutes).
@@ -45,10 +46,12 @@ class PlannerWorkerError(RuntimeError):
 
 def _plan_one(shared, leg):
     """A worker's job: the leg (index, from_id, to_id, start, goal) of ``shared`` = (field,
-    robot, config)."""
+    robot, config), lightened for the caller's spool (the candidates it did not choose and the
+    chosen path's splines pickled here, once: :class:`fieldplan.planner.spool.Carrier`)."""
     field, robot, config = shared
     index, from_id, to_id, start, goal = leg
-    return plan_leg(field, robot, start, goal, config, index=index, from_id=from_id, to_id=to_id)
+    return plan_leg(field, robot, start, goal, config, index=index, from_id=from_id,
+                    to_id=to_id).lightened(Carrier())
 
 
 def stream_legs(field, robot, config, legs, workers: int = 1):

@@ -15,7 +15,7 @@ from fieldplan import fields, planner
 from fieldplan.outputs import dumps_json
 from fieldplan.planner import montecarlo, page, report
 from fieldplan.planner.plan_file import plan_bytes
-from fieldplan.planner.spool import Carried, Spool
+from fieldplan.planner.spool import Carried, Carrier, Kept, Spool
 from fieldplan.planner.uncertainty import UncertaintySpec
 
 
@@ -68,6 +68,8 @@ def test_a_survey_keeps_of_the_candidates_not_chosen_what_the_outputs_need(plan,
                 assert c.light is None
                 continue
             assert c.path is None and c.trajectory is None and c.light is not None
+            # pickled in the worker, kept in this process's spool as they came (not in memory)
+            assert isinstance(c.light.kept, Kept) and isinstance(c.light.outline, Kept)
             whole = c.in_full()
             # what was kept is the candidate the leg planned alone in this process has
             assert np.array_equal(whole.path(np.linspace(0, ref.path.length_m, 501), 0),
@@ -84,6 +86,7 @@ def test_a_survey_keeps_of_the_candidates_not_chosen_what_the_outputs_need(plan,
         t = np.linspace(0, leg.duration_s, 301)
         assert np.array_equal(leg.trajectory.sample(t)["pose"], alone.trajectory.sample(t)["pose"])
         assert _array_bytes(leg.chosen.path) == 0 < _array_bytes(alone.chosen.path)
+        assert all(isinstance(p._kept, Kept) for p in getattr(leg.chosen.path, "pieces", (leg.chosen.path,)))
     assert light_bytes == 0 < full_bytes              # nothing of theirs in memory but scalars
 
 
@@ -138,3 +141,20 @@ def test_objects_read_back_shared_are_the_last_few_and_no_more():
     # a shared object made from the kept one (a spline's derivatives) is kept apart from it
     negated = kept[-1].shared(np.negative)
     assert np.array_equal(negated, -first[-1]) and kept[-1].shared(np.negative) is negated
+
+
+def test_objects_kept_by_a_worker_go_into_the_spool_as_their_bytes():
+    """What a worker's Carrier keeps travels pickled as its bytes and goes into the caller's
+    spool as they are: the spool holds exactly pickle's bytes of the object (written once, in
+    the worker), and reads back an equal object; a handle of the spool is taken as it is."""
+    obj = {"n": 3, "a": np.arange(5000.0), "t": (1.5, "x")}
+    carried = pickle.loads(pickle.dumps(Carrier().keep(obj)))   # as a worker's result arrives
+    spool = Spool()
+    spool.keep("something before it")
+    at = spool.size_bytes
+    kept = spool.adopt(carried)
+    assert isinstance(kept, Kept) and spool.size_bytes - at == len(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
+    assert spool.read(at, spool.size_bytes - at) == pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    back = kept.load()
+    assert back["n"] == 3 and back["t"] == (1.5, "x") and np.array_equal(back["a"], obj["a"])
+    assert spool.adopt(kept) is kept and spool.size_bytes - at == len(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL))
