@@ -40,8 +40,8 @@ def _same_plan(a: Path, b: Path) -> bool:
 def profile(field, out="fieldplan.served.prof", top=25):
     import cProfile
     import pstats
-    from fieldplan import cli
-    cli._warm_up()
+    from fieldplan import cli, serving
+    serving.warm_up()
     with tempfile.TemporaryDirectory() as tmp:
         pid = os.fork()
         if pid == 0:
