@@ -93,6 +93,7 @@ def _distance(p1: SmoothPath, p2: SmoothPath, rho: float = 0.8) -> float:
 def _evaluate_raws(raws, field, robot, config, timings):
     cands = []
     kept_paths = []
+    runs = {}                     # the straight runs scored: the candidates share their rails
     for raw in raws:
         if raw.poses.shape[0] == 0:
             continue
@@ -107,7 +108,7 @@ def _evaluate_raws(raws, field, robot, config, timings):
             continue
         kept_paths.append(path)
         t0 = time.perf_counter()
-        score = score_path(path, field, robot, config)
+        score = score_path(path, field, robot, config, runs)
         timings["scoring_s"] += time.perf_counter() - t0
         cands.append(Candidate(raw.family, raw.route, path, score, score.verdict, score.reasons))
     return cands

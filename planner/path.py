@@ -13,12 +13,17 @@ import shapely
 
 from fieldplan.angles import wrap_mpi_pi
 from fieldplan.errors import FieldplanError
-from fieldplan.jit import kernel_alloc
+from fieldplan.jit import kernel, kernel_alloc
 
 from .spline import Spline
 
 #: Resampling step of raw poses before the spline fit (m of s).
 FIT_STEP_M = 0.05
+#: How much of a straight run at a path's end (a crop gap's rail) is fitted with the curved
+#: part it leads to (m of s; the rest is kept as its line: :func:`smooth`), and how far a pose
+#: may lie off a straight run's line (m, rad) and be on it.
+STRAIGHT_MARGIN_M = 10.0
+STRAIGHT_TOL_M = 1e-9
 
 
 def _position(s0, length_m: float) -> float:
@@ -295,25 +300,168 @@ def parameter(poses: np.ndarray, rho: float) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(ds)])
 
 
+@kernel
+def straight_start(poses, s, tol):
+    """Where the straight run that starts a sampled path ends: the index of its last pose
+    (0: the path does not start straight).
+
+    A run is straight when its poses lie on the line of its first segment, parametrised by s,
+    to within ``tol`` (m, rad), with one heading (a crop gap's rail, driven without turning).
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, shape (K, 3)
+        x, y (m), theta (rad, unwrapped).
+    s : numpy.ndarray, shape (K,)
+        Their positions along the path (:func:`parameter`), m.
+    tol : float
+        m (and rad).
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> q = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 1, 0]])
+    >>> straight_start(q, parameter(q, 0.8), 1e-9)
+    2
+    """
+    k = poses.shape[0]
+    if k < 2 or not s[1] > 0.0 or abs(poses[1, 2] - poses[0, 2]) > tol:
+        return 0
+    for i in range(2, k):
+        for j in range(3):
+            if not abs(poses[i, j] - (poses[0, j] + s[i] * ((poses[1, j] - poses[0, j]) / s[1]))) <= tol:
+                return i - 1
+    return k - 1
+
+
+def _line_piece(start, end, length):
+    """The coefficients (4, 1, 3) of the straight piece from pose ``start`` to ``end`` over
+    ``length`` (m of s)."""
+    c = np.zeros((4, 1, 3))
+    c[2, 0] = (np.asarray(end) - start) / length
+    c[3, 0] = start
+    return c
+
+
+def _fit(poses, s, lam, start=None, end=None):
+    """The smoothing spline (knots from s[0]) of poses (K, 3) at positions s (K,): resampled
+    every FIT_STEP_M at most, the ends pinned (heavy weights on the first and last few
+    samples); with ``start`` or ``end`` (3,), its value at that end replaced by it (where a
+    straight run's line joins it: the fit is that line there to rounding, and the pieces are
+    made again from the values and second derivatives, so that the line and the fit meet
+    exactly and a plan file rebuilds every piece bit for bit)."""
+    n = max(8, int(math.ceil((s[-1] - s[0]) / FIT_STEP_M)) + 1)
+    u = np.linspace(s[0], s[-1], n)
+    q = np.column_stack([np.interp(u, s, poses[:, k]) for k in range(3)])
+    w = np.ones(n)
+    w[:3] = w[-3:] = 1e4
+    sp = smoothing_spline(u, q, w, lam)
+    if start is None and end is None:
+        return sp
+    g = np.vstack([sp.c[3], sp(u[-1:])])                # the values at the knots
+    gamma = np.vstack([2.0 * sp.c[1], np.zeros((1, 3))])    # the second derivatives (natural ends)
+    if start is not None:
+        g[0] = start
+    if end is not None:
+        g[-1] = end
+    c = np.empty_like(sp.c)
+    cubic_pieces(u, g, gamma, c)
+    return Spline(c, u)
+
+
 def smooth(poses: np.ndarray, robot, lam: float) -> SmoothPath | None:
     """Fit a cubic smoothing spline (penalty lam on the second derivative) to poses (K, 3).
 
-    The end poses are kept to within the fit's error; None for a degenerate input.
+    The end poses are kept to within the fit's error; None for a degenerate input. A straight
+    run at either end (:func:`straight_start`: a crop gap's rail) longer than STRAIGHT_MARGIN_M
+    is kept as its line, one piece, and only the part between, with STRAIGHT_MARGIN_M of each
+    run, is fitted: a smoothing spline's departure from straight data decays within a few
+    (lam FIT_STEP_M)^(1/4) (0.15 m at lam 1e-2), so at the margin's end the fit is the run's line
+    to rounding (its second derivative nil there: a natural end) and the path is C2; a path
+    straight throughout is its line.
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, shape (K, 3)
+        x, y (m), theta (rad, unwrapped), in the order driven.
+    robot : RobotParams
+        Its rho_m weighs rotation in the path length.
+    lam : float
+        The smoothing penalty.
+
+    Returns
+    -------
+    SmoothPath or None
+
+    Examples
+    --------
+    >>> from fieldplan.controller import RobotParams
+    >>> t = np.linspace(0.0, 1.0, 401)
+    >>> bend = np.column_stack([40 * t, 5 * np.clip(t - 0.5, 0, None) ** 2, 0 * t])     # 20 m straight, then a bend
+    >>> p = smooth(bend, RobotParams.default(), 1e-4)
+    >>> p.spline.c[:2, 0].tolist(), round(float(p.spline.x[1]), 9)  # the first 10 m one straight piece
+    ([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], 10.0)
     """
     poses = np.asarray(poses, dtype=float)
     if len(poses) < 2:
         return None
-    rho = robot.rho_m
-    s = parameter(poses, rho)
+    d = np.diff(poses, axis=0)
+    ds = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (robot.rho_m * d[:, 2]) ** 2)
+    s = np.concatenate([[0.0], np.cumsum(ds)])          # as parameter()
     if s[-1] < 1e-6:
         return None
-    n = max(8, int(math.ceil(s[-1] / FIT_STEP_M)) + 1)
-    u = np.linspace(0.0, s[-1], n)
-    q = np.column_stack([np.interp(u, s, poses[:, k]) for k in range(3)])
-    # pin the ends: heavy weights on the first and last few samples
-    w = np.ones(n)
-    w[:3] = w[-3:] = 1e4
-    return SmoothPath(smoothing_spline(u, q, w, lam), s[-1])
+    k = len(poses) - 1
+    a = straight_start(poses, s, STRAIGHT_TOL_M)
+    if a == k:                                           # straight throughout: its line
+        return SmoothPath(Spline(_line_piece(poses[0], poses[-1], s[-1]), np.array([0.0, s[-1]])), s[-1])
+    back = np.ascontiguousarray(poses[::-1])
+    s_back = np.concatenate([[0.0], np.cumsum(ds[::-1])])   # the end's run measured from the end, as its own
+    b = straight_start(back, s_back, STRAIGHT_TOL_M)
+    # the fit's ends: a pose STRAIGHT_MARGIN_M into each run, or the path's end for a short run
+    lo = int(np.searchsorted(s, s[a] - STRAIGHT_MARGIN_M, side="right")) - 1
+    hi = int(np.searchsorted(s_back, s_back[b] - STRAIGHT_MARGIN_M, side="right")) - 1
+    lo, hi = max(lo, 0), max(hi, 0)
+    mid = _fit(poses[lo:k + 1 - hi], s[lo:k + 1 - hi], lam, poses[lo] if lo else None, back[hi] if hi else None)
+    cs, xs = [mid.c], [mid.x]
+    if lo:
+        cs.insert(0, _line_piece(poses[0], poses[lo], s[lo]))
+        xs.insert(0, np.array([0.0]))
+    length = s[k - hi] + s_back[hi]
+    if hi:
+        cs.append(_line_piece(back[hi], back[0], s_back[hi]))
+        xs.append(np.array([length]))
+    return SmoothPath(Spline(np.concatenate(cs, axis=1), np.concatenate(xs)), length)
+
+
+def straight_pieces(path) -> list[int]:
+    """The pieces of a SmoothPath's spline that are straight runs without turning (no second
+    or third power, theta constant: how :func:`smooth` keeps a crop gap's rail), of its first
+    and its last: their indices, in order. Along such a piece the heading and the derivatives
+    are the same numbers at every s, bit for bit (the spline adds zeros to them), so what
+    depends on them alone is found once a run.
+
+    Parameters
+    ----------
+    path : SmoothPath
+        The path.
+
+    Returns
+    -------
+    list of int
+
+    Examples
+    --------
+    >>> from fieldplan.controller import RobotParams
+    >>> t = np.linspace(0.0, 1.0, 401)
+    >>> straight_pieces(smooth(np.column_stack([40 * t, 5 * np.clip(t - 0.5, 0, None) ** 2, 0 * t]), RobotParams.default(), 1e-4))
+    [0]
+    """
+    c = path.spline.c
+    return [j for j in dict.fromkeys((0, c.shape[1] - 1))
+            if not c[0, j].any() and not c[1, j].any() and c[2, j, 2] == 0.0]
 
 
 def fine_grid(length: float, step: float) -> np.ndarray:

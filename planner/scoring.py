@@ -14,9 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fieldplan.angles import wrap_mpi_pi
 from fieldplan.controller.kinematics import twist_motion
 from fieldplan.controller.motion import body_twist
-from .path import as_pieces, fine_grid
+from .path import as_pieces, fine_grid, straight_pieces
 from .verdicts import Reason, ReasonKind, Verdict
 
 
@@ -122,11 +123,21 @@ def kappa_and_icr(twists, robot, spec):
     return spec.kappa(tw, robot, steering=m["steering"]), m["icr_distance_m"]
 
 
-def score_path(path, field, robot, config) -> Score:
+def _run_clearance(c, length, field, robot, step):
+    """Least wheel and body clearance (m) of a straight run: the line of coefficients c (4, 3)
+    over ``length`` (m), sampled every ``step``."""
+    wc, bc = field.clearance(robot).footprint(c[3] + fine_grid(length, step)[:, None] * c[2])
+    return float(wc.min()), float(bc.min())
+
+
+def score_path(path, field, robot, config, runs=None) -> Score:
     """Score and judge a path: accepted when max kappa <= kappa_max and min ICR distance >= d_min.
 
     A PiecewisePath is scored piece by piece (each driven at the cruise speed) with s counted
-    along the whole path.
+    along the whole path. A straight run that starts or ends a piece (a crop gap's rail, one
+    piece of the spline: fieldplan.planner.path.smooth) is sampled on its own every
+    score_step_m; the paths of a leg share their rails, and ``runs`` keeps what was found of
+    each, so that a run is scored once for all of them.
 
     Parameters
     ----------
@@ -138,26 +149,60 @@ def score_path(path, field, robot, config) -> Score:
         The robot.
     config : PlanConfig
         Limits and the scoring step.
+    runs : dict, optional
+        The straight runs scored so far (filled in): give one dict to the paths of a leg.
 
     Returns
     -------
     Score
         The scores and the verdict.
     """
-    ss, qs, ks, ds = [], [], [], []
+    runs = {} if runs is None else runs
+    ss, qs, ks, ds, curved = [], [], [], [], []
+    clear = []                                       # least (wheel, body) clearance of each run
     off = 0.0
     for piece in as_pieces(path):
-        sp = fine_grid(piece.length_m, config.score_step_m)
-        q_ = piece(sp, 0)
-        k_, d_ = kappa_and_icr(twists_of(q_, piece(sp, 1), config.cruise_speed_m_s, robot), robot,
+        c, x = piece.spline.c, piece.spline.x
+        ends = straight_pieces(piece)
+        lo = x[1] if 0 in ends else 0.0
+        hi = x[-2] if len(x) - 2 in ends and len(x) > 2 else piece.length_m
+        # kappa along the piece in order (the best-pair controller keeps its pair by hysteresis):
+        # a straight run's twist is the same all along, so two of its samples give what all do
+        # (a pair changed at the first stays); its clearance is found once for the leg
+        sp, q_, dq_ = [], [], []
+        if 0 in ends:
+            sp.append(np.full(2, x[0]))
+            q_.append(np.repeat(c[3, 0][None], 2, axis=0))
+            dq_.append(np.repeat(c[2, 0][None], 2, axis=0))
+        if hi > lo:                                  # the curved part, sampled every score_step_m
+            g = lo + fine_grid(hi - lo, config.score_step_m)
+            sp.append(g)
+            q_.append(piece(g, 0))
+            dq_.append(piece(g, 1))
+            curved.append(q_[-1])
+        if len(x) - 2 in ends and len(x) > 2:
+            sp.append(np.full(2, x[-2]))
+            q_.append(np.repeat(c[3, -1][None], 2, axis=0))
+            dq_.append(np.repeat(c[2, -1][None], 2, axis=0))
+        q_ = np.concatenate(q_)
+        k_, d_ = kappa_and_icr(twists_of(q_, np.concatenate(dq_), config.cruise_speed_m_s, robot), robot,
                                config.controller)
-        ss.append(sp + off)
+        ss.append(np.concatenate(sp) + off)
         qs.append(q_)
         ks.append(k_)
         ds.append(d_)
+        for j in ends:
+            length = min(x[j + 1], piece.length_m) - x[j]
+            # its line (the heading's turns of 2 pi apart) and its length to a nanometre
+            key = (c[3, j, :2].tobytes(), float(wrap_mpi_pi(c[3, j, 2])), c[2, j].tobytes(), round(length * 1e9))
+            if key not in runs:
+                runs[key] = _run_clearance(c[:, j], length, field, robot, config.score_step_m)
+            clear.append(runs[key])
         off += piece.length_m
     s, q, k, d = np.concatenate(ss), np.concatenate(qs), np.concatenate(ks), np.concatenate(ds)
-    wc, bc = field.clearance(robot).footprint(q)
+    wc, bc = field.clearance(robot).footprint(np.concatenate(curved)) if curved else (np.empty(0), np.empty(0))
+    wc = min(([float(wc.min())] if wc.size else []) + [w for w, _ in clear])
+    bc = min(([float(bc.min())] if bc.size else []) + [b for _, b in clear])
     ik = int(np.argmax(k))
     idd = int(np.argmin(d))
     kmax = config.kappa_limit
@@ -174,5 +219,5 @@ def score_path(path, field, robot, config) -> Score:
                  max_kappa_xy=(float(q[ik, 0]), float(q[ik, 1])),
                  min_icr_distance_m=float(d[idd]), min_icr_at_m=float(s[idd]),
                  min_icr_xy=(float(q[idd, 0]), float(q[idd, 1])),
-                 min_wheel_clearance_m=float(wc.min()), min_body_clearance_m=float(bc.min()),
+                 min_wheel_clearance_m=float(wc), min_body_clearance_m=float(bc),
                  verdict=Verdict.REJECTED if reasons else Verdict.ACCEPTED, reasons=tuple(reasons))

@@ -666,7 +666,9 @@ def test_a_plan_for_the_best_pair_controller_is_scored_with_its_kappa():
         assert np.all(k <= C.ControllerSpec().pair_hysteresis * svd.min(axis=0) * (1 + 1e-6))
         worst_best = max(worst_best, k.max())
         worst_paper = max(worst_paper, svd[0].max())
-    assert leg.chosen.score.max_kappa == pytest.approx(worst_best, rel=1e-9)
+    # the score samples its straight runs and the part between on grids of their own, as fine:
+    # the largest kappa differs by what sampling a smooth peak 5 cm apart misses (a millionth)
+    assert leg.chosen.score.max_kappa == pytest.approx(worst_best, rel=1e-4)
     assert worst_best <= C.ControllerSpec().pair_hysteresis * worst_paper
 
 
