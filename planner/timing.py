@@ -13,6 +13,9 @@ The first three are velocity bounds, the last two a second-order constraint: row
 (:mod:`fieldplan.planner.reachability`, compiled; tested against the ``toppra`` package). Velocity bounds at a grid point take the minimum over the fine grid
 between its neighbours, so they hold between grid points too. The result is re-verified on a
 grid twenty times finer than the solver's (four times the rows'); start and end are at rest.
+Along a straight run (a crop gap's rail, one piece of the spline) the robot's motion per unit
+s_dot is the same at every position, bit for bit: it is computed at each interval's ends and
+middle only, and the other positions take it (:func:`dense_samples`; the same timing).
 :func:`min_duration_s` bounds the duration from below at a small share of the cost (the same
 problem relaxed until one backward and one forward pass solve it), for choosing what to time.
 """
@@ -30,7 +33,7 @@ from fieldplan.controller.dynamics import drive_terms_along
 from fieldplan.controller.motion import path_motion
 from fieldplan.jit import kernel_alloc
 
-from .path import PiecewisePath, as_pieces
+from .path import PiecewisePath, as_pieces, straight_pieces
 from .reachability import parameterize
 from .trajectory import ChainTrajectory, Trajectory, dwell_time_s
 
@@ -365,8 +368,58 @@ CONSTRAINT_SUB = 5
 VERIFY_SUB = 20
 
 
-def _subsample(k: PathKinematics, step: int) -> PathKinematics:
-    return PathKinematics(*(getattr(k, f.name)[::step] for f in dataclasses.fields(k)))
+def _taken(k: PathKinematics, at, s, q) -> PathKinematics:
+    """The kinematics ``k`` at positions s (M,) with poses q (M, 3), each taking the rest of
+    its figures from row ``at`` (M,) of ``k``."""
+    rest = {f.name: getattr(k, f.name)[at] for f in dataclasses.fields(k) if f.name not in ("s", "q")}
+    return PathKinematics(s=s, q=q, **rest)
+
+
+def dense_samples(path, grid: np.ndarray, sub: int):
+    """The positions of the re-verification grid (``sub`` per interval of the solver's
+    ``grid``) whose kinematics are computed, and for every position the one whose figures it
+    takes: along an interval on a straight run (fieldplan.planner.path.straight_pieces) the
+    heading and derivatives are the same numbers throughout, so its ends and its middle are
+    computed (with TOPPRA's constant path acceleration on an interval, every limit there is
+    largest at an end: the middle checks the interval's acceleration whichever side of a grid
+    point the rounding puts an end) and the others take its start's.
+
+    Parameters
+    ----------
+    path : SmoothPath
+        The path.
+    grid : numpy.ndarray, shape (G,)
+        The solver's grid.
+    sub : int
+        Samples per interval (even).
+
+    Returns
+    -------
+    dense : numpy.ndarray, shape (sub (G - 1) + 1,)
+        Every position, m.
+    kept : numpy.ndarray of int, shape (M,)
+        The positions computed (indices into ``dense``, increasing).
+    source : numpy.ndarray of int, shape (sub (G - 1) + 1,)
+        For each position, the index into ``kept`` of the one whose figures it takes.
+    """
+    dense = np.linspace(0.0, path.length_m, sub * (len(grid) - 1) + 1)
+    run = np.zeros(len(grid) - 1, dtype=bool)              # intervals on a straight run
+    runs = straight_pieces(path) if hasattr(path, "spline") else []
+    x = getattr(getattr(path, "spline", None), "x", None)
+    for j in runs:
+        if j == 0:                                          # the spline's first piece: s < x[1]
+            run |= dense[sub::sub] < x[1]
+        if j == len(x) - 2 and len(x) > 2:                  # its last: s >= x[-2]
+            run |= dense[:-1:sub] >= x[-2]
+    r = np.arange(len(dense)) % sub
+    interval = np.minimum(np.arange(len(dense)) // sub, len(run) - 1)
+    keep = ~run[interval] | (r == 0) | (r == sub // 2)
+    keep[-1] = True
+    kept = np.flatnonzero(keep)
+    source = np.cumsum(keep) - 1
+    skipped = ~keep
+    source[skipped] = source[np.flatnonzero(skipped) - r[skipped]]   # its interval's start
+    return dense, kept, source
 
 
 def solver_grid(length: float) -> np.ndarray:
@@ -380,10 +433,11 @@ def _time_piece(path, robot, config, sd_start: float = 0.0) -> TimingResult:
     v_max = min(robot.max_speed_m_s, config.cruise_speed_m_s)
     grid = solver_grid(path.length_m)
     n_grid = len(grid)
-    dense = np.linspace(0.0, path.length_m, VERIFY_SUB * (n_grid - 1) + 1)
-    kin_dense = path_kinematics(path, dense, robot)
-    kin_fine = _subsample(kin_dense, VERIFY_SUB // CONSTRAINT_SUB)
-    xf = speed_bound_sq(kin_dense, robot, v_max)
+    dense, kept, source = dense_samples(path, grid, VERIFY_SUB)
+    kin_dense = path_kinematics(path, dense[kept], robot)
+    fine = slice(None, None, VERIFY_SUB // CONSTRAINT_SUB)
+    kin_fine = _taken(kin_dense, source[fine], dense[fine], path(dense[fine], 0))
+    xf = speed_bound_sq(kin_dense, robot, v_max)[source]
     # bound at grid point i: min over the dense samples of the two adjacent intervals
     sub = VERIFY_SUB
     pad = np.concatenate([[xf[0]] * sub, xf, [xf[-1]] * sub])

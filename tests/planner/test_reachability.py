@@ -3,6 +3,8 @@ against the ``toppra`` package (its Seidel solver) on the rows of real paths, fr
 from a moving start, and against the closed form of a bang-bang profile; where there is no
 timing, both say so."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import toppra
@@ -44,7 +46,8 @@ def rows_of(piece, v_max=1.0):
     grid = timing.solver_grid(piece.length_m)
     dense = np.linspace(0.0, piece.length_m, timing.VERIFY_SUB * (len(grid) - 1) + 1)
     kd = timing.path_kinematics(piece, dense, R0)
-    kf = timing._subsample(kd, timing.VERIFY_SUB // timing.CONSTRAINT_SUB)
+    step = timing.VERIFY_SUB // timing.CONSTRAINT_SUB
+    kf = timing.PathKinematics(*(getattr(kd, f.name)[::step] for f in dataclasses.fields(kd)))
     xf = timing.speed_bound_sq(kd, R0, v_max)
     sub = timing.VERIFY_SUB
     pad = np.concatenate([[xf[0]] * sub, xf, [xf[-1]] * sub])
