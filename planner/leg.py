@@ -51,26 +51,27 @@ def _pose(name, p):
     return a
 
 
-def _smooth_checked(raw: RawCandidate, field, robot, config):
+def _smooth_checked(raw: RawCandidate, field, robot, config, cleared=None):
     """A smoothed path (pieces between the stops) that keeps every clearance on a fine grid,
-    or None and why."""
+    or None and why; ``cleared`` keeps the verdicts of the straight runs checked
+    (fieldplan.planner.recheck.clear_along), shared by the candidates of a leg."""
     bounds = [0, *raw.stops, len(raw.poses) - 1]
     pieces = []
     for a, b in zip(bounds[:-1], bounds[1:]):
-        piece, why = _smooth_piece(raw.poses[a:b + 1], field, robot, config)
+        piece, why = _smooth_piece(raw.poses[a:b + 1], field, robot, config, cleared)
         if piece is None:
             return None, why
         if pieces:
             # the robot stands still at a join: start exactly where the last piece ended
             # (each fit keeps its ends only to within its error), and check it again there
             piece = piece.shifted(pieces[-1](np.array([pieces[-1].length_m]), 0)[0] - piece(np.array([0.0]), 0)[0])
-            if not clear_along(piece, field.clearance(robot), config.planner_resolution_m / RECHECK_FACTOR):
+            if not clear_along(piece, field.clearance(robot), config.planner_resolution_m / RECHECK_FACTOR, cleared):
                 return None, "a piece moved onto its join broke clearance"
         pieces.append(piece)
     return (pieces[0] if len(pieces) == 1 else PiecewisePath(pieces)), ""
 
 
-def _smooth_piece(poses, field, robot, config):
+def _smooth_piece(poses, field, robot, config, cleared=None):
     step = config.planner_resolution_m / RECHECK_FACTOR
     for lam in SMOOTHING_LAMBDAS:
         path = smooth(poses, robot, lam)
@@ -78,7 +79,7 @@ def _smooth_piece(poses, field, robot, config):
             return None, "degenerate path"
         q = path(np.array([0.0, path.length_m]), 0)
         ends_ok = np.allclose(q[0], poses[0], atol=0.02) and np.allclose(q[-1], poses[-1], atol=0.02)
-        if ends_ok and clear_along(path, field.clearance(robot), step):
+        if ends_ok and clear_along(path, field.clearance(robot), step, cleared):
             return path, ""
     return None, "smoothing broke clearance at every smoothing level"
 
@@ -93,12 +94,12 @@ def _distance(p1: SmoothPath, p2: SmoothPath, rho: float = 0.8) -> float:
 def _evaluate_raws(raws, field, robot, config, timings):
     cands = []
     kept_paths = []
-    runs = {}                     # the straight runs scored: the candidates share their rails
+    runs, cleared = {}, {}        # the straight runs scored and checked: the candidates share their rails
     for raw in raws:
         if raw.poses.shape[0] == 0:
             continue
         t0 = time.perf_counter()
-        path, why = _smooth_checked(raw, field, robot, config)
+        path, why = _smooth_checked(raw, field, robot, config, cleared)
         timings["smoothing_s"] += time.perf_counter() - t0
         if path is None:
             cands.append(Candidate(raw.family, raw.route, None, None, Verdict.DROPPED,

@@ -464,6 +464,50 @@ def straight_pieces(path) -> list[int]:
             if not c[0, j].any() and not c[1, j].any() and c[2, j, 2] == 0.0]
 
 
+def sampled_runs(path, step: float):
+    """Where a SmoothPath is sampled at most ``step`` apart: each straight run at its ends
+    (:func:`straight_pieces`) on a grid of its own from the run's start, which depends on the
+    run alone (the paths of a leg that share a rail share its samples, and what is found of
+    them), and the part between on a grid of its own.
+
+    Parameters
+    ----------
+    path : SmoothPath
+        The path.
+    step : float
+        The largest step, m of s.
+
+    Returns
+    -------
+    runs : list of (tuple, int, float, numpy.ndarray)
+        Each run's key (its line and its length to a nanometre, the heading's turns of 2 pi
+        apart the same), its piece's index, where it starts along the path (m) and its grid
+        from there (m: the path's positions are the start plus these).
+    between : numpy.ndarray, shape (K,)
+        The grid of the part between (empty where the runs meet or the path is one run).
+
+    Examples
+    --------
+    >>> from fieldplan.controller import RobotParams
+    >>> t = np.linspace(0.0, 1.0, 401)
+    >>> runs, between = sampled_runs(smooth(np.column_stack([40 * t, 5 * np.clip(t - 0.5, 0, None) ** 2, 0 * t]),
+    ...                                     RobotParams.default(), 1e-4), 0.05)
+    >>> [(j, s0, len(h)) for _, j, s0, h in runs], round(float(between[0]), 9), round(float(between[-1]), 3)
+    ([(0, 0.0, 201)], 10.0, 40.052)
+    """
+    c, x = path.spline.c, path.spline.x
+    runs, lo, hi = [], 0.0, path.length_m
+    for j in straight_pieces(path):
+        length = min(x[j + 1], path.length_m) - x[j]
+        key = (c[3, j, :2].tobytes(), float(wrap_mpi_pi(c[3, j, 2])), c[2, j].tobytes(), round(length * 1e9))
+        runs.append((key, j, float(x[j]), fine_grid(length, step)))
+        if j == 0:
+            lo = x[1]
+        if j == len(x) - 2 and len(x) > 2:
+            hi = x[-2]
+    return runs, (lo + fine_grid(hi - lo, step) if hi > lo else np.zeros(0))
+
+
 def fine_grid(length: float, step: float) -> np.ndarray:
     n = max(2, int(math.ceil(length / step)) + 1)
     return np.linspace(0.0, length, n)

@@ -1,7 +1,8 @@
 """The clearance re-check of a smoothed path on a fine grid, without evaluating every grid pose.
 
-A smoothed path must keep every clearance at each pose of a grid of s (fieldplan.planner.path.fine_grid,
-a fifth of the planner's step). A clear pose's slack (fieldplan.fields.footprint.pose_slack: how far
+A smoothed path must keep every clearance at each pose of its grids of s (fieldplan.planner.path.sampled_runs,
+a fifth of the planner's step: each straight run's, checked once for the paths of a leg that share it,
+and the part's between). A clear pose's slack (fieldplan.fields.footprint.pose_slack: how far
 its wheels and body discs may move and stay clear) covers the grid poses after it as long as
 the motion of its wheels and discs is bounded by less: along a piece of the spline, whose
 derivatives are bounded by its coefficients, a point at distance l from the reference point
@@ -15,12 +16,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from fieldplan.fields import footprint
 from fieldplan.fields.footprint import footprint_arm, pose_slack
 from fieldplan.jit import kernel, kernel_inline, key_by_sources
 
 from . import spline
-from .path import fine_grid
+from .path import sampled_runs
 from .spline import piece_value
 
 
@@ -82,10 +85,11 @@ def clear_on_grid(c, x, s, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_
     return True
 
 
-def clear_along(path, clearance, step) -> bool:
-    """Whether a smoothed path is clear at every pose of its grid ``fine_grid(length, step)``:
-    the verdict of ``clearance.all_clear(path(grid, 0))``, found without evaluating the poses
-    a clear pose's slack covers (:func:`clear_on_grid`).
+def clear_along(path, clearance, step, runs=None) -> bool:
+    """Whether a smoothed path is clear at every pose of its grids
+    (fieldplan.planner.path.sampled_runs: each straight run's, and the part's between): the
+    verdict of ``clearance.all_clear`` of those poses, found without evaluating the poses a
+    clear pose's slack covers (:func:`clear_on_grid`).
 
     Parameters
     ----------
@@ -94,7 +98,10 @@ def clear_along(path, clearance, step) -> bool:
     clearance : fieldplan.fields.clearance.Clearance
         The footprint queries of the robot on the field.
     step : float
-        The grid's step, m of s.
+        The grids' step, m of s.
+    runs : dict, optional
+        The verdicts of straight runs checked so far (filled in): give one dict to the paths of
+        a leg, which share their rails, and a run is checked once for all of them.
 
     Returns
     -------
@@ -105,7 +112,7 @@ def clear_along(path, clearance, step) -> bool:
     >>> import numpy as np
     >>> from fieldplan import fields, planner
     >>> from fieldplan.controller import RobotParams
-    >>> from fieldplan.planner.path import smooth
+    >>> from fieldplan.planner.path import fine_grid, smooth
     >>> field, robot = fields.load_field(fields.example_path("small")), RobotParams.default()
     >>> a = planner.waypoint_pose(field.waypoints[0])                # 2 m along its gap
     >>> p = smooth(a + np.linspace(0.0, 2.0, 41)[:, None] * [math.cos(a[2]), math.sin(a[2]), 0.0], robot, 1e-5)
@@ -113,9 +120,17 @@ def clear_along(path, clearance, step) -> bool:
     >>> clear_along(p, cl, 0.01), cl.all_clear(p(fine_grid(p.length_m, 0.01), 0))
     (True, True)
     """
+    runs = {} if runs is None else runs
     sp = path.spline
     c = sp.c.reshape(sp.c.shape[:2] + (-1,))
-    return bool(clear_on_grid(c, sp.x, fine_grid(path.length_m, step), *clearance.inputs))
+    lines, between = sampled_runs(path, step)
+    for key, j, _, h in lines:                          # each run on its own grid: its line from 0
+        if (key, step) not in runs:
+            runs[key, step] = bool(clear_on_grid(np.ascontiguousarray(c[:, j:j + 1]), np.array([0.0, h[-1]]), h,
+                                                 *clearance.inputs))
+        if not runs[key, step]:
+            return False
+    return not len(between) or bool(clear_on_grid(c, sp.x, between, *clearance.inputs))
 
 
 key_by_sources(globals(), (footprint, spline))

@@ -14,10 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldplan.angles import wrap_mpi_pi
 from fieldplan.controller.kinematics import twist_motion
 from fieldplan.controller.motion import body_twist
-from .path import as_pieces, fine_grid, straight_pieces
+from .path import as_pieces, sampled_runs
 from .verdicts import Reason, ReasonKind, Verdict
 
 
@@ -123,10 +122,10 @@ def kappa_and_icr(twists, robot, spec):
     return spec.kappa(tw, robot, steering=m["steering"]), m["icr_distance_m"]
 
 
-def _run_clearance(c, length, field, robot, step):
+def _run_clearance(c, h, field, robot):
     """Least wheel and body clearance (m) of a straight run: the line of coefficients c (4, 3)
-    over ``length`` (m), sampled every ``step``."""
-    wc, bc = field.clearance(robot).footprint(c[3] + fine_grid(length, step)[:, None] * c[2])
+    at its own positions h (M,), m."""
+    wc, bc = field.clearance(robot).footprint(c[3] + h[:, None] * c[2])
     return float(wc.min()), float(bc.min())
 
 
@@ -162,41 +161,25 @@ def score_path(path, field, robot, config, runs=None) -> Score:
     clear = []                                       # least (wheel, body) clearance of each run
     off = 0.0
     for piece in as_pieces(path):
-        c, x = piece.spline.c, piece.spline.x
-        ends = straight_pieces(piece)
-        lo = x[1] if 0 in ends else 0.0
-        hi = x[-2] if len(x) - 2 in ends and len(x) > 2 else piece.length_m
+        lines, between = sampled_runs(piece, config.score_step_m)
         # kappa along the piece in order (the best-pair controller keeps its pair by hysteresis):
         # a straight run's twist is the same all along, so two of its samples give what all do
         # (a pair changed at the first stays); its clearance is found once for the leg
-        sp, q_, dq_ = [], [], []
-        if 0 in ends:
-            sp.append(np.full(2, x[0]))
-            q_.append(np.repeat(c[3, 0][None], 2, axis=0))
-            dq_.append(np.repeat(c[2, 0][None], 2, axis=0))
-        if hi > lo:                                  # the curved part, sampled every score_step_m
-            g = lo + fine_grid(hi - lo, config.score_step_m)
-            sp.append(g)
-            q_.append(piece(g, 0))
-            dq_.append(piece(g, 1))
-            curved.append(q_[-1])
-        if len(x) - 2 in ends and len(x) > 2:
-            sp.append(np.full(2, x[-2]))
-            q_.append(np.repeat(c[3, -1][None], 2, axis=0))
-            dq_.append(np.repeat(c[2, -1][None], 2, axis=0))
-        q_ = np.concatenate(q_)
-        k_, d_ = kappa_and_icr(twists_of(q_, np.concatenate(dq_), config.cruise_speed_m_s, robot), robot,
+        sp = [s0 + h[:2] for _, j, s0, h in lines if j == 0] + [between] + [s0 + h[:2] for _, j, s0, h in lines if j > 0]
+        sp = np.concatenate(sp)
+        q_ = piece(sp, 0)
+        k_, d_ = kappa_and_icr(twists_of(q_, piece(sp, 1), config.cruise_speed_m_s, robot), robot,
                                config.controller)
-        ss.append(np.concatenate(sp) + off)
+        ss.append(sp + off)
         qs.append(q_)
         ks.append(k_)
         ds.append(d_)
-        for j in ends:
-            length = min(x[j + 1], piece.length_m) - x[j]
-            # its line (the heading's turns of 2 pi apart) and its length to a nanometre
-            key = (c[3, j, :2].tobytes(), float(wrap_mpi_pi(c[3, j, 2])), c[2, j].tobytes(), round(length * 1e9))
+        if len(between):
+            curved.append(piece(between, 0))
+        c = piece.spline.c
+        for key, j, _, h in lines:
             if key not in runs:
-                runs[key] = _run_clearance(c[:, j], length, field, robot, config.score_step_m)
+                runs[key] = _run_clearance(c[:, j], h, field, robot)
             clear.append(runs[key])
         off += piece.length_m
     s, q, k, d = np.concatenate(ss), np.concatenate(qs), np.concatenate(ks), np.concatenate(ds)

@@ -1,5 +1,5 @@
 """The re-check of a smoothed path (fieldplan.planner.recheck): the verdict of checking every pose of
-its fine grid, against checking each of them."""
+its grids (each straight run's, the part's between), against checking each of them."""
 
 import math
 from types import SimpleNamespace
@@ -8,7 +8,7 @@ import numpy as np
 
 from fieldplan import controller, planner
 from fieldplan.fields import footprint
-from fieldplan.planner.path import fine_grid, smooth
+from fieldplan.planner.path import fine_grid, sampled_runs, smooth
 from fieldplan.planner.recheck import clear_along
 
 R0 = controller.RobotParams.default()
@@ -38,14 +38,21 @@ def _paths(field, rng, count):
             yield path
 
 
+def _grid(path, step):
+    runs, between = sampled_runs(path, step)
+    return np.sort(np.concatenate([between] + [s0 + h for _, _, s0, h in runs]))
+
+
 def test_the_verdict_is_that_of_checking_every_grid_pose(small_field):
     rng = np.random.default_rng(7)
     cl = small_field.clearance(R0)
     verdicts = []
+    shared = {}
     for path in _paths(small_field, rng, 150):
         for step in (0.01, 0.05):
-            every = cl.all_clear(path(fine_grid(path.length_m, step), 0))
+            every = cl.all_clear(path(_grid(path, step), 0))
             assert clear_along(path, cl, step) == every
+            assert clear_along(path, cl, step, shared) == every      # runs met before: their verdicts kept
             verdicts.append(every)
     # both verdicts well represented (the paths run into rows and off the field as often as not)
     assert 0.2 < np.mean(verdicts) < 0.8

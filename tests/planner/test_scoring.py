@@ -6,27 +6,21 @@ import pytest
 
 from fieldplan import planner
 from fieldplan.controller import ControllerSpec, RobotParams
-from fieldplan.planner.path import as_pieces, fine_grid, straight_pieces
+from fieldplan.planner.path import as_pieces, sampled_runs, straight_pieces
 from fieldplan.planner.scoring import kappa_and_icr, score_path, twists_of
 
 R0 = RobotParams.default()
 
 
 def _sampled(path, field, config):
-    """The score's figures found the plain way: every sample of the score's grids (each straight
-    run every score_step_m from its start, the part between likewise) evaluated on the path
-    itself and driven through in order, all of a run's samples among them."""
+    """The score's figures found the plain way: every sample of the path's grids
+    (fieldplan.planner.path.sampled_runs: each straight run's, the part's between) evaluated on
+    the path itself and driven through in order, all of a run's samples among them."""
     s_all, k_all, d_all, wc, bc = [], [], [], [], []
     off = 0.0
     for piece in as_pieces(path):
-        x = piece.spline.x
-        runs = straight_pieces(piece)
-        lo = x[1] if 0 in runs else 0.0
-        hi = x[-2] if len(x) > 2 and len(x) - 2 in runs else piece.length_m
-        parts = [x[j] + fine_grid(min(x[j + 1], piece.length_m) - x[j], config.score_step_m) for j in runs]
-        if hi > lo:
-            parts.append(lo + fine_grid(hi - lo, config.score_step_m))
-        s = np.sort(np.concatenate(parts))
+        runs, between = sampled_runs(piece, config.score_step_m)
+        s = np.sort(np.concatenate([between] + [s0 + h for _, _, s0, h in runs]))
         q = piece(s, 0)
         k, d = kappa_and_icr(twists_of(q, piece(s, 1), config.cruise_speed_m_s, R0), R0, config.controller)
         w, b = field.clearance(R0).footprint(q)
