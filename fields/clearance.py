@@ -99,6 +99,7 @@ class Clearance:
         #: wheel-centre and body margins.
         self.inputs = (self.wheel_xy, offsets, table, segs, raster.values, kernel_params(rows, raster, radius),
                        self.margin_m + self.half_wheel_m, self.margin_m)
+        self._checkers = {}                          # the bound queries, made on first use
 
     def wheel_points(self, poses) -> np.ndarray:
         """Wheel centres of poses.
@@ -270,26 +271,32 @@ class Clearance:
     def pose_checker(self):
         """A fast :meth:`clear_at`: ``check(x, y, theta) -> bool`` (numbers), the compiled query
         with this clearance's inputs bound (:func:`fieldplan.jit.bound_kernel`: no Python call
-        between, and no search by the arguments' types).
+        between, and no search by the arguments' types); bound once for this clearance (each
+        search of a leg asks for it).
 
         Returns
         -------
         callable
         """
-        return bound_kernel(footprint.pose_clear_given, self.inputs, (0.0, 0.0, 0.0))
+        if "pose" not in self._checkers:
+            self._checkers["pose"] = bound_kernel(footprint.pose_clear_given, self.inputs, (0.0, 0.0, 0.0))
+        return self._checkers["pose"]
 
     def motion_checker(self):
         """A fast :meth:`motion_clear`: ``check(start, end, n) -> bool`` with start, end poses
         (tuples of 3 numbers) and n an int (bound as :meth:`pose_checker`, with a queue of
-        MOTION_QUEUE_ROWS intervals of its own: a longer motion is checked pose after pose).
+        MOTION_QUEUE_ROWS intervals of its own: a longer motion is checked pose after pose; the
+        queue is scratch space, so one checker serves every caller in turn).
 
         Returns
         -------
         callable
         """
-        queue = np.empty((MOTION_QUEUE_ROWS, 2), dtype=np.int64)
-        pose = (0.0, 0.0, 0.0)
-        return bound_kernel(footprint.motion_clear_given, (*self.inputs, queue), (pose, pose, 2))
+        if "motion" not in self._checkers:
+            queue = np.empty((MOTION_QUEUE_ROWS, 2), dtype=np.int64)
+            pose = (0.0, 0.0, 0.0)
+            self._checkers["motion"] = bound_kernel(footprint.motion_clear_given, (*self.inputs, queue), (pose, pose, 2))
+        return self._checkers["motion"]
 
 
 def _poses(poses) -> np.ndarray:

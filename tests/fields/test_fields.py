@@ -459,6 +459,8 @@ def test_motion_clear_gives_the_verdict_of_checking_every_pose():
     rng = np.random.default_rng(11)
     wp = f.waypoints
     motion_check, pose_check = f.clearance(R0).motion_checker(), f.clearance(R0).pose_checker()
+    # bound once a clearance, one checker serves every search in turn (its queue is scratch)
+    assert f.clearance(R0).motion_checker() is motion_check and f.clearance(R0).pose_checker() is pose_check
     verdicts = []
     for trial in range(600):
         w = wp[trial % len(wp)]
