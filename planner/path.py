@@ -408,9 +408,7 @@ def smooth(poses: np.ndarray, robot, lam: float) -> SmoothPath | None:
     poses = np.asarray(poses, dtype=float)
     if len(poses) < 2:
         return None
-    d = np.diff(poses, axis=0)
-    ds = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + (robot.rho_m * d[:, 2]) ** 2)
-    s = np.concatenate([[0.0], np.cumsum(ds)])          # as parameter()
+    s = parameter(poses, robot.rho_m)
     if s[-1] < 1e-6:
         return None
     k = len(poses) - 1
@@ -418,7 +416,7 @@ def smooth(poses: np.ndarray, robot, lam: float) -> SmoothPath | None:
     if a == k:                                           # straight throughout: its line
         return SmoothPath(Spline(_line_piece(poses[0], poses[-1], s[-1]), np.array([0.0, s[-1]])), s[-1])
     back = np.ascontiguousarray(poses[::-1])
-    s_back = np.concatenate([[0.0], np.cumsum(ds[::-1])])   # the end's run measured from the end, as its own
+    s_back = parameter(back, robot.rho_m)               # the end's run measured from the end, as its own
     b = straight_start(back, s_back, STRAIGHT_TOL_M)
     # the fit's ends: a pose STRAIGHT_MARGIN_M into each run, or the path's end for a short run
     lo = int(np.searchsorted(s, s[a] - STRAIGHT_MARGIN_M, side="right")) - 1

@@ -165,8 +165,8 @@ def score_path(path, field, robot, config, runs=None) -> Score:
         # kappa along the piece in order (the best-pair controller keeps its pair by hysteresis):
         # a straight run's twist is the same all along, so two of its samples give what all do
         # (a pair changed at the first stays); its clearance is found once for the leg
-        sp = [s0 + h[:2] for _, j, s0, h in lines if j == 0] + [between] + [s0 + h[:2] for _, j, s0, h in lines if j > 0]
-        sp = np.concatenate(sp)
+        two = {j: s0 + h[:2] for _, j, s0, h in lines}
+        sp = np.concatenate([two[j] for j in two if j == 0] + [between] + [two[j] for j in two if j > 0])
         q_ = piece(sp, 0)
         k_, d_ = kappa_and_icr(twists_of(q_, piece(sp, 1), config.cruise_speed_m_s, robot), robot,
                                config.controller)
