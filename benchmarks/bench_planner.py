@@ -31,7 +31,7 @@ from fieldplan import fields
 from fieldplan import planner
 from fieldplan.planner.rails import rails
 from fieldplan.planner.search import shortest_dubins
-from fieldplan.planner.path import smooth
+from fieldplan.planner.smoothing import smooth
 from fieldplan.planner.scoring import score_path
 from fieldplan.planner.timing import time_path
 

@@ -20,11 +20,12 @@ from fieldplan.checks import Range, number
 
 from .candidates import RawCandidate, leg_candidates
 from .config import PlanConfig
-from .path import PiecewisePath, SmoothPath, smooth
+from .path import PiecewisePath, SmoothPath
 from .rails import rails
 from .recheck import clear_along
 from .results import Candidate, LegPlan, PlanError, count_candidates
 from .scoring import score_path
+from .smoothing import smooth
 from .timed_score import timed_score
 from .timing import min_duration_s, time_path
 from .verdicts import LegStatus, Reason, ReasonKind, Verdict

@@ -10,7 +10,7 @@ and smaller (Foulum's plan file 72 MB against 100, written in 0.6 of the time); 
 one cumulative XOR, exact (:func:`unpacked`). Since version 3 a smoothing spline's pieces are
 kept as the spline makes them (:func:`spline_parts`): its second derivatives over 2 (c[1]) and
 values (c[3]) at every knot but the last, and its last piece whole; the other coefficients are
-rebuilt from them by the spline's own formula (fieldplan.planner.path.cubic_pieces,
+rebuilt from them by the spline's own formula (fieldplan.planner.smoothing.cubic_pieces,
 :func:`rebuilt`), which the writer checks gives every bit of them (a spline it does not rebuild
 exactly, such as one moved by an offset, is stored whole): half the numbers to deflate
 (Foulum's plan file 44.5 MB against 71.5, written in 0.68 of the time).
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .path import cubic_pieces
+from .smoothing import cubic_pieces
 
 #: The parts a spline's coefficients are stored as, each with the axis its numbers are packed
 #: along: whole ("c"), or by the parts :func:`rebuilt` takes.
@@ -91,7 +91,7 @@ def spline_parts(sp) -> dict:
 
     Examples
     --------
-    >>> from fieldplan.planner.path import smoothing_spline
+    >>> from fieldplan.planner.smoothing import smoothing_spline
     >>> x = np.linspace(0.0, 3.0, 7)
     >>> sorted(spline_parts(smoothing_spline(x, np.column_stack([x, x, x]), np.ones(7), 0.1)))
     ['c1', 'c3', 'last']
@@ -110,7 +110,7 @@ def coefficients(parts: dict, x) -> np.ndarray:
 
     Examples
     --------
-    >>> from fieldplan.planner.path import smoothing_spline
+    >>> from fieldplan.planner.smoothing import smoothing_spline
     >>> x = np.linspace(0.0, 3.0, 7)
     >>> sp = smoothing_spline(x, np.column_stack([x, np.sin(x), x * x]), np.ones(7), 0.1)
     >>> parts = {k: unpacked(v, PART_AXES[k]) for k, v in spline_parts(sp).items()}
@@ -125,12 +125,12 @@ def coefficients(parts: dict, x) -> np.ndarray:
 def rebuilt(c1, c3, last, x) -> np.ndarray:
     """A cubic spline's coefficients (4, n, d) from its pieces' c[1] (n, d) and c[3] (n, d),
     its last piece's coefficients (4, d) and its knots x (n + 1,): each piece but the last as
-    :func:`fieldplan.planner.path.cubic_pieces` makes it from the values c[3] and the second
+    :func:`fieldplan.planner.smoothing.cubic_pieces` makes it from the values c[3] and the second
     derivatives 2 c[1] at its two knots.
 
     Examples
     --------
-    >>> from fieldplan.planner.path import smoothing_spline
+    >>> from fieldplan.planner.smoothing import smoothing_spline
     >>> x = np.linspace(0.0, 3.0, 7)
     >>> sp = smoothing_spline(x, np.column_stack([x, np.sin(x), x * x]), np.ones(7), 0.1)
     >>> bool(np.array_equal(rebuilt(sp.c[1], sp.c[3], sp.c[:, -1], sp.x), sp.c))

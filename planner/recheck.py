@@ -112,7 +112,8 @@ def clear_along(path, clearance, step, runs=None) -> bool:
     >>> import numpy as np
     >>> from fieldplan import fields, planner
     >>> from fieldplan.controller import RobotParams
-    >>> from fieldplan.planner.path import fine_grid, smooth
+    >>> from fieldplan.planner.path import fine_grid
+    >>> from fieldplan.planner.smoothing import smooth
     >>> field, robot = fields.load_field(fields.example_path("small")), RobotParams.default()
     >>> a = planner.waypoint_pose(field.waypoints[0])                # 2 m along its gap
     >>> p = smooth(a + np.linspace(0.0, 2.0, 41)[:, None] * [math.cos(a[2]), math.sin(a[2]), 0.0], robot, 1e-5)

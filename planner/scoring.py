@@ -134,7 +134,7 @@ def score_path(path, field, robot, config, runs=None) -> Score:
 
     A PiecewisePath is scored piece by piece (each driven at the cruise speed) with s counted
     along the whole path. A straight run that starts or ends a piece (a crop gap's rail, one
-    piece of the spline: fieldplan.planner.path.smooth) is sampled on its own every
+    piece of the spline: fieldplan.planner.smoothing.smooth) is sampled on its own every
     score_step_m; the paths of a leg share their rails, and ``runs`` keeps what was found of
     each, so that a run is scored once for all of them.
 

@@ -201,7 +201,7 @@ def timed_score(traj, spec, grid_s: float = GRID_S) -> TimedScore:
     >>> import numpy as np
     >>> from fieldplan.controller import RobotParams
     >>> from fieldplan.planner import PlanConfig, time_path
-    >>> from fieldplan.planner.path import smooth
+    >>> from fieldplan.planner.smoothing import smooth
     >>> robot, cfg = RobotParams.default(), PlanConfig()
     >>> x = np.linspace(0.0, 3.0, 31)
     >>> path = smooth(np.column_stack([x, 0 * x, 0 * x]), robot, 1e-3)

@@ -15,7 +15,7 @@ from fieldplan import fields
 from fieldplan import planner
 from fieldplan.controller import ControllerSpec
 from fieldplan.planner import PlanConfig, PlanConfigError
-from fieldplan.planner.path import smooth
+from fieldplan.planner.smoothing import smooth
 from fieldplan.planner.scoring import score_path
 from fieldplan.planner.timing import min_duration_s, time_path
 

@@ -14,6 +14,7 @@ import toppra.constraint as tc
 from fieldplan.controller import RobotParams
 from fieldplan.planner import timing
 from fieldplan.planner.path import as_pieces
+from fieldplan.planner.path_kinematics import PathKinematics, path_kinematics
 from fieldplan.planner.reachability import parameterize
 
 R0 = RobotParams.default()
@@ -45,9 +46,9 @@ def rows_of(piece, v_max=1.0):
     """The rows and speed bounds fieldplan's timing gives TOPPRA for a path piece."""
     grid = timing.solver_grid(piece.length_m)
     dense = np.linspace(0.0, piece.length_m, timing.VERIFY_SUB * (len(grid) - 1) + 1)
-    kd = timing.path_kinematics(piece, dense, R0)
+    kd = path_kinematics(piece, dense, R0)
     step = timing.VERIFY_SUB // timing.CONSTRAINT_SUB
-    kf = timing.PathKinematics(*(getattr(kd, f.name)[::step] for f in dataclasses.fields(kd)))
+    kf = PathKinematics(*(getattr(kd, f.name)[::step] for f in dataclasses.fields(kd)))
     xf = timing.speed_bound_sq(kd, R0, v_max)
     sub = timing.VERIFY_SUB
     pad = np.concatenate([[xf[0]] * sub, xf, [xf[-1]] * sub])

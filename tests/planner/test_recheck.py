@@ -8,7 +8,8 @@ import numpy as np
 
 from fieldplan import controller, planner
 from fieldplan.fields import footprint
-from fieldplan.planner.path import fine_grid, sampled_runs, smooth
+from fieldplan.planner.path import fine_grid, sampled_runs
+from fieldplan.planner.smoothing import smooth
 from fieldplan.planner.recheck import clear_along
 
 R0 = controller.RobotParams.default()

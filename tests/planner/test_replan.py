@@ -94,7 +94,8 @@ def test_on_a_leg_of_pieces_the_rest_is_the_cut_piece_retimed_and_the_later_piec
     later pieces' own timing (the spin and the second drive: rest to rest, unchanged)."""
     import dataclasses
 
-    from fieldplan.planner.path import PiecewisePath, smooth
+    from fieldplan.planner.path import PiecewisePath
+    from fieldplan.planner.smoothing import smooth
     from fieldplan.planner.timing import time_path
     bare = dataclasses.replace(small_field, rows=(), obstacles=(), _cache={})
     n, x0, y0 = 120, 0.0, 0.0

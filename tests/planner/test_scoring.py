@@ -62,7 +62,7 @@ def test_a_legs_paths_score_as_every_sample_driven_in_order(small_field, pair):
 def test_a_straight_path_scores_as_its_line(small_field):
     """A run along a crop gap from the first waypoint, smoothed: one straight piece, scored as
     every sample of it."""
-    from fieldplan.planner.path import smooth
+    from fieldplan.planner.smoothing import smooth
     cfg = planner.PlanConfig()
     a = planner.waypoint_pose(small_field.waypoints[0])
     t = np.linspace(0.0, 2.0, 41)[:, None]

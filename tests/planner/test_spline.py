@@ -37,7 +37,7 @@ def test_a_spline_is_scipys_ppoly_to_the_last_bit(values):
 def test_a_smoothed_path_is_the_same_path_through_either():
     """A path as the planner smooths it (5 cm pieces): its pose and both derivatives on a 1 cm
     grid are scipy's to the bit."""
-    from fieldplan.planner.path import smooth
+    from fieldplan.planner.smoothing import smooth
 
     from fieldplan import controller
     u = np.linspace(0.0, 3.0, 400)

@@ -14,7 +14,7 @@ import pytest
 
 from fieldplan import fields, planner
 from fieldplan.controller import RobotParams
-from fieldplan.planner.path import smooth
+from fieldplan.planner.smoothing import smooth
 from fieldplan.planner.survey import fastest_headings
 from fieldplan.planner.timed_score import timed_score, travel_direction
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fieldplan.planner import timing
+from fieldplan.planner import path_kinematics, timing
 
 
 def test_row_reductions_are_numpys():
@@ -35,15 +35,15 @@ def test_a_path_with_straight_runs_is_timed_as_with_every_sample_computed():
     position itself, bit for bit; the timing is the one of every sample computed, the same
     speeds to the bit; and the worst excess the re-verification finds is the same."""
     from fieldplan import controller, planner
-    from fieldplan.planner.path import smooth
+    from fieldplan.planner.smoothing import smooth
     robot = controller.RobotParams.default()
     cfg = planner.PlanConfig()
     path = smooth(_rails_and_turn(), robot, 1e-3)
     grid = timing.solver_grid(path.length_m)
-    dense, kept, source = timing.dense_samples(path, grid, timing.VERIFY_SUB)
+    dense, kept, source = path_kinematics.dense_samples(path, grid, timing.VERIFY_SUB)
     assert len(kept) < 0.6 * len(dense)                       # most of it along the rails
-    full = timing.path_kinematics(path, dense, robot)
-    part = timing.path_kinematics(path, dense[kept], robot)
+    full = path_kinematics.path_kinematics(path, dense, robot)
+    part = path_kinematics.path_kinematics(path, dense[kept], robot)
     for name in ("dq", "ddq", "beta", "eta", "spin", "dbeta", "torque_a", "torque_b", "torque_cap"):
         assert np.array_equal(getattr(part, name)[source], getattr(full, name), equal_nan=True), name
     res = timing.time_path(path, robot, cfg)

@@ -8,7 +8,7 @@ import pytest
 
 from fieldplan import controller as C
 from fieldplan import planner
-from fieldplan.planner.path import smooth
+from fieldplan.planner.smoothing import smooth
 from fieldplan.planner.timed_score import timed_score
 from fieldplan.planner.uncertainty import UncertaintySpec
 
