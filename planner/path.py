@@ -258,16 +258,35 @@ def sampled_runs(path, step: float):
     ([(0, 0.0, 201)], 10.0, 40.052)
     """
     c, x = path.spline.c, path.spline.x
-    runs, lo, hi = [], 0.0, path.length_m
+    runs = []
     for j in straight_pieces(path):
         length = min(x[j + 1], path.length_m) - x[j]
         key = (c[3, j, :2].tobytes(), float(wrap_mpi_pi(c[3, j, 2])), c[2, j].tobytes(), round(length * 1e9))
         runs.append((key, j, float(x[j]), fine_grid(length, step)))
-        if j == 0:
-            lo = x[1]
-        if j == len(x) - 2 and len(x) > 2:
-            hi = x[-2]
+    lo, hi = between_runs(path)
     return runs, (lo + fine_grid(hi - lo, step) if hi > lo else np.zeros(0))
+
+
+def between_runs(path) -> tuple[float, float]:
+    """Where a SmoothPath's part between its straight runs (:func:`straight_pieces`) starts and
+    ends, m of s: 0 and its length without runs; s < the start is on the first run (the
+    spline's first piece, half-open), s >= the end on the last (its last piece). A path that is
+    one run starts and ends its part between at its length.
+
+    Examples
+    --------
+    >>> from fieldplan.controller import RobotParams
+    >>> from fieldplan.planner.smoothing import smooth
+    >>> t = np.linspace(0.0, 1.0, 401)
+    >>> lo, hi = between_runs(smooth(np.column_stack([40 * t, 5 * np.clip(t - 0.5, 0, None) ** 2, 0 * t]),
+    ...                              RobotParams.default(), 1e-4))
+    >>> round(float(lo), 9), round(float(hi), 3)
+    (10.0, 40.052)
+    """
+    x, runs = path.spline.x, straight_pieces(path)
+    lo = x[1] if 0 in runs else 0.0
+    hi = x[-2] if len(x) > 2 and len(x) - 2 in runs else path.length_m
+    return lo, hi
 
 
 def fine_grid(length: float, step: float) -> np.ndarray:

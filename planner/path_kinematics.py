@@ -13,7 +13,7 @@ import numpy as np
 from fieldplan.controller.dynamics import drive_terms_along
 from fieldplan.controller.motion import path_motion
 
-from .path import straight_pieces
+from .path import between_runs
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ def path_kinematics(path, s, robot) -> PathKinematics:
 def dense_samples(path, grid: np.ndarray, sub: int):
     """The positions of the re-verification grid (``sub`` per interval of the solver's
     ``grid``) whose kinematics are computed, and for every position the one whose figures it
-    takes: along an interval on a straight run (fieldplan.planner.path.straight_pieces) the
+    takes: along an interval on a straight run (fieldplan.planner.path.between_runs) the
     heading and derivatives are the same numbers throughout, so its ends and its middle are
     computed (with TOPPRA's constant path acceleration on an interval, every limit there is
     largest at an end: the middle checks the interval's acceleration whichever side of a grid
@@ -94,14 +94,8 @@ def dense_samples(path, grid: np.ndarray, sub: int):
         For each position, the index into ``kept`` of the one whose figures it takes.
     """
     dense = np.linspace(0.0, path.length_m, sub * (len(grid) - 1) + 1)
-    run = np.zeros(len(grid) - 1, dtype=bool)              # intervals on a straight run
-    runs = straight_pieces(path) if hasattr(path, "spline") else []
-    x = getattr(getattr(path, "spline", None), "x", None)
-    for j in runs:
-        if j == 0:                                          # the spline's first piece: s < x[1]
-            run |= dense[sub::sub] < x[1]
-        if j == len(x) - 2 and len(x) > 2:                  # its last: s >= x[-2]
-            run |= dense[:-1:sub] >= x[-2]
+    lo, hi = between_runs(path)
+    run = (dense[sub::sub] < lo) | (dense[:-1:sub] >= hi)   # on the first run, or on the last
     r = np.arange(len(dense)) % sub
     interval = np.minimum(np.arange(len(dense)) // sub, len(run) - 1)
     keep = ~run[interval] | (r == 0) | (r == sub // 2)
