@@ -3,7 +3,8 @@ the caller does something else, then runs the calls it is given beside the calle
 
 A plan's pictures are its use (the plan command): the helper imports matplotlib and draws a
 first small figure (fonts loaded, caches filled) while the caller reads the field, completes it
-and plans; then it draws the map and the kappa picture while the caller writes the other
+and plans; then it draws the map and the kappa picture, each in a lane of its own (a process
+forked of the helper once it is ready, so warm alike), while the caller writes the other
 outputs. Each call's function and arguments go to the helper pickled (so give it light data:
 arrays, not a whole plan), its result or its exception comes back the same way.
 
@@ -27,7 +28,7 @@ import threading
 import time
 from typing import Callable
 
-from .lifetime import guard, parent_alive
+from .lifetime import PARENT_DEATH_SIGNAL, die_with_parent, guard, parent_alive
 from .pool import WORKER_SIGNALS, fork
 
 
@@ -40,8 +41,9 @@ class HelperError(RuntimeError):
         self.details = details
 
 
-def start(prepare: Callable[[], object] | None = None) -> "Helper | None":
-    """A :class:`Helper` forked now that runs ``prepare()`` first (imports, warm caches), or
+def start(prepare: Callable[[], object] | None = None, lanes: int = 1) -> "Helper | None":
+    """A :class:`Helper` forked now that runs ``prepare()`` first (imports, warm caches) and
+    then serves its calls in ``lanes`` processes (:class:`Helper`), or
     None where forking is not safe (not Linux, or another thread is running: it might hold a
     lock the fork would copy held) or not possible (no temporary folder, pipe or process to be
     had): the caller then does the work itself.
@@ -57,7 +59,7 @@ def start(prepare: Callable[[], object] | None = None) -> "Helper | None":
     if not sys.platform.startswith("linux") or threading.active_count() != 1:
         return None
     try:
-        return Helper(prepare)
+        return Helper(prepare, lanes)
     except OSError:                                 # no temporary folder, pipe or process to be had
         return None
 
@@ -74,12 +76,18 @@ class Call:
 
 
 class Helper:
-    """A forked helper process (:func:`start`). Calls run one at a time in the order given.
+    """A forked helper process (:func:`start`). Its calls go to its lanes in turn (call k to
+    lane k mod ``lanes``) and each lane runs its calls one at a time in the order given: with
+    one lane, every call after the one before; with two, two calls at a time.
 
     Parameters
     ----------
     prepare : callable, optional
         Run in the helper before any call (what the calls will need imported or warmed).
+    lanes : int, optional
+        Processes that run the calls (default 1): the helper itself and, forked of it once
+        ``prepare()`` has run (its imports and caches shared), ``lanes - 1`` more, which end
+        with it.
 
     Examples
     --------
@@ -87,34 +95,44 @@ class Helper:
     >>> with Helper() as helper:
     ...     helper.submit(os.getpid).result() != os.getpid()
     True
+    >>> with Helper(lanes=2) as helper:
+    ...     len({helper.submit(os.getpid).result(), helper.submit(os.getpid).result()})
+    2
     """
 
-    def __init__(self, prepare: Callable[[], object] | None = None):
+    def __init__(self, prepare: Callable[[], object] | None = None, lanes: int = 1):
+        if int(lanes) < 1:
+            raise ValueError(f"a helper needs at least 1 lane, got {lanes}")
         self.folder = tempfile.mkdtemp(prefix="fieldplan-helper-")
+        self.lanes = int(lanes)
         self._sent = 0
-        self._done = 0
+        self._done = [0] * self.lanes               # calls of each lane returned
         self._results = {}                          # call -> (returned, its value or exception)
         self._unsent = None                         # (the first call not given to it, why)
         parent = os.getpid()
         ends = []                                   # the pipes' ends opened so far
         try:
-            ends += os.pipe()
-            ends += os.pipe()
-            jobs_r, jobs_w, done_r, done_w = ends
+            for _ in range(self.lanes):             # per lane: jobs (read, write), done (read, write)
+                ends += os.pipe()
+                ends += os.pipe()
+            pipes = [ends[4 * i:4 * i + 4] for i in range(self.lanes)]
 
             def child():
-                os.close(jobs_w)
-                os.close(done_r)
-                _serve(prepare, jobs_r, done_w, self.folder, parent)
+                for jobs_r, jobs_w, done_r, done_w in pipes:
+                    os.close(jobs_w)
+                    os.close(done_r)
+                _serve(prepare, [(p[0], p[3]) for p in pipes], self.folder, parent)
             self.pid = fork(child)
         except OSError:                             # no pipes or no process left: nothing stays behind
             for fd in ends:
                 os.close(fd)
             shutil.rmtree(self.folder, ignore_errors=True)
             raise
-        os.close(jobs_r)
-        os.close(done_w)
-        self._jobs, self._finished = jobs_w, done_r
+        for jobs_r, jobs_w, done_r, done_w in pipes:
+            os.close(jobs_r)
+            os.close(done_w)
+        self._jobs = [p[1] for p in pipes]
+        self._finished = [p[2] for p in pipes]
 
     def submit(self, fn: Callable, *args) -> Call:
         """Give the helper ``fn(*args)`` (both pickled: ``fn`` a module's function); returns
@@ -132,7 +150,7 @@ class Helper:
                 with open(path + ".part", "wb") as fh:
                     pickle.dump((fn, args), fh, protocol=pickle.HIGHEST_PROTOCOL)
                 os.replace(path + ".part", path)
-                os.write(self._jobs, b"c")
+                os.write(self._jobs[k % self.lanes], b"c")
             except OSError as exc:                  # a full disk, or the helper gone (a broken pipe)
                 self._unsent = (k, exc.strerror or str(exc))
         return Call(self, k)
@@ -141,11 +159,12 @@ class Helper:
         if self._unsent is not None and k >= self._unsent[0]:
             raise HelperError(f"the helper process could not be given call {k}: {self._unsent[1]}", self._errors())
         if k not in self._results:
-            while self._done <= k:
-                if self._finished is None or not os.read(self._finished, 1):
+            lane = k % self.lanes
+            while self._done[lane] <= k // self.lanes:
+                if self._finished is None or not os.read(self._finished[lane], 1):
                     raise HelperError(f"the helper process ended before its call {k} returned: "
-                                      f"{self._failure()}", self._errors())
-                self._done += 1
+                                      f"{self._failure(lane)}", self._errors())
+                self._done[lane] += 1
             path = os.path.join(self.folder, f"result{k}.pkl")
             with open(path, "rb") as fh:
                 self._results[k] = pickle.load(fh)
@@ -162,28 +181,38 @@ class Helper:
         except OSError:
             return ""
 
-    def _failure(self) -> str:
+    def _failure(self, lane: int = 0) -> str:
         lines = self._errors().strip().splitlines()
         if lines:
             return lines[-1]
         if self.pid is None:
             return "it was closed"
+        if lane > 0:                                # the helper's child, not the caller's to reap
+            return f"its lane {lane} ended"
         _, status = os.waitpid(self.pid, 0)
         self.pid = None
         return f"exit {os.waitstatus_to_exitcode(status)}"
 
     def close(self) -> None:
-        """End the helper now (whatever it is doing) and remove its folder."""
+        """End the helper now (whatever it is doing) and remove its folder: told to
+        (:data:`END_SIGNAL`), it kills and reaps its other lanes and exits; one that has not
+        within :data:`END_WAIT_S` is killed."""
         if self._jobs is not None:
-            os.close(self._jobs)
-            os.close(self._finished)
+            for fd in self._jobs + self._finished:
+                os.close(fd)
             self._jobs = self._finished = None
         if self.pid is not None:
             try:
-                os.kill(self.pid, signal.SIGKILL)
+                os.kill(self.pid, END_SIGNAL)
             except ProcessLookupError:
                 pass
-            os.waitpid(self.pid, 0)
+            deadline = time.monotonic() + END_WAIT_S
+            while os.waitpid(self.pid, os.WNOHANG) == (0, 0):
+                if time.monotonic() > deadline:     # held in compiled code: killed
+                    os.kill(self.pid, signal.SIGKILL)
+                    os.waitpid(self.pid, 0)
+                    break
+                time.sleep(0.001)
             self.pid = None
         shutil.rmtree(self.folder, ignore_errors=True)
 
@@ -194,9 +223,18 @@ class Helper:
         self.close()
 
 
-def _serve(prepare, jobs: int, done: int, folder: str, parent: int) -> None:
-    """The helper's body: guarded, ``prepare()``, then each call announced on ``jobs`` run and
-    its result written whole, announced on ``done``, until the caller closes ``jobs``."""
+#: What :meth:`Helper.close` sends the helper: it kills and reaps its other lanes and exits.
+END_SIGNAL = signal.SIGUSR1
+#: How long (s) :meth:`Helper.close` waits for the helper to end so before it kills it (its
+#: lanes then ended by the kernel, reaped by whoever adopts them).
+END_WAIT_S = 2.0
+
+
+def _serve(prepare, lanes: list, folder: str, parent: int) -> None:
+    """The helper's body: guarded, ``prepare()``, its other lanes forked (each killed by the
+    kernel if this process dies first, else killed and reaped by it as it ends, however it
+    ends), then each lane's calls served (:func:`_calls`) until the caller closes its pipe.
+    ``lanes`` holds each lane's (jobs, done) pipe ends, lane 0 this process's."""
     fd = os.open(os.path.join(folder, "stderr.txt"), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     os.dup2(fd, 2)
     os.close(fd)
@@ -206,7 +244,61 @@ def _serve(prepare, jobs: int, done: int, folder: str, parent: int) -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, WORKER_SIGNALS)
     if prepare is not None:
         prepare()
-    k = 0
+    me = os.getpid()
+    pids = []
+
+    def end_lanes():                                # killed and reaped: nothing left to be adopted
+        for pid in list(pids):
+            os.kill(pid, signal.SIGKILL)
+        for pid in list(pids):
+            try:
+                os.waitpid(pid, 0)
+            except ChildProcessError:               # reaped by a signal's handler meanwhile
+                pass
+        pids.clear()
+
+    def then(handler):
+        def on_signal(signum, frame):
+            end_lanes()
+            handler(signum, frame)
+        return on_signal
+    for signum in (signal.SIGTERM, signal.SIGHUP, PARENT_DEATH_SIGNAL):   # guard's, the lanes ended first
+        signal.signal(signum, then(signal.getsignal(signum)))
+    signal.signal(END_SIGNAL, then(lambda signum, frame: os._exit(0)))
+    held = (END_SIGNAL, PARENT_DEATH_SIGNAL)         # while a lane is forked: its handlers are ours
+    for i in range(1, len(lanes)):
+
+        def lane(i=i):
+            for j, ends in enumerate(lanes):
+                if j != i:
+                    for e in ends:
+                        os.close(e)
+            for signum in (signal.SIGTERM, signal.SIGHUP, PARENT_DEATH_SIGNAL, END_SIGNAL):
+                signal.signal(signum, signal.SIG_DFL)   # nothing of its own to clean up
+            die_with_parent(signal.SIGKILL)         # ended by the kernel if the helper dies first
+            if parent_alive(me):
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, WORKER_SIGNALS + held)
+                _calls(*lanes[i], folder, i, len(lanes))
+                while True:                         # its caller gone: killed by the helper
+                    signal.pause()
+        signal.pthread_sigmask(signal.SIG_BLOCK, held)     # a lane forked is a lane named
+        try:
+            pids.append(fork(lane))
+        except OSError:                             # no process to be had: its calls fail, named
+            print(f"OSError: the helper could not fork its lane {i}", file=sys.stderr)
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
+        for e in lanes[i]:
+            os.close(e)
+    _calls(*lanes[0], folder, 0, len(lanes))
+    _caller_left(parent, folder)
+    end_lanes()
+
+
+def _calls(jobs: int, done: int, folder: str, first: int, step: int) -> None:
+    """Serve a lane's calls (call ``first``, ``first + step``, ...): each announced on
+    ``jobs`` run and its result written whole, announced on ``done``, until ``jobs`` closes."""
+    k = first
     try:
         while os.read(jobs, 1):
             with open(os.path.join(folder, f"call{k}.pkl"), "rb") as fh:
@@ -225,10 +317,9 @@ def _serve(prepare, jobs: int, done: int, folder: str, parent: int) -> None:
                     pickle.dump((False, RuntimeError(f"{type(out[1]).__name__}: {out[1]}")), fh)
             os.replace(tmp, os.path.join(folder, f"result{k}.pkl"))
             os.write(done, b"d")
-            k += 1
+            k += step
     except BrokenPipeError:                         # the caller's end of ``done`` closed
         pass
-    _caller_left(parent, folder)
 
 
 #: How long (s) a helper whose caller's pipe closed waits to be killed by the caller or to see

@@ -57,14 +57,19 @@ def warm_up() -> None:
     _png(fig)
 
 
+#: The pictures a plan's helper draws at once: the map and the kappa picture.
+PICTURE_LANES = 2
+
+
 def picture_helper():
     """A helper process (:func:`fieldplan.helper.start`) that gets ready to draw a plan's
     pictures on the other core (:func:`warm_up`) while the caller plans: what
-    :func:`fieldplan.planner.plan_files` takes to draw them beside the caller. None on one core
-    or where no helper can be forked."""
+    :func:`fieldplan.planner.plan_files` takes to draw them beside the caller, the map and the
+    kappa picture at once (two lanes: :data:`PICTURE_LANES`). None on one core or where no
+    helper can be forked."""
     import os
     from fieldplan import helper
-    return helper.start(warm_up) if (os.cpu_count() or 1) >= 2 else None
+    return helper.start(warm_up, lanes=PICTURE_LANES) if (os.cpu_count() or 1) >= 2 else None
 
 
 #: Arrows of the direction of travel per leg on the map, and their length (a fraction of the

@@ -43,6 +43,44 @@ def test_calls_run_in_the_helper_after_its_preparation_in_order():
     assert ended(pid.result()) and not os.path.exists(folder)
 
 
+def _meet(mine, other, timeout_s=10.0):
+    """Create file ``mine``, then wait for file ``other``: whether it came in time (two calls
+    that meet so finish only when both run at once)."""
+    open(mine, "w").close()
+    return wait_for(lambda: os.path.exists(other), timeout_s, every=0.005)
+
+
+def test_two_lanes_run_two_calls_at_once_in_two_processes_of_the_helper(tmp_path):
+    a, b = str(tmp_path / "a"), str(tmp_path / "b")
+    with helper.Helper(lanes=2) as h:
+        met = [h.submit(_meet, a, b), h.submit(_meet, b, a)]
+        pids = [h.submit(os.getpid), h.submit(os.getpid)]        # lanes 0 and 1 again
+        parents = [h.submit(os.getppid), h.submit(os.getppid)]
+        assert [m.result() for m in met] == [True, True]
+        assert pids[0].result() == h.pid and pids[1].result() not in (h.pid, os.getpid())
+        assert [p.result() for p in parents] == [os.getpid(), h.pid]     # lane 1 forked of the helper
+        lane1 = pids[1].result()
+    assert not os.path.exists(f"/proc/{lane1}"), "a lane outlived its closed helper (or was left unreaped)"
+    with helper.Helper() as h:                                   # one lane: the second waits for the first
+        assert h.submit(_meet, str(tmp_path / "c"), str(tmp_path / "d"), 0.3).result() is False
+
+
+def test_a_lane_s_preparation_is_the_helper_s_and_a_lane_that_dies_is_named():
+    os.environ.pop("FIELDPLAN_TEST_PREPARED", None)
+    prepare = functools.partial(os.environ.__setitem__, "FIELDPLAN_TEST_PREPARED", "yes")
+    with helper.Helper(prepare, lanes=2) as h:
+        assert [h.submit(os.getenv, "FIELDPLAN_TEST_PREPARED").result() for _ in range(2)] == ["yes", "yes"]
+        assert h.submit(abs, -1).result() == 1                   # call 2, lane 0
+        with pytest.raises(helper.HelperError, match="its lane 1 ended"):
+            h.submit(os._exit, 0).result()                       # call 3, lane 1: ends without a word
+        assert h.submit(abs, -5).result() == 5                   # call 4, lane 0 goes on
+
+
+def test_a_helper_with_no_lane_is_refused():
+    with pytest.raises(ValueError, match="at least 1 lane, got 0"):
+        helper.Helper(lanes=0)
+
+
 def test_a_call_s_error_is_raised_in_the_caller_and_the_helper_goes_on():
     with helper.Helper() as h:
         bad = h.submit(int, "twelve")
@@ -117,6 +155,14 @@ def test_closing_ends_a_busy_helper_at_once_and_removes_its_folder():
     h.close()
     assert time.monotonic() - t0 < 2.0
     assert ended(pid) and not os.path.exists(folder)
+    h = helper.Helper(lanes=2)                                   # both lanes busy
+    lane1 = [h.submit(os.getpid) for _ in range(2)][1].result()
+    h.submit(time.sleep, 60)
+    h.submit(time.sleep, 60)
+    t0 = time.monotonic()
+    h.close()
+    assert time.monotonic() - t0 < 2.0
+    assert not os.path.exists(f"/proc/{lane1}"), "a busy lane outlived its closed helper (or was left unreaped)"
 
 
 def test_ctrl_c_is_the_caller_s_to_handle():
@@ -146,11 +192,20 @@ def test_a_caller_killed_hard_ends_its_helper_and_its_folder(tmp_path):
     assert wait_for(lambda: not os.path.exists(folder), 10)
 
 
+def test_a_caller_killed_hard_ends_every_lane_of_its_helper(tmp_path):
+    pid, folder = _caller_killed_hard(tmp_path, "import os, time; from fieldplan import helper; "
+                                      "h = helper.Helper(lanes=2); lane1 = [h.submit(os.getpid) for _ in range(2)][1]; "
+                                      "print(lane1.result(), h.folder, flush=True); h.submit(time.sleep, 60); "
+                                      "h.submit(time.sleep, 60); time.sleep(60)")
+    assert wait_for(lambda: not os.path.exists(f"/proc/{pid}"), 10), "the helper's second lane outlived its caller"
+    assert wait_for(lambda: not os.path.exists(folder), 10)
+
+
 def test_a_caller_whose_pipe_closes_before_it_dies_still_leaves_no_folder(tmp_path):
     # a caller killed hard closes its files before the kernel signals its death: the helper
     # sees the end of its pipe first, and must not leave the folder behind for that
     pid, folder = _caller_killed_hard(tmp_path, "import os, time; from fieldplan import helper; h = helper.start(); "
-                                      "print(h.pid, h.folder, flush=True); os.close(h._jobs); time.sleep(60)",
+                                      "print(h.pid, h.folder, flush=True); os.close(h._jobs[0]); time.sleep(60)",
                                       settle_s=0.5)     # the helper has read the end of its pipe
     assert wait_for(lambda: ended(pid), 10), "the helper outlived its caller"
     assert wait_for(lambda: not os.path.exists(folder), 10), "the helper left its folder"
