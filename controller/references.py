@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.special import erf
 
 if TYPE_CHECKING:
     from scipy.interpolate import CubicSpline
@@ -255,12 +254,14 @@ class CurveReference(CurvaturePath):
         return self.straight_m - half, self.straight_m + half
 
     def heading(self, s):
+        from scipy.special import erf               # (its import costs a planner 0.05 s it never needs)
         a, b = self._ends
         w = self.ramp_m
         F = lambda u: u * erf(u / w) + w / np.sqrt(np.pi) * np.exp(-(u / w) ** 2)
         return 0.5 / self.min_radius_m * (F(s - a) - F(s - b) + (b - a))
 
     def curvature(self, s):
+        from scipy.special import erf
         a, b = self._ends
         return 0.5 / self.min_radius_m * (erf((s - a) / self.ramp_m) - erf((s - b) / self.ramp_m))
 
