@@ -45,21 +45,73 @@ def distance_to_false(mask) -> np.ndarray:
     >>> distance_to_false([[True]]).tolist()
     [[inf]]
     """
-    m = np.ascontiguousarray(mask, dtype=np.bool_)
-    if m.ndim != 2:
-        raise FieldplanError(f"mask: expected a 2-D grid, got shape {m.shape}")
-    out = np.empty(m.shape)
+    m = _grid(mask)
+    out = np.zeros(m.shape)
     if m.size:
-        h, w = m.shape
-        _distances(m, out, np.empty((h, w), np.int64), np.empty(w, np.int64), np.empty(w, np.int64),
-                   np.empty(w + 1))
+        _distances(m, out, *_scratch(m.shape), 1.0, 0.0, 1.0)
     return out
 
 
+def signed_distance(inside, spacing: float) -> np.ndarray:
+    """The signed distance from each cell of a grid of spacing ``spacing`` to the edge between
+    its ``inside`` cells and the others, taken half a cell in from the outermost cells'
+    centres: ``d * spacing - spacing / 2`` inside and ``-(d * spacing - spacing / 2)``
+    outside, d the :func:`distance_to_false` of ``inside`` and of ``~inside`` (the same numbers,
+    rounded to float32 once); both written by one pass each into one grid (a field's free
+    ground raster has millions of cells: no grid of float64 distances is made).
+
+    Parameters
+    ----------
+    inside : array_like of bool, shape (H, W)
+        The grid.
+    spacing : float
+        Its spacing, m.
+
+    Returns
+    -------
+    numpy.ndarray of float32, shape (H, W)
+        Positive inside, negative outside; +inf everywhere when every cell is inside, -inf
+        when none is.
+
+    Raises
+    ------
+    FieldplanError
+        If ``inside`` is not 2-D.
+
+    Examples
+    --------
+    >>> signed_distance([[True, True, False, False]], 0.5).tolist()
+    [[0.75, 0.25, -0.25, -0.75]]
+    """
+    m = _grid(inside)
+    out = np.empty(m.shape, np.float32)
+    if m.size:
+        scratch = _scratch(m.shape)
+        shift = 0.5 * spacing
+        _distances(m, out, *scratch, spacing, shift, 1.0)
+        _distances(~m, out, *scratch, spacing, shift, -1.0)
+    return out
+
+
+def _grid(mask) -> np.ndarray:
+    m = np.ascontiguousarray(mask, dtype=np.bool_)
+    if m.ndim != 2:
+        raise FieldplanError(f"mask: expected a 2-D grid, got shape {m.shape}")
+    return m
+
+
+def _scratch(shape) -> tuple:
+    """The scratch of :func:`_distances` for a grid of ``shape``: the columns' distances (a
+    cell count, at most H + W) and the envelope's arrays."""
+    h, w = shape
+    return np.empty((h, w), np.int32), np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w + 1)
+
+
 @kernel
-def _distances(mask, out, sq, f, v, z):
-    """Into ``out`` (H, W) the distance to the nearest False cell of ``mask`` (inf where none);
-    sq (H, W), f, v (W,) and z (W + 1,) are scratch."""
+def _distances(mask, out, sq, f, v, z, scale, shift, sign):
+    """Into ``out`` (H, W), at the True cells of ``mask`` only, ``sign * (d * scale - shift)``
+    of d the distance to the nearest False cell (inf where none); sq (H, W), f, v (W,) and
+    z (W + 1,) are scratch."""
     h, w = mask.shape
     # columns: the distance to the nearest False cell above or below (h + w: none in the column)
     far = h + w
@@ -77,7 +129,7 @@ def _distances(mask, out, sq, f, v, z):
     for i in range(h):
         k = -1
         for q in range(w):
-            dq = sq[i, q]
+            dq = np.int64(sq[i, q])
             if dq >= far:
                 continue
             f[q] = dq * dq
@@ -99,11 +151,12 @@ def _distances(mask, out, sq, f, v, z):
             z[k + 1] = np.inf
         if k < 0:
             for p in range(w):
-                out[i, p] = np.inf
+                out[i, p] = sign * (np.inf * scale - shift)
             continue
         k = 0
         for p in range(w):
             while z[k + 1] < p:
                 k += 1
-            r = v[k]
-            out[i, p] = np.sqrt(np.float64((p - r) * (p - r) + f[r]))
+            if mask[i, p]:
+                r = v[k]
+                out[i, p] = sign * (np.sqrt(np.float64((p - r) * (p - r) + f[r])) * scale - shift)

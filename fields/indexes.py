@@ -15,7 +15,7 @@ import shapely
 from fieldplan.jit import kernel
 
 from . import footprint
-from .distance import distance_to_false
+from .distance import signed_distance
 
 #: A row index up to this size (bytes) lists every cell of its grid, so that a query finds its
 #: cell by the cell's id; a larger one (a large, sparsely planted bounding box) lists only the
@@ -182,10 +182,7 @@ def free_ground_raster(free, bounds) -> FreeGroundRaster:
     nx, ny = int(np.ceil((maxx + 2 - x0) / res)) + 1, int(np.ceil((maxy + 2 - y0) / res)) + 1
     xs = x0 + np.arange(nx) * res
     ys = y0 + np.arange(ny) * res
-    inside = grid_contains(free, xs, ys)
-    d_in = distance_to_false(inside) * res
-    d_out = distance_to_false(~inside) * res
-    values = np.where(inside, d_in - 0.5 * res, -(d_out - 0.5 * res)).astype(np.float32)
+    values = signed_distance(grid_contains(free, xs, ys), res)
     return FreeGroundRaster(values=values, x0=x0, y0=y0, res=res)
 
 

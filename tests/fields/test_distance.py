@@ -1,13 +1,14 @@
 """fieldplan.fields.distance: the exact Euclidean distance transform against a brute-force
 search of every False cell, and against scipy.ndimage's own transform (an independent
-implementation) on grids of the free-ground raster's kind and size."""
+implementation) on grids of the free-ground raster's kind and size; the signed distance
+against the same formula evaluated on scipy's transforms."""
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
 from fieldplan import FieldplanError
-from fieldplan.fields.distance import distance_to_false
+from fieldplan.fields.distance import distance_to_false, signed_distance
 
 
 def _brute_force(mask):
@@ -41,6 +42,39 @@ def test_the_distances_are_scipy_s_to_the_bit_on_field_sized_grids():
     noise = rng.random((h, w)) < 0.999
     for mask in (field, ~field, noise, field & noise):
         assert np.array_equal(distance_to_false(mask), ndimage.distance_transform_edt(mask))
+
+
+def _field_mask(h=700, w=900, seed=5):
+    rng = np.random.default_rng(seed)
+    ii, jj = np.indices((h, w))
+    field = (ii > 20) & (ii < h - 20) & (jj > 15) & (jj < w - 20)
+    for ci, cj, r in rng.uniform([50, 50, 5], [h - 50, w - 50, 60], (12, 3)):
+        field &= (ii - ci) ** 2 + (jj - cj) ** 2 > r * r
+    field[:, w // 2:w // 2 + 2] = False
+    return field
+
+
+def test_the_signed_distance_is_the_formula_on_scipy_s_transforms_to_the_bit():
+    """d * s - s / 2 inside, its negative outside, rounded once to float32: the free-ground
+    raster's values, for grid spacings of the kind a field gets."""
+    rng = np.random.default_rng(8)
+    field = _field_mask()
+    for mask in (field, ~field, field & (rng.random(field.shape) < 0.999)):
+        for spacing in (0.05, 0.0731, 0.1):
+            inside = ndimage.distance_transform_edt(mask) * spacing
+            outside = ndimage.distance_transform_edt(~mask) * spacing
+            want = np.where(mask, inside - 0.5 * spacing, -(outside - 0.5 * spacing)).astype(np.float32)
+            got = signed_distance(mask, spacing)
+            assert got.dtype == np.float32 and np.array_equal(got.view(np.int32), want.view(np.int32))
+
+
+def test_the_signed_distance_at_the_edges_of_the_input():
+    assert signed_distance([[True, False, False, False]], 2.0).tolist() == [[1.0, -1.0, -3.0, -5.0]]
+    assert np.isposinf(signed_distance(np.ones((3, 4), bool), 0.1)).all()     # nothing outside
+    assert np.isneginf(signed_distance(np.zeros((3, 4), bool), 0.1)).all()    # nothing inside
+    assert signed_distance(np.ones((0, 4), bool), 0.1).shape == (0, 4)
+    with pytest.raises(FieldplanError, match="2-D"):
+        signed_distance(np.ones(4, bool), 0.1)
 
 
 def test_edges_of_the_input():
