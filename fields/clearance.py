@@ -298,6 +298,41 @@ class Clearance:
             self._checkers["motion"] = bound_kernel(footprint.motion_clear_given, (*self.inputs, queue), (pose, pose, 2))
         return self._checkers["motion"]
 
+    def edge_checker(self, resolution_m: float):
+        """A search's edge check in one compiled call: ``check(x0, y0, t0, x1, y1, t1) -> int``,
+        the edge from pose 0 to pose 1 as OMPL's SE2 space interpolates it (the heading the
+        shorter way round) checked every ``resolution_m`` (n poses, at least 2): n when it is
+        clear, -n when not (:func:`fieldplan.fields.footprint.edge_clear_given`; bound as
+        :meth:`motion_checker`, with a queue of its own). A sampling search calls it for every
+        edge it tries: the heading's wrap and the count of poses are computed in the call.
+
+        Parameters
+        ----------
+        resolution_m : float
+            Largest distance between the poses checked, m.
+
+        Returns
+        -------
+        callable
+
+        Examples
+        --------
+        >>> from fieldplan import fields
+        >>> from fieldplan.controller import RobotParams
+        >>> f = fields.load_field(fields.example_path("small"))
+        >>> check = f.clearance(RobotParams.default()).edge_checker(0.05)
+        >>> x, y = f.waypoints[0].xy
+        >>> h = f.waypoints[0].heading_rad
+        >>> check(x, y, h, x + 0.52 * np.cos(h), y + 0.52 * np.sin(h), h)     # along its gap: 12 poses
+        12
+        """
+        key = ("edge", float(resolution_m))
+        if key not in self._checkers:
+            queue = np.empty((MOTION_QUEUE_ROWS, 2), dtype=np.int64)
+            self._checkers[key] = bound_kernel(footprint.edge_clear_given, (*self.inputs, queue, float(resolution_m)),
+                                               (0.0,) * 6)
+        return self._checkers[key]
+
 
 def _poses(poses) -> np.ndarray:
     a = np.asarray(poses, dtype=float)

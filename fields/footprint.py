@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from fieldplan.angles import wrap_mpi_pi
 from fieldplan.jit import kernel, kernel_alloc, kernel_inline
 
 
@@ -289,3 +290,22 @@ def motion_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_marg
     :func:`pose_clear_given`)."""
     return motion_clear_into(p0, p1, n, queue, wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin,
                              body_margin)
+
+
+_wrap_mpi_pi = kernel_inline(wrap_mpi_pi)
+
+
+@kernel
+def edge_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin, body_margin, queue, resolution,
+                     x0, y0, t0, x1, y1, t1):
+    """An edge of a search in SE(2) from (x0, y0, t0) to (x1, y1, t1), as OMPL's SE2 space
+    interpolates it: the heading turned the shorter way (t0 + wrap(t1 - t0), [-pi, pi)),
+    checked at n = max(2, ceil(length / resolution) + 1) poses (:func:`motion_clear_into`),
+    with the field's inputs, a queue and the resolution (m) first (as :func:`pose_clear_given`).
+    Returns n when every pose is clear, -n when one is not (what the search counts)."""
+    t1 = t0 + _wrap_mpi_pi(t1 - t0)
+    n = max(2, int(math.ceil(math.hypot(x1 - x0, y1 - y0) / resolution)) + 1)
+    if motion_clear_into((x0, y0, t0), (x1, y1, t1), n, queue, wheel_xy, disc_offsets, table, segs, sdf, prm,
+                         wheel_margin, body_margin):
+        return n
+    return -n

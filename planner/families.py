@@ -229,7 +229,8 @@ class FreeSE2(Family):
         e, field, robot = self.ends, ctx.field, ctx.robot
         return solve(ob.SE2StateSpace(), ctx.pose_valid, e.pa, e.pb, self.planner, budget_s,
                      checks if self.lead else checks // 4, ctx.config.planner_resolution_m, field,
-                     motion=(field.clearance(robot).motion_checker(), 1), spent=spent)
+                     motion=(field.clearance(robot).edge_checker(ctx.config.planner_resolution_m), 1),
+                     spent=spent)
 
 
 @dataclass(frozen=True)
@@ -258,12 +259,13 @@ class Positions(Family):
         if not search:
             return None, NOT_SEARCHED
 
-        motion_clear = field.clearance(robot).motion_checker()
+        edge_clear = field.clearance(robot).edge_checker(ctx.config.planner_resolution_m)
 
-        def edge(p0, p1, n):
-            # the positions clear at the start heading and at the goal heading
-            return motion_clear((p0[0], p0[1], h0), (p1[0], p1[1], h0), n) and \
-                motion_clear((p0[0], p0[1], h1), (p1[0], p1[1], h1), n)
+        def edge(x0, y0, _t0, x1, y1, _t1):
+            # the positions clear at the start heading and at the goal heading (each held along
+            # the edge: its wrap is of zero)
+            n = edge_clear(x0, y0, h0, x1, y1, h0)
+            return n if n < 0 else edge_clear(x0, y0, h1, x1, y1, h1)
         poses, status = solve(ob.RealVectorStateSpace(2), ctx.position_valid((h0, h1)), e.pa, e.pb,
                               "RRTConnect", budget_s, checks, ctx.config.planner_resolution_m, field,
                               motion=(edge, 2), spent=spent)

@@ -35,22 +35,21 @@ def _planner(name, si, og):
     return {"RRTConnect": og.RRTConnect, "RRTstar": og.RRTstar, "BITstar": og.BITstar,
             "KPIECE1": og.KPIECE1, "LBKPIECE1": og.LBKPIECE1}[name](si)
 
-def _motion_validator(si, ob, motion_check, per_pose, counter, resolution_m, se2):
-    """A MotionValidator that checks an edge in one compiled call (poses every resolution_m,
-    coarse to fine, stopping at the first blocked one), not one Python call per state; an edge
-    of n poses checked at ``per_pose`` headings each counts 1 + per_pose n / 50 checks."""
+def _motion_validator(si, ob, edge_check, per_pose, counter, se2):
+    """A MotionValidator that checks an edge in one compiled call, ``edge_check(x0, y0, t0, x1,
+    y1, t1)`` -> the poses checked (negative when one is blocked; the count and the heading's
+    wrap computed in the call: fieldplan.fields.Clearance.edge_checker), not one Python call per
+    state; an edge of n poses checked at ``per_pose`` headings each counts 1 + per_pose n / 50
+    checks."""
 
     class Motion(ob.MotionValidator):
         def checkMotion(self, a, b):
-            # the poses as tuples: the compiled query takes them as they are
             if se2:
-                x0, y0, t0, x1, y1 = a.getX(), a.getY(), a.getYaw(), b.getX(), b.getY()
-                t1 = t0 + wrap_mpi_pi(b.getYaw() - t0)          # OMPL's SE2 interpolation
+                n = edge_check(a.getX(), a.getY(), a.getYaw(), b.getX(), b.getY(), b.getYaw())
             else:
-                x0, y0, t0, x1, y1, t1 = a[0], a[1], 0.0, b[0], b[1], 0.0
-            n = max(2, int(math.ceil(math.hypot(x1 - x0, y1 - y0) / resolution_m)) + 1)
-            counter[0] += 1 + (per_pose * n) // 50
-            return bool(motion_check((x0, y0, t0), (x1, y1, t1), n))
+                n = edge_check(a[0], a[1], 0.0, b[0], b[1], 0.0)
+            counter[0] += 1 + (per_pose * abs(n)) // 50
+            return n > 0
 
     return Motion(si)
 
@@ -77,9 +76,11 @@ def solve(space, validity, start, goal, planner_name, budget_s, max_checks, reso
     ``max_checks`` validity checks or, as a safety net, after ``budget_s``; ``spent`` (a list)
     receives (checks used, whether the clock stopped it).
 
-    validity(x, y, theta) checks one state; motion = (check(p0, p1, n) -> bool, k) an edge of
-    n poses checked at k headings each, used as the motion validator where the space
-    interpolates linearly (SE2, R^2); it counts as 1 + k n / 50 checks. dubins_edge(p0, p1,
+    validity(x, y, theta) checks one state; motion = (check(x0, y0, t0, x1, y1, t1) -> int, k)
+    an edge checked at k headings a pose, used as the motion validator where the space
+    interpolates linearly (SE2, R^2; the headings 0 in R^2): the poses it checked, negative
+    when one is blocked (fieldplan.fields.Clearance.edge_checker, at ``resolution_m``); it
+    counts as 1 + k n / 50 checks. dubins_edge(p0, p1,
     step) -> int checks an edge of a Dubins space as OMPL would, state by state
     (fieldplan.planner.dubins.motion_clear bound to the field), each state counting one check.
     """
@@ -104,7 +105,7 @@ def solve(space, validity, start, goal, planner_name, budget_s, max_checks, reso
     si.setStateValidityCheckingResolution(max(resolution_m / space.getMaximumExtent(), 1e-6))
     if motion is not None:
         edge_check, per_pose = motion
-        si.setMotionValidator(_motion_validator(si, ob, edge_check, per_pose, counter, resolution_m,
+        si.setMotionValidator(_motion_validator(si, ob, edge_check, per_pose, counter,
                                                 isinstance(space, ob.SE2StateSpace)))
     if dubins_edge is not None:
         si.setMotionValidator(_dubins_motion_validator(si, ob, space, dubins_edge, counter))

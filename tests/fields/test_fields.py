@@ -485,6 +485,34 @@ def test_motion_clear_gives_the_verdict_of_checking_every_pose():
     assert 60 < sum(verdicts) < 540
 
 
+def test_a_search_s_edge_check_is_the_verdict_of_every_pose_of_the_edge_as_ompl_interpolates_it():
+    """Clearance.edge_checker: the edge's heading turned the shorter way round (as OMPL's SE2
+    space interpolates), n = max(2, ceil(length / resolution) + 1) poses, the verdict of
+    pose_clear on each of them, returned as n or -n; headings given beyond [-pi, pi) too."""
+    f = load_quiet(fields.example_path("foulum"))
+    rng = np.random.default_rng(13)
+    for resolution in (0.05, 0.2):
+        check = f.clearance(R0).edge_checker(resolution)
+        assert f.clearance(R0).edge_checker(resolution) is check
+        verdicts = []
+        for trial in range(300):
+            w = f.waypoints[trial % len(f.waypoints)]
+            h = w.heading_rad + rng.choice([0.0, 2 * math.pi, -4 * math.pi])
+            x0, y0, t0 = w.xy[0], w.xy[1], h + rng.normal(0, 0.05)
+            if trial % 2:                                    # along the gap
+                length = rng.uniform(0.0, 6.0)
+                x1, y1, t1 = x0 + length * math.cos(h), y0 + length * math.sin(h), t0 + rng.normal(0, 0.05)
+            else:                                            # anywhere near, any heading
+                x1, y1, t1 = x0 + rng.normal(0, 2.0), y0 + rng.normal(0, 2.0), rng.uniform(-7.0, 7.0)
+            turn = (t1 - t0 + math.pi) % (2 * math.pi) - math.pi   # the shorter way, [-pi, pi)
+            n = max(2, math.ceil(math.hypot(x1 - x0, y1 - y0) / resolution) + 1)
+            poses = np.array([x0, y0, t0]) + np.linspace(0.0, 1.0, n)[:, None] * np.array([x1 - x0, y1 - y0, turn])
+            want = bool(f.clearance(R0).pose_clear(poses).all())
+            assert check(x0, y0, t0, x1, y1, t1) == (n if want else -n), (resolution, trial)
+            verdicts.append(want)
+        assert 30 < sum(verdicts) < 270
+
+
 def test_grid_contains_is_shapely_s_answer_at_every_grid_point():
     """fieldplan.fields.indexes.grid_contains against shapely.contains_xy point by point: the example
     fields' free ground, and polygons with holes whose vertices and edges lie on the grid's
