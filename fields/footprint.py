@@ -13,8 +13,9 @@ import math
 
 import numpy as np
 
+from fieldplan import angles
 from fieldplan.angles import wrap_mpi_pi
-from fieldplan.jit import kernel, kernel_alloc, kernel_inline
+from fieldplan.jit import kernel, kernel_alloc, kernel_inline, key_by_sources
 
 
 #: Slots of the packed parameters (float64 array) of the kernels.
@@ -309,3 +310,7 @@ def edge_clear_given(wheel_xy, disc_offsets, table, segs, sdf, prm, wheel_margin
                          wheel_margin, body_margin):
         return n
     return -n
+
+
+# edge_clear_given compiles in the heading's wrap: its cache is keyed by that source too
+key_by_sources(globals(), (angles,))
