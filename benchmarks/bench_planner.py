@@ -12,8 +12,8 @@ each planner's time split by stage, and the floor of the ratio: the legs' proces
 over the cores with no survey overhead, against the car-like planner's time (both evaluate their
 paths with the same smoothing, scoring and timing functions, so speeding those up moves both).
 Run: python benchmarks/bench_planner.py [foulum|small] [TIME_BUDGET_S] [--repeat=N] [--profile]
-(--repeat=N: N runs of both planners in turn, each run's ratio and their median, the tables of
-the last, and every leg planned N times by plan_leg, each leg's least time printed too; --profile: cProfile of every leg planned in one process instead, written to
+(--repeat=N: N runs of both planners in turn after one pair not counted (kernels loaded or
+compiled), each run's ratio and their median, the tables of the last, and every leg planned N times by plan_leg, each leg's least time printed too; --profile: cProfile of every leg planned in one process instead, written to
 fieldplan.planner.prof)
 """
 
@@ -133,16 +133,20 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
     planner.pose_problem(g, robot, planner.waypoint_pose(f.waypoints[0]))
     t_index = time.perf_counter() - t0
     pairs = []
-    for _ in range(max(1, repeat)):
+    util.setLogLevel(util.LOG_ERROR)
+    # with --repeat, one pair first that is not counted: its kernels loaded from numba's cache
+    # or compiled (a changed kernel compiles once, for tens of seconds), as in a planner that runs
+    warm_up = repeat > 1
+    for run in range(max(1, repeat) + warm_up):
         # fieldplan and the car-like planner in turn, so that each pair sees the machine alike
         f_plan, f_car = fresh(), fresh()
         t0 = time.perf_counter()
         plan = planner.plan_survey(f_plan, robot, config)
         t_plan = time.perf_counter() - t0
-        util.setLogLevel(util.LOG_ERROR)
         car = [car_like_leg(f_car, robot, planner.waypoint_pose(a), planner.waypoint_pose(b), config, radius)
                for a, b in zip(f.waypoints[:-1], f.waypoints[1:])]
-        pairs.append((t_plan, sum(c["time"] for c in car if c)))
+        if run >= warm_up:
+            pairs.append((t_plan, sum(c["time"] for c in car if c)))
     legs = [(leg, c) for leg, c in zip(plan.legs, car) if leg.success and c is not None]
     fp = dict(kappa=max(l.max_kappa for l, _ in legs), icr=min(l.min_icr_distance_m for l, _ in legs),
               duration=sum(l.duration_s for l, _ in legs), length=sum(l.length_m for l, _ in legs),
@@ -172,7 +176,7 @@ def main(name="foulum", budget=60.0, profile=False, repeat=1):
           f"each includes building the field's indexes, {t_index:.2f} s")
     if len(pairs) > 1:
         ratios = [a / b for a, b in pairs]
-        print(f"{len(pairs)} runs in turn: fieldplan {min(a for a, _ in pairs):.1f}-{max(a for a, _ in pairs):.1f} s "
+        print(f"{len(pairs)} runs in turn (after one pair not counted): fieldplan {min(a for a, _ in pairs):.1f}-{max(a for a, _ in pairs):.1f} s "
               f"(median {np.median([a for a, _ in pairs]):.1f}), car-like {min(b for _, b in pairs):.1f}-"
               f"{max(b for _, b in pairs):.1f} s (median {np.median([b for _, b in pairs]):.1f}); ratio per run "
               + ", ".join(f"{r:.2f}" for r in ratios) + f"; median {np.median(ratios):.2f}")
