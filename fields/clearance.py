@@ -278,9 +278,7 @@ class Clearance:
         -------
         callable
         """
-        if "pose" not in self._checkers:
-            self._checkers["pose"] = bound_kernel(footprint.pose_clear_given, self.inputs, (0.0, 0.0, 0.0))
-        return self._checkers["pose"]
+        return self._bound("pose", footprint.pose_clear_given, (0.0, 0.0, 0.0))
 
     def motion_checker(self):
         """A fast :meth:`motion_clear`: ``check(start, end, n) -> bool`` with start, end poses
@@ -292,11 +290,8 @@ class Clearance:
         -------
         callable
         """
-        if "motion" not in self._checkers:
-            queue = np.empty((MOTION_QUEUE_ROWS, 2), dtype=np.int64)
-            pose = (0.0, 0.0, 0.0)
-            self._checkers["motion"] = bound_kernel(footprint.motion_clear_given, (*self.inputs, queue), (pose, pose, 2))
-        return self._checkers["motion"]
+        pose = (0.0, 0.0, 0.0)
+        return self._bound("motion", footprint.motion_clear_given, (pose, pose, 2), queue=True)
 
     def edge_checker(self, resolution_m: float):
         """A search's edge check in one compiled call: ``check(x0, y0, t0, x1, y1, t1) -> int``,
@@ -326,11 +321,16 @@ class Clearance:
         >>> check(x, y, h, x + 0.52 * np.cos(h), y + 0.52 * np.sin(h), h)     # along its gap: 12 poses
         12
         """
-        key = ("edge", float(resolution_m))
+        r = float(resolution_m)
+        return self._bound(("edge", r), footprint.edge_clear_given, (0.0,) * 6, r, queue=True)
+
+    def _bound(self, key, kernel, sample, *extra, queue=False):
+        """``kernel`` with this clearance's inputs bound (then, with ``queue``, a queue of
+        MOTION_QUEUE_ROWS intervals of its own, then ``extra``; :func:`fieldplan.jit.bound_kernel`
+        for free arguments like ``sample``), made once for each ``key``."""
         if key not in self._checkers:
-            queue = np.empty((MOTION_QUEUE_ROWS, 2), dtype=np.int64)
-            self._checkers[key] = bound_kernel(footprint.edge_clear_given, (*self.inputs, queue, float(resolution_m)),
-                                               (0.0,) * 6)
+            own = (np.empty((MOTION_QUEUE_ROWS, 2), dtype=np.int64),) if queue else ()
+            self._checkers[key] = bound_kernel(kernel, (*self.inputs, *own, *extra), sample)
         return self._checkers[key]
 
 
